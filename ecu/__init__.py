@@ -1,0 +1,1 @@
+"""The controller: classifier, estimator, control law (pure, integer), float reference, ECU node."""

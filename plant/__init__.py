@@ -1,0 +1,1 @@
+"""The vehicle: model, road, sensors, actuators (pure, float, numpy) and the plant node."""

@@ -1,0 +1,1 @@
+"""The ``cdc-sil`` command line: argument parsing and wiring only."""
