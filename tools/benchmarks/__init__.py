@@ -1,0 +1,1 @@
+"""Benchmarks behind ``cdc-sil bench NAME``."""

@@ -1,0 +1,1 @@
+"""The SIL hub: a socketcand raw-mode server on loopback."""

@@ -1,0 +1,1 @@
+"""Study front-ends behind ``cdc-sil study NAME`` (output files, tables, plots)."""
