@@ -599,3 +599,56 @@ def temporal_road_inputs(segments: Sequence[RoadSegment] | RoadSegment, v_mps: f
     x = np.arange(n_steps + 1) * profile.ds_m
     q1, q2 = axle_inputs(profile, x, wheelbase)
     return t, q1, q2
+
+
+def sample_axle_inputs(profile: RoadProfile, speed_profile: object, t_s: float | np.ndarray,
+                       wheelbase_m: float) -> tuple[float | np.ndarray, float | np.ndarray]:
+    """Front and rear road inputs at times ``t_s`` for a speed profile.
+
+    ``q1(t) = q(x(t))`` and ``q2(t) = q(x(t) - wheelbase)`` with ``x(t)`` the front-axle
+    position of ``speed_profile`` (any object with ``positions_m(t_s)``, e.g.
+    :class:`plant.speed_profile.ConstantSpeed`). Precompute on the integrator's grid (and its
+    half steps for RK4) rather than calling per step.
+    """
+    positions = getattr(speed_profile, "positions_m", None)
+    if not callable(positions):
+        raise ParameterError(
+            f"speed_profile must have a positions_m(t_s) method, got {type(speed_profile).__name__}")
+    return axle_inputs(profile, positions(t_s), wheelbase_m)
+
+
+_SEGMENT_KEYS = ("length_m", "level", "gd_n0_m3")
+
+
+def segments_from_config(items: object, name: str = "segments") -> tuple[RoadSegment, ...]:
+    """Road segments from parsed scenario data (e.g. a TOML array of tables).
+
+    Each item is a mapping with ``length_m`` and exactly one of ``level`` (0..7 or 'A'..'H')
+    and ``gd_n0_m3``; unknown keys are rejected with an error naming them.
+
+    Parameters
+    ----------
+    items : sequence of mapping
+        The parsed segment tables.
+    name : str
+        Where the items came from, used in error messages (e.g. ``"road.segments"``).
+    """
+    if isinstance(items, (str, bytes)) or not isinstance(items, Sequence) or len(items) == 0:
+        raise ParameterError(f"{name} must be a non-empty list of tables, got {items!r}")
+    out = []
+    for i, item in enumerate(items):
+        where = f"{name}[{i}]"
+        if not hasattr(item, "keys"):
+            raise ParameterError(f"{where} must be a table, got {item!r}")
+        unknown = sorted(set(item.keys()) - set(_SEGMENT_KEYS))
+        if unknown:
+            raise ParameterError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; "
+                                 f"allowed: {', '.join(_SEGMENT_KEYS)}")
+        if "length_m" not in item:
+            raise ParameterError(f"{where}.length_m is missing")
+        try:
+            out.append(RoadSegment(item["length_m"], level=item.get("level"),
+                                   gd_n0_m3=item.get("gd_n0_m3")))
+        except ParameterError as exc:
+            raise ParameterError(f"{where}: {exc}") from None
+    return tuple(out)

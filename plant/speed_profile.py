@@ -181,3 +181,43 @@ class PiecewiseLinearSpeed:
                 tau = 2.0 * rem / (b + math.sqrt(max(b * b + 4.0 * a * rem, 0.0)))
             flat_out[j] = t_k[i] + min(max(tau, 0.0), h)
         return _out(out)
+
+
+SpeedProfile = ConstantSpeed | PiecewiseLinearSpeed
+
+_SPEED_KEYS = ("v_mps", "v_kmh", "points")
+
+
+def speed_profile_from_config(cfg: object, name: str = "speed") -> SpeedProfile:
+    """A speed profile from parsed scenario data (e.g. a TOML table).
+
+    Exactly one of ``v_mps`` (constant, m/s), ``v_kmh`` (constant, km/h, converted) or
+    ``points`` (a list of ``[t_s, v_mps]`` pairs) is given; unknown keys are rejected with an
+    error naming them.
+    """
+    if not hasattr(cfg, "keys"):
+        raise ParameterError(f"{name} must be a table, got {cfg!r}")
+    unknown = sorted(set(cfg.keys()) - set(_SPEED_KEYS))
+    if unknown:
+        raise ParameterError(f"{name}: unknown key(s) {', '.join(map(repr, unknown))}; "
+                             f"allowed: {', '.join(_SPEED_KEYS)}")
+    given = [k for k in _SPEED_KEYS if k in cfg]
+    if len(given) != 1:
+        raise ParameterError(f"{name}: exactly one of {', '.join(_SPEED_KEYS)} must be given, got "
+                             f"{', '.join(given) or 'none'}")
+    try:
+        if "v_mps" in cfg:
+            return ConstantSpeed(cfg["v_mps"])
+        if "v_kmh" in cfg:
+            v_kmh = cfg["v_kmh"]
+            if isinstance(v_kmh, bool) or not isinstance(v_kmh, Real) \
+                    or not math.isfinite(float(v_kmh)) or float(v_kmh) < 0.0:
+                raise ParameterError(f"v_kmh must be finite and >= 0 (km/h), got {v_kmh!r}")
+            return ConstantSpeed(kmh_to_mps(v_kmh))
+        points = cfg["points"]
+        if isinstance(points, Sequence) and not isinstance(points, (str, bytes)):
+            points = tuple(tuple(p) if isinstance(p, Sequence) and not isinstance(p, (str, bytes))
+                           else p for p in points)
+        return PiecewiseLinearSpeed(points)
+    except ParameterError as exc:
+        raise ParameterError(f"{name}.{exc}") from None

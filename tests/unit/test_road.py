@@ -355,3 +355,30 @@ def test_helper_validation_names_the_field():
         temporal_road_inputs([RoadSegment(10.0, level=2)], 10.0, 0.001, 2.0, 0, WHEELBASE_M)
     with pytest.raises(ParameterError, match="v_mps"):
         temporal_road_inputs([RoadSegment(10.0, level=2)], 0.0, 0.001, 0.5, 0, WHEELBASE_M)
+
+
+def test_segments_from_config():
+    from plant.road import segments_from_config
+    segs = segments_from_config([{"length_m": 100.0, "level": "C"}, {"length_m": 50, "gd_n0_m3": 1e-3}],
+                                name="road.segments")
+    assert segs == (RoadSegment(100.0, level=2), RoadSegment(50.0, gd_n0_m3=1e-3))
+    with pytest.raises(ParameterError, match=r"road.segments\[0\]: unknown key\(s\) 'lenght_m'"):
+        segments_from_config([{"lenght_m": 100.0, "level": 2}], name="road.segments")
+    with pytest.raises(ParameterError, match=r"segments\[1\].length_m is missing"):
+        segments_from_config([{"length_m": 1.0, "level": 2}, {"level": 2}])
+    with pytest.raises(ParameterError, match=r"segments\[0\]: level"):
+        segments_from_config([{"length_m": 1.0, "level": 9}])
+    with pytest.raises(ParameterError, match="segments"):
+        segments_from_config([])
+
+
+def test_sample_axle_inputs_from_a_speed_profile():
+    from plant.road import sample_axle_inputs
+    profile = generate_road_profile([RoadSegment(100.0, level=2)], seed=5)
+    t = np.arange(0.0, 5.0, 0.0005)  # half-step grid of a 1 kHz RK4
+    speed = ConstantSpeed(13.9)
+    q1, q2 = sample_axle_inputs(profile, speed, t, WHEELBASE_M)
+    np.testing.assert_array_equal(q1, profile.q_at(13.9 * t))
+    np.testing.assert_array_equal(q2, profile.q_at(13.9 * t - WHEELBASE_M))
+    with pytest.raises(ParameterError, match="speed_profile"):
+        sample_axle_inputs(profile, 13.9, t, WHEELBASE_M)
