@@ -514,6 +514,48 @@ def generate_road_profile(segments: Sequence[RoadSegment] | RoadSegment, seed: i
     return RoadProfile(segments=segs, q_m=q, x_start_m=x_start, ds_m=ds, alpha_1pm=alpha, seed=seed_i)
 
 
+def welch_gd_n0_m3(q_m: np.ndarray, ds_m: float, band_cycles_per_m: tuple[float, float] = (0.05, 1.0),
+                   segment_m: float = 100.0) -> tuple[float, float]:
+    """Reference estimate of ``Gd(n0)`` of a road profile, for checks and studies.
+
+    A Hann-windowed Welch PSD (50 % overlap, segments of ``segment_m``) and an ordinary
+    least-squares line through ``log10 PSD`` against ``log10 n`` over the band, read at
+    ``n0``. Welch averaging makes the log bias of single periodogram bins negligible (less
+    than 0.005 decades with a 10 km road). For the first-order model the line through the
+    exact PSD over 0.05..1 cycles/m reads 0.9985 Gd(n0) at n0 (-0.0007 decades).
+
+    Parameters
+    ----------
+    q_m : ndarray
+        Heights on a uniform grid, m.
+    ds_m : float
+        Grid step, m.
+    band_cycles_per_m : (float, float)
+        Fit band, cycles/m.
+    segment_m : float
+        Welch segment length, m (sets the resolution 1/segment_m cycles/m).
+
+    Returns
+    -------
+    (gd_n0_m3, slope)
+        The estimate, m^3, and the fitted log-log slope (-2 for an ISO road).
+    """
+    ds = _check_positive(ds_m, "ds_m")
+    seg = _check_positive(segment_m, "segment_m")
+    q = np.asarray(q_m, dtype=float)
+    nperseg = int(round(seg / ds))
+    if q.ndim != 1 or nperseg < 8 or q.size < nperseg:
+        raise ParameterError(f"q_m must be 1-D and at least segment_m/ds_m = {nperseg} samples, "
+                             f"got shape {q.shape}")
+    lo, hi = (float(b) for b in band_cycles_per_m)
+    n, psd = scipy.signal.welch(q, fs=1.0 / ds, window="hann", nperseg=nperseg)
+    band = (n >= lo) & (n <= hi)
+    if np.count_nonzero(band) < 3 or not np.all(psd[band] > 0.0):
+        raise ParameterError(f"band_cycles_per_m {band_cycles_per_m!r} holds fewer than 3 PSD bins")
+    slope, offset = np.polyfit(np.log10(n[band]), np.log10(psd[band]), 1)
+    return float(10.0 ** (slope * math.log10(N0_CYCLES_PER_M) + offset)), float(slope)
+
+
 # --------------------------------------------------------------------------- axle inputs
 
 
@@ -582,6 +624,10 @@ def temporal_road_inputs(segments: Sequence[RoadSegment] | RoadSegment, v_mps: f
     dt = _check_positive(dt_s, "dt_s")
     wheelbase = _check_positive(wheelbase_m, "wheelbase_m")
     segs = _check_segments(segments)
+    alpha = _check_positive(alpha_1pm, "alpha_1pm")
+    if v * dt > 0.1 / alpha:
+        raise ParameterError(f"dt_s must be <= 0.1/(alpha_1pm*v_mps) = {0.1 / (alpha * v):.4g} s "
+                             f"so the road grid resolves the process, got {dt_s!r}")
     total_m = sum(s.length_m for s in segs)
     if duration_s is None:
         n_steps = math.floor(total_m / (v * dt) + _GRID_SNAP)

@@ -24,6 +24,7 @@ from plant.road import (
     psd_first_order_m3,
     rho_m_from_gd,
     temporal_road_inputs,
+    welch_gd_n0_m3,
 )
 from plant.speed_profile import ConstantSpeed, PiecewiseLinearSpeed
 
@@ -45,13 +46,12 @@ WHEELBASE_M = 2.4
 TABLE2_RHO_M = (0.0377, 0.0754, 0.151, 0.302, 0.603, 1.206, 2.413, 4.825)
 
 
-def welch_gd_n0(profile: RoadProfile) -> tuple[float, np.ndarray, np.ndarray]:
-    """Gd(n0) from a log-log line fitted to the Hann-Welch PSD over FIT_BAND."""
+def welch_psd_in_band(profile: RoadProfile) -> tuple[np.ndarray, np.ndarray]:
+    """Hann-Welch PSD of a profile over FIT_BAND."""
     nperseg = int(round(WELCH_SEGMENT_M / profile.ds_m))
     n, psd = scipy.signal.welch(profile.q_m, fs=1.0 / profile.ds_m, window="hann", nperseg=nperseg)
     band = (n >= FIT_BAND[0]) & (n <= FIT_BAND[1])
-    slope, offset = np.polyfit(np.log10(n[band]), np.log10(psd[band]), 1)
-    return 10.0 ** (slope * math.log10(N0_CYCLES_PER_M) + offset), n[band], psd[band]
+    return n[band], psd[band]
 
 
 # --------------------------------------------------------------------------- constants
@@ -120,9 +120,12 @@ def test_drawn_gd_covers_the_class_log_uniformly():
 @pytest.mark.parametrize("level, seed", [(0, 11), (2, 12), (4, 13), (7, 14)])
 def test_generated_psd_matches_iso_class(level, seed):
     profile = generate_road_profile([RoadSegment(10_000.0, level=level)], seed=seed)
-    gd_est, n, psd = welch_gd_n0(profile)
+    gd_est, slope = welch_gd_n0_m3(profile.q_m, profile.ds_m, FIT_BAND, WELCH_SEGMENT_M)
     assert abs(math.log10(gd_est / iso_gd_n0_m3(level))) < GD_N0_TOL_DECADES
     assert level_of_gd(gd_est) == level
+    # The first-order PSD bends below its corner: the free line over the band is a bit flatter.
+    assert slope == pytest.approx(-1.98, abs=0.1)
+    n, psd = welch_psd_in_band(profile)
     shape = np.mean(np.log10(psd / psd_first_order_m3(n, profile.segments[0].rho_m())))
     assert abs(shape) < PSD_SHAPE_TOL_DECADES
 
@@ -130,7 +133,7 @@ def test_generated_psd_matches_iso_class(level, seed):
 def test_generated_psd_matches_a_gd_drawn_near_a_class_boundary():
     gd = class_bounds_gd_n0_m3(3)[1] * 0.97  # just inside D, 0.013 decades from E
     profile = generate_road_profile([RoadSegment(10_000.0, gd_n0_m3=gd)], seed=21)
-    gd_est, _, _ = welch_gd_n0(profile)
+    gd_est, _ = welch_gd_n0_m3(profile.q_m, profile.ds_m, FIT_BAND, WELCH_SEGMENT_M)
     assert abs(math.log10(gd_est / gd)) < GD_N0_TOL_DECADES
     assert profile.level_at(5000.0) == 3
 
@@ -355,6 +358,10 @@ def test_helper_validation_names_the_field():
         temporal_road_inputs([RoadSegment(10.0, level=2)], 10.0, 0.001, 2.0, 0, WHEELBASE_M)
     with pytest.raises(ParameterError, match="v_mps"):
         temporal_road_inputs([RoadSegment(10.0, level=2)], 0.0, 0.001, 0.5, 0, WHEELBASE_M)
+    with pytest.raises(ParameterError, match="dt_s"):
+        temporal_road_inputs([RoadSegment(100.0, level=2)], 30.0, 0.05, 1.0, 0, WHEELBASE_M)
+    with pytest.raises(ParameterError, match="segment_m"):
+        welch_gd_n0_m3(profile.q_m, profile.ds_m, segment_m=1e3)
 
 
 def test_segments_from_config():
