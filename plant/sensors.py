@@ -53,6 +53,15 @@ class SensorName(enum.Enum):
     BODY_COM = "body_com"
 
 
+#: CAN message and signal of each sensor (dbc/suspension.dbc), for the plant's encoder.
+CAN_SIGNALS: dict[SensorName, tuple[str, str]] = {
+    SensorName.FRONT_AXLE: ("PLANT_AccelAxle", "AccAxleFront"),
+    SensorName.REAR_AXLE: ("PLANT_AccelAxle", "AccAxleRear"),
+    SensorName.BODY_FRONT: ("PLANT_AccelBody", "AccBodyFront"),
+    SensorName.BODY_REAR: ("PLANT_AccelBody", "AccBodyRear"),
+    SensorName.BODY_COM: ("PLANT_AccelBody", "AccBodyCoM"),
+}
+
 #: Axle sensors (unsprung masses).
 AXLE_SENSORS = (SensorName.FRONT_AXLE, SensorName.REAR_AXLE)
 #: Body sensors (sprung mass).

@@ -176,3 +176,17 @@ def test_measure_validation():
         measure(np.zeros(3), {"sigma_mps2": 0.1}, None)
     with pytest.raises(TypeError):
         SensorConfig(0.1)  # keyword-only, so a bare number cannot land in the wrong field
+
+
+def test_default_configs_fit_the_dbc_signals():
+    import dbc
+    from plant.sensors import CAN_SIGNALS
+    db = dbc.load_database()
+    configs = default_sensor_configs()
+    for name, (message, signal_name) in CAN_SIGNALS.items():
+        sig = db.get_message_by_name(message).get_signal_by_name(signal_name)
+        cfg = configs[name]
+        assert sig.scale == cfg.lsb_mps2, name
+        assert sig.offset == 0
+        assert sig.minimum <= -cfg.effective_saturation_mps2
+        assert cfg.effective_saturation_mps2 <= sig.maximum
