@@ -1,0 +1,191 @@
+"""python-can's standard bus options for every command, with the SIL hub as the default bus.
+
+``add_bus_arguments(parser)`` adds python-can's own ``-i/-c/-b/--fd/--data-bitrate/--timing/
+--bus-kwargs`` (``can.cli.add_bus_arguments``) and ``--hub HOST:PORT``; ``open_bus(args)``
+opens what they select:
+
+1. ``--hub HOST:PORT``: python-can's ``socketcand`` interface to that hub (channel ``-c`` or
+   ``cdc0``).
+2. An interface from ``-i``, python-can's config files (``~/can.conf``, ``/etc/can.conf``,
+   ``~/.can``, ``~/.canrc``) or ``CAN_INTERFACE``/``CAN_CONFIG``: python-can opens it through
+   ``can.cli.create_bus_from_namespace``, so channel, bitrate and the rest merge with the
+   config exactly as in python-can's own tools. ``-i socketcand`` without ``host``/``port``
+   gets the hub's defaults.
+3. Nothing: the SIL hub at 127.0.0.1:29536, channel ``cdc0`` (or ``-c``).
+
+``needs_own_hub(args)`` says whether case 3 applies (``cdc-sil run`` then starts a hub).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import socket
+import time
+from typing import TYPE_CHECKING, Any, Final
+
+from tools.errors import CliError, UsageError
+
+if TYPE_CHECKING:
+    import can
+
+DEFAULT_HUB_HOST: Final = "127.0.0.1"
+DEFAULT_HUB_PORT: Final = 29536
+DEFAULT_CHANNEL: Final = "cdc0"
+#: how long open_bus waits for a hub that is still starting
+HUB_CONNECT_TIMEOUT_S: Final = 5.0
+
+#: the namespace attributes can.cli.add_bus_arguments may set (it uses default=SUPPRESS)
+_STD_KEYS: Final = ("interface", "channel", "bitrate", "fd", "data_bitrate", "timing",
+                    "can_filters", "bus_kwargs")
+
+
+def quiet_socketcand_logger() -> None:
+    """python-can's socketcand client warns on every TCP read that splits a frame."""
+    logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser, *, filter_arg: bool = False) -> None:
+    """python-can's bus options plus ``--hub HOST:PORT``."""
+    import can.cli
+
+    can.cli.add_bus_arguments(parser, filter_arg=filter_arg)
+    group = next(g for g in parser._action_groups if g.title == "bus arguments")
+    group.add_argument(
+        "--hub", metavar="HOST:PORT", default=None, type=parse_hub_address,
+        help="connect to a SIL hub (or socketcand daemon) at HOST:PORT with python-can's "
+             "socketcand interface. Without --hub and without an interface from -i, python-can "
+             f"config files or CAN_INTERFACE, the bus is the SIL hub at {DEFAULT_HUB_HOST}:"
+             f"{DEFAULT_HUB_PORT}, channel {DEFAULT_CHANNEL}.")
+
+
+def parse_hub_address(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` (``[v6]:PORT`` too) -> ``(host, port)``; argparse turns errors into usage errors."""
+    host, sep, port_s = text.rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port_s.isdigit() or not 0 < int(port_s) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT with a port in 1..65535, got {text!r}")
+    return host, int(port_s)
+
+
+def given_bus_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The python-can bus options the user gave on the command line (not defaults)."""
+    return {k: getattr(args, k) for k in _STD_KEYS if k in vars(args)}
+
+
+def configured_interface() -> str | None:
+    """The interface python-can's config files or ``CAN_*`` variables select, if any.
+
+    Reads the same sources in the same order as ``can.util.load_config`` but without its
+    validation (which raises when no interface is configured at all).
+    """
+    import can
+    import can.util
+
+    for source in (can.rc, can.util.load_environment_config(), can.util.load_file_config()):
+        value = source.get("interface") or source.get("bustype")
+        if value:
+            return str(value)
+    return None
+
+
+def needs_own_hub(args: argparse.Namespace) -> bool:
+    """True when no interface (``-i``, config, ``CAN_*``) and no ``--hub`` is given.
+
+    The bus is then the default SIL hub; ``cdc-sil run`` starts one itself and hands its
+    children ``--hub 127.0.0.1:PORT``.
+    """
+    if getattr(args, "hub", None) is not None:
+        return False
+    if "interface" in vars(args):
+        return False
+    return configured_interface() is None
+
+
+def open_bus(args: argparse.Namespace, **kwargs: Any) -> "can.BusABC":
+    """Open the bus the options select (see the module docstring).
+
+    ``kwargs`` go to the bus constructor (e.g. ``receive_own_messages``), under anything the
+    user gave. Raises :class:`~tools.errors.CliError` with python-can's reason if it fails.
+    """
+    quiet_socketcand_logger()
+    opts = given_bus_options(args)
+    hub = getattr(args, "hub", None)
+    if hub is not None:
+        if opts.get("interface", "socketcand") != "socketcand":
+            raise UsageError(f"--hub and -i {opts['interface']} contradict each other")
+        return _open_hub(hub[0], hub[1], opts, kwargs)
+    if "interface" not in opts:
+        interface = configured_interface()
+        if interface is None:
+            return _open_hub(DEFAULT_HUB_HOST, DEFAULT_HUB_PORT, opts, kwargs)
+    else:
+        interface = opts["interface"]
+    if interface == "socketcand":
+        _default_socketcand_address(opts, kwargs)
+    return _python_can_bus(args, kwargs)
+
+
+def _default_socketcand_address(opts: dict[str, Any], kwargs: dict[str, Any]) -> None:
+    import can.util
+
+    given = {**can.util.load_file_config(), **can.util.load_environment_config(),
+             **opts.get("bus_kwargs", {})}
+    for key, value in (("host", DEFAULT_HUB_HOST), ("port", DEFAULT_HUB_PORT)):
+        if key not in given:
+            kwargs.setdefault(key, value)
+
+
+def _python_can_bus(args: argparse.Namespace, kwargs: dict[str, Any]) -> "can.BusABC":
+    import can.cli
+
+    try:
+        return can.cli.create_bus_from_namespace(args, **kwargs)
+    except argparse.ArgumentError as exc:
+        cause = exc.__cause__ or exc
+        raise CliError(f"cannot open the CAN bus: {type(cause).__name__}: {cause}") from exc
+
+
+def _open_hub(host: str, port: int, opts: dict[str, Any], kwargs: dict[str, Any]) -> "can.BusABC":
+    import can
+
+    wait_for_hub(host, port, HUB_CONNECT_TIMEOUT_S)
+    config: dict[str, Any] = {"tcp_tune": True, **kwargs}
+    if opts.get("fd"):
+        raise UsageError("--fd: the SIL hub and python-can's socketcand client carry classic CAN only")
+    # bitrate and timing describe a physical bus; socketcand carries frames: nothing to set
+    if "can_filters" in opts:
+        config["can_filters"] = opts["can_filters"]
+    config.update(opts.get("bus_kwargs", {}))
+    channel = opts.get("channel", DEFAULT_CHANNEL)
+    try:
+        # ignore_config: the user's can.conf must not turn the hub connection into another bus
+        return can.Bus(interface="socketcand", channel=channel, host=host, port=port,
+                       ignore_config=True, **config)
+    except (can.CanError, OSError) as exc:
+        raise CliError(f"cannot join the SIL hub at {host}:{port} channel {channel}: {exc}") from exc
+
+
+def wait_for_hub(host: str, port: int, timeout_s: float) -> None:
+    """Wait until something accepts TCP connections at ``host:port``.
+
+    python-can's socketcand client retries a refused connect in a busy loop for 10 s, with a
+    warning per attempt; a short probe with back-off first makes a hub that is still starting
+    cheap to wait for and a missing one a clear error.
+    """
+    deadline = time.monotonic() + timeout_s
+    delay_s = 0.01
+    while True:
+        try:
+            with socket.create_connection((host, port), timeout=1.0) as probe:
+                try:
+                    probe.recv(64)  # the greeting: closing with it unread would reset the link
+                except OSError:
+                    pass
+                return
+        except OSError as exc:
+            if time.monotonic() + delay_s > deadline:
+                raise CliError(f"no SIL hub at {host}:{port} ({exc.strerror or exc}); start one "
+                               "with 'cdc-sil bus' or give bus options (-i/-c or --hub)") from None
+            time.sleep(delay_s)
+            delay_s = min(delay_s * 2, 0.2)
