@@ -1,0 +1,191 @@
+"""Velocity estimates from the accelerometer integers: leaky (band-limited) integrators.
+
+An ECU has accelerometers only; the hybrid law needs the body-corner velocities
+``y3_i'``, the wheel velocities ``y_i'`` and the damper velocities ``V_i = y3_i' - y_i'``
+(PHYSICS.md section 5). Each channel runs, once per control cycle ``dt``,
+
+    DC blocker:      dc[k] = dc[k-1] + alpha*(x[k] - dc[k-1]);   h[k] = x[k] - dc[k]
+    leaky integrator: v[k] = a*v[k-1] + dt*h[k]
+
+with ``a = exp(-2*pi*f_c*dt)`` (corner ``f_c``, ~0.1-0.3 Hz) and
+``alpha = 1 - exp(-2*pi*f_dc*dt)`` (``f_dc = 0`` switches the blocker off). The leak bounds
+the drift of a pure integrator; the blocker removes an accelerometer offset that the leak
+alone would turn into a constant velocity error of ``offset/(2*pi*f_c)``. Near the body
+mode (1 Hz) the pair leads the true velocity by ~14 degrees at the defaults (0.2/0.05 Hz).
+
+Number formats (all state is int32, all products are formed in int64, as in C):
+
+- accelerations in: the CAN raw integers, axle LSB 2^-8 m/s^2 (Q7.8), body LSB 2^-10 m/s^2
+  (Q5.10), int16;
+- DC-blocker state and output: the input LSB times 2^-15 (axle Q7.23, body Q5.25), int32;
+- velocities out: Q7.24 m/s (LSB 2^-24 m/s = 6.0e-8 m/s, range +-128 m/s), int32;
+- coefficients ``a``, ``alpha`` and the input gain ``dt * 2^(24 - f - 15)`` (f = 8 or 10)
+  are Q31 (unsigned fractions < 1 held in int32).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ecu.fixed_point import INT32_MAX, rshift_round, sat_int32
+
+#: Fractional bits of the velocity estimates (Q7.24 m/s).
+VEL_FRAC_BITS = 24
+#: Extra fractional bits of the DC-blocker state over the input LSB.
+DC_EXTRA_BITS = 15
+#: Fractional bits of the CAN raw accelerations.
+AXLE_FRAC_BITS = 8
+BODY_FRAC_BITS = 10
+#: Channel order of :class:`VelocityEstimatorQ31`.
+CHANNELS = ("body_front", "body_rear", "wheel_front", "wheel_rear")
+
+
+def leak_coefficient_q31(corner_hz: float, cycle_s: float) -> int:
+    """``a = exp(-2*pi*corner_hz*cycle_s)`` in Q31, rounded to nearest, at most 2^31 - 1."""
+    return min(INT32_MAX, int(math.floor(math.exp(-2.0 * math.pi * corner_hz * cycle_s) * (1 << 31) + 0.5)))
+
+
+def dc_block_coefficient_q31(corner_hz: float, cycle_s: float) -> int:
+    """``alpha = 1 - exp(-2*pi*corner_hz*cycle_s)`` in Q31, rounded; 0 when ``corner_hz`` is 0."""
+    if corner_hz <= 0.0:
+        return 0
+    return int(math.floor(-math.expm1(-2.0 * math.pi * corner_hz * cycle_s) * (1 << 31) + 0.5))
+
+
+def input_gain_q31(cycle_s: float, acc_frac_bits: int) -> int:
+    """Gain from the DC-blocker output (input LSB * 2^-15) to Q7.24 m/s per cycle, in Q31.
+
+    ``gain = cycle_s * 2^(24 - acc_frac_bits - 15)``: 0.004 for the axle (Q7.8) and 0.001
+    for the body (Q5.10) at 2 ms, held as ``round(gain * 2^31)``.
+    """
+    gain = cycle_s * 2.0 ** (VEL_FRAC_BITS - acc_frac_bits - DC_EXTRA_BITS)
+    out = int(math.floor(gain * (1 << 31) + 0.5))
+    if not 0 < out <= INT32_MAX:
+        raise ValueError(f"cycle_s={cycle_s} gives an input gain outside Q31")
+    return out
+
+
+def dc_block_step_q(x_raw: int, dc_q: int, alpha_q31: int) -> tuple[int, int]:
+    """One DC-blocker step: returns ``(h_q, dc_q')`` in the input LSB * 2^-15.
+
+    Scaling: ``x_raw`` (int16 CAN raw) is shifted up by 15 bits (exact, |x| < 2^30).
+    ``dc' = dc + round(alpha_q31 * (x<<15 - dc) / 2^31)``; the product is int64
+    (< 2^62), rounding is half up (add 2^30, arithmetic shift), ``dc'`` stays within the
+    int32 range because it moves towards ``x<<15``. ``h = sat32(x<<15 - dc')``
+    (saturates only if a +-full-scale step meets an opposite-full-scale state).
+    With ``alpha_q31 == 0`` the blocker is off: ``dc`` stays 0 and ``h = x<<15``.
+    """
+    xs = x_raw << DC_EXTRA_BITS
+    if alpha_q31:
+        dc_q = dc_q + rshift_round(alpha_q31 * (xs - dc_q), 31)
+    return sat_int32(xs - dc_q), dc_q
+
+
+def leaky_integrator_step_q7_24(v_q7_24: int, h_q: int, a_q31: int, gain_q31: int) -> int:
+    """One leaky-integrator step: ``v' = a*v + gain*h`` in Q7.24 m/s.
+
+    Scaling: both products are int64 with 62 fractional-plus-integer bits at most
+    (``a_q31 * v`` < 2^62, ``gain_q31 * h`` < 2^54), summed in int64 (no overflow),
+    rounded half up once (add 2^30, arithmetic shift by 31) and saturated to int32
+    (+-128 m/s; reached only with a pathological input).
+    """
+    return sat_int32(rshift_round(a_q31 * v_q7_24 + gain_q31 * h_q, 31))
+
+
+@dataclass(frozen=True)
+class VelocityCoefficientsQ31:
+    """The Q31 coefficients of the four channels (ROM in a C port).
+
+    Attributes
+    ----------
+    a_q31 : int
+        Leak coefficient, the same for every channel.
+    alpha_q31 : int
+        DC-blocker coefficient (0: off).
+    gain_axle_q31, gain_body_q31 : int
+        Input gains for the Q7.8 axle and the Q5.10 body accelerations.
+    """
+
+    a_q31: int
+    alpha_q31: int
+    gain_axle_q31: int
+    gain_body_q31: int
+
+    @classmethod
+    def design(cls, *, corner_hz: float, dc_block_hz: float, cycle_s: float) -> "VelocityCoefficientsQ31":
+        """Coefficients for an integrator corner, a DC-blocker corner (0 = off) and a cycle [s]."""
+        return cls(a_q31=leak_coefficient_q31(corner_hz, cycle_s),
+                   alpha_q31=dc_block_coefficient_q31(dc_block_hz, cycle_s),
+                   gain_axle_q31=input_gain_q31(cycle_s, AXLE_FRAC_BITS),
+                   gain_body_q31=input_gain_q31(cycle_s, BODY_FRAC_BITS))
+
+
+@dataclass(frozen=True)
+class CornerVelocitiesQ7_24:
+    """Velocity estimates of one cycle, Q7.24 m/s (positive up / extension).
+
+    ``vb_*`` body above the axle (``y3_i'``), ``vw_*`` wheel (``y_i'``), ``vd_*`` damper
+    (``V_i = y3_i' - y_i'``, saturated to int32).
+    """
+
+    vb_front: int
+    vb_rear: int
+    vw_front: int
+    vw_rear: int
+    vd_front: int
+    vd_rear: int
+
+
+class VelocityEstimatorQ31:
+    """Four leaky integrators (body front/rear, wheel front/rear) with DC blockers.
+
+    The DC blockers start from the first sample after :meth:`reset` (so a constant offset
+    does not produce a start-up transient); the integrators start from zero.
+
+    Parameters
+    ----------
+    coeffs : VelocityCoefficientsQ31
+    """
+
+    #: int32 state words: per channel one velocity and one DC-blocker state.
+    STATE_WORDS = 2 * len(CHANNELS)
+
+    def __init__(self, coeffs: VelocityCoefficientsQ31) -> None:
+        self.coeffs = coeffs
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the state: velocities 0, DC blockers re-seeded by the next sample."""
+        self._v = [0, 0, 0, 0]
+        self._dc = [0, 0, 0, 0]
+        self._seeded = False
+
+    def step(self, acc_axle_front_q7_8: int, acc_axle_rear_q7_8: int,
+             acc_body_front_q5_10: int, acc_body_rear_q5_10: int) -> CornerVelocitiesQ7_24:
+        """Advance one control cycle with the raw CAN accelerations; return the estimates.
+
+        Parameters
+        ----------
+        acc_axle_front_q7_8, acc_axle_rear_q7_8 : int
+            Axle accelerations, raw int16, LSB 2^-8 m/s^2.
+        acc_body_front_q5_10, acc_body_rear_q5_10 : int
+            Body accelerations above the axles, raw int16, LSB 2^-10 m/s^2.
+        """
+        c = self.coeffs
+        xs = (acc_body_front_q5_10, acc_body_rear_q5_10, acc_axle_front_q7_8, acc_axle_rear_q7_8)
+        gains = (c.gain_body_q31, c.gain_body_q31, c.gain_axle_q31, c.gain_axle_q31)
+        if not self._seeded and c.alpha_q31:
+            self._dc = [x << DC_EXTRA_BITS for x in xs]
+        self._seeded = True
+        v = self._v
+        dc = self._dc
+        for k in range(4):
+            h, dc[k] = dc_block_step_q(xs[k], dc[k], c.alpha_q31)
+            v[k] = leaky_integrator_step_q7_24(v[k], h, c.a_q31, gains[k])
+        return CornerVelocitiesQ7_24(vb_front=v[0], vb_rear=v[1], vw_front=v[2], vw_rear=v[3],
+                                     vd_front=sat_int32(v[0] - v[2]), vd_rear=sat_int32(v[1] - v[3]))
+
+    def memory_bytes(self) -> dict[str, int]:
+        """Bytes a C port needs: RAM = int32 state + seeded flag, ROM = four int32 coefficients."""
+        return {"ram": 4 * self.STATE_WORDS + 1, "rom": 4 * 4}

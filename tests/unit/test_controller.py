@@ -1,0 +1,144 @@
+"""Integer hybrid controller: law, beta schedule, limits, failsafe state machine."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ecu.config import LEVEL_UNKNOWN, EcuConfig
+from ecu.controller import (BETA_ONE_Q15, BetaScheduleQ, ControlMode, HybridControllerQ, SensorSampleQ,
+                            beta_to_q15, hybrid_force_q15_16, slew_limit_ma)
+from ecu.controller_float import hybrid_force_n
+
+CFG = EcuConfig()
+CYCLE = CFG.cycle_ns
+ZERO = SensorSampleQ(0, 0, 0, 0)
+V = st.integers(-(1 << 25), 1 << 25)  # +-2 m/s in Q7.24
+
+
+@settings(max_examples=500, deadline=None)
+@given(V, V, V, st.sampled_from([1.0, 0.6, 0.3, 0.0]))
+def test_hybrid_force_matches_float_law(vb: int, vw: int, vd: int, beta: float) -> None:
+    bq = beta_to_q15(beta)
+    got = hybrid_force_q15_16(vb, vw, vd, bq, 3000, 3000, 300) / 2**16
+    ref = hybrid_force_n(vb / 2**24, vw / 2**24, vd / 2**24, bq / 2**15, 3000, 3000, 300)
+    # same beta; branch forces and the blend each round by at most half an LSB (2^-17 N)
+    assert abs(got - ref) <= 2 * 2**-16
+
+
+def test_law_branches_are_dissipative() -> None:
+    s = 1 << 21  # 0.125 m/s
+    # body up, damper extending: skyhook c_sky*vb, positive force
+    assert hybrid_force_q15_16(s, 0, s, BETA_ONE_Q15, 3000, 3000, 300) == 375 << 16
+    # body up, damper compressing: c_min*V (negative, passive)
+    assert hybrid_force_q15_16(s, 0, -2 * s, BETA_ONE_Q15, 3000, 3000, 300) == -75 << 16
+    # groundhook: wheel up, damper compressing: -c_grd*vw
+    assert hybrid_force_q15_16(0, s, -s, 0, 3000, 3000, 300) == -375 << 16
+    # groundhook: wheel up, damper extending: c_min*V
+    assert hybrid_force_q15_16(0, s, s, 0, 3000, 3000, 300) == 75 << 15
+
+
+def test_slew_limit() -> None:
+    assert slew_limit_ma(1600, 800, 200) == 1000
+    assert slew_limit_ma(300, 800, 200) == 600
+    assert slew_limit_ma(900, 800, 200) == 900
+
+
+def test_beta_schedule_levels_unknown_and_hold() -> None:
+    s = BetaScheduleQ(CFG)
+    assert s.beta_q15(LEVEL_UNKNOWN) == (beta_to_q15(0.6), True)  # start-up default
+    assert s.beta_q15(0) == (BETA_ONE_Q15, False)
+    assert s.beta_q15(4) == (beta_to_q15(0.6), False)
+    assert s.beta_q15(5) == (beta_to_q15(0.3), False)
+    assert s.beta_q15(7) == (beta_to_q15(0.3), False)
+    assert s.beta_q15(LEVEL_UNKNOWN) == (beta_to_q15(0.3), True)  # held
+    assert s.beta_q15(9) == (beta_to_q15(0.3), True)             # any other code: unknown
+    s2 = BetaScheduleQ(dataclasses.replace(CFG, hold_beta_on_unknown=False, beta_unknown=0.5))
+    s2.beta_q15(0)
+    assert s2.beta_q15(LEVEL_UNKNOWN) == (beta_to_q15(0.5), True)
+
+
+def _drive(ctrl, samples, t0=0, level=2):
+    outs = []
+    for k, s in enumerate(samples):
+        outs.append(ctrl.step(t0 + k * CYCLE, s, level))
+    return outs
+
+
+def test_slew_and_range_hold_on_every_cycle() -> None:
+    import numpy as np
+    rng = np.random.default_rng(5)
+    ctrl = HybridControllerQ(CFG)
+    prev = (CFG.failsafe_current_ma,) * 2
+    for k in range(3000):
+        s = SensorSampleQ(*(int(x) for x in rng.integers(-3000, 3000, 2)),
+                          *(int(x) for x in rng.integers(-2000, 2000, 2)))
+        o = ctrl.step(k * CYCLE, s, int(rng.integers(0, 8)))
+        for i, p in zip((o.i_front_ma, o.i_rear_ma), prev):
+            assert CFG.current_min_ma <= i <= CFG.current_max_ma
+            assert abs(i - p) <= CFG.slew_ma_per_cycle
+        prev = (o.i_front_ma, o.i_rear_ma)
+
+
+def test_failsafe_hold_ramp_fault_and_recovery() -> None:
+    c = dataclasses.replace(CFG, failsafe_hold_ns=10 * CYCLE, failsafe_ramp_ma_per_cycle=50, recover_cycles=20)
+    ctrl = HybridControllerQ(c)
+    # at rest V = 0: the law commands the soft end, reached through the slew limit
+    outs = _drive(ctrl, [ZERO] * 20)
+    assert outs[-1].i_front_ma == c.current_max_ma and outs[-1].mode == ControlMode.NORMAL
+    t0 = 20 * CYCLE
+    outs = _drive(ctrl, [None] * 40, t0=t0)
+    # hold: 10 cycles after the last valid sample (t0 - CYCLE) the current is held
+    held = [o for o in outs if o.mode == ControlMode.HOLD]
+    assert len(held) == 10 and all(o.i_front_ma == c.current_max_ma and o.inputs_degraded for o in held)
+    assert not any(o.failsafe_active for o in held)
+    fs = [o for o in outs if o.mode == ControlMode.FAILSAFE]
+    assert fs and all(o.failsafe_active for o in fs)
+    ramp = [o.i_front_ma for o in fs]
+    assert ramp[0] == c.current_max_ma - 50 and all(a - b == 50 for a, b in zip(ramp, ramp[1:]) if b > 800)
+    assert ramp[-1] == c.failsafe_current_ma and outs[-1].i_rear_ma == c.failsafe_current_ma
+    # valid frames return: recover_cycles on the failsafe current, then the law again
+    outs = _drive(ctrl, [ZERO] * 30, t0=t0 + 40 * CYCLE)
+    assert [o.mode for o in outs[:19]] == [ControlMode.RECOVER] * 19
+    assert all(o.i_front_ma == c.failsafe_current_ma and o.failsafe_active for o in outs[:19])
+    assert outs[19].mode == ControlMode.NORMAL and not outs[19].failsafe_active
+    assert outs[19].i_front_ma == c.failsafe_current_ma + c.slew_ma_per_cycle
+
+
+def test_single_lost_sample_only_holds() -> None:
+    ctrl = HybridControllerQ(CFG)
+    _drive(ctrl, [ZERO] * 10)
+    o = ctrl.step(10 * CYCLE, None, 2)
+    assert o.mode == ControlMode.HOLD and o.inputs_degraded and not o.failsafe_active
+    o = ctrl.step(11 * CYCLE, ZERO, 2)
+    assert o.mode == ControlMode.NORMAL and o.cmd_status & 0b101 == 0
+
+
+def test_no_valid_sample_ever_means_failsafe_at_once() -> None:
+    ctrl = HybridControllerQ(CFG)
+    o = ctrl.step(0, None, LEVEL_UNKNOWN)
+    assert o.failsafe_active and o.i_front_ma == CFG.failsafe_current_ma and o.cmd_status & 0b11 == 0b11
+
+
+def test_reset_restores_start_state() -> None:
+    ctrl = HybridControllerQ(CFG)
+    a = [(o.i_front_ma, o.i_rear_ma) for o in _drive(ctrl, [SensorSampleQ(900, -700, 300, 100)] * 50)]
+    ctrl.reset()
+    b = [(o.i_front_ma, o.i_rear_ma) for o in _drive(ctrl, [SensorSampleQ(900, -700, 300, 100)] * 50)]
+    assert a == b
+
+
+def test_memory_bytes_counts_state_and_tables() -> None:
+    m = HybridControllerQ(CFG).memory_bytes()
+    assert set(m) == {"ram", "rom"}
+    assert 32 < m["ram"] < 256          # a few dozen int32 words
+    assert m["rom"] > 4 * 385           # at least the secant table
+
+
+@pytest.mark.parametrize("level", [0, 3, 5, LEVEL_UNKNOWN])
+def test_outputs_are_plain_ints(level: int) -> None:
+    o = HybridControllerQ(CFG).step(0, SensorSampleQ(1000, -1000, 200, -200), level)
+    assert type(o.i_front_ma) is int and type(o.i_rear_ma) is int and type(o.beta_q15) is int

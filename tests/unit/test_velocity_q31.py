@@ -1,0 +1,134 @@
+"""Leaky-integrator velocity estimates in Q31/Q7.24: response, offsets, saturation, b2b."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ecu.controller_float import AXLE_LSB_MPS2, BODY_LSB_MPS2, VelocityEstimatorFloat
+from ecu.fixed_point import INT32_MAX, INT32_MIN
+from ecu.velocity_q31 import (VelocityCoefficientsQ31, VelocityEstimatorQ31, dc_block_coefficient_q31,
+                              input_gain_q31, leak_coefficient_q31)
+
+DT_S = 0.002
+VEL_LSB_MPS = 2.0 ** -24
+#: integer estimate vs float reference: rounding of one step is 0.5 LSB, the leak integrates
+#: it over ~1/(1-a) = 400 steps; 64 LSB (3.8e-6 m/s) bounds it with margin.
+VEL_B2B_MAX_LSB = 64
+
+
+def _coeffs(corner=0.2, dc=0.05):
+    return VelocityCoefficientsQ31.design(corner_hz=corner, dc_block_hz=dc, cycle_s=DT_S)
+
+
+def test_coefficients_match_their_definitions() -> None:
+    assert leak_coefficient_q31(0.2, DT_S) == round(math.exp(-2 * math.pi * 0.2 * DT_S) * 2**31)
+    assert dc_block_coefficient_q31(0.0, DT_S) == 0
+    assert abs(dc_block_coefficient_q31(0.05, DT_S) / 2**31 - (1 - math.exp(-2 * math.pi * 0.05 * DT_S))) < 1e-9
+    # gain = dt * 2^(24 - f - 15): axle 0.004, body 0.001 at 2 ms
+    assert abs(input_gain_q31(DT_S, 8) / 2**31 - 0.004) < 1e-9
+    assert abs(input_gain_q31(DT_S, 10) / 2**31 - 0.001) < 1e-9
+
+
+def _run_int(est, acc_axle, acc_body):
+    out = []
+    for k in range(len(acc_axle)):
+        v = est.step(int(acc_axle[k, 0]), int(acc_axle[k, 1]), int(acc_body[k, 0]), int(acc_body[k, 1]))
+        out.append((v.vb_front, v.vb_rear, v.vw_front, v.vw_rear, v.vd_front, v.vd_rear))
+    return np.array(out, dtype=np.int64)
+
+
+def _sine_raw(freq_hz, amp_mps2, lsb, n, phase=0.0):
+    t = np.arange(n) * DT_S
+    return np.round(amp_mps2 * np.sin(2 * np.pi * freq_hz * t + phase) / lsb).astype(np.int64)
+
+
+def test_sine_at_body_mode_matches_filter_response() -> None:
+    """At 1 Hz the estimate is the true velocity through 1/(s+wc) * s/(s+wdc): ~0.98 gain, +14 deg."""
+    n = 20_000
+    f = 1.0
+    ax = np.stack([_sine_raw(f, 2.0, AXLE_LSB_MPS2, n)] * 2, axis=1)
+    bd = np.stack([_sine_raw(f, 1.0, BODY_LSB_MPS2, n)] * 2, axis=1)
+    v = _run_int(VelocityEstimatorQ31(_coeffs()), ax, bd) * VEL_LSB_MPS
+    t = np.arange(n) * DT_S
+    w = 2 * np.pi * f
+    s = 1j * w
+    h = (1 / (s + 2 * np.pi * 0.2)) * (s / (s + 2 * np.pi * 0.05))
+    expect_body = np.imag(1.0 * h * np.exp(1j * w * t))  # response to sin(w t)
+    tail = slice(12_500, n)  # after 25 s the DC blocker's transient (tau 3.2 s) is < 1e-3
+    err = np.max(np.abs(v[tail, 0] - expect_body[tail]))
+    # forward-Euler sampling of the integrator costs ~w*dt/2 = 0.6 % against 1/(s + wc)
+    assert err < 0.015 * (1.0 / w), err
+    # the damper velocity of equal body and axle motion (2:1 amplitudes) is their difference
+    assert np.max(np.abs(v[:, 4] - (v[:, 0] - v[:, 2]))) < 1e-12
+
+
+def test_constant_offset_is_blocked_and_leak_alone_bounds_it() -> None:
+    n = 20_000
+    off_raw = 100  # 0.1 m/s^2 on the body sensor
+    bd = np.full((n, 2), off_raw, dtype=np.int64)
+    ax = np.zeros((n, 2), dtype=np.int64)
+    # blocker seeded by the first sample: no transient at all
+    v = _run_int(VelocityEstimatorQ31(_coeffs()), ax, bd)
+    assert np.max(np.abs(v[:, 0])) * VEL_LSB_MPS < 1e-5
+    # leak alone: settles to dt/(1-a) * offset ~ offset / wc
+    v = _run_int(VelocityEstimatorQ31(_coeffs(dc=0.0)), ax, bd)
+    a = math.exp(-2 * math.pi * 0.2 * DT_S)
+    expect = off_raw * BODY_LSB_MPS2 * DT_S / (1 - a)
+    # the rounded recursion rests within its dead band of 0.5/(1-a) LSB of the exact value
+    assert abs(v[-1, 0] * VEL_LSB_MPS - expect) < VEL_LSB_MPS / (1 - a)
+
+
+def test_zero_in_zero_out_and_reset() -> None:
+    est = VelocityEstimatorQ31(_coeffs())
+    for _ in range(100):
+        v = est.step(0, 0, 0, 0)
+    assert (v.vb_front, v.vw_rear, v.vd_front) == (0, 0, 0)
+    for _ in range(100):
+        est.step(5000, -5000, 300, -300)
+    est.reset()
+    v = est.step(0, 0, 0, 0)
+    assert v.vb_front == v.vw_front == 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(*[st.integers(-32768, 32767)] * 4), min_size=1, max_size=300),
+       st.sampled_from([0.0, 0.05, 0.3]))
+def test_any_int16_input_stays_in_int32(samples, dc_hz) -> None:
+    est = VelocityEstimatorQ31(_coeffs(dc=dc_hz))
+    for s in samples:
+        v = est.step(*s)
+        for x in (v.vb_front, v.vb_rear, v.vw_front, v.vw_rear, v.vd_front, v.vd_rear):
+            assert type(x) is int and INT32_MIN <= x <= INT32_MAX
+
+
+def test_full_scale_input_saturates_without_wrap() -> None:
+    est = VelocityEstimatorQ31(_coeffs(corner=0.01, dc=0.0))
+    for _ in range(200_000 // 50):
+        v = est.step(32767, -32768, 0, 0)
+    # axle: 128 m/s^2 for 8 s through a 0.01 Hz leak goes past +-128 m/s: saturated, not wrapped
+    assert v.vw_front > 0 and v.vw_rear < 0
+    for _ in range(3000):
+        v = est.step(32767, -32768, 0, 0)
+    assert v.vw_front == INT32_MAX and v.vw_rear == INT32_MIN
+    assert v.vd_front < 0 < v.vd_rear
+
+
+def test_integer_path_tracks_float_reference() -> None:
+    rng = np.random.default_rng(7)
+    n = 20_000
+    t = np.arange(n) * DT_S
+    ax = np.clip(np.round((rng.standard_normal((n, 2)) * 4 + 6 * np.sin(2 * np.pi * 11 * t)[:, None])
+                          / AXLE_LSB_MPS2), -32768, 32767).astype(np.int64)
+    bd = np.clip(np.round((rng.standard_normal((n, 2)) * 0.4 + 0.2 + np.sin(2 * np.pi * t)[:, None])
+                          / BODY_LSB_MPS2), -32768, 32767).astype(np.int64)
+    vi = _run_int(VelocityEstimatorQ31(_coeffs()), ax, bd)
+    ref = VelocityEstimatorFloat(corner_hz=0.2, dc_block_hz=0.05, cycle_s=DT_S)
+    vf = np.array([[getattr(r, k) for k in ("vb_front", "vb_rear", "vw_front", "vw_rear", "vd_front", "vd_rear")]
+                   for r in (ref.step(ax[k, 0] * AXLE_LSB_MPS2, ax[k, 1] * AXLE_LSB_MPS2,
+                                      bd[k, 0] * BODY_LSB_MPS2, bd[k, 1] * BODY_LSB_MPS2) for k in range(n))])
+    err_lsb = np.max(np.abs(vi * VEL_LSB_MPS - vf)) / VEL_LSB_MPS
+    assert err_lsb <= VEL_B2B_MAX_LSB, err_lsb
