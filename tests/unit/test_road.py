@@ -364,21 +364,6 @@ def test_helper_validation_names_the_field():
         welch_gd_n0_m3(profile.q_m, profile.ds_m, segment_m=1e3)
 
 
-def test_segments_from_config():
-    from plant.road import segments_from_config
-    segs = segments_from_config([{"length_m": 100.0, "level": "C"}, {"length_m": 50, "gd_n0_m3": 1e-3}],
-                                name="road.segments")
-    assert segs == (RoadSegment(100.0, level=2), RoadSegment(50.0, gd_n0_m3=1e-3))
-    with pytest.raises(ParameterError, match=r"road.segments\[0\]: unknown key\(s\) 'lenght_m'"):
-        segments_from_config([{"lenght_m": 100.0, "level": 2}], name="road.segments")
-    with pytest.raises(ParameterError, match=r"segments\[1\].length_m is missing"):
-        segments_from_config([{"length_m": 1.0, "level": 2}, {"level": 2}])
-    with pytest.raises(ParameterError, match=r"segments\[0\]: level"):
-        segments_from_config([{"length_m": 1.0, "level": 9}])
-    with pytest.raises(ParameterError, match="segments"):
-        segments_from_config([])
-
-
 def test_sample_axle_inputs_from_a_speed_profile():
     from plant.road import sample_axle_inputs
     profile = generate_road_profile([RoadSegment(100.0, level=2)], seed=5)

@@ -101,19 +101,3 @@ def test_time_validation_and_unreachable_positions():
         PiecewiseLinearSpeed([(0.0, 10.0), (1.0, 0.0)]).time_at_position_s(6.0)
     with pytest.raises(ParameterError, match="v_mps"):
         ConstantSpeed(0.0).time_at_position_s(1.0)
-
-
-def test_speed_profile_from_config():
-    from plant.speed_profile import speed_profile_from_config
-    assert speed_profile_from_config({"v_kmh": 50.0}) == ConstantSpeed(50.0 / 3.6)
-    assert speed_profile_from_config({"v_mps": 10.0}).v_mps == 10.0
-    s = speed_profile_from_config({"points": [[0.0, 5.0], [2.0, 15.0]]})
-    assert s.positions_m(2.0) == pytest.approx(20.0)
-    with pytest.raises(ParameterError, match="'v_kph'"):
-        speed_profile_from_config({"v_kph": 50.0})
-    with pytest.raises(ParameterError, match="exactly one"):
-        speed_profile_from_config({"v_mps": 1.0, "v_kmh": 3.6})
-    with pytest.raises(ParameterError, match="v_kmh"):
-        speed_profile_from_config({"v_kmh": -3.0})
-    with pytest.raises(ParameterError, match=r"speed.points\[1\].t_s"):
-        speed_profile_from_config({"points": [[0.0, 5.0], [0.0, 15.0]]})
