@@ -1,0 +1,98 @@
+"""``cdc-sil decode LOG``: a CAN log decoded with the DBC into CSV."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "decode a CAN log (.log candump -L, .asc, .blf, ...) with the DBC into CSV"
+DESCRIPTION = """\
+Decode a CAN log with the DBC into CSV: a `timestamp` column (seconds, as in the log) and
+one `Message.Signal` column per signal, one row per decoded frame. Cells of signals that
+are not in a row's frame are empty (--fill: the last value of that signal). Physical values
+are exact decimals (raw * factor + offset); value tables are kept as raw integers.
+
+Frames with IDs not in the DBC, frames whose length is not the DBC's, remote/FD/error
+frames and malformed lines are counted and reported on stderr (--raw keeps the first two
+kinds as rows with `raw_id` and `raw_data`). `.log`/`.log.gz` files (candump -L, with or
+without the trailing R/T) use a vectorised reader; other suffixes python-can's LogReader.
+Exit code: 0 on success, 2 when the log or the DBC cannot be read (or, with --strict, on
+the first malformed line).
+"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.add_argument("log", metavar="LOG", help="the log to decode")
+    parser.add_argument("--dbc", metavar="PATH",
+                        help="DBC file (default: the project's dbc/suspension.dbc)")
+    parser.add_argument("--out", "-o", metavar="FILE.csv",
+                        help="CSV output, '-' for stdout (default: LOG with suffix .csv)")
+    parser.add_argument("--message", "-m", metavar="NAME",
+                        help="decode only this message (rows of its frames only)")
+    parser.add_argument("--fill", action="store_true",
+                        help="forward-fill every cell with the last value of its signal "
+                             "(default: empty cells for signals not in the row's frame)")
+    parser.add_argument("--raw", action="store_true",
+                        help="keep unknown-ID and wrong-length frames as rows with raw_id "
+                             "and raw_data columns")
+    parser.add_argument("--strict", action="store_true",
+                        help="stop with an error at the first malformed line")
+    parser.add_argument("--quiet", "-q", action="store_true",
+                        help="no progress and no summary line on stderr (problems still)")
+
+
+def _load_db(path: str | None):
+    import cantools
+
+    from tools.errors import CliError
+
+    if path is None:
+        try:
+            from dbc import load_database
+        except ImportError as exc:
+            raise CliError("no --dbc given and the project's DBC loader "
+                           f"(dbc.load_database) is not available: {exc}") from exc
+        return load_database()
+    try:
+        return cantools.database.load_file(path, strict=True)
+    except FileNotFoundError as exc:
+        raise CliError(f"{path}: no such DBC file") from exc
+    except Exception as exc:  # cantools raises several parse error types
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CliError(f"{path}: cannot load the DBC: {first}") from exc
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+    from pathlib import Path
+
+    from tools.errors import CliError
+    from tools.logdecode import LogReadError, decode_log, stderr_progress
+
+    log = Path(args.log)
+    if not log.is_file():
+        raise CliError(f"{log}: no such log file")
+    db = _load_db(args.dbc)
+    if args.out == "-":
+        out = sys.stdout.buffer
+    else:
+        out = Path(args.out) if args.out else log.with_suffix(".csv")
+        if out.resolve() == log.resolve():
+            raise CliError(f"{out}: the output would overwrite the log")
+    big = log.stat().st_size >= 32 * 1024 * 1024
+    progress = stderr_progress() if big and not args.quiet else None
+    try:
+        stats = decode_log(log, out, db, message=args.message, fill=args.fill,
+                           keep_raw=args.raw, strict=args.strict, progress=progress)
+    except LogReadError as exc:
+        raise CliError(str(exc)) from exc
+    lines = stats.report_lines()
+    first, problems = lines[0], lines[1:]
+    if not args.quiet:
+        where = "stdout" if out is sys.stdout.buffer else str(out)
+        print(f"decode: {first} -> {where}", file=sys.stderr)
+    for line in problems:
+        print(f"decode: {line}", file=sys.stderr)
+    if stats.frames == 0:
+        print(f"decode: {log} holds no frames", file=sys.stderr)
+    return 0

@@ -1,0 +1,54 @@
+"""``python -m tools.logdecode``: decode throughput benchmark and synthetic logs.
+
+    python -m tools.logdecode --make-log big.log --frames 1000000 [--dbc PATH]
+    python -m tools.logdecode --bench big.log [--dbc PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def _dbc_path(arg: str | None) -> str:
+    if arg:
+        return arg
+    from importlib import resources
+
+    return str(resources.files("dbc") / "suspension.dbc")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m tools.logdecode", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--bench", metavar="LOG", help="time our decode and `cantools decode` on LOG")
+    g.add_argument("--make-log", metavar="LOG", help="write a synthetic python-can .log")
+    p.add_argument("--frames", type=int, default=1_000_000, help="frames for --make-log")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--dbc", help="DBC file (default: the package's dbc/suspension.dbc)")
+    args = p.parse_args(argv)
+    dbc_path = _dbc_path(args.dbc)
+    if args.make_log:
+        import cantools
+
+        from tools.logdecode.bench import write_synthetic_log
+
+        db = cantools.database.load_file(dbc_path, strict=True)
+        n = write_synthetic_log(args.make_log, db, args.frames, seed=args.seed)
+        print(f"wrote {n} frames to {args.make_log}", file=sys.stderr)
+        return 0
+    from tools.logdecode.bench import measure_decode_throughput
+
+    r = measure_decode_throughput(args.bench, dbc_path)
+    print(f"decode {r['frames']} frames: ours {r['ours_frames_per_s']:,.0f} frames/s "
+          f"({r['ours_s']:.2f} s; as a process {r['ours_cli_frames_per_s']:,.0f} frames/s), "
+          f"cantools decode {r['cantools_frames_per_s']:,.0f} frames/s ({r['cantools_s']:.2f} s), "
+          f"ratio {r['ratio']:.1f}x (processes {r['ratio_cli']:.1f}x)")
+    print(json.dumps(r))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

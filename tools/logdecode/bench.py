@@ -1,0 +1,121 @@
+"""Decode throughput against ``cantools decode`` on the same log, and a synthetic log writer."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: the cantools console script next to this interpreter (the venv's), else the one on PATH
+def _cantools_command() -> list[str]:
+    here = Path(sys.executable).with_name("cantools")
+    if here.exists():
+        return [str(here)]
+    found = shutil.which("cantools")
+    if found:
+        return [found]
+    return [sys.executable, "-m", "cantools"]
+
+
+def write_synthetic_log(path: str | Path, db, n_frames: int, seed: int = 0,
+                        channel: str = "vcan0", t0_s: int = 1_700_000_000) -> int:
+    """Write ``n_frames`` frames of the DBC's messages in python-can's ``.log`` format.
+
+    Each message appears at its ``GenMsgCycleTime`` (100 ms when the DBC has none) with
+    random payload bytes of the DBC length, so every signal takes random raw values; the
+    lines are ``(SECONDS.MICROS) CHANNEL ID#DATA R``, byte-identical to what
+    ``can.Logger`` writes. Returns the number of frames written.
+    """
+    rng = np.random.default_rng(seed)
+    msgs = list(db.messages)
+    cycles_ms = np.array([m.cycle_time or 100 for m in msgs], dtype=np.float64)
+    rate = (1000.0 / cycles_ms).sum()
+    duration_ms = n_frames / rate * 1000.0 + cycles_ms.max()
+    ts_list, which = [], []
+    for i, c in enumerate(cycles_ms):
+        t = np.arange(0.0, duration_ms, c) + rng.uniform(0, c)
+        ts_list.append(t)
+        which.append(np.full(t.size, i))
+    t_ms = np.concatenate(ts_list)
+    msg_i = np.concatenate(which)
+    order = np.argsort(t_ms, kind="stable")[:n_frames]
+    t_us = np.rint(t_ms[order] * 1000).astype(np.int64)
+    msg_i = msg_i[order]
+    prefixes = []
+    for m in msgs:
+        ident = f"{m.frame_id:08X}" if m.is_extended_frame else f"{m.frame_id:03X}"
+        prefixes.append(f" {channel} {ident}#")
+    with open(path, "w", encoding="ascii", newline="\n") as f:
+        step = 200_000
+        for a in range(0, order.size, step):
+            sl = slice(a, a + step)
+            us = t_us[sl]
+            mi = msg_i[sl]
+            lines = []
+            data = rng.integers(0, 256, size=(us.size, 8), dtype=np.uint8)
+            hexes = [row.tobytes().hex().upper() for row in data]
+            for u, k, h in zip(us.tolist(), mi.tolist(), hexes):
+                lines.append(f"({t0_s + u // 1_000_000:010d}.{u % 1_000_000:06d})"
+                             f"{prefixes[k]}{h[:2 * msgs[k].length]} R\n")
+            f.write("".join(lines))
+    return int(order.size)
+
+
+def measure_decode_throughput(log_path: str | Path, dbc_path: str | Path,
+                              cantools_timeout_s: float = 3600.0) -> dict:
+    """Time our decode and ``cantools decode DBC < LOG`` on the same log, one run each.
+
+    Ours runs in this process (``decode_log`` into a temporary CSV; the DBC load is timed
+    too) and as a process (``python -m tools.cli decode``, start-up included); cantools runs
+    as its console script with output to ``/dev/null`` (start-up included).
+
+    Returns
+    -------
+    dict
+        ``frames``, ``ours_s``, ``ours_frames_per_s``, ``ours_cli_s``,
+        ``ours_cli_frames_per_s``, ``cantools_s``, ``cantools_frames_per_s``, ``ratio``
+        (in-process ours over cantools, frames/s), ``ratio_cli`` (both as processes).
+    """
+    import cantools
+
+    from tools.logdecode.decoder import decode_log
+
+    log_path, dbc_path = Path(log_path), Path(dbc_path)
+    with tempfile.TemporaryDirectory(prefix="cdc-sil-decode-") as tmp:
+        csv_path = Path(tmp) / "out.csv"
+        t0 = time.perf_counter()
+        db = cantools.database.load_file(str(dbc_path), strict=True)
+        stats = decode_log(log_path, csv_path, db)
+        ours_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "tools.cli", "decode", str(log_path),
+                        "--dbc", str(dbc_path), "--out", str(csv_path)],
+                       check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        ours_cli_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    with open(log_path, "rb") as src, open(os.devnull, "wb") as sink:
+        subprocess.run(_cantools_command() + ["decode", str(dbc_path)], stdin=src,
+                       stdout=sink, stderr=subprocess.DEVNULL, check=True,
+                       timeout=cantools_timeout_s)
+    cantools_s = time.perf_counter() - t0
+    frames = stats.frames
+    ours_fps = frames / ours_s
+    cli_fps = frames / ours_cli_s
+    ct_fps = frames / cantools_s
+    return {
+        "frames": frames,
+        "ours_s": ours_s,
+        "ours_frames_per_s": ours_fps,
+        "ours_cli_s": ours_cli_s,
+        "ours_cli_frames_per_s": cli_fps,
+        "cantools_s": cantools_s,
+        "cantools_frames_per_s": ct_fps,
+        "ratio": ours_fps / ct_fps,
+        "ratio_cli": cli_fps / ct_fps,
+    }

@@ -1,0 +1,289 @@
+"""``decode_log``: a CAN log decoded with a DBC into CSV, chunk by chunk.
+
+Memory stays bounded by the chunk size (16 MB of log text at a time, about 100 MB of
+working arrays), so hour-long logs (~6 M frames, ~300 MB) decode in one pass.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import BinaryIO, Callable, Iterator
+
+import numpy as np
+
+from tools.logdecode.candump import CHUNK_BYTES, iter_blocks, open_log
+from tools.logdecode.csvout import CsvEncoder
+from tools.logdecode.frames import ERROR, FD, REMOTE, FrameBlock
+from tools.logdecode.signals import EXTENDED_KEY_BIT, compile_database, frame_key
+
+#: suffixes read by the vectorised candump -L reader; others go through can.LogReader
+CANDUMP_SUFFIXES = (".log",)
+_KIND_NAMES = {REMOTE: "remote frames", FD: "CAN FD frames", ERROR: "error frames"}
+
+
+class LogReadError(ValueError):
+    """The log cannot be read (missing, unsupported format, no frame line at all)."""
+
+
+@dataclass
+class DecodeStats:
+    """Counts of one decode run.
+
+    Attributes
+    ----------
+    frames : int
+        Frames read (every kind).
+    rows : int
+        CSV rows written (header excluded).
+    decoded : dict of str to int
+        Decoded frames per message name.
+    unknown_ids : dict of int to int
+        Frames per frame key whose ID is not in the DBC (key: ID, bit 31 set for 29-bit IDs).
+    bad_length : dict of (str, int) to int
+        Frames per (message name, length in bytes) whose length is not the DBC's.
+    other_message : int
+        Frames of DBC messages left out by ``message``.
+    non_classic : dict of str to int
+        Remote, CAN FD and error frames (never decoded).
+    malformed_lines : int
+        Lines that are not frames (blank lines excepted).
+    malformed_examples : list of (int, str)
+        The first few malformed lines: 1-based line number and text.
+    elapsed_s : float
+        Wall time of the decode, seconds.
+    """
+
+    frames: int = 0
+    rows: int = 0
+    decoded: dict[str, int] = field(default_factory=dict)
+    unknown_ids: dict[int, int] = field(default_factory=dict)
+    bad_length: dict[tuple[str, int], int] = field(default_factory=dict)
+    other_message: int = 0
+    non_classic: dict[str, int] = field(default_factory=dict)
+    malformed_lines: int = 0
+    malformed_examples: list[tuple[int, str]] = field(default_factory=list)
+    elapsed_s: float = 0.0
+
+    @property
+    def decoded_frames(self) -> int:
+        return sum(self.decoded.values())
+
+    def report_lines(self) -> list[str]:
+        """Human-readable lines about everything that was not decoded."""
+        lines = [f"{self.frames} frames, {self.decoded_frames} decoded, {self.rows} rows "
+                 f"in {self.elapsed_s:.2f} s"]
+        if self.unknown_ids:
+            top = sorted(self.unknown_ids.items(), key=lambda kv: -kv[1])[:8]
+            ids = ", ".join(f"{_key_text(k)}: {c}" for k, c in top)
+            more = ", ..." if len(self.unknown_ids) > 8 else ""
+            lines.append(f"{sum(self.unknown_ids.values())} frames with IDs not in the DBC "
+                         f"({ids}{more})")
+        if self.bad_length:
+            parts = ", ".join(f"{name} with {dlc} bytes: {c}"
+                              for (name, dlc), c in sorted(self.bad_length.items()))
+            lines.append(f"{sum(self.bad_length.values())} frames whose length is not the "
+                         f"DBC's ({parts})")
+        for kind, c in sorted(self.non_classic.items()):
+            lines.append(f"{c} {kind} (not decoded)")
+        if self.malformed_lines:
+            ex = "; ".join(f"line {n}: {t[:60]!r}" for n, t in self.malformed_examples)
+            lines.append(f"{self.malformed_lines} malformed lines skipped ({ex})")
+        return lines
+
+
+def _key_text(key: int) -> str:
+    if key & EXTENDED_KEY_BIT:
+        return f"0x{key & ~EXTENDED_KEY_BIT:08X}"
+    return f"0x{key:03X}"
+
+
+def _logreader_blocks(path: Path, chunk_frames: int = 200_000) -> Iterator[tuple[FrameBlock, int]]:
+    """Blocks from python-can's LogReader (asc, blf, trc, csv, mf4, ...): the slower path."""
+    import can
+
+    from tools.logdecode.frames import CLASSIC
+    from tools.logdecode.textfmt import write_fixed
+
+    try:
+        reader = can.LogReader(str(path))
+    except ValueError as exc:
+        raise LogReadError(f"{path}: {exc}") from exc
+    except Exception as exc:  # python-can readers raise a variety of parse errors
+        raise LogReadError(f"{path}: cannot be read: {exc}") from exc
+
+    def flush(ts, keys, dlcs, payloads, kinds):
+        us = np.rint(np.asarray(ts, dtype=np.float64) * 1e6).astype(np.int64)
+        digits = max(1, len(str(int(np.abs(us).max()) // 10**6))) if us.size else 1
+        text = np.zeros((us.size, 1 + digits + 7), dtype=np.uint8)
+        write_fixed(text, us, digits, 6, trim=False)
+        block = FrameBlock(
+            ts_text=np.ascontiguousarray(text[:, 1:]) if not (us < 0).any() else text,
+            key=np.asarray(keys, dtype=np.int64), dlc=np.asarray(dlcs, dtype=np.int16),
+            payload=np.frombuffer(b"".join(payloads), dtype="<u8").astype(np.uint64),
+            kind=np.asarray(kinds, dtype=np.uint8))
+        return block
+
+    ts, keys, dlcs, payloads, kinds = [], [], [], [], []
+    try:
+        with reader:
+            for msg in reader:
+                ts.append(msg.timestamp)
+                keys.append(frame_key(msg.arbitration_id, msg.is_extended_id))
+                data = bytes(msg.data)
+                dlcs.append(len(data) if not msg.is_remote_frame else msg.dlc)
+                payloads.append(data[:8].ljust(8, b"\0"))
+                kinds.append(REMOTE if msg.is_remote_frame else FD if msg.is_fd
+                             else ERROR if msg.is_error_frame else CLASSIC)
+                if len(keys) >= chunk_frames:
+                    yield flush(ts, keys, dlcs, payloads, kinds), 0
+                    ts, keys, dlcs, payloads, kinds = [], [], [], [], []
+    except (OSError, ValueError) as exc:
+        raise LogReadError(f"{path}: cannot be read: {exc}") from exc
+    except Exception as exc:
+        raise LogReadError(f"{path}: cannot be read: {type(exc).__name__}: {exc}") from exc
+    if keys:
+        yield flush(ts, keys, dlcs, payloads, kinds), 0
+
+
+def _is_candump(path: Path) -> bool:
+    suffixes = [s.lower() for s in path.suffixes]
+    if suffixes and suffixes[-1] == ".gz":
+        suffixes = suffixes[:-1]
+    return bool(suffixes) and suffixes[-1] in CANDUMP_SUFFIXES
+
+
+def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
+               message: str | None = None, fill: bool = False, keep_raw: bool = False,
+               strict: bool = False, chunk_bytes: int = CHUNK_BYTES,
+               progress: Callable[[int, int, int], None] | None = None) -> DecodeStats:
+    """Decode a CAN log with a DBC into CSV.
+
+    Parameters
+    ----------
+    log_path : path
+        ``.log`` / ``.log.gz`` (candump -L, python-can): vectorised reader; any other suffix
+        python-can's ``can.LogReader`` knows (``.asc``, ``.blf``, ``.trc``, ...): its reader.
+    out : path or binary file
+        CSV destination (written as it goes).
+    db : cantools.database.can.Database
+        The DBC.
+    message : str, optional
+        Decode only this message; its frames are the only rows.
+    fill : bool
+        Forward-fill every cell with the last value of its signal (default: empty cells for
+        signals not in the row's frame).
+    keep_raw : bool
+        Also write unknown-ID and wrong-length frames, with ``raw_id`` and ``raw_data``.
+    strict : bool
+        A malformed line raises :class:`LogReadError` naming its line number (default: it is
+        counted and reported).
+    progress : callable(bytes_done, bytes_total, frames_done), optional
+        Called after each chunk.
+
+    Returns
+    -------
+    DecodeStats
+
+    Raises
+    ------
+    LogReadError
+        The log is missing or unreadable, or holds lines but not a single frame.
+    ValueError
+        ``message`` is not in the DBC.
+    """
+    t0 = time.perf_counter()
+    path = Path(log_path)
+    if not path.is_file():
+        raise LogReadError(f"{path}: no such log file")
+    plans = compile_database(db, message)
+    if not db.messages:
+        raise ValueError("the DBC has no messages")
+    all_keys = [frame_key(m.frame_id, m.is_extended_frame) for m in db.messages]
+    names = {frame_key(m.frame_id, m.is_extended_frame): m.name for m in db.messages}
+    encoder = CsvEncoder(plans, all_keys, [m.length for m in db.messages], fill=fill,
+                         keep_raw=keep_raw)
+    stats = DecodeStats(decoded={p.name: 0 for p in plans})
+    total = path.stat().st_size
+    done = 0
+
+    own = not hasattr(out, "write")
+    sink = open(out, "wb") if own else out
+    try:
+        sink.write(encoder.header())
+        if _is_candump(path):
+            stream = open_log(path)
+            blocks = iter_blocks(stream, chunk_bytes)
+        else:
+            stream = None
+            blocks = _logreader_blocks(path)
+        try:
+            for block, nbytes in blocks:
+                if block.n_malformed and strict:
+                    line_no, text = block.malformed[0]
+                    raise LogReadError(f"{path}:{line_no}: malformed line {text[:80]!r}")
+                text, counts = encoder.encode(block)
+                if len(text):
+                    sink.write(text)
+                _merge(stats, counts, block, plans, names)
+                if stats.frames == 0 and stats.malformed_lines:
+                    line_no, text = stats.malformed_examples[0]
+                    raise LogReadError(f"{path}: not a candump -L log (line {line_no}: "
+                                       f"{text[:60]!r})")
+                done += nbytes
+                if progress is not None:
+                    progress(done, total, stats.frames)
+        except (UnicodeDecodeError, EOFError, OSError) as exc:
+            if isinstance(exc, OSError) and not str(exc).startswith(("Not a gzipped", "CRC")):
+                raise
+            raise LogReadError(f"{path}: cannot be read: {exc}") from exc
+        finally:
+            if stream is not None:
+                stream.close()
+    finally:
+        if own:
+            sink.close()
+        else:
+            sink.flush()
+    stats.elapsed_s = time.perf_counter() - t0
+    return stats
+
+
+def _merge(stats: DecodeStats, counts, block: FrameBlock, plans, names) -> None:
+    stats.frames += counts.frames
+    stats.rows += counts.rows
+    for plan, c in zip(plans, counts.decoded):
+        stats.decoded[plan.name] += int(c)
+    for k, c in counts.unknown.items():
+        stats.unknown_ids[k] = stats.unknown_ids.get(k, 0) + c
+    for (k, dlc), c in counts.bad_length.items():
+        key = (names[k], dlc)
+        stats.bad_length[key] = stats.bad_length.get(key, 0) + c
+    stats.other_message += counts.other_message
+    for kind, c in counts.non_classic.items():
+        name = _KIND_NAMES[kind]
+        stats.non_classic[name] = stats.non_classic.get(name, 0) + c
+    stats.malformed_lines += block.n_malformed
+    room = 5 - len(stats.malformed_examples)
+    if room > 0:
+        stats.malformed_examples.extend(block.malformed[:room])
+
+
+def stderr_progress(prefix: str = "decode") -> Callable[[int, int, int], None]:
+    """A progress callback printing percent and frames to stderr (a line per 10 % off a tty)."""
+    tty = sys.stderr.isatty()
+    last = [-1]
+
+    def show(done: int, total: int, frames: int) -> None:
+        pct = int(100 * done / total) if total else 100
+        if tty:
+            end = "\n" if done >= total else ""
+            print(f"\r{prefix}: {pct:3d} % {frames / 1e6:.2f} M frames", end=end,
+                  file=sys.stderr, flush=True)
+        elif pct // 10 != last[0]:
+            last[0] = pct // 10
+            print(f"{prefix}: {pct} % {frames / 1e6:.2f} M frames", file=sys.stderr, flush=True)
+
+    return show
