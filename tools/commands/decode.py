@@ -42,24 +42,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _load_db(path: str | None):
-    import cantools
+    """The project's DBC, or ``path`` (strict cantools load, one-line DatabaseLoadError)."""
+    from dbc import load_database
 
-    from tools.errors import CliError
-
-    if path is None:
-        try:
-            from dbc import load_database
-        except ImportError as exc:
-            raise CliError("no --dbc given and the project's DBC loader "
-                           f"(dbc.load_database) is not available: {exc}") from exc
-        return load_database()
-    try:
-        return cantools.database.load_file(path, strict=True)
-    except FileNotFoundError as exc:
-        raise CliError(f"{path}: no such DBC file") from exc
-    except Exception as exc:  # cantools raises several parse error types
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise CliError(f"{path}: cannot load the DBC: {first}") from exc
+    return load_database(path)
 
 
 def run(args: argparse.Namespace) -> int:

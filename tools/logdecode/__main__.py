@@ -14,9 +14,9 @@ import sys
 def _dbc_path(arg: str | None) -> str:
     if arg:
         return arg
-    from importlib import resources
+    from dbc import default_dbc_path
 
-    return str(resources.files("dbc") / "suspension.dbc")
+    return default_dbc_path()
 
 
 def main(argv=None) -> int:
