@@ -9,8 +9,8 @@ opens what they select:
 2. An interface from ``-i``, python-can's config files (``~/can.conf``, ``/etc/can.conf``,
    ``~/.can``, ``~/.canrc``) or ``CAN_INTERFACE``/``CAN_CONFIG``: python-can opens it through
    ``can.cli.create_bus_from_namespace``, so channel, bitrate and the rest merge with the
-   config exactly as in python-can's own tools. ``-i socketcand`` without ``host``/``port``
-   gets the hub's defaults.
+   config exactly as in python-can's own tools. ``-i socketcand`` without ``host``, ``port``
+   or ``-c`` gets the hub's defaults.
 3. Nothing: the SIL hub at 127.0.0.1:29536, channel ``cdc0`` (or ``-c``).
 
 ``needs_own_hub(args)`` says whether case 3 applies (``cdc-sil run`` then starts a hub).
@@ -134,6 +134,8 @@ def _default_socketcand_address(opts: dict[str, Any], kwargs: dict[str, Any]) ->
     for key, value in (("host", DEFAULT_HUB_HOST), ("port", DEFAULT_HUB_PORT)):
         if key not in given:
             kwargs.setdefault(key, value)
+    if "channel" not in opts and "channel" not in given:
+        kwargs.setdefault("channel", DEFAULT_CHANNEL)
 
 
 def _python_can_bus(args: argparse.Namespace, kwargs: dict[str, Any]) -> "can.BusABC":
