@@ -1,0 +1,132 @@
+"""The ECU's integer controller in closed loop with the plant, no bus: Table 4's comfort gain.
+
+The loop is the SIL's lockstep timing without the bus: the plant integrates at 1 kHz; every
+2 ms cycle it samples its accelerometers (the plant's sensor model: noise, then quantised to
+the CAN LSBs and saturated, so ``value/LSB`` is the raw integer the ECU decodes), the ECU
+computes the currents, and they apply from the next cycle on (one cycle of transport delay)
+through the plant's first-order valve lag. The yardsticks are the plant's passive damper
+(0.95 A) and the true-state reference HybridController (beta = 1, no delay, no lag).
+
+Comfort ``Jacc = rms(y3'') + rms(th'')`` (PHYSICS.md section 5) on class C at 50 km/h over
+100 m, 5 seeds (PHYSICS.md section 6); the gain over passive is ``1 - Jacc/Jacc_passive``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ecu.config import EcuConfig
+from ecu.controller import HybridControllerQ, SensorSampleQ
+from plant.params import NOMINAL
+from plant.reference_control import HybridController, PassiveController
+from plant.road import RoadSegment, temporal_road_inputs
+from plant.scenario import PlantSettings
+from plant.sensors import axle_config, body_config, measure
+from plant.simulate import HalfCarPlant
+
+SPEED_MPS = 50.0 / 3.6
+ROAD_M = 100.0
+LEVEL_C = 2
+SEEDS = range(5)
+PLANT_DT_S = 1e-3
+#: the paper's nominal accelerometer noise (PHYSICS.md section 6)
+SENSOR_SIGMA_MPS2 = 0.05
+#: the SIL plant's valve lag (plant.scenario.PlantSettings default, 12 ms)
+VALVE_TAU_S = PlantSettings().valve_tau_s
+TRANSPORT_DELAY_CYCLES = 1
+#: The ECU's comfort gain over passive must be within this many gain points (absolute, 1 =
+#: 100 %) below the true-state reference's gain. The ECU pays for estimated instead of true
+#: velocities (leaky-integrator phase lead at the body mode), 2 ms sampling, a cycle of
+#: transport delay, the valve lag and the slew limit. Measured: reference 0.223, ECU 0.205.
+COMFORT_GAIN_BAND = 0.04
+#: ... and it may not beat the ideal reference by more than this (a better score would mean
+#: the harness, not the ECU, changed).
+COMFORT_GAIN_ABOVE_REF_MAX = 0.01
+#: lower bound of the reference's own gain: Table 4 / PHYSICS.md section 6 (1.07+1.22 ->
+#: 0.81+0.94, a 24 % gain): a harness check.
+REFERENCE_GAIN_MIN = 0.18
+
+
+def _jacc(a3: list[float], ath: list[float]) -> float:
+    return math.sqrt(float(np.mean(np.square(a3)))) + math.sqrt(float(np.mean(np.square(ath))))
+
+
+def _road(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    _, q1, q2 = temporal_road_inputs(RoadSegment(length_m=ROAD_M + 5.0, level=LEVEL_C), SPEED_MPS,
+                                     PLANT_DT_S, ROAD_M / SPEED_MPS, seed, NOMINAL.l1_m + NOMINAL.l2_m)
+    return q1, q2
+
+
+def _run_true_state_law(law, q1: np.ndarray, q2: np.ndarray) -> float:
+    p = HalfCarPlant(NOMINAL, PLANT_DT_S)
+    p.reset(float(q1[0]), float(q2[0]))
+    a3, ath = [], []
+    for k in range(len(q1) - 1):
+        i1, i2 = law(p.state)
+        s = p.step(i1, i2, float(q1[k]), float(q1[k + 1]), float(q2[k]), float(q2[k + 1]))
+        a3.append(s.acc_y3_mps2)
+        ath.append(s.acc_th_radps2)
+    return _jacc(a3, ath)
+
+
+def run_ecu_closed_loop(cfg: EcuConfig, q1: np.ndarray, q2: np.ndarray, seed: int, level: int = LEVEL_C,
+                        sigma_mps2: float = SENSOR_SIGMA_MPS2, valve_tau_s: float = VALVE_TAU_S) -> float:
+    """Jacc of the plant driven by :class:`HybridControllerQ` on quantised sensor integers."""
+    p = HalfCarPlant(NOMINAL, PLANT_DT_S)
+    s = p.reset(float(q1[0]), float(q2[0]))
+    ctrl = HybridControllerQ(cfg)
+    rng = np.random.default_rng(10_000 + seed)
+    ax, bd = axle_config(sigma_mps2), body_config(sigma_mps2)
+    steps_per_cycle = round(cfg.cycle_s / PLANT_DT_S)
+    pending = [(cfg.failsafe_current_ma, cfg.failsafe_current_ma)] * TRANSPORT_DELAY_CYCLES
+    cmd = pending[0]
+    i_a = [cmd[0] / 1000.0, cmd[1] / 1000.0]
+    lag = -math.expm1(-PLANT_DT_S / valve_tau_s) if valve_tau_s > 0 else 1.0
+    a3, ath = [], []
+    for k in range(len(q1) - 1):
+        if k % steps_per_cycle == 0:
+            m = measure(np.array([s.acc_y1_mps2, s.acc_y2_mps2]), ax, rng)
+            mb = measure(np.array([s.acc_body_front_mps2, s.acc_body_rear_mps2]), bd, rng)
+            raw = SensorSampleQ(int(round(m[0] * 256)), int(round(m[1] * 256)),
+                                int(round(mb[0] * 1024)), int(round(mb[1] * 1024)))
+            o = ctrl.step(k * 1_000_000, raw, level)
+            pending.append((o.i_front_ma, o.i_rear_ma))
+            cmd = pending.pop(0)
+        i_a[0] += lag * (cmd[0] / 1000.0 - i_a[0])
+        i_a[1] += lag * (cmd[1] / 1000.0 - i_a[1])
+        s = p.step(i_a[0], i_a[1], float(q1[k]), float(q1[k + 1]), float(q2[k]), float(q2[k + 1]))
+        a3.append(s.acc_y3_mps2)
+        ath.append(s.acc_th_radps2)
+    return _jacc(a3, ath)
+
+
+@pytest.fixture(scope="module")
+def comfort_figures() -> dict[str, np.ndarray]:
+    passive, ref, ecu = [], [], []
+    cfg = EcuConfig()
+    for seed in SEEDS:
+        q1, q2 = _road(seed)
+        passive.append(_run_true_state_law(PassiveController(0.95).scalar_law(NOMINAL), q1, q2))
+        ref.append(_run_true_state_law(HybridController(1.0).scalar_law(NOMINAL), q1, q2))
+        ecu.append(run_ecu_closed_loop(cfg, q1, q2, seed))
+    return {"passive": np.array(passive), "ref": np.array(ref), "ecu": np.array(ecu)}
+
+
+def test_reference_reproduces_table4_gain(comfort_figures) -> None:
+    f = comfort_figures
+    gain_ref = 1.0 - f["ref"].mean() / f["passive"].mean()
+    assert gain_ref >= REFERENCE_GAIN_MIN, gain_ref
+
+
+def test_ecu_keeps_the_comfort_gain_within_band(comfort_figures) -> None:
+    f = comfort_figures
+    gain_ref = 1.0 - f["ref"].mean() / f["passive"].mean()
+    gain_ecu = 1.0 - f["ecu"].mean() / f["passive"].mean()
+    print(f"\nJacc passive {f['passive'].mean():.3f}  reference {f['ref'].mean():.3f}  ECU {f['ecu'].mean():.3f}"
+          f"  gain ref {gain_ref:.3f}  ECU {gain_ecu:.3f}")
+    assert gain_ref - COMFORT_GAIN_BAND <= gain_ecu <= gain_ref + COMFORT_GAIN_ABOVE_REF_MAX
+    # on every seed the ECU beats passive clearly
+    assert np.all(f["ecu"] < 0.9 * f["passive"])
