@@ -77,6 +77,10 @@ class HubLimits:
     quickack
         Set ``TCP_QUICKACK`` after every read (as socketcand does), so a sender that has not
         disabled Nagle is not held up by the hub's delayed ACKs.
+    sndbuf_bytes
+        ``SO_SNDBUF`` of each client socket, or None for the kernel's autotuning (up to a few
+        MiB on loopback). The kernel buffer comes on top of ``max_out_bytes`` before a client
+        that does not read is noticed; set it to bound that too.
     """
 
     max_clients: int = 64
@@ -85,8 +89,12 @@ class HubLimits:
     read_budget_bytes: int = 32768
     rawmode_grace_s: float = 0.05
     quickack: bool = True
+    sndbuf_bytes: int | None = None
 
     def __post_init__(self) -> None:
+        b = self.sndbuf_bytes
+        if b is not None and (not isinstance(b, int) or isinstance(b, bool) or b < 1024):
+            raise HubConfigError(f"sndbuf_bytes must be None or an integer >= 1024, got {b!r}")
         for name in ("max_clients", "max_out_bytes", "max_bad_commands", "read_budget_bytes"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
@@ -357,6 +365,8 @@ class Hub:
                 continue
             sock.setblocking(False)
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            if self.limits.sndbuf_bytes is not None:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, self.limits.sndbuf_bytes)
             client = _Client(sock, peer)
             self._clients[sock.fileno()] = client
             self._sel.register(sock, selectors.EVENT_READ, client)
