@@ -107,9 +107,10 @@ class EcuConfig:
     speed_max_mps : float
         Plausibility limit of the vehicle speed [m/s]; faster counts as out of range.
     classifier_sensor : str
-        Sensor fed to the road classifier: "axle" (front axle accelerometer, the default:
-        the paper's and PHYSICS.md's better sensor, error 0.45 vs 1.36) or "body" (front body
-        accelerometer).
+        Sensor fed to the road classifier: "axle" (front axle accelerometer AccAxleFront,
+        the default: the paper's and PHYSICS.md's better sensor, error 0.45 vs 1.36) or
+        "body" (centre-of-mass body accelerometer AccBodyCoM, the paper's P1). The app
+        builds the classifier with this choice (``ClassifierConfig.sensor``).
     damper_a0p_n ... damper_v0m_mps : float
         The ECU's copy of the CDC damper characteristic (PHYSICS.md section 2).
     """

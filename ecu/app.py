@@ -1,0 +1,367 @@
+"""ECU app layer: frames in, frames out, pure (no clock, no bus, no I/O).
+
+:meth:`EcuApp.step` takes the simulated or node time ``t_ns`` and the frames received since
+the last call and returns the frames to send:
+
+- every received frame is decoded with the DBC's fast raw codec (:class:`dbc.codec.RawCodec`)
+  and every ECU input (PLANT_AccelAxle, PLANT_AccelBody, PLANT_VehicleSpeed) is checked by its
+  own :class:`dbc.e2e.E2EReceiver` (length, CRC, counter, deadline); faults are counted by
+  kind (unknown ID, wrong length, CRC, counter, timeout, out of range, error frames);
+- each PLANT_AccelAxle frame of the right length starts a control cycle: the controller
+  (:class:`ecu.controller.HybridControllerQ`) gets the cycle's accelerations if the axle
+  frame is usable and the body frame of the same cycle (at most one cycle old) is usable,
+  both in range; otherwise it gets "no sample" and its failsafe takes over. The reply
+  ECU_DamperCmd echoes the frame's CycleCounter (so the lockstep plant can pair them) and
+  carries the alive counter and CRC;
+- the classifier gets the front-axle (or body centre-of-mass) sample and the speed every
+  cycle, ``None`` for a missing one (it restarts its window); its confirmed level selects
+  beta;
+- if no axle frame arrives for one and a half cycles, the app runs the missed cycles itself
+  (no sample; then one per elapsed cycle, at most one command frame per call) so the
+  failsafe ramp advances and reaches the plant, echoing the last counter;
+- ECU_Status and ECU_FaultCounters go out every ``status_period_ns``.
+
+Nothing raises out of :meth:`EcuApp.step`: bus faults are counts and fault bits. As a last
+line of defence an unexpected exception inside a step is counted in ``faults["internal"]``
+and the step returns what it has (tests hold that count at zero for any input).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol, Sequence
+
+import dbc
+from dbc.codec import DecodeStatus, RawCodec
+from dbc.e2e import DATA_IDS, E2EConfig, E2EStatus, next_counter, protect, receiver_for
+from dbc.frame import Frame
+from ecu.classifier_types import FAULT_FILLING, FAULT_SPEED_RANGE, ClassifierOutput
+from ecu.config import LEVEL_UNKNOWN, EcuConfig
+from ecu.controller import ControlMode, ControlOutputQ, HybridControllerQ, SensorSampleQ
+from ecu.errors import ConfigError
+
+#: Fault kinds counted by the app (keys of :attr:`EcuApp.faults`).
+FAULT_KINDS = ("unknown_id", "wrong_length", "crc", "counter", "timeout", "out_of_range",
+               "error_frames", "internal")
+#: Most missed cycles the app runs by itself in one call (bounds the work of a step).
+MAX_CATCH_UP_CYCLES = 64
+_U8 = 255
+
+
+class ClassifierLike(Protocol):
+    """What the app needs from a road classifier (:class:`ecu.classifier_q.RoadClassifierQ`)."""
+
+    def push_sample(self, acc_raw: int | None, speed_uq8_8: int | None) -> ClassifierOutput | None: ...
+
+    def reset(self) -> None: ...
+
+
+def build_classifier(config: EcuConfig, tables: Any) -> ClassifierLike:
+    """The integer classifier for ``tables`` with the sensor of ``config``."""
+    import dataclasses
+
+    from ecu.classifier_config import ClassifierConfig
+    from ecu.classifier_q import RoadClassifierQ
+
+    base = getattr(tables, "classifier_config", None) or ClassifierConfig()
+    ccfg = dataclasses.replace(base, sensor=config.classifier_sensor)
+    return RoadClassifierQ(ccfg, tables)
+
+
+@dataclass
+class _Rx:
+    """Latest usable values of one input message and when they arrived."""
+
+    values: tuple[int, ...] | None = None
+    t_ns: int | None = None
+    in_range: bool = False
+
+
+class EcuApp:
+    """The ECU between the bus and the control and classification cores.
+
+    Parameters
+    ----------
+    config : EcuConfig
+    tables : object
+        Transfer-function tables for the classifier (:mod:`ecu.transfer_tables`); unused when
+        ``classifier`` is given.
+    classifier : ClassifierLike, optional
+        A ready classifier (tests pass a double); default :func:`build_classifier`.
+    db : cantools Database, optional
+        The CAN matrix; default :func:`dbc.load_database`.
+    """
+
+    def __init__(self, config: EcuConfig, tables: Any = None, *, classifier: ClassifierLike | None = None,
+                 db: Any = None) -> None:
+        if not isinstance(config, EcuConfig):
+            raise ConfigError(f"config must be an EcuConfig, got {type(config).__name__}")
+        self.config = config
+        self.db = dbc.load_database() if db is None else db
+        self.classifier = build_classifier(config, tables) if classifier is None else classifier
+        csensor = getattr(getattr(self.classifier, "config", None), "sensor", config.classifier_sensor)
+        if csensor != config.classifier_sensor:
+            raise ConfigError(f"classifier_sensor is {config.classifier_sensor!r} but the classifier "
+                              f"was built for {csensor!r}")
+        self.codec = RawCodec(self.db)
+        self.controller = HybridControllerQ(config)
+        c = self.codec
+        ax, bd, sp = c[dbc.MSG_ACCEL_AXLE], c[dbc.MSG_ACCEL_BODY], c[dbc.MSG_VEHICLE_SPEED]
+        self._i_counter = ax.index("CycleCounter")
+        self._i_axf, self._i_axr = ax.index("AccAxleFront"), ax.index("AccAxleRear")
+        self._i_bf, self._i_br, self._i_bc = bd.index("AccBodyFront"), bd.index("AccBodyRear"), bd.index("AccBodyCoM")
+        self._i_speed = sp.index("VehicleSpeed")
+        self._cmd = c[dbc.MSG_DAMPER_CMD]
+        self._status = c[dbc.MSG_ECU_STATUS]
+        self._counters = c[dbc.MSG_FAULT_COUNTERS]
+        self._axle_id, self._body_id, self._speed_id = ax.frame_id, bd.frame_id, sp.frame_id
+        # Frames of the matrix the ECU does not consume (its own, the plant's truth): ignored,
+        # as a hardware acceptance filter would.
+        self._ignored_ids = {c[n].frame_id for n in (dbc.MSG_DAMPER_CMD, dbc.MSG_ECU_STATUS,
+                                                      dbc.MSG_FAULT_COUNTERS, dbc.MSG_TRUTH)}
+        self._acc_axle_lim = int(config.acc_axle_limit_mps2 * 256)
+        self._acc_body_lim = int(config.acc_body_limit_mps2 * 1024)
+        self._speed_lim = int(config.speed_max_mps * 256)
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Back to power-on: receivers in NODATA, controller and classifier reset, counts zero."""
+        cfg = self.config
+        e2e_cfg = E2EConfig(max_delta_counter=cfg.max_counter_jump)
+        self._rx = {
+            self._axle_id: receiver_for(dbc.MSG_ACCEL_AXLE, cfg.sensor_timeout_ns, e2e_cfg, self.db),
+            self._body_id: receiver_for(dbc.MSG_ACCEL_BODY, cfg.sensor_timeout_ns, e2e_cfg, self.db),
+            self._speed_id: receiver_for(dbc.MSG_VEHICLE_SPEED, cfg.speed_timeout_ns, e2e_cfg, self.db),
+        }
+        self._latest = {k: _Rx() for k in self._rx}
+        self.controller.reset()
+        if hasattr(self.classifier, "reset"):
+            self.classifier.reset()
+        self.faults: dict[str, int] = {k: 0 for k in FAULT_KINDS}
+        self._tx_counter = {self._cmd.frame_id: 0, self._status.frame_id: 0, self._counters.frame_id: 0}
+        self._last_cycle_t_ns: int | None = None
+        self._timed = False  # True while the app runs cycles on its own timing (no axle frames)
+        self._last_echo = 0
+        self._next_status_ns: int | None = None
+        self._bad_frames_since_status = False
+        self._invalid_since_status = [False, False, False]  # axle, body, speed
+        self._failsafe_since_status = False
+        self.last_output: ControlOutputQ | None = None
+        self.last_classifier: ClassifierOutput | None = None
+        self.level = LEVEL_UNKNOWN
+        self.cycles = 0
+
+    # ------------------------------------------------------------------ receive
+    def _count(self, kind: str) -> None:
+        self.faults[kind] += 1
+
+    def _receive(self, t_ns: int, frame: Frame, triggers: list) -> None:
+        if frame.is_error_frame:
+            self._count("error_frames")
+            return
+        can_id = frame.can_id
+        data = frame.data
+        if not isinstance(data, (bytes, bytearray)):
+            self._count("wrong_length")
+            self._bad_frames_since_status = True
+            return
+        if not frame.is_extended_id and can_id in self._ignored_ids:
+            return
+        dec = self.codec.decode(can_id, bytes(data), bool(frame.is_extended_id))
+        if dec.status is DecodeStatus.UNKNOWN_ID:
+            self._count("unknown_id")
+            self._bad_frames_since_status = True
+            return
+        rx = self._rx.get(can_id)
+        if rx is None:  # pragma: no cover - every non-ignored matrix ID is an input
+            return
+        res = rx.check(t_ns, data)
+        st = res.status
+        if st is E2EStatus.WRONGLENGTH:
+            self._count("wrong_length")
+            self._bad_frames_since_status = True
+            return
+        if st is E2EStatus.WRONGCRC:
+            self._count("crc")
+        elif st in (E2EStatus.REPEATED, E2EStatus.WRONGSEQUENCE):
+            self._count("counter")
+        values = dec.values
+        usable = res.usable
+        latest = self._latest[can_id]
+        if usable:
+            ok = self._in_range(can_id, values)
+            if not ok:
+                self._count("out_of_range")
+            latest.values, latest.t_ns, latest.in_range = values, t_ns, ok
+        if can_id == self._axle_id:
+            # a corrupt frame still starts the cycle (the plant waits for the echo); its data
+            # are used only when usable and in range
+            triggers.append((values[self._i_counter], usable and latest.in_range))
+
+    def _in_range(self, can_id: int, v: tuple[int, ...]) -> bool:
+        if can_id == self._axle_id:
+            lim = self._acc_axle_lim
+            return abs(v[self._i_axf]) <= lim and abs(v[self._i_axr]) <= lim
+        if can_id == self._body_id:
+            lim = self._acc_body_lim
+            return abs(v[self._i_bf]) <= lim and abs(v[self._i_br]) <= lim and abs(v[self._i_bc]) <= lim
+        return v[self._i_speed] <= self._speed_lim
+
+    def _fresh(self, can_id: int, t_ns: int, max_age_ns: int) -> tuple[int, ...] | None:
+        r = self._latest[can_id]
+        if r.values is None or not r.in_range or r.t_ns is None or t_ns - r.t_ns > max_age_ns:
+            return None
+        if self._rx[can_id].timed_out:
+            return None
+        return r.values
+
+    # ------------------------------------------------------------------ control cycle
+    def _cycle(self, t_ns: int, echo: int, axle_ok: bool) -> Frame:
+        cfg = self.config
+        ax = self._latest[self._axle_id].values if axle_ok else None
+        bd = self._fresh(self._body_id, t_ns, cfg.cycle_ns)
+        sp = self._fresh(self._speed_id, t_ns, cfg.speed_timeout_ns)
+        sample = None
+        if ax is not None and bd is not None:
+            sample = SensorSampleQ(ax[self._i_axf], ax[self._i_axr], bd[self._i_bf], bd[self._i_br])
+        self._invalid_since_status[0] |= ax is None
+        self._invalid_since_status[1] |= bd is None
+        self._invalid_since_status[2] |= sp is None
+        # classifier: its sensor's sample (None when missing restarts its window)
+        if cfg.classifier_sensor == "axle":
+            acc = ax[self._i_axf] if ax is not None else None
+        else:
+            acc = bd[self._i_bc] if bd is not None else None
+        speed = sp[self._i_speed] if sp is not None else None
+        out = self.classifier.push_sample(acc, speed)
+        if out is not None:
+            self.last_classifier = out
+            self.level = out.level
+        mode_before = self.controller.mode
+        o = self.controller.step(t_ns, sample, self.level)
+        if o.mode is ControlMode.FAILSAFE and mode_before is not ControlMode.FAILSAFE:
+            self._failsafe_since_status = True
+        self._failsafe_since_status |= o.failsafe_active
+        self.last_output = o
+        self._last_cycle_t_ns = t_ns
+        self._last_echo = echo
+        self.cycles += 1
+        status = o.cmd_status | (dbc.CMD_STATUS_INPUTS_DEGRADED if sp is None else 0)
+        return self._frame(self._cmd, {"CmdStatus": status, "CycleEcho": echo,
+                                       "I_Front_mA": o.i_front_ma, "I_Rear_mA": o.i_rear_ma})
+
+    def _frame(self, codec, values: dict[str, int]) -> Frame:
+        fid = codec.frame_id
+        raw = [values.get(n, 0) for n in codec.signal_names]
+        buf = bytearray(codec.encode_raw(raw))
+        ctr = self._tx_counter[fid]
+        protect(DATA_IDS[codec.name], buf, ctr)
+        self._tx_counter[fid] = next_counter(ctr)
+        return Frame(fid, bytes(buf))
+
+    # ------------------------------------------------------------------ status
+    def fault_bits(self) -> int:
+        """ECU_Status.FaultBits for the period since the last status (see the DBC comment)."""
+        b = 0
+        inv = self._invalid_since_status
+        for k, rx_id in enumerate((self._axle_id, self._body_id, self._speed_id)):
+            if inv[k] or self._rx[rx_id].timed_out:
+                b |= 1 << k
+        if self._failsafe_since_status or (self.last_output is not None and self.last_output.failsafe_active):
+            b |= dbc.FAULT_FAILSAFE
+        co = self.last_classifier
+        if co is None or not co.valid or co.fault_bits & FAULT_FILLING:
+            b |= dbc.FAULT_CLASSIFIER_NOT_READY
+        if co is not None and co.fault_bits & FAULT_SPEED_RANGE:
+            b |= dbc.FAULT_SPEED_OUT_OF_BAND
+        if self._bad_frames_since_status:
+            b |= dbc.FAULT_BAD_FRAMES
+        return b
+
+    def _status_frames(self) -> list[Frame]:
+        co = self.last_classifier
+        beta_q15 = self.last_output.beta_q15 if self.last_output is not None else \
+            self.controller.schedule.beta_q15(LEVEL_UNKNOWN)[0]
+        err = co.error_q6 if co is not None else 65535
+        log_gd = co.log_gd_q10 if co is not None else -32768
+        status = self._frame(self._status, {
+            "RoadLevel": self.level if 0 <= self.level <= 7 else LEVEL_UNKNOWN,
+            "SensorUsed": self.config.sensor_code,
+            "ClassifierError": err,          # saturated to the 14-bit field by the codec
+            "LogGdEstimate": log_gd,
+            "Beta": (beta_q15 + 128) >> 8,   # Q1.15 -> Q1.7, rounded
+            "FaultBits": self.fault_bits(),
+        })
+        f = self.faults
+        counters = self._frame(self._counters, {
+            "CrcErrors": min(_U8, f["crc"]), "CounterErrors": min(_U8, f["counter"]),
+            "LengthErrors": min(_U8, f["wrong_length"]), "Timeouts": min(_U8, f["timeout"]),
+            "UnknownIds": min(_U8, f["unknown_id"]), "OutOfRange": min(_U8, f["out_of_range"]),
+        })
+        self._bad_frames_since_status = False
+        self._invalid_since_status = [False, False, False]
+        self._failsafe_since_status = False
+        return [status, counters]
+
+    # ------------------------------------------------------------------ step
+    def step(self, t_ns: int, frames: Sequence[Frame]) -> list[Frame]:
+        """Process the frames received up to ``t_ns`` [ns]; return the frames to send.
+
+        Never raises on any input (frames of any ID, length and content, error frames).
+        """
+        out: list[Frame] = []
+        try:
+            t_ns = int(t_ns)
+            cfg = self.config
+            triggers: list[tuple[int, bool]] = []
+            seen: set[int] = set()
+            for fr in frames:
+                try:
+                    self._receive(t_ns, fr, triggers)
+                    seen.add(fr.can_id)
+                except (AttributeError, TypeError, ValueError):  # not a Frame at all
+                    self._count("wrong_length")
+                    self._bad_frames_since_status = True
+            for rx_id, rx in self._rx.items():
+                if rx_id not in seen:
+                    rx.tick(t_ns)
+            self.faults["timeout"] = sum(rx.timeouts for rx in self._rx.values())
+            for echo, ok in triggers:
+                out.append(self._cycle(t_ns, echo, ok))
+            if triggers:
+                self._timed = False
+            elif self._last_cycle_t_ns is not None:
+                gap = t_ns - self._last_cycle_t_ns
+                missed = gap // cfg.cycle_ns
+                # half a cycle of grace before the app takes over the timing, none after
+                grace = 0 if self._timed else cfg.cycle_ns // 2
+                if gap >= cfg.cycle_ns + grace and missed > 0:
+                    self._timed = True
+                    frame = None
+                    for _ in range(min(missed, MAX_CATCH_UP_CYCLES)):
+                        frame = self._cycle(self._last_cycle_t_ns + cfg.cycle_ns, self._last_echo, False)
+                    out.append(frame)
+                    # beyond the cap, skip the rest of the gap (the failsafe is time based)
+                    self._last_cycle_t_ns = max(self._last_cycle_t_ns, t_ns - cfg.cycle_ns)
+            if self._next_status_ns is None:
+                self._next_status_ns = t_ns
+            if t_ns >= self._next_status_ns:
+                out.extend(self._status_frames())
+                self._next_status_ns += cfg.status_period_ns
+                if self._next_status_ns <= t_ns:  # a long gap: no burst of stale statuses
+                    self._next_status_ns = t_ns + cfg.status_period_ns
+        except Exception:  # noqa: BLE001 - last line of defence, counted (see module doc)
+            self.faults["internal"] += 1
+        return out
+
+    def memory_bytes(self) -> dict[str, int]:
+        """RAM/ROM of the app layer in a C port: receivers, latest values, counters.
+
+        Per input message: E2E state (state, reference counter, window of 8 statuses as
+        uint8, ok/error counts, 3 int64 times) = 1 + 1 + 8 + 2 + 24 = 36 bytes, latest raw
+        values (up to 5 x int16 + an int64 time) = 18 bytes; fault counters 8 x uint32;
+        TX alive counters 3 bytes, status/cycle bookkeeping 2 int64 + uint16 + flags 8.
+        """
+        ram = 3 * (36 + 18) + 4 * len(FAULT_KINDS) + 3 + 16 + 2 + 8
+        return {"ram": ram, "rom": 0}

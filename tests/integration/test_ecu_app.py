@@ -1,0 +1,260 @@
+"""EcuApp: frames in, frames out - control cycles, E2E, fault counts, failsafe, status, fuzz.
+
+The classifier is a small test double here (the app's contract with it is
+``push_sample(acc_raw | None, speed_uq8_8 | None) -> ClassifierOutput | None``), so the
+app is tested on its own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import dbc
+from dbc.codec import RawCodec
+from dbc.e2e import DATA_IDS, check_crc, next_counter, protect
+from dbc.frame import Frame
+from ecu.app import EcuApp
+from ecu.classifier_types import FAULT_FILLING, LEVEL_UNKNOWN, ClassifierOutput
+from ecu.config import EcuConfig
+from ecu.errors import ConfigError
+
+CYCLE_NS = 2_000_000
+CODEC = RawCodec()
+SPEED_RAW = int(50 / 3.6 * 256)
+
+
+class FakeClassifier:
+    """Records its inputs; emits a level every ``hop`` pushes (FILLING before the first)."""
+
+    def __init__(self, level: int = 3, hop: int = 250, sensor: str = "axle") -> None:
+        self.level, self.hop = level, hop
+        self.config = type("Cfg", (), {"sensor": sensor})()
+        self.reset()
+
+    def reset(self) -> None:
+        self.pushed: list[tuple[int | None, int | None]] = []
+
+    def push_sample(self, acc_raw, speed_uq8_8):
+        self.pushed.append((acc_raw, speed_uq8_8))
+        if len(self.pushed) % self.hop:
+            return None
+        return ClassifierOutput(level=self.level, error_q6=int(0.45 * 64), log_gd_q10=int(-3.6 * 1024),
+                                first_pass_level=self.level, sensor=0, valid=True, fault_bits=0)
+
+
+class FakePlant:
+    """Encodes the plant's input frames with E2E protection, like plant/app.py would."""
+
+    def __init__(self) -> None:
+        self.ctr = {n: 0 for n in (dbc.MSG_ACCEL_AXLE, dbc.MSG_ACCEL_BODY, dbc.MSG_VEHICLE_SPEED)}
+        self.cycle = 0
+
+    def frame(self, name: str, values: dict[str, int], counter: int | None = None) -> Frame:
+        c = CODEC[name]
+        buf = bytearray(c.encode_raw([values.get(n, 0) for n in c.signal_names]))
+        ctr = self.ctr[name] if counter is None else counter
+        protect(DATA_IDS[name], buf, ctr)
+        self.ctr[name] = next_counter(ctr)
+        return Frame(c.frame_id, bytes(buf))
+
+    def cycle_frames(self, axle=(100, -50), body=(20, -10, 5), speed=True, send_body=True) -> list[Frame]:
+        out = [self.frame(dbc.MSG_ACCEL_AXLE, {"CycleCounter": self.cycle & 0xFFFF,
+                                                 "AccAxleFront": axle[0], "AccAxleRear": axle[1]})]
+        if send_body:
+            out.append(self.frame(dbc.MSG_ACCEL_BODY, {"AccBodyFront": body[0], "AccBodyRear": body[1],
+                                                       "AccBodyCoM": body[2]}))
+        if speed and self.cycle % 10 == 0:
+            out.append(self.frame(dbc.MSG_VEHICLE_SPEED, {"VehicleSpeed": SPEED_RAW}))
+        self.cycle += 1
+        return out
+
+
+def _app(**cfg) -> tuple[EcuApp, FakeClassifier]:
+    fake = FakeClassifier(sensor=cfg.get("classifier_sensor", "axle"))
+    return EcuApp(EcuConfig(**cfg), classifier=fake), fake
+
+
+def _decode(frame: Frame) -> dict[str, int]:
+    c = CODEC.by_id(frame.can_id)
+    return dict(zip(c.signal_names, c.decode_raw(frame.data)))
+
+
+def _cmds(frames):
+    return [_decode(f) for f in frames if f.can_id == dbc.FRAME_IDS[dbc.MSG_DAMPER_CMD]]
+
+
+def _run(app, plant, n, t0=0, **kw):
+    sent = []
+    for k in range(n):
+        sent.append(app.step(t0 + k * CYCLE_NS, plant.cycle_frames(**kw)))
+    return sent
+
+
+def test_one_protected_command_per_cycle_echoing_the_counter() -> None:
+    app, fake = _app()
+    plant = FakePlant()
+    sent = _run(app, plant, 300)
+    cmd_id = dbc.FRAME_IDS[dbc.MSG_DAMPER_CMD]
+    for k, frames in enumerate(sent):
+        cmds = [f for f in frames if f.can_id == cmd_id]
+        assert len(cmds) == 1
+        assert check_crc(DATA_IDS[dbc.MSG_DAMPER_CMD], cmds[0].data)
+        d = _decode(cmds[0])
+        assert d["CycleEcho"] == k and d["E2E_Counter"] == k % 15
+        assert 300 <= d["I_Front_mA"] <= 1600 and 300 <= d["I_Rear_mA"] <= 1600
+    # start-up: E2E INIT then recover_cycles on the failsafe current; later the law runs
+    assert app.last_output.mode.name == "NORMAL" and not (_cmds(sent[-1])[0]["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE)
+    assert _cmds(sent[0])[0]["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE
+    assert all(v == 0 for k, v in app.faults.items()), app.faults
+    # the classifier got the front axle sample and the speed every cycle (once both were usable)
+    assert fake.pushed[-1] == (100, SPEED_RAW) and len(fake.pushed) == 300
+
+
+def test_status_and_fault_counters_every_100_ms() -> None:
+    app, _ = _app()
+    plant = FakePlant()
+    sent = _run(app, plant, 1000)  # 2 s
+    st_id, fc_id = dbc.FRAME_IDS[dbc.MSG_ECU_STATUS], dbc.FRAME_IDS[dbc.MSG_FAULT_COUNTERS]
+    status = [(k, _decode(f)) for k, fr in enumerate(sent) for f in fr if f.can_id == st_id]
+    counters = [f for fr in sent for f in fr if f.can_id == fc_id]
+    assert [k for k, _ in status] == list(range(0, 1000, 50)) and len(counters) == 20
+    assert all(check_crc(DATA_IDS[dbc.MSG_ECU_STATUS], f.data) for fr in sent for f in fr if f.can_id == st_id)
+    first, last = status[0][1], status[-1][1]
+    assert first["RoadLevel"] == LEVEL_UNKNOWN and first["FaultBits"] & dbc.FAULT_CLASSIFIER_NOT_READY
+    assert last["RoadLevel"] == 3 and last["Beta"] == round(0.6 * 128)
+    assert last["ClassifierError"] == int(0.45 * 64) and last["LogGdEstimate"] == int(-3.6 * 1024)
+    assert last["SensorUsed"] == 0 and last["FaultBits"] == 0
+
+
+def test_each_fault_kind_is_counted() -> None:
+    app, _ = _app()
+    plant = FakePlant()
+    _run(app, plant, 100)
+    t = 100 * CYCLE_NS
+    fr = plant.cycle_frames()
+    bad_crc = Frame(fr[0].can_id, bytes([fr[0].data[0] ^ 0xFF]) + fr[0].data[1:])
+    out = app.step(t, [bad_crc] + fr[1:])
+    assert app.faults["crc"] == 1
+    d = _cmds(out)[0]
+    assert d["CycleEcho"] == 100 and d["CmdStatus"] & dbc.CMD_STATUS_INPUTS_DEGRADED  # still answered
+    fr = plant.cycle_frames()
+    app.step(t + CYCLE_NS, fr)
+    app.step(t + 2 * CYCLE_NS, fr)  # the same frames again: repeated counters
+    assert app.faults["counter"] >= 1
+    app.step(t + 3 * CYCLE_NS, [Frame(0x110, b"\x00" * 5), Frame(0x7AB, b"\x01\x02"),
+                                 Frame(0x110, b"\x00" * 8, is_extended_id=True),
+                                 Frame(0, b"", is_error_frame=True), Frame(0x310, b"\x00" * 8)])
+    assert app.faults["wrong_length"] == 1 and app.faults["unknown_id"] == 2 and app.faults["error_frames"] == 1
+    _run(app, plant, 20, t0=t + 4 * CYCLE_NS)  # the E2E window forgets the errors (VALID again)
+    out = app.step(t + 24 * CYCLE_NS, plant.cycle_frames(axle=(32767, 0)))
+    assert app.faults["out_of_range"] == 1
+    assert _cmds(out)[0]["CmdStatus"] & dbc.CMD_STATUS_INPUTS_DEGRADED
+    assert app.faults["internal"] == 0
+    out = app.step(t + 100 * CYCLE_NS, plant.cycle_frames())
+    fc = [_decode(f) for f in out if f.can_id == dbc.FRAME_IDS[dbc.MSG_FAULT_COUNTERS]]
+    assert fc and fc[0]["CrcErrors"] == 1 and fc[0]["LengthErrors"] == 1 and fc[0]["UnknownIds"] == 2
+    assert fc[0]["OutOfRange"] == 1 and fc[0]["CounterErrors"] >= 1
+
+
+def test_stale_body_frames_hold_then_failsafe_then_recover() -> None:
+    app, _ = _app()
+    plant = FakePlant()
+    _run(app, plant, 200)
+    normal = _cmds(app.step(200 * CYCLE_NS, plant.cycle_frames()))[0]
+    assert not normal["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE
+    sent = _run(app, plant, 200, t0=201 * CYCLE_NS, send_body=False)
+    cmds = [_cmds(s)[0] for s in sent]
+    # a body sample one cycle old is still paired (realtime jitter); two cycles old is not
+    assert not cmds[0]["CmdStatus"] & dbc.CMD_STATUS_INPUTS_DEGRADED
+    assert cmds[1]["CmdStatus"] & dbc.CMD_STATUS_INPUTS_DEGRADED and not cmds[1]["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE
+    assert cmds[1]["I_Front_mA"] == cmds[0]["I_Front_mA"]  # held
+    assert all(c["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE for c in cmds[20:])
+    assert cmds[-1]["I_Front_mA"] == cmds[-1]["I_Rear_mA"] == 800
+    assert app.faults["timeout"] >= 1
+    sent = _run(app, plant, 200, t0=401 * CYCLE_NS)
+    assert not _cmds(sent[-1])[0]["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE
+    assert app.last_output.mode.name == "NORMAL"
+
+
+def test_missing_axle_frames_failsafe_runs_on_time() -> None:
+    app, fake = _app()
+    plant = FakePlant()
+    _run(app, plant, 200)
+    n_pushed = len(fake.pushed)
+    outs = []
+    for k in range(300):  # only speed frames keep coming, the node still calls step
+        t = (200 + k) * CYCLE_NS
+        outs.append(app.step(t, [plant.frame(dbc.MSG_VEHICLE_SPEED, {"VehicleSpeed": SPEED_RAW})] if k % 10 == 0 else []))
+    cmds = [c for o in outs for c in _cmds(o)]
+    assert len(cmds) >= 290  # one per missed cycle, from the app's own timing
+    assert cmds[-1]["I_Front_mA"] == 800 and cmds[-1]["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE
+    assert cmds[-1]["CycleEcho"] == 199  # the last counter seen
+    assert len(fake.pushed) > n_pushed and fake.pushed[-1][0] is None  # classifier told of the gap
+
+
+def test_body_sensor_choice_feeds_the_centre_of_mass() -> None:
+    app, fake = _app(classifier_sensor="body")
+    _run(app, FakePlant(), 40, body=(20, -10, 77))  # the speed frame (20 ms) is VALID from its 3rd
+    assert fake.pushed[-1] == (77, SPEED_RAW)
+    with pytest.raises(ConfigError, match="classifier_sensor"):
+        EcuApp(EcuConfig(classifier_sensor="body"), classifier=FakeClassifier(sensor="axle"))
+
+
+def test_reset_gives_the_same_frames() -> None:
+    app, _ = _app()
+    a = _run(app, FakePlant(), 120)
+    app.reset()
+    b = _run(app, FakePlant(), 120)
+    assert a == b
+
+
+def test_level_from_classifier_sets_beta_and_unknown_bit() -> None:
+    app, fake = _app()
+    fake.level, fake.hop = 5, 100
+    sent = _run(app, FakePlant(), 300)
+    assert _cmds(sent[50])[0]["CmdStatus"] & dbc.CMD_STATUS_LEVEL_UNKNOWN
+    assert not _cmds(sent[-1])[0]["CmdStatus"] & dbc.CMD_STATUS_LEVEL_UNKNOWN
+    assert app.last_output.beta_q15 == round(0.3 * 32768)
+
+
+frames_st = st.builds(
+    Frame,
+    can_id=st.one_of(st.sampled_from(sorted(dbc.FRAME_IDS.values())), st.integers(0, 0x7FF),
+                     st.integers(-5, 1 << 30)),
+    data=st.binary(min_size=0, max_size=12),
+    is_extended_id=st.booleans(),
+    is_error_frame=st.booleans(),
+)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.lists(frames_st, max_size=6), min_size=1, max_size=40), st.integers(0, 3))
+def test_random_frames_never_break_the_app(batches, mix) -> None:
+    app, _ = _app()
+    plant = FakePlant()
+    t = 0
+    for k, batch in enumerate(batches):
+        frames = list(batch) + (plant.cycle_frames() if k % 4 < mix else [])
+        out = app.step(t, frames)
+        for f in out:
+            assert isinstance(f, Frame) and len(f.data) == CODEC.by_id(f.can_id).length
+            assert check_crc(f.can_id, f.data)
+        t += CYCLE_NS * (1 + k % 3)
+    assert app.faults["internal"] == 0
+    # non-Frame junk and odd timestamps do not raise either
+    app.step(t + 1, [None, 42, "x", Frame(0x110, None)])  # type: ignore[list-item]
+    assert app.faults["internal"] == 0
+
+
+def test_classifier_exception_is_contained() -> None:
+    class Broken(FakeClassifier):
+        def push_sample(self, acc_raw, speed):
+            raise RuntimeError("boom")
+
+    app = EcuApp(EcuConfig(), classifier=Broken())
+    out = app.step(0, FakePlant().cycle_frames())
+    assert app.faults["internal"] == 1 and isinstance(out, list)
