@@ -1,0 +1,284 @@
+"""The ECU node: an ECU app (``step(t_ns, frames) -> frames``) behind python-can.
+
+The node collects received frames and steps the app once per plant cycle, triggered by the
+cycle's PLANT_AccelAxle (the plant sends it last in its cycle group, so the speed and body
+frames of that cycle are already in). Of the app's output, ECU_Status and ECU_FaultCounters
+go out before ECU_DamperCmd, so on the hub the command is the last frame of a cycle and the
+plant's next cycle is caused by it: the bus order is deterministic.
+
+Time:
+
+- lockstep: simulated. ``t_ns`` is the plant's cycle counter (unwrapped from uint16) times
+  the cycle; a counter that jumps back or too far (a restarted plant) moves time on by one
+  cycle, so time never runs backwards.
+- realtime: ``time.monotonic_ns()`` since the node started.
+
+Peer loss: after ``peer_timeout_s`` of wall time without a PLANT_AccelAxle (once one has been
+seen) the plant counts as lost (reported). The node then steps the app every cycle by
+itself with no frames, so the app's own deadline monitors take it into its failsafe and its
+commands keep coming; when the plant returns, the node follows it again. A frame that does
+not pass the E2E CRC, or has the wrong length, never triggers a step (it is still handed to
+the app, which counts it).
+
+SIGINT/SIGTERM stop the loop cleanly (bus shut down, stats written by the caller).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Protocol, Sequence
+
+from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD
+from dbc.frame import Frame
+from tools.nodeio import FrameSender, StopFlag, Timings, frame_of, named_counts
+
+#: default control cycle [ns]
+CYCLE_NS = 2_000_000
+#: lockstep: wall time without a plant cycle before the plant counts as lost [s]
+LOCKSTEP_PEER_TIMEOUT_S = 1.0
+#: realtime: the same, much shorter (the plant sends every 2 ms) [s]
+REALTIME_PEER_TIMEOUT_S = 0.05
+#: a cycle counter step larger than this is a restart, not lost frames
+MAX_COUNTER_JUMP = 1000
+
+
+class EcuAppLike(Protocol):
+    def step(self, t_ns: int, frames: Sequence[Frame]) -> list[Frame]: ...
+
+
+class CycleClock:
+    """Simulated time from the plant's uint16 cycle counter; never runs backwards."""
+
+    def __init__(self, cycle_ns: int) -> None:
+        self.cycle_ns = cycle_ns
+        self.cycles = -1
+        self._last: int | None = None
+        self.restarts = 0
+
+    def t_ns(self, counter: int) -> int:
+        if self._last is None:
+            self.cycles = 0 if self.cycles < 0 else self.cycles + 1
+        else:
+            delta = (counter - self._last) & 0xFFFF
+            if 1 <= delta <= MAX_COUNTER_JUMP:
+                self.cycles += delta
+            else:  # repeated, backwards or a far jump: the plant restarted
+                self.cycles += 1
+                self.restarts += 1
+        self._last = counter
+        return self.cycles * self.cycle_ns
+
+    def free_run(self) -> int:
+        """One cycle on without a plant frame (the plant is lost); forgets the counter."""
+        self.cycles += 1
+        self._last = None
+        return self.cycles * self.cycle_ns
+
+
+class EcuNode:
+    """Runs an ECU app on a python-can bus.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+    app : object with ``step(t_ns, frames) -> frames``
+    mode : str
+        ``"lockstep"`` or ``"realtime"``.
+    cycle_ns : int
+        Control cycle [ns].
+    stop : StopFlag, optional
+    max_cycles : int, optional
+        Stop after this many app steps (tests).
+    idle_exit_s : float, optional
+        Stop when no frame at all arrived for this long after the plant was seen (the end of
+        a run); None runs until stopped.
+    """
+
+    def __init__(self, bus, app: EcuAppLike, *, mode: str = "lockstep", cycle_ns: int = CYCLE_NS,
+                 stop: StopFlag | None = None, peer_timeout_s: float | None = None,
+                 max_cycles: int | None = None, idle_exit_s: float | None = None,
+                 progress: Callable[[dict], None] | None = None, db=None) -> None:
+        from dbc import e2e
+        from dbc.codec import RawCodec
+
+        if mode not in ("lockstep", "realtime"):
+            raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
+        self.bus = bus
+        self.app = app
+        self.mode = mode
+        self.cycle_ns = int(cycle_ns)
+        self.stop = stop if stop is not None else StopFlag()
+        if peer_timeout_s is None:
+            peer_timeout_s = LOCKSTEP_PEER_TIMEOUT_S if mode == "lockstep" else REALTIME_PEER_TIMEOUT_S
+        self.peer_timeout_s = float(peer_timeout_s)
+        self.max_cycles = max_cycles
+        self.idle_exit_s = idle_exit_s
+        self.progress = progress
+        codec = RawCodec(db)
+        self._axle = codec[MSG_ACCEL_AXLE]
+        self._axle_id = FRAME_IDS[MSG_ACCEL_AXLE]
+        self._cmd_id = FRAME_IDS[MSG_DAMPER_CMD]
+        self._axle_data_id = e2e.DATA_IDS[MSG_ACCEL_AXLE]
+        self._check_crc = e2e.check_crc
+        self.sender = FrameSender(bus)
+        self.clock = CycleClock(self.cycle_ns)
+        self.received: dict[int, int] = {}
+        self.bus_errors = 0
+        self.steps = 0
+        self.self_steps = 0
+        self.peer_events: list[dict] = []
+        self.t_step = Timings()
+        self.t_send = Timings()
+        self.t_react = Timings()  # trigger frame received -> command sent
+        self.wall_time_s = 0.0
+        self.stopped_by: str | None = None
+        self.plant_seen = False
+        self.plant_lost = False
+        self._t0_ns = time.monotonic_ns()
+        self._last_t_ns = -1
+
+    # -- helpers ---------------------------------------------------------------------------
+    def _recv(self, timeout_s: float):
+        try:
+            return self.bus.recv(timeout=max(timeout_s, 0.0))
+        except Exception as exc:  # a bus fault must not kill the node
+            self.bus_errors += 1
+            self.last_bus_error = f"{type(exc).__name__}: {exc}"
+            time.sleep(min(max(timeout_s, 0.0), 0.01))
+            return None
+
+    def _is_trigger(self, f: Frame) -> bool:
+        return (f.can_id == self._axle_id and not f.is_extended_id and not f.is_error_frame
+                and len(f.data) == self._axle.length and self._check_crc(self._axle_data_id, f.data))
+
+    def _now_ns(self) -> int:
+        return time.monotonic_ns() - self._t0_ns
+
+    def _event(self, kind: str, detail: str) -> None:
+        self.peer_events.append({"t_s": round(max(self._last_t_ns, 0) * 1e-9, 6), "event": kind,
+                                 "detail": detail, "wall_s": round(time.perf_counter() - self._t_start, 3)})
+
+    def _step(self, t_ns: int, frames: list[Frame], t_trigger: float | None) -> None:
+        if t_ns <= self._last_t_ns:  # the app's time must increase
+            t_ns = self._last_t_ns + 1
+        self._last_t_ns = t_ns
+        perf = time.perf_counter
+        ta = perf()
+        out = self.app.step(t_ns, frames)
+        tb = perf()
+        # status and fault counters before the command: the command closes the cycle on the bus
+        if len(out) > 1:
+            cmd_id = self._cmd_id
+            out = [f for f in out if f.can_id != cmd_id] + [f for f in out if f.can_id == cmd_id]
+        self.sender.send(out)
+        tc = perf()
+        self.steps += 1
+        self.t_step.add_s(tb - ta)
+        self.t_send.add_s(tc - tb)
+        if t_trigger is not None:
+            self.t_react.add_s(tc - t_trigger)
+
+    # -- run -------------------------------------------------------------------------------
+    def run(self) -> dict:
+        self._t_start = time.perf_counter()
+        try:
+            self._loop()
+        finally:
+            self.wall_time_s = time.perf_counter() - self._t_start
+            if self.stop:
+                self.stopped_by = self.stop.name
+        return self.stats()
+
+    def _loop(self) -> None:
+        perf = time.perf_counter
+        stop = self.stop
+        pending: list[Frame] = []
+        last_plant = perf()
+        last_any = perf()
+        next_self_step = 0.0
+        next_progress = perf() + 1.0
+        cycle_s = self.cycle_ns * 1e-9
+        lockstep = self.mode == "lockstep"
+        while not stop:
+            if self.max_cycles is not None and self.steps >= self.max_cycles:
+                return
+            now = perf()
+            if self.plant_lost or (not lockstep and self.plant_seen):
+                # free-running: step at least once per cycle of wall time
+                timeout = max(next_self_step - now, 0.0) if self.plant_lost else \
+                    max(last_plant + 1.5 * cycle_s - now, 0.0)
+            else:
+                timeout = 0.05
+            msg = self._recv(timeout)
+            now = perf()
+            if msg is not None:
+                f = frame_of(msg)
+                self.received[f.can_id] = self.received.get(f.can_id, 0) + 1
+                pending.append(f)
+                last_any = now
+                if self._is_trigger(f):
+                    if self.plant_lost:
+                        self.plant_lost = False
+                        self._event("plant_back", "plant cycles arrive again")
+                    self.plant_seen = True
+                    last_plant = now
+                    if lockstep:
+                        t_ns = self.clock.t_ns(self._axle.decode_raw(f.data)[2])
+                    else:
+                        t_ns = self._now_ns()
+                    self._step(t_ns, pending, now)
+                    pending = []
+                continue
+            # nothing arrived within the timeout
+            if not self.plant_seen:
+                continue
+            if self.idle_exit_s is not None and now - last_any >= self.idle_exit_s:
+                return
+            if not self.plant_lost and now - last_plant >= self.peer_timeout_s:
+                self.plant_lost = True
+                self._event("plant_lost", f"no PLANT_AccelAxle for {self.peer_timeout_s:g} s: stepping "
+                                          "alone so the ECU's deadlines take it to failsafe")
+                next_self_step = now
+            if self.plant_lost and now >= next_self_step:
+                t_ns = self.clock.free_run() if lockstep else self._now_ns()
+                self._step(t_ns, pending, None)
+                pending = []
+                self.self_steps += 1
+                next_self_step += cycle_s
+                if next_self_step < now:  # fell behind: do not burst to catch up
+                    next_self_step = now + cycle_s
+            elif not lockstep and not self.plant_lost and now - last_plant >= 1.5 * cycle_s:
+                # realtime: a late plant cycle; step on time so the deadlines run on wall time
+                self._step(self._now_ns(), pending, None)
+                pending = []
+                self.self_steps += 1
+                last_plant = now - 0.5 * cycle_s
+            if self.progress is not None and now >= next_progress:
+                next_progress = now + 1.0
+                self.progress(self.stats())
+
+    def stats(self) -> dict:
+        out = {
+            "node": "ecu",
+            "mode": self.mode,
+            "steps": self.steps,
+            "self_steps": self.self_steps,
+            "stopped_by": self.stopped_by,
+            "wall_time_s": round(self.wall_time_s, 4),
+            "sim_time_s": round(max(self._last_t_ns, 0) * 1e-9, 6),
+            "plant_restarts_seen": self.clock.restarts,
+            "frames_sent_bus": named_counts(self.sender.sent),
+            "frames_received_bus": named_counts(self.received),
+            "send_errors": self.sender.errors,
+            "bus_errors": self.bus_errors,
+            "peer_events": self.peer_events,
+            "timing_us": {"app_step": self.t_step.summary(), "send": self.t_send.summary(),
+                          "trigger_to_command_sent": self.t_react.summary()},
+        }
+        app_stats = getattr(self.app, "stats", None)
+        if callable(app_stats):
+            try:
+                out["app"] = app_stats()
+            except Exception as exc:  # stats are a report, never a crash
+                out["app"] = {"error": f"{type(exc).__name__}: {exc}"}
+        return out

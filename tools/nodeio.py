@@ -1,0 +1,160 @@
+"""What the plant and ECU nodes share: frame conversion, sending, signals, timing statistics.
+
+Only node code imports this (it touches python-can and the process); the apps see
+:class:`dbc.frame.Frame` only.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import time
+from typing import IO, TYPE_CHECKING, Any, Iterable
+
+from dbc.frame import Frame
+
+if TYPE_CHECKING:
+    import can
+
+
+def frame_of(msg: "can.Message") -> Frame:
+    """The app-layer frame of a received python-can message."""
+    return Frame(msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_error_frame)
+
+
+class FrameSender:
+    """Sends app frames on a python-can bus, counting them per ID; bus faults never raise.
+
+    One ``can.Message`` per arbitration ID is built once and refilled for every send
+    (``check=False``: the app's frames are valid by construction), which saves the
+    constructor's checks on the 2 ms path; interfaces that keep a reference to a sent
+    message (none of python-can's synchronous ones do) would need ``reuse=False``.
+    """
+
+    def __init__(self, bus: "can.BusABC", *, reuse: bool = True) -> None:
+        import can
+
+        self._can = can
+        self.bus = bus
+        self.reuse = reuse
+        self._msgs: dict[int, "can.Message"] = {}
+        self.sent: dict[int, int] = {}
+        self.errors = 0
+        self.last_error: str | None = None
+
+    def _message(self, f: Frame) -> "can.Message":
+        if not self.reuse:
+            return self._can.Message(arbitration_id=f.can_id, data=f.data, is_extended_id=f.is_extended_id)
+        m = self._msgs.get(f.can_id)
+        if m is None:
+            m = self._can.Message(arbitration_id=f.can_id, data=f.data, is_extended_id=f.is_extended_id)
+            self._msgs[f.can_id] = m
+        else:
+            m.data = bytearray(f.data)
+            m.dlc = len(f.data)
+        return m
+
+    def send(self, frames: Iterable[Frame]) -> bool:
+        """Send frames in order; False (and counted) if the bus refused one."""
+        ok = True
+        for f in frames:
+            try:
+                self.bus.send(self._message(f))
+            except (self._can.CanError, OSError, ValueError) as exc:
+                self.errors += 1
+                self.last_error = f"{type(exc).__name__}: {exc}"
+                ok = False
+                continue
+            self.sent[f.can_id] = self.sent.get(f.can_id, 0) + 1
+        return ok
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM (and SIGHUP); the loops poll it and shut down cleanly."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def __bool__(self) -> bool:
+        return self.signum is not None
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        self.signum = signum
+
+    def install(self) -> "StopFlag":
+        for sig in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+            if sig is None:
+                continue
+            try:
+                self._old[sig] = signal.signal(sig, self._handler)
+            except ValueError:  # not the main thread (tests): the caller stops us another way
+                pass
+        return self
+
+    def restore(self) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
+
+    @property
+    def name(self) -> str | None:
+        return None if self.signum is None else signal.Signals(self.signum).name
+
+
+class Timings:
+    """Durations of one kind (per cycle), kept as floats in microseconds."""
+
+    def __init__(self) -> None:
+        self.values: list[float] = []
+
+    def add_s(self, seconds: float) -> None:
+        self.values.append(seconds * 1e6)
+
+    def summary(self) -> dict[str, float]:
+        """count, mean, p50, p99, max [us]."""
+        v = sorted(self.values)
+        n = len(v)
+        if not n:
+            return {"count": 0}
+
+        def pct(p: float) -> float:
+            return v[min(n - 1, max(0, int(math.ceil(p / 100.0 * n)) - 1))]
+
+        return {"count": n, "mean_us": round(math.fsum(v) / n, 1), "p50_us": round(pct(50), 1),
+                "p99_us": round(pct(99), 1), "max_us": round(v[-1], 1)}
+
+
+def id_names() -> dict[int, str]:
+    """Arbitration ID -> message name of the matrix."""
+    from dbc import FRAME_IDS
+
+    return {fid: name for name, fid in FRAME_IDS.items()}
+
+
+def named_counts(counts: dict[int, int]) -> dict[str, int]:
+    """``{id: n}`` -> ``{message name (or hex id): n}``."""
+    names = id_names()
+    return {names.get(i, f"0x{i:03X}"): n for i, n in sorted(counts.items())}
+
+
+def emit_stats(stats: dict, path: str | None, stream: IO[str] | None = None) -> None:
+    """Write the final stats as JSON to ``path`` (atomically) or one line on stdout."""
+    text = json.dumps(stats, sort_keys=True)
+    if path:
+        import os
+
+        tmp = f"{path}.tmp{os.getpid()}"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+        os.replace(tmp, path)
+    else:
+        out = stream or sys.stdout
+        out.write(text + "\n")
+        out.flush()
+
+
+def monotonic_s() -> float:
+    return time.perf_counter()
