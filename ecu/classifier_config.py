@@ -1,0 +1,347 @@
+"""Configuration of the road classifier and the integer decision rules it implies.
+
+:class:`ClassifierConfig` holds every tunable of the classifier pipeline (PHYSICS.md section
+4). From it, :func:`band_plan` derives the speed bands: each band has a centre speed (the
+speed its transfer-function table was calibrated at), a decimation factor from the 500 Hz
+sensor rate (the smallest classifier rate that keeps the whole ISO fit band below 0.8 of
+Nyquist at the band's top speed, and never below ``min_rate_hz``), and the range of FFT bins
+its table must cover.
+
+The small integer rules that both the integer classifier and its float reference must take
+identically (band selection with hysteresis, number of Welch segments per window, fit-band
+bin limits) live here as pure integer functions, so back-to-back tests compare the numerics
+and not two readings of a rule.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from dataclasses import dataclass
+from typing import Any
+
+from ecu.errors import ConfigError
+
+#: Sensor codes, as ECU_Status.SensorUsed: 0 front axle, 1 body (centre of mass).
+SENSOR_CODES = {"axle": 0, "body": 1}
+#: LSB of the raw acceleration integer as a power of two: axle 2^-8, body 2^-10 m/s^2.
+SENSOR_LSB_EXP = {"axle": 8, "body": 10}
+#: Upper end of the fit band by sensor [cycles/m] (PHYSICS.md section 4: ISO 2.83; the
+#: body sensor stops below the first wheelbase notch).
+SENSOR_FIT_MAX_CPM = {"axle": 2.83, "body": 0.35}
+#: Speed LSB: uq8_8, 2^-8 m/s.
+SPEED_LSB_EXP = 8
+#: Decimation factors the classifier may use from the 500 Hz cycle rate.
+DECIMATIONS = (2, 3, 4, 5, 6, 8, 10)
+KMH_PER_MPS = 3.6
+
+
+def _need(cond: bool, name: str, what: str, value: Any) -> None:
+    if not cond:
+        raise ConfigError(f"{name} must be {what}, got {value!r}")
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(float(v))
+
+
+@dataclass(frozen=True, kw_only=True)
+class ClassifierConfig:
+    """Every tunable of the road classifier (PHYSICS.md section 4).
+
+    Attributes
+    ----------
+    sensor : str
+        "axle" (front axle accelerometer, int16 LSB 2^-8 m/s^2, the default and the better
+        sensor) or "body" (body centre-of-mass accelerometer, LSB 2^-10 m/s^2).
+    input_rate_hz : int
+        Rate of ``push_sample`` calls [Hz] (the 2 ms control cycle).
+    fft_len : int
+        Welch segment length in decimated samples (power of two, 128..2048; CMSIS
+        ``arm_rfft_q31`` sizes). Segments overlap by 50 %; a hop is ``fft_len/2`` samples.
+    window_m : int
+        Road length one classification averages over [m] (150-200 m for the axle sensor,
+        about twice that for the body sensor). Sets the number of Welch segments per window
+        at the current speed, clipped to ``[k_min, k_max]``.
+    k_min, k_max : int
+        Fewest Welch segments that make a valid window; most segments kept in RAM.
+    band_centres_kmh : tuple of int
+        Centre speeds of the transfer-function tables [km/h]; band edges are the midpoints.
+    speed_min_kmh, speed_max_kmh : int
+        Below/above this the classifier stops (level unknown, fault bit) [km/h].
+    band_hysteresis_kmh : int
+        A band is left only this far beyond its edge [km/h] (no band flapping).
+    min_rate_hz : int
+        Lowest classifier sample rate [Hz] (PHYSICS.md: >= 100 Hz at 50 km/h).
+    fir_taps_per_decimation : int
+        Anti-alias FIR length is ``fir_taps_per_decimation * D + 1`` taps (Kaiser window,
+        60 dB, cut-off at half the decimated Nyquist band edge 0.5*fs_c).
+    fit_n_min_cpm : float
+        Low end of the fit band [cycles/m] (ISO 0.011).
+    fit_n_max_cpm : float or None
+        High end [cycles/m]; None takes 2.83 (axle) or 0.35 (body).
+    fit_min_bin : int
+        Lowest FFT bin in the fit (3 = the "3/L" rule with L the segment length: the Hann
+        main lobe of DC and of the lowest components covers bins 0-2).
+    fit_nyquist_fraction_pct : int
+        The fit stops at this fraction of the spatial Nyquist frequency [%] (80).
+    fit_min_bins : int
+        A fit band with fewer bins is a fault (FAULT_FIT).
+    first_pass_level : int
+        Level whose table the first pass uses (2 = C); the second pass uses the table of the
+        first pass's level (PHYSICS.md: H depends on the level).
+    confirm_hops : int
+        Hops a new level must win in a row before it replaces the confirmed level.
+    confirm_margin : float
+        ... and by how much its cost must beat the confirmed level's cost each time
+        (cost units; 6.0 is about 0.05 decades beyond the class boundary).
+    speed_unsteady_pct : int
+        Spread (max - min) of the segment speeds in a window above this percentage of their
+        mean sets FAULT_SPEED_UNSTEADY (the estimate is still made).
+    stall_cycles : int
+        While the pipeline is stopped (speed out of range, missing samples) an invalid
+        output is emitted every this many cycles, so the ECU always hears from it.
+    """
+
+    sensor: str = "axle"
+    input_rate_hz: int = 500
+    fft_len: int = 512
+    window_m: int = 180
+    k_min: int = 3
+    k_max: int = 10
+    band_centres_kmh: tuple[int, ...] = (30, 40, 50, 60, 70, 80, 90, 100, 110, 120)
+    speed_min_kmh: int = 20
+    speed_max_kmh: int = 200
+    band_hysteresis_kmh: int = 2
+    min_rate_hz: int = 100
+    fir_taps_per_decimation: int = 18
+    fit_n_min_cpm: float = 0.011
+    fit_n_max_cpm: float | None = None
+    fit_min_bin: int = 3
+    fit_nyquist_fraction_pct: int = 80
+    fit_min_bins: int = 5
+    first_pass_level: int = 2
+    confirm_hops: int = 2
+    confirm_margin: float = 6.0
+    speed_unsteady_pct: int = 15
+    stall_cycles: int = 500
+
+    def __post_init__(self) -> None:
+        _need(self.sensor in SENSOR_CODES, "sensor", "'axle' or 'body'", self.sensor)
+        if self.fit_n_max_cpm is None:
+            object.__setattr__(self, "fit_n_max_cpm", SENSOR_FIT_MAX_CPM[self.sensor])
+        for name in ("input_rate_hz", "fft_len", "window_m", "k_min", "k_max", "speed_min_kmh",
+                     "speed_max_kmh", "band_hysteresis_kmh", "min_rate_hz",
+                     "fir_taps_per_decimation", "fit_min_bin", "fit_nyquist_fraction_pct",
+                     "fit_min_bins", "first_pass_level", "confirm_hops", "speed_unsteady_pct",
+                     "stall_cycles"):
+            _need(_is_int(getattr(self, name)), name, "an integer", getattr(self, name))
+        for name in ("fit_n_min_cpm", "fit_n_max_cpm", "confirm_margin"):
+            _need(_is_real(getattr(self, name)), name, "a finite real number", getattr(self, name))
+        _need(self.input_rate_hz == 500, "input_rate_hz", "500 (the 2 ms cycle of the matrix)",
+              self.input_rate_hz)
+        _need(self.fft_len in (128, 256, 512, 1024, 2048), "fft_len", "128, 256, 512, 1024 or 2048",
+              self.fft_len)
+        _need(20 <= self.window_m <= 2000, "window_m", "in [20, 2000] m", self.window_m)
+        _need(1 <= self.k_min <= self.k_max <= 64, "k_min", f"in [1, k_max={self.k_max}]", self.k_min)
+        _need(self.k_max <= 64, "k_max", "<= 64", self.k_max)
+        c = self.band_centres_kmh
+        _need(isinstance(c, tuple) and len(c) >= 1 and all(_is_int(x) for x in c)
+              and all(a < b for a, b in zip(c, c[1:])), "band_centres_kmh",
+              "a strictly increasing tuple of integers", c)
+        _need(5 <= self.speed_min_kmh < c[0], "speed_min_kmh", f"in [5, {c[0]}) km/h", self.speed_min_kmh)
+        _need(c[-1] < self.speed_max_kmh <= 250, "speed_max_kmh", f"in ({c[-1]}, 250] km/h",
+              self.speed_max_kmh)
+        _need(0 <= self.band_hysteresis_kmh <= 10, "band_hysteresis_kmh", "in [0, 10] km/h",
+              self.band_hysteresis_kmh)
+        _need(50 <= self.min_rate_hz <= 250, "min_rate_hz", "in [50, 250] Hz", self.min_rate_hz)
+        _need(4 <= self.fir_taps_per_decimation <= 40, "fir_taps_per_decimation", "in [4, 40]",
+              self.fir_taps_per_decimation)
+        _need(0.0 < self.fit_n_min_cpm < self.fit_n_max_cpm <= 10.0, "fit_n_min_cpm",
+              f"in (0, fit_n_max_cpm={self.fit_n_max_cpm}) cycles/m", self.fit_n_min_cpm)
+        _need(2 <= self.fit_min_bin <= 16, "fit_min_bin", "in [2, 16]", self.fit_min_bin)
+        _need(10 <= self.fit_nyquist_fraction_pct <= 95, "fit_nyquist_fraction_pct", "in [10, 95] %",
+              self.fit_nyquist_fraction_pct)
+        _need(3 <= self.fit_min_bins <= 64, "fit_min_bins", "in [3, 64]", self.fit_min_bins)
+        _need(0 <= self.first_pass_level <= 7, "first_pass_level", "a level 0..7", self.first_pass_level)
+        _need(1 <= self.confirm_hops <= 10, "confirm_hops", "in [1, 10]", self.confirm_hops)
+        _need(0.0 <= self.confirm_margin <= 100.0, "confirm_margin", "in [0, 100]", self.confirm_margin)
+        _need(1 <= self.speed_unsteady_pct <= 100, "speed_unsteady_pct", "in [1, 100] %",
+              self.speed_unsteady_pct)
+        _need(50 <= self.stall_cycles <= 50_000, "stall_cycles", "in [50, 50000]", self.stall_cycles)
+        # a band must be able to hold its fit band: the decimation search must succeed
+        band_plan(self)
+
+    @property
+    def sensor_code(self) -> int:
+        """The sensor in the ECU_Status.SensorUsed encoding (0 axle, 1 body)."""
+        return SENSOR_CODES[self.sensor]
+
+    @property
+    def acc_lsb_exp(self) -> int:
+        """Raw acceleration LSB = 2**-acc_lsb_exp m/s^2."""
+        return SENSOR_LSB_EXP[self.sensor]
+
+    @property
+    def confirm_margin_q6(self) -> int:
+        """``confirm_margin`` in the cost's integer unit (LSB 2^-6), rounded."""
+        return int(round(self.confirm_margin * 64))
+
+    @property
+    def fit_n_max_mcpm(self) -> int:
+        """High end of the fit band in milli-cycles per metre (integer form for the rules)."""
+        return int(round(self.fit_n_max_cpm * 1000))
+
+    @property
+    def fit_n_min_mcpm(self) -> int:
+        """Low end of the fit band in milli-cycles per metre (integer form for the rules)."""
+        return int(round(self.fit_n_min_cpm * 1000))
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict of the fields (lists for tuples): the form stored with calibrations."""
+        out = dataclasses.asdict(self)
+        out["band_centres_kmh"] = list(self.band_centres_kmh)
+        return out
+
+
+@dataclass(frozen=True)
+class Band:
+    """One speed band: the table index, its speeds and its decimated sample rate.
+
+    Speeds are in the raw speed unit (uq8_8, 2^-8 m/s) so the per-cycle comparisons are
+    integer. ``lo_raw``/``hi_raw`` are the nominal edges; the band is entered inside them and
+    left only beyond them by the hysteresis.
+    """
+
+    index: int
+    centre_kmh: int
+    lo_raw: int
+    hi_raw: int
+    decimation: int
+    bin_lo: int
+    bin_hi: int
+
+    @property
+    def rate_hz(self) -> float:
+        """Decimated classifier sample rate [Hz] (500 / decimation)."""
+        return 500.0 / self.decimation
+
+    @property
+    def centre_mps(self) -> float:
+        """Centre speed [m/s], the calibration speed of the band's tables."""
+        return self.centre_kmh / KMH_PER_MPS
+
+
+def kmh_to_raw(kmh: float) -> int:
+    """km/h -> uq8_8 speed raw (rounded half up)."""
+    return int(math.floor(kmh / KMH_PER_MPS * (1 << SPEED_LSB_EXP) + 0.5))
+
+
+def band_plan(cfg: ClassifierConfig) -> tuple[Band, ...]:
+    """The speed bands of a configuration (pure, deterministic).
+
+    The decimation of a band is the largest D in :data:`DECIMATIONS` such that
+    ``500/D >= min_rate_hz`` and the whole fit band up to ``fit_n_max`` still lies below
+    ``fit_nyquist_fraction`` of Nyquist at the band's top speed plus hysteresis (the last
+    band: its nominal top ``centre + half spacing``; faster speeds get a fit band clipped
+    at the Nyquist fraction). ``bin_hi`` is the highest bin any window in the band can fit.
+    """
+    c = cfg.band_centres_kmh
+    edges = [cfg.speed_min_kmh] + [(a + b) / 2 for a, b in zip(c, c[1:])] + [cfg.speed_max_kmh]
+    # the last band's decimation is sized for one band spacing above its centre
+    spacing = (c[-1] - c[0]) / (len(c) - 1) if len(c) > 1 else 20.0
+    bands = []
+    nyq_bin = cfg.fft_len // 2 * cfg.fit_nyquist_fraction_pct // 100
+    for i, centre in enumerate(c):
+        lo, hi = edges[i], edges[i + 1]
+        top_kmh = (min(hi, centre + spacing / 2) if i == len(c) - 1 else hi) + cfg.band_hysteresis_kmh
+        top_mps = top_kmh / KMH_PER_MPS
+        need_hz = 2.0 * cfg.fit_n_max_cpm * top_mps * 100.0 / cfg.fit_nyquist_fraction_pct
+        dec = None
+        for d in sorted(DECIMATIONS, reverse=True):
+            fs = 500.0 / d
+            if fs >= cfg.min_rate_hz and fs >= need_hz:
+                dec = d
+                break
+        if dec is None:
+            dec = min(DECIMATIONS)
+        # highest bin usable anywhere in the band (top speed incl. hysteresis)
+        hi_mps = (hi + cfg.band_hysteresis_kmh) / KMH_PER_MPS
+        bin_hi = min(nyq_bin, int(cfg.fit_n_max_cpm * cfg.fft_len * dec * hi_mps / 500.0))
+        bin_hi = max(bin_hi, cfg.fit_min_bin + cfg.fit_min_bins)
+        bands.append(Band(index=i, centre_kmh=centre, lo_raw=kmh_to_raw(lo), hi_raw=kmh_to_raw(hi),
+                          decimation=dec, bin_lo=cfg.fit_min_bin, bin_hi=bin_hi))
+    return tuple(bands)
+
+
+# --------------------------------------------------------------------------- integer rules
+def select_band(bands: tuple[Band, ...], current: int, speed_raw: int, hyst_raw: int) -> int:
+    """Band index for ``speed_raw`` given the current band (-1: none yet), with hysteresis.
+
+    Integer comparisons only. The current band is kept while the speed stays within its
+    edges widened by ``hyst_raw``; otherwise the band whose nominal edges contain the speed
+    is taken (the first band also takes everything below it, the last everything above).
+    """
+    if 0 <= current < len(bands):
+        b = bands[current]
+        if b.lo_raw - hyst_raw <= speed_raw < b.hi_raw + hyst_raw:
+            return current
+    for b in bands:
+        if speed_raw < b.hi_raw:
+            return b.index
+    return bands[-1].index
+
+
+def segments_for_window(cfg: ClassifierConfig, band: Band, speed_raw: int) -> int:
+    """Welch segments (50 % overlap) that cover ``window_m`` at ``speed_raw``, clipped.
+
+    K segments cover ``(K + 1) * L_seg / 2`` metres with ``L_seg = N * D * v / 500``, so
+    ``K = floor(2 * window / L_seg) - 1 = floor(1000 * W * 256 / (N * D * v_raw)) - 1``
+    (integer division), clipped to ``[k_min, k_max]``.
+    """
+    if speed_raw <= 0:
+        return cfg.k_max
+    k = (1000 * cfg.window_m * (1 << SPEED_LSB_EXP)) // (cfg.fft_len * band.decimation * speed_raw) - 1
+    return max(cfg.k_min, min(cfg.k_max, k))
+
+
+def fit_bins(cfg: ClassifierConfig, band: Band, speed_raw: int) -> tuple[int, int]:
+    """First and last FFT bin of the fit band at ``speed_raw`` (inclusive), integers only.
+
+    Bin j is at ``n_j = j * 500 / (N * D * v)`` cycles/m. Low end: ``max(fit_min_bin,
+    ceil(n_min * N * D * v / 500))``; high end: ``min(floor(n_max * N * D * v / 500),
+    Nyquist fraction, band.bin_hi)``. n in milli-cycles/m, v in uq8_8.
+    """
+    den = 500 * 1000 * (1 << SPEED_LSB_EXP)
+    num = cfg.fft_len * band.decimation * speed_raw
+    lo = -((-cfg.fit_n_min_mcpm * num) // den)  # ceil
+    hi = (cfg.fit_n_max_mcpm * num) // den
+    nyq_bin = cfg.fft_len // 2 * cfg.fit_nyquist_fraction_pct // 100
+    return max(cfg.fit_min_bin, lo), min(hi, nyq_bin, band.bin_hi)
+
+
+def confirm_level(state: tuple[int, int, int], raw_level: int, cost_gain_q6: int,
+                  margin_q6: int, hops: int) -> tuple[int, int, int]:
+    """Confirmation rule against chattering; returns the new ``(level, candidate, count)``.
+
+    ``state`` is (confirmed level or 15, candidate or 15, consecutive wins). With no
+    confirmed level the first valid estimate is taken at once. Otherwise a level different
+    from the confirmed one becomes the candidate when it beats the confirmed level's cost by
+    at least ``margin_q6`` (``cost_gain_q6 = cost[confirmed] - cost[raw]``, both LSB 2^-6);
+    it replaces the confirmed level after ``hops`` such wins in a row. A hop that the confirmed level
+    wins, or a win below the margin, clears the candidate.
+    """
+    level, cand, count = state
+    if level == 15:
+        return raw_level, 15, 0
+    if raw_level == level or cost_gain_q6 < margin_q6:
+        return level, 15, 0
+    count = count + 1 if raw_level == cand else 1
+    if count >= hops:
+        return raw_level, 15, 0
+    return level, raw_level, count

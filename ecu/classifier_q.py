@@ -1,0 +1,347 @@
+"""The integer road classifier (PHYSICS.md section 4), as the C port would run it.
+
+Per 2 ms cycle, :meth:`RoadClassifierQ.push_sample` takes the configured sensor's raw
+acceleration integer and the latest raw speed (uq8_8) and, when a hop completes, returns a
+:class:`ClassifierOutput`. Pipeline:
+
+1. speed band with hysteresis (:func:`ecu.classifier_config.select_band`); its decimation D
+   sets the classifier rate 500/D Hz (100 Hz up to 45 km/h, 125 Hz to 55, 167 Hz to 75,
+   250 Hz above). A change of D restarts the window (segments of two rates cannot be
+   averaged); the confirmed level is kept meanwhile.
+2. anti-alias FIR + decimation (:class:`ecu.psd_q.FirDecimatorQ`).
+3. every ``N/2`` decimated samples (50 % overlap) a Hann-tapered Q31 FFT of the last N
+   samples (CMSIS-DSP ``arm_rfft_q31``, block floating point) whose power spectrum goes
+   into a ring of ``k_max`` segment spectra (uint32 mantissas + one exponent each), so the
+   work per hop is bounded and nothing is re-transformed.
+4. the hop's window: the newest K segments, K = the number that covers ``window_m`` of
+   road at the current speed; their average in log2 (:func:`ecu.psd_q.welch_log2_q16`),
+   plus the K-segment Welch log bias correction.
+5. first pass with the table of ``first_pass_level``, second pass with the table of the
+   first pass's level: subtract log2 H per bin, convert to the spatial PSD
+   (n = f/v, G = v G_t), least-squares line and the 8 ISO costs
+   (:func:`ecu.classifier_fit_q.fit_iso_q`); level = argmin.
+6. confirmation rule (:func:`ecu.classifier_config.confirm_level`).
+
+Bad input never raises: a speed out of range, a missing sample (None) or an acceleration
+outside int16 / at its rails stops the pipeline, sets the level to unknown and a fault bit;
+an invalid output is then emitted at once and every ``stall_cycles`` cycles until valid
+samples return (the window restarts). Integers only in this module (a test scans it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ecu.classifier_config import (
+    SPEED_LSB_EXP,
+    ClassifierConfig,
+    band_plan,
+    confirm_level,
+    fit_bins,
+    kmh_to_raw,
+    segments_for_window,
+    select_band,
+)
+from ecu.classifier_fit_q import fit_iso_q
+from ecu.classifier_rom import build_rom
+from ecu.classifier_types import (
+    ERROR_Q6_NONE,
+    FAULT_ACC_RANGE,
+    FAULT_FILLING,
+    FAULT_FIT,
+    FAULT_SPEED_RANGE,
+    FAULT_SPEED_UNSTEADY,
+    FAULT_STALE,
+    LEVEL_UNKNOWN,
+    LOG_GD_Q10_NONE,
+    ClassifierOutput,
+)
+from ecu.fixed_point import INT16_MAX, INT16_MIN, UINT16_MAX, div_round, log2_q16
+from ecu.psd_q import FirDecimatorQ, RfftQ31, log2_bins_q12, segment_power_q, welch_log2_q16
+from ecu.transfer_tables import H_FRAC_BITS, TransferTables
+
+N_LEVELS = 8
+
+
+def _is_int(v: object) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+class RoadClassifierQ:
+    """Integer ISO 8608 road classifier fed one sample per control cycle.
+
+    Parameters
+    ----------
+    config : ClassifierConfig
+        Pipeline settings (sensor, window, bands, confirmation rule ...).
+    tables : TransferTables
+        Calibrated H tables; checked against ``config`` here (raises
+        :class:`ecu.errors.CalibrationError` on a mismatch, the only exception this class
+        raises, and only at construction).
+    """
+
+    def __init__(self, config: ClassifierConfig, tables: TransferTables) -> None:
+        tables.check_compatible(config)
+        self.config = config
+        self._rom = build_rom(config)
+        self._bands = band_plan(config)
+        self._hyst_raw = kmh_to_raw(config.band_hysteresis_kmh)
+        self._speed_lo_raw = kmh_to_raw(config.speed_min_kmh)
+        self._speed_hi_raw = kmh_to_raw(config.speed_max_kmh)
+        self._n = config.fft_len
+        self._hop = config.fft_len // 2
+        self._bin0 = config.fit_min_bin
+        self._bin1 = max(b.bin_hi for b in self._bands)
+        self._nbins = self._bin1 - self._bin0 + 1
+        self._hann = np.array(self._rom.hann_q15, dtype=np.int64)
+        self._fft = RfftQ31(self._n)
+        self._u_q12 = log2_bins_q12(self._bin0, self._bin1)
+        # ROM: per band and level, log2 H in Q16.16 over the ring's bin range (the table's
+        # own range is a superset of every fit, checked by check_compatible)
+        self._h_q16 = []
+        for b in self._bands:
+            lo, hi = tables.bin_range(config.sensor, b.index)
+            per_level = []
+            for lvl in range(N_LEVELS):
+                q = tables.log2_h_q9(config.sensor, b.index, lvl) << (16 - H_FRAC_BITS)
+                full = np.zeros(self._nbins, dtype=np.int64)
+                a, z = max(lo, self._bin0), min(hi, self._bin1)
+                full[a - self._bin0:z - self._bin0 + 1] = q[a - lo:z - lo + 1]
+                per_level.append(full)
+            self._h_q16.append(per_level)
+        self.reset()
+
+    # ----------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Back to power-on: no band, empty window, level unknown, no pending faults."""
+        self._band = -1
+        self._fir: FirDecimatorQ | None = None
+        self._seg: list[int] = []
+        self._half_speed_sum = 0
+        self._half_speed_prev = 0
+        self._half_count = 0
+        self._ring = np.zeros((self.config.k_max, self._nbins), dtype=np.int64)
+        self._ring_exp = [0] * self.config.k_max
+        self._ring_speed = [0] * self.config.k_max
+        self._ring_next = 0
+        self._ring_count = 0
+        self._halted = False
+        self._stall = 0
+        self._pending = 0
+        self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
+
+    def _restart_window(self, decimation: int) -> None:
+        self._fir = FirDecimatorQ(self._rom.fir_q15[decimation], decimation)
+        self._seg = []
+        self._half_speed_sum = 0
+        self._half_speed_prev = 0
+        self._half_count = 0
+        self._ring_count = 0
+        self._ring_next = 0
+
+    def _halt(self, bits: int) -> ClassifierOutput | None:
+        """Stop the pipeline (bad input): level unknown; output now, then every stall_cycles."""
+        self._pending |= bits
+        first = not self._halted
+        self._halted = True
+        self._band = -1
+        self._fir = None
+        self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
+        self._stall = self._stall + 1 if not first else 0
+        if first or self._stall >= self.config.stall_cycles:
+            self._stall = 0
+            return self._invalid_output(LEVEL_UNKNOWN)
+        return None
+
+    def _invalid_output(self, level: int, n_segments: int = 0) -> ClassifierOutput:
+        bits = self._pending
+        self._pending = 0
+        return ClassifierOutput(level=level, error_q6=ERROR_Q6_NONE, log_gd_q10=LOG_GD_Q10_NONE,
+                                first_pass_level=LEVEL_UNKNOWN, sensor=self.config.sensor_code,
+                                valid=False, fault_bits=bits, n_segments=n_segments, band=self._band)
+
+    # ----------------------------------------------------------------- per cycle
+    def push_sample(self, acc_raw: int | None, speed_uq8_8: int | None) -> ClassifierOutput | None:
+        """Feed one control cycle; a :class:`ClassifierOutput` when a hop completes, else None.
+
+        Parameters
+        ----------
+        acc_raw : int or None
+            Raw acceleration of the configured sensor (int16; axle LSB 2^-8, body 2^-10
+            m/s^2). None = no valid sample this cycle (frame missing or failed its checks).
+        speed_uq8_8 : int or None
+            Latest vehicle speed, LSB 2^-8 m/s; None = speed stale.
+        """
+        if speed_uq8_8 is None:
+            return self._halt(FAULT_STALE)
+        if not _is_int(speed_uq8_8) or not self._speed_lo_raw <= speed_uq8_8 <= self._speed_hi_raw:
+            return self._halt(FAULT_SPEED_RANGE)
+        if acc_raw is None:
+            return self._halt(FAULT_STALE)
+        if not _is_int(acc_raw) or not INT16_MIN < acc_raw < INT16_MAX:
+            return self._halt(FAULT_ACC_RANGE)
+        speed = int(speed_uq8_8)
+        if self._halted:
+            self._halted = False
+            self._stall = 0
+        band = select_band(self._bands, self._band, speed, self._hyst_raw)
+        if band != self._band:
+            if self._fir is None or self._bands[band].decimation != self._bands[self._band].decimation:
+                self._restart_window(self._bands[band].decimation)
+            self._band = band
+        y = self._fir.push(int(acc_raw))
+        if y is None:
+            return None
+        self._seg.append(y)
+        self._half_speed_sum += speed
+        self._half_count += 1
+        if self._half_count < self._hop:
+            return None
+        # a half segment is complete
+        self._half_count = 0
+        prev, self._half_speed_prev = self._half_speed_prev, self._half_speed_sum
+        self._half_speed_sum = 0
+        if len(self._seg) < self._n:
+            return None
+        seg_speed = div_round(prev + self._half_speed_prev, self._n)
+        self._store_segment(np.array(self._seg, dtype=np.int64), seg_speed)
+        del self._seg[:self._hop]
+        return self._evaluate()
+
+    def _store_segment(self, seg: np.ndarray, seg_speed: int) -> None:
+        mant, exp, _ = segment_power_q(seg, self._hann, self._fft, self._bin0, self._bin1)
+        i = self._ring_next
+        self._ring[i] = mant
+        self._ring_exp[i] = exp
+        self._ring_speed[i] = seg_speed
+        self._ring_next = (i + 1) % self.config.k_max
+        self._ring_count = min(self._ring_count + 1, self.config.k_max)
+
+    # ----------------------------------------------------------------- per hop
+    def _evaluate(self) -> ClassifierOutput:
+        cfg = self.config
+        band = self._bands[self._band]
+        newest = (self._ring_next - 1) % cfg.k_max
+        k_target = segments_for_window(cfg, band, self._ring_speed[newest])
+        k = min(self._ring_count, k_target)
+        if k < cfg.k_min:
+            self._pending |= FAULT_FILLING
+            return self._invalid_output(self._confirm[0], n_segments=k)
+        idx = [(newest - i) % cfg.k_max for i in range(k)]
+        speeds = [self._ring_speed[i] for i in idx]
+        v_raw = div_round(sum(speeds), k)
+        if (max(speeds) - min(speeds)) * 100 > cfg.speed_unsteady_pct * v_raw:
+            self._pending |= FAULT_SPEED_UNSTEADY
+        j_lo, j_hi = fit_bins(cfg, band, v_raw)
+        if j_hi - j_lo + 1 < cfg.fit_min_bins:
+            self._pending |= FAULT_FIT
+            self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
+            return self._invalid_output(LEVEL_UNKNOWN, n_segments=k)
+        a, z = j_lo - self._bin0, j_hi - self._bin0 + 1
+        lpsd, ok = welch_log2_q16(self._ring[idx, a:z], [self._ring_exp[i] for i in idx],
+                                  self._rom.psd_const_q16[band.index])
+        if not ok:
+            self._pending |= FAULT_FIT
+            self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
+            return self._invalid_output(LEVEL_UNKNOWN, n_segments=k)
+        lpsd = lpsd + self._rom.bias_q16[k]
+        log2_v = log2_q16(v_raw) - (SPEED_LSB_EXP << 16)
+        u = self._u_q12[a:z]
+        fits = []
+        level = cfg.first_pass_level
+        for _ in range(2):
+            fit = fit_iso_q(u, lpsd - self._h_q16[band.index][level][a:z], log2_v,
+                            self._rom.log2_rate_over_n_q16[band.index], self._rom.log2_gd_a_q16,
+                            self._rom.log2_n0_q16, self._rom.log10_2_q30, self._rom.log10_2_sq_q16)
+            if fit is None:
+                self._pending |= FAULT_FIT
+                self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
+                return self._invalid_output(LEVEL_UNKNOWN, n_segments=k)
+            fits.append(fit)
+            level = fit.level
+        first, second = fits
+        cur = self._confirm[0]
+        gain = second.costs_q6[cur] - second.costs_q6[second.level] if cur != LEVEL_UNKNOWN else 0
+        self._confirm = confirm_level(self._confirm, second.level, gain, cfg.confirm_margin_q6,
+                                      cfg.confirm_hops)
+        bits = self._pending
+        self._pending = 0
+        return ClassifierOutput(level=self._confirm[0], error_q6=min(UINT16_MAX, second.costs_q6[second.level]),
+                                log_gd_q10=second.log_gd_q10, first_pass_level=first.level,
+                                sensor=cfg.sensor_code, valid=True, fault_bits=bits,
+                                raw_level=second.level, n_segments=k, band=band.index)
+
+    # ----------------------------------------------------------------- budget
+    def memory_bytes(self) -> dict[str, int]:
+        """RAM (state and buffers) and ROM (tables) of a C port of this configuration [bytes].
+
+        RAM: FIR delay line (int16 x longest filter), segment buffer (int32 x N), FFT input
+        (q31 x N) and output (``arm_rfft_q31`` writes 2N q31), the ring of ``k_max``
+        segment spectra (uint32 per bin plus int16 exponent and uint16 speed each), the
+        window's log2 PSD (int32 per bin) and 64 bytes of scalars (counters, band,
+        confirmation state, speed sums). ROM: FIR taps of every decimation used (int16),
+        half the symmetric Hann taper (int16), log2 j per bin (int16 Q12), log2/exp2 tables,
+        bias and per-band constants (int32) and the configured sensor's H tables (int16 per
+        bin, band and level).
+        """
+        from ecu.fixed_point import TABLES_ROM_BYTES
+
+        n, nb, k = self._n, self._nbins, self.config.k_max
+        taps = max(len(v) for v in self._rom.fir_q15.values())
+        ram = {
+            "fir_delay_line": 2 * taps,
+            "segment_buffer": 4 * n,
+            "fft_input": 4 * n,
+            "fft_output": 8 * n,
+            "spectrum_ring": k * (4 * nb + 4),
+            "window_log_psd": 4 * nb,
+            "scalars": 64,
+        }
+        rom = {
+            "frontend_tables": self._rom.rom_bytes(),
+            "log2_bins": 2 * nb,
+            "log_exp_tables": TABLES_ROM_BYTES,
+            "h_tables": sum(2 * N_LEVELS * (b.bin_hi - b.bin_lo + 1) for b in self._bands),
+        }
+        return {"ram": sum(ram.values()), "rom": sum(rom.values()), "ram_detail": ram, "rom_detail": rom}
+
+    def ops_per_cycle(self) -> dict[str, int]:
+        """Integer operations of one control cycle without a hop (worst case: a decimation cycle).
+
+        Counted analytically per kernel: input checks and band selection (compares), the
+        FIR output (one MAC per tap, a rounding shift and a saturation), the segment store
+        and the half-segment speed sum (adds). ``avg_total`` spreads the FIR over the D
+        cycles of one output (with the smallest D of the plan: the worst average).
+        """
+        taps = max(len(v) for v in self._rom.fir_q15.values())
+        d_min = min(b.decimation for b in self._bands)
+        cmp_ = 6 + 2 * 2
+        mac = taps
+        add = 4
+        shift = 2
+        total = cmp_ + mac + add + shift
+        avg = cmp_ + add + (mac + shift) // d_min + 1
+        return {"mac": mac, "add": add, "shift": shift, "cmp": cmp_, "total": total, "avg_total": avg}
+
+    def ops_per_window(self) -> dict[str, int]:
+        """Integer operations of one hop (segment spectrum + window decision), worst case.
+
+        Per kernel, counted analytically: taper N MAC; block floating point N abs/compare +
+        N shifts; ``arm_rfft_q31`` of N real points = radix-4 complex FFT of N/2 points
+        ((N/8) log4(N/2) butterflies of 12 MAC and 22 add/shift each) plus the real split
+        (N/2 x 4 MAC + 4 add); power 2 MAC + 1 add per bin; mantissa packing 2 per bin;
+        Welch sum ``k_max`` x (shift + add) per bin; log2 by table 12 per bin; two fits of
+        8 per bin (centre, square, product, H subtraction) plus 8 levels x 8 for the costs;
+        a few hundred for speeds, divisions and the confirmation rule.
+        """
+        n, nb, k = self._n, self._nbins, self.config.k_max
+        half = n // 2
+        stages = (half.bit_length() - 1 + 1) // 2
+        bfly = (half // 4) * stages
+        fft_mac = 12 * bfly + 4 * half
+        fft_add = 22 * bfly + 4 * half
+        mac = n + fft_mac + 2 * nb + 2 * (2 * nb) + 8 * 4
+        add = fft_add + nb + k * nb + 2 * (4 * nb) + 8 * 4
+        shift = n + 2 * nb + k * nb + 2 * nb
+        cmp_ = n + nb + 10 * nb + 200
+        return {"mac": mac, "add": add, "shift": shift, "cmp": cmp_, "total": mac + add + shift + cmp_}

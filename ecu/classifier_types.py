@@ -1,0 +1,92 @@
+"""What the road classifiers return: :class:`ClassifierOutput` and the fault bits.
+
+Shared by the integer classifier (:mod:`ecu.classifier_q`) and its float reference
+(:mod:`ecu.classifier_float`), so back-to-back tests compare like with like.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: ``level`` when no level is known (ECU_Status.RoadLevel "unknown").
+LEVEL_UNKNOWN = 15
+#: ``error_q6`` when there is no estimate, and its saturation value (uint16).
+ERROR_Q6_NONE = 65535
+#: ``log_gd_q10`` when there is no estimate (int16 minimum; -32 decades, never physical).
+LOG_GD_Q10_NONE = -32768
+
+#: Speed zero, below ``speed_min_kmh``, above ``speed_max_kmh`` or not an integer.
+FAULT_SPEED_RANGE = 0x01
+#: An acceleration sample outside int16, at the int16 rails (a clipped sensor) or not an int.
+FAULT_ACC_RANGE = 0x02
+#: A missing sample (``acc_raw`` or the speed is None): the window restarted (stale data).
+FAULT_STALE = 0x04
+#: Fewer than ``k_min`` Welch segments since the last (re)start: no estimate yet (status).
+FAULT_FILLING = 0x08
+#: The segment speeds of the window spread more than ``speed_unsteady_pct`` (estimate made).
+FAULT_SPEED_UNSTEADY = 0x10
+#: The fit band has too few bins, or a bin had zero power: no estimate.
+FAULT_FIT = 0x20
+
+FAULT_NAMES = {
+    FAULT_SPEED_RANGE: "speed_range",
+    FAULT_ACC_RANGE: "acc_range",
+    FAULT_STALE: "stale",
+    FAULT_FILLING: "filling",
+    FAULT_SPEED_UNSTEADY: "speed_unsteady",
+    FAULT_FIT: "fit",
+}
+
+
+@dataclass(frozen=True)
+class ClassifierOutput:
+    """One classifier decision, produced when a hop completes (or the pipeline is stalled).
+
+    Attributes
+    ----------
+    level : int
+        Confirmed ISO level 0..7 (A..H) after the anti-chatter rule, or 15 (unknown).
+    error_q6 : int
+        Classifier cost (min over levels of the 101-point ISO cost, PHYSICS.md section 4) of
+        the second pass, LSB 2^-6, saturated at 65535 (also the value when no estimate).
+    log_gd_q10 : int
+        Estimated log10 Gd(n0) [decades of m^3], LSB 2^-10, int16: the ISO-slope line that
+        best matches the fitted line over the fit band, read at n0 = 0.1 cycles/m (the
+        quantity the cost compares with the classes, so level and estimate agree).
+        ``LOG_GD_Q10_NONE`` when there is no estimate.
+    first_pass_level : int
+        Level of the first pass (table of ``ClassifierConfig.first_pass_level``), 15 if none.
+    sensor : int
+        0 front axle, 1 body (ECU_Status.SensorUsed).
+    valid : bool
+        True when this window produced an estimate.
+    fault_bits : int
+        OR of the FAULT_* bits seen since the previous output.
+    raw_level : int
+        Second-pass argmin before the confirmation rule (15 if none).
+    n_segments : int
+        Welch segments averaged (0 if none).
+    band : int
+        Speed band index whose table was used (-1 if none).
+    """
+
+    level: int
+    error_q6: int
+    log_gd_q10: int
+    first_pass_level: int
+    sensor: int
+    valid: bool
+    fault_bits: int
+    raw_level: int = LEVEL_UNKNOWN
+    n_segments: int = 0
+    band: int = -1
+
+    @property
+    def log_gd(self) -> float:
+        """``log_gd_q10`` in decades (NaN when there is no estimate); for logs and tests."""
+        return float("nan") if self.log_gd_q10 == LOG_GD_Q10_NONE else self.log_gd_q10 / 1024.0
+
+    @property
+    def error(self) -> float:
+        """``error_q6`` as a cost (NaN when there is no estimate); for logs and tests."""
+        return float("nan") if not self.valid else self.error_q6 / 64.0
