@@ -64,9 +64,9 @@ def run(args: argparse.Namespace) -> int:
                        max_bad_commands=args.max_bad_commands)
     hub = Hub(args.host, args.port, allow_non_loopback=args.allow_non_loopback, limits=limits)
     host, port = hub.bind()
-    print(f"listening on {host}:{port}", flush=True)
-    if args.port_file is not None:
+    if args.port_file is not None:  # first, so a parent that read stdout finds the file too
         _write_atomic(args.port_file, f"{port}\n")
+    print(f"listening on {host}:{port}", flush=True)
 
     def _on_signal(signum: int, _frame: object) -> None:
         hub.stop()

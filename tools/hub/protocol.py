@@ -90,6 +90,30 @@ def canonical_id(token: bytes) -> bytes:
     return canon
 
 
+#: ``send`` ID token -> ``b"< frame ID "``, filled by :func:`frame_head` (the hub's hot path
+#: looks here first; bounded like the ID cache)
+FRAME_HEADS: dict[bytes, bytes] = {}
+#: DLC token -> DLC
+DLC: Final = _DLC
+
+
+def frame_head(token: bytes) -> bytes:
+    """``b"< frame ID "`` for a ``send`` ID token, validated by :func:`canonical_id` and cached."""
+    head = b"< frame " + canonical_id(token) + b" "
+    if len(FRAME_HEADS) < _ID_CACHE_MAX:
+        FRAME_HEADS[token] = head
+    return head
+
+
+def send_error(tokens: list[bytes]) -> str:
+    """Why :func:`parse_send` rejects these tokens ("" if it does not)."""
+    try:
+        parse_send(tokens)
+    except ProtocolError as exc:
+        return str(exc)
+    return ""
+
+
 def parse_send(tokens: list[bytes]) -> tuple[bytes, bytes]:
     """Parse the tokens of ``< send ID DLC B0 .. >`` into ``(frame_id, hex_data)``.
 

@@ -406,26 +406,54 @@ class Hub:
             return
         if c.grace_until:
             c.grace_until = time.monotonic()  # it sent after rawmode: it has read the ok
-        lines: list[bytes] = []
-        stamp = b""
-        parse_send = protocol.parse_send
+        # Hot path: a raw-mode send becomes head + stamp + hex pairs + " >" appended to one
+        # parts list that is joined once per read, with no per-frame intermediate bytes.
+        parts: list[bytes] = []
+        n_frames = 0
+        stamp_sp = b""
+        heads = protocol.FRAME_HEADS
+        dlcs = protocol.DLC
+        hexpair = protocol.BYTE_HEX.__getitem__
+        raw = c.state == _RAW
         for piece in pieces:
-            if c.closed:
-                return
             tokens = piece.split()
-            if c.state == _RAW and len(tokens) >= 4 and tokens[1] == b"send" and tokens[0] == b"<":
-                try:
-                    frame_id, hex_data = parse_send(tokens)
-                except protocol.ProtocolError as exc:
-                    self._bad(c, str(exc))
+            if raw and len(tokens) >= 4 and tokens[1] == b"send" and tokens[0] == b"<":
+                head = heads.get(tokens[2])
+                if head is None:
+                    try:
+                        head = protocol.frame_head(tokens[2])
+                    except protocol.ProtocolError as exc:
+                        self._bad(c, str(exc))
+                        if c.closed:
+                            return
+                        continue
+                if len(tokens) != dlcs.get(tokens[3], -9) + 4:
+                    self._bad(c, protocol.send_error(tokens))
+                    if c.closed:
+                        return
                     continue
-                if not stamp:
-                    stamp = self._stamp()
-                lines.append(b"< frame " + frame_id + b" " + stamp + b" " + hex_data + b" >")
+                mark = len(parts)
+                if not stamp_sp:
+                    stamp_sp = self._stamp() + b" "
+                parts.append(head)
+                parts.append(stamp_sp)
+                try:
+                    parts.extend(map(hexpair, tokens[4:]))
+                except KeyError:
+                    del parts[mark:]
+                    self._bad(c, protocol.send_error(tokens))
+                    if c.closed:
+                        return
+                    continue
+                parts.append(b" >")
+                n_frames += 1
             else:
                 self._command(c, piece, tokens)
-        if lines and not c.closed:
-            self._fan_out(c, lines)
+                if c.closed:
+                    return
+                raw = c.state == _RAW
+        if n_frames:
+            self._fan_out(c, parts, n_frames)
 
     def _stamp(self) -> bytes:
         # hub-side wall-clock time, never decreasing (a clock step back would reorder logs)
@@ -435,9 +463,8 @@ class Hub:
         self._last_us = now_us
         return protocol.timestamp_text(now_us)
 
-    def _fan_out(self, sender: _Client, lines: list[bytes]) -> None:
-        blob = b"".join(lines)
-        n = len(lines)
+    def _fan_out(self, sender: _Client, parts: list[bytes], n: int) -> None:
+        blob = b"".join(parts)
         size = len(blob)
         st = self._stats
         st.frames_in += n
