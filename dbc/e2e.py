@@ -54,7 +54,11 @@ import dataclasses
 import enum
 from typing import NamedTuple
 
-import e2e.p11 as _p11
+try:
+    import e2e.p11 as _p11
+except ImportError as exc:  # e.g. a directory named "e2e" (tests/e2e with an __init__.py) shadowing it
+    raise ImportError("dbc.e2e needs the autosar-e2e package (import name 'e2e'); "
+                      f"'import e2e.p11' failed: {exc}") from exc
 
 from dbc import FRAME_IDS
 from dbc.errors import CodecError, DbcError
