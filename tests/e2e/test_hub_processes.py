@@ -174,3 +174,18 @@ def test_can_utils_log2long_reads_every_line(hub_log) -> None:
         assert fields[1] == "cdc0" and int(fields[2], 16) == f.arbitration_id
         assert fields[3] == f"[{len(f.data)}]"
         assert bytes.fromhex("".join(fields[4:4 + len(f.data)])) == f.data
+
+
+def test_bench_bus_runs_and_reports_lossless_rows(tmp_path: Path) -> None:
+    out_json = tmp_path / "bench.json"
+    out = subprocess.run([sys.executable, "-m", "tools", "bench", "bus", "--frames", "2000",
+                          "--round-trips", "100", "--repeat", "1", "--json", str(out_json)],
+                         capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert "RTT median ms" in out.stdout and "targets:" in out.stdout
+    rows = json.loads(out_json.read_text())["rows"]
+    assert [r["transport"].split()[0] for r in rows] == ["python-can", "SIL", "SIL", "SIL"]
+    for r in rows:
+        assert r["lossless"] and r["received"] == 2000 and r["frames_per_s"] > 0
+        assert r["median_ms"] > 0 and r["p99_ms"] >= r["median_ms"]
+    assert "drops: none" in out.stdout

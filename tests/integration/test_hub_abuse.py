@@ -309,3 +309,39 @@ def test_loopback_hosts_pass_the_check(host: str) -> None:
 def test_limits_are_validated_naming_the_field(field: str, value: object) -> None:
     with pytest.raises(HubConfigError, match=field):
         HubLimits(**{field: value})
+
+
+def test_python_can_clients_can_join_while_frames_flow() -> None:
+    """python-can reads the rawmode '< ok >' with one recv(256) and compares it exactly: a
+    frame in the same read breaks its constructor. The hub holds frames to a new client
+    briefly (HubLimits.rawmode_grace_s), so joining a busy bus works."""
+    with Hub("127.0.0.1", 0) as hub:
+        with RawClient(hub.host, hub.port) as noisy:
+            noisy.handshake()
+            drain = _Drain(noisy)
+            drain.start()
+            stop = threading.Event()
+
+            def chatter() -> None:
+                i = 0
+                while not stop.is_set():
+                    noisy.send_frame(0x123, i.to_bytes(4, "little"))
+                    i += 1
+                    time.sleep(0.0002)
+
+            t = threading.Thread(target=chatter, daemon=True)
+            t.start()
+            buses = []
+            try:
+                for _ in range(15):
+                    buses.append(can.Bus(interface="socketcand", host=hub.host, port=hub.port,
+                                         channel="cdc0"))
+                for b in buses:
+                    m = b.recv(2)
+                    assert m is not None and m.arbitration_id == 0x123
+            finally:
+                stop.set()
+                t.join(5)
+                for b in buses:
+                    b.shutdown()
+                drain.stop()

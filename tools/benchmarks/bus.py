@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
@@ -36,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="frames per throughput run (default 100000)")
     parser.add_argument("--round-trips", type=int, default=3000,
                         help="measured round trips per latency run (default 3000)")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="latency runs per variant, samples pooled (default 3): a shared "
+                             "machine's scheduler noise then moves the median less")
     parser.add_argument("--json", type=Path, metavar="FILE", help="also write the figures as JSON")
     parser.add_argument("--check", action="store_true",
                         help="exit 1 if a target (>= 30000 frames/s lossless, median round trip "
@@ -115,27 +119,38 @@ def _start_hub_process() -> tuple[Any, int]:
     return proc, int(line.rsplit(":", 1)[1])
 
 
-def _hub_rows(port: int, frames: int, round_trips: int) -> list[dict[str, Any]]:
+def _hub_rows(port: int, frames: int, round_trips: int, repeat: int) -> list[dict[str, Any]]:
     from tools.hub.peers import launch
 
-    rows = []
     variants = [("python-can, tcp_tune (open_bus)", ["--client", "python-can", "--tcp-tune", "1"]),
                 ("python-can, default", ["--client", "python-can", "--tcp-tune", "0"]),
                 ("raw sockets", ["--client", "raw"])]
+    rows = []
     for label, client in variants:
-        print(f"bench bus: hub, {label} ...", file=sys.stderr, flush=True)
+        print(f"bench bus: hub throughput, {label} ...", file=sys.stderr, flush=True)
         sink, source = launch("127.0.0.1", port, [
             ["sink", "--index", "0", "--count", str(frames), *client],
             ["source", "--index", "1", "--count", str(frames), *client]], timeout_s=120)
-        echo, ping = launch("127.0.0.1", port, [
-            ["echo", "--index", "0", *client],
-            ["ping", "--index", "1", "--count", str(round_trips), *client]], timeout_s=120)
         rows.append({"transport": "SIL hub (2 processes)", "client": label, "frames": frames,
                      "received": sink.get("received", 0),
                      "lossless": bool(sink.get("ok")) and source.get("returncode") == 0,
-                     "frames_per_s": sink.get("frames_per_s", 0.0),
-                     "median_ms": ping.get("median_ms"), "p99_ms": ping.get("p99_ms"),
-                     "lost_round_trips": ping.get("lost"), "echo_ok": echo.get("ok")})
+                     "frames_per_s": sink.get("frames_per_s", 0.0), "round_trips": 0,
+                     "lost_round_trips": 0, "_rtt": []})
+    # latency runs interleaved across variants, so load from elsewhere hits them alike
+    for rep in range(repeat):
+        for row, (label, client) in zip(rows, variants):
+            print(f"bench bus: hub round trips {rep + 1}/{repeat}, {label} ...", file=sys.stderr,
+                  flush=True)
+            _, ping = launch("127.0.0.1", port, [
+                ["echo", "--index", "0", *client],
+                ["ping", "--index", "1", "--count", str(round_trips), "--samples", *client]],
+                timeout_s=120)
+            row["_rtt"] += ping.get("rtt_ns", [])
+            row["lost_round_trips"] += ping.get("lost", round_trips)
+    for row in rows:
+        rtt = row.pop("_rtt")
+        row["round_trips"] = len(rtt)
+        row.update(_percentiles(rtt))
     return rows
 
 
@@ -157,15 +172,15 @@ def run(args: argparse.Namespace) -> int:
 
     from tools.errors import UsageError
 
-    if args.frames < 1000 or args.round_trips < 100:
-        raise UsageError("--frames must be >= 1000 and --round-trips >= 100")
+    if args.frames < 1000 or args.round_trips < 100 or args.repeat < 1:
+        raise UsageError("--frames must be >= 1000, --round-trips >= 100, --repeat >= 1")
     logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
     print("bench bus: python-can virtual (in-process) ...", file=sys.stderr, flush=True)
     rows = [{"transport": "python-can virtual (1 process)", "client": "python-can",
              **_virtual(args.frames, args.round_trips)}]
     proc, port = _start_hub_process()
     try:
-        rows += _hub_rows(port, args.frames, args.round_trips)
+        rows += _hub_rows(port, args.frames, args.round_trips, args.repeat)
     finally:
         import signal
 
@@ -178,6 +193,9 @@ def run(args: argparse.Namespace) -> int:
     hub_summary = err.strip().splitlines()[-1] if err.strip() else ""
     print(_table(rows))
     print(hub_summary)
+    load = os.getloadavg()
+    print(f"{os.cpu_count()} CPUs, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} "
+          f"(other work on the machine widens p99 most)")
     main = rows[1]
     ok_tp = all(r["lossless"] and r["frames_per_s"] >= TARGET_FRAMES_PER_S for r in rows[1:])
     ok_rtt = main["median_ms"] is not None and main["median_ms"] <= TARGET_MEDIAN_RTT_MS

@@ -213,7 +213,8 @@ def _ping(peer: Any, args: argparse.Namespace) -> dict[str, Any]:
     peer.send(STOP_ID, b"")
     rtt_ns.sort()
     q = statistics.quantiles(rtt_ns, n=100) if len(rtt_ns) > 1 else [0.0] * 99
-    return {"round_trips": len(rtt_ns), "lost": lost,
+    extra = {"rtt_ns": rtt_ns} if args.samples else {}
+    return {"round_trips": len(rtt_ns), "lost": lost, **extra,
             "median_ms": statistics.median(rtt_ns) / 1e6 if rtt_ns else None,
             "p99_ms": q[98] / 1e6, "ok": lost == 0}
 
@@ -281,6 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--count", type=int, default=1000, help="frames to send / round trips")
     p.add_argument("--expect", type=int, default=0, help="exchange: frames expected from others")
     p.add_argument("--warmup", type=int, default=200, help="ping: round trips not measured")
+    p.add_argument("--samples", action="store_true", help="ping: include every round trip (ns)")
     p.add_argument("--client", choices=("python-can", "raw"), default="python-can")
     p.add_argument("--tcp-tune", type=lambda s: s == "1", default=None, metavar="0|1",
                    help="python-can socketcand tcp_tune (default: what open_bus picks)")

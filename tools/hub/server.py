@@ -211,6 +211,9 @@ class Hub:
         if self._listener is not None:
             return self._host, self._port
         infos = socket.getaddrinfo(self._host, self._port, type=socket.SOCK_STREAM)
+        # IPv4 first: python-can's socketcand client only speaks AF_INET, so "localhost"
+        # bound as ::1 would be unreachable for it
+        infos.sort(key=lambda info: info[0] != socket.AF_INET)
         family, _, _, _, sockaddr = infos[0]
         lsock = socket.socket(family, socket.SOCK_STREAM)
         try:
