@@ -57,14 +57,39 @@ class ClassifierLike(Protocol):
 
 
 def build_classifier(config: EcuConfig, tables: Any) -> ClassifierLike:
-    """The integer classifier for ``tables`` with the sensor of ``config``."""
+    """The integer classifier for ``tables`` (:class:`ecu.transfer_tables.TransferTables`).
+
+    The classifier settings are the ones stored with the tables for the sensor of
+    ``config.classifier_sensor`` (a calibration is only valid for the front end it was made
+    with); the classifier checks the match and raises
+    :class:`ecu.errors.CalibrationError` otherwise.
+
+    Raises
+    ------
+    ConfigError
+        ``tables`` is None (the app reads no files: the caller loads the tables).
+    CalibrationError
+        The tables have no entry for the sensor or do not fit the classifier.
+    """
     import dataclasses
 
     from ecu.classifier_config import ClassifierConfig
     from ecu.classifier_q import RoadClassifierQ
 
-    base = getattr(tables, "classifier_config", None) or ClassifierConfig()
-    ccfg = dataclasses.replace(base, sensor=config.classifier_sensor)
+    if tables is None:
+        raise ConfigError("EcuApp needs transfer tables (ecu.transfer_tables.load_transfer_tables()) "
+                          "or a classifier")
+    sensor = config.classifier_sensor
+    stored = getattr(tables, "sensors", {}).get(sensor)
+    if stored is not None:
+        names = {f.name for f in dataclasses.fields(ClassifierConfig)}
+        kw = {k: v for k, v in dict(stored.classifier).items() if k in names}
+        if isinstance(kw.get("band_centres_kmh"), list):
+            kw["band_centres_kmh"] = tuple(kw["band_centres_kmh"])
+        kw["sensor"] = sensor
+        ccfg = ClassifierConfig(**kw)
+    else:
+        ccfg = ClassifierConfig(sensor=sensor)
     return RoadClassifierQ(ccfg, tables)
 
 
@@ -355,7 +380,8 @@ class EcuApp:
             self.faults["internal"] += 1
         return out
 
-    def memory_bytes(self) -> dict[str, int]:
+    @classmethod
+    def memory_bytes(cls) -> dict[str, int]:
         """RAM/ROM of the app layer in a C port: receivers, latest values, counters.
 
         Per input message: E2E state (state, reference counter, window of 8 statuses as
