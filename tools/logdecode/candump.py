@@ -17,11 +17,13 @@ from pathlib import Path
 from typing import BinaryIO, Iterator
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from tools.logdecode.frames import CLASSIC, ERROR, FD, REMOTE, FrameBlock
 
-#: bytes read per chunk: ~330 000 lines of python-can output, ~100 MB of peak working memory
-CHUNK_BYTES = 16 * 1024 * 1024
+#: bytes read per chunk: ~85 000 lines of python-can output, ~25 MB of working arrays; larger
+#: chunks are slower (fresh memory is page-faulted in for every chunk, caches miss)
+CHUNK_BYTES = 4 * 1024 * 1024
 #: malformed lines kept (with their text) per chunk for the report
 MAX_MALFORMED_KEPT = 5
 #: longest timestamp text accepted
@@ -38,8 +40,6 @@ for _i, _c in enumerate(b"0123456789"):
 for _i, _c in enumerate(b"abcdef"):
     _HEXVAL[_c] = 10 + _i
     _HEXVAL[_c - 32] = 10 + _i
-_IS_DIGIT = np.zeros(256, dtype=bool)
-_IS_DIGIT[48:58] = True
 
 _LINE_RE = re.compile(
     rb"^\((\d{1,20}\.\d{1,12})\)\s+(\S+)\s+([0-9A-Fa-f]{1,8})#(\S*)(?:\s+([RT]))?$"
@@ -57,10 +57,24 @@ def _first_at_or_after(positions: np.ndarray, points: np.ndarray, limit: np.ndar
     return pos, found & (pos < limit)
 
 
-def _gather(buf: np.ndarray, base: np.ndarray, width: int) -> np.ndarray:
-    idx = base[:, None] + np.arange(width, dtype=np.int64)[None, :]
-    np.clip(idx, 0, buf.size - 1, out=idx)
-    return buf[idx]
+#: bytes of zero padding before and after a chunk, so every window stays inside the buffer
+_PAD_FRONT, _PAD_BACK = 16, 64
+#: window widths: "(" + timestamp + ")" + " "; " " + up to 8 ID digits; data + " R" + "\n"
+_W_TS, _W_ID, _W_DATA = 24, 9, 20
+#: payload masks by length in bytes, and ID masks by number of hex digits
+_DLC_MASK = np.array([(1 << (8 * k)) - 1 for k in range(9)], dtype=np.uint64)
+_ID_MASK = np.array([(1 << (4 * k)) - 1 for k in range(9)], dtype=np.uint32)
+#: two ASCII hex digits read as a little-endian uint16 -> byte value, 0xFFFF if not hex
+_HEX_PAIR = np.full(65536, 0xFFFF, dtype=np.uint16)
+_DATA_PAIRS = 9  # 8 data bytes and the terminator
+_TS_CLASS = np.full(256, 2, dtype=np.uint8)  # 0 digit, 1 point, 2 anything else
+_TS_CLASS[48:58] = 0
+_TS_CLASS[_DOT] = 1
+
+
+def _windows(buf: np.ndarray, base: np.ndarray, width: int) -> np.ndarray:
+    # a row gather from a strided view copies `width` bytes per line without an index matrix
+    return sliding_window_view(buf, width)[base]
 
 
 def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
@@ -79,79 +93,84 @@ def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
     n_lines : int
         Lines in ``buf``.
     """
-    nl = np.flatnonzero(buf == _NL)
+    pb = np.zeros(buf.size + _PAD_FRONT + _PAD_BACK, dtype=np.uint8)
+    pb[_PAD_FRONT:_PAD_FRONT + buf.size] = buf
+    nl = np.flatnonzero(pb == _NL)
     n = nl.size
     starts = np.empty(n, dtype=np.int64)
     if n:
-        starts[0] = 0
+        starts[0] = _PAD_FRONT
         starts[1:] = nl[:-1] + 1
     ends = nl.astype(np.int64)
-    ends -= (ends > starts) & (buf[ends - 1] == _CR)
+    ends -= pb[ends - 1] == _CR  # an empty line's previous byte is "\n" or padding, never CR
+    hpos, ok = _first_at_or_after(np.flatnonzero(pb == _HASH), starts, ends)
 
-    hpos, ok = _first_at_or_after(np.flatnonzero(buf == _HASH), starts, ends)
-    spaces = np.flatnonzero(buf == _SP)
-    if spaces.size:
-        si = np.searchsorted(spaces, hpos)
-        sp_before = spaces[np.maximum(si - 1, 0)]
-        ok &= (si > 0) & (sp_before > starts)
-        sp_after = spaces[np.minimum(si, spaces.size - 1)]
-        has_after = (si < spaces.size) & (sp_after < ends)
-        data_end = np.where(has_after, sp_after, ends)
+    # "(" digits "." digits ")" " ": the ")" is the first in the window
+    tsw = _windows(pb, starts, _W_TS)
+    rp = np.argmax(tsw == _RPAREN, axis=1)
+    ok &= (tsw[:, 0] == _LPAREN) & (rp >= 4)
+    ok &= (pb[starts + rp + 1] == _SP) & (pb[starts + rp - 1] != _DOT)
+    ok &= (tsw[:, 1] - np.uint8(48)) <= 9
+    rp0 = int(rp[0]) if n else 0
+    if n and rp0 >= 4 and np.all(rp == rp0):
+        # one timestamp width (the usual case): check the digits column-wise, with the point
+        # in the first line's column
+        sub = tsw[:, 1:rp0]
+        good = (sub - np.uint8(48)) <= 9
+        dots = np.flatnonzero(sub[0] == _DOT)
+        col = int(dots[0]) if dots.size else 0
+        good[:, col] = sub[:, col] == _DOT
+        ok &= good.all(axis=1)
     else:
-        ok[:] = False
-        sp_before = data_end = ends
-    trailer = ends - data_end
-    direction = buf[np.minimum(data_end + 1, buf.size - 1)]
-    ok &= (trailer == 0) | ((trailer == 2) & ((direction == _R) | (direction == _T)))
+        cls = _TS_CLASS[tsw]
+        pos = np.arange(_W_TS)[None, :]
+        inside = (pos >= 1) & (pos < rp[:, None])
+        ok &= np.count_nonzero((cls == 1) & inside, axis=1) == 1
+        ok &= ~np.any((cls == 2) & inside, axis=1)
 
-    rpos, has_rp = _first_at_or_after(np.flatnonzero(buf == _RPAREN), starts, ends)
-    ok &= has_rp & (buf[starts] == _LPAREN) & (rpos + 1 < sp_before)
-    ok &= buf[np.minimum(rpos + 1, buf.size - 1)] == _SP
-    ts_len = rpos - starts - 1
-    ok &= (ts_len >= 3) & (ts_len <= MAX_TS_CHARS)
+    # ID: the hex digits right before "#", preceded by a space
+    base = np.maximum(hpos - _W_ID, 0)
+    idn = _HEXVAL[_windows(pb, base, _W_ID)]
+    id_len = np.argmax(idn[:, ::-1] > 15, axis=1)
+    ok &= (id_len >= 1) & (pb[hpos - id_len - 1] == _SP)
+    ok &= starts + rp + 1 < hpos - id_len - 1  # a non-empty channel name between the spaces
+    idb = np.ascontiguousarray((idn[:, 1:9:2] << 4) | idn[:, 2:9:2])
+    can_id = (idb.view(">u4").reshape(n) & _ID_MASK[np.minimum(id_len, 8)]).astype(np.int64)
 
-    id_len = hpos - sp_before - 1
-    data_len = data_end - hpos - 1
-    ok &= (id_len >= 1) & (id_len <= 8) & (data_len >= 0) & (data_len <= 16) & (data_len % 2 == 0)
-
-    ts_width = int(ts_len[ok].max()) if ok.any() else 17
-    ts_win = _gather(buf, starts + 1, ts_width)
-    ts_mask = np.arange(ts_width)[None, :] < ts_len[:, None]
-    is_dot = (ts_win == _DOT) & ts_mask
-    ts_good = np.all(_IS_DIGIT[ts_win] | is_dot | ~ts_mask, axis=1) & (is_dot.sum(axis=1) == 1)
-    ok &= ts_good & _IS_DIGIT[buf[np.minimum(starts + 1, buf.size - 1)]]
-    ok &= _IS_DIGIT[buf[np.maximum(rpos - 1, 0)]]
-
-    id_nib = _HEXVAL[_gather(buf, hpos - 8, 8)]
-    id_mask = np.arange(8)[None, :] >= (8 - id_len)[:, None]
-    ok &= ~np.any((id_nib > 15) & id_mask, axis=1)
-    id_nib = np.where(id_mask, id_nib, 0).astype(np.int64)
-    can_id = np.zeros(n, dtype=np.int64)
-    for j in range(8):
-        can_id |= id_nib[:, j] << (4 * (7 - j))
-
-    d_nib = _HEXVAL[_gather(buf, hpos + 1, 16)]
-    d_mask = np.arange(16)[None, :] < data_len[:, None]
-    ok &= ~np.any((d_nib > 15) & d_mask, axis=1)
-    d_nib = np.where(d_mask, d_nib, 0)
-    data = np.ascontiguousarray((d_nib[:, 0::2] << 4) | d_nib[:, 1::2])
-    payload = data.view("<u8").reshape(n).astype(np.uint64)
+    # data: pairs of hex digits (one 16-bit table lookup each), then the line end or " R"/" T"
+    pairs = _HEX_PAIR[_windows(pb, hpos + 1, 2 * _DATA_PAIRS).view("<u2")]
+    bad = pairs > 255
+    nbytes = np.argmax(bad, axis=1)
+    data_end = hpos + 1 + 2 * nbytes
+    direction = pb[data_end + 1]
+    ok &= bad[np.arange(n), nbytes] & (nbytes <= 8)
+    ok &= (data_end == ends) | ((data_end + 2 == ends) & (pb[data_end] == _SP)
+                                & ((direction == _R) | (direction == _T)))
+    data = pairs[:, :8].astype(np.uint8)
+    dlc = np.minimum(nbytes, 8).astype(np.int16)
+    payload = data.view("<u8").reshape(n) & _DLC_MASK[dlc]
 
     ext = id_len > 3
     key = can_id | (ext.astype(np.int64) << 31)
     kind = np.where(ext & ((can_id & _CAN_ERR_FLAG) != 0), ERROR, CLASSIC).astype(np.uint8)
-    dlc = (data_len // 2).astype(np.int16)
-    ts_text = np.where(ts_mask, ts_win, 0).astype(np.uint8)
+    ts_len = rp - 1
+    widths = ts_len[ok]
+    ts_width = int(widths.max()) if widths.size else 17
+    if widths.size and widths.min() == ts_width:  # the usual case: one timestamp width
+        ts_text = np.ascontiguousarray(tsw[:, 1:1 + ts_width])
+    else:
+        ts_text = np.where(np.arange(ts_width)[None, :] < ts_len[:, None],
+                           tsw[:, 1:1 + ts_width], 0).astype(np.uint8)
 
     keep = ok.copy()
     malformed: list[tuple[int, str]] = []
     n_malformed = 0
     slow = np.flatnonzero(~ok)
     if slow.size:
-        raw = buf.tobytes() if slow.size > 64 else None
+        raw = pb.tobytes() if slow.size > 64 else None
         for i in slow:
             s, e = int(starts[i]), int(ends[i])
-            line = raw[s:e] if raw is not None else buf[s:e].tobytes()
+            line = raw[s:e] if raw is not None else pb[s:e].tobytes()
             parsed = _parse_line_slow(line)
             if parsed is None:
                 if line.strip():
@@ -234,3 +253,13 @@ def iter_blocks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES
         yield block, len(data)
         if eof:
             return
+
+
+def _init_hex_pair() -> None:
+    hexchars = b"0123456789abcdefABCDEF"
+    for hi in hexchars:
+        for lo in hexchars:
+            _HEX_PAIR[hi | (lo << 8)] = (_HEXVAL[hi] << 4) | _HEXVAL[lo]
+
+
+_init_hex_pair()

@@ -70,6 +70,8 @@ class CsvEncoder:
         self._block_widths = [int(w.sum()) for w in self._field_widths]
         self._n_signal_cols = sum(len(p.signals) for p in plans)
         self._carry: list[np.ndarray | None] = [None] * len(plans)
+        # the text of every raw value of a short signal, so formatting is one row gather
+        self._tables = [[_text_table(sig) for sig in p.signals] for p in plans]
 
     @property
     def columns(self) -> list[str]:
@@ -92,17 +94,22 @@ class CsvEncoder:
         n = payload.shape[0]
         out = np.zeros((n, self._block_widths[m]), dtype=np.uint8)
         be = payload.byteswap() if any(s.big_endian for s in plan.signals) else None
-        raws = {s.name: extract_raw(payload, be, s) for s in plan.signals}
+        mux_names = {s.mux_signal for s in plan.signals if s.mux_signal is not None}
+        raws = {s.name: extract_raw(payload, be, s) for s in plan.signals if s.name in mux_names}
         col = 0
-        for s, w in zip(plan.signals, self._field_widths[m]):
+        for s, w, table in zip(plan.signals, self._field_widths[m], self._tables[m]):
             out[:, col] = COMMA
             slot = out[:, col + 1:col + w]
-            raw = raws[s.name]
-            if s.exact:  # exact: the scaled values fit in int64 (or raw is the uint64 value)
+            if table is not None:
+                src = be if s.big_endian else payload
+                bits = (src >> np.uint64(s.shift)) & np.uint64((1 << s.length) - 1)
+                slot[:] = table[bits.astype(np.intp)]
+            elif s.exact:  # exact: the scaled values fit in int64 (or raw is the uint64 value)
+                raw = extract_raw(payload, be, s)
                 vals = raw * np.int64(s.mult) + np.int64(s.add) if (s.mult != 1 or s.add) else raw
                 write_fixed(slot, vals, s.int_digits, s.frac_digits)
             else:
-                write_repr(slot, physical_float(raw, s))
+                write_repr(slot, physical_float(extract_raw(payload, be, s), s))
             if s.mux_signal is not None and s.mux_signal in raws:
                 absent = ~np.isin(raws[s.mux_signal], np.asarray(s.mux_ids, dtype=np.int64))
                 slot[absent] = PAD
@@ -242,6 +249,25 @@ class CsvEncoder:
             col += raw_w
         mat[:, col] = NEWLINE
         return mat
+
+
+#: signals up to this many bits are formatted through a table of all their raw values
+TABLE_MAX_BITS = 16
+
+
+def _text_table(sig) -> np.ndarray | None:
+    """(2**length, width) text of every raw bit pattern of a short exact signal, else None."""
+    if not sig.exact or sig.length > TABLE_MAX_BITS:
+        return None
+    bits = np.arange(1 << sig.length, dtype=np.uint64)
+    raw = bits.view(np.int64).copy()
+    if sig.signed:
+        sign = np.int64(1 << (sig.length - 1))
+        raw = (raw ^ sign) - sign
+    table = np.zeros((bits.size, sig.width), dtype=np.uint8)
+    write_fixed(table, raw * np.int64(sig.mult) + np.int64(sig.add), sig.int_digits,
+                sig.frac_digits)
+    return table
 
 
 def _count(values: np.ndarray) -> dict[int, int]:

@@ -1,12 +1,16 @@
 """``decode_log``: a CAN log decoded with a DBC into CSV, chunk by chunk.
 
-Memory stays bounded by the chunk size (16 MB of log text at a time, about 100 MB of
-working arrays), so hour-long logs (~6 M frames, ~300 MB) decode in one pass.
+Memory stays bounded by the chunk size (4 MB of log text at a time, a few tens of MB of
+working arrays and at most two CSV chunks queued for writing), so hour-long logs (~6 M
+frames, ~300 MB) decode in one pass. Writing runs in a background thread, overlapping the
+next chunk's computation (file writes release the GIL).
 """
 
 from __future__ import annotations
 
+import queue
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -211,8 +215,10 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
 
     own = not hasattr(out, "write")
     sink = open(out, "wb") if own else out
+    writer = None
     try:
         sink.write(encoder.header())
+        writer = _BackgroundWriter(sink)
         if _is_candump(path):
             stream = open_log(path)
             blocks = iter_blocks(stream, chunk_bytes)
@@ -226,7 +232,7 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
                     raise LogReadError(f"{path}:{line_no}: malformed line {text[:80]!r}")
                 text, counts = encoder.encode(block)
                 if len(text):
-                    sink.write(text)
+                    writer.put(text)
                 _merge(stats, counts, block, plans, names)
                 if stats.frames == 0 and stats.malformed_lines:
                     line_no, text = stats.malformed_examples[0]
@@ -242,13 +248,53 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
         finally:
             if stream is not None:
                 stream.close()
+        writer.close()
+        writer = None
     finally:
+        if writer is not None:  # an error above: stop the thread, keep the first error
+            try:
+                writer.close()
+            except Exception:
+                pass
         if own:
             sink.close()
         else:
             sink.flush()
     stats.elapsed_s = time.perf_counter() - t0
     return stats
+
+
+class _BackgroundWriter:
+    """Writes byte chunks to a binary file in a thread; errors surface on put/close."""
+
+    def __init__(self, sink: BinaryIO, depth: int = 2) -> None:
+        self._sink = sink
+        self._q: queue.Queue = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="csv-writer", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            item = self._q.get()
+            if item is None:
+                return
+            if self._error is None:
+                try:
+                    self._sink.write(item)
+                except BaseException as exc:  # re-raised in the caller's thread
+                    self._error = exc
+
+    def put(self, data) -> None:
+        if self._error is not None:
+            raise self._error
+        self._q.put(data)
+
+    def close(self) -> None:
+        self._q.put(None)
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
 
 
 def _merge(stats: DecodeStats, counts, block: FrameBlock, plans, names) -> None:
