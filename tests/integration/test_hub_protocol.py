@@ -221,3 +221,44 @@ def test_parse_and_format_round_trip_through_python_can(extended: bool, ident: i
     back = convert_ascii_message_to_can_message(line.decode())
     assert (back.arbitration_id, back.is_extended_id, bytes(back.data)) == (ident, extended, data)
     assert round(back.timestamp * 1e6) == pytest.approx(t_us, abs=1)
+
+
+def _random_send(rng) -> bytes:
+    """A send command that is well formed most of the time and subtly wrong otherwise."""
+    good = [f"{rng.randrange(0x800):x}", f"{rng.randrange(0x800):03X}", f"{rng.randrange(1 << 29):08x}"]
+    ident = rng.choice(good * 6 + ["800", "1FFFFFFFF", "0x1", "g1", "12345"])
+    n = rng.randrange(9)
+    dlc = rng.choice([str(n)] * 8 + ["9", "a", str((n + 1) % 9)])
+    data = [rng.choice([f"{b:x}", f"{b:02X}", f"{b:X}"]) for b in rng.randbytes(n)]
+    if rng.random() < 0.05:
+        data.append(rng.choice(["zz", "100", "-1"]))
+    return f"< send {ident} {dlc} {' '.join(data)} >".replace("  ", " ").encode()
+
+
+def test_hub_fast_path_agrees_with_parse_send(hub: Hub, clients: list[RawClient]) -> None:
+    """The hub's inlined hot path and the reference parser accept and spell the same frames."""
+    import random
+
+    rng = random.Random(11)
+    cmds = [_random_send(rng) for _ in range(400)]
+    expected: list[bytes] = []
+    n_bad = 0
+    for cmd in cmds:
+        try:
+            frame_id, hex_data = protocol.parse_send(cmd[:-1].split())
+            expected.append(frame_id + b" " + hex_data)
+        except protocol.ProtocolError:
+            n_bad += 1
+    assert 20 < n_bad < 200 and len(expected) > 200  # the generator exercises both sides
+    limits = HubLimits(rawmode_grace_s=0.0, max_bad_commands=10_000)
+    with Hub("127.0.0.1", 0, limits=limits) as h:
+        tx = RawClient(h.host, h.port).handshake()
+        rx = RawClient(h.host, h.port).handshake()
+        clients += [tx, rx]
+        assert h.wait_for_clients(2)
+        tx.send(b"".join(cmds))
+        got = [ln.split() for ln in rx.read_elements(len(expected), 5)]
+        assert [g[2] + b" " + (g[4] if len(g) == 6 else b"") for g in got] == expected
+        errors = tx.read_elements(n_bad, 5)
+        assert all(e.startswith(b"< error ") for e in errors)
+        assert h.stats().bad_commands == n_bad

@@ -321,7 +321,10 @@ class Hub:
             for key, mask in sel.select(timeout):
                 obj = key.data
                 if obj is _LISTENER:
-                    self._accept()
+                    try:
+                        self._accept()
+                    except Exception:  # keep serving the clients already there
+                        log.exception("SIL hub: internal error accepting a client")
                 elif obj is _WAKE:
                     try:
                         self._wake_r.recv(4096)  # type: ignore[union-attr]
@@ -573,7 +576,11 @@ class Hub:
         dirty, self._dirty = self._dirty, set()
         for c in dirty:
             if not c.closed and not c.blocked and not c.grace_until:
-                self._flush(c)
+                try:
+                    self._flush(c)
+                except Exception:  # a bug must cost one client, not the bus
+                    log.exception("SIL hub: internal error writing to %s", c.peer)
+                    self._drop(c, "internal_error")
 
     def _flush(self, c: _Client) -> None:
         out = c.out
