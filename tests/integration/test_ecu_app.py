@@ -258,3 +258,31 @@ def test_classifier_exception_is_contained() -> None:
     app = EcuApp(EcuConfig(), classifier=Broken())
     out = app.step(0, FakePlant().cycle_frames())
     assert app.faults["internal"] == 1 and isinstance(out, list)
+
+
+def test_with_the_real_integer_classifier() -> None:
+    """The app drives RoadClassifierQ (flat H tables: the content does not matter here)."""
+    import numpy as np
+
+    from ecu.classifier_calib import assemble_tables
+    from ecu.classifier_config import ClassifierConfig, band_plan
+    from ecu.classifier_q import RoadClassifierQ
+
+    ccfg = ClassifierConfig()
+    h = {("axle", b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1) for b in band_plan(ccfg) for lvl in range(8)}
+    tables = assemble_tables({"axle": ccfg}, h, {}, {})
+    app = EcuApp(EcuConfig(), tables)
+    assert isinstance(app.classifier, RoadClassifierQ)
+    plant = FakePlant()
+    rng = np.random.default_rng(4)
+    outs = []
+    for k in range(5500):  # k_min = 3 segments of 512 at D = 4: ~4100 cycles to the first estimate
+        a = rng.integers(-800, 800, 2)
+        b = rng.integers(-200, 200, 3)
+        outs.append(app.step(k * CYCLE_NS, plant.cycle_frames(axle=(int(a[0]), int(a[1])),
+                                                             body=tuple(int(x) for x in b))))
+    assert app.faults["internal"] == 0
+    assert app.last_classifier is not None and app.last_classifier.valid
+    st = [_decode(f) for o in outs for f in o if f.can_id == dbc.FRAME_IDS[dbc.MSG_ECU_STATUS]]
+    assert st[-1]["RoadLevel"] == app.last_classifier.level
+    assert st[-1]["LogGdEstimate"] == app.last_classifier.log_gd_q10
