@@ -13,6 +13,7 @@ Comfort ``Jacc = rms(y3'') + rms(th'')`` (PHYSICS.md section 5) on class C at 50
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -73,13 +74,14 @@ def _run_true_state_law(law, q1: np.ndarray, q2: np.ndarray) -> float:
 
 
 def run_ecu_closed_loop(cfg: EcuConfig, q1: np.ndarray, q2: np.ndarray, seed: int, level: int = LEVEL_C,
-                        sigma_mps2: float = SENSOR_SIGMA_MPS2, valve_tau_s: float = VALVE_TAU_S) -> float:
+                        sigma_mps2: float = SENSOR_SIGMA_MPS2, valve_tau_s: float = VALVE_TAU_S,
+                        bias_mps2: float = 0.0) -> float:
     """Jacc of the plant driven by :class:`HybridControllerQ` on quantised sensor integers."""
     p = HalfCarPlant(NOMINAL, PLANT_DT_S)
     s = p.reset(float(q1[0]), float(q2[0]))
     ctrl = HybridControllerQ(cfg)
     rng = np.random.default_rng(10_000 + seed)
-    ax, bd = axle_config(sigma_mps2), body_config(sigma_mps2)
+    ax, bd = axle_config(sigma_mps2, bias_mps2), body_config(sigma_mps2, bias_mps2)
     steps_per_cycle = round(cfg.cycle_s / PLANT_DT_S)
     pending = [(cfg.failsafe_current_ma, cfg.failsafe_current_ma)] * TRANSPORT_DELAY_CYCLES
     cmd = pending[0]
@@ -103,16 +105,24 @@ def run_ecu_closed_loop(cfg: EcuConfig, q1: np.ndarray, q2: np.ndarray, seed: in
     return _jacc(a3, ath)
 
 
+#: an accelerometer offset (mounting tilt, sensor bias) on every channel [m/s^2]
+SENSOR_BIAS_MPS2 = 0.2
+
+
 @pytest.fixture(scope="module")
 def comfort_figures() -> dict[str, np.ndarray]:
-    passive, ref, ecu = [], [], []
+    passive, ref, ecu, ecu_bias, ecu_bias_no_block = [], [], [], [], []
     cfg = EcuConfig()
+    no_block = dataclasses.replace(cfg, velocity_dc_block_hz=0.0)
     for seed in SEEDS:
         q1, q2 = _road(seed)
         passive.append(_run_true_state_law(PassiveController(0.95).scalar_law(NOMINAL), q1, q2))
         ref.append(_run_true_state_law(HybridController(1.0).scalar_law(NOMINAL), q1, q2))
         ecu.append(run_ecu_closed_loop(cfg, q1, q2, seed))
-    return {"passive": np.array(passive), "ref": np.array(ref), "ecu": np.array(ecu)}
+        ecu_bias.append(run_ecu_closed_loop(cfg, q1, q2, seed, bias_mps2=SENSOR_BIAS_MPS2))
+        ecu_bias_no_block.append(run_ecu_closed_loop(no_block, q1, q2, seed, bias_mps2=SENSOR_BIAS_MPS2))
+    return {"passive": np.array(passive), "ref": np.array(ref), "ecu": np.array(ecu),
+            "ecu_bias": np.array(ecu_bias), "ecu_bias_no_block": np.array(ecu_bias_no_block)}
 
 
 def test_reference_reproduces_table4_gain(comfort_figures) -> None:
@@ -130,3 +140,15 @@ def test_ecu_keeps_the_comfort_gain_within_band(comfort_figures) -> None:
     assert gain_ref - COMFORT_GAIN_BAND <= gain_ecu <= gain_ref + COMFORT_GAIN_ABOVE_REF_MAX
     # on every seed the ECU beats passive clearly
     assert np.all(f["ecu"] < 0.9 * f["passive"])
+
+
+def test_dc_blocker_keeps_the_gain_with_a_sensor_offset(comfort_figures) -> None:
+    """With 0.2 m/s^2 offsets the default ECU stays in the band; without its DC blockers the
+    leaky integrators turn the offset into velocity errors and the gain falls out of it
+    (measured 0.206 vs 0.161)."""
+    f = comfort_figures
+    gain_ref = 1.0 - f["ref"].mean() / f["passive"].mean()
+    gain_bias = 1.0 - f["ecu_bias"].mean() / f["passive"].mean()
+    gain_no_block = 1.0 - f["ecu_bias_no_block"].mean() / f["passive"].mean()
+    assert gain_bias >= gain_ref - COMFORT_GAIN_BAND
+    assert gain_no_block < gain_ref - COMFORT_GAIN_BAND
