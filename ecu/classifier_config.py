@@ -345,3 +345,15 @@ def confirm_level(state: tuple[int, int, int], raw_level: int, cost_gain_q6: int
     if count >= hops:
         return raw_level, 15, 0
     return level, raw_level, count
+
+
+def default_config(sensor: str = "axle") -> ClassifierConfig:
+    """The shipped configuration of a sensor.
+
+    Axle: the class defaults (180 m window, up to 10 segments). Body: a 360 m window and up
+    to 16 segments, since the body sensor's narrow fit band (to 0.35 cycles/m) needs about
+    twice the road for the same spread (PHYSICS.md section 4).
+    """
+    if sensor == "body":
+        return ClassifierConfig(sensor="body", window_m=360, k_max=16)
+    return ClassifierConfig(sensor=sensor)

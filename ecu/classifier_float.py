@@ -30,6 +30,7 @@ from ecu.classifier_config import (
 from ecu.classifier_rom import GD_A_N0_M3, N0_CPM, build_rom, welch_log10_bias
 from ecu.classifier_types import (
     ERROR_Q6_NONE,
+    FAULT_ACC_CLIPPED,
     FAULT_ACC_RANGE,
     FAULT_FILLING,
     FAULT_FIT,
@@ -170,8 +171,10 @@ class RoadClassifierFloat:
         if acc_raw is None:
             return self._halt(FAULT_STALE)
         if isinstance(acc_raw, bool) or not isinstance(acc_raw, (int, np.integer)) or \
-                not -32768 < acc_raw < 32767:
+                not -32768 <= acc_raw <= 32767:
             return self._halt(FAULT_ACC_RANGE)
+        if acc_raw >= 32767 or acc_raw <= -32767:
+            self._pending |= FAULT_ACC_CLIPPED
         speed = int(speed_uq8_8)
         if self._halted:
             self._halted = False

@@ -23,9 +23,10 @@ acceleration integer and the latest raw speed (uq8_8) and, when a hop completes,
 6. confirmation rule (:func:`ecu.classifier_config.confirm_level`).
 
 Bad input never raises: a speed out of range, a missing sample (None) or an acceleration
-outside int16 / at its rails stops the pipeline, sets the level to unknown and a fault bit;
+outside int16 stops the pipeline, sets the level to unknown and a fault bit;
 an invalid output is then emitted at once and every ``stall_cycles`` cycles until valid
-samples return (the window restarts). Integers only in this module (a test scans it).
+samples return (the window restarts). A sample at the int16 rails (saturated sensor) is used
+and flagged (FAULT_ACC_CLIPPED). Integers only in this module (a test scans it).
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ from ecu.classifier_fit_q import fit_iso_q
 from ecu.classifier_rom import build_rom
 from ecu.classifier_types import (
     ERROR_Q6_NONE,
+    FAULT_ACC_CLIPPED,
     FAULT_ACC_RANGE,
     FAULT_FILLING,
     FAULT_FIT,
@@ -178,8 +180,10 @@ class RoadClassifierQ:
             return self._halt(FAULT_SPEED_RANGE)
         if acc_raw is None:
             return self._halt(FAULT_STALE)
-        if not _is_int(acc_raw) or not INT16_MIN < acc_raw < INT16_MAX:
+        if not _is_int(acc_raw) or not INT16_MIN <= acc_raw <= INT16_MAX:
             return self._halt(FAULT_ACC_RANGE)
+        if acc_raw >= INT16_MAX or acc_raw <= -INT16_MAX:
+            self._pending |= FAULT_ACC_CLIPPED
         speed = int(speed_uq8_8)
         if self._halted:
             self._halted = False

@@ -17,7 +17,7 @@ LOG_GD_Q10_NONE = -32768
 
 #: Speed zero, below ``speed_min_kmh``, above ``speed_max_kmh`` or not an integer.
 FAULT_SPEED_RANGE = 0x01
-#: An acceleration sample outside int16, at the int16 rails (a clipped sensor) or not an int.
+#: An acceleration sample outside int16 or not an integer (the window restarts).
 FAULT_ACC_RANGE = 0x02
 #: A missing sample (``acc_raw`` or the speed is None): the window restarted (stale data).
 FAULT_STALE = 0x04
@@ -28,6 +28,11 @@ FAULT_SPEED_UNSTEADY = 0x10
 #: The fit band has too few bins, or a bin had zero power: no estimate.
 FAULT_FIT = 0x20
 
+#: Status: a sample at the int16 rails (+-32767, a saturated sensor) in the window. Not a
+#: fault: rough roads (class E and up at 50 km/h) saturate the axle sensor, the calibration
+#: saw the same saturation, and the estimate is still made.
+FAULT_ACC_CLIPPED = 0x40
+
 FAULT_NAMES = {
     FAULT_SPEED_RANGE: "speed_range",
     FAULT_ACC_RANGE: "acc_range",
@@ -35,6 +40,7 @@ FAULT_NAMES = {
     FAULT_FILLING: "filling",
     FAULT_SPEED_UNSTEADY: "speed_unsteady",
     FAULT_FIT: "fit",
+    FAULT_ACC_CLIPPED: "acc_clipped",
 }
 
 
