@@ -369,7 +369,8 @@ class EcuApp:
                     out.append(frame)
                     # beyond the cap, skip the rest of the gap (the failsafe is time based)
                     self._last_cycle_t_ns = max(self._last_cycle_t_ns, t_ns - cfg.cycle_ns)
-            if self._next_status_ns is None:
+            if self._next_status_ns is None or self._next_status_ns - t_ns > cfg.status_period_ns:
+                # first call, or time went backwards (a restarted clock): restart the schedule
                 self._next_status_ns = t_ns
             if t_ns >= self._next_status_ns:
                 out.extend(self._status_frames())

@@ -286,3 +286,14 @@ def test_with_the_real_integer_classifier() -> None:
     st = [_decode(f) for o in outs for f in o if f.can_id == dbc.FRAME_IDS[dbc.MSG_ECU_STATUS]]
     assert st[-1]["RoadLevel"] == app.last_classifier.level
     assert st[-1]["LogGdEstimate"] == app.last_classifier.log_gd_q10
+
+
+def test_time_going_backwards_keeps_commands_and_status_flowing() -> None:
+    app, _ = _app()
+    plant = FakePlant()
+    _run(app, plant, 300, t0=10_000 * CYCLE_NS)
+    sent = _run(app, plant, 300)  # the clock restarted from 0
+    assert all(len(_cmds(s)) == 1 for s in sent)
+    st_id = dbc.FRAME_IDS[dbc.MSG_ECU_STATUS]
+    assert sum(f.can_id == st_id for s in sent for f in s) >= 5
+    assert app.faults["internal"] == 0
