@@ -275,6 +275,9 @@ class EcuNode:
             "timing_us": {"app_step": self.t_step.summary(), "send": self.t_send.summary(),
                           "trigger_to_command_sent": self.t_react.summary()},
         }
+        faults = getattr(self.app, "faults", None)
+        if isinstance(faults, dict):
+            out["app_faults"] = dict(faults)
         app_stats = getattr(self.app, "stats", None)
         if callable(app_stats):
             try:

@@ -402,7 +402,7 @@ class PlantApp:
         values = codec.decode_raw(f.data)
         if name == MSG_ECU_STATUS:
             _, _, level, sensor, err, log_gd, beta, faults = values
-            self.status_log.append((k * self.cycle_ns * 1e-9, level, sensor, err * 2.0**-6,
+            self.status_log.append((round(k * self.cycle_ns * 1e-9, 6), level, sensor, err * 2.0**-6,
                                     log_gd * LOG_GD_LSB, faults))
             return None
         _, _, cmd_status, echo, i_front_ma, i_rear_ma = values
@@ -514,6 +514,8 @@ class PlantApp:
             "events": list(self.events),
             "comfort": self.comfort(),
             "comfort_by_segment": self.comfort_by_segment(),
+            # ECU_Status as received: [t_s, RoadLevel, SensorUsed, ClassifierError, LogGdEstimate, FaultBits]
+            "ecu_status": [list(s) for s in self.status_log],
         }
 
 

@@ -33,7 +33,7 @@ class FrameSender:
     message (none of python-can's synchronous ones do) would need ``reuse=False``.
     """
 
-    def __init__(self, bus: "can.BusABC", *, reuse: bool = True) -> None:
+    def __init__(self, bus: "can.BusABC", *, reuse: bool = True, batch: bool = True) -> None:
         import can
 
         self._can = can
@@ -43,6 +43,13 @@ class FrameSender:
         self.sent: dict[int, int] = {}
         self.errors = 0
         self.last_error: str | None = None
+        # python-can's socketcand client writes each frame with its own sendall(); its
+        # _tcp_send() takes any command text, so the frames of one cycle go out in one TCP
+        # write in exactly the client's wire format: one syscall, one read in the hub, one
+        # wake-up of each receiver instead of one per frame.
+        tcp_send = getattr(bus, "_tcp_send", None)
+        self._batch = tcp_send if (batch and callable(tcp_send) and
+                                   type(bus).__name__ == "SocketCanDaemonBus") else None
 
     def _message(self, f: Frame) -> "can.Message":
         if not self.reuse:
@@ -58,6 +65,8 @@ class FrameSender:
 
     def send(self, frames: Iterable[Frame]) -> bool:
         """Send frames in order; False (and counted) if the bus refused one."""
+        if self._batch is not None:
+            return self._send_batch(frames)
         ok = True
         for f in frames:
             try:
@@ -69,6 +78,25 @@ class FrameSender:
                 continue
             self.sent[f.can_id] = self.sent.get(f.can_id, 0) + 1
         return ok
+
+
+    def _send_batch(self, frames: Iterable[Frame]) -> bool:
+        frames = list(frames)
+        if not frames:
+            return True
+        parts = []
+        for f in frames:
+            cid = f"{f.can_id & 0x1FFFFFFF:08X}" if f.is_extended_id else f"{f.can_id & 0x7FF:03X}"
+            parts.append(f"< send {cid} {len(f.data):X} {' '.join(f'{b:x}' for b in f.data)} >")
+        try:
+            self._batch("".join(parts))
+        except (self._can.CanError, OSError, ValueError) as exc:
+            self.errors += len(frames)
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            return False
+        for f in frames:
+            self.sent[f.can_id] = self.sent.get(f.can_id, 0) + 1
+        return True
 
 
 class StopFlag:

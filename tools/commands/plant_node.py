@@ -73,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
         node = PlantNode(bus, app, stop=stop, progress=None if args.quiet else progress,
                          lockstep_timeout_s=args.lockstep_timeout_s or LOCKSTEP_TIMEOUT_S)
         stats = node.run()
+        # before the files are written: a supervisor stops the ECU on this line
+        print(f"plant: finished ({'complete' if stats['complete'] else 'stopped'})", file=sys.stderr, flush=True)
     finally:
         try:
             bus.shutdown()

@@ -1,0 +1,186 @@
+"""``cdc-sil run``: one SIL run with the hub, the plant, the ECU and a logger as processes.
+
+Order: the hub (unless bus options are given), the logger and the ECU; the plant starts when
+both report that they are on the bus, so no frame of cycle 0 is lost. When the plant has run
+its last cycle the ECU is stopped, then the logger (it drains the bus, then closes the file),
+then the hub. Every child runs in its own process group with a parent-death signal, and a
+finalizer kills any group still alive, so no process outlives the run, also on Ctrl-C (the
+log is then flushed and complete up to the stop) or when this process is killed.
+
+Outputs in ``--out`` (default ``sil-run``): ``bus.log`` (candump -L; in lockstep stamped with
+simulated time, byte-identical for the same seed and scenario), ``summary.json``,
+``levels.png``, ``psd_last_window.png``, ``response.png``, ``currents.png``, the processes'
+stats (``plant.json``, ``ecu.json``, ``logger.json``, ``hub.json``), ``trace.npz`` and their
+stderr in ``logs/``. A short report goes to stdout, progress to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+HELP = "run a scenario: hub, plant, ECU and logger as processes; bus.log, summary.json, plots, report"
+DESCRIPTION = ("Run a SIL scenario (the built-in one by default) with the plant, the ECU and a logger as "
+               "separate processes on the SIL hub (started here unless bus options are given). Writes "
+               "OUT/bus.log, OUT/summary.json, plots and prints a short report.")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from tools.busopts import add_bus_arguments
+
+    parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the built-in scenario)")
+    parser.add_argument("--out", metavar="DIR", default="sil-run", help="output directory (default: sil-run)")
+    parser.add_argument("--mode", choices=("lockstep", "realtime"), help="override the scenario's mode")
+    parser.add_argument("--seed", type=int, help="override the scenario's seed")
+    parser.add_argument("--duration-s", type=float, metavar="S", help="override the scenario's duration")
+    parser.add_argument("--ecu-config", metavar="FILE", help="ECU configuration TOML for the ECU process")
+    parser.add_argument("--tables", metavar="FILE", help="transfer-function tables for the ECU process")
+    parser.add_argument("--no-passive", action="store_true", help="skip the passive reference run")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--startup-timeout-s", type=float, default=60.0, metavar="S",
+                        help="how long a process may take to join the bus (default 60)")
+    parser.add_argument("--lockstep-timeout-s", type=float, metavar="S",
+                        help="plant: wall-clock wait per command before a deadline miss (default 0.5)")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    add_bus_arguments(parser)
+
+
+def bus_argv(args: argparse.Namespace) -> list[str]:
+    """The user's bus options as command-line arguments for the child processes."""
+    from tools.busopts import given_bus_options
+    from tools.errors import UsageError
+
+    opts = given_bus_options(args)
+    out: list[str] = []
+    hub = getattr(args, "hub", None)
+    if hub is not None:
+        out += ["--hub", f"{hub[0]}:{hub[1]}"]
+    if "interface" in opts:
+        out += ["-i", str(opts["interface"])]
+    if "channel" in opts:
+        out += ["-c", str(opts["channel"])]
+    if "bitrate" in opts:
+        out += ["-b", str(opts["bitrate"])]
+    if opts.get("fd"):
+        out += ["--fd"]
+    if "data_bitrate" in opts:
+        out += ["--data-bitrate", str(opts["data_bitrate"])]
+    if "timing" in opts:
+        raise UsageError("--timing cannot be passed on to the run's processes; use a python-can config file")
+    if opts.get("bus_kwargs"):
+        out += ["--bus-kwargs", *[f"{k}={v}" for k, v in opts["bus_kwargs"].items()]]
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    from tools.busopts import needs_own_hub
+    from tools.commands.plant_node import load_scenario_from_args
+    from tools.errors import UsageError
+    from tools.sil_processes import Supervisor
+
+    if not args.startup_timeout_s > 0:
+        raise UsageError(f"--startup-timeout-s must be > 0, got {args.startup_timeout_s}")
+    sc = load_scenario_from_args(args)  # a bad scenario fails here, before any process starts
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
+                  "hub.port", "trace.npz"):
+        (out / stale).unlink(missing_ok=True)
+    # -P: the current directory must not shadow modules in the children (a stray e2e.py would
+    # replace autosar-e2e); the project root goes on PYTHONPATH instead (source checkouts)
+    py = [sys.executable, "-P", "-m"]
+    progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    t0 = time.perf_counter()
+    sup = Supervisor(out / "logs", progress=progress)
+    interrupted = False
+    with sup:
+        try:
+            if needs_own_hub(args):
+                hub = sup.start("hub", py + ["tools.hub", "--port", "0", "--port-file", str(out / "hub.port"),
+                                             "--stats-file", str(out / "hub.json")], ready_file=out / "hub.port")
+                sup.wait_ready(hub, args.startup_timeout_s)
+                port = int((out / "hub.port").read_text().split()[-1].rsplit(":", 1)[-1])
+                bus = ["--hub", f"127.0.0.1:{port}"]
+            else:
+                bus = bus_argv(args)
+            lockstep = sc.mode == "lockstep"
+            logger = sup.start("logger", py + ["tools.sil_logger", "--out", str(out / "bus.log"),
+                                               "--stats-file", str(out / "logger.json")]
+                               + (["--lockstep"] if lockstep else []) + bus, ready_text="logger: ready")
+            ecu_cmd = py + ["ecu", "--mode", sc.mode, "--stats-file", str(out / "ecu.json")]
+            if args.ecu_config:
+                ecu_cmd += ["--config", args.ecu_config]
+            if args.tables:
+                ecu_cmd += ["--tables", args.tables]
+            ecu = sup.start("ecu", ecu_cmd + bus, ready_text="ecu: ready")
+            sup.wait_ready(logger, args.startup_timeout_s)
+            sup.wait_ready(ecu, args.startup_timeout_s)
+            plant_cmd = py + ["plant", "--seed", str(sc.seed), "--mode", sc.mode, "--duration-s", repr(sc.duration_s),
+                              "--stats-file", str(out / "plant.json"), "--trace-file", str(out / "trace.npz")]
+            if args.scenario:
+                plant_cmd += ["--scenario", args.scenario]
+            if args.lockstep_timeout_s is not None:
+                plant_cmd += ["--lockstep-timeout-s", repr(args.lockstep_timeout_s)]
+            plant = sup.start("plant", plant_cmd + bus, ready_text="plant: ready", relay_prefix="plant: ")
+            sup.wait_ready(plant, args.startup_timeout_s)
+            # the plant says "finished" after its last cycle, before writing its files: stop
+            # the ECU then, before it would take the silence for a lost plant
+            interrupted = sup.wait_for(plant, marker="plant: finished", others=(ecu, logger))
+            sup.stop(ecu, timeout_s=10.0)
+            sup.wait_exit(plant, timeout_s=60.0)
+            sup.stop(logger, timeout_s=15.0)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            interrupted = sup.stop_all() or interrupted
+    wall = time.perf_counter() - t0
+    return _finish(args, sc, out, sup, wall, interrupted)
+
+
+def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
+    import json
+
+    from plant.app import PlantApp
+    from plant.scenario import vehicle_params_for
+    from tools.errors import CliError
+    from tools.sil_report import (build_summary, load_run_files, passive_reference, report_text,
+                                  write_plots)
+
+    plant, ecu, logger, trace = load_run_files(out)
+    if plant is None:
+        raise CliError(f"the plant wrote no stats ({sup.describe('plant')}); see {out / 'logs'}")
+    params = vehicle_params_for(sc)
+    truth_app = PlantApp(sc, params, emit_frames=False)  # road truth for the windows (no run)
+    passive = None
+    if not args.no_passive and not interrupted:
+        if not args.quiet:
+            print("run: passive reference (dampers at 0.95 A) ...", file=sys.stderr, flush=True)
+        passive = passive_reference(sc, params)
+    window_m = _window_m(args)
+    summary = build_summary(scenario=sc, plant=plant, ecu=ecu, logger=logger, app=truth_app, trace=trace,
+                            passive_app=passive, window_m=window_m, wall_time_s=wall,
+                            processes=sup.report(), interrupted=interrupted)
+    if not args.no_plots and trace:
+        summary["plots"] = write_plots(out, scenario=sc, summary=summary, trace=trace,
+                                       passive_trace=passive.trace() if passive is not None else None,
+                                       app=truth_app, status=plant.get("app", {}).get("ecu_status"))
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    print(report_text(summary))
+    print(f"  files: {out / 'bus.log'}, {out / 'summary.json'}"
+          + (f", {len(summary.get('plots', []))} plots" if summary.get("plots") else ""))
+    if interrupted:
+        return 130
+    return 0 if summary["complete"] else 1
+
+
+def _window_m(args) -> float:
+    """The ECU classifier's window length [m] (for scoring), from its configuration."""
+    try:
+        from ecu.classifier_config import ClassifierConfig
+
+        return float(ClassifierConfig().window_m)
+    except Exception:  # scoring still works with the documented default
+        return 180.0

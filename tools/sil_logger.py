@@ -1,0 +1,187 @@
+"""The SIL run's bus logger: every frame on the bus into a python-can log file.
+
+``python -m tools.sil_logger --out bus.log [bus options] [--lockstep]``
+
+The file format follows the suffix through python-can's ``can.Logger`` (``.log`` candump -L,
+``.asc``, ``.blf`` ...). In realtime mode frames keep the timestamps the bus gave them (the
+hub's). In lockstep mode each frame is stamped with the *simulated* time of the plant cycle
+it belongs to, so two runs with the same seed write byte-identical files:
+
+- a PLANT_AccelAxle closes the plant's group of a cycle (the plant sends it last); its
+  cycle counter (unwrapped) times the cycle is the group's time. Frames that arrive before
+  it (speed, truth, body of the same cycle, or anything else) wait in a buffer and are
+  written, in arrival order, with that time;
+- the ECU's frames (command, status, fault counters) follow the axle frame they answer and
+  are written at once with the time of the last axle frame.
+
+Stopping: SIGINT or SIGTERM. The logger then keeps reading until the bus has been quiet for
+``--drain-s`` (frames still in flight are not lost), writes what is buffered, closes the file
+(python-can flushes on close) and writes its counts to ``--stats-file``. It also ends by
+itself after ``--idle-exit-s`` of silence once it has seen frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+#: python-can's ``.log`` writer prints the channel; fixed so the file does not depend on the bus
+LOG_CHANNEL = "cdc0"
+DRAIN_S = 0.3
+#: the drain ends after this long even if the bus never goes quiet [s]
+MAX_DRAIN_S = 3.0
+
+
+class SimTimeStamper:
+    """Assigns simulated timestamps [s] to the frames of a lockstep run (see module doc)."""
+
+    def __init__(self, cycle_s: float = 0.002) -> None:
+        from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD, MSG_ECU_STATUS, MSG_FAULT_COUNTERS
+        from dbc.codec import RawCodec
+
+        self.cycle_s = cycle_s
+        self._axle = RawCodec()[MSG_ACCEL_AXLE]
+        self._axle_id = FRAME_IDS[MSG_ACCEL_AXLE]
+        self._ecu_ids = {FRAME_IDS[n] for n in (MSG_DAMPER_CMD, MSG_ECU_STATUS, MSG_FAULT_COUNTERS)}
+        self._cycles = -1
+        self._last: int | None = None
+        self._buffer: list = []
+
+    @property
+    def t_s(self) -> float:
+        return max(self._cycles, 0) * self.cycle_s
+
+    def _advance(self, counter: int) -> None:
+        if self._last is None:
+            self._cycles = 0 if self._cycles < 0 else self._cycles + 1
+        else:
+            delta = (counter - self._last) & 0xFFFF
+            self._cycles += delta if 1 <= delta <= 1000 else 1
+        self._last = counter
+
+    def push(self, msg) -> list:
+        """Take one received message; return the messages ready to write (timestamps set)."""
+        cid = msg.arbitration_id
+        if not msg.is_extended_id and cid in self._ecu_ids and not msg.is_error_frame:
+            msg.timestamp = self.t_s
+            return [msg]
+        if (cid == self._axle_id and not msg.is_extended_id and not msg.is_error_frame
+                and len(msg.data) == self._axle.length):
+            self._advance(self._axle.decode_raw(bytes(msg.data))[2])
+            out = self._buffer
+            out.append(msg)
+            self._buffer = []
+            t = self.t_s
+            for m in out:
+                m.timestamp = t
+            return out
+        self._buffer.append(msg)
+        return []
+
+    def flush(self) -> list:
+        """What is still buffered, stamped one cycle after the last (the end of a run)."""
+        out, self._buffer = self._buffer, []
+        t = (self._cycles + 1) * self.cycle_s if self._cycles >= 0 else 0.0
+        for m in out:
+            m.timestamp = t
+        return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from tools.busopts import add_bus_arguments
+
+    parser.add_argument("--out", required=True, metavar="FILE", help="log file (.log candump -L, .asc, .blf ...)")
+    parser.add_argument("--lockstep", action="store_true", help="stamp frames with the simulated time of their cycle")
+    parser.add_argument("--stats-file", metavar="FILE", help="write frame counts as JSON here")
+    parser.add_argument("--drain-s", type=float, default=DRAIN_S, metavar="S",
+                        help=f"after a stop signal, read on until the bus is quiet this long (default {DRAIN_S})")
+    parser.add_argument("--idle-exit-s", type=float, metavar="S",
+                        help="end by itself after this long without frames (once frames were seen)")
+    add_bus_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    import can
+
+    from tools.busopts import open_bus
+    from tools.nodeio import StopFlag, emit_stats, named_counts
+
+    stop = StopFlag().install()
+    bus = open_bus(args)
+    writer = can.Logger(args.out)
+    stamper = SimTimeStamper() if args.lockstep else None
+    counts: dict[int, int] = {}
+    written = 0
+    print("logger: ready", file=sys.stderr, flush=True)
+    seen = False
+    last_rx = time.monotonic()
+    t_start = time.monotonic()
+
+    def write(msgs) -> None:
+        nonlocal written
+        for m in msgs:
+            m.channel = LOG_CHANNEL
+            writer(m)
+            written += 1
+
+    try:
+        drain_until = None
+        drain_cap = 0.0
+        while True:
+            timeout = 0.05
+            if drain_until is not None:
+                timeout = max(drain_until - time.monotonic(), 0.0)
+            try:
+                msg = bus.recv(timeout)
+            except can.CanError:
+                msg = None
+                if drain_until is not None:
+                    break
+                time.sleep(0.01)
+            now = time.monotonic()
+            if msg is not None:
+                seen = True
+                last_rx = now
+                counts[msg.arbitration_id] = counts.get(msg.arbitration_id, 0) + 1
+                write(stamper.push(msg) if stamper is not None else [msg])
+                if drain_until is not None:
+                    drain_until = min(now + args.drain_s, drain_cap)
+                continue
+            if drain_until is not None and now >= drain_until:
+                break
+            if stop and drain_until is None:
+                drain_until = now + args.drain_s
+                drain_cap = now + MAX_DRAIN_S
+            if args.idle_exit_s is not None and seen and now - last_rx >= args.idle_exit_s:
+                break
+    finally:
+        if stamper is not None:
+            write(stamper.flush())
+        writer.stop()
+        bus.shutdown()
+        stop.restore()
+    stats = {"node": "logger", "frames": named_counts(counts), "frames_total": sum(counts.values()),
+             "written": written, "file": args.out, "lockstep": bool(args.lockstep),
+             "wall_time_s": round(time.monotonic() - t_start, 3), "stopped_by": stop.name}
+    emit_stats(stats, args.stats_file)
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m tools.sil_logger",
+                                     description="log every frame on the bus (the cdc-sil run's logger)")
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    from tools.cli import _expected_errors
+
+    try:
+        return run(args)
+    except _expected_errors() as exc:
+        print(f"sil_logger: error: {str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__}",
+              file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

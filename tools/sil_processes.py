@@ -1,0 +1,219 @@
+"""Child processes of ``cdc-sil run``: start, wait for readiness, stop in order, never leak.
+
+Each child runs ``sys.executable -m ...`` in its own session (so a terminal's Ctrl-C reaches
+only the supervisor, which then stops the children in the right order) and, on Linux, with
+``PR_SET_PDEATHSIG`` = SIGTERM (so the children stop cleanly even if the supervisor is
+killed outright). Its stderr is read by a thread: every line goes to ``logs/NAME.stderr``,
+lines starting with a relay prefix go to the progress callback, and marker lines (``ready``,
+``finished``) set events. :meth:`Supervisor.stop_all` (also the context manager's exit and
+an ``atexit`` finalizer) terminates and then kills every process group still alive.
+"""
+
+from __future__ import annotations
+
+import atexit
+import collections
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+from typing import Callable, Iterable
+
+from tools.errors import CliError
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except Exception:  # not Linux: the finalizer still covers a normal or Ctrl-C exit
+        pass
+
+
+class Child:
+    """One child process and what its stderr said."""
+
+    def __init__(self, name: str, cmd: list[str], log_path: Path, markers: Iterable[str],
+                 relay_prefix: str | None, progress: Callable[[str], None] | None) -> None:
+        self.name = name
+        self.cmd = cmd
+        self.markers = {m: threading.Event() for m in markers if m}
+        self.tail: collections.deque[str] = collections.deque(maxlen=30)
+        self.ready_file: Path | None = None
+        self.ready_text: str | None = None
+        self._relay = relay_prefix
+        self._progress = progress
+        self._log = open(log_path, "w", encoding="utf-8", errors="replace")
+        env = dict(os.environ)
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        root = str(Path(__file__).resolve().parents[1])
+        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        self.popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.PIPE, text=True, errors="replace", bufsize=1,
+                                      start_new_session=True, preexec_fn=_die_with_parent, env=env)
+        self._reader = threading.Thread(target=self._read, name=f"stderr-{name}", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        try:
+            for line in self.popen.stderr:
+                line = line.rstrip("\n")
+                self._log.write(line + "\n")
+                self._log.flush()
+                self.tail.append(line)
+                for text, ev in self.markers.items():
+                    if text in line:
+                        ev.set()
+                if self._relay and self._progress and line.startswith(self._relay):
+                    self._progress(line)
+        except (OSError, ValueError):
+            pass
+        finally:
+            try:
+                self._log.close()
+            except OSError:
+                pass
+
+    @property
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def is_ready(self) -> bool:
+        if self.ready_file is not None:
+            return self.ready_file.exists() and self.ready_file.stat().st_size > 0
+        return self.markers[self.ready_text].is_set() if self.ready_text else True
+
+    def signal_group(self, sig: int) -> None:
+        try:
+            os.killpg(self.popen.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+    def last_lines(self, n: int = 3) -> str:
+        lines = [ln for ln in self.tail if ln.strip()]
+        return " | ".join(lines[-n:]) if lines else "no output"
+
+
+class Supervisor:
+    """Starts and stops the run's children; a context manager that catches SIGINT/SIGTERM."""
+
+    def __init__(self, log_dir: Path, progress: Callable[[str], None] | None = None) -> None:
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.progress = progress
+        self.children: list[Child] = []
+        self.signum: int | None = None
+        self._old: dict[int, object] = {}
+        atexit.register(self.stop_all)
+
+    # -- context -----------------------------------------------------------------------------
+    def __enter__(self) -> "Supervisor":
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            try:
+                self._old[sig] = signal.signal(sig, self._on_signal)
+            except ValueError:  # not the main thread
+                pass
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop_all()
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
+
+    def _on_signal(self, signum: int, frame) -> None:
+        if self.signum is not None and signum == signal.SIGINT:
+            # a second Ctrl-C: stop waiting politely
+            for c in self.children:
+                c.signal_group(signal.SIGKILL)
+        self.signum = signum
+
+    @property
+    def interrupted(self) -> bool:
+        return self.signum is not None
+
+    # -- children ----------------------------------------------------------------------------
+    def start(self, name: str, cmd: list[str], *, ready_text: str | None = None, ready_file: Path | None = None,
+              relay_prefix: str | None = None, markers: Iterable[str] = ("plant: finished",)) -> Child:
+        if self.interrupted:
+            raise KeyboardInterrupt
+        c = Child(name, cmd, self.log_dir / f"{name}.stderr", [ready_text or "", *markers], relay_prefix,
+                  self.progress)
+        c.ready_text = ready_text
+        c.ready_file = ready_file
+        self.children.append(c)
+        return c
+
+    def wait_ready(self, c: Child, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not c.is_ready():
+            if self.interrupted:
+                raise KeyboardInterrupt
+            if not c.alive:
+                raise CliError(f"{c.name} exited with code {c.popen.returncode} before it was ready: "
+                               f"{c.last_lines()}")
+            if time.monotonic() > deadline:
+                raise CliError(f"{c.name} was not ready within {timeout_s:g} s: {c.last_lines()}")
+            time.sleep(0.02)
+
+    def wait_for(self, c: Child, *, marker: str, others: Iterable[Child] = ()) -> bool:
+        """Wait until ``c`` prints ``marker`` or exits; True if interrupted (then ``c`` got SIGINT)."""
+        others = list(others)
+        reported: set[str] = set()
+        ev = c.markers.get(marker)
+        while c.alive and not (ev is not None and ev.is_set()):
+            if self.interrupted:
+                c.signal_group(signal.SIGINT)
+                return True
+            for o in others:
+                if not o.alive and o.name not in reported:
+                    reported.add(o.name)
+                    if self.progress:
+                        self.progress(f"run: {o.name} exited with code {o.popen.returncode} during the run: "
+                                      f"{o.last_lines()}")
+            time.sleep(0.02)
+        return self.interrupted
+
+    def wait_exit(self, c: Child, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while c.alive and time.monotonic() < deadline:
+            if self.interrupted:
+                c.signal_group(signal.SIGINT)
+            time.sleep(0.02)
+        if c.alive:
+            self.stop(c, timeout_s=5.0)
+
+    def stop(self, c: Child, timeout_s: float = 5.0) -> None:
+        """SIGTERM to the child's group, then SIGKILL after ``timeout_s``."""
+        if c.alive:
+            c.signal_group(signal.SIGTERM)
+        try:
+            c.popen.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            c.signal_group(signal.SIGKILL)
+            c.popen.wait(timeout=5.0)
+        c.signal_group(signal.SIGKILL)  # anything the child left in its group
+        c._reader.join(2.0)
+
+    def stop_all(self) -> bool:
+        """Stop every child still alive (newest first); True if a stop signal was received."""
+        for c in reversed(self.children):
+            if c.alive:
+                self.stop(c, timeout_s=5.0)
+            else:
+                c.signal_group(signal.SIGKILL)
+        return self.interrupted
+
+    def report(self) -> dict[str, dict]:
+        return {c.name: {"pid": c.popen.pid, "returncode": c.popen.returncode} for c in self.children}
+
+    def describe(self, name: str) -> str:
+        for c in self.children:
+            if c.name == name:
+                return f"exit code {c.popen.returncode}: {c.last_lines()}"
+        return "not started"

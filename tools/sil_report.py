@@ -1,0 +1,337 @@
+"""Summary, plots and the short report of a ``cdc-sil run`` (from the nodes' stats files).
+
+Inputs are what the processes wrote into the run directory: ``plant.json`` (the plant node's
+stats, with the ECU_Status frames it received), ``ecu.json``, ``logger.json`` and
+``trace.npz`` (per-cycle records). Nothing here touches the bus.
+
+Classification windows: the ECU reports a new classifier result whenever ClassifierError or
+LogGdEstimate changes on ECU_Status; each such report is a window ending at the front
+axle's position at that time, ``window_m`` long. Its true level is the level of the road
+under the whole window, or none when it spans two levels (such windows are listed but not
+scored). ``classification_accuracy`` is the share of scored windows whose confirmed level
+(RoadLevel) equals the truth; "unknown" counts as wrong.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+LEVEL_LETTERS = "ABCDEFGH"
+UNKNOWN = 15
+#: LogGdEstimate before the first estimate (int16 minimum, -32 decades)
+NO_ESTIMATE_LOG_GD = -32.0
+
+
+def letter(level: int | None) -> str | None:
+    if level is None or not 0 <= level <= 7:
+        return None
+    return LEVEL_LETTERS[level]
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def classifier_windows(status: list[list[float]], trace: dict[str, np.ndarray], app, window_m: float,
+                       cycle_s: float = 0.002) -> list[dict[str, Any]]:
+    """Windows from the ECU_Status history (see module doc)."""
+    out = []
+    prev = None
+    x = trace.get("x_m")
+    for t_s, level, _sensor, err, log_gd, faults in status:
+        key = (round(err, 6), round(log_gd, 6))
+        if log_gd <= NO_ESTIMATE_LOG_GD or key == prev:
+            prev = key if log_gd > NO_ESTIMATE_LOG_GD else prev
+            continue
+        prev = key
+        k = int(round(t_s / cycle_s))
+        x_end = float(x[min(k, len(x) - 1)]) if x is not None and len(x) else 0.0
+        truth = app.window_truth(x_end, window_m)
+        est = int(level)
+        out.append({"t_s": round(float(t_s), 3), "x_m": round(x_end, 1), "true_level": letter(truth),
+                    "estimated_level": letter(est) if est != UNKNOWN else "unknown",
+                    "error": round(float(err), 4), "log_gd_estimate": round(float(log_gd), 4),
+                    "fault_bits": int(faults)})
+    return out
+
+
+def _segment_speed_kmh(scenario, i: int) -> float:
+    seg = scenario.road[i]
+    if seg.v_mps is not None:
+        return round(seg.v_mps * 3.6, 1)
+    from plant.scenario import _time_at_distance
+
+    mid = scenario.segment_starts_m()[i] + 0.5 * seg.length_m
+    t = _time_at_distance(scenario.speed_points, mid)
+    return round(scenario.speed_mps_at(t if t is not None else 0.0) * 3.6, 1)
+
+
+def accuracy(windows: list[dict]) -> tuple[float | None, int, int]:
+    """(accuracy, scored, correct) over windows with a single true level."""
+    scored = [w for w in windows if w["true_level"] is not None]
+    correct = sum(1 for w in scored if w["estimated_level"] == w["true_level"])
+    return (correct / len(scored) if scored else None), len(scored), correct
+
+
+def passive_reference(scenario, params, current_a: float = 0.95):
+    """The same scenario with the dampers held at ``current_a`` (no bus, no ECU)."""
+    from plant.app import PlantApp
+
+    app = PlantApp(scenario, params, fixed_current_a=current_a, emit_frames=False)
+    while not app.done:
+        app.begin_cycle()
+        app.integrate()
+        app.end_cycle(())
+    return app
+
+
+def build_summary(*, scenario, plant: dict | None, ecu: dict | None, logger: dict | None, app,
+                  trace: dict[str, np.ndarray], passive_app, window_m: float, wall_time_s: float,
+                  processes: dict[str, Any], interrupted: bool) -> dict[str, Any]:
+    """summary.json: DESIGN.md's keys plus the detail an engineer needs to trust them."""
+    p_app = (plant or {}).get("app", {})
+    sim = float((plant or {}).get("sim_time_s", 0.0))
+    windows = classifier_windows(p_app.get("ecu_status", []), trace, app, window_m)
+    acc, n_scored, n_correct = accuracy(windows)
+    frames: dict[str, dict[str, int]] = {}
+
+    def put(src: dict | None, key: str, field: str) -> None:
+        for name, n in ((src or {}).get(key) or {}).items():
+            frames.setdefault(name, {})[field] = n
+
+    put(plant, "frames_sent_bus", "sent_by_plant")
+    put(plant, "frames_received_bus", "received_by_plant")
+    put(ecu, "frames_sent_bus", "sent_by_ecu")
+    put(ecu, "frames_received_bus", "received_by_ecu")
+    put(logger, "frames", "logged")
+    comfort = dict(p_app.get("comfort", {}))
+    if passive_app is not None:
+        pc = passive_app.comfort()
+        comfort["passive"] = {"jacc": pc["jacc"], "jhand": pc["jhand"], "current_a": passive_app.fixed_current_a}
+        if pc["jacc"] > 0 and "jacc" in comfort:
+            comfort["jacc_gain_pct"] = round(100.0 * (1.0 - comfort["jacc"] / pc["jacc"]), 2)
+        if pc["jhand"] > 0 and "jhand" in comfort:
+            comfort["jhand_change_pct"] = round(100.0 * (comfort["jhand"] / pc["jhand"] - 1.0), 2)
+    segments = []
+    starts = scenario.segment_starts_m()
+    by_seg = p_app.get("comfort_by_segment", [])
+    pas_seg = passive_app.comfort_by_segment() if passive_app is not None else []
+    for i, seg in enumerate(scenario.road):
+        lo, hi = starts[i], starts[i] + seg.length_m
+        ws = [w for w in windows if w["true_level"] is not None and lo + window_m <= w["x_m"] <= hi]
+        est = [w["estimated_level"] for w in ws]
+        majority = max(set(est), key=est.count) if est else None
+        row = {"segment": i, "true_level": seg.level or letter(app.level_at(lo + 1e-6)),
+               "gd_n0_m3": seg.gd_n0_m3, "length_m": seg.length_m,
+               "v_kmh": _segment_speed_kmh(scenario, i),
+               "windows": len(ws), "estimated_majority": majority,
+               "correct_windows": sum(1 for w in ws if w["estimated_level"] == w["true_level"])}
+        if i < len(by_seg) and "jacc" in by_seg[i]:
+            row["jacc"] = round(by_seg[i]["jacc"], 4)
+            row["jhand"] = round(by_seg[i]["jhand"], 5)
+        if i < len(pas_seg) and "jacc" in pas_seg[i]:
+            row["jacc_passive"] = round(pas_seg[i]["jacc"], 4)
+            row["jhand_passive"] = round(pas_seg[i]["jhand"], 5)
+        segments.append(row)
+    faults = {
+        "plant_e2e": p_app.get("faults", {}).get("e2e", {}),
+        "plant_unknown_ids": p_app.get("faults", {}).get("unknown_ids", 0),
+        "plant_error_frames": p_app.get("faults", {}).get("error_frames", 0),
+        "plant_command_timeouts": sum(1 for e in p_app.get("events", []) if e["event"] == "command_timeout"),
+        "plant_stale_commands": p_app.get("stale_commands", 0),
+        "plant_out_of_range_commands": p_app.get("out_of_range_commands", 0),
+        "ecu": (ecu or {}).get("app_faults", {}),
+        "ecu_failsafe_cycles_seen_by_plant": p_app.get("ecu_failsafe_cycles", 0),
+        "send_errors": {"plant": (plant or {}).get("send_errors"), "ecu": (ecu or {}).get("send_errors")},
+        "peer_events": {"plant": (plant or {}).get("peer_events", []), "ecu": (ecu or {}).get("peer_events", [])},
+    }
+    summary = {
+        "scenario": scenario.name,
+        "seed": scenario.seed,
+        "mode": (plant or {}).get("mode", scenario.mode),
+        "complete": bool((plant or {}).get("complete")) and not interrupted,
+        "interrupted": interrupted,
+        "sim_time_s": round(sim, 6),
+        "wall_time_s": round(wall_time_s, 3),
+        "plant_wall_time_s": (plant or {}).get("wall_time_s"),
+        "real_time_factor": (plant or {}).get("real_time_factor"),
+        "frames": frames,
+        "deadline_misses": p_app.get("deadline_misses"),
+        "windows": windows,
+        "classification_accuracy": None if acc is None else round(acc, 4),
+        "windows_scored": n_scored,
+        "windows_correct": n_correct,
+        "window_m": window_m,
+        "comfort": comfort,
+        "segments": segments,
+        "faults": faults,
+        "events": p_app.get("events", []),
+        "timing_us": {"plant": (plant or {}).get("timing_us"), "ecu": (ecu or {}).get("timing_us")},
+        "processes": processes,
+    }
+    if (plant or {}).get("jitter_us") is not None:
+        summary["jitter_us"] = plant["jitter_us"]
+        summary["realtime_deadline_misses"] = plant.get("realtime_deadline_misses")
+    return summary
+
+
+def write_plots(out_dir: Path, *, scenario, summary: dict, trace: dict, passive_trace: dict | None,
+                app, status: list | None = None) -> list[str]:
+    """The run's figures as PNG: level timeline, last-window PSD, body/pitch response, currents."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    t = trace.get("t_s", np.zeros(0))
+    x = trace.get("x_m", np.zeros(0))
+    # 1. level timeline
+    fig, ax = plt.subplots(figsize=(9, 3.2))
+    if len(t):
+        true_lv = np.array([app.level_at(float(xx)) for xx in x[::25]])
+        ax.step(t[::25], true_lv, where="post", color="k", lw=1.5, label="true (under the front axle)")
+    st = summary["windows"]
+    status = status or []
+    if status:
+        ts = [s[0] for s in status]
+        lv = [s[1] if s[1] != UNKNOWN else np.nan for s in status]
+        ax.step(ts, lv, where="post", color="tab:red", lw=1.2, label="ECU confirmed level")
+    if st:
+        ok = [w for w in st if w["true_level"] is not None]
+        ax.plot([w["t_s"] for w in ok],
+                [LEVEL_LETTERS.index(w["estimated_level"]) if w["estimated_level"] in LEVEL_LETTERS else np.nan
+                 for w in ok], "o", ms=3, color="tab:red", alpha=0.6, label="scored windows")
+    ax.set_yticks(range(8), list(LEVEL_LETTERS))
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("ISO 8608 level")
+    acc = summary.get("classification_accuracy")
+    ax.set_title(f"road level: accuracy {acc if acc is None else f'{100 * acc:.0f} %'} "
+                 f"over {summary['windows_scored']} windows")
+    ax.legend(loc="upper left", fontsize=7)
+    ax.grid(alpha=0.3)
+    files.append(_save(fig, out_dir / "levels.png"))
+    # 2. PSD of the road under the last window, the ECU's estimate and the ISO lines
+    from plant.road import N0_CYCLES_PER_M, iso_gd_n0_m3
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    n = np.logspace(np.log10(0.011), np.log10(2.83), 100)
+    for k in range(8):
+        ax.loglog(n, iso_gd_n0_m3(k) * (n / N0_CYCLES_PER_M) ** -2, color="0.75", lw=0.8)
+        ax.text(2.9, iso_gd_n0_m3(k) * (2.83 / N0_CYCLES_PER_M) ** -2, LEVEL_LETTERS[k], fontsize=7, va="center")
+    if st:
+        last = st[-1]
+        win = float(summary.get("window_m", 180.0))
+        prof = app._profile
+        lo = max(last["x_m"] - win, prof.x_start_m)
+        i0 = int((lo - prof.x_start_m) / prof.ds_m)
+        i1 = int((last["x_m"] - prof.x_start_m) / prof.ds_m)
+        q = prof.q_m[i0:i1]
+        if q.size > 1000:
+            import scipy.signal
+
+            f, p = scipy.signal.welch(q, fs=1.0 / prof.ds_m, window="hann", nperseg=min(q.size, int(40 / prof.ds_m)))
+            band = (f >= 0.011) & (f <= 2.83)
+            ax.loglog(f[band], p[band], color="k", lw=1.0, label=f"road under the last window ({win:.0f} m)")
+        gd = 10.0 ** last["log_gd_estimate"]
+        ax.loglog(n, gd * (n / N0_CYCLES_PER_M) ** -2, "--", color="tab:red",
+                  label=f"ECU estimate Gd(n0)={gd:.2e} m^3 -> {last['estimated_level']}")
+        ax.set_title(f"last window at t={last['t_s']:.1f} s (true {last['true_level'] or 'mixed'})")
+    ax.set_xlabel("spatial frequency n [cycles/m]")
+    ax.set_ylabel("Gd(n) [m^3]")
+    ax.legend(fontsize=7, loc="lower left")
+    ax.grid(alpha=0.3, which="both")
+    files.append(_save(fig, out_dir / "psd_last_window.png"))
+    # 3. body heave and pitch acceleration, ECU vs passive
+    fig, axs = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    for a, key, unit in ((axs[0], "acc_y3_mps2", "y3'' [m/s^2]"), (axs[1], "acc_th_radps2", "th'' [rad/s^2]")):
+        if passive_trace is not None and key in passive_trace:
+            a.plot(passive_trace["t_s"], passive_trace[key], color="0.6", lw=0.5, label="passive 0.95 A")
+        if key in trace:
+            a.plot(t, trace[key], color="tab:blue", lw=0.5, label="ECU (hybrid, road-adaptive)")
+        a.set_ylabel(unit)
+        a.grid(alpha=0.3)
+    axs[0].legend(fontsize=7, loc="upper right")
+    axs[1].set_xlabel("time [s]")
+    c = summary.get("comfort", {})
+    if "passive" in c:
+        axs[0].set_title(f"Jacc {c.get('jacc', math.nan):.3f} vs passive {c['passive']['jacc']:.3f} "
+                         f"({c.get('jacc_gain_pct', math.nan):+.1f} % better)")
+    files.append(_save(fig, out_dir / "response.png"))
+    # 4. damper currents
+    fig, ax = plt.subplots(figsize=(9, 3.2))
+    if "i_front_a" in trace:
+        ax.plot(t, trace["i_front_a"], lw=0.5, label="front valve current")
+        ax.plot(t, trace["i_rear_a"], lw=0.5, label="rear valve current", alpha=0.8)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("current [A]")
+    ax.legend(fontsize=7, loc="upper right")
+    ax.grid(alpha=0.3)
+    files.append(_save(fig, out_dir / "currents.png"))
+    plt.close("all")
+    return files
+
+
+def _save(fig, path: Path) -> str:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path.name
+
+
+def report_text(summary: dict) -> str:
+    """The short report printed at the end of a run."""
+    lines = []
+    s = summary
+    state = "complete" if s["complete"] else ("INTERRUPTED" if s["interrupted"] else "INCOMPLETE")
+    rtf = s.get("real_time_factor")
+    lines.append(f"cdc-sil run: {s['scenario']} (seed {s['seed']}, {s['mode']}) {state}: "
+                 f"{s['sim_time_s']:.1f} s simulated in {s.get('plant_wall_time_s') or 0:.1f} s "
+                 f"({rtf}x real time), deadline misses {s['deadline_misses']}")
+    acc = s.get("classification_accuracy")
+    lines.append(f"  road level: {('n/a' if acc is None else f'{100 * acc:.1f} %')} of "
+                 f"{s['windows_scored']} scored windows correct ({len(s['windows'])} windows, "
+                 f"{s['window_m']:.0f} m each)")
+    c = s.get("comfort", {})
+    if "jacc" in c:
+        pas = c.get("passive")
+        extra = (f"; passive {pas['jacc']:.3f} / {pas['jhand'] * 100:.2f} cm -> comfort "
+                 f"{c.get('jacc_gain_pct', 0):+.1f} %") if pas else ""
+        lines.append(f"  comfort: Jacc {c['jacc']:.3f}, Jhand {c['jhand'] * 100:.2f} cm{extra}")
+    lines.append("  segment  true  v[km/h]  windows  estimated  Jacc ECU / passive")
+    for seg in s["segments"]:
+        j = f"{seg.get('jacc', math.nan):.3f} / {seg.get('jacc_passive', math.nan):.3f}"
+        lines.append(f"  {seg['segment']:>7}  {seg['true_level'] or '-':>4}  {seg['v_kmh']:>8}  {seg['windows']:>7}  "
+                     f"{(seg['estimated_majority'] or '-'):>9}  {j}")
+    f = s["faults"]
+    ecu_f = {k: v for k, v in f.get("ecu", {}).items() if v}
+    ev = [e["event"] for e in f["peer_events"]["plant"]] + [e["event"] for e in f["peer_events"]["ecu"]]
+    lines.append(f"  faults: ECU {ecu_f or 'none'}; plant E2E "
+                 f"{ {k: v for k, v in f['plant_e2e'].items() if k not in ('ok',)} or 'clean'}; "
+                 f"command timeouts {f['plant_command_timeouts']}; peer events {ev or 'none'}")
+    fr = s["frames"]
+    lost = {n: v for n, v in fr.items() if "logged" in v and v.get("logged") != v.get("sent_by_plant",
+                                                                                      v.get("sent_by_ecu"))}
+    lines.append(f"  frames logged: {sum(v.get('logged', 0) for v in fr.values())}"
+                 f"{'; differ from sent: ' + str(lost) if lost else ' (all sent frames logged)'}")
+    return "\n".join(lines)
+
+
+def load_run_files(out_dir: Path) -> tuple[dict | None, dict | None, dict | None, dict[str, np.ndarray]]:
+    plant = _read_json(out_dir / "plant.json")
+    ecu = _read_json(out_dir / "ecu.json")
+    logger = _read_json(out_dir / "logger.json")
+    trace: dict[str, np.ndarray] = {}
+    try:
+        with np.load(out_dir / "trace.npz") as z:
+            trace = {k: z[k] for k in z.files}
+    except (OSError, ValueError):
+        pass
+    return plant, ecu, logger, trace
