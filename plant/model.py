@@ -114,6 +114,17 @@ class CaseParams:
         )
 
 
+def take_cases(cp: CaseParams, idx: Sequence[int] | np.ndarray) -> CaseParams:
+    """The sub-batch of ``cp`` with the cases ``idx`` (in that order)."""
+    ix = np.asarray(idx, dtype=np.int64)
+    arrays = {f.name: getattr(cp, f.name)[ix] for f in dataclasses.fields(cp)
+              if isinstance(getattr(cp, f.name), np.ndarray)}
+    damper = DamperArrays(**{f.name: getattr(cp.damper, f.name)[ix] for f in dataclasses.fields(DamperArrays)})
+    uni = arrays["unilateral_tyre"]
+    return dataclasses.replace(cp, n_cases=int(ix.size), params=tuple(cp.params[k] for k in ix.tolist()),
+                               damper=damper, any_unilateral=bool(uni.any()), **arrays)
+
+
 def equilibrium_state(q1_m: ArrayLike, q2_m: ArrayLike, cp: CaseParams) -> np.ndarray:
     """Static equilibrium on the road: ``y_i = q_i``, ``d_i = 0``, zero velocities.
 

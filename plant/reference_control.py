@@ -162,3 +162,41 @@ class HybridController:
             return inverse(beta * s1 + one_minus * g1, d1), inverse(beta * s2 + one_minus * g2, d2)
 
         return law
+
+
+class CombinedController:
+    """Different controllers for different cases of one batch (e.g. passive and hybrid
+    side by side, so a whole study table runs as one vectorised batch).
+
+    Parameters
+    ----------
+    parts : sequence of (controller, case indices)
+        Every case of the batch must appear exactly once.
+    """
+
+    def __init__(self, parts: Sequence[tuple[object, Sequence[int]]]) -> None:
+        self.parts = [(ctrl, np.asarray(idx, dtype=np.int64)) for ctrl, idx in parts]
+        all_idx = np.concatenate([idx for _, idx in self.parts]) if self.parts else np.array([], dtype=np.int64)
+        if np.unique(all_idx).size != all_idx.size:
+            raise ParameterError("CombinedController: a case index appears in more than one part")
+        self._n_cases = int(all_idx.size)
+        self._sub: tuple[CaseParams, list] | None = None
+
+    def currents_a(self, x: np.ndarray, cp: CaseParams) -> tuple[np.ndarray, np.ndarray]:
+        """Currents of every part's controller on its own cases."""
+        from plant.model import take_cases
+
+        if self._sub is None or self._sub[0] is not cp:
+            covered = np.sort(np.concatenate([i for _, i in self.parts]))
+            if not np.array_equal(covered, np.arange(cp.n_cases)):
+                raise ParameterError(f"CombinedController must cover the cases 0..{cp.n_cases - 1} exactly once, "
+                                     f"it covers {self._n_cases} cases")
+            # Sub-batches are cut once per batch, not once per step.
+            self._sub = (cp, [take_cases(cp, idx) for _, idx in self.parts])
+        i1 = np.empty(cp.n_cases)
+        i2 = np.empty(cp.n_cases)
+        for (ctrl, idx), sub in zip(self.parts, self._sub[1]):
+            a, b = ctrl.currents_a(x[idx], sub)
+            i1[idx] = a
+            i2[idx] = b
+        return i1, i2

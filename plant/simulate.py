@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike
 
 from plant.damper import make_force_scalar
 from plant.errors import ParameterError, SimulationError
-from plant.model import STATE_NAMES, CaseParams, derivatives, equilibrium_state, outputs
+from plant.model import STATE_NAMES, CaseParams, derivatives, equilibrium_state, outputs, take_cases
 from plant.params import NOMINAL, VehicleParams
 
 #: Default integrator step [s] (1 kHz).
@@ -197,8 +197,6 @@ def simulate_batch(params: VehicleParams | Sequence[VehicleParams], q_front_m: A
     states = np.empty((n_samples, n_cases, 8))
     cur1 = np.empty((n_steps, n_cases))
     cur2 = np.empty((n_steps, n_cases))
-    outs = {name: np.empty((n_samples, n_cases), dtype=bool if name.startswith("lift") else float)
-            for name in _OUTPUT_FIELDS}
 
     x = equilibrium_state(q1t[0], q2t[0], cp)
     states[0] = x
@@ -213,10 +211,6 @@ def simulate_batch(params: VehicleParams | Sequence[VehicleParams], q_front_m: A
             i2 = np.broadcast_to(np.asarray(i2, dtype=float), (n_cases,))
         cur1[k] = i1
         cur2[k] = i2
-        if k == 0:
-            o = outputs(x, q1t[0], q2t[0], i1, i2, cp)
-            for name in _OUTPUT_FIELDS:
-                outs[name][0] = getattr(o, name)
         qa1, qb1 = q1t[k], q1t[k + 1]
         qa2, qb2 = q2t[k], q2t[k + 1]
         qm1 = 0.5 * (qa1 + qb1)
@@ -233,17 +227,26 @@ def simulate_batch(params: VehicleParams | Sequence[VehicleParams], q_front_m: A
                 f"inputs over the step: q1_m={qb1[case]:.6g}, q2_m={qb2[case]:.6g}, "
                 f"i_front_a={i1[case]:.6g}, i_rear_a={i2[case]:.6g}"))
         states[k + 1] = x
-        o = outputs(x, qb1, qb2, i1, i2, cp)
-        for name in _OUTPUT_FIELDS:
-            outs[name][k + 1] = getattr(o, name)
         if progress is not None and ((k + 1) % report_every == 0 or k + 1 == n_steps):
             progress((k + 1) / n_steps)
 
+    # Outputs of all samples in one vectorised pass (cheaper than per step): sample k + 1
+    # uses the current held over step k, sample 0 the first current.
+    held1 = np.concatenate([cur1[:1], cur1])
+    held2 = np.concatenate([cur2[:1], cur2])
+    flat = _tile_cases(cp, n_samples)
+    o = outputs(states.reshape(-1, 8), q1t.reshape(-1), q2t.reshape(-1), held1.reshape(-1), held2.reshape(-1), flat)
+    outs = {name: getattr(o, name).reshape(n_samples, n_cases) for name in _OUTPUT_FIELDS}
     return BatchResult(
         t_s=np.arange(n_samples) * dt, states=states.transpose(1, 0, 2), q_front_m=q1, q_rear_m=q2,
         i_front_a=cur1.T, i_rear_a=cur2.T, params=cp.params, dt_s=dt,
         **{name: arr.T for name, arr in outs.items()},
     )
+
+
+def _tile_cases(cp: CaseParams, n_times: int) -> CaseParams:
+    """``cp`` repeated ``n_times`` (time-major), to evaluate all samples of a batch at once."""
+    return take_cases(cp, np.tile(np.arange(cp.n_cases), n_times))
 
 
 class PlantSample(NamedTuple):

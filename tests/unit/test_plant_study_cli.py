@@ -1,0 +1,41 @@
+"""`cdc-sil study table3/table4` front-ends: files written, tables printed, bad input rejected."""
+
+from __future__ import annotations
+
+import csv
+
+from tools.cli import main
+
+
+def test_table4_cli_writes_csv_png_and_prints_markdown(tmp_path, capsys):
+    rc = main(["study", "table4", "--out", str(tmp_path), "--seeds", "2", "--length-m", "15"])
+    assert rc == 0
+    out = capsys.readouterr()
+    assert "| mean |" in out.out and "paper" in out.out and "table4:" in out.err
+    rows = list(csv.DictReader((tmp_path / "table4.csv").open()))
+    assert [r["seed"] for r in rows] == ["1", "2"]
+    assert float(rows[0]["rms_y3_hybrid_mps2"]) > 0
+    assert (tmp_path / "table4.png").stat().st_size > 1000
+
+
+def test_table3_cli(tmp_path, capsys):
+    rc = main(["study", "table3", "--out", str(tmp_path), "--seeds", "1", "--length-m", "8",
+               "--vehicle", "wide_current"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "| F |" in out and "[0, 2] A" in out
+    rows = list(csv.DictReader((tmp_path / "table3.csv").open()))
+    assert len(rows) == 30 and rows[0]["paper_cm"] == "1.5"
+    assert len(list(csv.DictReader((tmp_path / "figure8.csv").open()))) == 30
+    assert (tmp_path / "figure8.png").stat().st_size > 1000
+
+
+def test_bad_input_is_one_line_error(tmp_path, capsys):
+    assert main(["study", "table4", "--out", str(tmp_path), "--seeds", "0"]) == 2
+    assert "--seeds" in capsys.readouterr().err
+    bad = tmp_path / "v.toml"
+    bad.write_text("m4_kg = 1\n")
+    assert main(["study", "table4", "--out", str(tmp_path), "--vehicle", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "m4_kg" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert main(["study", "table4", "--out", str(tmp_path), "--level", "Z"]) == 2
