@@ -297,3 +297,34 @@ def test_time_going_backwards_keeps_commands_and_status_flowing() -> None:
     st_id = dbc.FRAME_IDS[dbc.MSG_ECU_STATUS]
     assert sum(f.can_id == st_id for s in sent for f in s) >= 5
     assert app.faults["internal"] == 0
+
+
+def test_lockstep_with_the_plant_app_no_bus() -> None:
+    """PlantApp and EcuApp exchanging frames directly (lockstep, no bus), packaged tables:
+    every cycle answered and applied, no faults, class C found, comfort better than passive."""
+    from ecu.transfer_tables import load_transfer_tables
+    from plant.app import PlantApp
+    from plant.scenario import scenario_from_mapping, vehicle_params_for
+
+    sc = scenario_from_mapping({"name": "C 50", "seed": 3, "mode": "lockstep",
+                                "road": [{"level": "C", "length_m": 400.0, "v_kmh": 50.0}],
+                                "sensors": {"sigma_mps2": 0.05, "bias_mps2": 0.0}})
+    params = vehicle_params_for(sc)
+    plant = PlantApp(sc, params)
+    ecu = EcuApp(EcuConfig(), load_transfer_tables())
+    back: list[Frame] = []
+    for k in range(plant.n_cycles):
+        back = ecu.step(k * plant.cycle_ns, plant.step(k * plant.cycle_ns, back))
+    r = plant.results()
+    assert r["deadline_misses"] == 0 and r["missing_commands_after_first"] == 0
+    assert r["commands_applied"] == plant.n_cycles - 1
+    assert all(v == 0 for v in ecu.faults.values()), ecu.faults
+    # failsafe only at start-up (E2E INIT + recover_cycles)
+    assert r["ecu_failsafe_cycles"] <= EcuConfig().recover_cycles + 5
+    assert ecu.level == 2 and ecu.last_classifier.valid
+    passive = PlantApp(sc, params, fixed_current_a=0.95, emit_frames=False)
+    for k in range(passive.n_cycles):
+        passive.step(k * passive.cycle_ns, [])
+    # beta is 0.6 until C is confirmed (~12 s of the 29 s), so the gain is below the 0.2 of a
+    # fixed beta = 1 (test_closed_loop_comfort)
+    assert r["comfort"]["jacc"] < 0.9 * passive.comfort()["jacc"]
