@@ -1,0 +1,104 @@
+"""``cdc-sil replay LOG``: the ECU logic over a recorded log, as fast as it runs, decisions out."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "run the ECU logic over a recorded CAN log (.log, .asc, .blf), write its decisions, compare"
+DESCRIPTION = """\
+Replay a recorded CAN log through the ECU app, as fast as possible, exactly as the lockstep
+ECU node drives it: one app step per valid PLANT_AccelAxle (right length, correct E2E CRC)
+with the frames received since the previous step, time = the plant's cycle counter
+(unwrapped) x the cycle. The ECU's own frames in the log are not fed back.
+
+Writes one CSV row per ECU_DamperCmd (t_ns, cycle_echo, currents in mA, cmd_status bits) and
+per ECU_Status (road level, classifier_error_q6, log_gd_q10, beta_q7, fault_bits and the
+fault counters of the same step), raw DBC integers.
+
+--compare (the default when the log holds ECU frames) checks that the ECU frames produced
+are byte-identical, in order, to those in the log, and reports the first difference.
+Steps a live node took on wall-clock time (plant lost, realtime mode) are not in a log and
+show up as differences. Exit code: 0 on success, 1 when the comparison fails, 2 when the
+log, config or tables cannot be read (a malformed line is named by its line number).
+"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.add_argument("log", metavar="LOG", help="the log (.log candump -L, .log.gz, .asc, .blf, ...)")
+    parser.add_argument("--out", "-o", metavar="FILE.csv",
+                        help="decisions CSV, '-' for stdout (default: LOG with suffix .decisions.csv)")
+    parser.add_argument("--compare", action=argparse.BooleanOptionalAction, default=None,
+                        help="compare produced and logged ECU frames (default: on when the log "
+                             "holds ECU frames)")
+    parser.add_argument("--config", metavar="ECU.toml", help="ECU configuration TOML (keys = EcuConfig fields)")
+    parser.add_argument("--tables", metavar="FILE", help="transfer-function table file (default: packaged)")
+    parser.add_argument("--summary-json", metavar="FILE", help="also write the counts as JSON here")
+    parser.add_argument("--quiet", "-q", action="store_true", help="no summary on stderr (errors still)")
+
+
+def build_app(config_path: str | None, tables_path: str | None):
+    """The ECU app the node would run with the same ``--config`` and ``--tables``."""
+    from ecu.app import EcuApp
+    from ecu.config import EcuConfig, load_ecu_config
+    from ecu.transfer_tables import load_transfer_tables
+
+    config = load_ecu_config(config_path) if config_path else EcuConfig()
+    return EcuApp(config, load_transfer_tables(tables_path))
+
+
+def _default_out(log: str) -> str:
+    from pathlib import Path
+
+    p = Path(log)
+    name = p.name
+    for suffix in (".gz", ".log", ".asc", ".blf", ".csv", ".trc", ".mf4", ".db"):
+        if name.lower().endswith(suffix):
+            name = name[: -len(suffix)]
+    return str(p.with_name(name + ".decisions.csv"))
+
+
+def run(args: argparse.Namespace) -> int:
+    import contextlib
+    import json
+    import sys
+    from pathlib import Path
+
+    from tools.errors import CliError
+    from tools.replaylib import ReplayError, replay_log
+
+    if not Path(args.log).is_file():
+        raise CliError(f"{args.log}: no such log file")
+    app = build_app(args.config, args.tables)
+    out_path = args.out if args.out is not None else _default_out(args.log)
+    explicit = args.compare is True
+    with contextlib.ExitStack() as stack:
+        if out_path == "-":
+            out = sys.stdout
+        else:
+            out = stack.enter_context(open(out_path, "w", encoding="utf-8", newline="\n"))
+        try:
+            res = replay_log(args.log, app, decisions=out, compare=args.compare is not False)
+        except ReplayError as exc:
+            raise CliError(str(exc)) from None
+    compared = args.compare is not False and (explicit or res.ecu_frames_logged > 0)
+    if args.summary_json:
+        doc = res.summary()
+        doc["compared"] = compared
+        doc["identical"] = res.identical if compared else None
+        Path(args.summary_json).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    if not args.quiet:
+        skipped = "".join(f", {v} {k} frames skipped" for k, v in res.skipped.items())
+        print(f"replay: {res.frames_read} frames ({res.steps} ECU steps, {res.sim_time_s:.3f} s simulated) "
+              f"in {res.wall_s:.3f} s: {res.frames_per_s:,.0f} frames/s; {res.decisions} decision rows "
+              f"-> {out_path}{skipped}", file=sys.stderr)
+    if not compared:
+        return 0
+    ok = res.identical
+    if not args.quiet or not ok:
+        verdict = "identical" if ok else "MISMATCH"
+        print(f"replay: compare {verdict}: {res.matches} of {res.ecu_frames_logged} logged ECU frames "
+              f"reproduced ({res.ecu_frames_replayed} replayed, {res.mismatches} differ)", file=sys.stderr)
+        if res.first_mismatch is not None:
+            print(f"replay: {res.first_mismatch.describe()}", file=sys.stderr)
+    return 0 if ok else 1

@@ -1,0 +1,343 @@
+"""The ECU app over a recorded CAN log: frames in log order, decisions and a comparison out.
+
+``replay_log(path, app)`` reads the log (``.log``/``.log.gz`` candump -L with a strict line
+parser that names a bad line, every other suffix through python-can's ``can.LogReader``), hands every
+frame the ECU would have received to :class:`ecu.drive.LockstepDriver` (the node's lockstep
+rule: one app step per valid PLANT_AccelAxle, time from its cycle counter) and
+
+- writes one decision row per ECU_DamperCmd and per ECU_Status the app produces
+  (:data:`DECISION_COLUMNS`, raw DBC integers, Q format in the column name);
+- compares, in order, the ECU frames it produces with the ECU frames in the log (the IDs the
+  DBC lists with sender ECU), streaming, so an hour-long log needs no memory for it.
+
+The ECU's own frames in the log are never fed back to the app: the node does not receive its
+own frames (the hub has no echo; the app also ignores those IDs).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Callable, Iterator
+
+from dbc.frame import Frame
+
+#: columns of the decisions CSV (empty cells where a field does not belong to the row's frame)
+DECISION_COLUMNS = (
+    "t_ns", "frame", "cycle_echo", "i_front_ma", "i_rear_ma", "cmd_status",
+    "road_level", "road_class", "sensor_used", "classifier_error_q6", "log_gd_q10", "beta_q7",
+    "fault_bits", "crc_errors", "counter_errors", "length_errors", "timeouts", "unknown_ids",
+    "out_of_range",
+)
+_CLASS_NAMES = "ABCDEFGH"
+#: log frames read per progress callback
+PROGRESS_EVERY = 200_000
+
+
+class ReplayError(ValueError):
+    """The log cannot be replayed (unreadable, malformed line, unsupported frames)."""
+
+
+@dataclass
+class Mismatch:
+    """The first ECU frame that differs between the log and the replay."""
+
+    index: int               #: 0-based index among the ECU frames
+    log_frame_no: int | None  #: 1-based position of the logged frame in the log (None: missing)
+    t_ns: int | None          #: app time of the replayed frame (None: not produced)
+    logged: Frame | None
+    replayed: Frame | None
+
+    def describe(self) -> str:
+        def txt(f: Frame | None) -> str:
+            return "nothing" if f is None else f"{f.can_id:03X}#{f.data.hex().upper()}"
+
+        where = f"log frame {self.log_frame_no}" if self.log_frame_no is not None else "after the log's last ECU frame"
+        when = f"t={self.t_ns * 1e-9:.6f} s" if self.t_ns is not None else "no replayed step"
+        return (f"first difference at ECU frame #{self.index + 1} ({where}, {when}): "
+                f"logged {txt(self.logged)}, replayed {txt(self.replayed)}")
+
+
+@dataclass
+class ReplayResult:
+    """Counts of one replay."""
+
+    frames_read: int = 0
+    frames_to_ecu: int = 0
+    steps: int = 0
+    ecu_frames_logged: int = 0
+    ecu_frames_replayed: int = 0
+    matches: int = 0
+    mismatches: int = 0
+    first_mismatch: Mismatch | None = None
+    skipped: dict[str, int] = field(default_factory=dict)
+    decisions: int = 0
+    wall_s: float = 0.0
+    sim_time_s: float = 0.0
+
+    @property
+    def frames_per_s(self) -> float:
+        return self.frames_read / self.wall_s if self.wall_s > 0 else float("inf")
+
+    @property
+    def identical(self) -> bool:
+        """Every logged ECU frame was reproduced, in order, and nothing more."""
+        return self.mismatches == 0 and self.ecu_frames_logged == self.ecu_frames_replayed == self.matches
+
+    def summary(self) -> dict:
+        return {"frames_read": self.frames_read, "frames_to_ecu": self.frames_to_ecu, "steps": self.steps,
+                "ecu_frames_logged": self.ecu_frames_logged, "ecu_frames_replayed": self.ecu_frames_replayed,
+                "matches": self.matches, "mismatches": self.mismatches,
+                "first_mismatch": self.first_mismatch.describe() if self.first_mismatch else None,
+                "skipped": dict(self.skipped), "decisions": self.decisions, "sim_time_s": self.sim_time_s,
+                "wall_s": round(self.wall_s, 4), "frames_per_s": round(self.frames_per_s)}
+
+
+# ---------------------------------------------------------------------------------- reading
+def _is_candump(path: Path) -> bool:
+    suffixes = [s.lower() for s in path.suffixes]
+    if suffixes and suffixes[-1] == ".gz":
+        suffixes = suffixes[:-1]
+    return bool(suffixes) and suffixes[-1] == ".log"
+
+
+def _candump_frames(path: Path, skipped: dict[str, int]) -> Iterator[Frame]:
+    """Frames of a candump -L log (python-can's ``.log``: ``(SECONDS) CHANNEL ID#DATA [R|T]``).
+
+    A line-by-line parser (~1-2 us a line) that stops at the first line that is not a frame
+    line, naming it; blank lines are skipped. Error frames (29-bit ID with CAN_ERR_FLAG) and
+    remote frames (``ID#R``) are kept, CAN FD frames (``ID##F...``) skipped and counted.
+    """
+    import gzip
+
+    opener = gzip.open if path.suffix.lower() == ".gz" else open
+    err_flag = 0x20000000
+    n = 0
+    line_no = 0
+    try:
+        with opener(path, "rb") as fh:
+            for line_no, line in enumerate(fh, 1):
+                parts = line.split()
+                if not parts:
+                    continue
+                try:
+                    if len(parts) not in (3, 4) or parts[0][:1] != b"(" or parts[0][-1:] != b")" \
+                            or (len(parts) == 4 and parts[3] not in (b"R", b"T")):
+                        raise ValueError
+                    float(parts[0][1:-1])
+                    ident, sep, data = parts[2].partition(b"#")
+                    if not sep or not 1 <= len(ident) <= 8:
+                        raise ValueError
+                    can_id = int(ident, 16)
+                    ext = len(ident) > 3
+                    if data[:1] == b"#":
+                        skipped["fd"] = skipped.get("fd", 0) + 1
+                        continue
+                    if data[:1] == b"R":
+                        if data[1:] and not data[1:].isdigit():
+                            raise ValueError
+                        frame = Frame(can_id, b"", ext)  # the node gives remote frames no data
+                    else:
+                        payload = bytes.fromhex(data.decode("ascii"))
+                        if len(payload) > 8 or len(data) != 2 * len(payload):
+                            raise ValueError
+                        if ext and can_id & err_flag:
+                            frame = Frame(can_id & ~err_flag, b"", True, True)
+                        else:
+                            frame = Frame(can_id, payload, ext)
+                except (ValueError, UnicodeDecodeError):
+                    shown = line.decode("utf-8", "replace").strip()
+                    raise ReplayError(f"{path}:{line_no}: not a candump -L frame line: {shown[:80]!r}") from None
+                n += 1
+                yield frame
+    except (OSError, EOFError) as exc:  # unreadable, or a truncated .gz
+        raise ReplayError(f"{path}: cannot be read after line {line_no}: "
+                          f"{getattr(exc, 'strerror', None) or exc}") from None
+    if n == 0:
+        raise ReplayError(f"{path}: no frame lines (empty or not a candump -L log)")
+
+
+def _logreader_frames(path: Path, skipped: dict[str, int]) -> Iterator[Frame]:
+    import can
+
+    try:
+        reader = can.LogReader(str(path))
+    except ValueError as exc:
+        raise ReplayError(f"{path}: {exc}") from None
+    except Exception as exc:  # python-can readers raise a variety of errors on bad files
+        raise ReplayError(f"{path}: cannot be read: {type(exc).__name__}: {exc}") from None
+    n = 0
+    try:
+        with reader:
+            for msg in reader:
+                n += 1
+                if msg.is_fd:
+                    skipped["fd"] = skipped.get("fd", 0) + 1
+                    continue
+                data = b"" if msg.is_remote_frame else bytes(msg.data)
+                yield Frame(msg.arbitration_id, data, bool(msg.is_extended_id), bool(msg.is_error_frame))
+    except ReplayError:
+        raise
+    except Exception as exc:
+        raise ReplayError(f"{path}: cannot be read after {n} frames: {type(exc).__name__}: {exc}") from None
+    if n == 0:
+        raise ReplayError(f"{path}: no frames (empty or unreadable log)")
+
+
+def read_log_frames(path: str | Path, skipped: dict[str, int] | None = None) -> Iterator[Frame]:
+    """Frames of a log in log order; :class:`ReplayError` on any unreadable part."""
+    path = Path(path)
+    if not path.is_file():
+        raise ReplayError(f"{path}: no such log file")
+    skipped = {} if skipped is None else skipped
+    if _is_candump(path):
+        return _candump_frames(path, skipped)
+    return _logreader_frames(path, skipped)
+
+
+# ---------------------------------------------------------------------------------- decisions
+class DecisionWriter:
+    """Decision rows (:data:`DECISION_COLUMNS`) from the app's output frames, as CSV text."""
+
+    def __init__(self, out: IO[str] | None, db=None) -> None:
+        import dbc
+        from dbc.codec import RawCodec
+
+        codec = RawCodec(db)
+        self.out = out
+        self.rows = 0
+        self._cmd = codec[dbc.MSG_DAMPER_CMD]
+        self._status = codec[dbc.MSG_ECU_STATUS]
+        self._counters = codec[dbc.MSG_FAULT_COUNTERS]
+        c, s, k = self._cmd, self._status, self._counters
+        self._ic = [c.index(n) for n in ("CycleEcho", "I_Front_mA", "I_Rear_mA", "CmdStatus")]
+        self._is = [s.index(n) for n in ("RoadLevel", "SensorUsed", "ClassifierError", "LogGdEstimate",
+                                         "Beta", "FaultBits")]
+        self._ik = [k.index(n) for n in ("CrcErrors", "CounterErrors", "LengthErrors", "Timeouts",
+                                         "UnknownIds", "OutOfRange")]
+        if out is not None:
+            out.write(",".join(DECISION_COLUMNS) + "\n")
+
+    def rows_of(self, t_ns: int, frames: list[Frame]) -> list[str]:
+        """CSV lines (without newline) for one step's output."""
+        lines = []
+        counters = ",,,,,"
+        for f in frames:
+            if f.can_id == self._counters.frame_id:
+                v = self._counters.decode_raw(f.data)
+                counters = ",".join(str(v[i]) for i in self._ik)
+        for f in frames:
+            if f.can_id == self._cmd.frame_id:
+                v = self._cmd.decode_raw(f.data)
+                echo, i_f, i_r, st = (v[i] for i in self._ic)
+                lines.append(f"{t_ns},cmd,{echo},{i_f},{i_r},{st},,,,,,,,,,,,,")
+            elif f.can_id == self._status.frame_id:
+                v = self._status.decode_raw(f.data)
+                lvl, sensor, err, gd, beta, fb = (v[i] for i in self._is)
+                cls = _CLASS_NAMES[lvl] if 0 <= lvl < 8 else "unknown"
+                lines.append(f"{t_ns},status,,,,,{lvl},{cls},{sensor},{err},{gd},{beta},{fb},{counters}")
+        return lines
+
+    def write(self, t_ns: int, frames: list[Frame]) -> None:
+        lines = self.rows_of(t_ns, frames)
+        self.rows += len(lines)
+        if self.out is not None and lines:
+            self.out.write("\n".join(lines) + "\n")
+
+
+# ---------------------------------------------------------------------------------- replay
+def ecu_sent_ids(db=None) -> frozenset[int]:
+    """11-bit IDs the DBC lists with sender ECU (the frames a replay reproduces)."""
+    import dbc
+
+    db = dbc.load_database() if db is None else db
+    return frozenset(m.frame_id for m in db.messages if "ECU" in m.senders and not m.is_extended_frame)
+
+
+def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compare: bool = True,
+               cycle_ns: int | None = None, db=None,
+               progress: Callable[[int], None] | None = None) -> ReplayResult:
+    """Run ``app`` (an :class:`ecu.app.EcuApp`) over the log at ``path``.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.log`` (candump -L), ``.asc``, ``.blf`` or any suffix ``can.LogReader`` knows.
+    app : object with ``step(t_ns, frames) -> frames``
+        A freshly reset ECU app.
+    decisions : text stream, optional
+        Receives the decisions CSV; None writes none (rows are still counted).
+    compare : bool
+        Compare the produced ECU frames with the logged ones.
+    cycle_ns : int, optional
+        Control cycle of the cycle clock [ns]; default ``app.config.cycle_ns`` or 2 ms.
+    progress : callable(frames_read), optional
+        Called every :data:`PROGRESS_EVERY` frames.
+
+    Raises
+    ------
+    ReplayError
+        The log cannot be read or holds a malformed line (the message names the line).
+    """
+    from ecu.drive import CYCLE_NS, LockstepDriver
+
+    if cycle_ns is None:
+        cycle_ns = getattr(getattr(app, "config", None), "cycle_ns", CYCLE_NS)
+    res = ReplayResult()
+    driver = LockstepDriver(app, cycle_ns=cycle_ns, db=db)
+    writer = DecisionWriter(decisions, db)
+    ecu_ids = ecu_sent_ids(db)
+    logged: deque[tuple[int, Frame]] = deque()
+    replayed: deque[tuple[int, Frame]] = deque()
+
+    def settle() -> None:
+        while logged and replayed:
+            (n, lf), (t, rf) = logged.popleft(), replayed.popleft()
+            if lf == rf:
+                res.matches += 1
+            else:
+                if res.first_mismatch is None:
+                    res.first_mismatch = Mismatch(res.matches + res.mismatches, n, t, lf, rf)
+                res.mismatches += 1
+
+    t0 = time.perf_counter()
+    push = driver.push
+    n = 0
+    for f in read_log_frames(path, res.skipped):
+        n += 1
+        if not f.is_extended_id and f.can_id in ecu_ids and not f.is_error_frame:
+            res.ecu_frames_logged += 1
+            if compare:
+                logged.append((n, f))
+                settle()
+            continue
+        res.frames_to_ecu += 1
+        out = push(f)
+        if out is not None:
+            t = driver.last_t_ns
+            res.ecu_frames_replayed += len(out)
+            writer.write(t, out)
+            if compare:
+                replayed.extend((t, g) for g in out)
+                settle()
+        if progress is not None and n % PROGRESS_EVERY == 0:
+            progress(n)
+    res.frames_read = n
+    res.steps = driver.steps
+    res.decisions = writer.rows
+    res.sim_time_s = max(driver.last_t_ns, 0) * 1e-9
+    if compare:
+        # what is left over on one side has no counterpart on the other
+        leftovers = len(logged) + len(replayed)
+        if leftovers and res.first_mismatch is None:
+            if logged:
+                k, lf = logged[0]
+                res.first_mismatch = Mismatch(res.matches, k, None, lf, None)
+            else:
+                t, rf = replayed[0]
+                res.first_mismatch = Mismatch(res.matches, None, t, None, rf)
+        res.mismatches += leftovers
+    res.wall_s = time.perf_counter() - t0
+    return res
