@@ -10,6 +10,7 @@ from pathlib import Path
 
 import can
 import cantools
+import numpy as np
 import pytest
 
 from tools.cli import main as cli_main
@@ -411,3 +412,17 @@ def test_project_dbc_if_present(tmp_path):
     out = tmp_path / "project.csv"
     decode_log(log, out, db)
     _assert_matches_cantools(db, frames, _read_csv(out))
+
+
+def test_regular_lines_take_the_vectorised_path(db, log_rt, log_plain, tmp_path, monkeypatch):
+    """The per-line fallback is for odd lines only: a regular log must never reach it."""
+    from tools.logdecode import candump
+
+    def refuse(line):
+        raise AssertionError(f"slow path taken for {line!r}")
+
+    monkeypatch.setattr(candump, "_parse_line_slow", refuse)
+    frames_in = sum(1 for _ in open(log_rt))
+    for log in (log_rt, log_plain):
+        block, n = candump.parse_chunk(np.frombuffer(log.read_bytes(), dtype=np.uint8), 1)
+        assert n == len(block) == frames_in

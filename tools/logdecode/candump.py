@@ -64,8 +64,18 @@ _W_TS, _W_ID, _W_DATA = 24, 9, 20
 #: payload masks by length in bytes, and ID masks by number of hex digits
 _DLC_MASK = np.array([(1 << (8 * k)) - 1 for k in range(9)], dtype=np.uint64)
 _ID_MASK = np.array([(1 << (4 * k)) - 1 for k in range(9)], dtype=np.uint32)
-#: two ASCII hex digits read as a little-endian uint16 -> byte value, 0xFFFF if not hex
-_HEX_PAIR = np.full(65536, 0xFFFF, dtype=np.uint16)
+
+
+def _hex_pair_table() -> np.ndarray:
+    """Two ASCII hex digits read as a little-endian uint16 -> byte value, 0xFFFF if not hex."""
+    table = np.full(65536, 0xFFFF, dtype=np.uint16)
+    for hi in b"0123456789abcdefABCDEF":
+        for lo in b"0123456789abcdefABCDEF":
+            table[hi | (lo << 8)] = (int(_HEXVAL[hi]) << 4) | int(_HEXVAL[lo])
+    return table
+
+
+_HEX_PAIR = _hex_pair_table()
 _DATA_PAIRS = 9  # 8 data bytes and the terminator
 _TS_CLASS = np.full(256, 2, dtype=np.uint8)  # 0 digit, 1 point, 2 anything else
 _TS_CLASS[48:58] = 0
@@ -226,9 +236,12 @@ def open_log(path: Path) -> BinaryIO:
     return open(path, "rb")
 
 
-def iter_blocks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES
-                ) -> Iterator[tuple[FrameBlock, int]]:
-    """Blocks of whole lines and the number of input bytes consumed by each."""
+def iter_text_chunks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES
+                     ) -> Iterator[tuple[bytes, int, int]]:
+    """Chunks of whole lines: ``(text, first line number, input bytes consumed)``.
+
+    ``text`` ends with a newline (one is added to a last line without it).
+    """
     leftover = b""
     line_no = 1
     while True:
@@ -247,19 +260,16 @@ def iter_blocks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES
                 leftover = text
                 continue
         leftover = text[cut:]
-        buf = np.frombuffer(text, dtype=np.uint8, count=cut)
-        block, n_lines = parse_chunk(buf, line_no)
-        line_no += n_lines
-        yield block, len(data)
+        chunk = text if cut == len(text) else text[:cut]
+        yield chunk, line_no, len(data)
+        line_no += chunk.count(b"\n")
         if eof:
             return
 
 
-def _init_hex_pair() -> None:
-    hexchars = b"0123456789abcdefABCDEF"
-    for hi in hexchars:
-        for lo in hexchars:
-            _HEX_PAIR[hi | (lo << 8)] = (_HEXVAL[hi] << 4) | _HEXVAL[lo]
-
-
-_init_hex_pair()
+def iter_blocks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES
+                ) -> Iterator[tuple[FrameBlock, int]]:
+    """Parsed blocks of whole lines and the number of input bytes consumed by each."""
+    for text, first_line, nbytes in iter_text_chunks(stream, chunk_bytes):
+        block, _ = parse_chunk(np.frombuffer(text, dtype=np.uint8), first_line)
+        yield block, nbytes

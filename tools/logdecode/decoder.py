@@ -18,7 +18,7 @@ from typing import BinaryIO, Callable, Iterator
 
 import numpy as np
 
-from tools.logdecode.candump import CHUNK_BYTES, iter_blocks, open_log
+from tools.logdecode.candump import CHUNK_BYTES, iter_blocks, iter_text_chunks, open_log, parse_chunk
 from tools.logdecode.csvout import CsvEncoder
 from tools.logdecode.frames import ERROR, FD, REMOTE, FrameBlock
 from tools.logdecode.signals import EXTENDED_KEY_BIT, compile_database, frame_key
@@ -159,9 +159,20 @@ def _is_candump(path: Path) -> bool:
     return bool(suffixes) and suffixes[-1] in CANDUMP_SUFFIXES
 
 
+def default_jobs(log_path: str | Path) -> int:
+    """Worker processes worth using: 1 for logs under 16 MB, else up to 2 (CPU count)."""
+    import os
+
+    try:
+        size = Path(log_path).stat().st_size
+    except OSError:
+        return 1
+    return 1 if size < 16 * 1024 * 1024 else max(1, min(2, os.cpu_count() or 1))
+
+
 def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
                message: str | None = None, fill: bool = False, keep_raw: bool = False,
-               strict: bool = False, chunk_bytes: int = CHUNK_BYTES,
+               strict: bool = False, chunk_bytes: int = CHUNK_BYTES, jobs: int = 1,
                progress: Callable[[int, int, int], None] | None = None) -> DecodeStats:
     """Decode a CAN log with a DBC into CSV.
 
@@ -184,6 +195,9 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
     strict : bool
         A malformed line raises :class:`LogReadError` naming its line number (default: it is
         counted and reported).
+    jobs : int
+        Worker processes parsing and formatting chunks of a ``.log`` in parallel (the CSV
+        is written in log order all the same); ``fill`` and other formats always use one.
     progress : callable(bytes_done, bytes_total, frames_done), optional
         Called after each chunk.
 
@@ -211,57 +225,64 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
                          keep_raw=keep_raw)
     stats = DecodeStats(decoded={p.name: 0 for p in plans})
     total = path.stat().st_size
-    done = 0
 
     own = not hasattr(out, "write")
     sink = open(out, "wb") if own else out
-    writer = None
     try:
         sink.write(encoder.header())
-        writer = _BackgroundWriter(sink)
-        if _is_candump(path):
-            stream = open_log(path)
-            blocks = iter_blocks(stream, chunk_bytes)
-        else:
-            stream = None
-            blocks = _logreader_blocks(path)
+        parallel = jobs > 1 and not fill and _is_candump(path)
+        stream = open_log(path) if _is_candump(path) else None
         try:
-            for block, nbytes in blocks:
-                if block.n_malformed and strict:
-                    line_no, text = block.malformed[0]
-                    raise LogReadError(f"{path}:{line_no}: malformed line {text[:80]!r}")
-                text, counts = encoder.encode(block)
-                if len(text):
-                    writer.put(text)
-                _merge(stats, counts, block, plans, names)
-                if stats.frames == 0 and stats.malformed_lines:
-                    line_no, text = stats.malformed_examples[0]
-                    raise LogReadError(f"{path}: not a candump -L log (line {line_no}: "
-                                       f"{text[:60]!r})")
-                done += nbytes
-                if progress is not None:
-                    progress(done, total, stats.frames)
+            if parallel:
+                _decode_parallel(path, stream, sink, encoder, stats, plans, names, strict,
+                                 chunk_bytes, jobs, progress, total)
+            else:
+                blocks = (iter_blocks(stream, chunk_bytes) if stream is not None
+                          else _logreader_blocks(path))
+                _decode_sequential(path, blocks, sink, encoder, stats, plans, names, strict,
+                                   progress, total)
         except (UnicodeDecodeError, EOFError, OSError) as exc:
+            # gzip reports a corrupt file as OSError/EOFError: that is the log's fault
             if isinstance(exc, OSError) and not str(exc).startswith(("Not a gzipped", "CRC")):
                 raise
             raise LogReadError(f"{path}: cannot be read: {exc}") from exc
         finally:
             if stream is not None:
                 stream.close()
-        writer.close()
-        writer = None
     finally:
-        if writer is not None:  # an error above: stop the thread, keep the first error
-            try:
-                writer.close()
-            except Exception:
-                pass
         if own:
             sink.close()
         else:
             sink.flush()
     stats.elapsed_s = time.perf_counter() - t0
     return stats
+
+
+def _decode_sequential(path, blocks, sink, encoder, stats, plans, names, strict, progress,
+                       total) -> None:
+    """One process; CSV writes overlap the next chunk's computation in a thread."""
+    writer = _BackgroundWriter(sink)
+    done = 0
+    try:
+        for block, nbytes in blocks:
+            if block.n_malformed and strict:
+                line_no, text = block.malformed[0]
+                raise LogReadError(f"{path}:{line_no}: malformed line {text[:80]!r}")
+            text, counts = encoder.encode(block)
+            if len(text):
+                writer.put(text)
+            _merge(stats, counts, block.n_malformed, block.malformed, plans, names)
+            _check_is_log(path, stats)
+            done += nbytes
+            if progress is not None:
+                progress(done, total, stats.frames)
+    except BaseException:
+        try:  # stop the thread; the first error is the one to report
+            writer.close()
+        except Exception:
+            pass
+        raise
+    writer.close()
 
 
 class _BackgroundWriter:
@@ -297,7 +318,68 @@ class _BackgroundWriter:
             raise self._error
 
 
-def _merge(stats: DecodeStats, counts, block: FrameBlock, plans, names) -> None:
+def _check_is_log(path: Path, stats: DecodeStats) -> None:
+    if stats.frames == 0 and stats.malformed_lines:
+        line_no, text = stats.malformed_examples[0]
+        raise LogReadError(f"{path}: not a candump -L log (line {line_no}: {text[:60]!r})")
+
+
+_WORKER_ENCODER: CsvEncoder | None = None
+
+
+def _worker_init(encoder: CsvEncoder) -> None:
+    global _WORKER_ENCODER
+    _WORKER_ENCODER = encoder
+
+
+def _worker_chunk(text: bytes, first_line: int):
+    block, _ = parse_chunk(np.frombuffer(text, dtype=np.uint8), first_line)
+    csv, counts = _WORKER_ENCODER.encode(block)
+    return bytes(csv), counts, block.n_malformed, block.malformed
+
+
+def _decode_parallel(path, stream, sink, encoder, stats, plans, names, strict, chunk_bytes,
+                     jobs, progress, total) -> None:
+    """Chunks parsed and formatted by ``jobs`` processes; results written in log order."""
+    import collections
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # fork shares the encoder's text tables with the workers for free; spawn pickles them
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    ctx = multiprocessing.get_context(method)
+    pending: collections.deque = collections.deque()
+    done = 0
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
+                             initargs=(encoder,)) as pool:
+        try:
+            def drain_one() -> None:
+                nonlocal done
+                future, nbytes = pending.popleft()
+                csv, counts, n_malformed, malformed = future.result()
+                if n_malformed and strict:
+                    line_no, text = malformed[0]
+                    raise LogReadError(f"{path}:{line_no}: malformed line {text[:80]!r}")
+                if csv:
+                    sink.write(csv)
+                _merge(stats, counts, n_malformed, malformed, plans, names)
+                _check_is_log(path, stats)
+                done += nbytes
+                if progress is not None:
+                    progress(done, total, stats.frames)
+
+            for text, first_line, nbytes in iter_text_chunks(stream, chunk_bytes):
+                pending.append((pool.submit(_worker_chunk, text, first_line), nbytes))
+                if len(pending) > 2 * jobs:  # bounded memory: a few chunks in flight
+                    drain_one()
+            while pending:
+                drain_one()
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+
+
+def _merge(stats: DecodeStats, counts, n_malformed: int, malformed, plans, names) -> None:
     stats.frames += counts.frames
     stats.rows += counts.rows
     for plan, c in zip(plans, counts.decoded):
@@ -311,10 +393,10 @@ def _merge(stats: DecodeStats, counts, block: FrameBlock, plans, names) -> None:
     for kind, c in counts.non_classic.items():
         name = _KIND_NAMES[kind]
         stats.non_classic[name] = stats.non_classic.get(name, 0) + c
-    stats.malformed_lines += block.n_malformed
+    stats.malformed_lines += n_malformed
     room = 5 - len(stats.malformed_examples)
     if room > 0:
-        stats.malformed_examples.extend(block.malformed[:room])
+        stats.malformed_examples.extend(malformed[:room])
 
 
 def stderr_progress(prefix: str = "decode") -> Callable[[int, int, int], None]:
