@@ -58,6 +58,8 @@ RECONSTRUCTION_TABLE3_CM = {"C": (2.5, 3.6), "D": (5.4, 6.7), "E": (12.5, 15.0),
 #: PHYSICS.md section 6, independent reconstruction with [0.3, 1.6] A: Table 4 means
 #: (th'' passive, th'' hybrid, y3'' passive, y3'' hybrid).
 RECONSTRUCTION_TABLE4 = (1.22, 0.94, 1.07, 0.81)
+#: The same with the wide current range [0, 2] A: rms th'' passive, hybrid (y3'' not given).
+RECONSTRUCTION_TABLE4_WIDE_TH = (1.20, 0.71)
 
 
 def rms(a: np.ndarray, axis: int = -1) -> np.ndarray:

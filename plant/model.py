@@ -207,8 +207,11 @@ def outputs(x: np.ndarray, q1_m: np.ndarray, q2_m: np.ndarray, i1_a: np.ndarray,
     The body-corner accelerations are ``y3'' + L1*th''`` (front) and ``y3'' - L2*th''``
     (rear). A bilateral tyre reports a negative load when it would lift off; a
     unilateral tyre reports ``max(0, N)``; ``lift_off_*`` is true in both cases.
+
+    ``x`` may carry extra leading axes (e.g. ``(n_times, n_cases, 8)``, with the road and
+    currents ``(n_times, n_cases)``): the per-case parameters broadcast over them.
     """
-    y3, th, y1, y2, v3, w, v1, v2 = x.T
+    y3, th, y1, y2, v3, w, v1, v2 = (x[..., j] for j in range(8))
     l1, l2 = cp.l1_m, cp.l2_m
     d1 = y3 + l1 * th - y1
     d2 = y3 - l2 * th - y2

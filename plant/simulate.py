@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike
 
 from plant.damper import make_force_scalar
 from plant.errors import ParameterError, SimulationError
-from plant.model import STATE_NAMES, CaseParams, derivatives, equilibrium_state, outputs, take_cases
+from plant.model import STATE_NAMES, CaseParams, derivatives, equilibrium_state, outputs
 from plant.params import NOMINAL, VehicleParams
 
 #: Default integrator step [s] (1 kHz).
@@ -234,19 +234,13 @@ def simulate_batch(params: VehicleParams | Sequence[VehicleParams], q_front_m: A
     # uses the current held over step k, sample 0 the first current.
     held1 = np.concatenate([cur1[:1], cur1])
     held2 = np.concatenate([cur2[:1], cur2])
-    flat = _tile_cases(cp, n_samples)
-    o = outputs(states.reshape(-1, 8), q1t.reshape(-1), q2t.reshape(-1), held1.reshape(-1), held2.reshape(-1), flat)
-    outs = {name: getattr(o, name).reshape(n_samples, n_cases) for name in _OUTPUT_FIELDS}
+    o = outputs(states, q1t, q2t, held1, held2, cp)
+    outs = {name: getattr(o, name) for name in _OUTPUT_FIELDS}
     return BatchResult(
         t_s=np.arange(n_samples) * dt, states=states.transpose(1, 0, 2), q_front_m=q1, q_rear_m=q2,
         i_front_a=cur1.T, i_rear_a=cur2.T, params=cp.params, dt_s=dt,
         **{name: arr.T for name, arr in outs.items()},
     )
-
-
-def _tile_cases(cp: CaseParams, n_times: int) -> CaseParams:
-    """``cp`` repeated ``n_times`` (time-major), to evaluate all samples of a batch at once."""
-    return take_cases(cp, np.tile(np.arange(cp.n_cases), n_times))
 
 
 class PlantSample(NamedTuple):

@@ -27,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def markdown_table4(res) -> str:
     """Per-seed rows, the mean, the paper's rows and the reconstruction's means."""
-    from plant.comfort_study import PAPER_TABLE4, RECONSTRUCTION_TABLE4
+    from plant.comfort_study import PAPER_TABLE4, RECONSTRUCTION_TABLE4, RECONSTRUCTION_TABLE4_WIDE_TH
 
     lines = ["| No. | seed | rms th'' passive: ours (paper) | rms th'' hybrid: ours (paper) "
              "| rms y3'' passive: ours (paper) | rms y3'' hybrid: ours (paper) |",
@@ -41,6 +41,8 @@ def markdown_table4(res) -> str:
     paper_means = [sum(r[j] for r in PAPER_TABLE4) / len(PAPER_TABLE4) for j in range(4)]
     lines.append("| mean | | " + " | ".join(f"**{m:.3f}** ({p:.3f})" for m, p in zip(means, paper_means)) + " |")
     lines.append("| PHYSICS.md sec. 6 | [0.3,1.6] A | " + " | ".join(f"{r:g}" for r in RECONSTRUCTION_TABLE4) + " |")
+    lines.append("| PHYSICS.md sec. 6 | [0,2] A | " + " | ".join(f"{r:g}" for r in RECONSTRUCTION_TABLE4_WIDE_TH)
+                 + " | - | - |")
     imp_th = 100.0 * (1.0 - means[1] / means[0])
     imp_y3 = 100.0 * (1.0 - means[3] / means[2])
     p_th = 100.0 * (1.0 - paper_means[1] / paper_means[0])
