@@ -78,7 +78,7 @@ class FirDecimatorQ:
 
 
 class RfftQ31:
-    """A CMSIS-DSP ``arm_rfft_q31`` instance of length N (forward, bit-reversed output)."""
+    """A CMSIS-DSP ``arm_rfft_q31`` instance of length N (forward, output in natural bin order)."""
 
     def __init__(self, n: int) -> None:
         self.n = n
@@ -92,7 +92,7 @@ class RfftQ31:
         return dsp.arm_rfft_q31(self._inst, x_q31)
 
 
-def segment_power_q(seg_q8: np.ndarray, hann_q15: np.ndarray, fft: RfftQ31,
+def segment_power_q(seg_q8: np.ndarray, hann_q15: np.ndarray, rfft_q31: RfftQ31,
                     bin_lo: int, bin_hi: int) -> tuple[np.ndarray, int, int]:
     """Hann-tapered power spectrum of one segment as uint32 mantissas and one exponent.
 
@@ -102,7 +102,7 @@ def segment_power_q(seg_q8: np.ndarray, hann_q15: np.ndarray, fft: RfftQ31,
         FIR outputs (acceleration LSB 2^-(lsb+8) m/s^2).
     hann_q15 : int64 array, N values
         Taper, Q15.
-    fft : RfftQ31
+    rfft_q31 : RfftQ31
         The CMSIS-DSP real FFT.
     bin_lo, bin_hi : int
         Inclusive bin range kept.
@@ -130,7 +130,7 @@ def segment_power_q(seg_q8: np.ndarray, hann_q15: np.ndarray, fft: RfftQ31,
     else:
         x31 = (x + (1 << (-s - 1))) >> (-s)
     x31 = np.clip(x31, INT32_MIN, INT32_MAX).astype(np.int32)
-    spec = fft(x31).astype(np.int64)
+    spec = rfft_q31(x31).astype(np.int64)
     re = spec[2 * bin_lo:2 * bin_hi + 2:2]
     im = spec[2 * bin_lo + 1:2 * bin_hi + 2:2]
     p = re * re + im * im

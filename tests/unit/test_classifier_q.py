@@ -1,0 +1,286 @@
+"""RoadClassifierQ / RoadClassifierFloat behaviour on synthetic roads: levels, rules, bad input,
+and the proof that the integer path is integer-only."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import ecu.classifier_config as ccfg
+from ecu.classifier_calib import assemble_tables, estimate_log10_h
+from ecu.classifier_config import ClassifierConfig, band_plan, confirm_level, kmh_to_raw, select_band
+from ecu.classifier_float import RoadClassifierFloat
+from ecu.classifier_q import RoadClassifierQ
+from ecu.classifier_synthetic import synthetic_run
+from ecu.classifier_types import (
+    ERROR_Q6_NONE,
+    FAULT_ACC_CLIPPED,
+    FAULT_ACC_RANGE,
+    FAULT_FILLING,
+    FAULT_SPEED_RANGE,
+    FAULT_STALE,
+    LEVEL_UNKNOWN,
+    LOG_GD_Q10_NONE,
+)
+from ecu.errors import CalibrationError
+
+ROOT = Path(__file__).resolve().parents[2]
+#: Modules of the integer path: scanned for floats, true division and float math.
+INTEGER_MODULES = ("ecu/classifier_q.py", "ecu/psd_q.py", "ecu/classifier_fit_q.py", "ecu/fixed_point.py")
+#: Integer decision rules in classifier_config that both paths call.
+INTEGER_RULES = (ccfg.select_band, ccfg.segments_for_window, ccfg.fit_bins, ccfg.confirm_level)
+#: Calls that would bring floats into the integer path.
+FLOAT_CALLS = {"float", "round", "log", "log2", "log10", "exp", "sqrt", "mean", "polyfit", "rfft", "fft",
+               "float64", "float32", "divide", "true_divide", "linspace", "isfinite"}
+
+CFG = ClassifierConfig()
+GD_C = 256e-6
+
+
+@pytest.fixture(scope="module")
+def synth_tables():
+    """Tables of the synthetic linear vehicle (one H for every level), 4 runs per band."""
+    h = {}
+    for b in band_plan(CFG):
+        runs = [synthetic_run(GD_C, b.centre_mps, 60, seed=1000 + 10 * b.index + i) for i in range(4)]
+        lh, _ = estimate_log10_h(runs, CFG, b)
+        for lvl in range(8):
+            h[("axle", b.index, lvl)] = lh
+    return assemble_tables({"axle": CFG}, h, {"synthetic": True}, {"runs": 4})
+
+
+def _feed(clf, raw, speed_raw):
+    return [o for x in raw if (o := clf.push_sample(int(x), speed_raw)) is not None]
+
+
+@pytest.mark.parametrize("level,kmh", [(0, 80), (1, 120), (2, 50), (3, 100), (4, 60), (5, 30)])
+def test_synthetic_roads_are_classified_and_both_paths_agree(synth_tables, level, kmh) -> None:
+    gd = 16e-6 * 4 ** level
+    raw, _q = synthetic_run(gd, kmh / 3.6, 45, seed=50 + level)
+    sr = kmh_to_raw(kmh)
+    oq = _feed(RoadClassifierQ(CFG, synth_tables), raw, sr)
+    of = _feed(RoadClassifierFloat(CFG, synth_tables), raw, sr)
+    assert len(oq) == len(of) > 0
+    valid = [(a, b) for a, b in zip(oq, of) if a.valid]
+    assert len(valid) >= 5
+    for a, b in valid:
+        assert a.level == level and b.level == level
+        assert abs(a.log_gd - b.log_gd_f) < 0.002
+        assert abs(a.error - b.error_f) < 0.05
+        assert a.sensor == 0 and a.first_pass_level == level
+    assert abs(np.mean([a.log_gd for a, _ in valid]) - math.log10(gd)) < 0.1
+
+
+def test_window_fills_before_the_first_estimate(synth_tables) -> None:
+    raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=3)
+    out = _feed(RoadClassifierQ(CFG, synth_tables), raw, kmh_to_raw(50))
+    first_valid = next(i for i, o in enumerate(out) if o.valid)
+    assert first_valid == CFG.k_min - 1
+    for o in out[:first_valid]:
+        assert o.level == LEVEL_UNKNOWN and o.fault_bits & FAULT_FILLING and o.error_q6 == ERROR_Q6_NONE
+        assert o.log_gd_q10 == LOG_GD_Q10_NONE
+
+
+def test_reset_gives_identical_results(synth_tables) -> None:
+    raw, _q = synthetic_run(GD_C, 70 / 3.6, 25, seed=4)
+    c = RoadClassifierQ(CFG, synth_tables)
+    a = _feed(c, raw, kmh_to_raw(70))
+    c.reset()
+    assert _feed(c, raw, kmh_to_raw(70)) == a
+
+
+def test_decimation_change_restarts_window_but_keeps_level(synth_tables) -> None:
+    c = RoadClassifierQ(CFG, synth_tables)
+    raw, _q = synthetic_run(GD_C, 40 / 3.6, 40, seed=5)
+    out = _feed(c, raw, kmh_to_raw(40))
+    assert out[-1].valid and out[-1].level == 2
+    raw2, _q = synthetic_run(GD_C, 90 / 3.6, 10, seed=6)
+    out2 = _feed(c, raw2, kmh_to_raw(90))
+    assert out2[0].fault_bits & FAULT_FILLING and not out2[0].valid
+    assert out2[0].level == 2 and out2[0].band == band_plan(CFG)[6].index
+
+
+def _assert_invalid(o, bit):
+    assert o is not None and not o.valid and o.level == LEVEL_UNKNOWN and o.fault_bits & bit
+    assert o.error_q6 == ERROR_Q6_NONE and o.log_gd_q10 == LOG_GD_Q10_NONE
+
+
+@pytest.mark.parametrize("cls", [RoadClassifierQ, RoadClassifierFloat])
+@pytest.mark.parametrize("acc,speed,bit", [
+    (0, 0, FAULT_SPEED_RANGE), (0, 65535, FAULT_SPEED_RANGE), (0, -5, FAULT_SPEED_RANGE),
+    (0, 1.5, FAULT_SPEED_RANGE), (0, None, FAULT_STALE), (None, 3556, FAULT_STALE),
+    (40000, 3556, FAULT_ACC_RANGE), (-40000, 3556, FAULT_ACC_RANGE), (1.5, 3556, FAULT_ACC_RANGE),
+    (True, 3556, FAULT_ACC_RANGE), ("7", 3556, FAULT_ACC_RANGE),
+])
+def test_bad_inputs_give_unknown_and_a_fault_bit(synth_tables, cls, acc, speed, bit) -> None:
+    c = cls(CFG, synth_tables)
+    raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=8)
+    out = _feed(c, raw, kmh_to_raw(50))
+    assert out[-1].valid and out[-1].level == 2
+    _assert_invalid(c.push_sample(acc, speed), bit)
+    # while halted an invalid output every stall_cycles, then recovery from a fresh window
+    outs = [c.push_sample(acc, speed) for _ in range(CFG.stall_cycles)]
+    assert sum(o is not None for o in outs) == 1
+    after = _feed(c, raw, kmh_to_raw(50))
+    assert after[0].level == LEVEL_UNKNOWN and after[-1].valid and after[-1].level == 2
+
+
+def test_saturated_samples_are_used_and_flagged(synth_tables) -> None:
+    raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=9)
+    raw = raw.copy()
+    raw[::997] = 32767
+    out = _feed(RoadClassifierQ(CFG, synth_tables), raw, kmh_to_raw(50))
+    assert out[-1].valid and out[-1].fault_bits & FAULT_ACC_CLIPPED
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.one_of(st.none(), st.integers(-70000, 70000), st.floats(), st.booleans()),
+                          st.one_of(st.none(), st.integers(-10, 70000), st.floats())), min_size=1, max_size=300))
+def test_garbage_never_raises(synth_tables, seq) -> None:
+    c = RoadClassifierQ(CFG, synth_tables)
+    for acc, sp in seq:
+        o = c.push_sample(acc, sp)
+        if o is not None:
+            assert 0 <= o.level <= 7 or o.level == LEVEL_UNKNOWN
+            assert 0 <= o.error_q6 <= 65535 and -32768 <= o.log_gd_q10 <= 32767
+
+
+def test_confirmation_rule() -> None:
+    m, n = 384, 2
+    assert confirm_level((15, 15, 0), 3, 0, m, n) == (3, 15, 0)          # first estimate at once
+    assert confirm_level((3, 15, 0), 3, 0, m, n) == (3, 15, 0)
+    assert confirm_level((3, 15, 0), 4, m - 1, m, n) == (3, 15, 0)      # below the margin
+    s = confirm_level((3, 15, 0), 4, m, m, n)
+    assert s == (3, 4, 1)                                               # candidate, not yet
+    assert confirm_level(s, 4, m, m, n) == (4, 15, 0)                   # second win: switch
+    assert confirm_level(s, 5, m, m, n) == (3, 5, 1)                    # another candidate
+    assert confirm_level(s, 3, 0, m, n) == (3, 15, 0)                   # current wins: cleared
+
+
+def test_band_selection_hysteresis() -> None:
+    bands = band_plan(CFG)
+    h = kmh_to_raw(2)
+    edge = bands[1].hi_raw  # 45 km/h
+    assert select_band(bands, -1, edge - 1, h) == 1 and select_band(bands, -1, edge, h) == 2
+    assert select_band(bands, 1, edge + h - 1, h) == 1 and select_band(bands, 1, edge + h, h) == 2
+    assert select_band(bands, 2, edge - h, h) == 2 and select_band(bands, 2, edge - h - 1, h) == 1
+    assert select_band(bands, -1, kmh_to_raw(180), h) == len(bands) - 1
+
+
+def test_tables_must_match_the_configuration(synth_tables) -> None:
+    with pytest.raises(CalibrationError, match="front end"):
+        RoadClassifierQ(dataclasses.replace(CFG, fir_taps_per_decimation=12), synth_tables)
+    with pytest.raises(CalibrationError, match="sensor 'body'"):
+        RoadClassifierFloat(ClassifierConfig(sensor="body"), synth_tables)
+    with pytest.raises(CalibrationError, match="band"):
+        RoadClassifierQ(dataclasses.replace(CFG, band_centres_kmh=(30, 50, 70, 90, 110)), synth_tables)
+
+
+def test_memory_and_ops_budget(synth_tables) -> None:
+    c = RoadClassifierQ(CFG, synth_tables)
+    mem = c.memory_bytes()
+    assert mem["ram"] == sum(mem["ram_detail"].values()) <= 20 * 1024
+    assert mem["rom"] == sum(mem["rom_detail"].values()) <= 40 * 1024
+    assert mem["rom_detail"]["h_tables"] == synth_tables.rom_bytes("axle")
+    cyc, win = c.ops_per_cycle(), c.ops_per_window()
+    assert cyc["total"] == cyc["mac"] + cyc["add"] + cyc["shift"] + cyc["cmp"] and 0 < cyc["avg_total"] < cyc["total"]
+    assert win["total"] > 10 * cyc["total"]
+
+
+# ----------------------------------------------------------------------------- integers only
+def _float_uses(tree: ast.AST, where: str) -> list[str]:
+    bad = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, (float, complex)):
+            bad.append(f"{where}:{node.lineno}: float literal {node.value!r}")
+        elif isinstance(node, (ast.BinOp, ast.AugAssign)) and isinstance(node.op, ast.Div):
+            bad.append(f"{where}:{node.lineno}: true division")
+        elif isinstance(node, ast.Call):
+            f = node.func
+            name = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else ""
+            if name in FLOAT_CALLS:
+                bad.append(f"{where}:{node.lineno}: call {name}()")
+        elif isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "math":
+            bad.append(f"{where}:{node.lineno}: math.{node.attr}")
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            mods = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
+            if any(m.split(".")[0] in {"math", "scipy", "statistics", "cmath"} for m in mods):
+                bad.append(f"{where}:{node.lineno}: imports {mods}")
+    return bad
+
+
+def test_integer_path_source_has_no_floats() -> None:
+    bad = []
+    for rel in INTEGER_MODULES:
+        src = (ROOT / rel).read_text(encoding="utf-8")
+        tree = ast.parse(src)
+        # docstrings are text, not code
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Module, ast.FunctionDef, ast.ClassDef)) and node.body and \
+                    isinstance(node.body[0], ast.Expr) and isinstance(node.body[0].value, ast.Constant):
+                node.body = node.body[1:]
+        bad += _float_uses(tree, rel)
+    for fn in INTEGER_RULES:
+        tree = ast.parse(inspect.getsource(fn))
+        fdef = tree.body[0]
+        fdef.body = fdef.body[1:]  # drop the docstring
+        bad += _float_uses(tree, fn.__name__)
+    assert not bad, "float arithmetic in the integer path:\n" + "\n".join(bad)
+
+
+def test_the_scan_catches_floats() -> None:
+    tree = ast.parse("a = 1.5\nb = x / y\nc = math.sqrt(2)\nd = np.log10(x)\nimport math\n")
+    hits = _float_uses(tree, "t")
+    assert len(hits) == 6 and {h.split(": ", 1)[1].split(" ")[0] for h in hits} >= {"float", "true", "math.sqrt", "call", "imports"}
+
+
+def _walk_state(obj, path, seen, bad):
+    if id(obj) in seen:
+        return
+    seen.add(id(obj))
+    if isinstance(obj, (bool, int, str, type(None))):
+        return
+    if isinstance(obj, float):
+        bad.append(path)
+    elif isinstance(obj, np.ndarray):
+        if not np.issubdtype(obj.dtype, np.integer):
+            bad.append(f"{path} dtype {obj.dtype}")
+    elif isinstance(obj, np.integer):
+        return
+    elif isinstance(obj, (list, tuple)) or type(obj).__name__ == "deque":
+        for i, v in enumerate(obj):
+            _walk_state(v, f"{path}[{i}]", seen, bad)
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            _walk_state(v, f"{path}[{k!r}]", seen, bad)
+    elif hasattr(obj, "__slots__"):
+        for s in obj.__slots__:
+            _walk_state(getattr(obj, s, None), f"{path}.{s}", seen, bad)
+
+
+def test_integer_classifier_state_is_integer_at_runtime(synth_tables) -> None:
+    c = RoadClassifierQ(CFG, synth_tables)
+    raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=10)
+    outs = _feed(c, raw, kmh_to_raw(50))
+    assert outs[-1].valid
+    bad: list[str] = []
+    skip = {"config", "_rom", "_bands", "_fft"}  # configuration, ROM tables (ints), CMSIS handle
+    for name, value in vars(c).items():
+        if name not in skip:
+            _walk_state(value, name, set(), bad)
+    for name in ("fir_q15", "hann_q15", "bias_q16", "psd_const_q16", "log2_rate_over_n_q16"):
+        _walk_state(getattr(c._rom, name), f"rom.{name}", set(), bad)
+    for o in outs:
+        for f in dataclasses.fields(o):
+            v = getattr(o, f.name)
+            if not isinstance(v, (int, bool)):
+                bad.append(f"output.{f.name} = {v!r}")
+    assert not bad, "non-integer state: " + ", ".join(bad[:10])
