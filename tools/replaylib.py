@@ -168,6 +168,13 @@ def _logreader_frames(path: Path, skipped: dict[str, int]) -> Iterator[Frame]:
         raise ReplayError(f"{path}: {exc}") from None
     except Exception as exc:  # python-can readers raise a variety of errors on bad files
         raise ReplayError(f"{path}: cannot be read: {type(exc).__name__}: {exc}") from None
+    # python-can reads a cut BLF up to its last whole container without a word; the header
+    # holds the size the writer closed the file with
+    announced = getattr(reader, "file_size", None)
+    if isinstance(announced, int) and announced > 0 and path.stat().st_size < announced:
+        reader.stop()
+        raise ReplayError(f"{path}: truncated: the BLF header announces {announced} bytes, "
+                          f"the file has {path.stat().st_size}")
     n = 0
     try:
         with reader:
