@@ -7,31 +7,16 @@ Each benchmark lives in ``tools/benchmarks/<name>.py`` with ``HELP``,
 from __future__ import annotations
 
 import argparse
-import importlib
+
+from tools.commands._named import add_named_subparsers, run_named
 
 HELP = "benchmarks that print measured figures: plant, bus, ecu, sil, study"
 NAMES = ("plant", "bus", "ecu", "sil", "study")
 
 
-def _load(name: str):
-    try:
-        return importlib.import_module(f"tools.benchmarks.{name}")
-    except ModuleNotFoundError as exc:
-        if exc.name != f"tools.benchmarks.{name}":
-            raise
-        return None
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    sub = parser.add_subparsers(dest="bench_name", metavar="NAME", required=True)
-    for name in NAMES:
-        mod = _load(name)
-        if mod is None:
-            continue
-        p = sub.add_parser(name, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP))
-        mod.add_arguments(p)
-        p.set_defaults(_bench_run=mod.run)
+    add_named_subparsers(parser, "tools.benchmarks", NAMES, dest="bench_name")
 
 
 def run(args: argparse.Namespace) -> int:
-    return int(args._bench_run(args) or 0)
+    return run_named(args)
