@@ -23,8 +23,8 @@ from pathlib import Path
 DATA = Path(__file__).resolve().parent / "data"
 LOG_PATH = DATA / "sil_lockstep_12s.log"
 TABLES_PATH = DATA / "flat_tables.json"
-GOLDEN_DECISIONS = DATA / "sil_lockstep_12s.decisions.csv"
-GOLDEN_SUMMARY = DATA / "sil_lockstep_12s.summary.json"
+GOLDEN_DECISIONS = DATA / "sil_lockstep_12s.golden-decisions.csv"
+GOLDEN_SUMMARY = DATA / "sil_lockstep_12s.golden-summary.json"
 CHANNEL = "cdc0"
 CYCLE_S = 0.002
 

@@ -5,8 +5,8 @@ closed loop with injected bus faults) is replayed by ``cdc-sil replay``'s librar
 holds
 
 - the ECU frames the replay produces byte-identical, in order, to the ECU frames in the log;
-- the decisions CSV identical to ``data/sil_lockstep_12s.decisions.csv``;
-- the replay counts identical to ``data/sil_lockstep_12s.summary.json``.
+- the decisions CSV identical to ``data/sil_lockstep_12s.golden-decisions.csv``;
+- the replay counts identical to ``data/sil_lockstep_12s.golden-summary.json``.
 
 A change to the ECU's arithmetic, its fault handling, the lockstep step rule or the decisions
 format fails here. Regenerate only on purpose: ``pytest tests/regression --update-goldens``
