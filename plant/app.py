@@ -319,6 +319,13 @@ class PlantApp:
         self._k = k + 1
 
     @property
+    def next_frames(self) -> list[Frame]:
+        """The frames :meth:`begin_cycle` will return for the next cycle, once :meth:`integrate`
+        has run: they depend on the state at the next cycle's start only, never on the
+        command still awaited, so a node may send them before :meth:`end_cycle`."""
+        return self._next_frames
+
+    @property
     def command_can_id(self) -> int:
         """Arbitration ID of ECU_DamperCmd."""
         return self._cmd_id

@@ -3,12 +3,12 @@
 Lockstep (DESIGN.md "Time and modes"): the plant is the time master. A cycle is
 
     send frames(k)  ->  integrate(k) and build frames(k+1)  ->  wait for the command echoing k
-                    ->  end_cycle(k)  ->  send frames(k+1) ...
+                    ->  send frames(k+1)  ->  end_cycle(k) ...
 
 so the hub round trip and the ECU's computation overlap the integration, and the frames of
-the next cycle (which the command of cycle k cannot change, it applies from t_k+1 on) are
-ready the moment the command arrives: the critical path per cycle is one round trip plus the
-ECU step. A command missing after ``lockstep_timeout_s`` of wall time is a deadline miss (the
+the next cycle (which the command of cycle k cannot change, it applies from t_k+1 on) go out
+the moment the command arrives, before the command is even checked: the critical path per
+cycle is one round trip plus the ECU step. A command missing after ``lockstep_timeout_s`` of wall time is a deadline miss (the
 app holds the last current); after ``lost_after_misses`` misses in a row the ECU counts as
 lost (reported), the plant then waits only ``lost_wait_s`` per cycle so a restarted ECU can
 rejoin, and its own command timeout takes the valves to the default current.
@@ -171,22 +171,27 @@ class PlantNode:
                 if perf() >= deadline or stop:
                     break
             t2 = perf()
+            t_prev_sent = t_sent
+            last = app.cycle + 1 >= app.n_cycles
+            if not last and not stop:
+                # the next cycle's frames do not depend on this cycle's command: send them
+                # first, so end_cycle() is off the critical path
+                t_sent = perf()
+                sender.send(app.next_frames)
+            t3 = perf()
             app.end_cycle(pending)
             pending = []
-            t3 = perf()
-            self._account(got, t_sent, t1, t2)
-            first = False
-            if app.done:
-                self.t_integrate.add_s(t1 - t0)
-                self.t_end.add_s(t3 - t2)
-                break
-            t_sent = perf()
-            sender.send(app.begin_cycle())
+            if not app.done:
+                app.begin_cycle()  # the frames just sent; counts them
             t4 = perf()
+            self._account(got, t_prev_sent, t1, t2)
+            first = False
             self.t_integrate.add_s(t1 - t0)
+            self.t_end.add_s(t4 - t3)
+            if last or stop:
+                break
             self.t_wait.add_s(t2 - t1)
-            self.t_end.add_s(t3 - t2)
-            self.t_send.add_s(t4 - t_sent)
+            self.t_send.add_s(t3 - t2)
             self.t_cycle.add_s(t4 - t0)
             self._tick_progress()
 

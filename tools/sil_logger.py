@@ -98,6 +98,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"after a stop signal, read on until the bus is quiet this long (default {DRAIN_S})")
     parser.add_argument("--idle-exit-s", type=float, metavar="S",
                         help="end by itself after this long without frames (once frames were seen)")
+    parser.add_argument("--nice", type=int, default=0, metavar="N",
+                        help="lower this process's CPU priority by N: the logger only has to keep up on "
+                             "average (the hub buffers), so it yields to the plant/ECU round trip")
     add_bus_arguments(parser)
 
 
@@ -107,6 +110,13 @@ def run(args: argparse.Namespace) -> int:
     from tools.busopts import open_bus
     from tools.nodeio import StopFlag, emit_stats, named_counts
 
+    if args.nice > 0:
+        import os
+
+        try:
+            os.nice(args.nice)
+        except OSError:
+            pass
     stop = StopFlag().install()
     bus = open_bus(args)
     writer = can.Logger(args.out)

@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
                 bus = bus_argv(args)
             lockstep = sc.mode == "lockstep"
             logger = sup.start("logger", py + ["tools.sil_logger", "--out", str(out / "bus.log"),
-                                               "--stats-file", str(out / "logger.json")]
+                                               "--stats-file", str(out / "logger.json"), "--nice", "10"]
                                + (["--lockstep"] if lockstep else []) + bus, ready_text="logger: ready")
             ecu_cmd = py + ["ecu", "--mode", sc.mode, "--stats-file", str(out / "ecu.json")]
             if args.ecu_config:

@@ -1,0 +1,154 @@
+"""``cdc-sil run`` end to end: real processes (hub, logger, ECU, plant) on an ephemeral port.
+
+A short two-segment scenario (C then B at 72 km/h, 30 s simulated; rough classes are left
+out because their axle accelerations saturate the signal, see briefs R6) keeps the runs short: it must classify both
+segments, keep a comfort gain over the passive reference, give byte-identical logs when
+repeated, and write a log that cantools and can-utils read line by line. A Ctrl-C in the
+middle must leave a complete log and no process behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+SCENARIO = """
+name = "e2e: C then B"
+seed = 7
+mode = "lockstep"
+
+[[road]]
+level = "C"
+length_m = 300.0
+v_kmh = 72.0
+
+[[road]]
+level = "B"
+length_m = 300.0
+v_kmh = 72.0
+
+[speed]
+ramp_mps2 = 3.0
+"""
+
+
+def run_cli(out: Path, scenario: Path, *extra: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "tools", "run", "--scenario", str(scenario), "--out", str(out),
+                           "--quiet", *extra], capture_output=True, text=True, timeout=timeout)
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    # a zombie is dead for our purpose
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.fixture(scope="module")
+def scenario_file(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("scn") / "two.toml"
+    p.write_text(SCENARIO)
+    return p
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory, scenario_file):
+    outs = []
+    for i in range(2):
+        out = tmp_path_factory.mktemp(f"run{i}")
+        res = run_cli(out, scenario_file, *(["--no-plots", "--no-passive"] if i else []))
+        assert res.returncode == 0, res.stderr[-2000:] + res.stdout[-2000:]
+        outs.append((out, res))
+    return outs
+
+
+def test_run_classifies_and_beats_passive(two_runs) -> None:
+    out, res = two_runs[0]
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("sim_time_s", "wall_time_s", "real_time_factor", "mode", "frames", "deadline_misses", "windows",
+                "classification_accuracy", "comfort", "faults"):
+        assert key in s
+    assert s["complete"] and s["mode"] == "lockstep" and s["deadline_misses"] == 0
+    assert s["windows_scored"] >= 4
+    assert s["classification_accuracy"] >= 0.75
+    majority = {seg["true_level"]: seg["estimated_majority"] for seg in s["segments"]}
+    assert majority == {"C": "C", "B": "B"}
+    assert s["comfort"]["jacc"] < s["comfort"]["passive"]["jacc"]
+    assert {"levels.png", "psd_last_window.png", "response.png", "currents.png"} <= set(s["plots"])
+    assert "road level" in res.stdout and "comfort" in res.stdout
+    # every frame the nodes sent is in the log
+    for name, f in s["frames"].items():
+        assert f["logged"] == f.get("sent_by_plant", f.get("sent_by_ecu")), name
+    for pinfo in s["processes"].values():
+        assert pinfo["returncode"] is not None and not alive(pinfo["pid"])
+
+
+def test_lockstep_runs_give_byte_identical_logs(two_runs) -> None:
+    (a, _), (b, _) = two_runs
+    assert (a / "bus.log").read_bytes() == (b / "bus.log").read_bytes()
+
+
+def test_cantools_and_log2long_read_every_line(two_runs) -> None:
+    out, _ = two_runs[0]
+    log = out / "bus.log"
+    n_lines = sum(1 for _ in log.open())
+    cantools = shutil.which("cantools") or str(Path(sys.executable).with_name("cantools"))
+    from dbc import default_dbc_path
+
+    res = subprocess.run([cantools, "decode", default_dbc_path()], stdin=log.open(), capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0
+    decoded = res.stdout.count(" ::")
+    assert decoded == n_lines
+    assert "Unknown frame" not in res.stdout
+    if shutil.which("log2long") is None:
+        pytest.skip("can-utils log2long not installed")
+    res = subprocess.run(["log2long"], stdin=log.open(), capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0
+    assert len(res.stdout.splitlines()) == n_lines
+
+
+def test_ctrl_c_mid_run_leaves_complete_log_and_no_processes(tmp_path, scenario_file) -> None:
+    out = tmp_path / "int"
+    proc = subprocess.Popen([sys.executable, "-m", "tools", "run", "--scenario", str(scenario_file), "--out",
+                             str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    # wait until the plant is running (its stats will be written on stop)
+    while time.monotonic() < deadline:
+        if (out / "logs" / "plant.stderr").exists() and "%" in (out / "logs" / "plant.stderr").read_text():
+            break
+        time.sleep(0.1)
+    else:
+        proc.kill()
+        pytest.fail("the plant never reported progress")
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr[-2000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] and not s["complete"]
+    logger = json.loads((out / "logger.json").read_text())
+    lines = (out / "bus.log").read_text().splitlines()
+    assert len(lines) == logger["written"] == logger["frames_total"] > 0
+    import can
+
+    assert sum(1 for _ in can.LogReader(str(out / "bus.log"))) == len(lines)
+    for pinfo in s["processes"].values():
+        assert not alive(pinfo["pid"])
