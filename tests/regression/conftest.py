@@ -1,6 +1,6 @@
 """Regression suite options: goldens are regenerated only on an explicit request.
 
-``pytest tests/regression --update-goldens`` (or ``CDC_SIL_UPDATE_GOLDENS=1 pytest ...`` from
+``pytest --update-goldens`` (or ``CDC_SIL_UPDATE_GOLDENS=1 pytest ...`` from
 anywhere) re-records the regression log and rewrites the golden files beside it; review the
 diff before committing it.
 """
@@ -12,9 +12,7 @@ import os
 import pytest
 
 
-def pytest_addoption(parser: pytest.Parser) -> None:
-    parser.addoption("--update-goldens", action="store_true", default=False,
-                     help="re-record tests/regression/data and rewrite its golden files")
+# --update-goldens itself is declared in tests/conftest.py so that it works from the repo root.
 
 
 @pytest.fixture(scope="session")
