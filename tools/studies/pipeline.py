@@ -1,0 +1,298 @@
+"""The studies' shared pipeline: plant batch -> accelerometer model -> the ECU's classifier.
+
+Pure compute (no file I/O, no clock): the sweep cases of ``study table5/table6/accuracy`` and
+``bench study`` are built from these pieces.
+
+1. :func:`simulate_group`: one :func:`plant.simulate.simulate_batch` call for a group of runs
+   at one constant speed (vehicles x roads, vectorised over the case axis), with the plant's
+   true-state :class:`plant.reference_control.HybridController` every 2 ms (the ECU cycle,
+   as in ``ecu.calibration_build``).
+2. the accelerometer of each sensor sampled every 2 ms (the CAN cycle) through
+   :func:`plant.sensors.measure` (noise, quantised to the CAN LSB, saturated) and
+   :func:`plant.sensors.raw_counts`: exactly the integers the ECU decodes.
+3. :func:`classify_stream`: those integers, one per cycle, through
+   :class:`ecu.classifier_q.RoadClassifierQ` (the fixed-point ECU code; the float reference
+   :class:`ecu.classifier_float.RoadClassifierFloat` on request) with the raw uq8_8 speed.
+
+Random numbers are keyed by the run, never by the worker (:func:`tools.sweep.case_seed`):
+the road by ``road_key`` and the noise by ``noise_key`` plus the sensor, so runs that differ
+only in the vehicle or in sigma share their road and their noise draws (common random
+numbers: a table's rows differ by the uncertainty, not by luck). ``measure`` draws the noise
+for every sample also at sigma 0, so two sigmas see scaled copies of one noise sequence.
+
+The plant's elementwise arithmetic does not depend on which other cases share a batch (the
+integration tests hold jobs=1 and jobs=2 bit-identical), so chunking is free to follow the
+worker count.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any, Sequence
+
+import numpy as np
+
+#: The ECU's control and CAN cycle [s] and the plant step [s].
+CYCLE_S = 0.002
+PLANT_DT_S = 0.001
+#: Road the vehicle drives before the classifier hears anything [m]: the start at rest
+#: on the road is a transient (the body mode is ~1 Hz, damped within ~1.5 s).
+DEFAULT_SETTLE_M = 20.0
+#: Classifier table modes: the ECU's shipped per-level tables (two-pass), or the paper's
+#: single H (the level-C row of every band used for every level).
+TABLE_MODES = ("ecu", "paper")
+SENSORS = ("axle", "body")
+
+
+# --------------------------------------------------------------------------- classifier set-up
+@lru_cache(maxsize=8)
+def load_tables(mode: str = "ecu", path: str | None = None, paper_level: int = 2):
+    """The classifier's transfer tables (cached per process).
+
+    Parameters
+    ----------
+    mode : str
+        ``"ecu"``: the tables as calibrated (per speed band and per level, the classifier's
+        two passes); ``"paper"``: every level's row replaced by the ``paper_level`` row, so
+        both passes use one H, as the paper does ("H depends only on the vehicle model").
+    path : str, optional
+        A table file; default the packaged ``ecu/data/transfer_tables_v1.json``.
+    """
+    from ecu.transfer_tables import load_transfer_tables
+
+    if mode not in TABLE_MODES:
+        from tools.errors import UsageError
+
+        raise UsageError(f"tables mode must be one of {TABLE_MODES}, got {mode!r}")
+    tables = load_transfer_tables(path)
+    return tables if mode == "ecu" else single_level_tables(tables, paper_level)
+
+
+def single_level_tables(tables, level: int = 2):
+    """A copy of ``tables`` in which every level of every band carries ``level``'s H."""
+    from ecu.transfer_tables import N_LEVELS
+
+    sensors = {}
+    for name, st in tables.sensors.items():
+        bands = tuple(dataclasses.replace(b, log10_h=np.repeat(b.log10_h[level:level + 1], N_LEVELS, axis=0))
+                      for b in st.bands)
+        sensors[name] = dataclasses.replace(st, bands=bands)
+    calib = dict(tables.calibration) | {"single_level": level}
+    return dataclasses.replace(tables, sensors=sensors, calibration=calib)
+
+
+def classifier_config(sensor: str, window_m: int | None = None):
+    """The shipped classifier configuration of ``sensor``, optionally with another window."""
+    from ecu.classifier_config import default_config
+
+    cfg = default_config(sensor)
+    return cfg if window_m is None else dataclasses.replace(cfg, window_m=int(window_m))
+
+
+@lru_cache(maxsize=32)
+def _classifier(sensor: str, window_m: int | None, mode: str, path: str | None, float_ref: bool):
+    from ecu.classifier_float import RoadClassifierFloat
+    from ecu.classifier_q import RoadClassifierQ
+
+    cls = RoadClassifierFloat if float_ref else RoadClassifierQ
+    return cls(classifier_config(sensor, window_m), load_tables(mode, path))
+
+
+@dataclass(frozen=True)
+class WindowGeometry:
+    """Where the classifier's windows fall at a constant speed (from the ECU's own rules).
+
+    Attributes
+    ----------
+    speed_raw : int
+        Speed as the ECU sees it (uq8_8, LSB 2^-8 m/s).
+    k_target : int
+        Welch segments of a full window at this speed.
+    first_window_cycles : int
+        Cycles (2 ms) from the first sample to the first full window's output.
+    hop_cycles : int
+        Cycles between two outputs.
+    span_m : float
+        Road covered by one full window [m].
+    hop_m : float
+        Road between two outputs [m].
+    """
+
+    speed_raw: int
+    k_target: int
+    first_window_cycles: int
+    hop_cycles: int
+    span_m: float
+    hop_m: float
+
+
+def window_geometry(sensor: str, speed_kmh: float, window_m: int | None = None) -> WindowGeometry:
+    """Window geometry of the shipped classifier for ``sensor`` at ``speed_kmh``."""
+    from ecu.classifier_config import band_plan, kmh_to_raw, segments_for_window, select_band
+    from ecu.classifier_rom import build_rom
+
+    cfg = classifier_config(sensor, window_m)
+    bands = band_plan(cfg)
+    speed_raw = kmh_to_raw(speed_kmh)
+    band = bands[select_band(bands, -1, speed_raw, kmh_to_raw(cfg.band_hysteresis_kmh))]
+    k = segments_for_window(cfg, band, speed_raw)
+    taps = len(build_rom(cfg).fir_q15[band.decimation])
+    hop = cfg.fft_len // 2 * band.decimation
+    first = taps + (k + 1) * hop
+    v = speed_raw / 256.0
+    return WindowGeometry(speed_raw=speed_raw, k_target=k, first_window_cycles=first, hop_cycles=hop,
+                          span_m=(k + 1) * hop * CYCLE_S * v, hop_m=hop * CYCLE_S * v)
+
+
+# --------------------------------------------------------------------------- plant
+@dataclass(frozen=True)
+class Run:
+    """One simulated run of a group: a vehicle on a road.
+
+    Attributes
+    ----------
+    body_mass_pct, tyre_pct : float
+        Uncertainty of the plant vehicle (body mass and inertia, tyre stiffness) [%].
+    segments : tuple of (length_m, gd_n0_m3)
+        The road from x = 0 (after the settle stretch, which continues the first segment).
+    road_key : tuple
+        Identity of the road's random draws (with the study's root seed).
+    noise_key : tuple
+        Identity of the sensor noise draws (the sensor name is appended).
+    beta : float
+        Weight of the true-state hybrid controller.
+    """
+
+    body_mass_pct: float
+    tyre_pct: float
+    segments: tuple[tuple[float, float], ...]
+    road_key: tuple
+    noise_key: tuple
+    beta: float = 0.8
+
+
+def simulate_group(runs: Sequence[Run], speed_kmh: float, settle_m: float, root_seed: int):
+    """All runs of a group in one vectorised plant batch; returns the BatchResult.
+
+    The road of each run is ``settle_m`` of its first segment followed by its segments;
+    every run has the same length (they share the time axis).
+    """
+    from plant.params import NOMINAL
+    from plant.reference_control import HybridController
+    from plant.road import RoadSegment, temporal_road_inputs
+    from plant.simulate import simulate_batch
+    from plant.uncertainty import scaled_params
+    from tools.sweep import case_seed
+
+    lengths = {round(sum(s[0] for s in r.segments), 6) for r in runs}
+    if len(lengths) != 1:
+        raise ValueError(f"runs of a group must have one road length, got {sorted(lengths)}")
+    v = speed_kmh / 3.6
+    total_m = settle_m + lengths.pop()
+    duration_s = math.floor(total_m / v / CYCLE_S) * CYCLE_S
+    q1s, q2s = [], []
+    for r in runs:
+        segs = [RoadSegment(length_m=settle_m + r.segments[0][0], gd_n0_m3=r.segments[0][1])]
+        segs += [RoadSegment(length_m=L, gd_n0_m3=gd) for L, gd in r.segments[1:]]
+        _t, q1, q2 = temporal_road_inputs(segs, v, PLANT_DT_S, duration_s,
+                                          case_seed(*r.road_key, root_seed=root_seed), NOMINAL.wheelbase_m)
+        q1s.append(q1)
+        q2s.append(q2)
+    params = [scaled_params(r.body_mass_pct, r.tyre_pct, NOMINAL) for r in runs]
+    betas = np.array([r.beta for r in runs], dtype=float)
+    steps = int(round(CYCLE_S / PLANT_DT_S))
+    return simulate_batch(params, np.array(q1s), np.array(q2s), HybridController(beta=betas), dt_s=PLANT_DT_S,
+                          control_period_steps=steps)
+
+
+def sensor_raw(result, case: int, sensor: str, sigma_mps2: float, noise_key: tuple, root_seed: int,
+               start_cycle: int = 0) -> np.ndarray:
+    """Raw CAN integers of one sensor of one case, every 2 ms from ``start_cycle``.
+
+    ``axle``: front axle ``y1''`` (LSB 2^-8 m/s^2); ``body``: body centre of mass ``y3''``
+    (LSB 2^-10 m/s^2), the paper's P1.
+    """
+    from plant.sensors import axle_config, body_config, measure, raw_counts
+    from tools.sweep import case_rng
+
+    steps = int(round(CYCLE_S / result.dt_s))
+    if sensor == "axle":
+        acc, cfg = result.acc_y1_mps2[case, start_cycle * steps::steps], axle_config(sigma_mps2)
+    elif sensor == "body":
+        acc, cfg = result.acc_y3_mps2[case, start_cycle * steps::steps], body_config(sigma_mps2)
+    else:
+        raise ValueError(f"sensor must be one of {SENSORS}, got {sensor!r}")
+    rng = case_rng(*noise_key, sensor, root_seed=root_seed)
+    return raw_counts(measure(acc, cfg, rng), cfg).astype(np.int64)
+
+
+# --------------------------------------------------------------------------- classifier
+@dataclass(frozen=True)
+class Window:
+    """One classifier output with a valid estimate.
+
+    Attributes
+    ----------
+    cycle : int
+        Index of the input sample (2 ms cycles from the classifier's first sample) at which
+        the output came.
+    level, raw_level, first_pass_level : int
+        Confirmed level (anti-chatter rule), the window's own argmin, the first pass's.
+    error : float
+        Classifier error (min ISO cost of the second pass, Eq. 15).
+    log_gd : float
+        Estimated log10 Gd(n0) [log10 m^3].
+    n_segments : int
+        Welch segments averaged.
+    fault_bits : int
+    slope : float
+        Fitted log-log slope (float reference only, else NaN).
+    """
+
+    cycle: int
+    level: int
+    raw_level: int
+    first_pass_level: int
+    error: float
+    log_gd: float
+    n_segments: int
+    fault_bits: int
+    slope: float = float("nan")
+
+
+def classify_stream(raw: np.ndarray, speed_raw: int, sensor: str, *, window_m: int | None = None,
+                    tables_mode: str = "ecu", tables_path: str | None = None,
+                    float_ref: bool = False, stop_at_segments: int | None = None) -> list[Window]:
+    """Feed one run's raw sensor integers (one per 2 ms cycle) to the ECU's classifier.
+
+    Returns the outputs that carry an estimate, in order. The classifier instance is cached
+    per process and reset before the run, so each run starts from power-on. With
+    ``stop_at_segments`` the feed stops at the first estimate averaging that many Welch
+    segments (a caller that scores only the first full window saves the rest of the road).
+    """
+    clf = _classifier(sensor, window_m, tables_mode, tables_path, float_ref)
+    clf.reset()
+    push = clf.push_sample
+    out: list[Window] = []
+    for i, a in enumerate(raw.tolist()):
+        o = push(a, speed_raw)
+        if o is not None and o.valid:
+            out.append(Window(cycle=i, level=o.level, raw_level=o.raw_level, first_pass_level=o.first_pass_level,
+                              error=o.error, log_gd=o.log_gd, n_segments=o.n_segments, fault_bits=o.fault_bits,
+                              slope=float(getattr(o, "slope_f", float("nan")))))
+            if stop_at_segments is not None and o.n_segments >= stop_at_segments:
+                break
+    return out
+
+
+def describe_tables(mode: str, path: str | None) -> dict[str, Any]:
+    """Provenance of the tables a study used (for its report)."""
+    t = load_tables(mode, path)
+    calib = dict(t.calibration)
+    return {"mode": mode, "path": path or "packaged ecu/data/transfer_tables_v1.json",
+            "calibration_runs": calib.get("runs"), "calibration_road_m": calib.get("road_m"),
+            "calibration_beta_by_level": calib.get("beta_by_level"),
+            "calibration_noise_sigma_mps2": calib.get("noise_sigma_mps2")}
