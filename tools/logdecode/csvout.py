@@ -8,6 +8,16 @@ with ``fill`` hold the last value seen of that signal (empty before its first fr
 multiplexed signal is empty in frames whose multiplexer selects another group. Frames with
 an unknown ID or a length other than the DBC's are rows only with ``keep_raw`` (their signal
 cells empty, or filled with ``fill``).
+
+How a chunk is built without Python code per row or per cell: every cell is the text
+``,value``, left-aligned in a fixed-width block padded with commas, its length alongside
+(for signals of up to 16 bits both come from a table of every raw value). Rows are
+assembled in a scratch matrix prefilled with commas, one row per CSV line: each cell block
+is written at the row's running cursor (a strided view turns "write these n blocks at
+these n offsets" into one numpy assignment); a block's padding lands where the next cell
+goes or where empty cells (commas) belong anyway, and a newline ends the row. The rows are
+then copied the same way into the output buffer, each at the end of the one before,
+which leaves the CSV text with nothing to remove.
 """
 
 from __future__ import annotations
@@ -15,12 +25,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 
 from tools.logdecode.frames import CLASSIC, FrameBlock
-from tools.logdecode.signals import MessagePlan, extract_raw, physical_float
+from tools.logdecode.signals import MessagePlan, SignalPlan, extract_raw, physical_float
 from tools.logdecode.textfmt import (COMMA, NEWLINE, PAD, compact, write_fixed, write_hex,
                                      write_hex_bytes, write_repr)
 
+#: signals up to this many bits are formatted through a table of all their raw values
+TABLE_MAX_BITS = 16
 _RAW_ID_WIDTH, _RAW_DATA_WIDTH = 8, 16
 
 
@@ -37,6 +50,60 @@ class ChunkCounts:
     rows: int
 
 
+@dataclass
+class _Cells:
+    """``,value`` texts (left-aligned, fixed-width blocks) and their lengths in bytes."""
+
+    text: np.ndarray    # (n, width) uint8
+    length: np.ndarray  # (n,) int64
+
+    def take(self, index: np.ndarray) -> "_Cells":
+        return _Cells(self.text[index], self.length[index])
+
+
+def _left_align(padded: np.ndarray) -> _Cells:
+    """Cells from slots padded anywhere with PAD bytes: ``,`` + the non-pad bytes + commas."""
+    n, w = padded.shape
+    keep = padded != PAD
+    order = np.argsort(~keep, axis=1, kind="stable")
+    text = np.empty((n, w + 1), dtype=np.uint8)
+    text[:, 0] = COMMA
+    moved = np.take_along_axis(padded, order, axis=1)
+    text[:, 1:] = np.where(moved == PAD, COMMA, moved)
+    return _Cells(text, keep.sum(axis=1).astype(np.int64) + 1)
+
+
+def _padded_values(raw: np.ndarray, sig: SignalPlan) -> np.ndarray:
+    out = np.zeros((raw.shape[0], sig.width), dtype=np.uint8)
+    if sig.exact:  # exact: the scaled values fit in int64 (or raw is the uint64 value)
+        vals = raw * np.int64(sig.mult) + np.int64(sig.add) if (sig.mult != 1 or sig.add) else raw
+        write_fixed(out, vals, sig.int_digits, sig.frac_digits)
+    else:
+        write_repr(out, physical_float(raw, sig))
+    return out
+
+
+def _text_table(sig: SignalPlan) -> _Cells | None:
+    """The cells of every raw bit pattern of a short exact signal, else None."""
+    if not sig.exact or sig.length > TABLE_MAX_BITS:
+        return None
+    bits = np.arange(1 << sig.length, dtype=np.uint64)
+    raw = bits.view(np.int64).copy()
+    if sig.signed:
+        sign = np.int64(1 << (sig.length - 1))
+        raw = (raw ^ sign) - sign
+    return _left_align(_padded_values(raw, sig))
+
+
+def _scatter(flat: np.ndarray, pos: np.ndarray, blocks: np.ndarray) -> None:
+    """``flat[pos[i]:pos[i]+w] = blocks[i]`` for every i, as one assignment."""
+    w = blocks.shape[-1]
+    if w == 0 or pos.size == 0:
+        return
+    win = as_strided(flat, shape=(flat.size - w + 1, w), strides=(1, 1), writeable=True)
+    win[pos] = blocks
+
+
 class CsvEncoder:
     """Turns :class:`FrameBlock` objects into CSV bytes (stateful only with ``fill``).
 
@@ -49,7 +116,7 @@ class CsvEncoder:
     all_lengths : sequence of int
         Lengths of those messages.
     fill : bool
-        Forward-fill cells from the last frame of each message.
+        Forward-fill cells from the last frame carrying each signal.
     keep_raw : bool
         Write unknown-ID and wrong-length frames as rows with ``raw_id``/``raw_data``.
     """
@@ -64,14 +131,13 @@ class CsvEncoder:
         self._all_lengths = np.asarray(all_lengths, dtype=np.int16)[order]
         selected = {p.key for p in plans}
         self._selected_pos = {int(k): i for i, k in enumerate(self._all_keys) if int(k) in selected}
-        # cells: one slot per signal, each slot = comma + value
-        self._field_widths = [np.array([1 + s.width for s in p.signals], dtype=np.int64)
-                              for p in plans]
-        self._block_widths = [int(w.sum()) for w in self._field_widths]
         self._n_signal_cols = sum(len(p.signals) for p in plans)
-        self._carry: list[np.ndarray | None] = [None] * len(plans)
-        # the text of every raw value of a short signal, so formatting is one row gather
         self._tables = [[_text_table(sig) for sig in p.signals] for p in plans]
+        self._cell_widths = [[1 + s.width for s in p.signals] for p in plans]
+        # fill: per signal, the cell of the last frame that carried it (initially empty)
+        self._carry = [[_Cells(np.full((1, w), COMMA, dtype=np.uint8), np.ones(1, np.int64))
+                        for w in widths] for widths in self._cell_widths]
+        self._scratch = np.empty(0, dtype=np.uint8)
 
     @property
     def columns(self) -> list[str]:
@@ -83,66 +149,74 @@ class CsvEncoder:
     def header(self) -> bytes:
         return (",".join(self.columns) + "\n").encode()
 
-    # -- per message --------------------------------------------------------------------
-    def _fields(self, m: int, payload: np.ndarray, absent_out: dict | None = None) -> np.ndarray:
-        """(n, block width) matrix of ``,value`` cells of message ``m``.
-
-        Multiplexed signals absent from a frame get an empty cell; with ``absent_out`` their
-        masks are stored there by (column start, column end) of the value within the block.
-        """
+    # -- cells ----------------------------------------------------------------------------
+    def _message_cells(self, m: int, payload: np.ndarray) -> list[_Cells]:
+        """The cells of every signal of message ``m`` for these payloads."""
         plan = self.plans[m]
-        n = payload.shape[0]
-        out = np.zeros((n, self._block_widths[m]), dtype=np.uint8)
         be = payload.byteswap() if any(s.big_endian for s in plan.signals) else None
         mux_names = {s.mux_signal for s in plan.signals if s.mux_signal is not None}
-        raws = {s.name: extract_raw(payload, be, s) for s in plan.signals if s.name in mux_names}
-        col = 0
-        for s, w, table in zip(plan.signals, self._field_widths[m], self._tables[m]):
-            out[:, col] = COMMA
-            slot = out[:, col + 1:col + w]
+        mux_raw = {s.name: extract_raw(payload, be, s) for s in plan.signals
+                   if s.name in mux_names}
+        cells = []
+        for s, table in zip(plan.signals, self._tables[m]):
             if table is not None:
                 src = be if s.big_endian else payload
                 bits = (src >> np.uint64(s.shift)) & np.uint64((1 << s.length) - 1)
-                slot[:] = table[bits.astype(np.intp)]
-            elif s.exact:  # exact: the scaled values fit in int64 (or raw is the uint64 value)
-                raw = extract_raw(payload, be, s)
-                vals = raw * np.int64(s.mult) + np.int64(s.add) if (s.mult != 1 or s.add) else raw
-                write_fixed(slot, vals, s.int_digits, s.frac_digits)
+                c = table.take(bits.astype(np.intp))
             else:
-                write_repr(slot, physical_float(extract_raw(payload, be, s), s))
-            if s.mux_signal is not None and s.mux_signal in raws:
-                absent = ~np.isin(raws[s.mux_signal], np.asarray(s.mux_ids, dtype=np.int64))
-                slot[absent] = PAD
-                if absent_out is not None:
-                    absent_out[(col + 1, col + w)] = absent
-            col += w
-        return out
+                c = _left_align(_padded_values(extract_raw(payload, be, s), s))
+            if s.mux_signal is not None and s.mux_signal in mux_raw:
+                present = np.isin(mux_raw[s.mux_signal], np.asarray(s.mux_ids, dtype=np.int64))
+                c.length = np.where(present, c.length, 1)  # an empty cell: just the comma
+                c.text = np.where(present[:, None], c.text, COMMA)
+                c.present = present
+            cells.append(c)
+        return cells
 
+    def _raw_cells(self, block: FrameBlock, idx: np.ndarray) -> list[_Cells]:
+        key = block.key[idx]
+        n = idx.size
+        ident = np.full((n, 1 + _RAW_ID_WIDTH), COMMA, dtype=np.uint8)
+        hex8 = np.empty((n, _RAW_ID_WIDTH), dtype=np.uint8)
+        write_hex(hex8, key & 0x1FFFFFFF, _RAW_ID_WIDTH)
+        std = key < (1 << 31)
+        ident[:, 1:] = hex8
+        ident[std, 1:4] = hex8[std, 5:8]  # 11-bit IDs as three digits, like candump
+        ident[std, 4:] = COMMA
+        id_len = np.where(std, 4, 1 + _RAW_ID_WIDTH).astype(np.int64)
+        data = np.zeros((n, 1 + _RAW_DATA_WIDTH), dtype=np.uint8)
+        dlc = np.minimum(block.dlc[idx], 8).astype(np.int64)
+        write_hex_bytes(data[:, 1:], block.payload_bytes()[idx], dlc)
+        data[data == PAD] = COMMA
+        return [_Cells(ident, id_len), _Cells(data, 1 + 2 * dlc)]
+
+    # -- chunk ----------------------------------------------------------------------------
     def encode(self, block: FrameBlock) -> tuple[bytes | memoryview, ChunkCounts]:
         """CSV text of the block's rows and its counts."""
         n = len(block)
         classic = block.kind == CLASSIC
-        ai = np.searchsorted(self._all_keys, block.key)
-        aic = np.minimum(ai, max(len(self._all_keys) - 1, 0))
-        known = classic & (self._all_keys[aic] == block.key) if len(self._all_keys) else classic & False
-        len_ok = known & (self._all_lengths[aic] == block.dlc) if len(self._all_keys) else known
+        if len(self._all_keys):
+            ai = np.minimum(np.searchsorted(self._all_keys, block.key), len(self._all_keys) - 1)
+            known = classic & (self._all_keys[ai] == block.key)
+            len_ok = known & (self._all_lengths[ai] == block.dlc)
+        else:
+            ai = np.zeros(n, dtype=np.intp)
+            known = len_ok = np.zeros(n, dtype=bool)
         bad_len = known & ~len_ok
         unknown = classic & ~known
 
-        msg_rows = []  # (plan index, frame indices)
+        msg_frames = []  # frame indices of each selected message
         selected_any = np.zeros(n, dtype=bool)
-        for m, plan in enumerate(self.plans):
-            pos = self._selected_pos[plan.key]
-            idx = np.flatnonzero(len_ok & (aic == pos))
+        for plan in self.plans:
+            idx = np.flatnonzero(len_ok & (ai == self._selected_pos[plan.key]))
             selected_any[idx] = True
-            msg_rows.append((m, idx))
+            msg_frames.append(idx)
         raw_sel = (unknown | bad_len) if self.keep_raw else np.zeros(n, dtype=bool)
         out_sel = selected_any | raw_sel
         row_of = np.cumsum(out_sel) - 1
-        n_rows = int(out_sel.sum())
-
+        n_rows = int(row_of[-1]) + 1 if n else 0
         counts = ChunkCounts(
-            frames=n, decoded=np.array([len(i) for _, i in msg_rows], dtype=np.int64),
+            frames=n, decoded=np.array([i.size for i in msg_frames], dtype=np.int64),
             unknown=_count(block.key[unknown]),
             bad_length=_count_pairs(block.key[bad_len], block.dlc[bad_len]),
             other_message=int((len_ok & ~selected_any).sum()),
@@ -153,121 +227,119 @@ class CsvEncoder:
             return b"", counts
         ts = block.ts_text
         tw = ts.shape[1]
-        sig_cols = self._n_signal_cols
-        raw_w = (2 + _RAW_ID_WIDTH + _RAW_DATA_WIDTH) if self.keep_raw else 0
+        raw_idx = np.flatnonzero(raw_sel)
+        raw_cells = self._raw_cells(block, raw_idx) if raw_idx.size else None
+        cells_of = [self._message_cells(m, block.payload[idx]) if idx.size else None
+                    for m, idx in enumerate(msg_frames)]
+        raw_tail = 2 if self.keep_raw else 0
+
+        widths = [tw + sum(self._cell_widths[m]) + self._n_signal_cols + raw_tail + 1
+                  for m in range(len(self.plans))]
+        width = max(widths + [tw + self._n_signal_cols + 2 + _RAW_ID_WIDTH + _RAW_DATA_WIDTH + 1])
         if self.fill:
-            mat = self._fill_matrix(block, msg_rows, out_sel, row_of, n_rows)
+            width = tw + sum(sum(w) for w in self._cell_widths) + 3 + _RAW_ID_WIDTH \
+                + _RAW_DATA_WIDTH + 1
+        need = n_rows * width + width
+        if self._scratch.size < need:
+            self._scratch = np.empty(need, dtype=np.uint8)
+        flat = self._scratch[:need]
+        grid = flat[:n_rows * width].reshape(n_rows, width)
+        grid[:, :tw] = ts[np.flatnonzero(out_sel)]
+        grid[:, tw:] = COMMA
+        lengths = np.empty(n_rows, dtype=np.int64)
+        if self.fill:
+            self._fill_rows(flat, width, tw, lengths, msg_frames, cells_of, row_of, n_rows,
+                            raw_idx, raw_cells)
         else:
-            # a row holds its own message's cells and commas for the others, so the matrix is
-            # as wide as the widest such row, not as all messages together
-            tail = 2 if self.keep_raw else 0
-            width = max([tw + sig_cols - len(p.signals) + self._block_widths[m] + tail + 1
-                         for m, p in enumerate(self.plans)] + [tw + sig_cols + raw_w + 1])
-            mat = np.zeros((n_rows, width), dtype=np.uint8)
-            pre = 0
-            for m, idx in msg_rows:
-                if idx.size == 0:
-                    pre += len(self.plans[m].signals)
-                    continue
-                k = len(self.plans[m].signals)
-                bw = self._block_widths[m]
-                post = sig_cols - pre - k + (2 if self.keep_raw else 0)
-                w = tw + pre + bw + post + 1
-                rows = np.zeros((idx.size, w), dtype=np.uint8)
-                rows[:, :tw] = ts[idx]
-                rows[:, tw:tw + pre] = COMMA
-                rows[:, tw + pre:tw + pre + bw] = self._fields(m, block.payload[idx])
-                rows[:, tw + pre + bw:w - 1] = COMMA
-                rows[:, w - 1] = NEWLINE
-                mat[row_of[idx], :w] = rows
-                pre += k
-            ridx = np.flatnonzero(raw_sel)
-            if ridx.size:
-                w = tw + sig_cols + raw_w + 1
-                rows = np.zeros((ridx.size, w), dtype=np.uint8)
-                rows[:, :tw] = ts[ridx]
-                rows[:, tw:tw + sig_cols] = COMMA
-                self._raw_cells(rows[:, tw + sig_cols:w - 1], block, ridx)
-                rows[:, w - 1] = NEWLINE
-                mat[row_of[ridx], :w] = rows
-        return compact(mat), counts
+            self._sparse_rows(flat, width, tw, lengths, msg_frames, cells_of, row_of,
+                              raw_idx, raw_cells)
+        return _concatenate_rows(grid, lengths), counts
 
-    def _raw_cells(self, out: np.ndarray, block: FrameBlock, idx: np.ndarray) -> None:
-        out[:, 0] = COMMA
-        key = block.key[idx]
-        write_hex(out[:, 1:1 + _RAW_ID_WIDTH], key & 0x1FFFFFFF, _RAW_ID_WIDTH)
-        std = key < (1 << 31)
-        out[std, 1:1 + _RAW_ID_WIDTH - 3] = PAD
-        out[:, 1 + _RAW_ID_WIDTH] = COMMA
-        data = block.payload_bytes()[idx]
-        write_hex_bytes(out[:, 2 + _RAW_ID_WIDTH:], data, np.minimum(block.dlc[idx], 8))
-
-    def _fill_matrix(self, block, msg_rows, out_sel, row_of, n_rows) -> np.ndarray:
-        ts = block.ts_text
-        tw = ts.shape[1]
-        raw_w = (2 + _RAW_ID_WIDTH + _RAW_DATA_WIDTH) if self.keep_raw else 0
-        width = tw + sum(self._block_widths) + raw_w + 1
-        mat = np.zeros((n_rows, width), dtype=np.uint8)
-        out_idx = np.flatnonzero(out_sel)
-        mat[:, :tw] = ts[out_idx]
-        col = tw
-        for m, idx in msg_rows:
-            bw = self._block_widths[m]
-            carry = self._carry[m]
-            if carry is None:
-                carry = np.zeros(bw, dtype=np.uint8)
-                starts = np.concatenate(([0], np.cumsum(self._field_widths[m])[:-1]))
-                carry[starts] = COMMA
-            cells = np.empty((idx.size + 1, bw), dtype=np.uint8)
-            cells[0] = carry
-            absent: dict[tuple[int, int], np.ndarray] = {}
+    def _sparse_rows(self, flat, width, tw, lengths, msg_frames, cells_of, row_of, raw_idx,
+                     raw_cells) -> None:
+        """Rows holding their own message's cells and empty cells (commas) elsewhere."""
+        sig_cols = self._n_signal_cols
+        tail = 2 if self.keep_raw else 0
+        pre = 0
+        for m, idx in enumerate(msg_frames):
+            k = len(self.plans[m].signals)
             if idx.size:
-                cells[1:] = self._fields(m, block.payload[idx], absent)
-            # row r takes the cells of the last frame of this message at or before it
+                base = row_of[idx] * width
+                cursor = np.full(idx.size, tw + pre, dtype=np.int64)
+                for c in cells_of[m]:
+                    _scatter(flat, base + cursor, c.text)
+                    cursor += c.length
+                end = cursor + (sig_cols - pre - k + tail)
+                flat[base + end] = NEWLINE
+                lengths[row_of[idx]] = end + 1
+            pre += k
+        if raw_idx.size:
+            base = row_of[raw_idx] * width
+            cursor = np.full(raw_idx.size, tw + sig_cols, dtype=np.int64)
+            for c in raw_cells:
+                _scatter(flat, base + cursor, c.text)
+                cursor += c.length
+            flat[base + cursor] = NEWLINE
+            lengths[row_of[raw_idx]] = cursor + 1
+
+    def _fill_rows(self, flat, width, tw, lengths, msg_frames, cells_of, row_of, n_rows,
+                   raw_idx, raw_cells) -> None:
+        """Rows holding every signal's last value (the carry from earlier chunks first)."""
+        base = np.arange(n_rows, dtype=np.int64) * width
+        cursor = np.full(n_rows, tw, dtype=np.int64)
+        all_rows = np.arange(n_rows)
+        for m, idx in enumerate(msg_frames):
             frame_rows = row_of[idx]
-            pick = np.searchsorted(frame_rows, np.arange(n_rows), side="right")
-            mat[:, col:col + bw] = cells[pick]
-            new_carry = cells[-1].copy()
-            # a multiplexed signal keeps its value from the last frame that carried it
-            for (a, b), miss in absent.items():
-                have = np.concatenate(([True], ~miss))
-                sub = cells[have, a:b]
-                pick_s = np.searchsorted(frame_rows[~miss], np.arange(n_rows), side="right")
-                mat[:, col + a:col + b] = sub[pick_s]
-                new_carry[a:b] = sub[-1]
-            self._carry[m] = new_carry
-            col += bw
+            pick_msg = np.searchsorted(frame_rows, all_rows, side="right")
+            for j, carry in enumerate(self._carry[m]):
+                if idx.size:
+                    c = cells_of[m][j]
+                    present = getattr(c, "present", None)
+                    if present is not None:  # multiplexed: only frames that carried it
+                        c = _Cells(c.text[present], c.length[present])
+                        pick = np.searchsorted(frame_rows[present], all_rows, side="right")
+                    else:
+                        pick = pick_msg
+                    stack = _Cells(np.concatenate([carry.text, c.text]),
+                                   np.concatenate([carry.length, c.length]))
+                else:
+                    stack, pick = carry, np.zeros(n_rows, dtype=np.intp)
+                chosen = stack.take(pick)
+                _scatter(flat, base + cursor, chosen.text)
+                cursor += chosen.length
+                self._carry[m][j] = stack.take(np.array([stack.length.size - 1]))
         if self.keep_raw:
-            raw_rows = ~np.isin(out_idx, np.concatenate([i for _, i in msg_rows]))
-            mat[:, col] = COMMA
-            mat[:, col + 1 + _RAW_ID_WIDTH] = COMMA
-            ridx = out_idx[raw_rows]
-            if ridx.size:
-                sub = np.zeros((ridx.size, raw_w), dtype=np.uint8)
-                self._raw_cells(sub, block, ridx)
-                mat[np.flatnonzero(raw_rows), col:col + raw_w] = sub
-            col += raw_w
-        mat[:, col] = NEWLINE
-        return mat
+            for j in range(2):
+                if raw_idx.size:
+                    rr = row_of[raw_idx]
+                    _scatter(flat, base[rr] + cursor[rr], raw_cells[j].text)
+                    add = np.ones(n_rows, dtype=np.int64)
+                    add[rr] = raw_cells[j].length
+                    cursor += add
+                else:
+                    cursor += 1
+        flat[base + cursor] = NEWLINE
+        lengths[:] = cursor + 1
 
 
-#: signals up to this many bits are formatted through a table of all their raw values
-TABLE_MAX_BITS = 16
-
-
-def _text_table(sig) -> np.ndarray | None:
-    """(2**length, width) text of every raw bit pattern of a short exact signal, else None."""
-    if not sig.exact or sig.length > TABLE_MAX_BITS:
-        return None
-    bits = np.arange(1 << sig.length, dtype=np.uint64)
-    raw = bits.view(np.int64).copy()
-    if sig.signed:
-        sign = np.int64(1 << (sig.length - 1))
-        raw = (raw ^ sign) - sign
-    table = np.zeros((bits.size, sig.width), dtype=np.uint8)
-    write_fixed(table, raw * np.int64(sig.mult) + np.int64(sig.add), sig.int_digits,
-                sig.frac_digits)
-    return table
+def _concatenate_rows(grid: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """The first ``lengths[i]`` bytes of every row of ``grid``, one after the other."""
+    n, width = grid.shape
+    total = int(lengths.sum())
+    out = np.empty(total + width, dtype=np.uint8)
+    starts = np.zeros(n, dtype=np.int64)
+    np.cumsum(lengths[:-1], out=starts[1:])
+    # rows are copied in order, each over the unused tail of the previous one. NumPy does not
+    # promise an order for fancy assignment (it is sequential for a 1-D index): a row copied
+    # after its successor would overwrite that one's first byte, so check first and last
+    # bytes and fall back to masking when either is off
+    _scatter(out, starts, grid)
+    text = out[:total]
+    intact = np.all(text[starts + lengths - 1] == NEWLINE) and np.all(text[starts] == grid[:, 0])
+    if not intact:  # pragma: no cover - safety net
+        keep = np.arange(width)[None, :] < lengths[:, None]
+        return compact(np.where(keep, grid, PAD))
+    return text
 
 
 def _count(values: np.ndarray) -> dict[int, int]:
