@@ -180,6 +180,12 @@ class EcuNode:
 
     # -- run -------------------------------------------------------------------------------
     def run(self) -> dict:
+        import gc
+
+        # everything built so far (road, tables, codecs) is long-lived: keep it out of the
+        # collector's scans so a full collection does not stall a cycle
+        gc.collect()
+        gc.freeze()
         self._t_start = time.perf_counter()
         try:
             self._loop()

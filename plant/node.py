@@ -40,6 +40,8 @@ LOST_AFTER_MISSES = 3
 LOST_WAIT_S = 0.002
 #: realtime: no command for this long counts as ECU lost [s]
 REALTIME_LOST_S = 0.1
+#: realtime: poll instead of sleeping for the last part of each cycle wait [s]
+REALTIME_SPIN_S = 0.0002
 
 
 class PlantNode:
@@ -62,7 +64,7 @@ class PlantNode:
                  lockstep_timeout_s: float = LOCKSTEP_TIMEOUT_S,
                  first_cycle_timeout_s: float = FIRST_CYCLE_TIMEOUT_S,
                  lost_after_misses: int = LOST_AFTER_MISSES, lost_wait_s: float = LOST_WAIT_S,
-                 realtime_lost_s: float = REALTIME_LOST_S,
+                 realtime_lost_s: float = REALTIME_LOST_S, realtime_spin_s: float = REALTIME_SPIN_S,
                  progress: Callable[[int, int, dict], None] | None = None) -> None:
         self.bus = bus
         self.app = app
@@ -75,6 +77,7 @@ class PlantNode:
         self.lost_after_misses = int(lost_after_misses)
         self.lost_wait_s = float(lost_wait_s)
         self.realtime_lost_s = float(realtime_lost_s)
+        self.realtime_spin_s = float(realtime_spin_s)
         self.progress = progress
         self.sender = FrameSender(bus)
         self.received: dict[int, int] = {}
@@ -116,6 +119,12 @@ class PlantNode:
     # -- run -----------------------------------------------------------------------------
     def run(self) -> dict:
         """Run the scenario to its end (or until stopped); returns the stats."""
+        import gc
+
+        # everything built so far (road, tables, codecs) is long-lived: keep it out of the
+        # collector's scans so a full collection does not stall a cycle
+        gc.collect()
+        gc.freeze()
         self._t_start = time.perf_counter()
         self._next_progress = self._t_start + 0.5
         try:
@@ -214,6 +223,7 @@ class PlantNode:
         mono = time.monotonic_ns
         cycle_ns = app.cycle_ns
         cmd_id = app.command_can_id
+        spin_ns = int(self.realtime_spin_s * 1e9)
         pending: list = []
         t0_ns = mono() + 2 * cycle_ns
         last_cmd_ns = t0_ns
@@ -224,7 +234,10 @@ class PlantNode:
                 now = mono()
                 if now >= sched:
                     break
-                msg = self._recv((sched - now) * 1e-9)
+                # sleep in select() until spin_ns before the tick, then poll: select's wake-up
+                # is ~0.1 ms late, a poll loop for the last 0.2 ms is not
+                left = sched - now
+                msg = self._recv((left - spin_ns) * 1e-9 if left > spin_ns else 0.0)
                 if msg is not None:
                     f = self._take(msg, pending)
                     if f.can_id == cmd_id:

@@ -186,3 +186,21 @@ def emit_stats(stats: dict, path: str | None, stream: IO[str] | None = None) -> 
 
 def monotonic_s() -> float:
     return time.perf_counter()
+
+
+def set_realtime_priority(priority: int) -> str:
+    """Ask for SCHED_FIFO at ``priority`` (1..99) for this process; returns what happened.
+
+    HIL rigs run their cyclic tasks this way: a sleeping FIFO task preempts ordinary work the
+    moment its timer fires, which is what bounds the cycle jitter on a busy machine. Without
+    the privilege (CAP_SYS_NICE / rtprio limit) the node keeps the normal scheduler.
+    """
+    import os
+
+    if not hasattr(os, "sched_setscheduler"):
+        return "SCHED_FIFO not available on this platform: normal scheduling"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except (OSError, ValueError) as exc:
+        return f"SCHED_FIFO {priority} refused ({exc}): normal scheduling"
+    return f"SCHED_FIFO priority {priority}"

@@ -29,6 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--idle-exit-s", type=float, metavar="S",
                         help="exit after this long without any frame once the plant was seen")
     parser.add_argument("--max-cycles", type=int, metavar="N", help="exit after N steps")
+    parser.add_argument("--rt-priority", type=int, metavar="PRIO",
+                        help="run under SCHED_FIFO at PRIO (1..99) for low cycle jitter (needs CAP_SYS_NICE)")
     parser.add_argument("--quiet", action="store_true", help="no messages on stderr")
     add_bus_arguments(parser)
 
@@ -69,6 +71,12 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--max-cycles must be >= 1, got {args.max_cycles}")
     app = build_app(args)
     stop = StopFlag().install()
+    if args.rt_priority is not None:
+        from tools.nodeio import set_realtime_priority
+
+        if not 1 <= args.rt_priority <= 99:
+            raise UsageError(f"--rt-priority must be in 1..99, got {args.rt_priority}")
+        print(f"ecu: {set_realtime_priority(args.rt_priority)}", file=sys.stderr, flush=True)
     bus = open_bus(args)
     if not args.quiet:
         print(f"ecu: ready ({args.mode})", file=sys.stderr, flush=True)

@@ -28,6 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lockstep-timeout-s", type=float, default=None, metavar="S",
                         help="lockstep: wall-clock wait for a cycle's command before it is a deadline miss "
                              "(default 0.5)")
+    parser.add_argument("--rt-priority", type=int, metavar="PRIO",
+                        help="run under SCHED_FIFO at PRIO (1..99) for low cycle jitter (needs CAP_SYS_NICE)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     add_bus_arguments(parser)
 
@@ -60,6 +62,12 @@ def run(args: argparse.Namespace) -> int:
     sc = load_scenario_from_args(args)
     app = PlantApp(sc, vehicle_params_for(sc))
     stop = StopFlag().install()
+    if args.rt_priority is not None:
+        from tools.nodeio import set_realtime_priority
+
+        if not 1 <= args.rt_priority <= 99:
+            raise UsageError(f"--rt-priority must be in 1..99, got {args.rt_priority}")
+        print(f"plant: {set_realtime_priority(args.rt_priority)}", file=sys.stderr, flush=True)
     bus = open_bus(args)
     print(f"plant: ready ({sc.name}, {sc.mode}, {app.n_cycles} cycles, seed {sc.seed})", file=sys.stderr,
           flush=True)

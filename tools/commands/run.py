@@ -41,6 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="how long a process may take to join the bus (default 60)")
     parser.add_argument("--lockstep-timeout-s", type=float, metavar="S",
                         help="plant: wall-clock wait per command before a deadline miss (default 0.5)")
+    parser.add_argument("--rt-priority", type=int, metavar="PRIO",
+                        help="plant and ECU under SCHED_FIFO at PRIO (1..99): low jitter in realtime mode "
+                             "on a busy machine (needs CAP_SYS_NICE)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     add_bus_arguments(parser)
 
@@ -115,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
                 ecu_cmd += ["--config", args.ecu_config]
             if args.tables:
                 ecu_cmd += ["--tables", args.tables]
-            ecu = sup.start("ecu", ecu_cmd + bus, ready_text="ecu: ready")
+            rt = ["--rt-priority", str(args.rt_priority)] if args.rt_priority is not None else []
+            ecu = sup.start("ecu", ecu_cmd + rt + bus, ready_text="ecu: ready")
             sup.wait_ready(logger, args.startup_timeout_s)
             sup.wait_ready(ecu, args.startup_timeout_s)
             plant_cmd = py + ["plant", "--seed", str(sc.seed), "--mode", sc.mode, "--duration-s", repr(sc.duration_s),
@@ -124,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
                 plant_cmd += ["--scenario", args.scenario]
             if args.lockstep_timeout_s is not None:
                 plant_cmd += ["--lockstep-timeout-s", repr(args.lockstep_timeout_s)]
-            plant = sup.start("plant", plant_cmd + bus, ready_text="plant: ready", relay_prefix="plant: ")
+            plant = sup.start("plant", plant_cmd + rt + bus, ready_text="plant: ready", relay_prefix="plant: ")
             sup.wait_ready(plant, args.startup_timeout_s)
             # the plant says "finished" after its last cycle, before writing its files: stop
             # the ECU then, before it would take the silence for a lost plant
