@@ -22,6 +22,7 @@ which leaves the CSV text with nothing to remove.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,30 +62,44 @@ class _Cells:
         return _Cells(self.text[index], self.length[index])
 
 
-def _left_align(padded: np.ndarray) -> _Cells:
-    """Cells from slots padded anywhere with PAD bytes: ``,`` + the non-pad bytes + commas."""
+def _cells_from_fixed(padded: np.ndarray) -> _Cells:
+    """Cells from :func:`write_fixed` slots (``[-]`` then pads, digits, trailing pads)."""
     n, w = padded.shape
     keep = padded != PAD
-    order = np.argsort(~keep, axis=1, kind="stable")
+    neg = keep[:, 0]
+    lead = np.argmax(keep[:, 1:], axis=1)  # pads between the sign slot and the first digit
+    src = np.arange(w)[None, :] + (lead + 1 - neg)[:, None]
+    src[:, 0] = np.where(neg, 0, src[:, 0])
+    moved = np.take_along_axis(padded, np.minimum(src, w - 1), axis=1)
     text = np.empty((n, w + 1), dtype=np.uint8)
     text[:, 0] = COMMA
-    moved = np.take_along_axis(padded, order, axis=1)
-    text[:, 1:] = np.where(moved == PAD, COMMA, moved)
-    return _Cells(text, keep.sum(axis=1).astype(np.int64) + 1)
+    length = keep.sum(axis=1).astype(np.int64)
+    text[:, 1:] = np.where(np.arange(w)[None, :] < length[:, None], moved, COMMA)
+    return _Cells(text, length + 1)
 
 
-def _padded_values(raw: np.ndarray, sig: SignalPlan) -> np.ndarray:
+def _cells_from_repr(padded: np.ndarray) -> _Cells:
+    """Cells from :func:`write_repr` slots (left-aligned already, pads at the end)."""
+    n, w = padded.shape
+    text = np.empty((n, w + 1), dtype=np.uint8)
+    text[:, 0] = COMMA
+    text[:, 1:] = np.where(padded == PAD, COMMA, padded)
+    return _Cells(text, (padded != PAD).sum(axis=1).astype(np.int64) + 1)
+
+
+def _value_cells(raw: np.ndarray, sig: SignalPlan) -> _Cells:
     out = np.zeros((raw.shape[0], sig.width), dtype=np.uint8)
     if sig.exact:  # exact: the scaled values fit in int64 (or raw is the uint64 value)
         vals = raw * np.int64(sig.mult) + np.int64(sig.add) if (sig.mult != 1 or sig.add) else raw
         write_fixed(out, vals, sig.int_digits, sig.frac_digits)
-    else:
-        write_repr(out, physical_float(raw, sig))
-    return out
+        return _cells_from_fixed(out)
+    write_repr(out, physical_float(raw, sig))
+    return _cells_from_repr(out)
 
 
+@functools.lru_cache(maxsize=512)
 def _text_table(sig: SignalPlan) -> _Cells | None:
-    """The cells of every raw bit pattern of a short exact signal, else None."""
+    """The cells of every raw bit pattern of a short exact signal, else None (cached)."""
     if not sig.exact or sig.length > TABLE_MAX_BITS:
         return None
     bits = np.arange(1 << sig.length, dtype=np.uint64)
@@ -92,7 +107,7 @@ def _text_table(sig: SignalPlan) -> _Cells | None:
     if sig.signed:
         sign = np.int64(1 << (sig.length - 1))
         raw = (raw ^ sign) - sign
-    return _left_align(_padded_values(raw, sig))
+    return _value_cells(raw, sig)
 
 
 def _scatter(flat: np.ndarray, pos: np.ndarray, blocks: np.ndarray) -> None:
@@ -132,7 +147,6 @@ class CsvEncoder:
         selected = {p.key for p in plans}
         self._selected_pos = {int(k): i for i, k in enumerate(self._all_keys) if int(k) in selected}
         self._n_signal_cols = sum(len(p.signals) for p in plans)
-        self._tables = [[_text_table(sig) for sig in p.signals] for p in plans]
         self._cell_widths = [[1 + s.width for s in p.signals] for p in plans]
         # fill: per signal, the cell of the last frame that carried it (initially empty)
         self._carry = [[_Cells(np.full((1, w), COMMA, dtype=np.uint8), np.ones(1, np.int64))
@@ -158,13 +172,14 @@ class CsvEncoder:
         mux_raw = {s.name: extract_raw(payload, be, s) for s in plan.signals
                    if s.name in mux_names}
         cells = []
-        for s, table in zip(plan.signals, self._tables[m]):
+        for s in plan.signals:
+            table = _text_table(s)  # built on first use: messages absent from a log cost nothing
             if table is not None:
                 src = be if s.big_endian else payload
                 bits = (src >> np.uint64(s.shift)) & np.uint64((1 << s.length) - 1)
                 c = table.take(bits.astype(np.intp))
             else:
-                c = _left_align(_padded_values(extract_raw(payload, be, s), s))
+                c = _value_cells(extract_raw(payload, be, s), s)
             if s.mux_signal is not None and s.mux_signal in mux_raw:
                 present = np.isin(mux_raw[s.mux_signal], np.asarray(s.mux_ids, dtype=np.int64))
                 c.length = np.where(present, c.length, 1)  # an empty cell: just the comma
