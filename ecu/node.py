@@ -26,53 +26,20 @@ SIGINT/SIGTERM stop the loop cleanly (bus shut down, stats written by the caller
 from __future__ import annotations
 
 import time
-from typing import Callable, Protocol, Sequence
+from typing import Callable
 
-from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD
+from dbc import FRAME_IDS, MSG_DAMPER_CMD
 from dbc.frame import Frame
+from ecu.drive import CYCLE_NS, MAX_COUNTER_JUMP, CycleClock, EcuAppLike, TriggerRule, send_order
 from tools.nodeio import FrameSender, StopFlag, Timings, frame_of, named_counts
 
-#: default control cycle [ns]
-CYCLE_NS = 2_000_000
 #: lockstep: wall time without a plant cycle before the plant counts as lost [s]
 LOCKSTEP_PEER_TIMEOUT_S = 1.0
 #: realtime: the same, much shorter (the plant sends every 2 ms) [s]
 REALTIME_PEER_TIMEOUT_S = 0.05
-#: a cycle counter step larger than this is a restart, not lost frames
-MAX_COUNTER_JUMP = 1000
 
-
-class EcuAppLike(Protocol):
-    def step(self, t_ns: int, frames: Sequence[Frame]) -> list[Frame]: ...
-
-
-class CycleClock:
-    """Simulated time from the plant's uint16 cycle counter; never runs backwards."""
-
-    def __init__(self, cycle_ns: int) -> None:
-        self.cycle_ns = cycle_ns
-        self.cycles = -1
-        self._last: int | None = None
-        self.restarts = 0
-
-    def t_ns(self, counter: int) -> int:
-        if self._last is None:
-            self.cycles = 0 if self.cycles < 0 else self.cycles + 1
-        else:
-            delta = (counter - self._last) & 0xFFFF
-            if 1 <= delta <= MAX_COUNTER_JUMP:
-                self.cycles += delta
-            else:  # repeated, backwards or a far jump: the plant restarted
-                self.cycles += 1
-                self.restarts += 1
-        self._last = counter
-        return self.cycles * self.cycle_ns
-
-    def free_run(self) -> int:
-        """One cycle on without a plant frame (the plant is lost); forgets the counter."""
-        self.cycles += 1
-        self._last = None
-        return self.cycles * self.cycle_ns
+__all__ = ["EcuNode", "CycleClock", "MAX_COUNTER_JUMP", "CYCLE_NS", "LOCKSTEP_PEER_TIMEOUT_S",
+           "REALTIME_PEER_TIMEOUT_S"]
 
 
 class EcuNode:
@@ -98,9 +65,6 @@ class EcuNode:
                  stop: StopFlag | None = None, peer_timeout_s: float | None = None,
                  max_cycles: int | None = None, idle_exit_s: float | None = None,
                  progress: Callable[[dict], None] | None = None, db=None) -> None:
-        from dbc import e2e
-        from dbc.codec import RawCodec
-
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
         self.bus = bus
@@ -114,12 +78,9 @@ class EcuNode:
         self.max_cycles = max_cycles
         self.idle_exit_s = idle_exit_s
         self.progress = progress
-        codec = RawCodec(db)
-        self._axle = codec[MSG_ACCEL_AXLE]
-        self._axle_id = FRAME_IDS[MSG_ACCEL_AXLE]
+        # the trigger and ordering rules are ecu.drive's, shared with cdc-sil replay
+        self._rule = TriggerRule(db)
         self._cmd_id = FRAME_IDS[MSG_DAMPER_CMD]
-        self._axle_data_id = e2e.DATA_IDS[MSG_ACCEL_AXLE]
-        self._check_crc = e2e.check_crc
         self.sender = FrameSender(bus)
         self.clock = CycleClock(self.cycle_ns)
         self.received: dict[int, int] = {}
@@ -148,8 +109,7 @@ class EcuNode:
             return None
 
     def _is_trigger(self, f: Frame) -> bool:
-        return (f.can_id == self._axle_id and not f.is_extended_id and not f.is_error_frame
-                and len(f.data) == self._axle.length and self._check_crc(self._axle_data_id, f.data))
+        return self._rule.is_trigger(f)
 
     def _now_ns(self) -> int:
         return time.monotonic_ns() - self._t0_ns
@@ -164,12 +124,9 @@ class EcuNode:
         self._last_t_ns = t_ns
         perf = time.perf_counter
         ta = perf()
-        out = self.app.step(t_ns, frames)
-        tb = perf()
         # status and fault counters before the command: the command closes the cycle on the bus
-        if len(out) > 1:
-            cmd_id = self._cmd_id
-            out = [f for f in out if f.can_id != cmd_id] + [f for f in out if f.can_id == cmd_id]
+        out = send_order(self.app.step(t_ns, frames), self._cmd_id)
+        tb = perf()
         self.sender.send(out)
         tc = perf()
         self.steps += 1
@@ -229,7 +186,7 @@ class EcuNode:
                     self.plant_seen = True
                     last_plant = now
                     if lockstep:
-                        t_ns = self.clock.t_ns(self._axle.decode_raw(f.data)[2])
+                        t_ns = self.clock.t_ns(self._rule.counter(f))
                     else:
                         t_ns = self._now_ns()
                     self._step(t_ns, pending, now)

@@ -81,7 +81,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"ecu: ready ({args.mode})", file=sys.stderr, flush=True)
     try:
-        node = EcuNode(bus, app, mode=args.mode, stop=stop, peer_timeout_s=args.peer_timeout_s,
+        node = EcuNode(bus, app, mode=args.mode, cycle_ns=app.config.cycle_ns, stop=stop,
+                       peer_timeout_s=args.peer_timeout_s,
                        max_cycles=args.max_cycles, idle_exit_s=args.idle_exit_s)
         stats = node.run()
     finally:

@@ -19,6 +19,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+#: the run's lockstep ECU takes the plant for lost after this much silence [s]
+LOCKSTEP_ECU_PEER_TIMEOUT_S = 3.0
+
 HELP = "run a scenario: hub, plant, ECU and logger as processes; bus.log, summary.json, plots, report"
 DESCRIPTION = ("Run a SIL scenario (the built-in one by default) with the plant, the ECU and a logger as "
                "separate processes on the SIL hub (started here unless bus options are given). Writes "
@@ -114,6 +117,10 @@ def run(args: argparse.Namespace) -> int:
                                                "--stats-file", str(out / "logger.json"), "--nice", "10"]
                                + (["--lockstep"] if lockstep else []) + bus, ready_text="logger: ready")
             ecu_cmd = py + ["ecu", "--mode", sc.mode, "--stats-file", str(out / "ecu.json")]
+            if lockstep:
+                # the ECU is stopped on the plant's "finished" line; a plant-loss timeout well
+                # above that stop's delay keeps wall-clock (unreplayable) steps out of bus.log
+                ecu_cmd += ["--peer-timeout-s", repr(LOCKSTEP_ECU_PEER_TIMEOUT_S)]
             if args.ecu_config:
                 ecu_cmd += ["--config", args.ecu_config]
             if args.tables:
