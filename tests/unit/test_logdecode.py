@@ -426,3 +426,13 @@ def test_regular_lines_take_the_vectorised_path(db, log_rt, log_plain, tmp_path,
     for log in (log_rt, log_plain):
         block, n = candump.parse_chunk(np.frombuffer(log.read_bytes(), dtype=np.uint8), 1)
         assert n == len(block) == frames_in
+
+
+def test_parallel_workers_write_the_same_csv(db, dbc_path, log_rt, tmp_path, capsys):
+    one, two = tmp_path / "one.csv", tmp_path / "two.csv"
+    s1 = decode_log(log_rt, one, db, keep_raw=True, chunk_bytes=8192)
+    s2 = decode_log(log_rt, two, db, keep_raw=True, chunk_bytes=8192, jobs=2)
+    assert one.read_bytes() == two.read_bytes()
+    assert (s1.frames, s1.rows, s1.unknown_ids, s1.bad_length) == \
+        (s2.frames, s2.rows, s2.unknown_ids, s2.bad_length)
+    assert cli_main(["decode", str(log_rt), "--dbc", str(dbc_path), "--jobs", "0"]) == 2

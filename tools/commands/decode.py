@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "and raw_data columns")
     parser.add_argument("--strict", action="store_true",
                         help="stop with an error at the first malformed line")
+    parser.add_argument("--jobs", "-j", type=int, default=1, metavar="N",
+                        help="worker processes for .log files (default 1; 2 helps on an "
+                             "otherwise idle multi-core machine; --fill always uses 1)")
     parser.add_argument("--quiet", "-q", action="store_true",
                         help="no progress and no summary line on stderr (problems still)")
 
@@ -52,9 +55,11 @@ def run(args: argparse.Namespace) -> int:
     import sys
     from pathlib import Path
 
-    from tools.errors import CliError
+    from tools.errors import CliError, UsageError
     from tools.logdecode import LogReadError, decode_log, stderr_progress
 
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     log = Path(args.log)
     if not log.is_file():
         raise CliError(f"{log}: no such log file")
@@ -69,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
     progress = stderr_progress() if big and not args.quiet else None
     try:
         stats = decode_log(log, out, db, message=args.message, fill=args.fill,
-                           keep_raw=args.raw, strict=args.strict, progress=progress)
+                           keep_raw=args.raw, strict=args.strict, jobs=args.jobs,
+                           progress=progress)
     except LogReadError as exc:
         raise CliError(str(exc)) from exc
     lines = stats.report_lines()

@@ -43,9 +43,11 @@ def main(argv=None) -> int:
 
     r = measure_decode_throughput(args.bench, dbc_path)
     print(f"decode {r['frames']} frames: ours {r['ours_frames_per_s']:,.0f} frames/s "
-          f"({r['ours_s']:.2f} s; as a process {r['ours_cli_frames_per_s']:,.0f} frames/s), "
-          f"cantools decode {r['cantools_frames_per_s']:,.0f} frames/s ({r['cantools_s']:.2f} s), "
-          f"ratio {r['ratio']:.1f}x (processes {r['ratio_cli']:.1f}x)")
+          f"({r['ours_s']:.2f} s wall, {r['ours_cpu_s']:.2f} s CPU; as a process "
+          f"{r['ours_cli_frames_per_s']:,.0f} frames/s), cantools decode "
+          f"{r['cantools_frames_per_s']:,.0f} frames/s ({r['cantools_s']:.2f} s wall, "
+          f"{r['cantools_cpu_s']:.2f} s CPU): ratio {r['ratio']:.1f}x wall, "
+          f"{r['ratio_cpu']:.1f}x CPU, {r['ratio_cli']:.1f}x as processes")
     print(json.dumps(r))
     return 0
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -67,20 +68,29 @@ def write_synthetic_log(path: str | Path, db, n_frames: int, seed: int = 0,
     return int(order.size)
 
 
+def _children_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def measure_decode_throughput(log_path: str | Path, dbc_path: str | Path,
                               cantools_timeout_s: float = 3600.0) -> dict:
     """Time our decode and ``cantools decode DBC < LOG`` on the same log, one run each.
 
-    Ours runs in this process (``decode_log`` into a temporary CSV; the DBC load is timed
-    too) and as a process (``python -m tools.cli decode``, start-up included); cantools runs
-    as its console script with output to ``/dev/null`` (start-up included).
+    Ours runs in this process (``decode_log`` into a temporary CSV, one process, the DBC
+    load included) and as a process (``python -m tools.cli decode``, interpreter start-up
+    and imports included); cantools runs as its console script with its output to
+    ``/dev/null`` (start-up included). Wall time and CPU time are both recorded: on a
+    loaded machine the wall-time ratio drifts with whatever else runs, the CPU-time ratio
+    much less.
 
     Returns
     -------
     dict
-        ``frames``, ``ours_s``, ``ours_frames_per_s``, ``ours_cli_s``,
-        ``ours_cli_frames_per_s``, ``cantools_s``, ``cantools_frames_per_s``, ``ratio``
-        (in-process ours over cantools, frames/s), ``ratio_cli`` (both as processes).
+        ``frames``; for ``ours``, ``ours_cli`` and ``cantools``: ``*_s`` (wall),
+        ``*_cpu_s`` and ``*_frames_per_s`` (wall-based); ``ratio`` (ours in-process over
+        cantools, wall frames/s), ``ratio_cli`` (both as processes), ``ratio_cpu`` (ours
+        in-process over cantools, CPU seconds).
     """
     import cantools
 
@@ -89,33 +99,30 @@ def measure_decode_throughput(log_path: str | Path, dbc_path: str | Path,
     log_path, dbc_path = Path(log_path), Path(dbc_path)
     with tempfile.TemporaryDirectory(prefix="cdc-sil-decode-") as tmp:
         csv_path = Path(tmp) / "out.csv"
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         db = cantools.database.load_file(str(dbc_path), strict=True)
         stats = decode_log(log_path, csv_path, db)
-        ours_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
+        ours_s, ours_cpu_s = time.perf_counter() - t0, time.process_time() - c0
+        t0, c0 = time.perf_counter(), _children_cpu_s()
         subprocess.run([sys.executable, "-m", "tools.cli", "decode", str(log_path),
-                        "--dbc", str(dbc_path), "--out", str(csv_path)],
+                        "--dbc", str(dbc_path), "--out", str(csv_path), "--quiet"],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        ours_cli_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
+        cli_s, cli_cpu_s = time.perf_counter() - t0, _children_cpu_s() - c0
+    t0, c0 = time.perf_counter(), _children_cpu_s()
     with open(log_path, "rb") as src, open(os.devnull, "wb") as sink:
         subprocess.run(_cantools_command() + ["decode", str(dbc_path)], stdin=src,
                        stdout=sink, stderr=subprocess.DEVNULL, check=True,
                        timeout=cantools_timeout_s)
-    cantools_s = time.perf_counter() - t0
+    ct_s, ct_cpu_s = time.perf_counter() - t0, _children_cpu_s() - c0
     frames = stats.frames
-    ours_fps = frames / ours_s
-    cli_fps = frames / ours_cli_s
-    ct_fps = frames / cantools_s
     return {
         "frames": frames,
-        "ours_s": ours_s,
-        "ours_frames_per_s": ours_fps,
-        "ours_cli_s": ours_cli_s,
-        "ours_cli_frames_per_s": cli_fps,
-        "cantools_s": cantools_s,
-        "cantools_frames_per_s": ct_fps,
-        "ratio": ours_fps / ct_fps,
-        "ratio_cli": cli_fps / ct_fps,
+        "ours_s": ours_s, "ours_cpu_s": ours_cpu_s, "ours_frames_per_s": frames / ours_s,
+        "ours_cli_s": cli_s, "ours_cli_cpu_s": cli_cpu_s,
+        "ours_cli_frames_per_s": frames / cli_s,
+        "cantools_s": ct_s, "cantools_cpu_s": ct_cpu_s,
+        "cantools_frames_per_s": frames / ct_s,
+        "ratio": ct_s / ours_s,
+        "ratio_cli": ct_s / cli_s,
+        "ratio_cpu": ct_cpu_s / ours_cpu_s if ours_cpu_s > 0 else float("inf"),
     }

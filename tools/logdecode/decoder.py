@@ -159,17 +159,6 @@ def _is_candump(path: Path) -> bool:
     return bool(suffixes) and suffixes[-1] in CANDUMP_SUFFIXES
 
 
-def default_jobs(log_path: str | Path) -> int:
-    """Worker processes worth using: 1 for logs under 16 MB, else up to 2 (CPU count)."""
-    import os
-
-    try:
-        size = Path(log_path).stat().st_size
-    except OSError:
-        return 1
-    return 1 if size < 16 * 1024 * 1024 else max(1, min(2, os.cpu_count() or 1))
-
-
 def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
                message: str | None = None, fill: bool = False, keep_raw: bool = False,
                strict: bool = False, chunk_bytes: int = CHUNK_BYTES, jobs: int = 1,
