@@ -302,3 +302,123 @@ def csv_rows(rows: Sequence[TableRow]) -> list[dict[str, object]]:
              "error_mean": round(r.error_mean, 4), "error_sd": round(r.error_sd, 4),
              "log_gd_mean": round(r.log_gd_mean, 4), "paper_level": r.paper_level, "paper_error": r.paper_error,
              "window_end_m": round(r.window_m, 1)} for r in rows]
+
+
+# --------------------------------------------------------------------------- Figures 11-14
+@dataclass(frozen=True)
+class FigureData:
+    """One panel pair of the paper's Figures 11-14: a window of one sensor on one set.
+
+    Attributes
+    ----------
+    set_name : str
+        ``"Un1"`` .. ``"Un4"``.
+    sensor : str
+    road_n_cpm, road_psd_m3 : numpy.ndarray
+        Welch PSD of the true front-wheel road over the window's stretch (the paper's
+        "PSD of the real road").
+    est_n_cpm, est_log10_psd_m3 : numpy.ndarray or None
+        The classifier's per-bin road estimate PSD_acc / H (Eq. 14), when the ECU exposes it.
+    fit_n_lo_cpm, fit_n_hi_cpm : float
+        Fit band of the window.
+    slope, intercept : float
+        Fitted line ``log10 G = slope*log10 n + intercept`` (float reference classifier).
+    level_q, error_q, log_gd_q : int, float, float
+        The fixed-point classifier's result for the same window.
+    level_f, error_f : int, float
+        The float reference's.
+    paper_error : float
+    """
+
+    set_name: str
+    sensor: str
+    body_mass_pct: float
+    tyre_pct: float
+    sigma_mps2: float
+    road_n_cpm: object
+    road_psd_m3: object
+    est_n_cpm: object
+    est_log10_psd_m3: object
+    fit_n_lo_cpm: float
+    fit_n_hi_cpm: float
+    slope: float
+    intercept: float
+    level_q: int
+    error_q: float
+    log_gd_q: float
+    level_f: int
+    error_f: float
+    paper_error: float
+
+
+def _last_window_detail(sensor: str, spec: RobustnessSpec):
+    """The classifier's per-bin estimate of its last window, if the ECU offers one (request S1)."""
+    from tools.studies.pipeline import _classifier
+
+    clf = _classifier(sensor, spec.window_of(sensor), spec.tables_mode, spec.tables_path, True)
+    getter = getattr(clf, "last_window", None)
+    return getter() if callable(getter) else None
+
+
+def figure_data(spec: RobustnessSpec, seed: int = 0) -> list[FigureData]:
+    """Figures 11-14: the four uncertainty sets, each sensor of ``spec``, one seed."""
+    import numpy as np
+    import scipy.signal
+
+    from ecu.classifier_config import band_plan, fit_bins, kmh_to_raw, select_band
+    from tools.studies.paper_tables import UNCERTAINTY_SETS
+    from tools.studies.pipeline import classifier_config
+
+    sets = list(UNCERTAINTY_SETS.items())
+    length = spec.road_m()
+    from plant.road import iso_gd_n0_m3
+
+    runs = [Run(body_mass_pct=m, tyre_pct=t, segments=((length, iso_gd_n0_m3(spec.level)),),
+                road_key=("robustness-road", spec.level, spec.speed_kmh, seed),
+                noise_key=("robustness-noise", spec.level, spec.speed_kmh, seed), beta=spec.beta)
+            for _name, ((m, t, _s), _e) in sets]
+    res = simulate_group(runs, spec.speed_kmh, spec.settle_m, spec.root_seed)
+    v = spec.speed_kmh / 3.6
+    start = int(round(spec.settle_m / v / 0.002))
+    out = []
+    for c, (name, ((m, t, sigma), paper_err)) in enumerate(sets):
+        for sensor in spec.sensors:
+            geo = window_geometry(sensor, spec.speed_kmh, spec.window_of(sensor))
+            raw = sensor_raw(res, c, sensor, sigma, runs[c].noise_key, spec.root_seed, start_cycle=start)
+            kw = dict(window_m=spec.window_of(sensor), tables_mode=spec.tables_mode, tables_path=spec.tables_path,
+                      stop_at_segments=geo.k_target)
+            wq = classify_stream(raw, geo.speed_raw, sensor, **kw)
+            wf = classify_stream(raw, geo.speed_raw, sensor, float_ref=True, **kw)
+            detail = _last_window_detail(sensor, spec)
+            if not wq or not wf:
+                continue
+            q, f = wq[-1], wf[-1]
+            cfg = classifier_config(sensor, spec.window_of(sensor))
+            bands = band_plan(cfg)
+            band = bands[select_band(bands, -1, geo.speed_raw, kmh_to_raw(cfg.band_hysteresis_kmh))]
+            j_lo, j_hi = fit_bins(cfg, band, geo.speed_raw)
+            vq = geo.speed_raw / 256.0
+            n_lo, n_hi = (j * band.rate_hz / cfg.fft_len / vq for j in (j_lo, j_hi))
+            xc = 0.5 * (math.log10(n_lo) + math.log10(n_hi))
+            c_iso = f.log_gd + 2.0 * math.log10(0.1)
+            intercept = c_iso - (f.slope + 2.0) * xc
+            # the true road under the front wheel over the window's stretch
+            steps = int(round(0.002 / res.dt_s))
+            end = (start + f.cycle + 1) * steps
+            begin = max(0, end - geo.first_window_cycles * steps)
+            q_win = np.asarray(res.q_front_m[c, begin:end])
+            ds = v * res.dt_s
+            nseg = min(len(q_win), int(round(cfg.fft_len * band.decimation * 0.002 * v / ds)))
+            n_road, p_road = scipy.signal.welch(q_win, fs=1.0 / ds, window="hann", nperseg=nseg)
+            keep = (n_road > 0) & (n_road <= 3.0)
+            est_n = est_y = None
+            if detail is not None:
+                est_n = np.asarray(getattr(detail, "n_cpm"))
+                est_y = np.asarray(getattr(detail, "log10_road_psd"))
+            out.append(FigureData(
+                set_name=name, sensor=sensor, body_mass_pct=m, tyre_pct=t, sigma_mps2=sigma,
+                road_n_cpm=n_road[keep], road_psd_m3=p_road[keep], est_n_cpm=est_n, est_log10_psd_m3=est_y,
+                fit_n_lo_cpm=n_lo, fit_n_hi_cpm=n_hi, slope=f.slope, intercept=intercept,
+                level_q=q.raw_level, error_q=q.error, log_gd_q=q.log_gd, level_f=f.raw_level, error_f=f.error,
+                paper_error=paper_err[0 if sensor == "axle" else 1]))
+    return out
