@@ -1,0 +1,263 @@
+"""``cdc-sil fuzz``: a normal SIL run with a fault injector on the same hub, checked.
+
+The command starts the SIL hub and the injector (:mod:`tools.faultinject_node`), then runs
+``cdc-sil run`` itself (:func:`tools.commands.run.run`, on that hub, so the run's own
+orchestration, logger and summary are used unchanged). The injector follows the plant's
+cycles and injects, one kind at a time with quiet gaps (:func:`tools.faultinject.default_schedule`):
+random IDs, every wrong length of each ECU input, bad CRCs, repeated and skipped alive
+counters, out-of-range signals, error frames, a CRC storm that makes the sensor data
+unusable, and a burst at the bus limit. Afterwards the log and the processes' stats are
+checked (:mod:`tools.fuzz_report`):
+
+- the ECU never crashed (its process ran to the stop, no internal fault counted);
+- every ECU_DamperCmd in the log lies within [current_min_ma, current_max_ma];
+- each fault kind shows on ECU_FaultCounters (with the count) within its deadline;
+- the CRC storm takes the ECU to failsafe within its deadline and it recovers by itself
+  within the stated time once valid frames return;
+- every frame sent (plant + ECU + injector) is in the log;
+- error frames, which the socketcand path cannot carry as such, are also fed to the ECU app
+  directly over the first second of the run's own frames: counted, and the commands stay
+  identical to the run without them.
+
+Writes ``OUT/fuzz.json`` and ``OUT/fuzz.md`` beside the run's files; prints the figures.
+Exit code 0 when every check passes, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+HELP = "fuzz the ECU: a SIL run with injected bus faults; checks crashes, ranges, flags, failsafe, recovery"
+DESCRIPTION = HELP + (". Writes OUT/fuzz.json and OUT/fuzz.md beside the run's files. "
+                      "--quick is the CI-sized variant (about half the simulated time).")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", metavar="DIR", default="out/fuzz", help="output directory (default out/fuzz)")
+    parser.add_argument("--quick", action="store_true", help="shorter episodes and burst (CI)")
+    parser.add_argument("--seed", type=int, default=1, help="seed of the run and of the injector (default 1)")
+    parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the built-in one, cut short)")
+    parser.add_argument("--startup-timeout-s", type=float, default=60.0, metavar="S",
+                        help="how long a process may take to join the bus (default 60)")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def _run_args(args, out, port: int, duration_s: float) -> argparse.Namespace:
+    from tools.commands import run as run_cmd
+
+    p = argparse.ArgumentParser()
+    run_cmd.add_arguments(p)
+    argv = ["--out", str(out), "--seed", str(args.seed), "--duration-s", repr(duration_s),
+            "--no-passive", "--no-plots", "--hub", f"127.0.0.1:{port}",
+            "--startup-timeout-s", repr(args.startup_timeout_s)]
+    if args.scenario:
+        argv += ["--scenario", args.scenario]
+    if args.quiet:
+        argv += ["--quiet"]
+    return p.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import signal
+    import time
+    from pathlib import Path
+
+    from tools.commands import run as run_cmd
+    from tools.faultinject import default_schedule, schedule_end_s
+    from tools.sil_processes import Supervisor
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in ("fuzz.json", "fuzz.md", "injector.json", "fuzz-hub.port", "fuzz-hub.json"):
+        (out / stale).unlink(missing_ok=True)
+    episodes = default_schedule(quick=args.quick)
+    # the burst's simulated length depends on the machine; leave time for it and a recovery
+    duration_s = round(schedule_end_s(episodes) + (3.5 if args.quick else 5.0), 3)
+    (out / "schedule.json").write_text(json.dumps([e.to_dict() for e in episodes], indent=1) + "\n",
+                                       encoding="utf-8")
+    py = [sys.executable, "-P", "-m"]
+    progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    t0 = time.perf_counter()
+    sup = Supervisor(out / "logs", progress=progress)
+    rc_run = None
+    with sup:
+        hub = sup.start("fuzz-hub", py + ["tools.hub", "--port", "0", "--port-file", str(out / "fuzz-hub.port"),
+                                          "--stats-file", str(out / "fuzz-hub.json")],
+                        ready_file=out / "fuzz-hub.port")
+        sup.wait_ready(hub, args.startup_timeout_s)
+        port = int((out / "fuzz-hub.port").read_text().split()[-1].rsplit(":", 1)[-1])
+        inj = sup.start("injector", py + ["tools.faultinject_node", "--schedule", str(out / "schedule.json"),
+                                          "--seed", str(args.seed), "--stats-file", str(out / "injector.json"),
+                                          "--hub", f"127.0.0.1:{port}"], ready_text="injector: ready")
+        sup.wait_ready(inj, args.startup_timeout_s)
+        if progress:
+            progress(f"fuzz: hub on 127.0.0.1:{port}, injector ready, {len(episodes)} episodes; starting the run")
+        rc_run = run_cmd.run(_run_args(args, out, port, duration_s))
+        inj.signal_group(signal.SIGTERM)
+        sup.wait_exit(inj, timeout_s=10.0)
+        sup.stop(hub, timeout_s=5.0)
+    wall = time.perf_counter() - t0
+    report = build_report(out, rc_run=rc_run, wall_s=wall, quick=args.quick)
+    (out / "fuzz.json").write_text(json.dumps(report, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    text = report_markdown(report)
+    (out / "fuzz.md").write_text(text, encoding="utf-8")
+    print(text, end="")
+    return 0 if report["ok"] else 1
+
+
+def error_frames_app_level(log_path, n_cycles: int = 500, every: int = 5) -> dict:
+    """Error frames fed straight to the ECU app over the run's first plant cycles.
+
+    The plant's frames of the first ``n_cycles`` cycles of the log drive two fresh
+    :class:`ecu.app.EcuApp` instances through :class:`ecu.drive.LockstepDriver`; one also
+    gets an error frame before every ``every``-th axle frame. The counts must match and the
+    commands must be identical.
+    """
+    import dbc
+    from dbc.frame import Frame
+    from ecu.app import EcuApp
+    from ecu.config import EcuConfig
+    from ecu.drive import LockstepDriver
+    from ecu.transfer_tables import load_transfer_tables
+    from tools.replaylib import read_log_frames
+
+    inputs = {dbc.FRAME_IDS[n] for n in (dbc.MSG_ACCEL_AXLE, dbc.MSG_ACCEL_BODY, dbc.MSG_VEHICLE_SPEED)}
+    axle_id = dbc.FRAME_IDS[dbc.MSG_ACCEL_AXLE]
+    frames = []
+    axles = 0
+    for f in read_log_frames(log_path):
+        if f.can_id in inputs and not f.is_extended_id and not f.is_error_frame:
+            frames.append(f)
+            if f.can_id == axle_id:
+                axles += 1
+                if axles >= n_cycles:
+                    break
+    tables = load_transfer_tables()
+    outs, apps, injected = [], [], 0
+    for with_errors in (False, True):
+        app = EcuApp(EcuConfig(), tables)
+        drv = LockstepDriver(app)
+        cmds = []
+        k = 0
+        for f in frames:
+            if with_errors and f.can_id == axle_id:
+                k += 1
+                if k % every == 0:
+                    drv.push(Frame(0, b"", False, True))
+                    injected += 1
+            o = drv.push(f)
+            if o:
+                cmds += [x for x in o if x.can_id == dbc.FRAME_IDS[dbc.MSG_DAMPER_CMD]]
+        outs.append(cmds)
+        apps.append(app)
+    return {"cycles": axles, "error_frames_injected": injected,
+            "error_frames_counted": apps[1].faults["error_frames"],
+            "internal_faults": apps[1].faults["internal"],
+            "commands_identical": [c.data for c in outs[0]] == [c.data for c in outs[1]] and len(outs[0]) > 0}
+
+
+def build_report(out, *, rc_run, wall_s: float, quick: bool) -> dict:
+    """Checks and figures of a fuzz run from its files (see the module doc)."""
+    from ecu.config import EcuConfig
+    from tools.fuzz_report import (analyse_episode, command_range, deadlines_s, frames_sent, load_json,
+                                   read_timeline)
+
+    cfg = EcuConfig()
+    dl = deadlines_s(cfg)
+    inj = load_json(out / "injector.json") or {}
+    ecu = load_json(out / "ecu.json") or {}
+    plant = load_json(out / "plant.json") or {}
+    logger = load_json(out / "logger.json") or {}
+    summary = load_json(out / "summary.json") or {}
+    rep: dict = {"quick": quick, "wall_time_s": round(wall_s, 2), "run_exit_code": rc_run,
+                 "deadlines_s": dl, "injected": inj.get("frames_by_kind", {}),
+                 "injected_total": inj.get("frames_total", 0)}
+    log = out / "bus.log"
+    try:
+        tl = read_timeline(log)
+        log_error = None
+    except Exception as exc:  # noqa: BLE001 - an unreadable log is a failed check, reported
+        tl, log_error = None, f"{type(exc).__name__}: {exc}"
+    ecu_rc = summary.get("processes", {}).get("ecu", {}).get("returncode")
+    internal = ecu.get("app_faults", {}).get("internal")
+    # the run stops the ECU with SIGTERM: a clean stop exits 128 + 15 with its stats written
+    crashed = not ecu or ecu.get("stopped_by") is None or ecu_rc not in (0, 143) or internal != 0
+    rep["ecu"] = {"returncode": ecu_rc, "stopped_by": ecu.get("stopped_by"), "internal_faults": internal,
+                  "app_faults": ecu.get("app_faults", {}), "peer_events": ecu.get("peer_events", [])}
+    rep["crashes"] = int(bool(crashed))
+    checks: dict[str, bool] = {"log_readable": tl is not None, "ecu_no_crash": not crashed,
+                               "run_complete": bool(summary.get("complete"))}
+    if tl is not None:
+        cr = command_range(tl, cfg.current_min_ma, cfg.current_max_ma)
+        rep["commands"] = cr
+        checks["commands_in_range"] = cr["out_of_range"] == 0 and cr["count"] > 0
+        checks["commands_crc_intact"] = cr["bad_crc"] == 0
+        eps = inj.get("episodes", [])
+        starts = [e.get("sim_start_cycle", e.get("first_cycle")) for e in eps]
+        res = []
+        for i, ep in enumerate(eps):
+            nxt = next((s * 0.002 for s in starts[i + 1:] if s is not None), None)
+            res.append(analyse_episode(tl, ep, nxt, dl))
+        rep["episodes"] = res
+        for r in res:
+            k = r["kind"]
+            checks[f"{k}_injected"] = bool(r.get("injected"))
+            checks[f"{k}_flagged_in_time"] = bool(r.get("detect_within_deadline"))
+            if k == "crc_storm":
+                checks["crc_storm_failsafe_in_time"] = bool(r.get("failsafe_within_deadline"))
+                checks["crc_storm_recovered_in_time"] = bool(r.get("recovery_within_deadline"))
+        sent = frames_sent(plant, ecu, inj)
+        logged = dict(tl.frames_by_id)
+        lost = {k: n - logged.get(k, 0) for k, n in sent.items() if n != logged.get(k, 0)}
+        rep["frames"] = {"sent_total": sum(sent.values()), "logged_total": tl.lines,
+                         "logger_received_total": logger.get("frames_total"), "mismatch_by_id": lost}
+        checks["frames_logged_equal_sent"] = not lost and tl.lines == sum(sent.values())
+        try:
+            ef = error_frames_app_level(log)
+        except Exception as exc:  # noqa: BLE001 - reported as a failed check
+            ef = {"error": f"{type(exc).__name__}: {exc}"}
+        rep["error_frames_app_level"] = ef
+        checks["error_frames_app_level"] = (ef.get("error_frames_counted") == ef.get("error_frames_injected", -1) > 0
+                                            and ef.get("internal_faults") == 0 and bool(ef.get("commands_identical")))
+    else:
+        rep["log_error"] = log_error
+    rep["checks"] = checks
+    rep["ok"] = all(checks.values())
+    return rep
+
+
+def report_markdown(rep: dict) -> str:
+    """The figures as Markdown (what the README and the closing note quote)."""
+    dl = rep["deadlines_s"]
+    lines = [f"# cdc-sil fuzz{' --quick' if rep['quick'] else ''}: {'PASS' if rep['ok'] else 'FAIL'}", "",
+             f"wall time {rep['wall_time_s']} s; ECU crashes {rep['crashes']}; "
+             f"out-of-range commands {rep.get('commands', {}).get('out_of_range', 'n/a')} of "
+             f"{rep.get('commands', {}).get('count', 'n/a')} (range [{rep.get('commands', {}).get('i_min_ma')}, "
+             f"{rep.get('commands', {}).get('i_max_ma')}] mA, seen {rep.get('commands', {}).get('min_ma')}.."
+             f"{rep.get('commands', {}).get('max_ma')} mA)",
+             f"deadlines: flag {dl['flag_s'] * 1e3:.0f} ms, failsafe {dl['failsafe_s'] * 1e3:.0f} ms, "
+             f"recovery {dl['recovery_s'] * 1e3:.0f} ms", "",
+             "| fault | frames injected | counter | count (delta) | all counter changes | detected after [ms] | "
+             "failsafe after [ms] | recovered after [ms] |",
+             "|---|---:|---|---:|---|---:|---:|---:|"]
+    for r in rep.get("episodes", []):
+        def ms(key: str) -> str:
+            v = r.get(key)
+            return "-" if v is None else f"{v * 1e3:.0f}"
+        sat = " (saturated)" if r.get("counter_saturated") else ""
+        other = ", ".join(f"{k} +{v}" for k, v in r.get("all_counter_deltas", {}).items()) or "-"
+        lines.append(f"| {r['kind']} | {r['frames']} | {r['counter']} | {r.get('counter_delta', '-')}{sat} | "
+                     f"{other} | {ms('detect_s')} | {ms('failsafe_entered_s')} | {ms('recovery_s')} |")
+    fr = rep.get("frames", {})
+    lines += ["", f"frames: sent {fr.get('sent_total')}, logged {fr.get('logged_total')}"
+              + (f", mismatch {fr['mismatch_by_id']}" if fr.get("mismatch_by_id") else " (all sent frames logged)")]
+    ef = rep.get("error_frames_app_level", {})
+    if ef:
+        lines.append(f"error frames at app level (the socketcand path carries them as data frames of ID 0x000): "
+                     f"{ef.get('error_frames_injected')} injected, {ef.get('error_frames_counted')} counted, "
+                     f"commands identical: {ef.get('commands_identical')}")
+    failed = [k for k, v in rep["checks"].items() if not v]
+    lines += ["", "checks: " + ("all passed" if not failed else "FAILED: " + ", ".join(failed)), ""]
+    return "\n".join(lines)

@@ -1,0 +1,194 @@
+"""What a fuzz run did, from its files: the checks and figures of ``cdc-sil fuzz``.
+
+Inputs: the run's ``bus.log`` (every frame, in arrival order at the logger), the injector's
+stats (frames by kind, each episode's first and last plant cycle), the ECU's, plant's and
+logger's stats and the run's ``summary.json``. Time is the plant's simulated time: a frame's
+time is the largest (unwrapped) CycleCounter of the PLANT_AccelAxle frames before it in the
+log (the injector never sends a CycleCounter ahead of the plant's), so the figures do not
+depend on the logger's stamping.
+
+Deadlines (from the ECU configuration, stated in the report):
+
+- flag: a fault shows on the next ECU_FaultCounters / ECU_Status after it, within one status
+  period plus two cycles;
+- failsafe: sensor data unusable (a CRC storm puts the E2E state machine in INVALID after
+  ``max_error_valid + 1`` errors, in the next step) -> the failsafe bit on ECU_DamperCmd
+  within ``failsafe_hold_ns`` plus three cycles;
+- recovery: valid frames again -> the failsafe bit clears within ``window_size`` frames
+  (the errors leave the E2E window) plus ``recover_cycles`` valid cycles plus five cycles.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+CYCLE_S = 0.002
+
+
+@dataclass
+class LogTimeline:
+    """The ECU's outputs and the frame counts of one log, on the plant's simulated time."""
+
+    commands: list[tuple[float, int, int, int, bool]] = field(default_factory=list)  # t, status, i_f, i_r, crc ok
+    counters: list[tuple[float, dict[str, int]]] = field(default_factory=list)
+    fault_bits: list[tuple[float, int]] = field(default_factory=list)
+    frames_by_id: dict[str, int] = field(default_factory=dict)
+    lines: int = 0
+    error_frames: int = 0
+
+
+def read_timeline(log_path: str | Path) -> LogTimeline:
+    """Parse a run's log with ``can.LogReader`` (every line must parse)."""
+    import can
+
+    import dbc
+    from dbc.codec import RawCodec
+    from dbc.e2e import DATA_IDS, check_crc
+    from tools.nodeio import id_names
+
+    codec = RawCodec()
+    names = id_names()
+    axle, cmd = codec[dbc.MSG_ACCEL_AXLE], codec[dbc.MSG_DAMPER_CMD]
+    fc, st = codec[dbc.MSG_FAULT_COUNTERS], codec[dbc.MSG_ECU_STATUS]
+    i_ctr = axle.index("CycleCounter")
+    i_cs, i_f, i_r = cmd.index("CmdStatus"), cmd.index("I_Front_mA"), cmd.index("I_Rear_mA")
+    i_fb = st.index("FaultBits")
+    fc_names = [n for n in fc.signal_names if not n.startswith("E2E")]
+    tl = LogTimeline()
+    cycles, last = -1, None
+    for msg in can.LogReader(str(log_path)):
+        tl.lines += 1
+        cid = msg.arbitration_id
+        if msg.is_error_frame:
+            tl.error_frames += 1
+        key = names.get(cid, f"0x{cid:03X}") if not msg.is_extended_id else f"0x{cid:03X}"
+        tl.frames_by_id[key] = tl.frames_by_id.get(key, 0) + 1
+        if msg.is_extended_id or msg.is_error_frame:
+            continue
+        data = bytes(msg.data)
+        if cid == axle.frame_id and len(data) == axle.length and check_crc(DATA_IDS[axle.name], data):
+            ctr = axle.decode_raw(data)[i_ctr]
+            if last is None:
+                cycles, last = max(cycles, 0), ctr
+            else:
+                delta = (ctr - last) & 0xFFFF
+                if 0 < delta < 0x8000:
+                    cycles += delta
+                    last = ctr
+            continue
+        t = max(cycles, 0) * CYCLE_S
+        if cid == cmd.frame_id and len(data) == cmd.length:
+            v = cmd.decode_raw(data)
+            tl.commands.append((t, v[i_cs], v[i_f], v[i_r], check_crc(DATA_IDS[cmd.name], data)))
+        elif cid == fc.frame_id and len(data) == fc.length:
+            v = fc.decode_raw(data)
+            tl.counters.append((t, {n: v[fc.index(n)] for n in fc_names}))
+        elif cid == st.frame_id and len(data) == st.length:
+            tl.fault_bits.append((t, st.decode_raw(data)[i_fb]))
+    return tl
+
+
+def deadlines_s(cfg) -> dict[str, float]:
+    """The stated deadlines [s] for an :class:`ecu.config.EcuConfig` (module doc)."""
+    from dbc.e2e import E2EConfig
+
+    e = E2EConfig(max_delta_counter=cfg.max_counter_jump)
+    cyc = cfg.cycle_ns * 1e-9
+    return {"flag_s": round(cfg.status_period_ns * 1e-9 + 2 * cyc, 6),
+            "failsafe_s": round(cfg.failsafe_hold_ns * 1e-9 + 3 * cyc, 6),
+            "recovery_s": round((e.window_size + cfg.recover_cycles + 5) * cyc, 6)}
+
+
+def _counter_at(tl: LogTimeline, t: float, sig: str, before: bool) -> tuple[float, int] | None:
+    """The last counter record at or before ``t`` (before=True) or the first after ``t``."""
+    if before:
+        rec = [(tt, c[sig]) for tt, c in tl.counters if tt <= t]
+        return rec[-1] if rec else (0.0, 0)
+    rec = [(tt, c[sig]) for tt, c in tl.counters if tt > t]
+    return rec[0] if rec else None
+
+
+def analyse_episode(tl: LogTimeline, ep: dict, next_start_s: float | None, dl: dict[str, float]) -> dict:
+    """Counts, detection and (for crc_storm) failsafe entry and recovery of one episode."""
+    from tools.faultinject import EXPECTED_COUNTER
+
+    kind = ep["kind"]
+    sig = EXPECTED_COUNTER[kind]
+    first = ep.get("first_cycle")
+    if kind == "burst" and ep.get("sim_start_cycle") is not None:
+        first = ep["sim_start_cycle"]
+    out: dict[str, Any] = {"kind": kind, "frames": ep["frames"], "counter": sig}
+    if not ep["frames"] or first is None:
+        out.update(injected=False)
+        return out
+    last = ep.get("sim_end_cycle", ep.get("last_cycle")) or first
+    t0, t1 = first * CYCLE_S, (last + 1) * CYCLE_S
+    out.update(injected=True, start_s=round(t0, 4), end_s=round(t1, 4))
+    _, base = _counter_at(tl, t0 - 1e-9, sig, before=True)
+    horizon = next_start_s if next_start_s is not None else float("inf")
+    after = [(tt, c[sig]) for tt, c in tl.counters if t0 <= tt < horizon]
+    rise = next(((tt, v) for tt, v in after if v > base), None)
+    final = after[-1][1] if after else base
+    out["counter_before"] = base
+    out["counter_after"] = final
+    out["counter_delta"] = final - base
+    out["counter_saturated"] = final >= 255
+    # where the frames went: every counter's change over the episode (a frame that reaches
+    # the ECU late, with a stale alive counter, counts as a counter error instead)
+    if tl.counters:
+        names = list(tl.counters[0][1])
+        before_all = next((c for tt, c in reversed(tl.counters) if tt <= t0 - 1e-9), {n: 0 for n in names})
+        after_all = next((c for tt, c in reversed(tl.counters) if tt < horizon), before_all)
+        out["all_counter_deltas"] = {n: after_all[n] - before_all[n] for n in names
+                                     if after_all[n] != before_all[n]}
+    out["flagged"] = rise is not None
+    out["detect_s"] = round(rise[0] - t0, 4) if rise else None
+    out["detect_within_deadline"] = rise is not None and rise[0] - t0 <= dl["flag_s"] + 1e-9
+    bits = 0
+    for tt, b in tl.fault_bits:
+        if t0 <= tt <= t1 + dl["flag_s"]:
+            bits |= b
+    out["fault_bits_seen"] = bits
+    cmds = [(tt, cs & 1) for tt, cs, _f, _r, _ok in tl.commands if t0 <= tt < horizon]
+    out["failsafe_cycles"] = sum(fs for _t, fs in cmds)
+    if kind == "crc_storm":
+        entered = next((tt for tt, fs in cmds if fs), None)
+        out["failsafe_entered_s"] = None if entered is None else round(entered - t0, 4)
+        out["failsafe_within_deadline"] = entered is not None and entered - t0 <= dl["failsafe_s"] + 1e-9
+        still = [tt for tt, fs in cmds if tt >= t1 and fs]
+        cleared = next((tt for tt, fs in cmds if tt >= t1 and not fs and (not still or tt > still[-1])), None)
+        out["recovery_s"] = None if cleared is None else round(cleared - t1, 4)
+        out["recovery_within_deadline"] = cleared is not None and cleared - t1 <= dl["recovery_s"] + 1e-9
+    return out
+
+
+def command_range(tl: LogTimeline, i_min_ma: int, i_max_ma: int) -> dict:
+    """Every logged ECU_DamperCmd: currents inside [i_min, i_max] and an intact CRC."""
+    bad = [(t, f, r) for t, _cs, f, r, _ok in tl.commands if not (i_min_ma <= f <= i_max_ma and i_min_ma <= r <= i_max_ma)]
+    return {"count": len(tl.commands), "i_min_ma": i_min_ma, "i_max_ma": i_max_ma,
+            "out_of_range": len(bad), "first_out_of_range": bad[0] if bad else None,
+            "bad_crc": sum(1 for c in tl.commands if not c[4]),
+            "min_ma": min((min(c[2], c[3]) for c in tl.commands), default=None),
+            "max_ma": max((max(c[2], c[3]) for c in tl.commands), default=None)}
+
+
+def frames_sent(plant: dict, ecu: dict, injector: dict) -> dict[str, int]:
+    """Frames put on the bus per ID by the three senders (error frames arrive as ID 0x000)."""
+    out: dict[str, int] = {}
+    for stats in (plant, ecu, injector):
+        for k, n in (stats or {}).get("frames_sent_bus", {}).items():
+            out[k] = out.get(k, 0) + n
+    err = (injector or {}).get("error_frames_sent", 0)
+    if err:
+        out["0x000"] = out.get("0x000", 0) + err
+    return out
+
+
+def load_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
