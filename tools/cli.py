@@ -26,6 +26,7 @@ SUBCOMMANDS: dict[str, str] = {
     "busload": "busload",
     "budget": "budget",
     "bench": "bench",
+    "fuzz": "fuzz",
 }
 
 
