@@ -188,8 +188,8 @@ def monotonic_s() -> float:
     return time.perf_counter()
 
 
-def set_realtime_priority(priority: int) -> str:
-    """Ask for SCHED_FIFO at ``priority`` (1..99) for this process; returns what happened.
+def set_realtime_priority(priority: int, pid: int = 0) -> str:
+    """Ask for SCHED_FIFO at ``priority`` (1..99) for process ``pid`` (0: this one); returns what happened.
 
     HIL rigs run their cyclic tasks this way: a sleeping FIFO task preempts ordinary work the
     moment its timer fires, which is what bounds the cycle jitter on a busy machine. Without
@@ -200,7 +200,7 @@ def set_realtime_priority(priority: int) -> str:
     if not hasattr(os, "sched_setscheduler"):
         return "SCHED_FIFO not available on this platform: normal scheduling"
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(int(priority)))
     except (OSError, ValueError) as exc:
         return f"SCHED_FIFO {priority} refused ({exc}): normal scheduling"
     return f"SCHED_FIFO priority {priority}"

@@ -29,6 +29,8 @@ import time
 #: python-can's ``.log`` writer prints the channel; fixed so the file does not depend on the bus
 LOG_CHANNEL = "cdc0"
 DRAIN_S = 0.3
+#: the logger reads in batches: one wake-up per this period instead of one per frame [s]
+BATCH_S = 0.01
 #: the drain ends after this long even if the bus never goes quiet [s]
 MAX_DRAIN_S = 3.0
 
@@ -98,6 +100,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"after a stop signal, read on until the bus is quiet this long (default {DRAIN_S})")
     parser.add_argument("--idle-exit-s", type=float, metavar="S",
                         help="end by itself after this long without frames (once frames were seen)")
+    parser.add_argument("--batch-s", type=float, default=BATCH_S, metavar="S",
+                        help=f"read the bus in batches this far apart (default {BATCH_S})")
     parser.add_argument("--nice", type=int, default=0, metavar="N",
                         help="lower this process's CPU priority by N: the logger only has to keep up on "
                              "average (the hub buffers), so it yields to the plant/ECU round trip")
@@ -143,7 +147,13 @@ def run(args: argparse.Namespace) -> int:
             if drain_until is not None:
                 timeout = max(drain_until - time.monotonic(), 0.0)
             try:
-                msg = bus.recv(timeout)
+                msg = bus.recv(0.0)
+                if msg is None:
+                    # nothing buffered: sleep a batch period instead of waking per frame (two
+                    # wake-ups per 2 ms cycle would take CPU from the plant/ECU round trip on a
+                    # small machine); the hub holds the frames meanwhile
+                    time.sleep(min(args.batch_s, timeout))
+                    msg = bus.recv(0.0) if drain_until is None else bus.recv(min(timeout, args.batch_s))
             except can.CanError:
                 msg = None
                 if drain_until is not None:

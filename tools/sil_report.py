@@ -316,12 +316,35 @@ def report_text(summary: dict) -> str:
     lines.append(f"  faults: ECU {ecu_f or 'none'}; plant E2E "
                  f"{ {k: v for k, v in f['plant_e2e'].items() if k not in ('ok',)} or 'clean'}; "
                  f"command timeouts {f['plant_command_timeouts']}; peer events {ev or 'none'}")
+    tl = cycle_time_line(s)
+    if tl:
+        lines.append("  " + tl)
     fr = s["frames"]
     lost = {n: v for n, v in fr.items() if "logged" in v and v.get("logged") != v.get("sent_by_plant",
                                                                                       v.get("sent_by_ecu"))}
     lines.append(f"  frames logged: {sum(v.get('logged', 0) for v in fr.values())}"
                  f"{'; differ from sent: ' + str(lost) if lost else ' (all sent frames logged)'}")
     return "\n".join(lines)
+
+
+def cycle_time_line(summary: dict) -> str | None:
+    """Where the wall time of a lockstep cycle goes (p50 / mean, us), from both nodes' timings."""
+    t = summary.get("timing_us") or {}
+    p, e = t.get("plant") or {}, t.get("ecu") or {}
+    cyc, rt = p.get("cycle", {}), p.get("round_trip", {})
+    react = e.get("trigger_to_command_sent", {})
+    if summary.get("mode") != "lockstep" or not cyc.get("count") or not react.get("count"):
+        return None
+
+    def pm(d: dict) -> str:
+        return f"{d.get('p50_us', math.nan):.0f}/{d.get('mean_us', math.nan):.0f}"
+
+    hub = {"p50_us": rt.get("p50_us", math.nan) - react.get("p50_us", math.nan),
+           "mean_us": rt.get("mean_us", math.nan) - react.get("mean_us", math.nan)}
+    return (f"cycle p50/mean {pm(cyc)} us: round trip {pm(rt)} = ECU (frame in -> command out, app step "
+            f"{pm(e.get('app_step', {}))}) {pm(react)} + hub and sockets {pm(hub)}; plant integrate "
+            f"{pm(p.get('integrate_and_next_frames', {}))} (overlapped), send {pm(p.get('send', {}))}, "
+            f"end_cycle {pm(p.get('end_cycle', {}))}")
 
 
 def load_run_files(out_dir: Path) -> tuple[dict | None, dict | None, dict | None, dict[str, np.ndarray]]:

@@ -108,6 +108,12 @@ def run(args: argparse.Namespace) -> int:
                 hub = sup.start("hub", py + ["tools.hub", "--port", "0", "--port-file", str(out / "hub.port"),
                                              "--stats-file", str(out / "hub.json")], ready_file=out / "hub.port")
                 sup.wait_ready(hub, args.startup_timeout_s)
+                if args.rt_priority is not None:  # the hub is on the round trip too
+                    from tools.nodeio import set_realtime_priority
+
+                    note = set_realtime_priority(args.rt_priority, pid=hub.popen.pid)
+                    if progress:
+                        progress(f"hub: {note}")
                 port = int((out / "hub.port").read_text().split()[-1].rsplit(":", 1)[-1])
                 bus = ["--hub", f"127.0.0.1:{port}"]
             else:
