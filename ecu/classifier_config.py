@@ -57,8 +57,12 @@ class ClassifierConfig:
     Attributes
     ----------
     sensor : str
-        "axle" (front axle accelerometer, int16 LSB 2^-8 m/s^2, the default and the better
-        sensor) or "body" (body centre-of-mass accelerometer, LSB 2^-10 m/s^2).
+        "axle" (front axle accelerometer, int16 LSB 2^-8 m/s^2, the default: lower error and
+        half the window of the body sensor on A-D) or "body" (body centre-of-mass
+        accelerometer, LSB 2^-10 m/s^2). The axle signal saturates at +-128 m/s^2 on
+        rough roads (class F at 50 km/h: ~35 % of samples, at 120 km/h ~65 %), where its
+        estimate reads low (F as E above ~90 km/h); the body sensor never saturates there.
+        Saturated samples set FAULT_ACC_CLIPPED on the output.
     input_rate_hz : int
         Rate of ``push_sample`` calls [Hz] (the 2 ms control cycle).
     fft_len : int
