@@ -30,8 +30,8 @@ from numpy.lib.stride_tricks import as_strided
 
 from tools.logdecode.frames import CLASSIC, FrameBlock
 from tools.logdecode.signals import MessagePlan, SignalPlan, extract_raw, physical_float
-from tools.logdecode.textfmt import (COMMA, NEWLINE, PAD, compact, write_fixed, write_hex,
-                                     write_hex_bytes, write_repr)
+from tools.logdecode.textfmt import (COMMA, NEWLINE, PAD, compact, fixed_width, write_fixed,
+                                     write_hex, write_hex_bytes, write_repr)
 
 #: signals up to this many bits are formatted through a table of all their raw values
 TABLE_MAX_BITS = 16
@@ -67,14 +67,22 @@ def _cells_from_fixed(padded: np.ndarray) -> _Cells:
     n, w = padded.shape
     keep = padded != PAD
     neg = keep[:, 0]
-    lead = np.argmax(keep[:, 1:], axis=1)  # pads between the sign slot and the first digit
-    src = np.arange(w)[None, :] + (lead + 1 - neg)[:, None]
-    src[:, 0] = np.where(neg, 0, src[:, 0])
-    moved = np.take_along_axis(padded, np.minimum(src, w - 1), axis=1)
-    text = np.empty((n, w + 1), dtype=np.uint8)
-    text[:, 0] = COMMA
     length = keep.sum(axis=1).astype(np.int64)
-    text[:, 1:] = np.where(np.arange(w)[None, :] < length[:, None], moved, COMMA)
+    # the text starts after the sign slot and the leading pads; a '-' stays in front
+    shift = np.argmax(keep[:, 1:], axis=1) + 1 - neg
+    text = np.full((n, w + 1), COMMA, dtype=np.uint8)
+    for sh in np.unique(shift):  # at most int_digits + 1 distinct shifts
+        rows = np.flatnonzero(shift == sh)
+        sub = padded[rows]
+        moved = sub[:, sh:]
+        if sh:  # a negative number: its sign moves next to the first digit
+            moved = moved.copy()
+            neg_rows = sub[:, 0] != PAD
+            moved[neg_rows, 0] = sub[neg_rows, 0]
+        text[rows, 1:1 + w - sh] = moved
+    # everything after the text (trailing pads) is comma padding
+    cols = np.arange(w + 1)[None, :]
+    text[cols > length[:, None]] = COMMA
     return _Cells(text, length + 1)
 
 
@@ -97,17 +105,27 @@ def _value_cells(raw: np.ndarray, sig: SignalPlan) -> _Cells:
     return _cells_from_repr(out)
 
 
-@functools.lru_cache(maxsize=512)
 def _text_table(sig: SignalPlan) -> _Cells | None:
     """The cells of every raw bit pattern of a short exact signal, else None (cached)."""
     if not sig.exact or sig.length > TABLE_MAX_BITS:
         return None
-    bits = np.arange(1 << sig.length, dtype=np.uint64)
+    # signals that print alike share a table (the E2E bytes of every message, for instance)
+    return _text_table_for(sig.length, sig.signed, sig.mult, sig.add, sig.int_digits,
+                           sig.frac_digits)
+
+
+@functools.lru_cache(maxsize=256)
+def _text_table_for(length: int, signed: bool, mult: int, add: int, int_digits: int,
+                    frac_digits: int) -> _Cells:
+    bits = np.arange(1 << length, dtype=np.uint64)
     raw = bits.view(np.int64).copy()
-    if sig.signed:
-        sign = np.int64(1 << (sig.length - 1))
+    if signed:
+        sign = np.int64(1 << (length - 1))
         raw = (raw ^ sign) - sign
-    return _value_cells(raw, sig)
+    vals = raw * np.int64(mult) + np.int64(add) if (mult != 1 or add) else raw
+    out = np.zeros((raw.shape[0], fixed_width(int_digits, frac_digits)), dtype=np.uint8)
+    write_fixed(out, vals, int_digits, frac_digits)
+    return _cells_from_fixed(out)
 
 
 def _scatter(flat: np.ndarray, pos: np.ndarray, blocks: np.ndarray) -> None:

@@ -54,8 +54,10 @@ def write_fixed(out: np.ndarray, values: np.ndarray, int_digits: int, frac_digit
     digits = np.empty((n, total), dtype=np.uint8)
     ten = np.uint64(10)
     for j in range(total - 1, -1, -1):
-        mag, rem = np.divmod(mag, ten)
-        digits[:, j] = rem
+        # floor division by a scalar is ~10x faster than np.divmod (numpy's libdivide path)
+        quot = mag // ten
+        digits[:, j] = mag - quot * ten
+        mag = quot
     if np.any(mag):
         raise ValueError("value wider than its slot (int_digits too small)")
     out[:, 0] = np.where(neg, _MINUS, PAD)
