@@ -624,6 +624,8 @@ def load_scenario(path: str | Path) -> Scenario:
             data = tomllib.load(fh)
         except tomllib.TOMLDecodeError as exc:
             raise ParameterError(f"{p}: invalid TOML: {exc}") from None
+        except UnicodeDecodeError as exc:  # tomllib decodes the bytes itself: not UTF-8 text
+            raise ParameterError(f"{p}: invalid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     return scenario_from_mapping(data, base_dir=p.parent, source=str(p))
 
 
