@@ -286,6 +286,8 @@ def load_vehicle_params(path: str | Path, *, base: VehicleParams = NOMINAL) -> V
             data = tomllib.load(fh)
         except tomllib.TOMLDecodeError as exc:
             raise ParameterError(f"{p}: invalid TOML: {exc}") from None
+        except UnicodeDecodeError as exc:  # tomllib decodes the bytes itself: not UTF-8 text
+            raise ParameterError(f"{p}: invalid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     return vehicle_params_from_mapping(data, source=str(p), base=base)
 
 
