@@ -31,7 +31,7 @@ from typing import Callable
 from dbc import FRAME_IDS, MSG_DAMPER_CMD
 from dbc.frame import Frame
 from ecu.drive import CYCLE_NS, MAX_COUNTER_JUMP, CycleClock, EcuAppLike, TriggerRule, send_order
-from tools.nodeio import FrameSender, StopFlag, Timings, frame_of, named_counts
+from tools.nodeio import BusLink, StopFlag, Timings, frame_of, named_counts
 
 #: lockstep: wall time without a plant cycle before the plant counts as lost [s]
 LOCKSTEP_PEER_TIMEOUT_S = 1.0
@@ -64,7 +64,8 @@ class EcuNode:
     def __init__(self, bus, app: EcuAppLike, *, mode: str = "lockstep", cycle_ns: int = CYCLE_NS,
                  stop: StopFlag | None = None, peer_timeout_s: float | None = None,
                  max_cycles: int | None = None, idle_exit_s: float | None = None,
-                 progress: Callable[[dict], None] | None = None, db=None) -> None:
+                 progress: Callable[[dict], None] | None = None, db=None,
+                 reopen: Callable[[], object] | None = None) -> None:
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
         self.bus = bus
@@ -81,10 +82,10 @@ class EcuNode:
         # the trigger and ordering rules are ecu.drive's, shared with cdc-sil replay
         self._rule = TriggerRule(db)
         self._cmd_id = FRAME_IDS[MSG_DAMPER_CMD]
-        self.sender = FrameSender(bus)
+        self.link = BusLink(bus, reopen=reopen)
+        self.sender = self.link  # send() and the sent/errors counts
         self.clock = CycleClock(self.cycle_ns)
         self.received: dict[int, int] = {}
-        self.bus_errors = 0
         self.steps = 0
         self.self_steps = 0
         self.peer_events: list[dict] = []
@@ -100,13 +101,7 @@ class EcuNode:
 
     # -- helpers ---------------------------------------------------------------------------
     def _recv(self, timeout_s: float):
-        try:
-            return self.bus.recv(timeout=max(timeout_s, 0.0))
-        except Exception as exc:  # a bus fault must not kill the node
-            self.bus_errors += 1
-            self.last_bus_error = f"{type(exc).__name__}: {exc}"
-            time.sleep(min(max(timeout_s, 0.0), 0.01))
-            return None
+        return self.link.recv(timeout_s)
 
     def _is_trigger(self, f: Frame) -> bool:
         return self._rule.is_trigger(f)
@@ -233,7 +228,8 @@ class EcuNode:
             "frames_sent_bus": named_counts(self.sender.sent),
             "frames_received_bus": named_counts(self.received),
             "send_errors": self.sender.errors,
-            "bus_errors": self.bus_errors,
+            "bus_errors": self.link.recv_errors,
+            "bus_events": self.link.events,
             "peer_events": self.peer_events,
             "timing_us": {"app_step": self.t_step.summary(), "send": self.t_send.summary(),
                           "trigger_to_command_sent": self.t_react.summary()},

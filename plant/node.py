@@ -28,7 +28,7 @@ import time
 from typing import Callable
 
 from plant.app import PlantApp
-from tools.nodeio import FrameSender, StopFlag, Timings, frame_of, named_counts
+from tools.nodeio import BusLink, StopFlag, Timings, frame_of, named_counts
 
 #: wall-clock wait for the command of a cycle in lockstep before it counts as missed [s]
 LOCKSTEP_TIMEOUT_S = 0.5
@@ -40,6 +40,8 @@ LOST_AFTER_MISSES = 3
 LOST_WAIT_S = 0.002
 #: realtime: no command for this long counts as ECU lost [s]
 REALTIME_LOST_S = 0.1
+#: realtime: a cycle later than this many cycles restarts the schedule instead of catching up
+REALTIME_REBASE_CYCLES = 25
 #: realtime: poll instead of sleeping for the last part of each cycle wait [s]
 REALTIME_SPIN_S = 0.0002
 
@@ -65,7 +67,8 @@ class PlantNode:
                  first_cycle_timeout_s: float = FIRST_CYCLE_TIMEOUT_S,
                  lost_after_misses: int = LOST_AFTER_MISSES, lost_wait_s: float = LOST_WAIT_S,
                  realtime_lost_s: float = REALTIME_LOST_S, realtime_spin_s: float = REALTIME_SPIN_S,
-                 progress: Callable[[int, int, dict], None] | None = None) -> None:
+                 progress: Callable[[int, int, dict], None] | None = None,
+                 reopen: Callable[[], object] | None = None) -> None:
         self.bus = bus
         self.app = app
         self.mode = app.mode if mode is None else mode
@@ -79,9 +82,9 @@ class PlantNode:
         self.realtime_lost_s = float(realtime_lost_s)
         self.realtime_spin_s = float(realtime_spin_s)
         self.progress = progress
-        self.sender = FrameSender(bus)
+        self.link = BusLink(bus, reopen=reopen)
+        self.sender = self.link  # send() and the sent/errors counts
         self.received: dict[int, int] = {}
-        self.bus_errors = 0
         self.peer_events: list[dict] = []
         self.t_integrate = Timings()   # integrate(k) + building frames(k+1)
         self.t_wait = Timings()        # after integrate until the command arrived
@@ -98,13 +101,7 @@ class PlantNode:
 
     # -- bus -----------------------------------------------------------------------------
     def _recv(self, timeout_s: float):
-        try:
-            return self.bus.recv(timeout=max(timeout_s, 0.0))
-        except Exception as exc:  # a bus fault must not kill the node: count it, back off
-            self.bus_errors += 1
-            self._last_bus_error = f"{type(exc).__name__}: {exc}"
-            time.sleep(min(max(timeout_s, 0.0), 0.01))
-            return None
+        return self.link.recv(timeout_s)
 
     def _take(self, msg, pending: list) -> object:
         f = frame_of(msg)
@@ -248,6 +245,11 @@ class PlantNode:
             self.jitter.add_s(late_ns * 1e-9)
             if late_ns > cycle_ns // 2:
                 self.realtime_misses += 1
+            if late_ns > REALTIME_REBASE_CYCLES * cycle_ns:
+                # a stall (bus reconnect, machine frozen): do not burst through the missed
+                # cycles, restart the schedule from now; simulated time pauses for the stall
+                t0_ns += late_ns
+                self._peer("schedule_rebased", f"stalled {late_ns * 1e-6:.0f} ms: schedule restarted")
             if k > 0:
                 app.end_cycle(pending)
                 pending = []
@@ -290,7 +292,8 @@ class PlantNode:
             "frames_sent_bus": named_counts(self.sender.sent),
             "frames_received_bus": named_counts(self.received),
             "send_errors": self.sender.errors,
-            "bus_errors": self.bus_errors,
+            "bus_errors": self.link.recv_errors,
+            "bus_events": self.link.events,
             "peer_events": self.peer_events,
             "timing_us": {
                 "integrate_and_next_frames": self.t_integrate.summary(),

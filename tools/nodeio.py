@@ -204,3 +204,106 @@ def set_realtime_priority(priority: int, pid: int = 0) -> str:
     except (OSError, ValueError) as exc:
         return f"SCHED_FIFO {priority} refused ({exc}): normal scheduling"
     return f"SCHED_FIFO priority {priority}"
+
+
+class BusLink:
+    """A node's bus with loss detection and reconnection; never raises on bus faults.
+
+    python-can's socketcand client does not report a closed connection on receive (the
+    socket reads empty forever), but a send then fails. After ``dead_after`` failed sends (or
+    receive errors) in a row the link counts as lost: receives wait out their timeout instead
+    of spinning, sends are dropped and counted, and every ``retry_s`` the link calls
+    ``reopen()`` (e.g. ``lambda: tools.busopts.open_bus(args)``) for a new bus. Events
+    (``bus_lost``, ``bus_back``) are kept for the node's report.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+    reopen : callable, optional
+        Returns a new bus or raises; without it a lost bus stays lost.
+    """
+
+    def __init__(self, bus, *, reopen=None, dead_after: int = 3, retry_s: float = 1.0,
+                 clock=time.monotonic) -> None:
+        self.bus = bus
+        self.reopen = reopen
+        self.dead_after = dead_after
+        self.retry_s = retry_s
+        self._clock = clock
+        self._sender = FrameSender(bus)
+        self.sent: dict[int, int] = self._sender.sent
+        self.recv_errors = 0
+        self.dropped = 0
+        self.events: list[dict] = []
+        self.lost = False
+        self._fails = 0
+        self._next_retry = 0.0
+        self.last_error: str | None = None
+
+    @property
+    def errors(self) -> int:
+        """Frames that could not be sent (refused by the bus or dropped while it was lost)."""
+        return self._sender.errors + self.dropped
+
+    def _fail(self, what: str) -> None:
+        self._fails += 1
+        self.last_error = what
+        if not self.lost and self._fails >= self.dead_after:
+            self.lost = True
+            self._next_retry = self._clock() + self.retry_s
+            self.events.append({"event": "bus_lost", "detail": what, "t_wall": round(self._clock(), 3)})
+
+    def _try_reopen(self) -> None:
+        if self.reopen is None or self._clock() < self._next_retry:
+            return
+        self._next_retry = self._clock() + self.retry_s
+        try:
+            new = self.reopen()
+        except Exception as exc:  # still down: try again later
+            self.last_error = f"reopen: {type(exc).__name__}: {exc}"
+            return
+        try:
+            self.bus.shutdown()
+        except Exception:
+            pass
+        self.bus = new
+        errors = self._sender.errors
+        self._sender = FrameSender(new)
+        self._sender.sent = self.sent
+        self._sender.errors = errors
+        self.lost = False
+        self._fails = 0
+        self.events.append({"event": "bus_back", "detail": "reconnected", "t_wall": round(self._clock(), 3)})
+
+    def recv(self, timeout_s: float):
+        if self.lost:
+            self._try_reopen()
+            if self.lost:
+                time.sleep(max(min(timeout_s, 0.05), 0.0))
+                return None
+        try:
+            return self.bus.recv(timeout=max(timeout_s, 0.0))
+        except Exception as exc:  # a bus fault must not kill the node: count it, back off
+            self.recv_errors += 1
+            self._fail(f"{type(exc).__name__}: {exc}")
+            time.sleep(min(max(timeout_s, 0.0), 0.01))
+            return None
+
+    def send(self, frames) -> bool:
+        frames = list(frames)
+        if self.lost:
+            self._try_reopen()
+            if self.lost:
+                self.dropped += len(frames)
+                return False
+        if self._sender.send(frames):
+            self._fails = 0
+            return True
+        self._fail(self._sender.last_error or "send failed")
+        return False
+
+    def shutdown(self) -> None:
+        try:
+            self.bus.shutdown()
+        except Exception:
+            pass

@@ -80,14 +80,16 @@ def run(args: argparse.Namespace) -> int:
     bus = open_bus(args)
     if not args.quiet:
         print(f"ecu: ready ({args.mode})", file=sys.stderr, flush=True)
+    node = None
     try:
-        node = EcuNode(bus, app, mode=args.mode, cycle_ns=app.config.cycle_ns, stop=stop,
+        node = EcuNode(bus, app, reopen=lambda: open_bus(args), mode=args.mode,
+                       cycle_ns=app.config.cycle_ns, stop=stop,
                        peer_timeout_s=args.peer_timeout_s,
                        max_cycles=args.max_cycles, idle_exit_s=args.idle_exit_s)
         stats = node.run()
     finally:
         try:
-            bus.shutdown()
+            (node.link.bus if node is not None else bus).shutdown()
         finally:
             stop.restore()
     emit_stats(stats, args.stats_file)

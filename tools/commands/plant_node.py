@@ -77,15 +77,17 @@ def run(args: argparse.Namespace) -> int:
               f"{live['real_time_factor']:.1f}x real time  misses={live['deadline_misses']}",
               file=sys.stderr, flush=True)
 
+    node = None
     try:
-        node = PlantNode(bus, app, stop=stop, progress=None if args.quiet else progress,
+        node = PlantNode(bus, app, reopen=lambda: open_bus(args), stop=stop,
+                         progress=None if args.quiet else progress,
                          lockstep_timeout_s=args.lockstep_timeout_s or LOCKSTEP_TIMEOUT_S)
         stats = node.run()
         # before the files are written: a supervisor stops the ECU on this line
         print(f"plant: finished ({'complete' if stats['complete'] else 'stopped'})", file=sys.stderr, flush=True)
     finally:
         try:
-            bus.shutdown()
+            (node.link.bus if node is not None else bus).shutdown()
         finally:
             stop.restore()
     if args.trace_file:
