@@ -1,0 +1,94 @@
+"""``cdc-sil fuzz --quick`` end to end: real processes on an ephemeral hub, every check held.
+
+One run (about 20 s wall on two cores) is shared by the tests of this module. The figures
+asserted are the issue's: frames injected by kind, ECU crashes 0, out-of-range commands 0,
+each kind flagged on ECU_FaultCounters within its deadline, the CRC storm taking the ECU to
+failsafe within its deadline and back by itself within the stated recovery time, frames
+logged equal to frames sent, and no process left behind.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import pytest
+
+from fault_procs import cdc_sil, kill_mentioning, wait_none_left
+from tools.faultinject import KINDS
+
+RUN_TIMEOUT_S = 150
+
+
+@pytest.fixture(scope="module")
+def fuzz(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fuzz") / "out"
+    p = cdc_sil(["fuzz", "--quick", "--quiet", "--out", str(out)])
+    try:
+        stdout, stderr = p.communicate(timeout=RUN_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        stdout, stderr = p.communicate()
+        kill_mentioning(str(out))
+        pytest.fail(f"cdc-sil fuzz did not finish in {RUN_TIMEOUT_S} s: {stderr[-2000:]}")
+    left = wait_none_left(str(out))
+    kill_mentioning(str(out))
+    rep = json.loads((out / "fuzz.json").read_text()) if (out / "fuzz.json").exists() else None
+    return {"rc": p.returncode, "stdout": stdout, "stderr": stderr, "report": rep, "left": left, "out": out}
+
+
+def test_fuzz_passes_and_prints_the_table(fuzz) -> None:
+    assert fuzz["report"] is not None, fuzz["stderr"][-2000:]
+    failed = [k for k, v in fuzz["report"]["checks"].items() if not v]
+    assert fuzz["rc"] == 0 and not failed, (failed, fuzz["stdout"][-3000:])
+    assert "| crc_storm |" in fuzz["stdout"] and (fuzz["out"] / "fuzz.md").exists()
+
+
+def test_no_process_left_behind(fuzz) -> None:
+    assert fuzz["left"] == []
+
+
+def test_every_kind_injected_and_flagged(fuzz) -> None:
+    rep = fuzz["report"]
+    assert set(rep["injected"]) == set(KINDS) and all(rep["injected"][k] > 0 for k in KINDS)
+    by_kind = {e["kind"]: e for e in rep["episodes"]}
+    for k in KINDS:
+        e = by_kind[k]
+        assert e["flagged"] and e["counter_delta"] > 0, e
+        assert e["detect_s"] <= rep["deadlines_s"]["flag_s"], e
+    # one count per frame where nothing else can interfere (counters far from saturation)
+    for k in ("random_id", "wrong_length", "bad_crc", "error_frame"):
+        assert by_kind[k]["counter_delta"] == by_kind[k]["frames"], by_kind[k]
+    # every wrong length 0..8 of the three inputs: 8 per message
+    assert by_kind["wrong_length"]["frames"] % 24 == 0
+
+
+def test_no_crash_no_out_of_range_command(fuzz) -> None:
+    rep = fuzz["report"]
+    assert rep["crashes"] == 0 and rep["ecu"]["internal_faults"] == 0
+    c = rep["commands"]
+    assert c["out_of_range"] == 0 and c["bad_crc"] == 0 and c["count"] > 1000
+    assert c["i_min_ma"] <= c["min_ma"] <= c["max_ma"] <= c["i_max_ma"]
+
+
+def test_storm_failsafe_and_recovery_within_deadlines(fuzz) -> None:
+    rep = fuzz["report"]
+    storm = next(e for e in rep["episodes"] if e["kind"] == "crc_storm")
+    dl = rep["deadlines_s"]
+    assert 0 <= storm["failsafe_entered_s"] <= dl["failsafe_s"], storm
+    assert 0 <= storm["recovery_s"] <= dl["recovery_s"], storm
+    # single, sparse faults never take the ECU to failsafe
+    for e in rep["episodes"]:
+        if e["kind"] in ("random_id", "wrong_length", "error_frame", "burst"):
+            assert e["failsafe_cycles"] == 0, e
+
+
+def test_frames_logged_equal_sent(fuzz) -> None:
+    fr = fuzz["report"]["frames"]
+    assert fr["mismatch_by_id"] == {} and fr["logged_total"] == fr["sent_total"] > 10_000
+
+
+def test_burst_near_the_bus_limit(fuzz) -> None:
+    burst = next(e for e in json.loads((fuzz["out"] / "injector.json").read_text())["episodes"]
+                 if e["kind"] == "burst")
+    assert burst["achieved_fps"] >= 0.8 * burst["burst_rate_fps"], burst
