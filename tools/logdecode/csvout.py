@@ -10,8 +10,10 @@ an unknown ID or a length other than the DBC's are rows only with ``keep_raw`` (
 cells empty, or filled with ``fill``).
 
 How a chunk is built without Python code per row or per cell: every cell is the text
-``,value``, left-aligned in a fixed-width block padded with commas, its length alongside
-(for signals of up to 16 bits both come from a table of every raw value). Rows are
+``,value``, left-aligned in a 16-, 32- or 64-byte block padded with commas, its length
+alongside (for signals of up to 16 bits both come from a table of every raw value). Blocks
+are numpy items of a void dtype of that size, because ``np.take`` and 1-D assignment copy
+such items in specialised loops, several times faster than copying rows of a uint8 matrix. Rows are
 assembled in a scratch matrix prefilled with commas, one row per CSV line: each cell block
 is written at the row's running cursor (a strided view turns "write these n blocks at
 these n offsets" into one numpy assignment); a block's padding lands where the next cell
@@ -26,7 +28,6 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.lib.stride_tricks import as_strided
 
 from tools.logdecode.frames import CLASSIC, FrameBlock
 from tools.logdecode.signals import MessagePlan, SignalPlan, extract_raw, physical_float
@@ -51,15 +52,46 @@ class ChunkCounts:
     rows: int
 
 
+def _block_bytes(width: int) -> int:
+    """Item size holding ``width`` bytes of cell text."""
+    for size in (16, 32, 64):
+        if width <= size:
+            return size
+    raise ValueError(f"a cell of {width} bytes is too wide")
+
+
 @dataclass
 class _Cells:
-    """``,value`` texts (left-aligned, fixed-width blocks) and their lengths in bytes."""
+    """``,value`` texts and their lengths in bytes.
 
-    text: np.ndarray    # (n, width) uint8
-    length: np.ndarray  # (n,) int64
+    Attributes
+    ----------
+    items : ndarray of void (16, 32 or 64 bytes)
+        One block per cell: the text, left-aligned, then commas.
+    length : ndarray of int64
+        Bytes of text in each block.
+    present : ndarray of bool or None
+        For a multiplexed signal, the frames that carry it.
+    """
+
+    items: np.ndarray
+    length: np.ndarray
+    present: np.ndarray | None = None
+
+    @classmethod
+    def from_matrix(cls, text: np.ndarray, length: np.ndarray) -> "_Cells":
+        """From an (n, width) uint8 matrix whose bytes after the text are commas."""
+        n, w = text.shape
+        size = _block_bytes(w)
+        block = np.full((n, size), COMMA, dtype=np.uint8)
+        block[:, :w] = text
+        return cls(block.view(f"V{size}").reshape(n), length)
+
+    def matrix(self) -> np.ndarray:
+        return self.items.view(np.uint8).reshape(self.items.size, self.items.itemsize)
 
     def take(self, index: np.ndarray) -> "_Cells":
-        return _Cells(self.text[index], self.length[index])
+        return _Cells(np.take(self.items, index), np.take(self.length, index))
 
 
 def _cells_from_fixed(padded: np.ndarray) -> _Cells:
@@ -83,7 +115,7 @@ def _cells_from_fixed(padded: np.ndarray) -> _Cells:
     # everything after the text (trailing pads) is comma padding
     cols = np.arange(w + 1)[None, :]
     text[cols > length[:, None]] = COMMA
-    return _Cells(text, length + 1)
+    return _Cells.from_matrix(text, length + 1)
 
 
 def _cells_from_repr(padded: np.ndarray) -> _Cells:
@@ -92,7 +124,7 @@ def _cells_from_repr(padded: np.ndarray) -> _Cells:
     text = np.empty((n, w + 1), dtype=np.uint8)
     text[:, 0] = COMMA
     text[:, 1:] = np.where(padded == PAD, COMMA, padded)
-    return _Cells(text, (padded != PAD).sum(axis=1).astype(np.int64) + 1)
+    return _Cells.from_matrix(text, (padded != PAD).sum(axis=1).astype(np.int64) + 1)
 
 
 def _value_cells(raw: np.ndarray, sig: SignalPlan) -> _Cells:
@@ -128,13 +160,21 @@ def _text_table_for(length: int, signed: bool, mult: int, add: int, int_digits: 
     return _cells_from_fixed(out)
 
 
-def _scatter(flat: np.ndarray, pos: np.ndarray, blocks: np.ndarray) -> None:
-    """``flat[pos[i]:pos[i]+w] = blocks[i]`` for every i, as one assignment."""
-    w = blocks.shape[-1]
-    if w == 0 or pos.size == 0:
+def _scatter(flat: np.ndarray, pos: np.ndarray, items: np.ndarray) -> None:
+    """``flat[pos[i]:pos[i]+size] = items[i]`` for every i, as one assignment.
+
+    ``flat`` is seen as overlapping items of the blocks' void dtype, one starting at every
+    byte (unaligned, which numpy copies bytewise).
+    """
+    if pos.size == 0:
         return
-    win = as_strided(flat, shape=(flat.size - w + 1, w), strides=(1, 1), writeable=True)
-    win[pos] = blocks
+    size = items.dtype.itemsize
+    view = np.ndarray((flat.size - size + 1,), dtype=items.dtype, buffer=flat, strides=(1,))
+    view[pos] = items
+
+
+def _rows_as_items(grid: np.ndarray) -> np.ndarray:
+    return grid.view(f"V{grid.shape[1]}").reshape(grid.shape[0])
 
 
 class CsvEncoder:
@@ -167,7 +207,8 @@ class CsvEncoder:
         self._n_signal_cols = sum(len(p.signals) for p in plans)
         self._cell_widths = [[1 + s.width for s in p.signals] for p in plans]
         # fill: per signal, the cell of the last frame that carried it (initially empty)
-        self._carry = [[_Cells(np.full((1, w), COMMA, dtype=np.uint8), np.ones(1, np.int64))
+        self._carry = [[_Cells.from_matrix(np.full((1, w), COMMA, dtype=np.uint8),
+                                           np.ones(1, np.int64))
                         for w in widths] for widths in self._cell_widths]
         self._scratch = np.empty(0, dtype=np.uint8)
 
@@ -200,8 +241,9 @@ class CsvEncoder:
                 c = _value_cells(extract_raw(payload, be, s), s)
             if s.mux_signal is not None and s.mux_signal in mux_raw:
                 present = np.isin(mux_raw[s.mux_signal], np.asarray(s.mux_ids, dtype=np.int64))
-                c.length = np.where(present, c.length, 1)  # an empty cell: just the comma
-                c.text = np.where(present[:, None], c.text, COMMA)
+                text = np.where(present[:, None], c.matrix(), COMMA)
+                c = _Cells(text.view(c.items.dtype).reshape(present.size),
+                           np.where(present, c.length, 1), present)  # absent: just ","
                 c.present = present
             cells.append(c)
         return cells
@@ -221,7 +263,7 @@ class CsvEncoder:
         dlc = np.minimum(block.dlc[idx], 8).astype(np.int64)
         write_hex_bytes(data[:, 1:], block.payload_bytes()[idx], dlc)
         data[data == PAD] = COMMA
-        return [_Cells(ident, id_len), _Cells(data, 1 + 2 * dlc)]
+        return [_Cells.from_matrix(ident, id_len), _Cells.from_matrix(data, 1 + 2 * dlc)]
 
     # -- chunk ----------------------------------------------------------------------------
     def encode(self, block: FrameBlock) -> tuple[bytes | memoryview, ChunkCounts]:
@@ -266,12 +308,16 @@ class CsvEncoder:
                     for m, idx in enumerate(msg_frames)]
         raw_tail = 2 if self.keep_raw else 0
 
-        widths = [tw + sum(self._cell_widths[m]) + self._n_signal_cols + raw_tail + 1
+        # a row must also hold the comma padding of a block written at its last cursor, so
+        # that no write reaches into the next row
+        spill = 64
+        widths = [tw + sum(self._cell_widths[m]) + self._n_signal_cols + raw_tail + 1 + spill
                   for m in range(len(self.plans))]
-        width = max(widths + [tw + self._n_signal_cols + 2 + _RAW_ID_WIDTH + _RAW_DATA_WIDTH + 1])
+        width = max(widths + [tw + self._n_signal_cols + 2 + _RAW_ID_WIDTH + _RAW_DATA_WIDTH
+                              + 1 + spill])
         if self.fill:
             width = tw + sum(sum(w) for w in self._cell_widths) + 3 + _RAW_ID_WIDTH \
-                + _RAW_DATA_WIDTH + 1
+                + _RAW_DATA_WIDTH + 1 + spill
         need = n_rows * width + width
         if self._scratch.size < need:
             self._scratch = np.empty(need, dtype=np.uint8)
@@ -300,7 +346,7 @@ class CsvEncoder:
                 base = row_of[idx] * width
                 cursor = np.full(idx.size, tw + pre, dtype=np.int64)
                 for c in cells_of[m]:
-                    _scatter(flat, base + cursor, c.text)
+                    _scatter(flat, base + cursor, c.items)
                     cursor += c.length
                 end = cursor + (sig_cols - pre - k + tail)
                 flat[base + end] = NEWLINE
@@ -310,7 +356,7 @@ class CsvEncoder:
             base = row_of[raw_idx] * width
             cursor = np.full(raw_idx.size, tw + sig_cols, dtype=np.int64)
             for c in raw_cells:
-                _scatter(flat, base + cursor, c.text)
+                _scatter(flat, base + cursor, c.items)
                 cursor += c.length
             flat[base + cursor] = NEWLINE
             lengths[row_of[raw_idx]] = cursor + 1
@@ -327,25 +373,25 @@ class CsvEncoder:
             for j, carry in enumerate(self._carry[m]):
                 if idx.size:
                     c = cells_of[m][j]
-                    present = getattr(c, "present", None)
+                    present = c.present
                     if present is not None:  # multiplexed: only frames that carried it
-                        c = _Cells(c.text[present], c.length[present])
+                        c = _Cells(c.items[present], c.length[present])
                         pick = np.searchsorted(frame_rows[present], all_rows, side="right")
                     else:
                         pick = pick_msg
-                    stack = _Cells(np.concatenate([carry.text, c.text]),
+                    stack = _Cells(np.concatenate([carry.items, c.items]),
                                    np.concatenate([carry.length, c.length]))
                 else:
                     stack, pick = carry, np.zeros(n_rows, dtype=np.intp)
                 chosen = stack.take(pick)
-                _scatter(flat, base + cursor, chosen.text)
+                _scatter(flat, base + cursor, chosen.items)
                 cursor += chosen.length
                 self._carry[m][j] = stack.take(np.array([stack.length.size - 1]))
         if self.keep_raw:
             for j in range(2):
                 if raw_idx.size:
                     rr = row_of[raw_idx]
-                    _scatter(flat, base[rr] + cursor[rr], raw_cells[j].text)
+                    _scatter(flat, base[rr] + cursor[rr], raw_cells[j].items)
                     add = np.ones(n_rows, dtype=np.int64)
                     add[rr] = raw_cells[j].length
                     cursor += add
@@ -366,7 +412,7 @@ def _concatenate_rows(grid: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     # promise an order for fancy assignment (it is sequential for a 1-D index): a row copied
     # after its successor would overwrite that one's first byte, so check first and last
     # bytes and fall back to masking when either is off
-    _scatter(out, starts, grid)
+    _scatter(out, starts, _rows_as_items(grid))
     text = out[:total]
     intact = np.all(text[starts + lengths - 1] == NEWLINE) and np.all(text[starts] == grid[:, 0])
     if not intact:  # pragma: no cover - safety net
