@@ -119,6 +119,8 @@ class WindowGeometry:
         Road covered by one full window [m].
     hop_m : float
         Road between two outputs [m].
+    fit_n_lo_cpm, fit_n_hi_cpm : float
+        Fit band at this speed (first and last fitted FFT bin) [cycles/m].
     """
 
     speed_raw: int
@@ -127,11 +129,18 @@ class WindowGeometry:
     hop_cycles: int
     span_m: float
     hop_m: float
+    fit_n_lo_cpm: float
+    fit_n_hi_cpm: float
+
+    @property
+    def segment_m(self) -> float:
+        """Road of one Welch segment [m] (two hops)."""
+        return 2.0 * self.hop_m
 
 
 def window_geometry(sensor: str, speed_kmh: float, window_m: int | None = None) -> WindowGeometry:
     """Window geometry of the shipped classifier for ``sensor`` at ``speed_kmh``."""
-    from ecu.classifier_config import band_plan, kmh_to_raw, segments_for_window, select_band
+    from ecu.classifier_config import band_plan, fit_bins, kmh_to_raw, segments_for_window, select_band
     from ecu.classifier_rom import build_rom
 
     cfg = classifier_config(sensor, window_m)
@@ -143,8 +152,41 @@ def window_geometry(sensor: str, speed_kmh: float, window_m: int | None = None) 
     hop = cfg.fft_len // 2 * band.decimation
     first = taps + (k + 1) * hop
     v = speed_raw / 256.0
+    j_lo, j_hi = fit_bins(cfg, band, speed_raw)
+    n_lo, n_hi = (j * band.rate_hz / cfg.fft_len / v for j in (j_lo, j_hi))
     return WindowGeometry(speed_raw=speed_raw, k_target=k, first_window_cycles=first, hop_cycles=hop,
-                          span_m=(k + 1) * hop * CYCLE_S * v, hop_m=hop * CYCLE_S * v)
+                          span_m=(k + 1) * hop * CYCLE_S * v, hop_m=hop * CYCLE_S * v,
+                          fit_n_lo_cpm=n_lo, fit_n_hi_cpm=n_hi)
+
+
+def road_log_gd(q_m: np.ndarray, ds_m: float, geo: WindowGeometry) -> float:
+    """log10 Gd(n0) of a stretch of the true road, read the way the classifier reads its estimate.
+
+    Hann Welch PSD with the classifier's segment length and 50 % overlap, the classifier's
+    log bias correction for that many segments, ordinary least squares over the
+    classifier's fit band, and the ISO-slope line that best matches the fitted line, read at
+    n0 = 0.1 cycles/m. It is what a perfect vehicle model (H exact, no noise) would give,
+    so the classifier's error splits into "read the road wrong" (estimate - this) and "this
+    stretch is not its class" (this - drawn). NaN if the stretch is too short.
+    """
+    import scipy.signal
+
+    from ecu.classifier_rom import welch_log10_bias
+
+    nseg = int(round(geo.segment_m / ds_m))
+    q = np.asarray(q_m, dtype=float)
+    if nseg < 16 or q.size < nseg:
+        return math.nan
+    n, psd = scipy.signal.welch(q, fs=1.0 / ds_m, window="hann", nperseg=nseg, noverlap=nseg // 2)
+    k = 1 + (q.size - nseg) // (nseg // 2)
+    band = (n >= geo.fit_n_lo_cpm * (1 - 1e-9)) & (n <= geo.fit_n_hi_cpm * (1 + 1e-9)) & (psd > 0)
+    if np.count_nonzero(band) < 3:
+        return math.nan
+    x = np.log10(n[band])
+    y = np.log10(psd[band]) - welch_log10_bias(k)
+    a, b = np.polyfit(x, y, 1)
+    xc = 0.5 * (x[0] + x[-1])
+    return float((a + 2.0) * xc + b - 2.0 * math.log10(0.1))
 
 
 # --------------------------------------------------------------------------- plant

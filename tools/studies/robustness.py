@@ -365,9 +365,7 @@ def figure_data(spec: RobustnessSpec, seed: int = 0) -> list[FigureData]:
     import numpy as np
     import scipy.signal
 
-    from ecu.classifier_config import band_plan, fit_bins, kmh_to_raw, select_band
     from tools.studies.paper_tables import UNCERTAINTY_SETS
-    from tools.studies.pipeline import classifier_config
 
     sets = list(UNCERTAINTY_SETS.items())
     length = spec.road_m()
@@ -393,12 +391,7 @@ def figure_data(spec: RobustnessSpec, seed: int = 0) -> list[FigureData]:
             if not wq or not wf:
                 continue
             q, f = wq[-1], wf[-1]
-            cfg = classifier_config(sensor, spec.window_of(sensor))
-            bands = band_plan(cfg)
-            band = bands[select_band(bands, -1, geo.speed_raw, kmh_to_raw(cfg.band_hysteresis_kmh))]
-            j_lo, j_hi = fit_bins(cfg, band, geo.speed_raw)
-            vq = geo.speed_raw / 256.0
-            n_lo, n_hi = (j * band.rate_hz / cfg.fft_len / vq for j in (j_lo, j_hi))
+            n_lo, n_hi = geo.fit_n_lo_cpm, geo.fit_n_hi_cpm
             xc = 0.5 * (math.log10(n_lo) + math.log10(n_hi))
             c_iso = f.log_gd + 2.0 * math.log10(0.1)
             intercept = c_iso - (f.slope + 2.0) * xc
@@ -408,7 +401,7 @@ def figure_data(spec: RobustnessSpec, seed: int = 0) -> list[FigureData]:
             begin = max(0, end - geo.first_window_cycles * steps)
             q_win = np.asarray(res.q_front_m[c, begin:end])
             ds = v * res.dt_s
-            nseg = min(len(q_win), int(round(cfg.fft_len * band.decimation * 0.002 * v / ds)))
+            nseg = min(len(q_win), int(round(geo.segment_m / ds)))
             n_road, p_road = scipy.signal.welch(q_win, fs=1.0 / ds, window="hann", nperseg=nseg)
             keep = (n_road > 0) & (n_road <= 3.0)
             est_n = est_y = None
