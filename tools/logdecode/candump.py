@@ -167,7 +167,7 @@ def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
     widths = ts_len[ok]
     ts_width = int(widths.max()) if widths.size else 17
     if widths.size and widths.min() == ts_width:  # the usual case: one timestamp width
-        ts_text = np.ascontiguousarray(tsw[:, 1:1 + ts_width])
+        ts_text = tsw[:, 1:1 + ts_width]
     else:
         ts_text = np.where(np.arange(ts_width)[None, :] < ts_len[:, None],
                            tsw[:, 1:1 + ts_width], 0).astype(np.uint8)
@@ -191,6 +191,8 @@ def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
             ts, k, length, pl, knd = parsed
             if len(ts) > ts_text.shape[1]:
                 ts_text = np.pad(ts_text, ((0, 0), (0, len(ts) - ts_text.shape[1])))
+            if not ts_text.flags.writeable or ts_text.base is tsw:
+                ts_text = ts_text.copy()
             ts_text[i, :] = 0
             ts_text[i, :len(ts)] = np.frombuffer(ts, dtype=np.uint8)
             key[i], dlc[i], payload[i], kind[i] = k, length, pl, knd
@@ -261,8 +263,9 @@ def iter_text_chunks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES
                 continue
         leftover = text[cut:]
         chunk = text if cut == len(text) else text[:cut]
-        yield chunk, line_no, len(data)
-        line_no += chunk.count(b"\n")
+        n_lines = yield chunk, line_no, len(data)
+        # the consumer may send the chunk's line count (it parsed it anyway) to save a pass
+        line_no += n_lines if n_lines is not None else chunk.count(b"\n")
         if eof:
             return
 
@@ -270,6 +273,13 @@ def iter_text_chunks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES
 def iter_blocks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES
                 ) -> Iterator[tuple[FrameBlock, int]]:
     """Parsed blocks of whole lines and the number of input bytes consumed by each."""
-    for text, first_line, nbytes in iter_text_chunks(stream, chunk_bytes):
-        block, _ = parse_chunk(np.frombuffer(text, dtype=np.uint8), first_line)
+    chunks = iter_text_chunks(stream, chunk_bytes)
+    item = next(chunks, None)
+    while item is not None:
+        text, first_line, nbytes = item
+        block, n_lines = parse_chunk(np.frombuffer(text, dtype=np.uint8), first_line)
         yield block, nbytes
+        try:
+            item = chunks.send(n_lines)
+        except StopIteration:
+            item = None

@@ -36,6 +36,9 @@ from tools.logdecode.textfmt import (COMMA, NEWLINE, PAD, compact, fixed_width, 
 
 #: signals up to this many bits are formatted through a table of all their raw values
 TABLE_MAX_BITS = 16
+#: output buffers an encoder cycles through; the caller must be done with a chunk's bytes
+#: before this many further chunks are encoded
+OUTPUT_BUFFERS = 4
 _RAW_ID_WIDTH, _RAW_DATA_WIDTH = 8, 16
 
 
@@ -211,6 +214,10 @@ class CsvEncoder:
                                            np.ones(1, np.int64))
                         for w in widths] for widths in self._cell_widths]
         self._scratch = np.empty(0, dtype=np.uint8)
+        # output buffers, reused round-robin: a consumer may hold the last few (a writer
+        # thread with two queued chunks and one being written) while the next is built
+        self._outputs = [np.empty(0, dtype=np.uint8) for _ in range(OUTPUT_BUFFERS)]
+        self._next_output = 0
 
     @property
     def columns(self) -> list[str]:
@@ -323,7 +330,7 @@ class CsvEncoder:
             self._scratch = np.empty(need, dtype=np.uint8)
         flat = self._scratch[:need]
         grid = flat[:n_rows * width].reshape(n_rows, width)
-        grid[:, :tw] = ts[np.flatnonzero(out_sel)]
+        grid[:, :tw] = ts if n_rows == n else ts[np.flatnonzero(out_sel)]
         grid[:, tw:] = COMMA
         lengths = np.empty(n_rows, dtype=np.int64)
         if self.fill:
@@ -332,7 +339,7 @@ class CsvEncoder:
         else:
             self._sparse_rows(flat, width, tw, lengths, msg_frames, cells_of, row_of,
                               raw_idx, raw_cells)
-        return _concatenate_rows(grid, lengths), counts
+        return self._concatenate_rows(grid, lengths), counts
 
     def _sparse_rows(self, flat, width, tw, lengths, msg_frames, cells_of, row_of, raw_idx,
                      raw_cells) -> None:
@@ -401,24 +408,29 @@ class CsvEncoder:
         lengths[:] = cursor + 1
 
 
-def _concatenate_rows(grid: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """The first ``lengths[i]`` bytes of every row of ``grid``, one after the other."""
-    n, width = grid.shape
-    total = int(lengths.sum())
-    out = np.empty(total + width, dtype=np.uint8)
-    starts = np.zeros(n, dtype=np.int64)
-    np.cumsum(lengths[:-1], out=starts[1:])
-    # rows are copied in order, each over the unused tail of the previous one. NumPy does not
-    # promise an order for fancy assignment (it is sequential for a 1-D index): a row copied
-    # after its successor would overwrite that one's first byte, so check first and last
-    # bytes and fall back to masking when either is off
-    _scatter(out, starts, _rows_as_items(grid))
-    text = out[:total]
-    intact = np.all(text[starts + lengths - 1] == NEWLINE) and np.all(text[starts] == grid[:, 0])
-    if not intact:  # pragma: no cover - safety net
-        keep = np.arange(width)[None, :] < lengths[:, None]
-        return compact(np.where(keep, grid, PAD))
-    return text
+    def _concatenate_rows(self, grid: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+        """The first ``lengths[i]`` bytes of every row of ``grid``, one after the other."""
+        n, width = grid.shape
+        total = int(lengths.sum())
+        out = self._outputs[self._next_output]
+        if out.size < total + width:
+            out = np.empty(int((total + width) * 1.25), dtype=np.uint8)
+            self._outputs[self._next_output] = out
+        self._next_output = (self._next_output + 1) % OUTPUT_BUFFERS
+        starts = np.zeros(n, dtype=np.int64)
+        np.cumsum(lengths[:-1], out=starts[1:])
+        # rows are copied in order, each over the unused tail of the previous one. NumPy does
+        # not promise an order for fancy assignment (it is sequential for a 1-D index): a row
+        # copied after its successor would overwrite that one's first byte, so check first
+        # and last bytes and fall back to masking when either is off
+        _scatter(out, starts, _rows_as_items(grid))
+        text = out[:total]
+        intact = (np.all(text[starts + lengths - 1] == NEWLINE)
+                  and np.all(text[starts] == grid[:, 0]))
+        if not intact:  # pragma: no cover - safety net
+            keep = np.arange(width)[None, :] < lengths[:, None]
+            return compact(np.where(keep, grid, PAD))
+        return text
 
 
 def _count(values: np.ndarray) -> dict[int, int]:
