@@ -176,8 +176,9 @@ def _scatter(flat: np.ndarray, pos: np.ndarray, items: np.ndarray) -> None:
     view[pos] = items
 
 
-def _rows_as_items(grid: np.ndarray) -> np.ndarray:
-    return grid.view(f"V{grid.shape[1]}").reshape(grid.shape[0])
+def _rows_as_items(mat: np.ndarray) -> np.ndarray:
+    """The rows of a 2-D uint8 array (contiguous within a row) as a 1-D array of void items."""
+    return mat.view(f"V{mat.shape[1]}").reshape(mat.shape[0])
 
 
 class CsvEncoder:
@@ -317,7 +318,8 @@ class CsvEncoder:
 
         # a row must also hold the comma padding of a block written at its last cursor, so
         # that no write reaches into the next row
-        spill = 64
+        spill = max([c.items.itemsize for cells in cells_of if cells for c in cells]
+                    + [c.items.itemsize for c in raw_cells or ()] + [16])
         widths = [tw + sum(self._cell_widths[m]) + self._n_signal_cols + raw_tail + 1 + spill
                   for m in range(len(self.plans))]
         width = max(widths + [tw + self._n_signal_cols + 2 + _RAW_ID_WIDTH + _RAW_DATA_WIDTH
@@ -330,7 +332,9 @@ class CsvEncoder:
             self._scratch = np.empty(need, dtype=np.uint8)
         flat = self._scratch[:need]
         grid = flat[:n_rows * width].reshape(n_rows, width)
-        grid[:, :tw] = ts if n_rows == n else ts[np.flatnonzero(out_sel)]
+        # copied as one void item per row: a 2-D copy of 17-byte rows is several times slower
+        _rows_as_items(grid[:, :tw])[:] = _rows_as_items(ts if n_rows == n
+                                                         else ts[np.flatnonzero(out_sel)])
         grid[:, tw:] = COMMA
         lengths = np.empty(n_rows, dtype=np.int64)
         if self.fill:
@@ -423,9 +427,10 @@ class CsvEncoder:
         # not promise an order for fancy assignment (it is sequential for a 1-D index): a row
         # copied after its successor would overwrite that one's first byte, so check first
         # and last bytes and fall back to masking when either is off
-        _scatter(out, starts, _rows_as_items(grid))
+        longest = int(lengths.max())
+        _scatter(out, starts, _rows_as_items(grid[:, :longest]))
         text = out[:total]
-        intact = (np.all(text[starts + lengths - 1] == NEWLINE)
+        intact = (np.all(out[starts + lengths - 1] == NEWLINE)
                   and np.all(text[starts] == grid[:, 0]))
         if not intact:  # pragma: no cover - safety net
             keep = np.arange(width)[None, :] < lengths[:, None]
