@@ -20,7 +20,7 @@ from pathlib import Path
 
 TABLE_OF_SENSOR = {"axle": 5, "body": 6}
 #: ``--quick``: seeds per case (CI size).
-QUICK_SEEDS = 2
+QUICK_SEEDS = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:

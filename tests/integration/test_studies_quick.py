@@ -1,0 +1,105 @@
+"""The studies' CI-sized versions through the CLI: outputs exist, the tables carry the paper's
+columns and numbers, and a result recomputed serially in this process equals what the
+parallel CLI run wrote (seeds from the case keys, not from the workers)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from tools import cli
+from tools.studies.paper_tables import TABLE5, TABLE6
+
+pytestmark = pytest.mark.slow
+
+PAPER_COLUMNS = ("| case | body mass/inertia | tyre stiffness | sigma (m/s^2) | paper level | paper error "
+                 "| level (mode) |")
+
+
+def _study(name: str, out: Path, *extra: str) -> str:
+    rc = cli.main(["study", name, "--quick", "--jobs", "2", "--quiet", "--out", str(out), *extra])
+    assert rc == 0
+    return (out / ("accuracy.md" if name == "accuracy" else f"{name}.md")).read_text()
+
+
+@pytest.fixture(scope="module")
+def table5(tmp_path_factory):
+    out = tmp_path_factory.mktemp("table5")
+    return out, _study("table5", out)
+
+
+@pytest.fixture(scope="module")
+def table6(tmp_path_factory):
+    out = tmp_path_factory.mktemp("table6")
+    return out, _study("table6", out)
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.mark.parametrize("fixture,paper,n", [("table5", TABLE5, 5), ("table6", TABLE6, 6)])
+def test_table_outputs_and_paper_columns(request, fixture, paper, n):
+    out, md = request.getfixturevalue(fixture)
+    for f in (f"table{n}.md", f"table{n}.csv", f"table{n}_runs.csv", f"table{n}.png", "summary.json"):
+        assert (out / f).stat().st_size > 0, f
+    assert PAPER_COLUMNS in md
+    assert "scored (the paper: 100 m)" in md  # the road length used is stated
+    rows = _rows(out / f"table{n}.csv")
+    assert len(rows) == 30  # 12 "+-X" cases x 2 signs + 6 cases at 0 %
+    assert sorted({int(r["case"]) for r in rows}) == list(range(1, 19))
+    for r in rows:
+        p = paper[int(r["case"]) - 1]
+        assert (float(r["body_mass_pct"]), abs(float(r["tyre_pct"])), float(r["sigma_mps2"])) == \
+            (p.body_mass_pct, p.tyre_pct, p.sigma_mps2)
+        assert (r["paper_level"], float(r["paper_error"])) == (p.level, p.error)
+        assert r["mode_level"] in "ABCDEFGH?"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["score"]["cases_total"] == 18 and summary["score"]["paper_cases_correct"] == 14
+
+
+def test_table5_recomputed_serially_is_identical(table5):
+    from tools.studies.robustness import Chunk, RobustnessSpec, run_chunk
+
+    out, _md = table5
+    spec = RobustnessSpec(**{k: (tuple(tuple(x) for x in v) if k == "window_m" else tuple(v) if isinstance(v, list)
+                                 else v) for k, v in json.loads((out / "summary.json").read_text())["spec"].items()})
+    mine = run_chunk(Chunk(spec, ((0.0, 0.0), (30.0, -40.0))))
+    written = {(float(r["body_mass_pct"]), float(r["tyre_pct"]), float(r["sigma_mps2"]), int(r["seed"])): r
+               for r in _rows(out / "table5_runs.csv")}
+    assert len(mine) == 2 * spec.seeds * len(spec.sigmas_mps2)
+    for m in mine:
+        w = written[(m.body_mass_pct, m.tyre_pct, m.sigma_mps2, m.seed)]
+        assert (int(w["level"]), float(w["error"]), float(w["log_gd"])) == (m.level, m.error, m.log_gd)
+
+
+def test_accuracy_quick(tmp_path):
+    md = _study("accuracy", tmp_path)
+    for f in ("accuracy.md", "windows.csv", "transitions.csv", "summary.json", "log_gd_axle.png",
+              "log_gd_body.png", "confusion_axle.png", "confusion_axle_nominal.csv", "delays.png"):
+        assert (tmp_path / f).stat().st_size > 0, f
+    assert "### Targets (issue 7)" in md and "| true \\ estimated |" in md
+    windows = _rows(tmp_path / "windows.csv")
+    assert {w["sensor"] for w in windows} == {"axle", "body"}
+    assert {int(w["level"]) for w in windows} == set(range(6))
+    assert {float(w["speed_kmh"]) for w in windows} == {50.0, 120.0}
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    acc = summary["sensors"]["axle"]["nominal"]["accuracy"]
+    ok = sum(w["raw_level"] == w["level"] for w in windows
+             if w["sensor"] == "axle" and float(w["body_mass_pct"]) == 0 and float(w["tyre_pct"]) == 0)
+    n = sum(1 for w in windows if w["sensor"] == "axle" and float(w["body_mass_pct"]) == 0
+            and float(w["tyre_pct"]) == 0)
+    assert acc == pytest.approx(ok / n)
+    tr = _rows(tmp_path / "transitions.csv")
+    assert {(t["from_level"], t["to_level"]) for t in tr} == {("2", "4"), ("4", "2")}
+
+
+def test_bad_options_give_one_line_and_exit_2(capsys, tmp_path):
+    assert cli.main(["study", "table5", "--seeds", "0", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--seeds" in err[0]
+    assert cli.main(["study", "accuracy", "--speeds-kmh", "10", "--out", str(tmp_path)]) == 2
