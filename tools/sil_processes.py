@@ -35,11 +35,50 @@ def _die_with_parent() -> None:  # runs in the child between fork and exec
         pass
 
 
+def _child_setup(cpus: frozenset[int] | None):
+    def setup() -> None:
+        _die_with_parent()
+        if cpus:
+            try:
+                os.sched_setaffinity(0, cpus)
+            except (AttributeError, OSError):
+                pass
+    return setup
+
+
+def idlest_cpu(sample_s: float = 0.2) -> int | None:
+    """The allowed CPU with the most idle time over ``sample_s`` (Linux ``/proc/stat``), or None."""
+    try:
+        allowed = sorted(os.sched_getaffinity(0))
+    except AttributeError:
+        return None
+    if len(allowed) < 2:
+        return None
+
+    def idle() -> dict[int, int]:
+        out = {}
+        with open("/proc/stat") as fh:
+            for line in fh:
+                if line.startswith("cpu") and line[3].isdigit():
+                    f = line.split()
+                    out[int(f[0][3:])] = int(f[4]) + int(f[5])  # idle + iowait
+        return out
+
+    try:
+        a = idle()
+        time.sleep(sample_s)
+        b = idle()
+    except (OSError, ValueError, IndexError):
+        return allowed[-1]
+    return max(allowed, key=lambda c: (b.get(c, 0) - a.get(c, 0), c))
+
+
 class Child:
     """One child process and what its stderr said."""
 
     def __init__(self, name: str, cmd: list[str], log_path: Path, markers: Iterable[str],
-                 relay_prefix: str | None, progress: Callable[[str], None] | None) -> None:
+                 relay_prefix: str | None, progress: Callable[[str], None] | None,
+                 cpus: frozenset[int] | None = None) -> None:
         self.name = name
         self.cmd = cmd
         self.markers = {m: threading.Event() for m in markers if m}
@@ -55,7 +94,7 @@ class Child:
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         self.popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                       stderr=subprocess.PIPE, text=True, errors="replace", bufsize=1,
-                                      start_new_session=True, preexec_fn=_die_with_parent, env=env)
+                                      start_new_session=True, preexec_fn=_child_setup(cpus), env=env)
         self._reader = threading.Thread(target=self._read, name=f"stderr-{name}", daemon=True)
         self._reader.start()
 
@@ -139,11 +178,12 @@ class Supervisor:
 
     # -- children ----------------------------------------------------------------------------
     def start(self, name: str, cmd: list[str], *, ready_text: str | None = None, ready_file: Path | None = None,
-              relay_prefix: str | None = None, markers: Iterable[str] = ("plant: finished",)) -> Child:
+              relay_prefix: str | None = None, markers: Iterable[str] = ("plant: finished",),
+              cpus: Iterable[int] | None = None) -> Child:
         if self.interrupted:
             raise KeyboardInterrupt
         c = Child(name, cmd, self.log_dir / f"{name}.stderr", [ready_text or "", *markers], relay_prefix,
-                  self.progress)
+                  self.progress, frozenset(cpus) if cpus else None)
         c.ready_text = ready_text
         c.ready_file = ready_file
         self.children.append(c)

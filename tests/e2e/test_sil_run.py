@@ -43,7 +43,7 @@ ramp_mps2 = 3.0
 
 
 def run_cli(out: Path, scenario: Path, *extra: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "tools", "run", "--scenario", str(scenario), "--out", str(out),
+    return subprocess.run([sys.executable, "-P", "-m", "tools", "run", "--scenario", str(scenario), "--out", str(out),
                            "--quiet", *extra], capture_output=True, text=True, timeout=timeout)
 
 
@@ -128,7 +128,7 @@ def test_cantools_and_log2long_read_every_line(two_runs) -> None:
 
 def test_ctrl_c_mid_run_leaves_complete_log_and_no_processes(tmp_path, scenario_file) -> None:
     out = tmp_path / "int"
-    proc = subprocess.Popen([sys.executable, "-m", "tools", "run", "--scenario", str(scenario_file), "--out",
+    proc = subprocess.Popen([sys.executable, "-P", "-m", "tools", "run", "--scenario", str(scenario_file), "--out",
                              str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     # wait until the plant is running (its stats will be written on stop)

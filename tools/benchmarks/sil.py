@@ -1,0 +1,315 @@
+"""``cdc-sil bench sil``: the SIL run's speed, and what this machine allows, in one table.
+
+Rows (issue 5's targets in brackets):
+
+1. **lockstep across processes** [>= 6x]: a real ``cdc-sil run`` (hub, logger, ECU, plant as
+   processes, the default scenario cut to ``--duration-s``); simulated / wall seconds of the
+   plant's loop and where a cycle's time goes (from the nodes' own timers).
+2. **bare round trip**: python-can's socketcand client at both ends of the same hub, one
+   frame each way, no ECU work: the floor of any lockstep design that waits for each command
+   (2 ms / this round trip is its real-time cap).
+3. **both nodes in one process** [>= 50x]: PlantNode and EcuNode (real apps) on python-can's
+   ``virtual`` bus, the ECU in a thread; and both apps called directly without a bus, the
+   ceiling set by the apps' own Python cost.
+4. **realtime jitter** [p99 < 0.5 ms, misses < 0.1 %]: a realtime ``cdc-sil run``; beside it
+   a bare timer loop (select() to an absolute 2 ms schedule, nothing else) on this machine,
+   so the node's share can be told from the machine's.
+5. **decode** [>= 25x ``cantools decode``]: ``cdc-sil decode`` and ``cantools decode`` on the
+   lockstep run's ``bus.log``, frames/s and the ratio (one run each).
+
+The load average is printed first: on a shared 2-core box every figure moves with it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from pathlib import Path
+
+HELP = "SIL speed: lockstep real-time factor across processes and in one process, realtime jitter, decode"
+DESCRIPTION = __doc__
+
+TARGET_LOCKSTEP_RTF = 6.0
+TARGET_INPROCESS_RTF = 50.0
+TARGET_JITTER_P99_US = 500.0
+TARGET_MISS_PCT = 0.1
+TARGET_DECODE_RATIO = 25.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--duration-s", type=float, default=20.0, metavar="S",
+                        help="simulated seconds per lockstep measurement (default 20)")
+    parser.add_argument("--realtime-s", type=float, default=10.0, metavar="S",
+                        help="seconds of the realtime run (default 10)")
+    parser.add_argument("--rt-priority", type=int, metavar="PRIO",
+                        help="pass --rt-priority to the runs (SCHED_FIFO for hub, plant, ECU)")
+    parser.add_argument("--skip", action="append", default=[],
+                        choices=("processes", "baseline", "inprocess", "realtime", "decode"),
+                        help="leave a row out (repeatable)")
+    parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+
+
+def _py() -> list[str]:
+    # -P: the current directory must not shadow modules (a stray e2e.py would replace autosar-e2e)
+    return [sys.executable, "-P"]
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parents[2])
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def _run_cli(argv: list[str], timeout: float = 900.0) -> subprocess.CompletedProcess:
+    return subprocess.run([*_py(), "-m", "tools", *argv], capture_output=True, text=True, timeout=timeout,
+                          env=_env())
+
+
+def _sil_run(out: Path, duration_s: float, mode: str, rt: int | None) -> dict:
+    argv = ["run", "--out", str(out), "--duration-s", repr(duration_s), "--mode", mode, "--no-passive",
+            "--no-plots", "--quiet"]
+    if rt is not None:
+        argv += ["--rt-priority", str(rt)]
+    res = _run_cli(argv)
+    if res.returncode != 0:
+        raise RuntimeError(f"cdc-sil run failed: {res.stderr.strip().splitlines()[-1:]}")
+    return json.loads((out / "summary.json").read_text())
+
+
+def bare_round_trip(n: int = 2000) -> dict:
+    """Median/p99 round trip [us] between two python-can socketcand clients through a hub process."""
+    import can
+
+    from tools.busopts import quiet_socketcand_logger
+
+    quiet_socketcand_logger()
+    with tempfile.TemporaryDirectory() as td:
+        port_file = Path(td) / "port"
+        hub = subprocess.Popen([*_py(), "-m", "tools.hub", "--port", "0", "--port-file", str(port_file)],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                               env=_env())
+        try:
+            t_end = time.monotonic() + 30
+            while not port_file.exists() and time.monotonic() < t_end:
+                time.sleep(0.02)
+            port = int(port_file.read_text().strip())
+            echo = subprocess.Popen([*_py(), "-c", _ECHO, str(port), str(n + 50)],
+                                    stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                                    start_new_session=True, env=_env())
+            try:
+                assert echo.stdout.readline().strip() == "ready"
+                bus = can.Bus(interface="socketcand", channel="cdc0", host="127.0.0.1", port=port, tcp_tune=True,
+                              ignore_config=True)
+                msg = can.Message(arbitration_id=0x110, data=bytes(8), is_extended_id=False)
+                lat = []
+                for k in range(n + 50):
+                    t0 = time.perf_counter()
+                    bus.send(msg)
+                    while True:
+                        m = bus.recv(2.0)
+                        if m is None:
+                            raise RuntimeError("echo did not answer")
+                        if m.arbitration_id == 0x100:
+                            break
+                    if k >= 50:
+                        lat.append((time.perf_counter() - t0) * 1e6)
+                bus.shutdown()
+            finally:
+                echo.kill()
+                echo.wait()
+        finally:
+            hub.terminate()
+            hub.wait(10)
+    lat.sort()
+    return {"p50_us": round(lat[len(lat) // 2], 1), "p99_us": round(lat[int(len(lat) * 0.99)], 1),
+            "mean_us": round(sum(lat) / len(lat), 1), "cap_rtf": round(2000.0 / lat[len(lat) // 2], 1)}
+
+
+_ECHO = r"""
+import sys, can, logging
+logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.CRITICAL)
+port, n = int(sys.argv[1]), int(sys.argv[2])
+bus = can.Bus(interface="socketcand", channel="cdc0", host="127.0.0.1", port=port, tcp_tune=True, ignore_config=True)
+print("ready", flush=True)
+reply = can.Message(arbitration_id=0x100, data=bytes(8), is_extended_id=False)
+k = 0
+while k < n:
+    m = bus.recv(5.0)
+    if m is None:
+        break
+    if m.arbitration_id == 0x110:
+        bus.send(reply); k += 1
+bus.shutdown()
+"""
+
+
+def _ecu_app():
+    from ecu.app import EcuApp
+    from ecu.config import EcuConfig
+    from ecu.transfer_tables import load_transfer_tables
+
+    return EcuApp(EcuConfig(), load_transfer_tables())
+
+
+def in_process(duration_s: float) -> dict:
+    """Both nodes on python-can's virtual bus in this process, and both apps without a bus."""
+    import can
+
+    from ecu.node import EcuNode
+    from plant.app import PlantApp
+    from plant.node import PlantNode
+    from plant.scenario import load_default_scenario, vehicle_params_for, with_overrides
+
+    sc = with_overrides(load_default_scenario(), duration_s=duration_s)
+    params = vehicle_params_for(sc)
+    # both apps, no bus
+    plant, ecu = PlantApp(sc, params), _ecu_app()
+    t0 = time.perf_counter()
+    out: list = []
+    k = 0
+    while not plant.done:
+        frames = plant.begin_cycle()
+        plant.integrate()
+        out = ecu.step(k * plant.cycle_ns, frames)
+        plant.end_cycle(out)
+        k += 1
+    direct_s = time.perf_counter() - t0
+    # the nodes on virtual
+    ch = f"bench-{uuid.uuid4().hex}"
+    pbus = can.Bus(interface="virtual", channel=ch, receive_own_messages=False, ignore_config=True)
+    ebus = can.Bus(interface="virtual", channel=ch, receive_own_messages=False, ignore_config=True)
+    enode = EcuNode(ebus, _ecu_app(), mode="lockstep")
+    th = threading.Thread(target=enode.run, daemon=True)
+    th.start()
+    try:
+        stats = PlantNode(pbus, PlantApp(sc, params)).run()
+    finally:
+        import signal
+
+        enode.stop.signum = signal.SIGTERM
+        th.join(10)
+        pbus.shutdown()
+        ebus.shutdown()
+    return {"virtual_rtf": stats["real_time_factor"], "virtual_deadline_misses": stats["app"]["deadline_misses"],
+            "apps_direct_rtf": round(sc.duration_s / direct_s, 2),
+            "apps_direct_us_per_cycle": round(direct_s / k * 1e6, 1)}
+
+
+def bare_timer_jitter(seconds: float = 5.0, period_ns: int = 2_000_000, spin_ns: int = 200_000) -> dict:
+    """Lateness of a loop that only waits for an absolute 2 ms schedule (this machine's floor)."""
+    import select
+    import socket
+
+    a, b = socket.socketpair()
+    n = int(seconds * 1e9 / period_ns)
+    t0 = time.monotonic_ns() + period_ns
+    late = []
+    for k in range(n):
+        sched = t0 + k * period_ns
+        while True:
+            now = time.monotonic_ns()
+            if now >= sched:
+                break
+            left = sched - now
+            select.select([a], [], [], (left - spin_ns) / 1e9 if left > spin_ns else 0)
+        late.append((now - sched) / 1e3)
+    a.close()
+    b.close()
+    late.sort()
+    return {"p50_us": round(late[n // 2], 1), "p99_us": round(late[int(n * 0.99)], 1), "max_us": round(late[-1], 1),
+            "late_pct": round(100.0 * sum(1 for x in late if x > period_ns / 2e3) / n, 2)}
+
+
+def decode_ratio(src: Path, min_frames: int = 200_000) -> dict:
+    """Both decoders on the run's log repeated to at least ``min_frames`` lines (start-up of
+    either command would otherwise dominate a short log)."""
+    text = src.read_text()
+    n0 = text.count("\n")
+    reps = max(1, -(-min_frames // max(n0, 1)))
+    with tempfile.TemporaryDirectory() as td:
+        log = Path(td) / "bench.log"
+        log.write_text(text * reps)
+        return _decode_both(log, n0 * reps)
+
+
+def _decode_both(log: Path, n: int) -> dict:
+    with tempfile.TemporaryDirectory() as td:
+        t0 = time.perf_counter()
+        res = _run_cli(["decode", str(log), "--out", str(Path(td) / "out.csv"), "--quiet"])
+        ours = time.perf_counter() - t0
+        if res.returncode != 0:
+            raise RuntimeError(f"cdc-sil decode failed: {res.stderr.strip()[-300:]}")
+    cantools = shutil.which("cantools") or str(Path(sys.executable).with_name("cantools"))
+    from dbc import default_dbc_path
+
+    with log.open() as fh:
+        t0 = time.perf_counter()
+        subprocess.run([cantools, "decode", default_dbc_path()], stdin=fh, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL, timeout=900)
+        theirs = time.perf_counter() - t0
+    return {"frames": n, "cdc_sil_fps": round(n / ours), "cantools_fps": round(n / theirs),
+            "ratio": round(theirs / ours, 1), "note": "wall time of each command, start-up included"}
+
+
+def run(args: argparse.Namespace) -> int:
+    res: dict = {"load_average": [round(x, 2) for x in os.getloadavg()], "cpus": os.cpu_count()}
+    print(f"bench sil: load average {res['load_average']} on {res['cpus']} CPUs", flush=True)
+    with tempfile.TemporaryDirectory() as td:
+        td = Path(td)
+        log = None
+        if "processes" not in args.skip:
+            s = _sil_run(td / "lockstep", args.duration_s, "lockstep", args.rt_priority)
+            t = s["timing_us"]
+            res["lockstep_processes"] = {"real_time_factor": s["real_time_factor"],
+                                         "deadline_misses": s["deadline_misses"],
+                                         "cycle_us": t["plant"]["cycle"], "round_trip_us": t["plant"]["round_trip"],
+                                         "ecu_frame_in_to_command_out_us": t["ecu"]["trigger_to_command_sent"],
+                                         "ecu_app_step_us": t["ecu"]["app_step"]}
+            from tools.sil_report import cycle_time_line
+
+            r = res["lockstep_processes"]
+            print(f"lockstep, 4 processes on the hub: {r['real_time_factor']}x real time "
+                  f"[target >= {TARGET_LOCKSTEP_RTF}x], deadline misses {r['deadline_misses']}", flush=True)
+            print("  " + (cycle_time_line(s) or ""), flush=True)
+            log = td / "lockstep" / "bus.log"
+        if "baseline" not in args.skip:
+            b = bare_round_trip()
+            res["bare_round_trip"] = b
+            print(f"bare round trip, python-can client both ends, no ECU work: p50 {b['p50_us']} us, "
+                  f"p99 {b['p99_us']} us -> a wait-for-each-command design caps at {b['cap_rtf']}x", flush=True)
+        if "inprocess" not in args.skip:
+            ip = in_process(args.duration_s)
+            res["in_process"] = ip
+            print(f"one process, virtual bus: {ip['virtual_rtf']}x [target >= {TARGET_INPROCESS_RTF}x]; "
+                  f"both apps without a bus: {ip['apps_direct_rtf']}x ({ip['apps_direct_us_per_cycle']} us per "
+                  "2 ms cycle of Python)", flush=True)
+        if "realtime" not in args.skip:
+            s = _sil_run(td / "realtime", args.realtime_s, "realtime", args.rt_priority)
+            j = s.get("jitter_us", {})
+            misses = s.get("realtime_deadline_misses") or 0
+            pct = 100.0 * misses / max(j.get("count", 1), 1)
+            floor = bare_timer_jitter()
+            res["realtime"] = {"jitter_us": j, "late_cycles": misses, "late_pct": round(pct, 3),
+                               "bare_timer_loop": floor}
+            print(f"realtime: jitter p50 {j.get('p50_us')} us, p99 {j.get('p99_us')} us, max {j.get('max_us')} us, "
+                  f"late cycles {misses} ({pct:.2f} %) [target p99 < {TARGET_JITTER_P99_US:.0f} us, "
+                  f"< {TARGET_MISS_PCT} %]; bare timer loop here: p99 {floor['p99_us']} us, "
+                  f"late {floor['late_pct']} %", flush=True)
+        if "decode" not in args.skip and log is not None and log.exists():
+            d = decode_ratio(log)
+            res["decode"] = d
+            print(f"decode {d['frames']} frames: cdc-sil decode {d['cdc_sil_fps']} frames/s, cantools decode "
+                  f"{d['cantools_fps']} frames/s -> {d['ratio']}x [target >= {TARGET_DECODE_RATIO}x]", flush=True)
+    res["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
+    return 0
