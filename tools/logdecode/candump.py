@@ -82,6 +82,27 @@ _TS_CLASS[48:58] = 0
 _TS_CLASS[_DOT] = 1
 
 
+def _hash_positions(pb: np.ndarray, starts: np.ndarray, ends: np.ndarray):
+    """Position of each line's first "#" and whether the line has one.
+
+    Most logs put it at the same offset on every line (one timestamp width, one channel,
+    one ID length): that is checked with a single gather, without scanning the chunk.
+    """
+    n = starts.size
+    if n:
+        s0, e0 = int(starts[0]), int(ends[0])
+        first = np.flatnonzero(pb[s0:e0] == _HASH)
+        if first.size:
+            guess = starts + int(first[0])
+            if np.all(pb[guess] == _HASH):
+                # the guess is a "#", but is it the line's first? only if the window
+                # before it (timestamp, channel, ID) holds none
+                before = _windows(pb, starts, int(first[0]))
+                if not np.any(before == _HASH):
+                    return guess, guess < ends
+    return _first_at_or_after(np.flatnonzero(pb == _HASH), starts, ends)
+
+
 def _windows(buf: np.ndarray, base: np.ndarray, width: int) -> np.ndarray:
     # a row gather from a strided view copies `width` bytes per line without an index matrix
     return sliding_window_view(buf, width)[base]
@@ -113,7 +134,7 @@ def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
         starts[1:] = nl[:-1] + 1
     ends = nl.astype(np.int64)
     ends -= pb[ends - 1] == _CR  # an empty line's previous byte is "\n" or padding, never CR
-    hpos, ok = _first_at_or_after(np.flatnonzero(pb == _HASH), starts, ends)
+    hpos, ok = _hash_positions(pb, starts, ends)
 
     # "(" digits "." digits ")" " ": the ")" is the first in the window
     tsw = _windows(pb, starts, _W_TS)
@@ -130,7 +151,8 @@ def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
         dots = np.flatnonzero(sub[0] == _DOT)
         col = int(dots[0]) if dots.size else 0
         good[:, col] = sub[:, col] == _DOT
-        ok &= good.all(axis=1)
+        if not good.all():  # one reduction over the block; per line only if something is off
+            ok &= good.all(axis=1)
     else:
         cls = _TS_CLASS[tsw]
         pos = np.arange(_W_TS)[None, :]
@@ -139,13 +161,21 @@ def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
         ok &= ~np.any((cls == 2) & inside, axis=1)
 
     # ID: the hex digits right before "#", preceded by a space
-    base = np.maximum(hpos - _W_ID, 0)
-    idn = _HEXVAL[_windows(pb, base, _W_ID)]
-    id_len = np.argmax(idn[:, ::-1] > 15, axis=1)
-    ok &= (id_len >= 1) & (pb[hpos - id_len - 1] == _SP)
+    if n and np.all(pb[hpos - 4] == _SP):  # all 11-bit IDs written as three digits
+        id_len = np.full(n, 3, dtype=np.int64)
+        idn = _HEXVAL[_windows(pb, hpos - 3, 3)]
+        if not np.all(idn <= 15):
+            ok &= np.all(idn <= 15, axis=1)
+        idn = idn.astype(np.int64) & 0xF
+        can_id = (idn[:, 0] << 8) | (idn[:, 1] << 4) | idn[:, 2]
+    else:
+        base = np.maximum(hpos - _W_ID, 0)
+        idn = _HEXVAL[_windows(pb, base, _W_ID)]
+        id_len = np.argmax(idn[:, ::-1] > 15, axis=1)
+        ok &= (id_len >= 1) & (pb[hpos - id_len - 1] == _SP)
+        idb = np.ascontiguousarray((idn[:, 1:9:2] << 4) | idn[:, 2:9:2])
+        can_id = (idb.view(">u4").reshape(n) & _ID_MASK[np.minimum(id_len, 8)]).astype(np.int64)
     ok &= starts + rp + 1 < hpos - id_len - 1  # a non-empty channel name between the spaces
-    idb = np.ascontiguousarray((idn[:, 1:9:2] << 4) | idn[:, 2:9:2])
-    can_id = (idb.view(">u4").reshape(n) & _ID_MASK[np.minimum(id_len, 8)]).astype(np.int64)
 
     # data: pairs of hex digits (one 16-bit table lookup each), then the line end or " R"/" T"
     pairs = _HEX_PAIR[_windows(pb, hpos + 1, 2 * _DATA_PAIRS).view("<u2")]
