@@ -61,6 +61,9 @@ def bus_argv(args: argparse.Namespace) -> list[str]:
     from tools.errors import UsageError
 
     opts = given_bus_options(args)
+    if opts.get("interface") == "virtual":
+        raise UsageError("-i virtual is python-can's in-process bus: the run's processes would not see each "
+                         "other; use the SIL hub (no bus options), socketcan or a hardware interface")
     out: list[str] = []
     hub = getattr(args, "hub", None)
     if hub is not None:
@@ -94,6 +97,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.startup_timeout_s > 0:
         raise UsageError(f"--startup-timeout-s must be > 0, got {args.startup_timeout_s}")
     sc = load_scenario_from_args(args)  # a bad scenario fails here, before any process starts
+    own_hub = needs_own_hub(args)
+    user_bus = None if own_hub else bus_argv(args)  # and bad bus options too
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
@@ -105,13 +110,13 @@ def run(args: argparse.Namespace) -> int:
     progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     rt_cpus, other_cpus = _cpu_plan(args.cpu)
     if progress and rt_cpus:
-        progress(f"run: hub, plant and ECU on CPU {sorted(rt_cpus)[0]}, logger on {sorted(other_cpus)}")
+        progress(f"run: plant, ECU (and our hub) on CPU {sorted(rt_cpus)[0]}, logger on {sorted(other_cpus)}")
     t0 = time.perf_counter()
     sup = Supervisor(out / "logs", progress=progress)
     interrupted = False
     with sup:
         try:
-            if needs_own_hub(args):
+            if own_hub:
                 hub = sup.start("hub", py + ["tools.hub", "--port", "0", "--port-file", str(out / "hub.port"),
                                              "--stats-file", str(out / "hub.json")], ready_file=out / "hub.port",
                                 cpus=rt_cpus)
@@ -125,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
                 port = int((out / "hub.port").read_text().split()[-1].rsplit(":", 1)[-1])
                 bus = ["--hub", f"127.0.0.1:{port}"]
             else:
-                bus = bus_argv(args)
+                bus = user_bus
             lockstep = sc.mode == "lockstep"
             logger = sup.start("logger", py + ["tools.sil_logger", "--out", str(out / "bus.log"),
                                                "--stats-file", str(out / "logger.json"), "--nice", "10"]
