@@ -67,3 +67,68 @@ def cdc_sil(argv: list[str], **kw) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-P", "-m", "tools.cli", *argv], cwd=str(ROOT), env=env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True, **kw)
+
+
+def wait_text(path: Path, text: str, timeout_s: float = 60.0) -> float | None:
+    """Poll a (growing) text file until it contains ``text``; the monotonic time seen, or None."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            if text in Path(path).read_text(errors="replace"):
+                return time.monotonic()
+        except OSError:
+            pass
+        time.sleep(0.01)
+    return None
+
+
+def free_port() -> int:
+    """An ephemeral port on 127.0.0.1 that was free a moment ago (for a hub that restarts)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def pid_of(out: Path, stats_name: str, module: str) -> int:
+    """The pid of the run's child ``python -m MODULE`` that writes ``OUT/stats_name``."""
+    hits = [pid for pid, cmd in procs_mentioning(str(Path(out) / stats_name)) if f" -m {module} " in cmd]
+    assert len(hits) == 1, (stats_name, hits)
+    return hits[0]
+
+
+def py_module(argv: list[str], log: Path) -> subprocess.Popen:
+    """``python -P -m ARGV`` in its own session with stderr to ``log`` (the test stops it)."""
+    return subprocess.Popen([sys.executable, "-P", "-m", *argv], cwd=str(ROOT), env=env(),
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            stderr=open(log, "w"), start_new_session=True)
+
+
+def stop(p: subprocess.Popen, sig: int = signal.SIGTERM, timeout_s: float = 10.0) -> int:
+    """Signal a process started by the test, wait, SIGKILL if it does not end."""
+    if p.poll() is None:
+        try:
+            os.killpg(p.pid, sig)
+        except OSError:
+            pass
+        try:
+            p.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(5)
+    return p.returncode
+
+
+def wait_port(port: int, timeout_s: float = 20.0) -> bool:
+    """True once something accepts TCP connections on 127.0.0.1:``port``."""
+    import socket
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+                return True
+        except OSError:
+            time.sleep(0.05)
+    return False
