@@ -39,10 +39,10 @@ def test_physical_encode_known_frame(phys):
 
 
 def test_physical_encode_scales_by_powers_of_two_and_rounds_half_to_even(phys):
-    data = phys.encode("PLANT_AccelAxle", {"CycleCounter": 7, "AccAxleFront": -1.0, "AccAxleRear": 2.5 / 256})
+    data = phys.encode("PLANT_AccelAxle", {"CycleCounter": 7, "AccAxleFront": -1.0, "AccAxleRear": 2.5 / 64})
     raw = phys.decode_raw(0x110, data)
     assert raw.status is DecodeStatus.OK
-    assert raw.values["AccAxleFront"] == -256  # -1 m/s^2 in Q7.8
+    assert raw.values["AccAxleFront"] == -64  # -1 m/s^2 in Q9.6
     assert raw.values["AccAxleRear"] == 2  # 2.5 LSB rounds half to even
 
 

@@ -24,7 +24,7 @@ MATRIX = {
         "I_Front_mA": (32, 12, False, 1, "mA"), "I_Rear_mA": (44, 12, False, 1, "mA")}),
     "PLANT_AccelAxle": (0x110, 8, 2, "PLANT", {
         **E2E, "CycleCounter": (16, 16, False, 1, ""),
-        "AccAxleFront": (32, 16, True, 2**-8, "m/s^2"), "AccAxleRear": (48, 16, True, 2**-8, "m/s^2")}),
+        "AccAxleFront": (32, 16, True, 2**-6, "m/s^2"), "AccAxleRear": (48, 16, True, 2**-6, "m/s^2")}),
     "PLANT_AccelBody": (0x111, 8, 2, "PLANT", {
         **E2E, "AccBodyFront": (16, 16, True, 2**-10, "m/s^2"),
         "AccBodyRear": (32, 16, True, 2**-10, "m/s^2"), "AccBodyCoM": (48, 16, True, 2**-10, "m/s^2")}),
@@ -82,6 +82,16 @@ def test_matrix_matches_the_contract(db):
             assert s.minimum is not None and s.maximum is not None, s.name
             assert s.receivers == RECEIVERS[name], s.name
             assert s.comment, s.name
+
+
+def test_acceleration_signals_span_their_full_int16_range(db):
+    # axle Q9.6 (+-512 m/s^2: class F roads exceed +-128 m/s^2 at the wheel), body Q5.10 (+-32)
+    for name, sig, lsb in [("PLANT_AccelAxle", "AccAxleFront", 2**-6), ("PLANT_AccelAxle", "AccAxleRear", 2**-6),
+                           ("PLANT_AccelBody", "AccBodyFront", 2**-10), ("PLANT_AccelBody", "AccBodyRear", 2**-10),
+                           ("PLANT_AccelBody", "AccBodyCoM", 2**-10)]:
+        s = db.get_message_by_name(name).get_signal_by_name(sig)
+        assert (s.minimum, s.maximum) == (-32768 * lsb, 32767 * lsb), sig
+        assert f"2^{round(math.log2(lsb))} m/s^2" in s.comment, sig
 
 
 def test_every_frame_is_e2e_protected(db):
