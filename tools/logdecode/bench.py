@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-#: the cantools console script next to this interpreter (the venv's), else the one on PATH
 def _cantools_command() -> list[str]:
+    """The cantools console script next to this interpreter (the venv's), else on PATH."""
     here = Path(sys.executable).with_name("cantools")
     if here.exists():
         return [str(here)]

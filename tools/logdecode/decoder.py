@@ -18,7 +18,8 @@ from typing import BinaryIO, Callable, Iterator
 
 import numpy as np
 
-from tools.logdecode.candump import CHUNK_BYTES, iter_blocks, iter_text_chunks, open_log, parse_chunk
+from tools.logdecode.candump import (CHUNK_BYTES, iter_blocks, iter_text_chunks, open_log,
+                                     parse_chunk)
 from tools.logdecode.csvout import CsvEncoder
 from tools.logdecode.frames import ERROR, FD, REMOTE, FrameBlock
 from tools.logdecode.signals import EXTENDED_KEY_BIT, compile_database, frame_key
