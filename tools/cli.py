@@ -41,7 +41,19 @@ def _available() -> dict[str, object]:
     return mods
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _selected(argv: Sequence[str]) -> str | None:
+    """The subcommand named in argv (the first token that is one), or None."""
+    for tok in argv:
+        if tok in SUBCOMMANDS:
+            return tok
+        if not tok.startswith("-"):
+            return None
+    return None
+
+
+def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``selected`` only that subcommand's module is imported (fast start-up),
+    without it every module is imported for the listing."""
     parser = argparse.ArgumentParser(
         prog="cdc-sil",
         description="CAN-bus software-in-the-loop emulator for a road-adaptive semi-active "
@@ -49,7 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, mod in _available().items():
+    if selected is not None:
+        mods = {selected: importlib.import_module(f"tools.commands.{SUBCOMMANDS[selected]}")}
+    else:
+        mods = _available()
+    for name, mod in mods.items():
         p = sub.add_parser(name, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP))
         p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                        help="show tracebacks on errors")
@@ -75,7 +91,8 @@ def _expected_errors() -> tuple[type[BaseException], ...]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_selected(argv))
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()
