@@ -10,8 +10,12 @@ bus or a clock:
   CRC) steps the app with the pending frames including the trigger; a corrupt or short axle
   frame never triggers (it is still handed to the app with the next step, which counts it);
 - ``t_ns`` is the plant's uint16 cycle counter, unwrapped by :class:`CycleClock`, times the
-  cycle; a counter that repeats, runs back or jumps by more than :data:`MAX_COUNTER_JUMP`
-  (a restarted plant) moves time on by one cycle, so time never runs backwards;
+  cycle; a counter that runs back or jumps by more than :data:`MAX_COUNTER_JUMP` (a
+  restarted plant) moves time on by one cycle, so time never runs backwards; a repeated
+  counter (a duplicated frame) keeps the time, and a stale copy that is followed by the old
+  sequence again is taken back as a stale frame, not a restart (else every stale or
+  masquerading axle frame would make the ECU's time jump ahead by the copy's age and trip
+  its deadlines: found by ``cdc-sil fuzz``);
 - the app's time must strictly increase: a ``t_ns`` not after the previous step's becomes
   previous + 1 ns;
 - of the app's output, every frame but ECU_DamperCmd goes out first and the command last
@@ -46,17 +50,34 @@ class CycleClock:
         self.cycle_ns = int(cycle_ns)
         self.cycles = -1
         self._last: int | None = None
+        self._resume: tuple[int, int] | None = None  # (counter, cycles) before a supposed restart
         self.restarts = 0
+        self.stale = 0
 
     def t_ns(self, counter: int) -> int:
         """Time of the cycle whose PLANT_AccelAxle carries ``counter``."""
         if self._last is None:
             self.cycles = 0 if self.cycles < 0 else self.cycles + 1
+            self._resume = None
         else:
             delta = (counter - self._last) & 0xFFFF
+            resume, self._resume = self._resume, None
+            if delta == 0:  # a duplicate of the last trigger: the same cycle
+                self.stale += 1
+                return self.cycles * self.cycle_ns
+            if resume is not None:
+                d_old = (counter - resume[0]) & 0xFFFF
+                if 1 <= d_old <= MAX_COUNTER_JUMP and not 1 <= delta <= d_old:
+                    # the old sequence goes on: the frame before was stale, not a restart
+                    self.cycles = resume[1] + d_old
+                    self.restarts -= 1
+                    self.stale += 1
+                    self._last = counter
+                    return self.cycles * self.cycle_ns
             if 1 <= delta <= MAX_COUNTER_JUMP:
                 self.cycles += delta
-            else:  # repeated, backwards or a far jump: the plant restarted
+            else:  # backwards or a far jump: the plant restarted (or a stale copy, see above)
+                self._resume = (self._last, self.cycles)
                 self.cycles += 1
                 self.restarts += 1
         self._last = counter
