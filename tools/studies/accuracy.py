@@ -217,8 +217,8 @@ def _write_csv(path: Path, records) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tools.studies.accuracy_core import VEHICLE_SETS, accuracy, accuracy_by, confusion, in_set, \
-        log_gd_errors, run_accuracy
+    from tools.studies.accuracy_core import VEHICLE_SETS, accuracy, accuracy_by, accuracy_by_boundary_distance, \
+        confusion, expected_accuracy, in_set, log_gd_errors, run_accuracy
     from tools.studies.pipeline import describe_tables
     from tools.sweep import options_from_args
 
@@ -246,16 +246,21 @@ def run(args: argparse.Namespace) -> int:
         rs = [r for r in windows if r.sensor == sensor]
         s_sum: dict = {}
         md.append(f"### {sensor} sensor\n")
-        md.append("| vehicles | windows | accuracy (drawn class) | accuracy (class of the driven road) |")
-        md.append("|---|---|---|---|")
+        md.append("| vehicles | windows | accuracy (drawn class) | accuracy (class of the driven road) "
+                  "| log10 Gd error vs drawn, bias +- sd | ceiling from that spread |")
+        md.append("|---|---|---|---|---|---|")
         mats = {}
         for name, veh in sets.items():
             sel = [r for r in rs if in_set(r, veh)]
             if not sel:
                 continue
             a, ar = accuracy(sel), accuracy(sel, realised=True)
-            s_sum[name] = {"windows": len(sel), "accuracy": a, "accuracy_realised": ar}
-            md.append(f"| {name} ({len(veh)}) | {len(sel)} | {a:.1%} | {ar:.1%} |")
+            e = log_gd_errors(sel)
+            ceil = expected_accuracy(e["bias_vs_drawn"], e["sd_vs_drawn"])
+            s_sum[name] = {"windows": len(sel), "accuracy": a, "accuracy_realised": ar,
+                           "bias_dec": e["bias_vs_drawn"], "sd_dec": e["sd_vs_drawn"], "ceiling": ceil}
+            md.append(f"| {name} ({len(veh)}) | {len(sel)} | {a:.1%} | {ar:.1%} | "
+                      f"{e['bias_vs_drawn']:+.3f} +- {e['sd_vs_drawn']:.3f} | {ceil:.1%} |")
             mats[f"{sensor}, {name} vehicles"] = confusion(sel)
         md.append("")
         nominal = [r for r in rs if in_set(r, sets["nominal"])]
@@ -272,7 +277,15 @@ def run(args: argparse.Namespace) -> int:
         md.append(f"log10 Gd(n0) error [decades]: estimate - drawn {err['bias_vs_drawn']:+.3f} +- "
                   f"{err['sd_vs_drawn']:.3f}; estimate - driven road {err['bias_vs_road']:+.3f} +- "
                   f"{err['sd_vs_road']:.3f}; driven road - drawn (the road's own scatter) +- "
-                  f"{err['sd_road_vs_drawn']:.3f}. A class is 0.602 decades wide.")
+                  f"{err['sd_road_vs_drawn']:.3f}. A class is 0.602 decades wide: with Gd drawn uniformly "
+                  f"inside the class, a Gaussian error of sd s and no bias allows at most "
+                  f"{expected_accuracy(0.0, 0.06):.0%} correct windows at s = 0.06, "
+                  f"{expected_accuracy(0.0, 0.035):.0%} at s = 0.035 decades (the 'ceiling' column).")
+        bins = accuracy_by_boundary_distance(rs)
+        s_sum["by_boundary_distance"] = [{"lo_dec": lo, "hi_dec": hi, "accuracy": a, "windows": n}
+                                         for lo, hi, a, n in bins]
+        md.append("\nAccuracy by the drawn road's distance from the nearest class boundary (all vehicles): " + "; ".join(
+            f"{lo:.2f}-{min(hi, 0.301):.2f} dec: {a:.0%} ({n})" for lo, hi, a, n in bins if n))
         per_vehicle = accuracy_by(rs, lambda r: (r.body_mass_pct, r.tyre_pct))
         md.append("\nAccuracy per plant variant (mass %, tyre %): " + "; ".join(
             f"{m:+g}/{k:+g}: {a:.0%}" for (m, k), (a, n) in per_vehicle.items()))

@@ -311,3 +311,40 @@ def log_gd_errors(records: Sequence[WindowRecord]) -> dict[str, float]:
             "bias_vs_road": float(np.mean(est[ok] - road[ok])) if ok.any() else math.nan,
             "sd_vs_road": float(np.std(est[ok] - road[ok])) if ok.any() else math.nan,
             "sd_road_vs_drawn": float(np.std(road[ok] - true[ok])) if ok.any() else math.nan}
+
+
+#: log10 width of an ISO class (a factor 4 in Gd).
+CLASS_WIDTH_DEC = math.log10(4.0)
+#: Edges [decades] of the "distance from the nearest class boundary" bins.
+BOUNDARY_BINS_DEC = (0.0, 0.05, 0.1, 0.2, CLASS_WIDTH_DEC / 2 + 1e-9)
+
+
+def boundary_distance_dec(log_gd: float) -> float:
+    """Distance of log10 Gd(n0) from the nearest ISO class boundary [decades] (0..0.301)."""
+    lo = math.log10(16e-6 / 2.0)
+    frac = ((log_gd - lo) / CLASS_WIDTH_DEC) % 1.0
+    return min(frac, 1.0 - frac) * CLASS_WIDTH_DEC
+
+
+def accuracy_by_boundary_distance(records: Sequence[WindowRecord]) -> list[tuple[float, float, float, int]]:
+    """(lo, hi, accuracy, windows) per bin of the drawn road's distance from a class boundary."""
+    out = []
+    for lo, hi in zip(BOUNDARY_BINS_DEC, BOUNDARY_BINS_DEC[1:]):
+        sel = [r for r in records if lo <= boundary_distance_dec(r.log_gd_true) < hi]
+        out.append((lo, hi, accuracy(sel), len(sel)))
+    return out
+
+
+def expected_accuracy(bias_dec: float, sd_dec: float, width_dec: float = CLASS_WIDTH_DEC) -> float:
+    """Share of correct windows for roads drawn uniformly inside a class when the estimate is
+    off by a Gaussian error (bias, sd) [decades]: the ceiling that spread alone allows.
+
+    ``(1/w) * integral_0^w P(0 <= x + e < w) dx`` with ``e ~ N(bias, sd^2)``.
+    """
+    from scipy.stats import norm
+
+    if sd_dec <= 0:
+        return max(0.0, 1.0 - abs(bias_dec) / width_dec)
+    x = np.linspace(0.0, width_dec, 401)
+    p = norm.cdf((width_dec - x - bias_dec) / sd_dec) - norm.cdf((-x - bias_dec) / sd_dec)
+    return float(np.trapezoid(p, x) / width_dec) if hasattr(np, "trapezoid") else float(np.trapz(p, x) / width_dec)

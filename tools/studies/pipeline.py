@@ -267,6 +267,12 @@ def sensor_raw(result, case: int, sensor: str, sigma_mps2: float, noise_key: tup
         acc, cfg = result.acc_y3_mps2[case, start_cycle * steps::steps], body_config(sigma_mps2)
     else:
         raise ValueError(f"sensor must be one of {SENSORS}, got {sensor!r}")
+    # The plant's CAN scaling and the ECU's reading of it must agree, or every estimate is
+    # off by 20*log10 of the ratio (a factor 4 in LSB reads 1.2 decades low): refuse.
+    ecu_lsb = 2.0 ** -classifier_config(sensor).acc_lsb_exp
+    if cfg.lsb_mps2 != ecu_lsb:
+        raise ValueError(f"{sensor} sensor scaling mismatch: the plant sends LSB {cfg.lsb_mps2:g} m/s^2, "
+                         f"the ECU classifier reads LSB {ecu_lsb:g} m/s^2")
     rng = case_rng(*noise_key, sensor, root_seed=root_seed)
     return raw_counts(measure(acc, cfg, rng), cfg).astype(np.int64)
 

@@ -132,11 +132,17 @@ def _runs(spec: RobustnessSpec, vehicles: Iterable[tuple[float, float]]) -> list
             for m, t in vehicles for s in range(spec.seeds)]
 
 
-def run_chunk(chunk: Chunk) -> list[RunResult]:
-    """Sweep worker: simulate the chunk's runs in one batch, classify every sensor and sigma."""
+def run_chunk_timed(chunk: Chunk) -> tuple[list[RunResult], dict[str, float]]:
+    """:func:`run_chunk` plus where its time went (plant, sensor model, classifier) [s]."""
+    import time
+
     spec = chunk.spec
+    clock = time.perf_counter
+    t0 = clock()
     runs = _runs(spec, chunk.vehicles)
     res = simulate_group(runs, spec.speed_kmh, spec.settle_m, spec.root_seed)
+    tm = {"plant_s": clock() - t0, "sensor_s": 0.0, "classifier_s": 0.0, "classifier_cycles": 0,
+          "classifier_runs": 0, "plant_cases": len(runs), "plant_steps": res.n_steps}
     v = spec.speed_kmh / 3.6
     start = int(round(spec.settle_m / v / 0.002))
     out = []
@@ -145,10 +151,16 @@ def run_chunk(chunk: Chunk) -> list[RunResult]:
         for sensor in spec.sensors:
             geo = window_geometry(sensor, spec.speed_kmh, spec.window_of(sensor))
             for sigma in spec.sigmas_mps2:
+                t1 = clock()
                 raw = sensor_raw(res, c, sensor, sigma, r.noise_key, spec.root_seed, start_cycle=start)
+                t2 = clock()
                 wins = classify_stream(raw, geo.speed_raw, sensor, window_m=spec.window_of(sensor),
                                        tables_mode=spec.tables_mode, tables_path=spec.tables_path,
                                        float_ref=spec.float_ref, stop_at_segments=geo.k_target)
+                tm["sensor_s"] += t2 - t1
+                tm["classifier_s"] += clock() - t2
+                tm["classifier_runs"] += 1
+                tm["classifier_cycles"] += wins[-1].cycle + 1 if wins else len(raw)
                 full = [w for w in wins if w.n_segments >= geo.k_target]
                 if full:
                     w = full[0]
@@ -158,7 +170,12 @@ def run_chunk(chunk: Chunk) -> list[RunResult]:
                 else:
                     out.append(RunResult(sensor, r.body_mass_pct, r.tyre_pct, sigma, seed, False, 15,
                                          math.nan, math.nan, 0, 15, math.nan))
-    return out
+    return out, tm
+
+
+def run_chunk(chunk: Chunk) -> list[RunResult]:
+    """Sweep worker: simulate the chunk's runs in one batch, classify every sensor and sigma."""
+    return run_chunk_timed(chunk)[0]
 
 
 def chunks_for(spec: RobustnessSpec, n_chunks: int) -> list[Chunk]:
@@ -169,14 +186,21 @@ def chunks_for(spec: RobustnessSpec, n_chunks: int) -> list[Chunk]:
     return [Chunk(spec, tuple(veh[i:i + size])) for i in range(0, len(veh), size)]
 
 
-def run_robustness(spec: RobustnessSpec, options=None, n_chunks: int | None = None) -> list[RunResult]:
-    """All runs of the grid on the sweep engine; results in grid order."""
+def run_robustness(spec: RobustnessSpec, options=None, n_chunks: int | None = None,
+                   timings: list | None = None) -> list[RunResult]:
+    """All runs of the grid on the sweep engine; results in grid order.
+
+    With a ``timings`` list, each chunk's time split (see :func:`run_chunk_timed`) is
+    appended to it.
+    """
     from tools.sweep import SweepOptions, run_cases
 
     opts = options or SweepOptions()
     n = n_chunks or (opts.resolved_jobs() if opts.engine != "dask" else len(signed_vehicles()))
-    results = run_cases(run_chunk, chunks_for(spec, n), opts, label="robustness " + "+".join(spec.sensors))
-    return [r for part in results for r in part]
+    parts = run_cases(run_chunk_timed, chunks_for(spec, n), opts, label="robustness " + "+".join(spec.sensors))
+    if timings is not None:
+        timings.extend(tm for _res, tm in parts)
+    return [r for res, _tm in parts for r in res]
 
 
 # --------------------------------------------------------------------------- summary
