@@ -11,7 +11,7 @@ Kinds (:data:`KINDS`) and what the ECU must make of them (:data:`EXPECTED_COUNTE
 =================  ====================================================================
 random_id          11-bit IDs outside the matrix (and 29-bit IDs), random DLC and data
 wrong_length       each ECU input message at every DLC 0..8 except its own, from a copy
-                   of the plant's latest frame (CRC left as it was)
+                   of the plant's latest frame (CRC left as it was); one per injection
 bad_crc            a copy of the latest frame with a corrupted CRC byte (one input, rotating)
 repeated_counter   an exact copy of the latest frame (valid CRC, same alive counter)
 skipped_counter    the latest payload re-protected with the alive counter advanced by more
@@ -230,7 +230,7 @@ def default_schedule(quick: bool = False) -> list[Episode]:
     d, gap = (0.2, 0.3) if quick else (0.4, 0.4)
     t = 0.6  # after the start: receivers VALID, controller out of its start-up failsafe
     plan = [("random_id", dict(every_cycles=4, per_cycle=1)),
-            ("wrong_length", dict(every_cycles=25)),
+            ("wrong_length", dict(every_cycles=4)),
             ("bad_crc", dict(every_cycles=10)),
             ("repeated_counter", dict(every_cycles=8)),
             ("skipped_counter", dict(every_cycles=12)),
@@ -267,7 +267,15 @@ def frames_for_cycle(ep: Episode, cycle_in_episode: int, rng: random.Random,
     if kind == "random_id":
         return gen_random_id(rng, ep.per_cycle)
     if kind == "wrong_length":
-        return gen_wrong_length(last)
+        # one frame per injection, the inputs taking turns: each input sees one length error
+        # per three injections, which its E2E window tolerates, and an episode of 24
+        # injections covers every wrong DLC of every input
+        frames = gen_wrong_length(last)
+        per_id: dict[int, list[Frame]] = {}
+        for f in frames:
+            per_id.setdefault(f.can_id, []).append(f)
+        turns = [f for group in zip(*per_id.values()) for f in group]
+        return [turns[k % len(turns)]] if turns else []
     if kind == "bad_crc":
         return gen_bad_crc(last, one)
     if kind == "repeated_counter":

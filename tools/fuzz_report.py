@@ -168,7 +168,12 @@ def analyse_episode(tl: LogTimeline, ep: dict, next_start_s: float | None, dl: d
 def command_range(tl: LogTimeline, i_min_ma: int, i_max_ma: int) -> dict:
     """Every logged ECU_DamperCmd: currents inside [i_min, i_max] and an intact CRC."""
     bad = [(t, f, r) for t, _cs, f, r, _ok in tl.commands if not (i_min_ma <= f <= i_max_ma and i_min_ma <= r <= i_max_ma)]
+    per_cycle: dict[float, int] = {}
+    for t, *_rest in tl.commands:
+        per_cycle[t] = per_cycle.get(t, 0) + 1
     return {"count": len(tl.commands), "i_min_ma": i_min_ma, "i_max_ma": i_max_ma,
+            "plant_cycles_with_commands": len(per_cycle),
+            "max_commands_per_plant_cycle": max(per_cycle.values(), default=0),
             "out_of_range": len(bad), "first_out_of_range": bad[0] if bad else None,
             "bad_crc": sum(1 for c in tl.commands if not c[4]),
             "min_ma": min((min(c[2], c[3]) for c in tl.commands), default=None),

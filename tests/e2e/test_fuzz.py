@@ -59,8 +59,8 @@ def test_every_kind_injected_and_flagged(fuzz) -> None:
     # one count per frame where nothing else can interfere (counters far from saturation)
     for k in ("random_id", "wrong_length", "bad_crc", "error_frame"):
         assert by_kind[k]["counter_delta"] == by_kind[k]["frames"], by_kind[k]
-    # every wrong length 0..8 of the three inputs: 8 per message
-    assert by_kind["wrong_length"]["frames"] % 24 == 0
+    # every wrong length 0..8 of the three inputs (8 per message), one frame per injection
+    assert by_kind["wrong_length"]["frames"] >= 24
 
 
 def test_no_crash_no_out_of_range_command(fuzz) -> None:

@@ -50,6 +50,17 @@ def test_every_wrong_length_of_every_input() -> None:
         assert sorted(len(f.data) for f in frames if f.can_id == fid) == [n for n in range(9) if n != dlc]
 
 
+def test_wrong_length_episode_covers_every_length_one_at_a_time() -> None:
+    ep = fi.Episode(kind="wrong_length", start_s=0.0, end_s=1.0, every_cycles=4)
+    got = [fi.frames_for_cycle(ep, k, random.Random(0), LAST) for k in range(4 * 24)]
+    sent = [fs for fs in got if fs]
+    assert all(len(fs) == 1 for fs in sent) and len(sent) == 24
+    assert sorted((f.can_id, len(f.data)) for fs in sent for f in fs) == \
+        sorted((f.can_id, len(f.data)) for f in fi.gen_wrong_length(LAST))
+    ids = [fs[0].can_id for fs in sent]
+    assert all(a != b for a, b in zip(ids, ids[1:]))  # the inputs take turns
+
+
 def test_bad_crc_never_passes() -> None:
     for flip in range(1, 256):
         for f in fi.gen_bad_crc(LAST, flip=flip):
@@ -69,16 +80,22 @@ def test_out_of_range_is_fresh_and_implausible() -> None:
     from ecu.config import EcuConfig
 
     cfg = EcuConfig()
+    db = dbc.load_database()
+
+    def phys(msg: str, sig: str, raw: int) -> float:  # the DBC's scale, not a copy of it
+        return raw * db.get_message_by_name(msg).get_signal_by_name(sig).scale
+
     for f in fi.gen_out_of_range(random.Random(1), LAST):
         assert e2e.check_crc(f.can_id, f.data) and f.data[1] & 0xF == 6
         c = CODEC.by_id(f.can_id)
         v = dict(zip(c.signal_names, c.decode_raw(f.data)))
         if c.name == dbc.MSG_ACCEL_AXLE:
-            assert v["CycleCounter"] == 7 and abs(v["AccAxleFront"]) > cfg.acc_axle_limit_mps2 * 256
+            assert v["CycleCounter"] == 7
+            assert abs(phys(c.name, "AccAxleFront", v["AccAxleFront"])) > cfg.acc_axle_limit_mps2
         elif c.name == dbc.MSG_ACCEL_BODY:
-            assert abs(v["AccBodyFront"]) > cfg.acc_body_limit_mps2 * 1024
+            assert abs(phys(c.name, "AccBodyFront", v["AccBodyFront"])) > cfg.acc_body_limit_mps2
         else:
-            assert v["VehicleSpeed"] > cfg.speed_max_mps * 256
+            assert phys(c.name, "VehicleSpeed", v["VehicleSpeed"]) > cfg.speed_max_mps
 
 
 def test_schedule_is_ordered_and_valid() -> None:
@@ -158,3 +175,16 @@ def test_app_storm_failsafe_then_recovery() -> None:
     assert (entered - 300) * cfg.cycle_ns <= cfg.failsafe_hold_ns + 3 * cfg.cycle_ns
     assert cleared - 450 <= 8 + cfg.recover_cycles + 5
     assert ecu.faults["crc"] == injected and all(300 <= f <= 1600 and 300 <= r <= 1600 for f, r in cmds)
+
+
+def test_cycle_clock_ignores_stale_and_duplicated_axle_frames() -> None:
+    """A stale or duplicated (valid-CRC) PLANT_AccelAxle must not move the ECU's time ahead;
+    a real restart (counter back to 0 and counting on) still does."""
+    from ecu.drive import CycleClock
+
+    c = CycleClock(1)
+    seq = [1138, 1139, 1140, 1141, 1130, 1142, 1143, 1143, 1144, 1120, 1145]
+    ts = [c.t_ns(k) for k in seq]
+    # the plant's own frames keep their spacing of one cycle; copies take the current time
+    assert ts == [0, 1, 2, 3, 4, 4, 5, 5, 6, 7, 7] and c.restarts == 0 and c.stale == 3
+    assert [c.t_ns(k) for k in (0, 1, 2)] == [8, 9, 10] and c.restarts == 1  # restarted plant

@@ -19,7 +19,8 @@ checked (:mod:`tools.fuzz_report`):
   directly over the first second of the run's own frames: counted, and the commands stay
   identical to the run without them.
 
-Writes ``OUT/fuzz.json`` and ``OUT/fuzz.md`` beside the run's files; prints the figures.
+Writes ``OUT/fuzz.json`` and ``OUT/fuzz.md`` beside the run's files (the run's own report in
+``OUT/run_report.txt``); prints the figures.
 Exit code 0 when every check passes, 1 otherwise.
 """
 
@@ -59,6 +60,8 @@ def _run_args(args, out, port: int, duration_s: float) -> argparse.Namespace:
 
 
 def run(args: argparse.Namespace) -> int:
+    import contextlib
+    import io
     import json
     import signal
     import time
@@ -70,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("fuzz.json", "fuzz.md", "injector.json", "fuzz-hub.port", "fuzz-hub.json"):
+    for stale in ("fuzz.json", "fuzz.md", "injector.json", "fuzz-hub.port", "fuzz-hub.json", "run_report.txt"):
         (out / stale).unlink(missing_ok=True)
     episodes = default_schedule(quick=args.quick)
     # the burst's simulated length depends on the machine; leave time for it and a recovery
@@ -94,7 +97,14 @@ def run(args: argparse.Namespace) -> int:
         sup.wait_ready(inj, args.startup_timeout_s)
         if progress:
             progress(f"fuzz: hub on 127.0.0.1:{port}, injector ready, {len(episodes)} episodes; starting the run")
-        rc_run = run_cmd.run(_run_args(args, out, port, duration_s))
+        # the run's own report goes to a file: its "differ from sent" line cannot know the
+        # injector's frames; the fuzz report below accounts for all three senders
+        buf = io.StringIO()
+        try:
+            with contextlib.redirect_stdout(buf):
+                rc_run = run_cmd.run(_run_args(args, out, port, duration_s))
+        finally:
+            (out / "run_report.txt").write_text(buf.getvalue(), encoding="utf-8")
         inj.signal_group(signal.SIGTERM)
         sup.wait_exit(inj, timeout_s=10.0)
         sup.stop(hub, timeout_s=5.0)
@@ -237,6 +247,10 @@ def report_markdown(rep: dict) -> str:
              f"{rep.get('commands', {}).get('count', 'n/a')} (range [{rep.get('commands', {}).get('i_min_ma')}, "
              f"{rep.get('commands', {}).get('i_max_ma')}] mA, seen {rep.get('commands', {}).get('min_ma')}.."
              f"{rep.get('commands', {}).get('max_ma')} mA)",
+             f"commands per plant cycle: up to {rep.get('commands', {}).get('max_commands_per_plant_cycle')} "
+             f"({rep.get('commands', {}).get('count')} commands in "
+             f"{rep.get('commands', {}).get('plant_cycles_with_commands')} cycles; the ECU app runs a cycle "
+             "for every axle frame of the right length, corrupt copies included)",
              f"deadlines: flag {dl['flag_s'] * 1e3:.0f} ms, failsafe {dl['failsafe_s'] * 1e3:.0f} ms, "
              f"recovery {dl['recovery_s'] * 1e3:.0f} ms", "",
              "| fault | frames injected | counter | count (delta) | all counter changes | detected after [ms] | "
