@@ -182,6 +182,9 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
                                   write_plots)
 
     plant, ecu, logger, trace = load_run_files(out)
+    if plant is None and interrupted:
+        print("cdc-sil run: interrupted before the plant ran; nothing to report", file=sys.stderr)
+        return 130
     if plant is None:
         raise CliError(f"the plant wrote no stats ({sup.describe('plant')}); see {out / 'logs'}")
     params = vehicle_params_for(sc)
