@@ -185,6 +185,7 @@ class PlantApp:
             self.fixed_current_a if self.fixed_current_a is not None else self.default_current_a)
         self._last_cmd_cycle = -1
         self._in_timeout = False
+        self._started = False  # step() has begun cycle 0
         self._e2e.reset()
         self.counters = _Counters()
         self.events: list[dict] = []
@@ -343,16 +344,15 @@ class PlantApp:
         ``t_ns`` must be the next cycle's start (``cycle * cycle_ns``); ``received_frames`` are
         the frames that arrived during the previous cycle (ignored at t = 0).
         """
-        if self._k > 0 or self._started:
+        expect = (self._k + 1) * self.cycle_ns if self._started else self._k * self.cycle_ns
+        if t_ns != expect:
+            raise ParameterError(f"t_ns must be the next cycle's start {expect}, got {t_ns!r}")
+        if self._started:
             self.end_cycle(received_frames)
-        if t_ns != self.t_ns:
-            raise ParameterError(f"t_ns must be the next cycle's start {self.t_ns}, got {t_ns!r}")
         self._started = True
         out = self.begin_cycle()
         self.integrate()
         return out
-
-    _started = False
 
     # -- frames out ------------------------------------------------------------------------
     def _build_frames(self, k: int, s) -> list[Frame]:

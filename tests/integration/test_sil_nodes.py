@@ -273,6 +273,10 @@ def test_step_equals_split_cycle_and_reset_reproduces() -> None:
     assert out_a == out_b
     b.reset()
     assert b.begin_cycle() == out_b[0]
+    a.reset()
+    assert a.step(0, []) == out_a[0]
+    with pytest.raises(ValueError, match="next cycle"):
+        a.step(0, [])
 
 
 def test_sensor_frames_match_the_sensors_module() -> None:
