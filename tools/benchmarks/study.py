@@ -5,7 +5,8 @@ Tables 5 and 6 together = the 15 plant variants (3 masses x 0/+-20/+-40 % tyre) 
 plant run each serving both sensors and both noise levels (the noise is added after the
 simulation), then 2 sensors x 2 sigmas classifier runs per plant run. The run goes through
 the same sweep engine as ``study table5/table6`` (local processes by default, ``--scheduler``
-for Dask); each chunk reports its own time split, summed here. The road is set by the body
+for Dask) in two stages: the plant in one vectorised batch, then the classifier runs spread over
+the workers; each stage reports its busy time per phase. The road is set by the body
 sensor's 360 m window (the axle classifier stops after its own first full window).
 
 Also measured, in this process: the plant batch's cost per step against the batch size
@@ -71,30 +72,30 @@ def run(args: argparse.Namespace) -> int:
     opts = options_from_args(args)
     spec = RobustnessSpec(sensors=("axle", "body"), seeds=args.seeds)
     load0 = os.getloadavg()
-    timings: list[dict] = []
+    timings: dict = {}
     t0 = time.perf_counter()
     results = run_robustness(spec, opts, timings=timings)
     wall = time.perf_counter() - t0
     load1 = os.getloadavg()
     n_variants = len(signed_vehicles())
     plant_runs = n_variants * spec.seeds
-    clf_runs = sum(t["classifier_runs"] for t in timings)
-    busy = {k: sum(t[k] for t in timings) for k in ("plant_s", "sensor_s", "classifier_s")}
+    clf_runs = int(timings["classifier_runs"])
+    busy = {k: timings[k] for k in ("plant_s", "sensor_s", "classifier_s")}
     busy_total = sum(busy.values())
-    cycles = sum(t["classifier_cycles"] for t in timings)
+    cycles = int(timings["classifier_cycles"])
     scores = {s: score(summarise(results, s)) for s in spec.sensors}
     engine = f"Dask at {opts.scheduler}" if opts.scheduler else f"{opts.resolved_jobs()} local process(es)"
     fig = {
         "wall_time_s": wall, "target_wall_s": TARGET_WALL_S, "met": wall < TARGET_WALL_S,
-        "engine": engine, "chunks": len(timings), "seeds": spec.seeds,
+        "engine": engine, "seeds": spec.seeds,
         "paper_cases": PAPER_CASES, "paper_cases_per_s": PAPER_CASES / wall,
         "plant_runs": plant_runs, "plant_runs_per_s": plant_runs / wall,
         "classifier_runs": clf_runs, "classifier_runs_per_s": clf_runs / wall,
         "road_m": spec.settle_m + spec.road_m(),
         "busy_s": busy, "busy_share": {k: v / busy_total for k, v in busy.items()} if busy_total else {},
         "classifier_us_per_cycle": busy["classifier_s"] / cycles * 1e6 if cycles else None,
-        "plant_us_per_step_per_chunk": [t["plant_s"] / t["plant_steps"] * 1e6 for t in timings],
-        "plant_cases_per_chunk": [t["plant_cases"] for t in timings],
+        "plant_us_per_step": timings["plant_s"] / timings["plant_steps"] * 1e6,
+        "plant_batch_cases": int(timings["plant_cases"]),
         "cases_correct": {s: f"{sc.cases_correct}/{sc.cases_total}" for s, sc in scores.items()},
         "load_average_before_after": [round(load0[0], 2), round(load1[0], 2)], "cores": os.cpu_count(),
     }
@@ -109,10 +110,9 @@ def run(args: argparse.Namespace) -> int:
           f"classifier runs/s {fig['classifier_runs_per_s']:.1f}")
     print(f"  busy time by phase   plant {busy['plant_s']:.1f} s ({fig['busy_share'].get('plant_s', 0):.0%}), "
           f"sensor model {busy['sensor_s']:.1f} s ({fig['busy_share'].get('sensor_s', 0):.0%}), "
-          f"classifier {busy['classifier_s']:.1f} s ({fig['busy_share'].get('classifier_s', 0):.0%}) "
-          f"over {len(timings)} chunk(s)")
-    print(f"  plant per RK4 step   " + ", ".join(f"{u:.0f} us ({n} cases)" for u, n in
-                                                zip(fig["plant_us_per_step_per_chunk"], fig["plant_cases_per_chunk"])))
+          f"classifier {busy['classifier_s']:.1f} s ({fig['busy_share'].get('classifier_s', 0):.0%})")
+    print(f"  plant per RK4 step   {fig['plant_us_per_step']:.0f} us for the batch of {fig['plant_batch_cases']} "
+          f"cases (one batch, then the classifier runs spread over the workers)")
     if fig["classifier_us_per_cycle"] is not None:
         print(f"  classifier           {fig['classifier_us_per_cycle']:.1f} us per 2 ms cycle "
               f"({cycles} cycles)")

@@ -46,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tables-file", type=Path, default=None, metavar="FILE")
     parser.add_argument("--quick", action="store_true",
                         help="CI-sized run: 50 and 120 km/h, nominal and one reasonable variant, 1 seed, "
-                             "two class changes at 120 km/h")
+                             "two class changes at 120 km/h on the axle sensor")
     add_sweep_arguments(parser)
 
 
@@ -69,7 +69,7 @@ def spec_from_args(args: argparse.Namespace):
     if args.quick:
         return AccuracySpec(speeds_kmh=(50.0, 120.0), vehicles=((0.0, 0.0), (15.0, -20.0)), seeds=1,
                             transitions=((2, 4), (4, 2)), transition_speeds_kmh=(120.0,), transition_seeds=1,
-                            transition_tail_m=400.0, **common)
+                            transition_tail_m=400.0, transition_sensors=("axle",), **common)
     return AccuracySpec(speeds_kmh=speeds, vehicles=tuple(VEHICLE_SETS[args.vehicles]), seeds=args.seeds,
                         **common)
 

@@ -83,6 +83,12 @@ class AccuracySpec:
     transition_speeds_kmh: tuple[float, ...] = (50.0, 100.0)
     transition_seeds: int = 2
     transition_tail_m: float = 500.0
+    transition_sensors: tuple[str, ...] | None = None
+
+    @property
+    def change_sensors(self) -> tuple[str, ...]:
+        """Sensors scored on the changing roads (default: all of ``sensors``)."""
+        return self.transition_sensors or self.sensors
 
     def road_m(self, speed_kmh: float) -> float:
         """Scored road of a uniform run: the slowest sensor's first full window + extra hops."""
@@ -95,7 +101,7 @@ class AccuracySpec:
     def lead_m(self, speed_kmh: float) -> float:
         """First segment of a changing road: the slowest sensor's first full window + 2 hops."""
         need = max((window_geometry(s, speed_kmh).first_window_cycles + 2 * window_geometry(s, speed_kmh).hop_cycles)
-                   * CYCLE_S * speed_kmh / 3.6 for s in self.sensors)
+                   * CYCLE_S * speed_kmh / 3.6 for s in self.change_sensors)
         return math.ceil(need)
 
 
@@ -220,7 +226,7 @@ def run_transition_chunk(chunk: TransitionChunk) -> list[TransitionRecord]:
     start = int(round(spec.settle_m / v / CYCLE_S))
     out = []
     for i, ((a, b, s), r) in enumerate(zip(chunk.cases, runs)):
-        for sensor in spec.sensors:
+        for sensor in spec.change_sensors:
             geo = window_geometry(sensor, v_kmh)
             raw = sensor_raw(res, i, sensor, spec.sigma_mps2, r.noise_key, spec.root_seed, start_cycle=start)
             wins = classify_stream(raw, geo.speed_raw, sensor, tables_mode=spec.tables_mode,

@@ -132,50 +132,73 @@ def _runs(spec: RobustnessSpec, vehicles: Iterable[tuple[float, float]]) -> list
             for m, t in vehicles for s in range(spec.seeds)]
 
 
-def run_chunk_timed(chunk: Chunk) -> tuple[list[RunResult], dict[str, float]]:
-    """:func:`run_chunk` plus where its time went (plant, sensor model, classifier) [s]."""
+@dataclass(frozen=True)
+class SensorRun:
+    """Stage-2 work item: one (vehicle, seed, sensor, sigma) with its raw CAN integers."""
+
+    spec: RobustnessSpec
+    body_mass_pct: float
+    tyre_pct: float
+    seed: int
+    sensor: str
+    sigma_mps2: float
+    raw: object  # numpy int32 array, one sample per 2 ms cycle from the end of the run-in
+
+
+def simulate_chunk(chunk: Chunk) -> tuple[list[SensorRun], dict[str, float]]:
+    """Stage 1: the chunk's plant runs in one batch, measured by every sensor at every sigma."""
     import time
 
+    import numpy as np
+
     spec = chunk.spec
-    clock = time.perf_counter
-    t0 = clock()
+    t0 = time.perf_counter()
     runs = _runs(spec, chunk.vehicles)
     res = simulate_group(runs, spec.speed_kmh, spec.settle_m, spec.root_seed)
-    tm = {"plant_s": clock() - t0, "sensor_s": 0.0, "classifier_s": 0.0, "classifier_cycles": 0,
-          "classifier_runs": 0, "plant_cases": len(runs), "plant_steps": res.n_steps}
-    v = spec.speed_kmh / 3.6
-    start = int(round(spec.settle_m / v / 0.002))
-    out = []
+    t1 = time.perf_counter()
+    start = int(round(spec.settle_m / (spec.speed_kmh / 3.6) / 0.002))
+    items = []
     for c, r in enumerate(runs):
-        seed = r.road_key[-1]
         for sensor in spec.sensors:
-            geo = window_geometry(sensor, spec.speed_kmh, spec.window_of(sensor))
             for sigma in spec.sigmas_mps2:
-                t1 = clock()
                 raw = sensor_raw(res, c, sensor, sigma, r.noise_key, spec.root_seed, start_cycle=start)
-                t2 = clock()
-                wins = classify_stream(raw, geo.speed_raw, sensor, window_m=spec.window_of(sensor),
-                                       tables_mode=spec.tables_mode, tables_path=spec.tables_path,
-                                       float_ref=spec.float_ref, stop_at_segments=geo.k_target)
-                tm["sensor_s"] += t2 - t1
-                tm["classifier_s"] += clock() - t2
-                tm["classifier_runs"] += 1
-                tm["classifier_cycles"] += wins[-1].cycle + 1 if wins else len(raw)
-                full = [w for w in wins if w.n_segments >= geo.k_target]
-                if full:
-                    w = full[0]
-                    out.append(RunResult(sensor, r.body_mass_pct, r.tyre_pct, sigma, seed, True, w.raw_level,
-                                         w.error, w.log_gd, w.n_segments, w.first_pass_level,
-                                         (w.cycle + 1) * 0.002 * v))
-                else:
-                    out.append(RunResult(sensor, r.body_mass_pct, r.tyre_pct, sigma, seed, False, 15,
-                                         math.nan, math.nan, 0, 15, math.nan))
-    return out, tm
+                items.append(SensorRun(spec, r.body_mass_pct, r.tyre_pct, r.road_key[-1], sensor, sigma,
+                                       raw.astype(np.int32)))
+    return items, {"plant_s": t1 - t0, "sensor_s": time.perf_counter() - t1, "plant_cases": len(runs),
+                   "plant_steps": res.n_steps}
+
+
+def classify_items(items: Sequence[SensorRun]) -> tuple[list[RunResult], dict[str, float]]:
+    """Stage 2: the first full window of each item through the classifier."""
+    import time
+
+    t0 = time.perf_counter()
+    out, cycles = [], 0
+    for it in items:
+        spec = it.spec
+        v = spec.speed_kmh / 3.6
+        geo = window_geometry(it.sensor, spec.speed_kmh, spec.window_of(it.sensor))
+        wins = classify_stream(it.raw, geo.speed_raw, it.sensor, window_m=spec.window_of(it.sensor),
+                               tables_mode=spec.tables_mode, tables_path=spec.tables_path,
+                               float_ref=spec.float_ref, stop_at_segments=geo.k_target)
+        cycles += wins[-1].cycle + 1 if wins else len(it.raw)
+        full = [w for w in wins if w.n_segments >= geo.k_target]
+        if full:
+            w = full[0]
+            out.append(RunResult(it.sensor, it.body_mass_pct, it.tyre_pct, it.sigma_mps2, it.seed, True,
+                                 w.raw_level, w.error, w.log_gd, w.n_segments, w.first_pass_level,
+                                 (w.cycle + 1) * 0.002 * v))
+        else:
+            out.append(RunResult(it.sensor, it.body_mass_pct, it.tyre_pct, it.sigma_mps2, it.seed, False, 15,
+                                 math.nan, math.nan, 0, 15, math.nan))
+    return out, {"classifier_s": time.perf_counter() - t0, "classifier_runs": len(items),
+                 "classifier_cycles": cycles}
 
 
 def run_chunk(chunk: Chunk) -> list[RunResult]:
-    """Sweep worker: simulate the chunk's runs in one batch, classify every sensor and sigma."""
-    return run_chunk_timed(chunk)[0]
+    """Both stages of a chunk in this process (serial reference of :func:`run_robustness`)."""
+    items, _tm = simulate_chunk(chunk)
+    return classify_items(items)[0]
 
 
 def chunks_for(spec: RobustnessSpec, n_chunks: int) -> list[Chunk]:
@@ -186,21 +209,30 @@ def chunks_for(spec: RobustnessSpec, n_chunks: int) -> list[Chunk]:
     return [Chunk(spec, tuple(veh[i:i + size])) for i in range(0, len(veh), size)]
 
 
-def run_robustness(spec: RobustnessSpec, options=None, n_chunks: int | None = None,
-                   timings: list | None = None) -> list[RunResult]:
-    """All runs of the grid on the sweep engine; results in grid order.
+def run_robustness(spec: RobustnessSpec, options=None, plant_chunks: int = 1,
+                   timings: dict | None = None) -> list[RunResult]:
+    """All runs of the grid on the sweep engine, in two stages; results in grid order.
 
-    With a ``timings`` list, each chunk's time split (see :func:`run_chunk_timed`) is
-    appended to it.
+    Stage 1 simulates the plant in ``plant_chunks`` batches (default one: a batch's cost is
+    mostly numpy's per-step overhead, so 60 cases cost about what 30 do, and one batch of
+    all variants beats two batches on two cores); stage 2 spreads the classifier runs over
+    the workers. With a ``timings`` dict, the busy seconds per phase are added to it.
     """
     from tools.sweep import SweepOptions, run_cases
 
     opts = options or SweepOptions()
-    n = n_chunks or (opts.resolved_jobs() if opts.engine != "dask" else len(signed_vehicles()))
-    parts = run_cases(run_chunk_timed, chunks_for(spec, n), opts, label="robustness " + "+".join(spec.sensors))
+    label = "robustness " + "+".join(spec.sensors)
+    sims = run_cases(simulate_chunk, chunks_for(spec, plant_chunks), opts, label=label + " plant")
+    items = [it for part, _tm in sims for it in part]
+    n_work = opts.resolved_jobs() if opts.engine != "dask" else 16
+    size = max(1, -(-len(items) // (2 * n_work)))
+    groups = [items[i:i + size] for i in range(0, len(items), size)]
+    parts = run_cases(classify_items, groups, opts, label=label + " classifier")
     if timings is not None:
-        timings.extend(tm for _res, tm in parts)
-    return [r for res, _tm in parts for r in res]
+        for _part, tm in sims + parts:
+            for k, v in tm.items():
+                timings[k] = timings.get(k, 0) + v
+    return [r for part, _tm in parts for r in part]
 
 
 # --------------------------------------------------------------------------- summary
