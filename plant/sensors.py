@@ -5,8 +5,8 @@ The sensing points (PHYSICS.md section 1, y positive up, small pitch angles):
 ========== =========================== ==============================
 name       acceleration                 CAN signal (LSB, int16)
 ========== =========================== ==============================
-FRONT_AXLE ``y1''``                     AccAxleFront (2^-8 m/s^2)
-REAR_AXLE  ``y2''``                     AccAxleRear (2^-8 m/s^2)
+FRONT_AXLE ``y1''``                     AccAxleFront (2^-6 m/s^2)
+REAR_AXLE  ``y2''``                     AccAxleRear (2^-6 m/s^2)
 BODY_FRONT ``y3'' + L1*th''``           AccBodyFront (2^-10 m/s^2)
 BODY_REAR  ``y3'' - L2*th''``           AccBodyRear (2^-10 m/s^2)
 BODY_COM   ``y3''``                     AccBodyCoM (2^-10 m/s^2)
@@ -30,14 +30,15 @@ import numpy as np
 
 from plant.errors import ParameterError
 
-#: LSB of the axle accelerations on CAN (AccAxleFront/Rear, q7_8), m/s^2.
-AXLE_LSB_MPS2 = 2.0**-8
+#: LSB of the axle accelerations on CAN (AccAxleFront/Rear, q9_6), m/s^2. Q9.6 rather than
+#: Q7.8: rough roads (ISO class F) drive the wheels beyond +-128 m/s^2.
+AXLE_LSB_MPS2 = 2.0**-6
 #: LSB of the body accelerations on CAN (AccBodyFront/Rear/CoM, q5_10), m/s^2.
 BODY_LSB_MPS2 = 2.0**-10
 #: Largest int16 magnitude used; symmetric so that -32768 never appears and a sign flip of
 #: any sample still fits.
 _INT16_MAX = 2**15 - 1
-#: Axle saturation: +-32767 LSB = +-127.996 m/s^2 (the "+-128" of the int16 signal).
+#: Axle saturation: +-32767 LSB = +-511.984 m/s^2 (the "+-512" of the int16 signal, +-52 g).
 AXLE_SATURATION_MPS2 = _INT16_MAX * AXLE_LSB_MPS2
 #: Body saturation: +-32767 LSB = +-31.999 m/s^2 (the "+-32" of the int16 signal).
 BODY_SATURATION_MPS2 = _INT16_MAX * BODY_LSB_MPS2
@@ -126,7 +127,7 @@ class SensorConfig:
 
 
 def axle_config(sigma_mps2: float = 0.0, bias_mps2: float = 0.0) -> SensorConfig:
-    """Axle accelerometer with the CAN signal's LSB 2^-8 m/s^2 and int16 saturation."""
+    """Axle accelerometer with the CAN signal's LSB 2^-6 m/s^2 and int16 saturation."""
     return SensorConfig(sigma_mps2=sigma_mps2, bias_mps2=bias_mps2, lsb_mps2=AXLE_LSB_MPS2,
                         saturation_mps2=AXLE_SATURATION_MPS2)
 

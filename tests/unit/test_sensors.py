@@ -10,9 +10,11 @@ from hypothesis import strategies as st
 from plant.errors import ParameterError
 from plant.sensors import (
     AXLE_LSB_MPS2,
+    AXLE_SATURATION_MPS2,
     BODY_LSB_MPS2,
     SensorConfig,
     SensorName,
+    axle_config,
     default_sensor_configs,
     measure,
     measure_all,
@@ -90,13 +92,21 @@ def test_quantisation_rounds_half_away_from_zero():
 
 def test_saturation_at_int16_of_the_can_signals():
     configs = default_sensor_configs()
-    big = np.array([-1000.0, 1000.0])
+    big = np.array([-1000.0, 1000.0])  # beyond both ranges (axle +-512, body +-32 m/s^2)
     axle = measure(big, configs[SensorName.FRONT_AXLE], None)
     body = measure(big, configs[SensorName.BODY_COM], None)
     np.testing.assert_array_equal(raw_counts(axle, configs[SensorName.FRONT_AXLE]), [-32767, 32767])
     np.testing.assert_array_equal(raw_counts(body, configs[SensorName.BODY_COM]), [-32767, 32767])
-    assert axle[1] == pytest.approx(128.0, abs=AXLE_LSB_MPS2)
+    assert axle[1] == pytest.approx(512.0, abs=AXLE_LSB_MPS2)
     assert body[1] == pytest.approx(32.0, abs=BODY_LSB_MPS2)
+
+
+def test_axle_range_holds_a_rough_road_unclipped():
+    # 300 m/s^2 (a class F peak at the wheel) passes the axle channel within half an LSB;
+    # the +-128 m/s^2 of the former Q7.8 signal would have clipped it
+    axle = measure(np.array([-300.0, 300.0]), axle_config(), None)
+    np.testing.assert_allclose(axle, [-300.0, 300.0], atol=AXLE_LSB_MPS2 / 2)
+    assert AXLE_SATURATION_MPS2 == 32767 * 2.0**-6
 
 
 def test_saturation_without_lsb_clips_symmetrically():
@@ -108,7 +118,7 @@ def test_default_configs_match_can_matrix():
     configs = default_sensor_configs(sigma_mps2=0.05)
     assert set(configs) == set(SensorName)
     for name in (SensorName.FRONT_AXLE, SensorName.REAR_AXLE):
-        assert configs[name].lsb_mps2 == 2.0**-8 == AXLE_LSB_MPS2
+        assert configs[name].lsb_mps2 == 2.0**-6 == AXLE_LSB_MPS2
     for name in (SensorName.BODY_FRONT, SensorName.BODY_REAR, SensorName.BODY_COM):
         assert configs[name].lsb_mps2 == 2.0**-10 == BODY_LSB_MPS2
     assert all(c.sigma_mps2 == 0.05 for c in configs.values())
