@@ -144,10 +144,16 @@ class EcuApp:
         # as a hardware acceptance filter would.
         self._ignored_ids = {c[n].frame_id for n in (dbc.MSG_DAMPER_CMD, dbc.MSG_ECU_STATUS,
                                                       dbc.MSG_FAULT_COUNTERS, dbc.MSG_TRUTH)}
-        self._acc_axle_lim = int(config.acc_axle_limit_mps2 * 256)
-        self._acc_body_lim = int(config.acc_body_limit_mps2 * 1024)
-        self._speed_lim = int(config.speed_max_mps * 256)
+        # plausibility limits as raw integers, scaled by the DBC factors (axle Q9.6, body Q5.10,
+        # speed uq8_8), so a change of a signal's scaling cannot leave a stale limit behind
+        self._acc_axle_lim = self._raw_limit(dbc.MSG_ACCEL_AXLE, "AccAxleFront", config.acc_axle_limit_mps2)
+        self._acc_body_lim = self._raw_limit(dbc.MSG_ACCEL_BODY, "AccBodyCoM", config.acc_body_limit_mps2)
+        self._speed_lim = self._raw_limit(dbc.MSG_VEHICLE_SPEED, "VehicleSpeed", config.speed_max_mps)
         self.reset()
+
+    def _raw_limit(self, message: str, signal: str, limit_phys: float) -> int:
+        """A physical plausibility limit in raw counts of ``message.signal`` (truncated)."""
+        return int(limit_phys / self.db.get_message_by_name(message).get_signal_by_name(signal).scale)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:

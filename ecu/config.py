@@ -103,7 +103,11 @@ class EcuConfig:
         Largest E2E counter increment still accepted as "some frames lost" (1 = none lost).
     acc_axle_limit_mps2, acc_body_limit_mps2 : float
         Plausibility limits of the axle and body accelerations [m/s^2]; larger magnitudes
-        (including a saturated int16) count as out of range and invalidate the cycle.
+        (including a saturated int16) count as out of range and invalidate the cycle. The
+        axle signal is Q9.6 (+-512 m/s^2; ISO class F drives the wheels past 128 m/s^2); the
+        axle default 490 m/s^2 is the +-50 g full scale of a wheel-carrier accelerometer, so
+        the rail (+-511.98) and anything a real sensor cannot report are rejected. The body
+        signal is Q5.10 (+-32 m/s^2).
     speed_max_mps : float
         Plausibility limit of the vehicle speed [m/s]; faster counts as out of range.
     classifier_sensor : str
@@ -136,7 +140,7 @@ class EcuConfig:
     speed_timeout_ns: int = 200_000_000
     status_period_ns: int = 100_000_000
     max_counter_jump: int = 3
-    acc_axle_limit_mps2: float = 120.0
+    acc_axle_limit_mps2: float = 490.0
     acc_body_limit_mps2: float = 30.0
     speed_max_mps: float = 90.0
     classifier_sensor: str = "axle"
@@ -198,7 +202,7 @@ class EcuConfig:
             _need(self.cycle_ns <= getattr(self, name) <= 60_000_000_000, name,
                   f"in [cycle_ns={self.cycle_ns}, 6e10] ns", getattr(self, name))
         _need(1 <= self.max_counter_jump <= 14, "max_counter_jump", "in [1, 14]", self.max_counter_jump)
-        _need(0.0 < self.acc_axle_limit_mps2 <= 128.0, "acc_axle_limit_mps2", "in (0, 128] m/s^2",
+        _need(0.0 < self.acc_axle_limit_mps2 <= 512.0, "acc_axle_limit_mps2", "in (0, 512] m/s^2",
               self.acc_axle_limit_mps2)
         _need(0.0 < self.acc_body_limit_mps2 <= 32.0, "acc_body_limit_mps2", "in (0, 32] m/s^2",
               self.acc_body_limit_mps2)

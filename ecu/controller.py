@@ -81,11 +81,11 @@ def slew_limit_ma(target_ma: int, prev_ma: int, slew_ma: int) -> int:
 class SensorSampleQ(NamedTuple):
     """One control cycle's accelerations as CAN raw integers (positive up).
 
-    ``acc_axle_*_q7_8``: LSB 2^-8 m/s^2; ``acc_body_*_q5_10``: LSB 2^-10 m/s^2 (above the axles).
+    ``acc_axle_*_q9_6``: LSB 2^-6 m/s^2; ``acc_body_*_q5_10``: LSB 2^-10 m/s^2 (above the axles).
     """
 
-    acc_axle_front_q7_8: int
-    acc_axle_rear_q7_8: int
+    acc_axle_front_q9_6: int
+    acc_axle_rear_q9_6: int
     acc_body_front_q5_10: int
     acc_body_rear_q5_10: int
 

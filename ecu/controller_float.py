@@ -15,9 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ecu.config import N_LEVELS, EcuConfig
+from ecu.velocity_q31 import AXLE_FRAC_BITS, BODY_FRAC_BITS
 
-AXLE_LSB_MPS2 = 2.0 ** -8
-BODY_LSB_MPS2 = 2.0 ** -10
+#: LSBs of the CAN raw accelerations [m/s^2]: axle Q9.6 (2^-6), body Q5.10 (2^-10).
+AXLE_LSB_MPS2 = 2.0 ** -AXLE_FRAC_BITS
+BODY_LSB_MPS2 = 2.0 ** -BODY_FRAC_BITS
 
 
 @dataclass(frozen=True)
@@ -116,10 +118,10 @@ class HybridControllerFloat:
             return self._beta
         return self._beta if c.hold_beta_on_unknown else c.beta_unknown
 
-    def step_raw(self, acc_axle_front_q7_8: int, acc_axle_rear_q7_8: int,
+    def step_raw(self, acc_axle_front_q9_6: int, acc_axle_rear_q9_6: int,
                  acc_body_front_q5_10: int, acc_body_rear_q5_10: int, level: int) -> tuple[int, int]:
         """One cycle from the CAN raw integers; returns the commanded currents [mA]."""
-        v = self.estimator.step(acc_axle_front_q7_8 * AXLE_LSB_MPS2, acc_axle_rear_q7_8 * AXLE_LSB_MPS2,
+        v = self.estimator.step(acc_axle_front_q9_6 * AXLE_LSB_MPS2, acc_axle_rear_q9_6 * AXLE_LSB_MPS2,
                                 acc_body_front_q5_10 * BODY_LSB_MPS2, acc_body_rear_q5_10 * BODY_LSB_MPS2)
         return self.command(v, self.beta(level))
 

@@ -15,11 +15,13 @@ mode (1 Hz) the pair leads the true velocity by ~14 degrees at the defaults (0.2
 
 Number formats (all state is int32, all products are formed in int64, as in C):
 
-- accelerations in: the CAN raw integers, axle LSB 2^-8 m/s^2 (Q7.8), body LSB 2^-10 m/s^2
-  (Q5.10), int16;
-- DC-blocker state and output: the input LSB times 2^-15 (axle Q7.23, body Q5.25), int32;
+- accelerations in: the CAN raw integers, axle LSB 2^-6 m/s^2 (Q9.6, +-512 m/s^2), body LSB
+  2^-10 m/s^2 (Q5.10), int16;
+- DC-blocker state and output: the input LSB times 2^-15 (axle Q9.21, body Q5.25), int32
+  (the axle state must hold +-512 m/s^2; its rounding to 2^-21 m/s^2 costs ~3e-6 m/s against
+  the float reference, tests/unit/test_velocity_q31.py);
 - velocities out: Q7.24 m/s (LSB 2^-24 m/s = 6.0e-8 m/s, range +-128 m/s), int32;
-- coefficients ``a``, ``alpha`` and the input gain ``dt * 2^(24 - f - 15)`` (f = 8 or 10)
+- coefficients ``a``, ``alpha`` and the input gain ``dt * 2^(24 - f - 15)`` (f = 6 or 10)
   are Q31 (unsigned fractions < 1 held in int32).
 """
 
@@ -35,7 +37,7 @@ VEL_FRAC_BITS = 24
 #: Extra fractional bits of the DC-blocker state over the input LSB.
 DC_EXTRA_BITS = 15
 #: Fractional bits of the CAN raw accelerations.
-AXLE_FRAC_BITS = 8
+AXLE_FRAC_BITS = 6
 BODY_FRAC_BITS = 10
 #: Channel order of :class:`VelocityEstimatorQ31`.
 CHANNELS = ("body_front", "body_rear", "wheel_front", "wheel_rear")
@@ -56,8 +58,9 @@ def dc_block_coefficient_q31(corner_hz: float, cycle_s: float) -> int:
 def input_gain_q31(cycle_s: float, acc_frac_bits: int) -> int:
     """Gain from the DC-blocker output (input LSB * 2^-15) to Q7.24 m/s per cycle, in Q31.
 
-    ``gain = cycle_s * 2^(24 - acc_frac_bits - 15)``: 0.004 for the axle (Q7.8) and 0.001
-    for the body (Q5.10) at 2 ms, held as ``round(gain * 2^31)``.
+    ``gain = cycle_s * 2^(24 - acc_frac_bits - 15)``: 0.016 for the axle (Q9.6) and 0.001
+    for the body (Q5.10) at 2 ms, held as ``round(gain * 2^31)`` (relative rounding error
+    1e-8 for the axle, 2e-7 for the body).
     """
     gain = cycle_s * 2.0 ** (VEL_FRAC_BITS - acc_frac_bits - DC_EXTRA_BITS)
     out = int(math.floor(gain * (1 << 31) + 0.5))
@@ -86,7 +89,8 @@ def leaky_integrator_step_q7_24(v_q7_24: int, h_q: int, a_q31: int, gain_q31: in
     """One leaky-integrator step: ``v' = a*v + gain*h`` in Q7.24 m/s.
 
     Scaling: both products are int64 with 62 fractional-plus-integer bits at most
-    (``a_q31 * v`` < 2^62, ``gain_q31 * h`` < 2^54), summed in int64 (no overflow),
+    (``a_q31 * v`` < 2^62, ``gain_q31 * h`` < 2^57: gain < 2^26 for the Q9.6 axle at 2 ms,
+    |h| <= 2^31), summed in int64 (no overflow),
     rounded half up once (add 2^30, arithmetic shift by 31) and saturated to int32
     (+-128 m/s; reached only with a pathological input).
     """
@@ -104,7 +108,7 @@ class VelocityCoefficientsQ31:
     alpha_q31 : int
         DC-blocker coefficient (0: off).
     gain_axle_q31, gain_body_q31 : int
-        Input gains for the Q7.8 axle and the Q5.10 body accelerations.
+        Input gains for the Q9.6 axle and the Q5.10 body accelerations.
     """
 
     a_q31: int
@@ -161,19 +165,19 @@ class VelocityEstimatorQ31:
         self._dc = [0, 0, 0, 0]
         self._seeded = False
 
-    def step(self, acc_axle_front_q7_8: int, acc_axle_rear_q7_8: int,
+    def step(self, acc_axle_front_q9_6: int, acc_axle_rear_q9_6: int,
              acc_body_front_q5_10: int, acc_body_rear_q5_10: int) -> CornerVelocitiesQ7_24:
         """Advance one control cycle with the raw CAN accelerations; return the estimates.
 
         Parameters
         ----------
-        acc_axle_front_q7_8, acc_axle_rear_q7_8 : int
-            Axle accelerations, raw int16, LSB 2^-8 m/s^2.
+        acc_axle_front_q9_6, acc_axle_rear_q9_6 : int
+            Axle accelerations, raw int16, LSB 2^-6 m/s^2.
         acc_body_front_q5_10, acc_body_rear_q5_10 : int
             Body accelerations above the axles, raw int16, LSB 2^-10 m/s^2.
         """
         c = self.coeffs
-        xs = (acc_body_front_q5_10, acc_body_rear_q5_10, acc_axle_front_q7_8, acc_axle_rear_q7_8)
+        xs = (acc_body_front_q5_10, acc_body_rear_q5_10, acc_axle_front_q9_6, acc_axle_rear_q9_6)
         gains = (c.gain_body_q31, c.gain_body_q31, c.gain_axle_q31, c.gain_axle_q31)
         if not self._seeded and c.alpha_q31:
             self._dc = [x << DC_EXTRA_BITS for x in xs]

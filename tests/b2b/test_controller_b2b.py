@@ -18,13 +18,15 @@ from ecu.controller import HybridControllerQ, SensorSampleQ
 from ecu.controller_float import HybridControllerFloat
 from plant.params import NOMINAL
 from plant.road import RoadSegment, temporal_road_inputs
-from plant.sensors import axle_config, body_config, measure
+from plant.sensors import axle_config, body_config, measure, raw_counts
 from plant.simulate import HalfCarPlant
 
 #: currents: integer ECU vs float reference rounded to mA (the command's LSB)
 CURRENT_TOL_LSB = 1
-#: velocity estimates: Q7.24 rounding accumulated by the leak (~4e-6 m/s)
-VELOCITY_TOL_MPS = 64 * 2.0 ** -24
+#: velocity estimates: Q7.24 rounding accumulated by the leak (~4e-6 m/s) plus, on the wheel
+#: channels, the rounding of the Q9.21 DC-blocker state of the Q9.6 axle input (~3e-6 m/s
+#: over these 4 s runs; tests/unit/test_velocity_q31.py VEL_B2B_MAX_LSB_AXLE)
+VELOCITY_TOL_MPS = 256 * 2.0 ** -24
 PLANT_DT_S = 1e-3
 DURATION_S = 4.0
 SPEED_MPS = 50.0 / 3.6
@@ -45,8 +47,8 @@ def _closed_loop(level: int, speed_mps: float, seed: int, cfg: EcuConfig):
         if k % 2 == 0:
             m = measure(np.array([s.acc_y1_mps2, s.acc_y2_mps2]), ax, rng)
             mb = measure(np.array([s.acc_body_front_mps2, s.acc_body_rear_mps2]), bd, rng)
-            raw = SensorSampleQ(int(round(m[0] * 256)), int(round(m[1] * 256)),
-                                int(round(mb[0] * 1024)), int(round(mb[1] * 1024)))
+            ra, rb = raw_counts(m, ax), raw_counts(mb, bd)  # Q9.6 axle, Q5.10 body integers
+            raw = SensorSampleQ(int(ra[0]), int(ra[1]), int(rb[0]), int(rb[1]))
             o = ctrl_q.step(k * 1_000_000, raw, level)
             fi = ctrl_f.step_raw(*raw, level)
             d_i.append((o.i_front_ma - fi[0], o.i_rear_ma - fi[1]))

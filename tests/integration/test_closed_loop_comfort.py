@@ -25,7 +25,7 @@ from plant.params import NOMINAL
 from plant.reference_control import HybridController, PassiveController
 from plant.road import RoadSegment, temporal_road_inputs
 from plant.scenario import PlantSettings
-from plant.sensors import axle_config, body_config, measure
+from plant.sensors import axle_config, body_config, measure, raw_counts
 from plant.simulate import HalfCarPlant
 
 SPEED_MPS = 50.0 / 3.6
@@ -92,8 +92,8 @@ def run_ecu_closed_loop(cfg: EcuConfig, q1: np.ndarray, q2: np.ndarray, seed: in
         if k % steps_per_cycle == 0:
             m = measure(np.array([s.acc_y1_mps2, s.acc_y2_mps2]), ax, rng)
             mb = measure(np.array([s.acc_body_front_mps2, s.acc_body_rear_mps2]), bd, rng)
-            raw = SensorSampleQ(int(round(m[0] * 256)), int(round(m[1] * 256)),
-                                int(round(mb[0] * 1024)), int(round(mb[1] * 1024)))
+            ra, rb = raw_counts(m, ax), raw_counts(mb, bd)  # Q9.6 axle, Q5.10 body integers
+            raw = SensorSampleQ(int(ra[0]), int(ra[1]), int(rb[0]), int(rb[1]))
             o = ctrl.step(k * 1_000_000, raw, level)
             pending.append((o.i_front_ma, o.i_rear_ma))
             cmd = pending.pop(0)

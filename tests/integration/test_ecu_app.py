@@ -160,6 +160,24 @@ def test_each_fault_kind_is_counted() -> None:
     assert fc[0]["OutOfRange"] == 1 and fc[0]["CounterErrors"] >= 1
 
 
+def test_axle_plausibility_limit_in_q9_6() -> None:
+    """AccAxle is Q9.6 (LSB 2^-6 m/s^2): 300 m/s^2, beyond the former +-128 m/s^2 signal, is a
+    valid rough-road sample; beyond acc_axle_limit_mps2 (490, the +-50 g of the sensor) is not."""
+    app, fake = _app()
+    plant = FakePlant()
+    _run(app, plant, 30)
+    lim = EcuConfig().acc_axle_limit_mps2
+    assert lim == 490.0
+    rough = int(300.0 * 64)
+    out = app.step(30 * CYCLE_NS, plant.cycle_frames(axle=(rough, -rough)))
+    assert app.faults["out_of_range"] == 0 and not _cmds(out)[0]["CmdStatus"] & dbc.CMD_STATUS_INPUTS_DEGRADED
+    assert fake.pushed[-1][0] == rough  # the classifier got it unchanged
+    app.step(31 * CYCLE_NS, plant.cycle_frames(axle=(int(lim * 64), 0)))  # at the limit: still valid
+    assert app.faults["out_of_range"] == 0
+    out = app.step(32 * CYCLE_NS, plant.cycle_frames(axle=(0, -int(lim * 64) - 1)))
+    assert app.faults["out_of_range"] == 1 and _cmds(out)[0]["CmdStatus"] & dbc.CMD_STATUS_INPUTS_DEGRADED
+
+
 def test_stale_body_frames_hold_then_failsafe_then_recover() -> None:
     app, _ = _app()
     plant = FakePlant()

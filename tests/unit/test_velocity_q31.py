@@ -10,14 +10,20 @@ from hypothesis import strategies as st
 
 from ecu.controller_float import AXLE_LSB_MPS2, BODY_LSB_MPS2, VelocityEstimatorFloat
 from ecu.fixed_point import INT32_MAX, INT32_MIN
-from ecu.velocity_q31 import (VelocityCoefficientsQ31, VelocityEstimatorQ31, dc_block_coefficient_q31,
-                              input_gain_q31, leak_coefficient_q31)
+from ecu.velocity_q31 import (AXLE_FRAC_BITS, VelocityCoefficientsQ31, VelocityEstimatorQ31,
+                              dc_block_coefficient_q31, input_gain_q31, leak_coefficient_q31)
 
 DT_S = 0.002
 VEL_LSB_MPS = 2.0 ** -24
 #: integer estimate vs float reference: rounding of one step is 0.5 LSB, the leak integrates
-#: it over ~1/(1-a) = 400 steps; 64 LSB (3.8e-6 m/s) bounds it with margin.
+#: it over ~1/(1-a) = 400 steps; 64 LSB (3.8e-6 m/s) bounds it with margin on the body channels.
 VEL_B2B_MAX_LSB = 64
+#: ... and on the wheel (axle) channels a second term: the DC-blocker state keeps 15 bits below
+#: the Q9.6 input LSB (Q9.21, LSB 2^-21 m/s^2, 4x coarser than with the former Q7.8 input; the
+#: int32 state must hold +-512 m/s^2), its rounding wanders by ~sqrt(1/(24 alpha)) = 8 state LSB
+#: and the leak integrates that (x 1/(2 pi f_c) = 0.8 s): ~50 LSB rms, ~125 max over 40 s.
+#: 256 LSB = 1.5e-5 m/s, still 300x below the 5 mm/s damper deadband.
+VEL_B2B_MAX_LSB_AXLE = 256
 
 
 def _coeffs(corner=0.2, dc=0.05):
@@ -28,8 +34,9 @@ def test_coefficients_match_their_definitions() -> None:
     assert leak_coefficient_q31(0.2, DT_S) == round(math.exp(-2 * math.pi * 0.2 * DT_S) * 2**31)
     assert dc_block_coefficient_q31(0.0, DT_S) == 0
     assert abs(dc_block_coefficient_q31(0.05, DT_S) / 2**31 - (1 - math.exp(-2 * math.pi * 0.05 * DT_S))) < 1e-9
-    # gain = dt * 2^(24 - f - 15): axle 0.004, body 0.001 at 2 ms
-    assert abs(input_gain_q31(DT_S, 8) / 2**31 - 0.004) < 1e-9
+    # gain = dt * 2^(24 - f - 15): axle (Q9.6) 0.016, body (Q5.10) 0.001 at 2 ms
+    assert AXLE_FRAC_BITS == 6 and AXLE_LSB_MPS2 == 2.0**-AXLE_FRAC_BITS
+    assert abs(input_gain_q31(DT_S, AXLE_FRAC_BITS) / 2**31 - 0.016) < 1e-9
     assert abs(input_gain_q31(DT_S, 10) / 2**31 - 0.001) < 1e-9
 
 
@@ -109,7 +116,7 @@ def test_full_scale_input_saturates_without_wrap() -> None:
     est = VelocityEstimatorQ31(_coeffs(corner=0.01, dc=0.0))
     for _ in range(200_000 // 50):
         v = est.step(32767, -32768, 0, 0)
-    # axle: 128 m/s^2 for 8 s through a 0.01 Hz leak goes past +-128 m/s: saturated, not wrapped
+    # axle: 512 m/s^2 for 8 s through a 0.01 Hz leak goes past +-128 m/s: saturated, not wrapped
     assert v.vw_front > 0 and v.vw_rear < 0
     for _ in range(3000):
         v = est.step(32767, -32768, 0, 0)
@@ -130,5 +137,6 @@ def test_integer_path_tracks_float_reference() -> None:
     vf = np.array([[getattr(r, k) for k in ("vb_front", "vb_rear", "vw_front", "vw_rear", "vd_front", "vd_rear")]
                    for r in (ref.step(ax[k, 0] * AXLE_LSB_MPS2, ax[k, 1] * AXLE_LSB_MPS2,
                                       bd[k, 0] * BODY_LSB_MPS2, bd[k, 1] * BODY_LSB_MPS2) for k in range(n))])
-    err_lsb = np.max(np.abs(vi * VEL_LSB_MPS - vf)) / VEL_LSB_MPS
-    assert err_lsb <= VEL_B2B_MAX_LSB, err_lsb
+    err_lsb = np.max(np.abs(vi * VEL_LSB_MPS - vf), axis=0) / VEL_LSB_MPS
+    assert np.all(err_lsb[:2] <= VEL_B2B_MAX_LSB), err_lsb        # body front/rear
+    assert np.all(err_lsb[2:] <= VEL_B2B_MAX_LSB_AXLE), err_lsb   # wheels and dampers
