@@ -344,7 +344,7 @@ def cycle_time_line(summary: dict) -> str | None:
     return (f"cycle p50/mean {pm(cyc)} us: round trip {pm(rt)} = ECU (frame in -> command out, app step "
             f"{pm(e.get('app_step', {}))}) {pm(react)} + hub and sockets {pm(hub)}; plant integrate "
             f"{pm(p.get('integrate_and_next_frames', {}))} (overlapped), send {pm(p.get('send', {}))}, "
-            f"end_cycle {pm(p.get('end_cycle', {}))}")
+            f"end_cycle {pm(p.get('end_cycle', {}))} (on one CPU a send also runs the receivers it wakes)")
 
 
 def load_run_files(out_dir: Path) -> tuple[dict | None, dict | None, dict | None, dict[str, np.ndarray]]:

@@ -47,10 +47,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rt-priority", type=int, metavar="PRIO",
                         help="plant and ECU under SCHED_FIFO at PRIO (1..99): low jitter in realtime mode "
                              "on a busy machine (needs CAP_SYS_NICE)")
-    parser.add_argument("--cpu", default="auto", metavar="auto|none|N",
-                        help="pin hub, plant and ECU to one CPU (auto: the idlest; the logger gets the others). "
-                             "Their round trip is strictly sequential, and a wake-up on the same CPU costs far "
-                             "less than one across CPUs (default auto)")
+    parser.add_argument("--cpu", default="auto", metavar="auto|split|none|N",
+                        help="CPU pinning. auto (default): hub, plant and ECU on the idlest CPU, the logger on "
+                             "the others (their round trip is strictly sequential and a wake-up on the same CPU "
+                             "costs far less than one across CPUs); N: that CPU; split: plant apart from hub and "
+                             "ECU; none: no pinning")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     add_bus_arguments(parser)
 
@@ -108,9 +109,9 @@ def run(args: argparse.Namespace) -> int:
     # replace autosar-e2e); the project root goes on PYTHONPATH instead (source checkouts)
     py = [sys.executable, "-P", "-m"]
     progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
-    rt_cpus, other_cpus = _cpu_plan(args.cpu)
-    if progress and rt_cpus:
-        progress(f"run: plant, ECU (and our hub) on CPU {sorted(rt_cpus)[0]}, logger on {sorted(other_cpus)}")
+    plan = _cpu_plan(args.cpu) or {}
+    if progress and plan:
+        progress("run: CPUs " + ", ".join(f"{k} {sorted(v)}" for k, v in plan.items()))
     t0 = time.perf_counter()
     sup = Supervisor(out / "logs", progress=progress)
     interrupted = False
@@ -119,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
             if own_hub:
                 hub = sup.start("hub", py + ["tools.hub", "--port", "0", "--port-file", str(out / "hub.port"),
                                              "--stats-file", str(out / "hub.json")], ready_file=out / "hub.port",
-                                cpus=rt_cpus)
+                                cpus=plan.get("hub"))
                 sup.wait_ready(hub, args.startup_timeout_s)
                 if args.rt_priority is not None:  # the hub is on the round trip too
                     from tools.nodeio import set_realtime_priority
@@ -135,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
             logger = sup.start("logger", py + ["tools.sil_logger", "--out", str(out / "bus.log"),
                                                "--stats-file", str(out / "logger.json"), "--nice", "10"]
                                + (["--lockstep"] if lockstep else []) + bus, ready_text="logger: ready",
-                               cpus=other_cpus)
+                               cpus=plan.get("logger"))
             ecu_cmd = py + ["ecu", "--mode", sc.mode, "--stats-file", str(out / "ecu.json")]
             if lockstep:
                 # the ECU is stopped on the plant's "finished" line; a plant-loss timeout well
@@ -146,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
             if args.tables:
                 ecu_cmd += ["--tables", args.tables]
             rt = ["--rt-priority", str(args.rt_priority)] if args.rt_priority is not None else []
-            ecu = sup.start("ecu", ecu_cmd + rt + bus, ready_text="ecu: ready", cpus=rt_cpus)
+            ecu = sup.start("ecu", ecu_cmd + rt + bus, ready_text="ecu: ready", cpus=plan.get("ecu"))
             sup.wait_ready(logger, args.startup_timeout_s)
             sup.wait_ready(ecu, args.startup_timeout_s)
             plant_cmd = py + ["plant", "--seed", str(sc.seed), "--mode", sc.mode, "--duration-s", repr(sc.duration_s),
@@ -156,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
             if args.lockstep_timeout_s is not None:
                 plant_cmd += ["--lockstep-timeout-s", repr(args.lockstep_timeout_s)]
             plant = sup.start("plant", plant_cmd + rt + bus, ready_text="plant: ready", relay_prefix="plant: ",
-                              cpus=rt_cpus)
+                              cpus=plan.get("plant"))
             sup.wait_ready(plant, args.startup_timeout_s)
             # the plant says "finished" after its last cycle, before writing its files: stop
             # the ECU then, before it would take the silence for a lost plant
@@ -211,32 +212,39 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     return 0 if summary["complete"] else 1
 
 
-def _cpu_plan(choice: str) -> tuple[set[int] | None, set[int] | None]:
-    """CPUs for (hub, plant, ECU) and for the logger; (None, None) leaves scheduling alone."""
+def _cpu_plan(choice: str) -> dict[str, set[int]] | None:
+    """CPUs per child (``hub``, ``ecu``, ``plant``, ``logger``); None leaves scheduling alone.
+
+    ``auto``/``N``: hub, ECU and plant on one CPU (the idlest, or N), the logger on the others.
+    ``split``: hub and ECU on one CPU, plant and logger on the others (the plant's integration
+    then runs beside the ECU's step, at the price of two cross-CPU wake-ups per cycle).
+    """
     import os
 
     from tools.errors import UsageError
     from tools.sil_processes import idlest_cpu
 
     if choice == "none":
-        return None, None
+        return None
     try:
         allowed = set(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
-        return None, None
-    if choice == "auto":
+        return None
+    if choice in ("auto", "split"):
         cpu = idlest_cpu()
         if cpu is None:
-            return None, None
+            return None
     else:
         try:
             cpu = int(choice)
         except ValueError:
-            raise UsageError(f"--cpu must be auto, none or a CPU number, got {choice!r}") from None
+            raise UsageError(f"--cpu must be auto, split, none or a CPU number, got {choice!r}") from None
         if cpu not in allowed:
             raise UsageError(f"--cpu {cpu} is not one of this process's CPUs {sorted(allowed)}")
-    others = allowed - {cpu}
-    return {cpu}, (others or {cpu})
+    others = (allowed - {cpu}) or {cpu}
+    if choice == "split":
+        return {"hub": {cpu}, "ecu": {cpu}, "plant": others, "logger": others}
+    return {"hub": {cpu}, "ecu": {cpu}, "plant": {cpu}, "logger": others}
 
 
 def _window_m(args) -> float:
