@@ -31,7 +31,7 @@ from plant.app import PlantApp
 from tools.nodeio import BusLink, StopFlag, Timings, frame_of, named_counts
 
 #: wall-clock wait for the command of a cycle in lockstep before it counts as missed [s]
-LOCKSTEP_TIMEOUT_S = 0.5
+LOCKSTEP_TIMEOUT_S = 1.0
 #: the first cycle may wait longer (the ECU's first step warms its caches) [s]
 FIRST_CYCLE_TIMEOUT_S = 5.0
 #: misses in a row after which the ECU counts as lost

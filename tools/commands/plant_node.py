@@ -27,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write per-cycle records (accelerations, deflections, currents) as .npz")
     parser.add_argument("--lockstep-timeout-s", type=float, default=None, metavar="S",
                         help="lockstep: wall-clock wait for a cycle's command before it is a deadline miss "
-                             "(default 0.5)")
+                             "(default 1.0)")
     parser.add_argument("--rt-priority", type=int, metavar="PRIO",
                         help="run under SCHED_FIFO at PRIO (1..99) for low cycle jitter (needs CAP_SYS_NICE)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")

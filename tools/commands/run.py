@@ -43,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--startup-timeout-s", type=float, default=60.0, metavar="S",
                         help="how long a process may take to join the bus (default 60)")
     parser.add_argument("--lockstep-timeout-s", type=float, metavar="S",
-                        help="plant: wall-clock wait per command before a deadline miss (default 0.5)")
+                        help="plant: wall-clock wait per command before a deadline miss (default 1.0)")
     parser.add_argument("--rt-priority", type=int, metavar="PRIO",
                         help="plant and ECU under SCHED_FIFO at PRIO (1..99): low jitter in realtime mode "
                              "on a busy machine (needs CAP_SYS_NICE)")
