@@ -147,6 +147,8 @@ class PlantApp:
             RoadSegment(length_m=s.length_m, level=s.level, gd_n0_m3=s.gd_n0_m3) for s in scenario.road)
         self._seg_starts = np.concatenate(([0.0], np.cumsum([s.length_m for s in self._segments])[:-1]))
         self._seg_level = [s.true_level for s in self._segments]
+        self._seg_starts_list = self._seg_starts.tolist()
+        self._seg_i = 0
         self._seg_log_gd = [math.log10(s.effective_gd_n0_m3) for s in self._segments]
         self._speed = PiecewiseLinearSpeed(points=scenario.speed_points)
         self._channels = self._channel_models()
@@ -186,6 +188,7 @@ class PlantApp:
         self._last_cmd_cycle = -1
         self._in_timeout = False
         self._started = False  # step() has begun cycle 0
+        self._seg_i = 0
         self._e2e.reset()
         self.counters = _Counters()
         self.events: list[dict] = []
@@ -377,8 +380,7 @@ class PlantApp:
                 (0, 0, _round_half_away(v / SPEED_LSB_MPS)))))
         if k % TRUTH_EVERY_CYCLES == 0:
             x = self._x[rel]
-            seg = int(np.searchsorted(self._seg_starts, x, side="right") - 1)
-            seg = min(max(seg, 0), len(self._segments) - 1)
+            seg = self._segment_index(x)
             frames.append(e2e.frame(MSG_TRUTH, self._enc[MSG_TRUTH].encode_raw(
                 (0, 0, self._seg_level[seg], _round_half_away(self._seg_log_gd[seg] / LOG_GD_LSB),
                  _round_half_away(max(x, 0.0) / DISTANCE_LSB_M)))))
@@ -433,6 +435,18 @@ class PlantApp:
         c.commands_applied += 1
         return cf, cr
 
+    def _segment_index(self, x_m: float) -> int:
+        """Segment under the front axle; the position only moves forward, so walk from the last."""
+        i = self._seg_i
+        starts = self._seg_starts_list
+        if x_m < starts[i]:  # after reset() or a position behind (lead-in): search again
+            i = 0
+        n = len(starts)
+        while i + 1 < n and x_m >= starts[i + 1]:
+            i += 1
+        self._seg_i = i
+        return i
+
     def _event(self, k: int, kind: str, detail: str) -> None:
         self.events.append({"t_s": round(k * self.cycle_ns * 1e-9, 6), "event": kind, "detail": detail})
 
@@ -449,8 +463,7 @@ class PlantApp:
         sums[1] += ath * ath
         sums[2] += d1 * d1
         sums[3] += d2 * d2
-        seg = int(np.searchsorted(self._seg_starts, x, side="right") - 1)
-        row = self._seg_sums[min(max(seg, 0), len(self._segments) - 1)]
+        row = self._seg_sums[self._segment_index(x)]
         row[0] += 1.0
         row[1] += a3 * a3
         row[2] += ath * ath

@@ -19,6 +19,10 @@ if TYPE_CHECKING:
     import can
 
 
+#: byte -> its hex spelling in python-can's socketcand wire format (``f"{b:x}"``)
+_HEX = tuple(f"{b:x}" for b in range(256))
+
+
 def frame_of(msg: "can.Message") -> Frame:
     """The app-layer frame of a received python-can message."""
     return Frame(msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_error_frame)
@@ -87,7 +91,7 @@ class FrameSender:
         parts = []
         for f in frames:
             cid = f"{f.can_id & 0x1FFFFFFF:08X}" if f.is_extended_id else f"{f.can_id & 0x7FF:03X}"
-            parts.append(f"< send {cid} {len(f.data):X} {' '.join(f'{b:x}' for b in f.data)} >")
+            parts.append(f"< send {cid} {len(f.data):X} {' '.join(map(_HEX.__getitem__, f.data))} >")
         try:
             self._batch("".join(parts))
         except (self._can.CanError, OSError, ValueError) as exc:
