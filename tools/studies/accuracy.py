@@ -32,8 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--out", type=Path, default=Path("out/study_accuracy"), metavar="DIR",
                         help="output folder (default out/study_accuracy)")
-    parser.add_argument("--seeds", type=int, default=2, metavar="N",
-                        help="Gd draws (roads) per level and vehicle (default 2)")
+    parser.add_argument("--seeds", type=int, default=3, metavar="N",
+                        help="roads per level, their Gd(n0) stratified across the class (default 3)")
     parser.add_argument("--seed", type=int, default=0, metavar="ROOT", help="root seed (default 0)")
     parser.add_argument("--speeds-kmh", type=float, nargs="+", default=None, metavar="V",
                         help="speeds (default 30 50 70 90 120)")
@@ -44,6 +44,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tables", choices=("ecu", "paper"), default="ecu",
                         help="classifier tables: the ECU's per-level ones (default) or one H (paper)")
     parser.add_argument("--tables-file", type=Path, default=None, metavar="FILE")
+    parser.add_argument("--window-m", nargs=2, action="append", default=None, metavar=("SENSOR", "M"),
+                        help="classifier window override, e.g. --window-m axle 360 (default: the ECU's)")
     parser.add_argument("--quick", action="store_true",
                         help="CI-sized run: 50 and 120 km/h, nominal and one reasonable variant, 1 seed, "
                              "two class changes at 120 km/h on the axle sensor")
@@ -61,10 +63,15 @@ def spec_from_args(args: argparse.Namespace):
     if not 0.0 <= args.sigma <= 5.0:
         raise UsageError(f"--sigma must be in [0, 5] m/s^2, got {args.sigma}")
     speeds = tuple(args.speeds_kmh) if args.speeds_kmh else SPEEDS_KMH
+    windows = ()
+    for sensor, metres in args.window_m or ():
+        if sensor not in ("axle", "body") or not metres.isdigit() or not 20 <= int(metres) <= 2000:
+            raise UsageError(f"--window-m takes a sensor (axle, body) and 20..2000 m, got {sensor} {metres}")
+        windows += ((sensor, int(metres)),)
     for v in speeds:
         if not 25.0 <= v <= 190.0:
             raise UsageError(f"--speeds-kmh must lie in [25, 190] km/h (the classifier's bands), got {v:g}")
-    common = dict(root_seed=args.seed, sigma_mps2=args.sigma, tables_mode=args.tables,
+    common = dict(root_seed=args.seed, window_m=windows, sigma_mps2=args.sigma, tables_mode=args.tables,
                   tables_path=str(args.tables_file) if args.tables_file else None)
     if args.quick:
         return AccuracySpec(speeds_kmh=(50.0, 120.0), vehicles=((0.0, 0.0), (15.0, -20.0)), seeds=1,
@@ -234,7 +241,8 @@ def run(args: argparse.Namespace) -> int:
           f"Levels {', '.join(LETTERS[k] for k in spec.levels)}; speeds {', '.join(f'{v:g}' for v in spec.speeds_kmh)} "
           f"km/h; {len(spec.vehicles)} plant variant(s) (body mass/inertia %, tyre %: "
           f"{', '.join(f'{m:+g}/{k:+g}' for m, k in spec.vehicles)}); {spec.seeds} road(s) per level with Gd(n0) "
-          f"drawn log-uniformly inside the class (the same roads for every variant and speed); sigma "
+          f"drawn log-uniformly inside the class, stratified (road s in the s-th of {spec.seeds} slices of the "
+          f"class; the same roads for every variant and speed); sigma "
           f"{spec.sigma_mps2:g} m/s^2; plant controller: true-state hybrid at the calibration's beta for the "
           f"true level. Classifier tables: {t['mode']} ({t['path']}). Every full window is scored "
           f"(its own decision); road per run: {spec.settle_m:g} m run-in + the body sensor's first window + "
@@ -247,7 +255,7 @@ def run(args: argparse.Namespace) -> int:
         s_sum: dict = {}
         md.append(f"### {sensor} sensor\n")
         md.append("| vehicles | windows | accuracy (drawn class) | accuracy (class of the driven road) "
-                  "| log10 Gd error vs drawn, bias +- sd | ceiling from that spread |")
+                  "| log10 Gd error vs drawn: mean +- sd; median +- robust sd | Gaussian expectation |")
         md.append("|---|---|---|---|---|---|")
         mats = {}
         for name, veh in sets.items():
@@ -256,11 +264,14 @@ def run(args: argparse.Namespace) -> int:
                 continue
             a, ar = accuracy(sel), accuracy(sel, realised=True)
             e = log_gd_errors(sel)
-            ceil = expected_accuracy(e["bias_vs_drawn"], e["sd_vs_drawn"])
+            ceil = expected_accuracy(e["median_vs_drawn"], e["robust_sd_vs_drawn"])
             s_sum[name] = {"windows": len(sel), "accuracy": a, "accuracy_realised": ar,
-                           "bias_dec": e["bias_vs_drawn"], "sd_dec": e["sd_vs_drawn"], "ceiling": ceil}
+                           "bias_dec": e["bias_vs_drawn"], "sd_dec": e["sd_vs_drawn"],
+                           "median_dec": e["median_vs_drawn"], "robust_sd_dec": e["robust_sd_vs_drawn"],
+                           "gaussian_expectation": ceil}
             md.append(f"| {name} ({len(veh)}) | {len(sel)} | {a:.1%} | {ar:.1%} | "
-                      f"{e['bias_vs_drawn']:+.3f} +- {e['sd_vs_drawn']:.3f} | {ceil:.1%} |")
+                      f"{e['bias_vs_drawn']:+.3f} +- {e['sd_vs_drawn']:.3f}; {e['median_vs_drawn']:+.3f} +- "
+                      f"{e['robust_sd_vs_drawn']:.3f} | {ceil:.1%} |")
             mats[f"{sensor}, {name} vehicles"] = confusion(sel)
         md.append("")
         nominal = [r for r in rs if in_set(r, sets["nominal"])]
@@ -280,7 +291,8 @@ def run(args: argparse.Namespace) -> int:
                   f"{err['sd_road_vs_drawn']:.3f}. A class is 0.602 decades wide: with Gd drawn uniformly "
                   f"inside the class, a Gaussian error of sd s and no bias allows at most "
                   f"{expected_accuracy(0.0, 0.06):.0%} correct windows at s = 0.06, "
-                  f"{expected_accuracy(0.0, 0.035):.0%} at s = 0.035 decades (the 'ceiling' column).")
+                  f"{expected_accuracy(0.0, 0.035):.0%} at s = 0.035 decades; the 'Gaussian expectation' "
+                  f"column applies this to the median and robust sd (1.4826 MAD) above.")
         bins = accuracy_by_boundary_distance(rs)
         s_sum["by_boundary_distance"] = [{"lo_dec": lo, "hi_dec": hi, "accuracy": a, "windows": n}
                                          for lo, hi, a, n in bins]

@@ -5,7 +5,8 @@ Uniform roads
     For every speed, level, plant variant and seed: a road whose Gd(n0) is drawn
     log-uniformly anywhere inside the class (:func:`plant.road.draw_gd_in_class`, keyed by
     level and seed, shared by every variant and speed), driven at constant speed with the
-    plant's true-state hybrid controller at the calibration's beta for the true level. Every
+    plant's true-state hybrid controller at the calibration's beta for the true level (the
+    roads of a level are stratified across the class, :func:`drawn_gd`). Every
     **full** window of the fixed-point classifier (the number of Welch segments the ECU
     averages at that speed) is scored: its own decision (``raw_level``) against the drawn
     class. Each window also carries the Gd(n0) of the road actually driven under it (a
@@ -71,7 +72,7 @@ class AccuracySpec:
     levels: tuple[int, ...] = LEVELS
     speeds_kmh: tuple[float, ...] = SPEEDS_KMH
     vehicles: tuple[tuple[float, float], ...] = tuple(VEHICLE_SETS["grid"])
-    seeds: int = 2
+    seeds: int = 3
     sigma_mps2: float = 0.05
     sensors: tuple[str, ...] = ("axle", "body")
     root_seed: int = 0
@@ -84,6 +85,11 @@ class AccuracySpec:
     transition_seeds: int = 2
     transition_tail_m: float = 500.0
     transition_sensors: tuple[str, ...] | None = None
+    window_m: tuple[tuple[str, int], ...] = ()
+
+    def window_of(self, sensor: str) -> int | None:
+        """Classifier window override of ``sensor`` [m], None for the ECU's default."""
+        return dict(self.window_m).get(sensor)
 
     @property
     def change_sensors(self) -> tuple[str, ...]:
@@ -94,13 +100,14 @@ class AccuracySpec:
         """Scored road of a uniform run: the slowest sensor's first full window + extra hops."""
         need = 0.0
         for s in self.sensors:
-            g = window_geometry(s, speed_kmh)
+            g = window_geometry(s, speed_kmh, self.window_of(s))
             need = max(need, (g.first_window_cycles + self.extra_hops * g.hop_cycles) * CYCLE_S * speed_kmh / 3.6)
         return math.ceil(need) + 1.0
 
     def lead_m(self, speed_kmh: float) -> float:
         """First segment of a changing road: the slowest sensor's first full window + 2 hops."""
-        need = max((window_geometry(s, speed_kmh).first_window_cycles + 2 * window_geometry(s, speed_kmh).hop_cycles)
+        need = max((window_geometry(s, speed_kmh, self.window_of(s)).first_window_cycles
+                    + 2 * window_geometry(s, speed_kmh, self.window_of(s)).hop_cycles)
                    * CYCLE_S * speed_kmh / 3.6 for s in self.change_sensors)
         return math.ceil(need)
 
@@ -142,12 +149,20 @@ class WindowRecord:
     clipped: bool
 
 
-def drawn_gd(level: int, seed: int, root_seed: int) -> float:
-    """The Gd(n0) [m^3] of (level, seed): anywhere inside the class, the same for every variant."""
-    from plant.road import draw_gd_in_class
+def drawn_gd(level: int, seed: int, root_seed: int, n_seeds: int = 1) -> float:
+    """The Gd(n0) [m^3] of (level, seed): inside the class, the same for every variant and speed.
+
+    Log-uniform over the class as :func:`plant.road.draw_gd_in_class`, but stratified over the
+    ``n_seeds`` roads of a level: road ``s`` falls in the ``s``-th of ``n_seeds`` equal slices
+    of the class (a uniform draw inside the slice), so a few roads already cover the class
+    from boundary to boundary instead of clustering by chance.
+    """
+    from plant.road import class_bounds_gd_n0_m3
     from tools.sweep import case_rng
 
-    return draw_gd_in_class(level, case_rng("accuracy-gd", level, seed, root_seed=root_seed))
+    lower, upper = class_bounds_gd_n0_m3(level)
+    u = (seed + case_rng("accuracy-gd", level, seed, n_seeds, root_seed=root_seed).uniform()) / n_seeds
+    return min(lower * 4.0 ** u, float(np.nextafter(upper, 0.0)))
 
 
 def run_uniform_chunk(chunk: UniformChunk) -> list[WindowRecord]:
@@ -157,7 +172,7 @@ def run_uniform_chunk(chunk: UniformChunk) -> list[WindowRecord]:
     spec, v_kmh = chunk.spec, chunk.speed_kmh
     length = spec.road_m(v_kmh)
     runs = [Run(body_mass_pct=c.body_mass_pct, tyre_pct=c.tyre_pct,
-                segments=((length, drawn_gd(c.level, c.seed, spec.root_seed)),),
+                segments=((length, drawn_gd(c.level, c.seed, spec.root_seed, spec.seeds)),),
                 road_key=("accuracy-road", c.level, c.seed), noise_key=("accuracy-noise", c.level, c.seed, v_kmh),
                 beta=beta_for_level(c.level)) for c in chunk.cases]
     res = simulate_group(runs, v_kmh, spec.settle_m, spec.root_seed)
@@ -169,9 +184,9 @@ def run_uniform_chunk(chunk: UniformChunk) -> list[WindowRecord]:
     for i, (c, r) in enumerate(zip(chunk.cases, runs)):
         lg_true = math.log10(r.segments[0][1])
         for sensor in spec.sensors:
-            geo = window_geometry(sensor, v_kmh)
+            geo = window_geometry(sensor, v_kmh, spec.window_of(sensor))
             raw = sensor_raw(res, i, sensor, spec.sigma_mps2, r.noise_key, spec.root_seed, start_cycle=start)
-            wins = classify_stream(raw, geo.speed_raw, sensor, tables_mode=spec.tables_mode,
+            wins = classify_stream(raw, geo.speed_raw, sensor, window_m=spec.window_of(sensor), tables_mode=spec.tables_mode,
                                    tables_path=spec.tables_path)
             for w in wins:
                 if w.n_segments < geo.k_target:
@@ -227,9 +242,9 @@ def run_transition_chunk(chunk: TransitionChunk) -> list[TransitionRecord]:
     out = []
     for i, ((a, b, s), r) in enumerate(zip(chunk.cases, runs)):
         for sensor in spec.change_sensors:
-            geo = window_geometry(sensor, v_kmh)
+            geo = window_geometry(sensor, v_kmh, spec.window_of(sensor))
             raw = sensor_raw(res, i, sensor, spec.sigma_mps2, r.noise_key, spec.root_seed, start_cycle=start)
-            wins = classify_stream(raw, geo.speed_raw, sensor, tables_mode=spec.tables_mode,
+            wins = classify_stream(raw, geo.speed_raw, sensor, window_m=spec.window_of(sensor), tables_mode=spec.tables_mode,
                                    tables_path=spec.tables_path)
             xs = [(w.cycle + 1) * CYCLE_S * v for w in wins]
             before = [w for w, x in zip(wins, xs) if x <= lead]
@@ -312,7 +327,11 @@ def log_gd_errors(records: Sequence[WindowRecord]) -> dict[str, float]:
     true = np.array([r.log_gd_true for r in records])
     road = np.array([r.log_gd_road for r in records])
     ok = np.isfinite(road)
-    return {"bias_vs_drawn": float(np.mean(est - true)) if len(est) else math.nan,
+    d = est - true
+    med = float(np.median(d)) if len(d) else math.nan
+    return {"bias_vs_drawn": float(np.mean(d)) if len(est) else math.nan,
+            "median_vs_drawn": med,
+            "robust_sd_vs_drawn": float(1.4826 * np.median(np.abs(d - med))) if len(d) else math.nan,
             "sd_vs_drawn": float(np.std(est - true)) if len(est) else math.nan,
             "bias_vs_road": float(np.mean(est[ok] - road[ok])) if ok.any() else math.nan,
             "sd_vs_road": float(np.std(est[ok] - road[ok])) if ok.any() else math.nan,
@@ -343,7 +362,7 @@ def accuracy_by_boundary_distance(records: Sequence[WindowRecord]) -> list[tuple
 
 def expected_accuracy(bias_dec: float, sd_dec: float, width_dec: float = CLASS_WIDTH_DEC) -> float:
     """Share of correct windows for roads drawn uniformly inside a class when the estimate is
-    off by a Gaussian error (bias, sd) [decades]: the ceiling that spread alone allows.
+    off by a Gaussian error (bias, sd) [decades]: what a spread of that size alone costs.
 
     ``(1/w) * integral_0^w P(0 <= x + e < w) dx`` with ``e ~ N(bias, sd^2)``.
     """
