@@ -103,8 +103,8 @@ def simulate_cases(speed_kmh: float, cases: list[tuple[float, float, int]], road
     Returns
     -------
     list of (axle_raw, body_raw, q_front_m)
-        Raw CAN integers of the front axle (LSB 2^-8) and body centre-of-mass (LSB 2^-10)
-        accelerometers and the front road input, sampled every 2 ms (int64, int64, float).
+        Raw CAN integers of the front axle (LSB 2^-6, Q9.6) and body centre-of-mass (LSB
+        2^-10, Q5.10) accelerometers and the front road input, sampled every 2 ms (int64, int64, float).
     """
     from plant.params import NOMINAL
     from plant.reference_control import HybridController
@@ -217,8 +217,10 @@ def calibrate(settings: CalibrationSettings | None = None, configs: dict[str, Cl
                 progress(f"band {t[0]} ({configs[settings.sensors[0]].band_centres_kmh[t[0]]} km/h) done "
                          f"[{i + 1}/{n_bands}]")
     model = dataclasses.asdict(NOMINAL)
+    # the raw LSBs matter to the tables through the clipping at the int16 rails (class F)
     calib = settings.as_dict() | {"method": "ratio of run-averaged Hann Welch spectra, sensor / front road input",
-                                  "controller": "plant.reference_control.HybridController (true states)"}
+                                  "controller": "plant.reference_control.HybridController (true states)",
+                                  "sensor_lsb_mps2": {s: configs[s].acc_lsb_mps2 for s in settings.sensors}}
     return assemble_tables({s: configs[s] for s in settings.sensors}, results, model, calib)
 
 

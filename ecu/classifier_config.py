@@ -25,8 +25,9 @@ from ecu.errors import ConfigError
 
 #: Sensor codes, as ECU_Status.SensorUsed: 0 front axle, 1 body (centre of mass).
 SENSOR_CODES = {"axle": 0, "body": 1}
-#: LSB of the raw acceleration integer as a power of two: axle 2^-8, body 2^-10 m/s^2.
-SENSOR_LSB_EXP = {"axle": 8, "body": 10}
+#: LSB of the raw acceleration integer as a power of two: axle 2^-6 (AccAxleFront, Q9.6,
+#: +-512 m/s^2), body 2^-10 m/s^2 (AccBodyCoM, Q5.10).
+SENSOR_LSB_EXP = {"axle": 6, "body": 10}
 #: Upper end of the fit band by sensor [cycles/m] (PHYSICS.md section 4: ISO 2.83; the
 #: body sensor stops below the first wheelbase notch).
 SENSOR_FIT_MAX_CPM = {"axle": 2.83, "body": 0.35}
@@ -57,12 +58,14 @@ class ClassifierConfig:
     Attributes
     ----------
     sensor : str
-        "axle" (front axle accelerometer, int16 LSB 2^-8 m/s^2, the default: lower error and
-        half the window of the body sensor on A-D) or "body" (body centre-of-mass
-        accelerometer, LSB 2^-10 m/s^2). The axle signal saturates at +-128 m/s^2 on
-        rough roads (class F at 50 km/h: ~35 % of samples, at 120 km/h ~65 %), where its
-        estimate reads low (F as E above ~90 km/h); the body sensor never saturates there.
-        Saturated samples set FAULT_ACC_CLIPPED on the output.
+        "axle" (front axle accelerometer, int16 LSB 2^-6 m/s^2, Q9.6, the default: lower
+        error and half the window of the body sensor on A-D) or "body" (body centre-of-mass
+        accelerometer, LSB 2^-10 m/s^2). The axle signal saturates at +-512 m/s^2: on ISO
+        class F (the wheel acceleration there has 160-290 m/s^2 rms at 50-120 km/h, with
+        heavy tails) ~0.6 % of the samples at 50 km/h, ~6 % at 90 and ~14 % at 120 km/h;
+        the calibration sees the same clipping. (The former Q7.8 signal, +-128 m/s^2,
+        clipped 35-65 % and read F as E above ~90 km/h.) The body sensor never saturates
+        there. Saturated samples set FAULT_ACC_CLIPPED on the output.
     input_rate_hz : int
         Rate of ``push_sample`` calls [Hz] (the 2 ms control cycle).
     fft_len : int
@@ -190,6 +193,11 @@ class ClassifierConfig:
     def acc_lsb_exp(self) -> int:
         """Raw acceleration LSB = 2**-acc_lsb_exp m/s^2."""
         return SENSOR_LSB_EXP[self.sensor]
+
+    @property
+    def acc_lsb_mps2(self) -> float:
+        """Raw acceleration LSB [m/s^2] (axle 2^-6, body 2^-10)."""
+        return 2.0 ** -SENSOR_LSB_EXP[self.sensor]
 
     @property
     def confirm_margin_q6(self) -> int:

@@ -169,8 +169,8 @@ class RoadClassifierQ:
         Parameters
         ----------
         acc_raw : int or None
-            Raw acceleration of the configured sensor (int16; axle LSB 2^-8, body 2^-10
-            m/s^2). None = no valid sample this cycle (frame missing or failed its checks).
+            Raw acceleration of the configured sensor (int16; axle LSB 2^-6 (Q9.6), body
+            2^-10 (Q5.10) m/s^2). None = no valid sample this cycle (frame missing or failed its checks).
         speed_uq8_8 : int or None
             Latest vehicle speed, LSB 2^-8 m/s; None = speed stale.
         """

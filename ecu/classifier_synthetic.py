@@ -15,6 +15,8 @@ import math
 import numpy as np
 from scipy.signal import bilinear, lfilter
 
+from ecu.classifier_config import SENSOR_LSB_EXP
+
 ALPHA_PER_M = 0.111
 GD_A_N0_M3 = 16e-6
 N0_CPM = 0.1
@@ -46,9 +48,14 @@ def _sensor_filter() -> tuple[np.ndarray, np.ndarray]:
     return bilinear(num, den, fs=RATE_HZ)
 
 
-def synthetic_run(gd_n0_m3: float, speed_mps: float, seconds: float, seed: int, lsb_exp: int = 8,
+def synthetic_run(gd_n0_m3: float, speed_mps: float, seconds: float, seed: int, lsb_exp: int | None = None,
                   noise_sigma_mps2: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
-    """One run: (raw int sensor samples at 500 Hz, road input q [m]) for constant speed."""
+    """One run: (raw int sensor samples at 500 Hz, road input q [m]) for constant speed.
+
+    ``lsb_exp``: raw LSB = 2^-lsb_exp m/s^2; default the axle signal's (Q9.6, 6).
+    """
+    if lsb_exp is None:
+        lsb_exp = SENSOR_LSB_EXP["axle"]
     rng = np.random.default_rng(seed)
     n = int(round(seconds * RATE_HZ))
     q = road_ar1(gd_n0_m3, speed_mps, n, rng)

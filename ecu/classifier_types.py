@@ -29,8 +29,9 @@ FAULT_SPEED_UNSTEADY = 0x10
 FAULT_FIT = 0x20
 
 #: Status: a sample at the int16 rails (+-32767, a saturated sensor) in the window. Not a
-#: fault: rough roads (class E and up at 50 km/h) saturate the axle sensor, the calibration
-#: saw the same saturation, and the estimate is still made.
+#: fault: class F roads reach the +-512 m/s^2 rails of the Q9.6 axle sensor (~0.6 % of the
+#: samples at 50 km/h, ~14 % at 120 km/h), the calibration saw the same saturation, and the
+#: estimate is still made.
 FAULT_ACC_CLIPPED = 0x40
 
 FAULT_NAMES = {

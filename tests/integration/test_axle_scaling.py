@@ -1,0 +1,61 @@
+"""The axle accelerations are Q9.6 everywhere: DBC factor, plant, ECU estimator, classifier.
+
+AccAxleFront/AccAxleRear carry int16 with LSB 2^-6 m/s^2 (+-512 m/s^2; the former Q7.8,
++-128 m/s^2, clipped most samples of ISO class F). Every layer that scales the raw integer
+must agree with the DBC, and the plant app must put class F wheel accelerations beyond
+128 m/s^2 on the bus.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import dbc
+from dbc.codec import PhysicalCodec, RawCodec
+from ecu.classifier_config import default_config
+from ecu.config import EcuConfig
+from ecu.controller_float import AXLE_LSB_MPS2 as ECU_AXLE_LSB_MPS2
+from ecu.controller_float import BODY_LSB_MPS2 as ECU_BODY_LSB_MPS2
+from plant.sensors import AXLE_LSB_MPS2, AXLE_SATURATION_MPS2, BODY_LSB_MPS2
+
+
+def _scale(msg: str, sig: str) -> float:
+    return dbc.load_database().get_message_by_name(msg).get_signal_by_name(sig).scale
+
+
+def test_every_layer_scales_the_raw_integers_like_the_dbc() -> None:
+    for sig in ("AccAxleFront", "AccAxleRear"):
+        assert _scale(dbc.MSG_ACCEL_AXLE, sig) == 2.0**-6
+    assert AXLE_LSB_MPS2 == ECU_AXLE_LSB_MPS2 == default_config("axle").acc_lsb_mps2 == 2.0**-6
+    for sig in ("AccBodyFront", "AccBodyRear", "AccBodyCoM"):
+        assert _scale(dbc.MSG_ACCEL_BODY, sig) == 2.0**-10
+    assert BODY_LSB_MPS2 == ECU_BODY_LSB_MPS2 == default_config("body").acc_lsb_mps2 == 2.0**-10
+    # the speed signal is not an axle signal: it stays uq8_8
+    assert _scale(dbc.MSG_VEHICLE_SPEED, "VehicleSpeed") == 2.0**-8
+    # the ECU's plausibility limit lies inside the signal and above the old +-128 m/s^2
+    assert 128.0 < EcuConfig().acc_axle_limit_mps2 < AXLE_SATURATION_MPS2
+
+
+def test_plant_app_puts_class_f_wheel_accelerations_beyond_128_on_the_bus() -> None:
+    from plant.app import PlantApp
+    from plant.scenario import scenario_from_mapping, vehicle_params_for
+
+    sc = scenario_from_mapping({"name": "F 50", "seed": 5, "mode": "lockstep", "duration_s": 4.0,
+                                "road": [{"level": "F", "length_m": 200.0, "v_kmh": 50.0}],
+                                "sensors": {"sigma_mps2": 0.05, "bias_mps2": 0.0}})
+    plant = PlantApp(sc, vehicle_params_for(sc), fixed_current_a=0.95)
+    raw, phys = RawCodec()[dbc.MSG_ACCEL_AXLE], PhysicalCodec()
+    i_f = raw.index("AccAxleFront")
+    counts, values = [], []
+    for k in range(plant.n_cycles):
+        for f in plant.step(k * plant.cycle_ns, []):
+            if f.can_id == raw.frame_id:
+                counts.append(raw.decode_raw(f.data)[i_f])
+                values.append(phys.decode(f.can_id, f.data).values["AccAxleFront"])
+    counts, values = np.array(counts), np.array(values)
+    np.testing.assert_array_equal(values, counts * 2.0**-6)  # raw = physical / LSB, exactly
+    a = np.abs(values[len(values) // 4:])  # after the start
+    beyond_old, at_rail = np.mean(a > 128.0), np.mean(a >= AXLE_SATURATION_MPS2)
+    # passive 0.95 A, class F at 50 km/h: ~50 % of the samples beyond the old +-128 m/s^2
+    # (clipped by the former Q7.8 signal), ~10 % at the new +-512 m/s^2 rails
+    assert beyond_old > 0.2 and at_rail < 0.25 * beyond_old, (beyond_old, at_rail)
