@@ -93,6 +93,7 @@ class EcuNode:
         self.t_send = Timings()
         self.t_react = Timings()  # trigger frame received -> command sent
         self.wall_time_s = 0.0
+        self.cpu_time_s = 0.0  # CPU seconds of this process during run()
         self.stopped_by: str | None = None
         self.plant_seen = False
         self.plant_lost = False
@@ -138,11 +139,13 @@ class EcuNode:
         # collector's scans so a full collection does not stall a cycle
         gc.collect()
         gc.freeze()
+        self._cpu_start = time.process_time()
         self._t_start = time.perf_counter()
         try:
             self._loop()
         finally:
             self.wall_time_s = time.perf_counter() - self._t_start
+            self.cpu_time_s = time.process_time() - self._cpu_start
             if self.stop:
                 self.stopped_by = self.stop.name
         return self.stats()
@@ -223,6 +226,7 @@ class EcuNode:
             "self_steps": self.self_steps,
             "stopped_by": self.stopped_by,
             "wall_time_s": round(self.wall_time_s, 4),
+            "cpu_time_s": round(self.cpu_time_s, 4),
             "sim_time_s": round(max(self._last_t_ns, 0) * 1e-9, 6),
             "plant_restarts_seen": self.clock.restarts,
             "frames_sent_bus": named_counts(self.sender.sent),

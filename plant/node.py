@@ -95,6 +95,7 @@ class PlantNode:
         self.jitter = Timings()        # realtime: lateness of each cycle start
         self.realtime_misses = 0
         self.wall_time_s = 0.0
+        self.cpu_time_s = 0.0  # CPU seconds of this process during run()
         self.stopped_by: str | None = None
         self._ecu_lost = False
         self._misses_in_row = 0
@@ -122,6 +123,7 @@ class PlantNode:
         # collector's scans so a full collection does not stall a cycle
         gc.collect()
         gc.freeze()
+        self._cpu_start = time.process_time()
         self._t_start = time.perf_counter()
         self._next_progress = self._t_start + 0.5
         try:
@@ -131,6 +133,7 @@ class PlantNode:
                 self._run_realtime()
         finally:
             self.wall_time_s = time.perf_counter() - self._t_start
+            self.cpu_time_s = time.process_time() - self._cpu_start
             if self.stop:
                 self.stopped_by = self.stop.name
         return self.stats()
@@ -288,6 +291,7 @@ class PlantNode:
             "stopped_by": self.stopped_by,
             "sim_time_s": sim,
             "wall_time_s": round(wall, 4),
+            "cpu_time_s": round(self.cpu_time_s, 4),
             "real_time_factor": round(sim / wall, 3) if wall > 0 else None,
             "frames_sent_bus": named_counts(self.sender.sent),
             "frames_received_bus": named_counts(self.received),

@@ -128,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
     counts: dict[int, int] = {}
     written = 0
     print("logger: ready", file=sys.stderr, flush=True)
+    cpu0 = time.process_time()
     seen = False
     last_rx = time.monotonic()
     t_start = time.monotonic()
@@ -183,7 +184,8 @@ def run(args: argparse.Namespace) -> int:
         stop.restore()
     stats = {"node": "logger", "frames": named_counts(counts), "frames_total": sum(counts.values()),
              "written": written, "file": args.out, "lockstep": bool(args.lockstep),
-             "wall_time_s": round(time.monotonic() - t_start, 3), "stopped_by": stop.name}
+             "wall_time_s": round(time.monotonic() - t_start, 3), "cpu_time_s": round(time.process_time() - cpu0, 3),
+             "stopped_by": stop.name}
     emit_stats(stats, args.stats_file)
     return 0
 

@@ -84,6 +84,7 @@ class Child:
         self.markers = {m: threading.Event() for m in markers if m}
         self.tail: collections.deque[str] = collections.deque(maxlen=30)
         self.ready_file: Path | None = None
+        self.cpu_s: float | None = None
         self.ready_text: str | None = None
         self._relay = relay_prefix
         self._progress = progress
@@ -131,6 +132,15 @@ class Child:
         try:
             os.killpg(self.popen.pid, sig)
         except (ProcessLookupError, PermissionError):
+            pass
+
+    def sample_cpu(self) -> None:
+        """CPU seconds (user + system) the child has used so far, from ``/proc`` (Linux)."""
+        try:
+            with open(f"/proc/{self.popen.pid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            self.cpu_s = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, ValueError, IndexError):
             pass
 
     def last_lines(self, n: int = 3) -> str:
@@ -231,6 +241,7 @@ class Supervisor:
     def stop(self, c: Child, timeout_s: float = 5.0) -> None:
         """SIGTERM to the child's group, then SIGKILL after ``timeout_s``."""
         if c.alive:
+            c.sample_cpu()
             c.signal_group(signal.SIGTERM)
         try:
             c.popen.wait(timeout=timeout_s)
@@ -250,7 +261,8 @@ class Supervisor:
         return self.interrupted
 
     def report(self) -> dict[str, dict]:
-        return {c.name: {"pid": c.popen.pid, "returncode": c.popen.returncode} for c in self.children}
+        return {c.name: {"pid": c.popen.pid, "returncode": c.popen.returncode, "cpu_s": c.cpu_s}
+                for c in self.children}
 
     def describe(self, name: str) -> str:
         for c in self.children:

@@ -177,6 +177,11 @@ def build_summary(*, scenario, plant: dict | None, ecu: dict | None, logger: dic
         "timing_us": {"plant": (plant or {}).get("timing_us"), "ecu": (ecu or {}).get("timing_us")},
         "processes": processes,
     }
+    cycles = p_app.get("cycles") or 0
+    if cycles:
+        cpu = {"plant": (plant or {}).get("cpu_time_s"), "ecu": (ecu or {}).get("cpu_time_s"),
+               "hub": (processes.get("hub") or {}).get("cpu_s"), "logger": (logger or {}).get("cpu_time_s")}
+        summary["cpu_us_per_cycle"] = {k: round(v / cycles * 1e6, 1) for k, v in cpu.items() if v is not None}
     if (plant or {}).get("jitter_us") is not None:
         summary["jitter_us"] = plant["jitter_us"]
         summary["realtime_deadline_misses"] = plant.get("realtime_deadline_misses")
@@ -319,6 +324,11 @@ def report_text(summary: dict) -> str:
     tl = cycle_time_line(s)
     if tl:
         lines.append("  " + tl)
+    cpu = s.get("cpu_us_per_cycle")
+    if cpu:
+        wall = 1e6 * (s.get("plant_wall_time_s") or 0.0) / max(s.get("sim_time_s") or 1.0, 1e-9) * 0.002
+        lines.append("  CPU per cycle [us]: " + ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
+                     + f" (sum {sum(cpu.values()):.0f}; wall per cycle {wall:.0f})")
     fr = s["frames"]
     lost = {n: v for n, v in fr.items() if "logged" in v and v.get("logged") != v.get("sent_by_plant",
                                                                                       v.get("sent_by_ecu"))}

@@ -280,6 +280,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"lockstep, 4 processes on the hub: {r['real_time_factor']}x real time "
                   f"[target >= {TARGET_LOCKSTEP_RTF}x], deadline misses {r['deadline_misses']}", flush=True)
             print("  " + (cycle_time_line(s) or ""), flush=True)
+            cpu = s.get("cpu_us_per_cycle") or {}
+            r["cpu_us_per_cycle"] = cpu
+            if cpu:
+                print("  CPU per cycle [us]: " + ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
+                      + " (hub, plant and ECU share one CPU: their sum is the cycle's floor)", flush=True)
             log = td / "lockstep" / "bus.log"
         if "baseline" not in args.skip:
             b = bare_round_trip()
