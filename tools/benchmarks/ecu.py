@@ -69,13 +69,16 @@ def _frames(n: int, speed_kmh: float, seed: int = 3):
     from dbc.e2e import DATA_IDS, next_counter, protect
     from dbc.frame import Frame
 
+    from ecu.velocity_q31 import AXLE_FRAC_BITS, BODY_FRAC_BITS
+
     codec = RawCodec()
     rng = np.random.default_rng(seed)
     t = np.arange(n) * 0.002
-    ax = np.clip(np.round((rng.standard_normal((n, 2)) * 2 + 4 * np.sin(2 * math.pi * 11 * t)[:, None]) * 256),
-                 -32767, 32767).astype(int)
-    bd = np.clip(np.round((rng.standard_normal((n, 3)) * 0.2 + 0.5 * np.sin(2 * math.pi * 1.2 * t)[:, None]) * 1024),
-                 -32767, 32767).astype(int)
+    # raw integers: axle Q9.6, body Q5.10 (the DBC factors)
+    ax = np.clip(np.round((rng.standard_normal((n, 2)) * 2 + 4 * np.sin(2 * math.pi * 11 * t)[:, None])
+                          * (1 << AXLE_FRAC_BITS)), -32767, 32767).astype(int)
+    bd = np.clip(np.round((rng.standard_normal((n, 3)) * 0.2 + 0.5 * np.sin(2 * math.pi * 1.2 * t)[:, None])
+                          * (1 << BODY_FRAC_BITS)), -32767, 32767).astype(int)
     ctr = {dbc.MSG_ACCEL_AXLE: 0, dbc.MSG_ACCEL_BODY: 0, dbc.MSG_VEHICLE_SPEED: 0}
     speed_raw = int(round(speed_kmh / 3.6 * 256))
 
