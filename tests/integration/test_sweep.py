@@ -67,8 +67,9 @@ def _same(a, b) -> None:
 
 
 def test_seed_derivation_is_stable_and_keyed():
-    # fixed value: a change of the derivation would silently change every study's numbers
-    assert case_seed("road", 2, 50.0, 3, root_seed=0) == case_seed("road", 2, 50.0, 3, root_seed=0)
+    # pinned value: a change of the derivation (SHA-256 of the canonical JSON key) would
+    # silently change every study's numbers
+    assert case_seed("road", 2, 50.0, 3, root_seed=0) == 8166279801305089609
     assert case_seed("road", 2, 50.0, 3) != case_seed("road", 2, 50.0, 4)
     assert case_seed("road", 1) != case_seed("road", 1, root_seed=1)
     assert 0 <= case_seed("x") < 2 ** 63
