@@ -215,7 +215,8 @@ class BusLink:
 
     python-can's socketcand client does not report a closed connection on receive (the
     socket reads empty forever), but a send then fails. After ``dead_after`` failed sends (or
-    receive errors) in a row the link counts as lost: receives wait out their timeout instead
+    receive errors) in a row, or when a socketcand connection found silent for
+    ``silence_check_s`` turns out closed (:meth:`_check_alive`), the link counts as lost: receives wait out their timeout instead
     of spinning, sends are dropped and counted, and every ``retry_s`` the link calls
     ``reopen()`` (e.g. ``lambda: tools.busopts.open_bus(args)``) for a new bus. Events
     (``bus_lost``, ``bus_back``) are kept for the node's report.
@@ -228,7 +229,7 @@ class BusLink:
     """
 
     def __init__(self, bus, *, reopen=None, dead_after: int = 3, retry_s: float = 1.0,
-                 clock=time.monotonic) -> None:
+                 silence_check_s: float = 0.5, clock=time.monotonic) -> None:
         self.bus = bus
         self.reopen = reopen
         self.dead_after = dead_after
@@ -243,6 +244,8 @@ class BusLink:
         self._fails = 0
         self._next_retry = 0.0
         self.last_error: str | None = None
+        self.silence_check_s = silence_check_s
+        self._last_rx = self._last_check = clock()
 
     @property
     def errors(self) -> int:
@@ -286,12 +289,44 @@ class BusLink:
                 time.sleep(max(min(timeout_s, 0.05), 0.0))
                 return None
         try:
-            return self.bus.recv(timeout=max(timeout_s, 0.0))
+            msg = self.bus.recv(timeout=max(timeout_s, 0.0))
         except Exception as exc:  # a bus fault must not kill the node: count it, back off
             self.recv_errors += 1
             self._fail(f"{type(exc).__name__}: {exc}")
             time.sleep(min(max(timeout_s, 0.0), 0.01))
             return None
+        now = self._clock()
+        if msg is not None:
+            self._last_rx = now
+        elif now - self._last_rx >= self.silence_check_s and now - self._last_check >= self.silence_check_s:
+            self._last_check = now
+            self._check_alive()
+        return msg
+
+    def _check_alive(self) -> None:
+        """After a silence, ask a socketcand connection whether the server closed it.
+
+        A receive-only client (the logger) never sends, so a failed send cannot tell it the
+        hub is gone; python-can keeps the socket private (``_SocketCanDaemonBus__socket``), a
+        non-consuming peek reads EOF as b"".
+        """
+        sock = getattr(self.bus, "_SocketCanDaemonBus__socket", None)
+        if sock is None:
+            return
+        import socket as _socket
+
+        try:
+            data = sock.recv(1, _socket.MSG_PEEK | _socket.MSG_DONTWAIT)
+        except (BlockingIOError, InterruptedError):
+            return  # open and quiet
+        except OSError as exc:
+            data = b""
+            self.last_error = f"{type(exc).__name__}: {exc}"
+        if data == b"" and not self.lost:
+            self.lost = True
+            self._next_retry = self._clock()
+            self.events.append({"event": "bus_lost", "detail": "connection closed by the server",
+                                "t_wall": round(self._clock(), 3)})
 
     def send(self, frames) -> bool:
         frames = list(frames)

@@ -7,8 +7,10 @@ The file format follows the suffix through python-can's ``can.Logger`` (``.log``
 hub's). In lockstep mode each frame is stamped with the *simulated* time of the plant cycle
 it belongs to, so two runs with the same seed write byte-identical files:
 
-- a PLANT_AccelAxle closes the plant's group of a cycle (the plant sends it last); its
-  cycle counter (unwrapped) times the cycle is the group's time. Frames that arrive before
+- a PLANT_AccelAxle with a correct E2E CRC closes the plant's group of a cycle (the plant
+  sends it last); its cycle counter (unwrapped) times the cycle is the group's time. A
+  repeated or slightly older counter (a duplicate or stale copy from another sender) keeps
+  the time; lost frames advance it by the gap; a far jump (a restarted plant) by one cycle. Frames that arrive before
   it (speed, truth, body of the same cycle, or anything else) wait in a buffer and are
   written, in arrival order, with that time;
 - the ECU's frames (command, status, fault counters) follow the axle frame they answer and
@@ -29,6 +31,10 @@ import time
 #: python-can's ``.log`` writer prints the channel; fixed so the file does not depend on the bus
 LOG_CHANNEL = "cdc0"
 DRAIN_S = 0.3
+#: an axle counter this far behind the last one is a stale copy (same cycle), not a restart
+STALE_COUNTER_WINDOW = 64
+#: a counter step larger than this is a restarted plant, not lost frames
+MAX_COUNTER_JUMP = 1000
 #: the logger reads in batches: one wake-up per this period instead of one per frame [s]
 BATCH_S = 0.01
 #: the drain ends after this long even if the bus never goes quiet [s]
@@ -45,6 +51,10 @@ class SimTimeStamper:
         self.cycle_s = cycle_s
         self._axle = RawCodec()[MSG_ACCEL_AXLE]
         self._axle_id = FRAME_IDS[MSG_ACCEL_AXLE]
+        from dbc import e2e
+
+        self._check_crc = e2e.check_crc
+        self._axle_data_id = e2e.DATA_IDS[MSG_ACCEL_AXLE]
         self._ecu_ids = {FRAME_IDS[n] for n in (MSG_DAMPER_CMD, MSG_ECU_STATUS, MSG_FAULT_COUNTERS)}
         self._cycles = -1
         self._last: int | None = None
@@ -59,7 +69,10 @@ class SimTimeStamper:
             self._cycles = 0 if self._cycles < 0 else self._cycles + 1
         else:
             delta = (counter - self._last) & 0xFFFF
-            self._cycles += delta if 1 <= delta <= 1000 else 1
+            if delta == 0 or delta >= 0x10000 - STALE_COUNTER_WINDOW:
+                return  # a duplicate or a stale copy of a recent cycle: same time
+            # lost frames advance by the gap; a far jump is a restarted plant: one cycle on
+            self._cycles += delta if delta <= MAX_COUNTER_JUMP else 1
         self._last = counter
 
     def push(self, msg) -> list:
@@ -69,7 +82,7 @@ class SimTimeStamper:
             msg.timestamp = self.t_s
             return [msg]
         if (cid == self._axle_id and not msg.is_extended_id and not msg.is_error_frame
-                and len(msg.data) == self._axle.length):
+                and len(msg.data) == self._axle.length and self._check_crc(self._axle_data_id, msg.data)):
             self._advance(self._axle.decode_raw(bytes(msg.data))[2])
             out = self._buffer
             out.append(msg)
@@ -112,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
     import can
 
     from tools.busopts import open_bus
-    from tools.nodeio import StopFlag, emit_stats, named_counts
+    from tools.nodeio import BusLink, StopFlag, emit_stats, named_counts
 
     if args.nice > 0:
         import os
@@ -122,7 +135,8 @@ def run(args: argparse.Namespace) -> int:
         except OSError:
             pass
     stop = StopFlag().install()
-    bus = open_bus(args)
+    # a receive-only client: BusLink notices a closed hub connection and reconnects
+    link = BusLink(open_bus(args), reopen=lambda: open_bus(args))
     writer = can.Logger(args.out)
     stamper = SimTimeStamper() if args.lockstep else None
     counts: dict[int, int] = {}
@@ -148,13 +162,13 @@ def run(args: argparse.Namespace) -> int:
             if drain_until is not None:
                 timeout = max(drain_until - time.monotonic(), 0.0)
             try:
-                msg = bus.recv(0.0)
+                msg = link.recv(0.0)
                 if msg is None:
                     # nothing buffered: sleep a batch period instead of waking per frame (two
                     # wake-ups per 2 ms cycle would take CPU from the plant/ECU round trip on a
                     # small machine); the hub holds the frames meanwhile
                     time.sleep(min(args.batch_s, timeout))
-                    msg = bus.recv(0.0) if drain_until is None else bus.recv(min(timeout, args.batch_s))
+                    msg = link.recv(0.0) if drain_until is None else link.recv(min(timeout, args.batch_s))
             except can.CanError:
                 msg = None
                 if drain_until is not None:
@@ -180,9 +194,10 @@ def run(args: argparse.Namespace) -> int:
         if stamper is not None:
             write(stamper.flush())
         writer.stop()
-        bus.shutdown()
+        link.shutdown()
         stop.restore()
     stats = {"node": "logger", "frames": named_counts(counts), "frames_total": sum(counts.values()),
+             "bus_events": link.events,
              "written": written, "file": args.out, "lockstep": bool(args.lockstep),
              "wall_time_s": round(time.monotonic() - t_start, 3), "cpu_time_s": round(time.process_time() - cpu0, 3),
              "stopped_by": stop.name}
