@@ -65,7 +65,8 @@ class EcuNode:
                  stop: StopFlag | None = None, peer_timeout_s: float | None = None,
                  max_cycles: int | None = None, idle_exit_s: float | None = None,
                  progress: Callable[[dict], None] | None = None, db=None,
-                 reopen: Callable[[], object] | None = None) -> None:
+                 reopen: Callable[[], object] | None = None,
+                 on_event: Callable[[dict], None] | None = None) -> None:
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
         self.bus = bus
@@ -82,7 +83,8 @@ class EcuNode:
         # the trigger and ordering rules are ecu.drive's, shared with cdc-sil replay
         self._rule = TriggerRule(db)
         self._cmd_id = FRAME_IDS[MSG_DAMPER_CMD]
-        self.link = BusLink(bus, reopen=reopen)
+        self.on_event = on_event  # called with each peer and bus event as it happens
+        self.link = BusLink(bus, reopen=reopen, on_event=on_event)
         self.sender = self.link  # send() and the sent/errors counts
         self.clock = CycleClock(self.cycle_ns)
         self.received: dict[int, int] = {}
@@ -111,8 +113,11 @@ class EcuNode:
         return time.monotonic_ns() - self._t0_ns
 
     def _event(self, kind: str, detail: str) -> None:
-        self.peer_events.append({"t_s": round(max(self._last_t_ns, 0) * 1e-9, 6), "event": kind,
-                                 "detail": detail, "wall_s": round(time.perf_counter() - self._t_start, 3)})
+        ev = {"t_s": round(max(self._last_t_ns, 0) * 1e-9, 6), "event": kind,
+              "detail": detail, "wall_s": round(time.perf_counter() - self._t_start, 3)}
+        self.peer_events.append(ev)
+        if self.on_event is not None:
+            self.on_event(ev)
 
     def _step(self, t_ns: int, frames: list[Frame], t_trigger: float | None) -> None:
         if t_ns <= self._last_t_ns:  # the app's time must increase

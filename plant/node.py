@@ -68,7 +68,8 @@ class PlantNode:
                  lost_after_misses: int = LOST_AFTER_MISSES, lost_wait_s: float = LOST_WAIT_S,
                  realtime_lost_s: float = REALTIME_LOST_S, realtime_spin_s: float = REALTIME_SPIN_S,
                  progress: Callable[[int, int, dict], None] | None = None,
-                 reopen: Callable[[], object] | None = None) -> None:
+                 reopen: Callable[[], object] | None = None,
+                 on_event: Callable[[dict], None] | None = None) -> None:
         self.bus = bus
         self.app = app
         self.mode = app.mode if mode is None else mode
@@ -82,7 +83,8 @@ class PlantNode:
         self.realtime_lost_s = float(realtime_lost_s)
         self.realtime_spin_s = float(realtime_spin_s)
         self.progress = progress
-        self.link = BusLink(bus, reopen=reopen)
+        self.on_event = on_event  # called with each peer and bus event as it happens
+        self.link = BusLink(bus, reopen=reopen, on_event=on_event)
         self.sender = self.link  # send() and the sent/errors counts
         self.received: dict[int, int] = {}
         self.peer_events: list[dict] = []
@@ -111,8 +113,11 @@ class PlantNode:
         return f
 
     def _peer(self, kind: str, detail: str) -> None:
-        self.peer_events.append({"t_s": round(self.app.t_ns * 1e-9, 6), "event": kind, "detail": detail,
-                                 "wall_s": round(time.perf_counter() - self._t_start, 3)})
+        ev = {"t_s": round(self.app.t_ns * 1e-9, 6), "event": kind, "detail": detail,
+              "wall_s": round(time.perf_counter() - self._t_start, 3)}
+        self.peer_events.append(ev)
+        if self.on_event is not None:
+            self.on_event(ev)
 
     # -- run -----------------------------------------------------------------------------
     def run(self) -> dict:

@@ -229,7 +229,7 @@ class BusLink:
     """
 
     def __init__(self, bus, *, reopen=None, dead_after: int = 3, retry_s: float = 1.0,
-                 silence_check_s: float = 0.5, clock=time.monotonic) -> None:
+                 silence_check_s: float = 0.5, clock=time.monotonic, on_event=None) -> None:
         self.bus = bus
         self.reopen = reopen
         self.dead_after = dead_after
@@ -245,7 +245,14 @@ class BusLink:
         self._next_retry = 0.0
         self.last_error: str | None = None
         self.silence_check_s = silence_check_s
+        self.on_event = on_event  # called with each event dict as it happens
         self._last_rx = self._last_check = clock()
+
+    def _note(self, kind: str, detail: str) -> None:
+        ev = {"event": kind, "detail": detail, "t_wall": round(self._clock(), 3)}
+        self.events.append(ev)
+        if self.on_event is not None:
+            self.on_event(ev)
 
     @property
     def errors(self) -> int:
@@ -258,7 +265,7 @@ class BusLink:
         if not self.lost and self._fails >= self.dead_after:
             self.lost = True
             self._next_retry = self._clock() + self.retry_s
-            self.events.append({"event": "bus_lost", "detail": what, "t_wall": round(self._clock(), 3)})
+            self._note("bus_lost", what)
 
     def _try_reopen(self) -> None:
         if self.reopen is None or self._clock() < self._next_retry:
@@ -280,7 +287,7 @@ class BusLink:
         self._sender.errors = errors
         self.lost = False
         self._fails = 0
-        self.events.append({"event": "bus_back", "detail": "reconnected", "t_wall": round(self._clock(), 3)})
+        self._note("bus_back", "reconnected")
 
     def recv(self, timeout_s: float):
         if self.lost:
@@ -325,8 +332,7 @@ class BusLink:
         if data == b"" and not self.lost:
             self.lost = True
             self._next_retry = self._clock()
-            self.events.append({"event": "bus_lost", "detail": "connection closed by the server",
-                                "t_wall": round(self._clock(), 3)})
+            self._note("bus_lost", "connection closed by the server")
 
     def send(self, frames) -> bool:
         frames = list(frames)
@@ -346,3 +352,16 @@ class BusLink:
             self.bus.shutdown()
         except Exception:
             pass
+
+
+def announcer(node: str, stream: IO[str] | None = None):
+    """A callback that prints one line per peer/bus event as it happens (``NODE: EVENT detail``),
+    for supervisors and people watching stderr."""
+
+    def announce(ev: dict) -> None:
+        out = stream or sys.stderr
+        where = f" at t={ev['t_s']:.3f} s" if "t_s" in ev else ""
+        out.write(f"{node}: {ev['event']}{where}: {ev.get('detail', '')}\n")
+        out.flush()
+
+    return announce

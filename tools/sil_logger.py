@@ -125,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
     import can
 
     from tools.busopts import open_bus
-    from tools.nodeio import BusLink, StopFlag, emit_stats, named_counts
+    from tools.nodeio import BusLink, StopFlag, announcer, emit_stats, named_counts
 
     if args.nice > 0:
         import os
@@ -136,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
             pass
     stop = StopFlag().install()
     # a receive-only client: BusLink notices a closed hub connection and reconnects
-    link = BusLink(open_bus(args), reopen=lambda: open_bus(args))
+    link = BusLink(open_bus(args), reopen=lambda: open_bus(args), on_event=announcer("logger"))
     writer = can.Logger(args.out)
     stamper = SimTimeStamper() if args.lockstep else None
     counts: dict[int, int] = {}

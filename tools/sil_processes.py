@@ -156,6 +156,8 @@ class Supervisor:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.progress = progress
         self.children: list[Child] = []
+        self.events: list[dict] = []  # children that died on their own during the run
+        self._t0 = time.monotonic()
         self.signum: int | None = None
         self._old: dict[int, object] = {}
         atexit.register(self.stop_all)
@@ -223,11 +225,18 @@ class Supervisor:
             for o in others:
                 if not o.alive and o.name not in reported:
                     reported.add(o.name)
-                    if self.progress:
-                        self.progress(f"run: {o.name} exited with code {o.popen.returncode} during the run: "
-                                      f"{o.last_lines()}")
+                    self._died(o)
             time.sleep(0.02)
+        if not c.alive and not (ev is not None and ev.is_set()):
+            self._died(c)
         return self.interrupted
+
+    def _died(self, c: Child) -> None:
+        ev = {"process": c.name, "event": "exited", "returncode": c.popen.returncode,
+              "wall_s": round(time.monotonic() - self._t0, 3), "last_output": c.last_lines()}
+        self.events.append(ev)
+        if self.progress:
+            self.progress(f"run: {c.name} exited with code {c.popen.returncode} during the run: {c.last_lines()}")
 
     def wait_exit(self, c: Child, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s

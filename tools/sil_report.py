@@ -98,7 +98,8 @@ def build_summary(*, scenario, plant: dict | None, ecu: dict | None, logger: dic
                   processes: dict[str, Any], interrupted: bool) -> dict[str, Any]:
     """summary.json: DESIGN.md's keys plus the detail an engineer needs to trust them."""
     p_app = (plant or {}).get("app", {})
-    sim = float((plant or {}).get("sim_time_s", 0.0))
+    # without the plant's stats (it died) the ECU's time is the best account of the run
+    sim = float((plant or {}).get("sim_time_s", (ecu or {}).get("sim_time_s", 0.0)))
     windows = classifier_windows(p_app.get("ecu_status", []), trace, app, window_m)
     acc, n_scored, n_correct = accuracy(windows)
     frames: dict[str, dict[str, int]] = {}
@@ -318,6 +319,7 @@ def report_text(summary: dict) -> str:
     f = s["faults"]
     ecu_f = {k: v for k, v in f.get("ecu", {}).items() if v}
     ev = [e["event"] for e in f["peer_events"]["plant"]] + [e["event"] for e in f["peer_events"]["ecu"]]
+    ev += [f"{e['process']} exited ({e['returncode']})" for e in f.get("process_events", [])]
     lines.append(f"  faults: ECU {ecu_f or 'none'}; plant E2E "
                  f"{ {k: v for k, v in f['plant_e2e'].items() if k not in ('ok',)} or 'clean'}; "
                  f"command timeouts {f['plant_command_timeouts']}; peer events {ev or 'none'}")

@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from ecu.node import EcuNode
     from tools.busopts import open_bus
     from tools.errors import UsageError
-    from tools.nodeio import StopFlag, emit_stats
+    from tools.nodeio import StopFlag, announcer, emit_stats
 
     for name in ("peer_timeout_s", "idle_exit_s"):
         v = getattr(args, name)
@@ -82,8 +82,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"ecu: ready ({args.mode})", file=sys.stderr, flush=True)
     node = None
     try:
-        node = EcuNode(bus, app, reopen=lambda: open_bus(args), mode=args.mode,
-                       cycle_ns=app.config.cycle_ns, stop=stop,
+        node = EcuNode(bus, app, reopen=lambda: open_bus(args), on_event=announcer("ecu"),
+                       mode=args.mode, cycle_ns=app.config.cycle_ns, stop=stop,
                        peer_timeout_s=args.peer_timeout_s,
                        max_cycles=args.max_cycles, idle_exit_s=args.idle_exit_s)
         stats = node.run()

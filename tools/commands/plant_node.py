@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     from plant.scenario import vehicle_params_for
     from tools.busopts import open_bus
     from tools.errors import UsageError
-    from tools.nodeio import StopFlag, emit_stats
+    from tools.nodeio import StopFlag, announcer, emit_stats
 
     if args.lockstep_timeout_s is not None and not args.lockstep_timeout_s > 0:
         raise UsageError(f"--lockstep-timeout-s must be > 0, got {args.lockstep_timeout_s}")
@@ -79,7 +79,8 @@ def run(args: argparse.Namespace) -> int:
 
     node = None
     try:
-        node = PlantNode(bus, app, reopen=lambda: open_bus(args), stop=stop,
+        node = PlantNode(bus, app, reopen=lambda: open_bus(args), on_event=announcer("plant"),
+                         stop=stop,
                          progress=None if args.quiet else progress,
                          lockstep_timeout_s=args.lockstep_timeout_s or LOCKSTEP_TIMEOUT_S)
         stats = node.run()

@@ -100,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     sc = load_scenario_from_args(args)  # a bad scenario fails here, before any process starts
     own_hub = needs_own_hub(args)
     user_bus = None if own_hub else bus_argv(args)  # and bad bus options too
+    _check_inputs(args, sc)  # vehicle file, ECU config and tables: one line now, not a dead child later
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
@@ -136,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
             logger = sup.start("logger", py + ["tools.sil_logger", "--out", str(out / "bus.log"),
                                                "--stats-file", str(out / "logger.json"), "--nice", "10"]
                                + (["--lockstep"] if lockstep else []) + bus, ready_text="logger: ready",
+                               relay_prefix="logger: ",
                                cpus=plan.get("logger"))
             ecu_cmd = py + ["ecu", "--mode", sc.mode, "--stats-file", str(out / "ecu.json")]
             if lockstep:
@@ -147,7 +149,8 @@ def run(args: argparse.Namespace) -> int:
             if args.tables:
                 ecu_cmd += ["--tables", args.tables]
             rt = ["--rt-priority", str(args.rt_priority)] if args.rt_priority is not None else []
-            ecu = sup.start("ecu", ecu_cmd + rt + bus, ready_text="ecu: ready", cpus=plan.get("ecu"))
+            ecu = sup.start("ecu", ecu_cmd + rt + bus, ready_text="ecu: ready", relay_prefix="ecu: ",
+                            cpus=plan.get("ecu"))
             sup.wait_ready(logger, args.startup_timeout_s)
             sup.wait_ready(ecu, args.startup_timeout_s)
             plant_cmd = py + ["plant", "--seed", str(sc.seed), "--mode", sc.mode, "--duration-s", repr(sc.duration_s),
@@ -183,15 +186,17 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
                                   write_plots)
 
     plant, ecu, logger, trace = load_run_files(out)
-    if plant is None and interrupted:
+    plant_ran = any(c.name == "plant" for c in sup.children)
+    if plant is None and interrupted and not plant_ran:
         print("cdc-sil run: interrupted before the plant ran; nothing to report", file=sys.stderr)
         return 130
-    if plant is None:
-        raise CliError(f"the plant wrote no stats ({sup.describe('plant')}); see {out / 'logs'}")
+    if plant is None and not plant_ran:
+        raise CliError(f"the plant did not start ({sup.describe('plant')}); see {out / 'logs'}")
+    # a plant that died still leaves a (partial) summary: what the ECU and the logger saw
     params = vehicle_params_for(sc)
     truth_app = PlantApp(sc, params, emit_frames=False)  # road truth for the windows (no run)
     passive = None
-    if not args.no_passive and not interrupted:
+    if not args.no_passive and not interrupted and plant is not None:
         if not args.quiet:
             print("run: passive reference (dampers at 0.95 A) ...", file=sys.stderr, flush=True)
         passive = passive_reference(sc, params)
@@ -199,6 +204,7 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     summary = build_summary(scenario=sc, plant=plant, ecu=ecu, logger=logger, app=truth_app, trace=trace,
                             passive_app=passive, window_m=window_m, wall_time_s=wall,
                             processes=sup.report(), interrupted=interrupted)
+    summary["faults"]["process_events"] = sup.events
     if not args.no_plots and trace:
         summary["plots"] = write_plots(out, scenario=sc, summary=summary, trace=trace,
                                        passive_trace=passive.trace() if passive is not None else None,
@@ -207,9 +213,24 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     print(report_text(summary))
     print(f"  files: {out / 'bus.log'}, {out / 'summary.json'}"
           + (f", {len(summary.get('plots', []))} plots" if summary.get("plots") else ""))
+    if plant is None:
+        print(f"cdc-sil run: the plant died ({sup.describe('plant')}); partial summary written",
+              file=sys.stderr)
+        return 1
     if interrupted:
         return 130
     return 0 if summary["complete"] else 1
+
+
+def _check_inputs(args, sc) -> None:
+    """Load what the children would load (vehicle parameters, ECU config and tables) once here."""
+    from argparse import Namespace
+
+    from plant.scenario import vehicle_params_for
+    from tools.commands.ecu_node import build_app
+
+    vehicle_params_for(sc)
+    build_app(Namespace(config=args.ecu_config, tables=args.tables))
 
 
 def _cpu_plan(choice: str) -> dict[str, set[int]] | None:
