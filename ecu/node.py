@@ -33,6 +33,9 @@ from dbc.frame import Frame
 from ecu.drive import CYCLE_NS, MAX_COUNTER_JUMP, CycleClock, EcuAppLike, TriggerRule, send_order
 from tools.nodeio import BusLink, StopFlag, Timings, frame_of, named_counts
 
+#: after a reconnect the node holds its sends this long, so the logger is back first [s]
+RESUME_GRACE_S = 0.5
+
 #: lockstep: wall time without a plant cycle before the plant counts as lost [s]
 LOCKSTEP_PEER_TIMEOUT_S = 1.0
 #: realtime: the same, much shorter (the plant sends every 2 ms) [s]
@@ -84,7 +87,7 @@ class EcuNode:
         self._rule = TriggerRule(db)
         self._cmd_id = FRAME_IDS[MSG_DAMPER_CMD]
         self.on_event = on_event  # called with each peer and bus event as it happens
-        self.link = BusLink(bus, reopen=reopen, on_event=on_event)
+        self.link = BusLink(bus, reopen=reopen, on_event=on_event, resume_grace_s=RESUME_GRACE_S)
         self.sender = self.link  # send() and the sent/errors counts
         self.clock = CycleClock(self.cycle_ns)
         self.received: dict[int, int] = {}

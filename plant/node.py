@@ -30,6 +30,9 @@ from typing import Callable
 from plant.app import PlantApp
 from tools.nodeio import BusLink, StopFlag, Timings, frame_of, named_counts
 
+#: after a reconnect the node holds its sends this long, so the logger is back first [s]
+RESUME_GRACE_S = 0.5
+
 #: wall-clock wait for the command of a cycle in lockstep before it counts as missed [s]
 LOCKSTEP_TIMEOUT_S = 1.0
 #: the first cycle may wait longer (the ECU's first step warms its caches) [s]
@@ -84,7 +87,7 @@ class PlantNode:
         self.realtime_spin_s = float(realtime_spin_s)
         self.progress = progress
         self.on_event = on_event  # called with each peer and bus event as it happens
-        self.link = BusLink(bus, reopen=reopen, on_event=on_event)
+        self.link = BusLink(bus, reopen=reopen, on_event=on_event, resume_grace_s=RESUME_GRACE_S)
         self.sender = self.link  # send() and the sent/errors counts
         self.received: dict[int, int] = {}
         self.peer_events: list[dict] = []

@@ -226,10 +226,15 @@ class BusLink:
     bus : can.BusABC
     reopen : callable, optional
         Returns a new bus or raises; without it a lost bus stays lost.
+    resume_grace_s : float
+        After a reconnect, hold (drop and count) sends this long, so that receive-only clients
+        reconnecting at the same time (the logger) are back before traffic resumes and no
+        frame that counts as sent goes unlogged.
     """
 
     def __init__(self, bus, *, reopen=None, dead_after: int = 3, retry_s: float = 1.0,
-                 silence_check_s: float = 0.5, clock=time.monotonic, on_event=None) -> None:
+                 silence_check_s: float = 0.5, resume_grace_s: float = 0.0, clock=time.monotonic,
+                 on_event=None) -> None:
         self.bus = bus
         self.reopen = reopen
         self.dead_after = dead_after
@@ -246,6 +251,8 @@ class BusLink:
         self.last_error: str | None = None
         self.silence_check_s = silence_check_s
         self.on_event = on_event  # called with each event dict as it happens
+        self.resume_grace_s = resume_grace_s
+        self._hold_until = 0.0
         self._last_rx = self._last_check = clock()
 
     def _note(self, kind: str, detail: str) -> None:
@@ -287,6 +294,7 @@ class BusLink:
         self._sender.errors = errors
         self.lost = False
         self._fails = 0
+        self._hold_until = self._clock() + self.resume_grace_s
         self._note("bus_back", "reconnected")
 
     def recv(self, timeout_s: float):
@@ -341,6 +349,9 @@ class BusLink:
             if self.lost:
                 self.dropped += len(frames)
                 return False
+        if self._hold_until and self._clock() < self._hold_until:
+            self.dropped += len(frames)
+            return False
         if self._sender.send(frames):
             self._fails = 0
             return True
