@@ -80,3 +80,15 @@ def test_timings_percentiles() -> None:
         t.add_s(v * 1e-6)
     s = t.summary()
     assert s["count"] == 100 and s["p50_us"] == 50.0 and s["p99_us"] == 99.0 and s["max_us"] == 100.0
+
+
+def test_link_holds_sends_after_a_reconnect() -> None:
+    clock = Clock()
+    bad, good = FakeBus(fail=True), FakeBus()
+    link = BusLink(bad, reopen=lambda: good, dead_after=1, retry_s=0.0, resume_grace_s=0.5, clock=clock)
+    assert not link.send(F) and link.lost
+    clock.t = 1.0
+    assert not link.send(F)  # reconnects, then holds
+    assert not link.lost and good.sent == []
+    clock.t = 1.6
+    assert link.send(F) and len(good.sent) == 2
