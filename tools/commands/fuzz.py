@@ -41,6 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the built-in one, cut short)")
     parser.add_argument("--startup-timeout-s", type=float, default=60.0, metavar="S",
                         help="how long a process may take to join the bus (default 60)")
+    parser.add_argument("--process-faults", action="store_true",
+                        help="also kill the ECU (and restart it), kill the plant, stop the hub, each in its own "
+                             "run under OUT/process/, and report detection and recovery (about 40 s more)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
@@ -108,8 +111,21 @@ def run(args: argparse.Namespace) -> int:
         inj.signal_group(signal.SIGTERM)
         sup.wait_exit(inj, timeout_s=10.0)
         sup.stop(hub, timeout_s=5.0)
+    process = []
+    if args.process_faults:
+        from tools.process_faults import SCENARIOS
+
+        for name, scenario in SCENARIOS.items():
+            if progress:
+                progress(f"fuzz: process fault {name} ...")
+            process.append(dict(scenario(out / "process" / name), scenario=name))
     wall = time.perf_counter() - t0
     report = build_report(out, rc_run=rc_run, wall_s=wall, quick=args.quick)
+    if process:
+        report["process_faults"] = process
+        for r in process:
+            report["checks"][f"process_{r['scenario']}"] = bool(r["ok"])
+        report["ok"] = all(report["checks"].values())
     (out / "fuzz.json").write_text(json.dumps(report, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     text = report_markdown(report)
     (out / "fuzz.md").write_text(text, encoding="utf-8")
@@ -272,6 +288,10 @@ def report_markdown(rep: dict) -> str:
         lines.append(f"error frames at app level (the socketcand path carries them as data frames of ID 0x000): "
                      f"{ef.get('error_frames_injected')} injected, {ef.get('error_frames_counted')} counted, "
                      f"commands identical: {ef.get('commands_identical')}")
+    if rep.get("process_faults"):
+        from tools.process_faults import markdown
+
+        lines += ["", markdown(rep["process_faults"]).rstrip("\n")]
     failed = [k for k, v in rep["checks"].items() if not v]
     lines += ["", "checks: " + ("all passed" if not failed else "FAILED: " + ", ".join(failed)), ""]
     return "\n".join(lines)
