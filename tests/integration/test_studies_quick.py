@@ -83,6 +83,7 @@ def test_accuracy_quick(tmp_path):
               "log_gd_body.png", "confusion_axle.png", "confusion_axle_nominal.csv", "delays.png"):
         assert (tmp_path / f).stat().st_size > 0, f
     assert "### Targets (issue 7)" in md and "| true \\ estimated |" in md
+    assert "### What-if: fusing the two sensors" in md
     windows = _rows(tmp_path / "windows.csv")
     assert {w["sensor"] for w in windows} == {"axle", "body"}
     assert {int(w["level"]) for w in windows} == set(range(6))

@@ -225,7 +225,7 @@ def _write_csv(path: Path, records) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from tools.studies.accuracy_core import VEHICLE_SETS, accuracy, accuracy_by, accuracy_by_boundary_distance, \
-        confusion, expected_accuracy, in_set, log_gd_errors, run_accuracy
+        confusion, expected_accuracy, fused_what_if, in_set, log_gd_errors, run_accuracy
     from tools.studies.pipeline import describe_tables
     from tools.sweep import options_from_args
 
@@ -315,6 +315,25 @@ def run(args: argparse.Namespace) -> int:
                 w.writerow(["true\\estimated", *LETTERS])
                 for k in spec.levels:
                     w.writerow([LETTERS[k], *[int(x) for x in m[k]]])
+    fused = fused_what_if(windows) if {"axle", "body"} <= set(spec.sensors) else []
+    if fused:
+        md.append("### What-if: fusing the two sensors (not an ECU feature)\n")
+        md.append("At each body window, the mean of its log10 Gd(n0) estimate and the latest axle window's of "
+                  "the same run, classified by the ISO boundaries. The axle estimate moves with the tyre "
+                  "stiffness, the body estimate with the body mass, so the mean is more robust than either.\n")
+        md.append("| vehicles | windows | axle alone | body alone | fused |")
+        md.append("|---|---|---|---|---|")
+        f_sum = {}
+        for name, veh in sets.items():
+            fs = [r for r in fused if in_set(r, veh)]
+            if not fs:
+                continue
+            a_ax = accuracy([r for r in windows if r.sensor == "axle" and in_set(r, veh)])
+            a_bo = accuracy([r for r in windows if r.sensor == "body" and in_set(r, veh)])
+            f_sum[name] = {"windows": len(fs), "accuracy": accuracy(fs)}
+            md.append(f"| {name} ({len(veh)}) | {len(fs)} | {a_ax:.1%} | {a_bo:.1%} | {accuracy(fs):.1%} |")
+        summary["fused_what_if"] = f_sum
+        md.append("")
     if transitions:
         md.append("### Roads that change class (nominal vehicle, class centres)\n")
         md.append("Delay = road driven after the boundary until the output shows the new level: the confirmed "
@@ -335,6 +354,11 @@ def run(args: argparse.Namespace) -> int:
         if sel:
             a = accuracy(sel)
             checks.append((f"reasonable uncertainty, {sensor}: >= 95 % of windows correct", a >= 0.95, f"{a:.1%}"))
+    fs = [r for r in fused if in_set(r, sets["reasonable"])]
+    if fs:
+        a = accuracy(fs)
+        checks.append(("reasonable uncertainty, fused what-if (not in the ECU): >= 95 % of windows correct",
+                       a >= 0.95, f"{a:.1%}"))
     for name, ok, detail in checks:
         md.append(f"- {'met' if ok else 'MISSED'}: {name}: {detail}")
     summary["targets"] = [{"target": n, "met": ok, "detail": d} for n, ok, d in checks]

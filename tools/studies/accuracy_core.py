@@ -373,3 +373,42 @@ def expected_accuracy(bias_dec: float, sd_dec: float, width_dec: float = CLASS_W
     x = np.linspace(0.0, width_dec, 401)
     p = norm.cdf((width_dec - x - bias_dec) / sd_dec) - norm.cdf((-x - bias_dec) / sd_dec)
     return float(np.trapezoid(p, x) / width_dec) if hasattr(np, "trapezoid") else float(np.trapz(p, x) / width_dec)
+
+
+def fused_what_if(records: Sequence[WindowRecord]) -> list[WindowRecord]:
+    """What-if fusion (not an ECU feature): at each body window, the mean of its log10 Gd(n0)
+    and the latest axle window's of the same run, classified by the ISO boundaries.
+
+    The axle estimate moves with the tyre stiffness (the wheel-hop mode), the body estimate
+    with the body mass; the two errors are nearly independent, so their mean is more robust
+    to the uncertainty grid than either sensor alone.
+    """
+    import bisect
+
+    from plant.road import level_of_gd
+
+    def run(r):
+        return (r.speed_kmh, r.level, r.body_mass_pct, r.tyre_pct, r.seed)
+
+    axle: dict = {}
+    for r in records:
+        if r.sensor == "axle":
+            axle.setdefault(run(r), []).append(r)
+    for v in axle.values():
+        v.sort(key=lambda r: r.x_end_m)
+    out = []
+    for b in records:
+        if b.sensor != "body":
+            continue
+        lst = axle.get(run(b), [])
+        i = bisect.bisect_right([r.x_end_m for r in lst], b.x_end_m + 1e-6) - 1
+        if i < 0:
+            continue
+        a = lst[i]
+        lg = 0.5 * (a.log_gd_est + b.log_gd_est)
+        out.append(WindowRecord(sensor="fused (what-if)", speed_kmh=b.speed_kmh, level=b.level,
+                                log_gd_true=b.log_gd_true, body_mass_pct=b.body_mass_pct, tyre_pct=b.tyre_pct,
+                                seed=b.seed, x_end_m=b.x_end_m, raw_level=int(level_of_gd(10.0 ** lg)),
+                                confirmed_level=15, error=math.nan, log_gd_est=lg,
+                                log_gd_road=0.5 * (a.log_gd_road + b.log_gd_road), clipped=a.clipped))
+    return out
