@@ -17,7 +17,7 @@ repeated_counter   an exact copy of the latest frame (valid CRC, same alive coun
 skipped_counter    the latest payload re-protected with the alive counter advanced by more
                    than the ECU tolerates (valid CRC): WRONGSEQUENCE, then the plant's next
                    frame is out of sequence too
-out_of_range       valid CRC and an alive counter 2 ahead (OKSOMELOST), but signals at their extremes
+out_of_range       valid CRC and an alive counter 3 ahead (OKSOMELOST), but signals at their extremes
                    (accelerations at int16 limits, speed at 0xFFFF): E2E-fresh, implausible
 error_frame        python-can error frames (``Message(is_error_frame=True)``)
 crc_storm          every input frame of every cycle shadowed by corrupted copies: the sensor
@@ -33,6 +33,7 @@ the plant's simulated time from the largest CycleCounter seen.
 
 from __future__ import annotations
 
+import functools
 import random
 from dataclasses import asdict, dataclass
 from typing import Iterable
@@ -60,6 +61,8 @@ BURST_ID = 0x7E0
 ERROR_FRAME_ID = 0x000
 #: alive-counter step of skipped_counter (the ECU tolerates max_counter_jump = 3)
 SKIP_STEP = 6
+#: alive-counter step of out_of_range: the largest the ECU still takes as fresh (max_counter_jump)
+OOR_STEP = 3
 
 
 def bus_limit_frames_per_s(bitrate_bps: int = dbc.BITRATE_BPS, dlc: int = 8) -> float:
@@ -69,6 +72,15 @@ def bus_limit_frames_per_s(bitrate_bps: int = dbc.BITRATE_BPS, dlc: int = 8) -> 
 
 def _matrix_ids() -> frozenset[int]:
     return frozenset(dbc.FRAME_IDS.values())
+
+
+@functools.lru_cache(maxsize=1)
+def _raw_codec():
+    """One codec for the generators (building one takes milliseconds: an injector that made
+    one per frame fell behind the plant and its frames arrived stale)."""
+    from dbc.codec import RawCodec
+
+    return RawCodec()
 
 
 def _lengths() -> dict[str, int]:
@@ -140,9 +152,7 @@ def gen_out_of_range(rng: random.Random, last: dict[str, bytes], names: Iterable
 
     PLANT_AccelAxle keeps the plant's CycleCounter (see the module doc).
     """
-    from dbc.codec import RawCodec
-
-    codec = RawCodec()
+    codec = _raw_codec()
     out = []
     for n in names:
         base = last.get(n)
@@ -156,9 +166,9 @@ def gen_out_of_range(rng: random.Random, last: dict[str, bytes], names: Iterable
             elif sig == "VehicleSpeed":
                 values[i] = rng.choice((0xFFFF, 0xF000))
         payload = c.encode_raw(values)
-        # counter + 2 (OKSOMELOST, tolerated): fresh whether it reaches the ECU before or
-        # after the plant's next frame (+1), so the ECU's range check always sees it
-        out.append(Frame(c.frame_id, _reprotect(n, payload, (base[1] & 0x0F) + 2)))
+        # counter + OOR_STEP (OKSOMELOST, tolerated): still fresh when it reaches the ECU up
+        # to OOR_STEP - 1 plant frames late, so the ECU's range check sees it
+        out.append(Frame(c.frame_id, _reprotect(n, payload, (base[1] & 0x0F) + OOR_STEP)))
     return out
 
 

@@ -87,6 +87,8 @@ class Injector:
         self.received = 0
         self.ep_stats = [dict(e.to_dict(), frames=0, first_cycle=None, last_cycle=None) for e in self.episodes]
         self._burst_done = [False] * len(self.episodes)
+        self._next_k = [0] * len(self.episodes)  # next cycle (in the episode) an injection is due
+        self._done = [0] * len(self.episodes)    # injections made
 
     # -- time ------------------------------------------------------------------------------
     def _advance(self, counter: int) -> bool:
@@ -142,6 +144,9 @@ class Injector:
         ep["last_cycle"] = self.cycle
 
     def _on_cycle(self) -> None:
+        """Inject what is due at the newest plant cycle (see :meth:`run`: the bus is drained
+        first, so the frames copy the plant's latest state; a slow injector skips injections
+        rather than sending stale copies late)."""
         from tools.faultinject import frames_for_cycle
 
         t_s = self.cycle * CYCLE_S
@@ -152,7 +157,15 @@ class Injector:
                 continue
             if ep.start_s <= t_s < ep.end_s:
                 k = self.cycle - int(round(ep.start_s / CYCLE_S))
-                self._send(i, frames_for_cycle(ep, k, self.rng, self.last))
+                due = self._next_k[i]
+                if k < due:
+                    continue
+                # the injection index (rotation over inputs, lengths) counts injections made
+                self._send(i, frames_for_cycle(ep, self._done[i] * ep.every_cycles, self.rng, self.last))
+                self._done[i] += 1
+                self._next_k[i] = (k // ep.every_cycles + 1) * ep.every_cycles
+                if k > due:
+                    self.ep_stats[i]["late_cycles"] = self.ep_stats[i].get("late_cycles", 0) + (k - due)
 
     def _burst(self, i: int, ep) -> None:
         from tools.faultinject import gen_burst
@@ -204,7 +217,14 @@ class Injector:
                 continue
             seen = True
             last_rx = now
-            if self._take(msg):
+            new_cycle = self._take(msg)
+            # drain what is already buffered, so an injection copies the plant's newest frames
+            for _ in range(1000):
+                more = self._recv(0.0)
+                if more is None:
+                    break
+                new_cycle |= self._take(more)
+            if new_cycle:
                 self._on_cycle()
         return self.stats(time.monotonic() - t0)
 

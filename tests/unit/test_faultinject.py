@@ -86,7 +86,7 @@ def test_out_of_range_is_fresh_and_implausible() -> None:
         return raw * db.get_message_by_name(msg).get_signal_by_name(sig).scale
 
     for f in fi.gen_out_of_range(random.Random(1), LAST):
-        assert e2e.check_crc(f.can_id, f.data) and f.data[1] & 0xF == 6
+        assert e2e.check_crc(f.can_id, f.data) and f.data[1] & 0xF == 4 + fi.OOR_STEP
         c = CODEC.by_id(f.can_id)
         v = dict(zip(c.signal_names, c.decode_raw(f.data)))
         if c.name == dbc.MSG_ACCEL_AXLE:
