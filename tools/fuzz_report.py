@@ -91,6 +91,41 @@ def read_timeline(log_path: str | Path) -> LogTimeline:
     return tl
 
 
+#: ECU_FaultCounters signal -> the ECU app's fault key
+APP_FAULT_OF = {"UnknownIds": "unknown_id", "LengthErrors": "wrong_length", "CrcErrors": "crc",
+                "CounterErrors": "counter", "OutOfRange": "out_of_range", "Timeouts": "timeout"}
+
+
+def app_count_times(log_path: str | Path) -> list[tuple[float, dict[str, int]]]:
+    """When the ECU counted each fault: the log replayed through a fresh ECU app.
+
+    The hub gives every receiver one total order and the log keeps the order of the frames the
+    ECU consumes, so :class:`ecu.drive.LockstepDriver` (the node's own step rule) reproduces the
+    ECU's steps; returns ``(t_s, faults)`` at every step where a count changed. This separates
+    the ECU's reaction (the count) from the injector's timing (a frame that reaches the ECU
+    late, with a stale alive counter, is counted as a counter error instead).
+    """
+    from ecu.app import EcuApp
+    from ecu.config import EcuConfig
+    from ecu.drive import LockstepDriver
+    from ecu.transfer_tables import load_transfer_tables
+    from tools.replaylib import read_log_frames
+    import dbc
+
+    app = EcuApp(EcuConfig(), load_transfer_tables())
+    drv = LockstepDriver(app)
+    own = {dbc.FRAME_IDS[n] for n in (dbc.MSG_DAMPER_CMD, dbc.MSG_ECU_STATUS, dbc.MSG_FAULT_COUNTERS)}
+    out: list[tuple[float, dict[str, int]]] = []
+    last: dict[str, int] = dict(app.faults)
+    for f in read_log_frames(log_path):
+        if f.can_id in own and not f.is_extended_id:
+            continue
+        if drv.push(f) is not None and app.faults != last:
+            last = dict(app.faults)
+            out.append((drv.last_t_ns * 1e-9, last))
+    return out
+
+
 def deadlines_s(cfg) -> dict[str, float]:
     """The stated deadlines [s] for an :class:`ecu.config.EcuConfig` (module doc)."""
     from dbc.e2e import E2EConfig
@@ -111,8 +146,15 @@ def _counter_at(tl: LogTimeline, t: float, sig: str, before: bool) -> tuple[floa
     return rec[0] if rec else None
 
 
-def analyse_episode(tl: LogTimeline, ep: dict, next_start_s: float | None, dl: dict[str, float]) -> dict:
-    """Counts, detection and (for crc_storm) failsafe entry and recovery of one episode."""
+def analyse_episode(tl: LogTimeline, ep: dict, next_start_s: float | None, dl: dict[str, float],
+                    counted: list[tuple[float, dict[str, int]]] | None = None) -> dict:
+    """Counts, detection and (for crc_storm) failsafe entry and recovery of one episode.
+
+    ``detect_s``: from the first injection to the first ECU_FaultCounters frame whose counter
+    rose. With ``counted`` (:func:`app_count_times`) also ``counted_s`` (first injection to
+    the ECU's first count) and ``flag_latency_s`` (that count to the frame showing it); the
+    deadline applies to the latency, the ECU's part.
+    """
     from tools.faultinject import EXPECTED_COUNTER
 
     kind = ep["kind"]
@@ -147,6 +189,20 @@ def analyse_episode(tl: LogTimeline, ep: dict, next_start_s: float | None, dl: d
     out["flagged"] = rise is not None
     out["detect_s"] = round(rise[0] - t0, 4) if rise else None
     out["detect_within_deadline"] = rise is not None and rise[0] - t0 <= dl["flag_s"] + 1e-9
+    if counted is not None:
+        key = APP_FAULT_OF[sig]
+        base_app = next((c[key] for tt, c in reversed(counted) if tt < t0), 0)
+        first_count = next((tt for tt, c in counted if tt >= t0 and c[key] > base_app), None)
+        out["counted_s"] = None if first_count is None else round(first_count - t0, 4)
+        if first_count is not None and rise is not None:
+            # the first status frame after the count (the rise seen from the episode start may
+            # be the same frame)
+            shown = next((tt for tt, c in tl.counters if tt >= first_count and c[sig] > base), None)
+            out["flag_latency_s"] = None if shown is None else round(shown - first_count, 4)
+        else:
+            out["flag_latency_s"] = None
+        out["detect_within_deadline"] = out["flag_latency_s"] is not None and \
+            out["flag_latency_s"] <= dl["flag_s"] + 1e-9
     bits = 0
     for tt, b in tl.fault_bits:
         if t0 <= tt <= t1 + dl["flag_s"]:

@@ -55,7 +55,8 @@ def test_every_kind_injected_and_flagged(fuzz) -> None:
     for k in KINDS:
         e = by_kind[k]
         assert e["flagged"] and e["counter_delta"] > 0, e
-        assert e["detect_s"] <= rep["deadlines_s"]["flag_s"], e
+        # the ECU counts it (log replay) and the next status frame shows it within the deadline
+        assert e["counted_s"] is not None and e["flag_latency_s"] <= rep["deadlines_s"]["flag_s"], e
     # one count per frame where nothing else can interfere (counters far from saturation)
     for k in ("random_id", "wrong_length", "bad_crc", "error_frame"):
         assert by_kind[k]["counter_delta"] == by_kind[k]["frames"], by_kind[k]

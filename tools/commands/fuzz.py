@@ -11,7 +11,9 @@ checked (:mod:`tools.fuzz_report`):
 
 - the ECU never crashed (its process ran to the stop, no internal fault counted);
 - every ECU_DamperCmd in the log lies within [current_min_ma, current_max_ma];
-- each fault kind shows on ECU_FaultCounters (with the count) within its deadline;
+- each fault kind is counted by the ECU and shows on ECU_FaultCounters (with the count)
+  within one status period of the count (when the ECU counted what: the log replayed
+  through the ECU app, :func:`tools.fuzz_report.app_count_times`);
 - the CRC storm takes the ECU to failsafe within its deadline and it recovers by itself
   within the stated time once valid frames return;
 - every frame sent (plant + ECU + injector) is in the log;
@@ -187,8 +189,8 @@ def error_frames_app_level(log_path, n_cycles: int = 500, every: int = 5) -> dic
 def build_report(out, *, rc_run, wall_s: float, quick: bool) -> dict:
     """Checks and figures of a fuzz run from its files (see the module doc)."""
     from ecu.config import EcuConfig
-    from tools.fuzz_report import (analyse_episode, command_range, deadlines_s, frames_sent, load_json,
-                                   read_timeline)
+    from tools.fuzz_report import (analyse_episode, app_count_times, command_range, deadlines_s, frames_sent,
+                                   load_json, read_timeline)
 
     cfg = EcuConfig()
     dl = deadlines_s(cfg)
@@ -220,12 +222,17 @@ def build_report(out, *, rc_run, wall_s: float, quick: bool) -> dict:
         rep["commands"] = cr
         checks["commands_in_range"] = cr["out_of_range"] == 0 and cr["count"] > 0
         checks["commands_crc_intact"] = cr["bad_crc"] == 0
+        try:
+            counted = app_count_times(log)
+        except Exception as exc:  # noqa: BLE001 - without it the detection is timed from the injection
+            counted = None
+            rep["replay_error"] = f"{type(exc).__name__}: {exc}"
         eps = inj.get("episodes", [])
         starts = [e.get("sim_start_cycle", e.get("first_cycle")) for e in eps]
         res = []
         for i, ep in enumerate(eps):
             nxt = next((s * 0.002 for s in starts[i + 1:] if s is not None), None)
-            res.append(analyse_episode(tl, ep, nxt, dl))
+            res.append(analyse_episode(tl, ep, nxt, dl, counted))
         rep["episodes"] = res
         for r in res:
             k = r["kind"]
@@ -269,9 +276,11 @@ def report_markdown(rep: dict) -> str:
              "for every axle frame of the right length, corrupt copies included)",
              f"deadlines: flag {dl['flag_s'] * 1e3:.0f} ms, failsafe {dl['failsafe_s'] * 1e3:.0f} ms, "
              f"recovery {dl['recovery_s'] * 1e3:.0f} ms", "",
-             "| fault | frames injected | counter | count (delta) | all counter changes | detected after [ms] | "
-             "failsafe after [ms] | recovered after [ms] |",
-             "|---|---:|---|---:|---|---:|---:|---:|"]
+             "detected: first injection -> first ECU_FaultCounters showing it; counted: first injection -> "
+             "the ECU's first count (log replay); shown: that count -> the status frame (the flag deadline)", "",
+             "| fault | frames injected | counter | count (delta) | all counter changes | detected [ms] | "
+             "counted [ms] | shown [ms] | failsafe after [ms] | recovered after [ms] |",
+             "|---|---:|---|---:|---|---:|---:|---:|---:|---:|"]
     for r in rep.get("episodes", []):
         def ms(key: str) -> str:
             v = r.get(key)
@@ -279,7 +288,8 @@ def report_markdown(rep: dict) -> str:
         sat = " (saturated)" if r.get("counter_saturated") else ""
         other = ", ".join(f"{k} +{v}" for k, v in r.get("all_counter_deltas", {}).items()) or "-"
         lines.append(f"| {r['kind']} | {r['frames']} | {r['counter']} | {r.get('counter_delta', '-')}{sat} | "
-                     f"{other} | {ms('detect_s')} | {ms('failsafe_entered_s')} | {ms('recovery_s')} |")
+                     f"{other} | {ms('detect_s')} | {ms('counted_s')} | {ms('flag_latency_s')} | "
+                     f"{ms('failsafe_entered_s')} | {ms('recovery_s')} |")
     fr = rep.get("frames", {})
     lines += ["", f"frames: sent {fr.get('sent_total')}, logged {fr.get('logged_total')}"
               + (f", mismatch {fr['mismatch_by_id']}" if fr.get("mismatch_by_id") else " (all sent frames logged)")]
