@@ -39,3 +39,19 @@ def test_bad_input_is_one_line_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "m4_kg" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert main(["study", "table4", "--out", str(tmp_path), "--level", "Z"]) == 2
+
+
+def test_band_verdict_accounts_for_the_sampling_error_of_a_5_seed_mean() -> None:
+    import numpy as np
+
+    from tools.studies.table3 import band_verdict
+
+    band = (5.4, 6.7)
+    per_seed = np.array([[6.0, 6.2, 6.4, 6.6, 6.8], [5.5, 5.6, 5.7, 5.8, 5.9]])
+    assert band_verdict(per_seed.mean(axis=1), per_seed, band) == "yes"
+    # 6.9 is 0.2 cm out; the 5-seed standard error of a 1-cm spread is ~0.35 cm
+    noisy = np.array([[6.4, 6.4, 6.9, 7.4, 7.4]])
+    assert band_verdict(noisy.mean(axis=1), noisy, band).startswith("within sampling error")
+    # a tight spread far outside is a plain miss
+    tight = np.array([[8.0, 8.01, 8.02, 8.03, 8.04]])
+    assert band_verdict(tight.mean(axis=1), tight, band).startswith("no (")

@@ -95,6 +95,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser, "out/study_table3")
 
 
+#: The reconstruction's figures are means over 5 seeds of a per-seed maximum, itself noisy:
+#: a mean is "within sampling error" of the band when it is no further outside than
+#: SAMPLING_SIGMAS standard errors of a 5-seed mean (estimated from our seeds' spread).
+RECONSTRUCTION_SEEDS = 5
+SAMPLING_SIGMAS = 2.0
+
+
+def band_verdict(mean_cm, per_seed_cm, band: tuple[float, float]) -> str:
+    """'yes', 'within sampling error (...)' or 'no (...)' for one level's means over beta.
+
+    ``mean_cm`` is (n_beta,), ``per_seed_cm`` (n_beta, n_seeds) [cm].
+    """
+    import numpy as np
+
+    lo, hi = band
+    rng_txt = f"{mean_cm.min():.1f}-{mean_cm.max():.1f}"
+    if lo <= mean_cm.min() and mean_cm.max() <= hi:
+        return "yes"
+    if per_seed_cm.shape[1] < 2:
+        return f"no ({rng_txt})"
+    se = per_seed_cm.std(axis=1, ddof=1) / np.sqrt(RECONSTRUCTION_SEEDS)
+    outside = np.maximum(lo - mean_cm, 0.0) + np.maximum(mean_cm - hi, 0.0)
+    worst = float(np.max(outside / se))
+    if worst <= SAMPLING_SIGMAS:
+        return f"within sampling error ({rng_txt}, at most {worst:.1f} SE out)"
+    return f"no ({rng_txt}, {worst:.1f} SE out)"
+
+
 def markdown_table3(res) -> str:
     """Table 3 as Markdown: ours (mean over seeds) and the paper's, per level and beta."""
     from plant.comfort_study import PAPER_TABLE3_CM, RECONSTRUCTION_TABLE3_CM, level_name
@@ -117,8 +145,7 @@ def markdown_table3(res) -> str:
             band_txt, inside = "-", "-"
         else:
             band_txt = f"{band[0]:g}-{band[1]:g}"
-            inside = "yes" if band[0] <= mean_cm[li].min() and mean_cm[li].max() <= band[1] else \
-                f"no ({mean_cm[li].min():.1f}-{mean_cm[li].max():.1f})"
+            inside = band_verdict(mean_cm[li], res.max_deflection_m[li] * 100.0, band)
         lift = 100.0 * res.lift_off_fraction[li].mean()
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {band_txt} | {inside} | {lift:.1f} % |")
     return "\n".join(lines)
