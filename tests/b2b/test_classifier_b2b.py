@@ -39,6 +39,10 @@ BODY_OVER_AXLE_ERROR_MIN = 2.0
 ACCURACY_MIN = {"axle": 0.90, "body": 0.80}
 
 SPEEDS_KMH = (30, 50, 70, 90, 120)
+#: Class-centre F roads at these speeds must read F on the axle sensor: the former Q7.8
+#: axle signal (+-128 m/s^2) clipped ~60 % of their samples and read them as E.
+ROUGH_SPEEDS_KMH = (90, 120)
+ROUGH_CORRECT_MIN = 0.9
 LEVELS = range(6)
 SEEDS_PER_ENTRY = 2
 ROAD_M = 600.0
@@ -57,6 +61,8 @@ def _cases_for_speed(kmh: int) -> list[tuple[str, int, float, float, int]]:
     if kmh == 50:
         out += [("nominal", 2, iso_gd_n0_m3(2), BETA_BY_LEVEL[2], 200000 + s) for s in range(5)]
         out += [("centre", lvl, iso_gd_n0_m3(lvl), BETA_BY_LEVEL[lvl], 300000 + lvl) for lvl in LEVELS]
+    if kmh in ROUGH_SPEEDS_KMH:
+        out.append(("rough", 5, iso_gd_n0_m3(5), BETA_BY_LEVEL[5], 400000 + kmh))
     return out
 
 
@@ -141,6 +147,14 @@ def test_all_classes_a_to_f_correct_at_50_kmh(results, sensor) -> None:
             assert a.level == lvl and b.level == lvl, (sensor, lvl, a)
             seen.add(lvl)
     assert seen == set(LEVELS)
+
+
+def test_class_f_reads_f_at_high_speed_on_the_axle(results) -> None:
+    for kmh in ROUGH_SPEEDS_KMH:
+        levels = [a.level for _k, _s, v, _l, _lg, a, _b in _windows(results, "rough", "axle")
+                  if v == kmh and a.valid and a.level != LEVEL_UNKNOWN]
+        print(f"\nclass-centre F at {kmh} km/h, axle: confirmed levels {levels}")
+        assert len(levels) >= 3 and np.mean([lv == 5 for lv in levels]) >= ROUGH_CORRECT_MIN, (kmh, levels)
 
 
 @pytest.mark.parametrize("sensor", ["axle", "body"])
