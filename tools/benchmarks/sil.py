@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -229,35 +228,20 @@ def bare_timer_jitter(seconds: float = 5.0, period_ns: int = 2_000_000, spin_ns:
             "late_pct": round(100.0 * sum(1 for x in late if x > period_ns / 2e3) / n, 2)}
 
 
-def decode_ratio(src: Path, min_frames: int = 200_000) -> dict:
+def decode_ratio(src: Path, min_frames: int = 1_000_000) -> dict:
     """Both decoders on the run's log repeated to at least ``min_frames`` lines (start-up of
-    either command would otherwise dominate a short log)."""
+    either command would otherwise dominate a short log), measured by
+    :func:`tools.logdecode.bench.measure_decode_throughput` in one run."""
+    from dbc import default_dbc_path
+    from tools.logdecode.bench import measure_decode_throughput
+
     text = src.read_text()
     n0 = text.count("\n")
     reps = max(1, -(-min_frames // max(n0, 1)))
     with tempfile.TemporaryDirectory() as td:
         log = Path(td) / "bench.log"
         log.write_text(text * reps)
-        return _decode_both(log, n0 * reps)
-
-
-def _decode_both(log: Path, n: int) -> dict:
-    with tempfile.TemporaryDirectory() as td:
-        t0 = time.perf_counter()
-        res = _run_cli(["decode", str(log), "--out", str(Path(td) / "out.csv"), "--quiet"])
-        ours = time.perf_counter() - t0
-        if res.returncode != 0:
-            raise RuntimeError(f"cdc-sil decode failed: {res.stderr.strip()[-300:]}")
-    cantools = shutil.which("cantools") or str(Path(sys.executable).with_name("cantools"))
-    from dbc import default_dbc_path
-
-    with log.open() as fh:
-        t0 = time.perf_counter()
-        subprocess.run([cantools, "decode", default_dbc_path()], stdin=fh, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL, timeout=900)
-        theirs = time.perf_counter() - t0
-    return {"frames": n, "cdc_sil_fps": round(n / ours), "cantools_fps": round(n / theirs),
-            "ratio": round(theirs / ours, 1), "note": "wall time of each command, start-up included"}
+        return measure_decode_throughput(log, default_dbc_path())
 
 
 def run(args: argparse.Namespace) -> int:
@@ -312,8 +296,11 @@ def run(args: argparse.Namespace) -> int:
         if "decode" not in args.skip and log is not None and log.exists():
             d = decode_ratio(log)
             res["decode"] = d
-            print(f"decode {d['frames']} frames: cdc-sil decode {d['cdc_sil_fps']} frames/s, cantools decode "
-                  f"{d['cantools_fps']} frames/s -> {d['ratio']}x [target >= {TARGET_DECODE_RATIO}x]", flush=True)
+            print(f"decode {d['frames']} frames: cdc-sil decode {d['ours_frames_per_s']:.0f} frames/s in-process, "
+                  f"{d['ours_cli_frames_per_s']:.0f} frames/s as a command; cantools decode "
+                  f"{d['cantools_frames_per_s']:.0f} frames/s -> {d['ratio']:.1f}x in-process, "
+                  f"{d['ratio_cli']:.1f}x command vs command, {d['ratio_cpu']:.1f}x in CPU time "
+                  f"[target >= {TARGET_DECODE_RATIO}x]", flush=True)
     res["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
