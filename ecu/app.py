@@ -13,9 +13,16 @@ the last call and returns the frames to send:
   both in range; otherwise it gets "no sample" and its failsafe takes over. The reply
   ECU_DamperCmd echoes the frame's CycleCounter (so the lockstep plant can pair them) and
   carries the alive counter and CRC;
-- the classifier gets the front-axle (or body centre-of-mass) sample and the speed every
-  cycle, ``None`` for a missing one (it restarts its window); its confirmed level selects
-  beta;
+- the classifier gets the front-axle (or body centre-of-mass) sample and the speed once
+  per plant cycle, ``None`` for a missing one: a cycle without a usable axle frame, a
+  catch-up cycle, each cycle skipped by the axle CycleCounter (lost frames), or (body) no
+  new body frame since the previous cycle, so a reused frame is never fed twice as if it
+  were new. A late axle frame whose cycle a catch-up cycle already covered is not fed
+  again (the classifier's time base stays one sample per 2 ms plant cycle). The classifier holds its last valid sample over short gaps and
+  counts them (``ClassifierConfig.hold_max_cycles``, :mod:`ecu.classifier_gaps`); only a
+  longer outage restarts its window. Its confirmed level selects beta;
+- each cycle uses its own trigger frame's axle values (two axle frames in one call, as on a
+  late host, are two cycles with their own data, not the newest frame twice);
 - if no axle frame arrives for one and a half cycles, the app runs the missed cycles itself
   (no sample; then one per elapsed cycle, at most one command frame per call) so the
   failsafe ramp advances and reaches the plant, echoing the last counter;
@@ -100,6 +107,7 @@ class _Rx:
     values: tuple[int, ...] | None = None
     t_ns: int | None = None
     in_range: bool = False
+    seq: int = 0  # usable frames received (tells a new frame from a reused one)
 
 
 class EcuApp:
@@ -172,6 +180,8 @@ class EcuApp:
         self.faults: dict[str, int] = {k: 0 for k in FAULT_KINDS}
         self._tx_counter = {self._cmd.frame_id: 0, self._status.frame_id: 0, self._counters.frame_id: 0}
         self._last_cycle_t_ns: int | None = None
+        self._clf_body_seq = -1  # _Rx.seq of the body frame last fed to the classifier
+        self._clf_counter: int | None = None  # plant cycle (CycleCounter) last fed to the classifier
         self._timed = False  # True while the app runs cycles on its own timing (no axle frames)
         self._last_echo = 0
         self._next_status_ns: int | None = None
@@ -225,10 +235,12 @@ class EcuApp:
             if not ok:
                 self._count("out_of_range")
             latest.values, latest.t_ns, latest.in_range = values, t_ns, ok
+            latest.seq += 1
         if can_id == self._axle_id:
             # a corrupt frame still starts the cycle (the plant waits for the echo); its data
             # are used only when usable and in range
-            triggers.append((values[self._i_counter], usable and latest.in_range))
+            ok = usable and latest.in_range
+            triggers.append((values[self._i_counter], values if ok else None))
 
     def _in_range(self, can_id: int, v: tuple[int, ...]) -> bool:
         if can_id == self._axle_id:
@@ -248,9 +260,9 @@ class EcuApp:
         return r.values
 
     # ------------------------------------------------------------------ control cycle
-    def _cycle(self, t_ns: int, echo: int, axle_ok: bool) -> Frame:
+    def _cycle(self, t_ns: int, echo: int, ax: tuple[int, ...] | None) -> Frame:
+        """One control cycle; ``ax`` = the trigger frame's raw values (None: no usable axle data)."""
         cfg = self.config
-        ax = self._latest[self._axle_id].values if axle_ok else None
         bd = self._fresh(self._body_id, t_ns, cfg.cycle_ns)
         sp = self._fresh(self._speed_id, t_ns, cfg.speed_timeout_ns)
         sample = None
@@ -259,16 +271,23 @@ class EcuApp:
         self._invalid_since_status[0] |= ax is None
         self._invalid_since_status[1] |= bd is None
         self._invalid_since_status[2] |= sp is None
-        # classifier: its sensor's sample (None when missing restarts its window)
-        if cfg.classifier_sensor == "axle":
-            acc = ax[self._i_axf] if ax is not None else None
-        else:
-            acc = bd[self._i_bc] if bd is not None else None
+        # classifier: its sensor's new sample, None when missing (it holds the last one over
+        # short gaps); a body frame already fed in an earlier cycle is not new
+        slots = self._classifier_slots(ax[self._i_counter] if ax is not None else None)
+        body_seq = self._latest[self._body_id].seq
+        acc_body = None
+        if slots and bd is not None and body_seq != self._clf_body_seq:
+            acc_body = bd[self._i_bc]
+            self._clf_body_seq = body_seq
+        acc_axle = ax[self._i_axf] if ax is not None else None
         speed = sp[self._i_speed] if sp is not None else None
-        out = self.classifier.push_sample(acc, speed)
-        if out is not None:
-            self.last_classifier = out
-            self.level = out.level
+        for k in range(slots):
+            # cycles the CycleCounter says were lost come first, as missing samples
+            newest = k == slots - 1
+            out = self._push_classifier(acc_axle if newest else None, acc_body if newest else None, speed)
+            if out is not None:
+                self.last_classifier = out
+                self.level = out.level
         mode_before = self.controller.mode
         o = self.controller.step(t_ns, sample, self.level)
         if o.mode is ControlMode.FAILSAFE and mode_before is not ControlMode.FAILSAFE:
@@ -281,6 +300,38 @@ class EcuApp:
         status = o.cmd_status | (dbc.CMD_STATUS_INPUTS_DEGRADED if sp is None else 0)
         return self._frame(self._cmd, {"CmdStatus": status, "CycleEcho": echo,
                                        "I_Front_mA": o.i_front_ma, "I_Rear_mA": o.i_rear_ma})
+
+    def _push_classifier(self, acc_axle: int | None, acc_body: int | None,
+                         speed: int | None) -> ClassifierOutput | None:
+        sensor = self.config.classifier_sensor
+        if sensor == "axle":
+            return self.classifier.push_sample(acc_axle, speed)
+        if sensor == "body":
+            return self.classifier.push_sample(acc_body, speed)
+        return self.classifier.push_samples(acc_axle, acc_body, speed)
+
+    def _classifier_slots(self, counter: int | None) -> int:
+        """Plant cycles this control cycle stands for in the classifier's time base.
+
+        ``counter``: the usable trigger frame's CycleCounter, None for a catch-up cycle or a
+        corrupt trigger (one slot, the expected counter advances by one). A counter ahead
+        by d <= MAX_CATCH_UP_CYCLES stands for d slots (d - 1 lost frames, fed as missing
+        samples); one at or behind the expected cycle was already covered (a late frame
+        after a catch-up cycle): 0 slots; a bigger jump (a restarted plant) is one slot.
+        """
+        last = self._clf_counter
+        if counter is None:
+            if last is not None:
+                self._clf_counter = (last + 1) & 0xFFFF
+            return 1
+        if last is None:
+            self._clf_counter = counter
+            return 1
+        d = (counter - last) & 0xFFFF
+        if d == 0 or d > 0x8000:
+            return 0
+        self._clf_counter = counter
+        return d if d <= MAX_CATCH_UP_CYCLES else 1
 
     def _frame(self, codec, values: dict[str, int]) -> Frame:
         fid = codec.frame_id
@@ -345,7 +396,7 @@ class EcuApp:
         try:
             t_ns = int(t_ns)
             cfg = self.config
-            triggers: list[tuple[int, bool]] = []
+            triggers: list[tuple[int, tuple[int, ...] | None]] = []
             seen: set[int] = set()
             for fr in frames:
                 try:
@@ -358,8 +409,8 @@ class EcuApp:
                 if rx_id not in seen:
                     rx.tick(t_ns)
             self.faults["timeout"] = sum(rx.timeouts for rx in self._rx.values())
-            for echo, ok in triggers:
-                out.append(self._cycle(t_ns, echo, ok))
+            for echo, ax in triggers:
+                out.append(self._cycle(t_ns, echo, ax))
             if triggers:
                 self._timed = False
             elif self._last_cycle_t_ns is not None:
@@ -371,7 +422,7 @@ class EcuApp:
                     self._timed = True
                     frame = None
                     for _ in range(min(missed, MAX_CATCH_UP_CYCLES)):
-                        frame = self._cycle(self._last_cycle_t_ns + cfg.cycle_ns, self._last_echo, False)
+                        frame = self._cycle(self._last_cycle_t_ns + cfg.cycle_ns, self._last_echo, None)
                     out.append(frame)
                     # beyond the cap, skip the rest of the gap (the failsafe is time based)
                     self._last_cycle_t_ns = max(self._last_cycle_t_ns, t_ns - cfg.cycle_ns)

@@ -113,6 +113,14 @@ class ClassifierConfig:
     stall_cycles : int
         While the pipeline is stopped (speed out of range, missing samples) an invalid
         output is emitted every this many cycles, so the ECU always hears from it.
+    hold_max_cycles : int
+        Gap tolerance: a missing sample (``acc_raw`` None) is replaced by the last valid one
+        for up to this many consecutive cycles (5 = 10 ms) and counted; a longer gap
+        restarts the window (FAULT_STALE). 0: every missing sample restarts the window.
+        Realtime SIL on a loaded host misses single cycles often (R8).
+    held_max_pct : int
+        A window with more than this percentage of its input cycles held is flagged
+        FAULT_HELD (the estimate is still made; a consumer may distrust it).
     """
 
     sensor: str = "axle"
@@ -137,6 +145,8 @@ class ClassifierConfig:
     confirm_margin: float = 6.0
     speed_unsteady_pct: int = 15
     stall_cycles: int = 500
+    hold_max_cycles: int = 5
+    held_max_pct: int = 5
 
     def __post_init__(self) -> None:
         _need(self.sensor in SENSOR_CODES, "sensor", "'axle' or 'body'", self.sensor)
@@ -146,7 +156,7 @@ class ClassifierConfig:
                      "speed_max_kmh", "band_hysteresis_kmh", "min_rate_hz",
                      "fir_taps_per_decimation", "fit_min_bin", "fit_nyquist_fraction_pct",
                      "fit_min_bins", "first_pass_level", "confirm_hops", "speed_unsteady_pct",
-                     "stall_cycles"):
+                     "stall_cycles", "hold_max_cycles", "held_max_pct"):
             _need(_is_int(getattr(self, name)), name, "an integer", getattr(self, name))
         for name in ("fit_n_min_cpm", "fit_n_max_cpm", "confirm_margin"):
             _need(_is_real(getattr(self, name)), name, "a finite real number", getattr(self, name))
@@ -181,6 +191,8 @@ class ClassifierConfig:
         _need(1 <= self.speed_unsteady_pct <= 100, "speed_unsteady_pct", "in [1, 100] %",
               self.speed_unsteady_pct)
         _need(50 <= self.stall_cycles <= 50_000, "stall_cycles", "in [50, 50000]", self.stall_cycles)
+        _need(0 <= self.hold_max_cycles <= 50, "hold_max_cycles", "in [0, 50] cycles", self.hold_max_cycles)
+        _need(0 <= self.held_max_pct <= 100, "held_max_pct", "in [0, 100] %", self.held_max_pct)
         # a band must be able to hold its fit band: the decimation search must succeed
         band_plan(self)
 

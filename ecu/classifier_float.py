@@ -27,6 +27,7 @@ from ecu.classifier_config import (
     segments_for_window,
     select_band,
 )
+from ecu.classifier_gaps import SampleHold
 from ecu.classifier_rom import GD_A_N0_M3, N0_CPM, build_rom, welch_log10_bias
 from ecu.classifier_types import (
     ERROR_Q6_NONE,
@@ -34,6 +35,7 @@ from ecu.classifier_types import (
     FAULT_ACC_RANGE,
     FAULT_FILLING,
     FAULT_FIT,
+    FAULT_HELD,
     FAULT_SPEED_RANGE,
     FAULT_SPEED_UNSTEADY,
     FAULT_STALE,
@@ -119,8 +121,13 @@ class RoadClassifierFloat:
         self._half_speed_sum = 0
         self._half_speed_prev = 0
         self._half_count = 0
+        self._half_held = self._half_held_prev = 0
+        self._half_clip = self._half_clip_prev = 0
         self._ring = np.zeros((self.config.k_max, self._nbins))
         self._ring_speed = [0] * self.config.k_max
+        self._ring_held = [0] * self.config.k_max
+        self._ring_clip = [0] * self.config.k_max
+        self.hold = SampleHold(self.config.hold_max_cycles)
         self._ring_next = 0
         self._ring_count = 0
         self._halted = False
@@ -138,6 +145,8 @@ class RoadClassifierFloat:
         self._half_speed_sum = 0
         self._half_speed_prev = 0
         self._half_count = 0
+        self._half_held = self._half_held_prev = 0
+        self._half_clip = self._half_clip_prev = 0
         self._ring_count = 0
         self._ring_next = 0
 
@@ -147,6 +156,7 @@ class RoadClassifierFloat:
         self._halted = True
         self._band = -1
         self._fir_h = None
+        self.hold.reset()
         self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
         self._stall = self._stall + 1 if not first else 0
         if first or self._stall >= self.config.stall_cycles:
@@ -169,12 +179,19 @@ class RoadClassifierFloat:
                 not self._speed_lo_raw <= speed_uq8_8 <= self._speed_hi_raw:
             return self._halt(FAULT_SPEED_RANGE)
         if acc_raw is None:
-            return self._halt(FAULT_STALE)
-        if isinstance(acc_raw, bool) or not isinstance(acc_raw, (int, np.integer)) or \
-                not -32768 <= acc_raw <= 32767:
-            return self._halt(FAULT_ACC_RANGE)
-        if acc_raw >= 32767 or acc_raw <= -32767:
-            self._pending |= FAULT_ACC_CLIPPED
+            acc_raw = self.hold.repeat()
+            if acc_raw is None:
+                return self._halt(FAULT_STALE)
+            self._half_held += 1
+        else:
+            if isinstance(acc_raw, bool) or not isinstance(acc_raw, (int, np.integer)) or \
+                    not -32768 <= acc_raw <= 32767:
+                return self._halt(FAULT_ACC_RANGE)
+            acc_raw = int(acc_raw)
+            self.hold.take(acc_raw)
+            if acc_raw >= 32767 or acc_raw <= -32767:
+                self._pending |= FAULT_ACC_CLIPPED
+                self._half_clip += 1
         speed = int(speed_uq8_8)
         if self._halted:
             self._halted = False
@@ -197,6 +214,9 @@ class RoadClassifierFloat:
         self._half_count = 0
         prev, self._half_speed_prev = self._half_speed_prev, self._half_speed_sum
         self._half_speed_sum = 0
+        held, self._half_held_prev = self._half_held_prev + self._half_held, self._half_held
+        clip, self._half_clip_prev = self._half_clip_prev + self._half_clip, self._half_clip
+        self._half_held = self._half_clip = 0
         if len(self._seg) < self._n:
             return None
         seg_speed = div_round(prev + self._half_speed_prev, self._n)
@@ -207,6 +227,8 @@ class RoadClassifierFloat:
         i = self._ring_next
         self._ring[i] = psd
         self._ring_speed[i] = seg_speed
+        self._ring_held[i] = held
+        self._ring_clip[i] = clip
         self._ring_next = (i + 1) % self.config.k_max
         self._ring_count = min(self._ring_count + 1, self.config.k_max)
         del self._seg[:self._hop]
@@ -225,6 +247,11 @@ class RoadClassifierFloat:
         v_raw = div_round(sum(speeds), k)
         if (max(speeds) - min(speeds)) * 100 > cfg.speed_unsteady_pct * v_raw:
             self._pending |= FAULT_SPEED_UNSTEADY
+        span = k * self._n * band.decimation
+        held = sum(self._ring_held[i] for i in idx)
+        clip = sum(self._ring_clip[i] for i in idx)
+        if held * 100 > cfg.held_max_pct * span:
+            self._pending |= FAULT_HELD
         j_lo, j_hi = fit_bins(cfg, band, v_raw)
         if j_hi - j_lo + 1 < cfg.fit_min_bins:
             self._pending |= FAULT_FIT
@@ -258,5 +285,6 @@ class RoadClassifierFloat:
             level=self._confirm[0], error_q6=min(ERROR_Q6_NONE, int(math.floor(err * 64.0 + 0.5))),
             log_gd_q10=max(-32768, min(32767, int(math.floor(log_gd * 1024.0 + 0.5)))),
             first_pass_level=first_level, sensor=cfg.sensor_code, valid=True, fault_bits=bits,
-            raw_level=raw, n_segments=k, band=band.index, error_f=err, log_gd_f=log_gd,
+            raw_level=raw, n_segments=k, band=band.index, held_permille=(held * 1000 + span // 2) // span,
+            clipped_permille=(clip * 1000 + span // 2) // span, error_f=err, log_gd_f=log_gd,
             slope_f=slope, costs_f=tuple(float(c) for c in costs))

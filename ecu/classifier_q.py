@@ -22,11 +22,16 @@ acceleration integer and the latest raw speed (uq8_8) and, when a hop completes,
    (:func:`ecu.classifier_fit_q.fit_iso_q`); level = argmin.
 6. confirmation rule (:func:`ecu.classifier_config.confirm_level`).
 
-Bad input never raises: a speed out of range, a missing sample (None) or an acceleration
-outside int16 stops the pipeline, sets the level to unknown and a fault bit;
-an invalid output is then emitted at once and every ``stall_cycles`` cycles until valid
-samples return (the window restarts). A sample at the int16 rails (saturated sensor) is used
-and flagged (FAULT_ACC_CLIPPED). Integers only in this module (a test scans it).
+Gap tolerance (:mod:`ecu.classifier_gaps`): a missing sample (None) is replaced by the last
+valid sample for up to ``hold_max_cycles`` consecutive cycles and counted per segment; a
+window with more than ``held_max_pct`` held input cycles is flagged (FAULT_HELD).
+
+Bad input never raises: a speed out of range or stale, a gap longer than
+``hold_max_cycles`` or an acceleration outside int16 stops the pipeline, sets the level to
+unknown and a fault bit; an invalid output is then emitted at once and every
+``stall_cycles`` cycles until valid samples return (the window restarts). A sample at the
+int16 rails (saturated sensor) is used, counted and flagged (FAULT_ACC_CLIPPED). Integers
+only in this module (a test scans it).
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ from ecu.classifier_config import (
     select_band,
 )
 from ecu.classifier_fit_q import fit_iso_q
+from ecu.classifier_gaps import SampleHold
 from ecu.classifier_rom import build_rom
 from ecu.classifier_types import (
     ERROR_Q6_NONE,
@@ -51,6 +57,7 @@ from ecu.classifier_types import (
     FAULT_ACC_RANGE,
     FAULT_FILLING,
     FAULT_FIT,
+    FAULT_HELD,
     FAULT_SPEED_RANGE,
     FAULT_SPEED_UNSTEADY,
     FAULT_STALE,
@@ -122,9 +129,14 @@ class RoadClassifierQ:
         self._half_speed_sum = 0
         self._half_speed_prev = 0
         self._half_count = 0
+        self._half_held = self._half_held_prev = 0
+        self._half_clip = self._half_clip_prev = 0
         self._ring = np.zeros((self.config.k_max, self._nbins), dtype=np.int64)
         self._ring_exp = [0] * self.config.k_max
         self._ring_speed = [0] * self.config.k_max
+        self._ring_held = [0] * self.config.k_max
+        self._ring_clip = [0] * self.config.k_max
+        self.hold = SampleHold(self.config.hold_max_cycles)
         self._ring_next = 0
         self._ring_count = 0
         self._halted = False
@@ -138,6 +150,8 @@ class RoadClassifierQ:
         self._half_speed_sum = 0
         self._half_speed_prev = 0
         self._half_count = 0
+        self._half_held = self._half_held_prev = 0
+        self._half_clip = self._half_clip_prev = 0
         self._ring_count = 0
         self._ring_next = 0
 
@@ -148,6 +162,7 @@ class RoadClassifierQ:
         self._halted = True
         self._band = -1
         self._fir = None
+        self.hold.reset()
         self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
         self._stall = self._stall + 1 if not first else 0
         if first or self._stall >= self.config.stall_cycles:
@@ -170,7 +185,9 @@ class RoadClassifierQ:
         ----------
         acc_raw : int or None
             Raw acceleration of the configured sensor (int16; axle LSB 2^-6 (Q9.6), body
-            2^-10 (Q5.10) m/s^2). None = no valid sample this cycle (frame missing or failed its checks).
+            2^-10 (Q5.10) m/s^2). None = no valid sample this cycle (frame missing, late or
+            failed its checks): the last valid sample is held for up to ``hold_max_cycles``
+            consecutive cycles, then the window restarts.
         speed_uq8_8 : int or None
             Latest vehicle speed, LSB 2^-8 m/s; None = speed stale.
         """
@@ -179,11 +196,18 @@ class RoadClassifierQ:
         if not _is_int(speed_uq8_8) or not self._speed_lo_raw <= speed_uq8_8 <= self._speed_hi_raw:
             return self._halt(FAULT_SPEED_RANGE)
         if acc_raw is None:
-            return self._halt(FAULT_STALE)
-        if not _is_int(acc_raw) or not INT16_MIN <= acc_raw <= INT16_MAX:
-            return self._halt(FAULT_ACC_RANGE)
-        if acc_raw >= INT16_MAX or acc_raw <= -INT16_MAX:
-            self._pending |= FAULT_ACC_CLIPPED
+            acc_raw = self.hold.repeat()
+            if acc_raw is None:
+                return self._halt(FAULT_STALE)
+            self._half_held += 1
+        else:
+            if not _is_int(acc_raw) or not INT16_MIN <= acc_raw <= INT16_MAX:
+                return self._halt(FAULT_ACC_RANGE)
+            acc_raw = int(acc_raw)
+            self.hold.take(acc_raw)
+            if acc_raw >= INT16_MAX or acc_raw <= -INT16_MAX:
+                self._pending |= FAULT_ACC_CLIPPED
+                self._half_clip += 1
         speed = int(speed_uq8_8)
         if self._halted:
             self._halted = False
@@ -205,19 +229,25 @@ class RoadClassifierQ:
         self._half_count = 0
         prev, self._half_speed_prev = self._half_speed_prev, self._half_speed_sum
         self._half_speed_sum = 0
+        # held / clipped input cycles per half segment; a segment counts its two halves
+        held, self._half_held_prev = self._half_held_prev + self._half_held, self._half_held
+        clip, self._half_clip_prev = self._half_clip_prev + self._half_clip, self._half_clip
+        self._half_held = self._half_clip = 0
         if len(self._seg) < self._n:
             return None
         seg_speed = div_round(prev + self._half_speed_prev, self._n)
-        self._store_segment(np.array(self._seg, dtype=np.int64), seg_speed)
+        self._store_segment(np.array(self._seg, dtype=np.int64), seg_speed, held, clip)
         del self._seg[:self._hop]
         return self._evaluate()
 
-    def _store_segment(self, seg: np.ndarray, seg_speed: int) -> None:
+    def _store_segment(self, seg: np.ndarray, seg_speed: int, held: int, clip: int) -> None:
         mant, exp, _ = segment_power_q(seg, self._hann, self._fft, self._bin0, self._bin1)
         i = self._ring_next
         self._ring[i] = mant
         self._ring_exp[i] = exp
         self._ring_speed[i] = seg_speed
+        self._ring_held[i] = held
+        self._ring_clip[i] = clip
         self._ring_next = (i + 1) % self.config.k_max
         self._ring_count = min(self._ring_count + 1, self.config.k_max)
 
@@ -236,6 +266,11 @@ class RoadClassifierQ:
         v_raw = div_round(sum(speeds), k)
         if (max(speeds) - min(speeds)) * 100 > cfg.speed_unsteady_pct * v_raw:
             self._pending |= FAULT_SPEED_UNSTEADY
+        span = k * self._n * band.decimation
+        held = sum(self._ring_held[i] for i in idx)
+        clip = sum(self._ring_clip[i] for i in idx)
+        if held * 100 > cfg.held_max_pct * span:
+            self._pending |= FAULT_HELD
         j_lo, j_hi = fit_bins(cfg, band, v_raw)
         if j_hi - j_lo + 1 < cfg.fit_min_bins:
             self._pending |= FAULT_FIT
@@ -273,7 +308,9 @@ class RoadClassifierQ:
         return ClassifierOutput(level=self._confirm[0], error_q6=min(UINT16_MAX, second.costs_q6[second.level]),
                                 log_gd_q10=second.log_gd_q10, first_pass_level=first.level,
                                 sensor=cfg.sensor_code, valid=True, fault_bits=bits,
-                                raw_level=second.level, n_segments=k, band=band.index)
+                                raw_level=second.level, n_segments=k, band=band.index,
+                                held_permille=(held * 1000 + span // 2) // span,
+                                clipped_permille=(clip * 1000 + span // 2) // span)
 
     # ----------------------------------------------------------------- budget
     def memory_bytes(self) -> dict[str, int]:
@@ -281,8 +318,10 @@ class RoadClassifierQ:
 
         RAM: FIR delay line (int16 x longest filter), segment buffer (int32 x N), FFT input
         (q31 x N) and output (``arm_rfft_q31`` writes 2N q31), the ring of ``k_max``
-        segment spectra (uint32 per bin plus int16 exponent and uint16 speed each), the
-        window's log2 PSD (int32 per bin) and 64 bytes of scalars (counters, band,
+        segment spectra (uint32 per bin plus int16 exponent, uint16 speed and uint16 held and
+        clipped counts each), the window's log2 PSD (int32 per bin), the gap hold (held
+        sample int16, gap run uint8, pad, two uint16 diagnostic counters, four uint16 half
+        segment held/clipped counts = 16) and 64 bytes of scalars (counters, band,
         confirmation state, speed sums). ROM: FIR taps of every decimation used (int16),
         half the symmetric Hann taper (int16), log2 j per bin (int16 Q12), log2/exp2 tables,
         bias and per-band constants (int32) and the configured sensor's H tables (int16 per
@@ -297,8 +336,9 @@ class RoadClassifierQ:
             "segment_buffer": 4 * n,
             "fft_input": 4 * n,
             "fft_output": 8 * n,
-            "spectrum_ring": k * (4 * nb + 4),
+            "spectrum_ring": k * (4 * nb + 8),
             "window_log_psd": 4 * nb,
+            "gap_hold": 16,
             "scalars": 64,
         }
         rom = {

@@ -19,7 +19,8 @@ LOG_GD_Q10_NONE = -32768
 FAULT_SPEED_RANGE = 0x01
 #: An acceleration sample outside int16 or not an integer (the window restarts).
 FAULT_ACC_RANGE = 0x02
-#: A missing sample (``acc_raw`` or the speed is None): the window restarted (stale data).
+#: Stale input: the speed is None, or ``acc_raw`` was None for longer than
+#: ``hold_max_cycles`` consecutive cycles (or with nothing to hold): the window restarted.
 FAULT_STALE = 0x04
 #: Fewer than ``k_min`` Welch segments since the last (re)start: no estimate yet (status).
 FAULT_FILLING = 0x08
@@ -34,6 +35,10 @@ FAULT_FIT = 0x20
 #: estimate is still made.
 FAULT_ACC_CLIPPED = 0x40
 
+#: Status: more than ``held_max_pct`` of the window's input cycles were missing samples
+#: bridged by holding the last valid one (gap tolerance); the estimate is still made.
+FAULT_HELD = 0x80
+
 FAULT_NAMES = {
     FAULT_SPEED_RANGE: "speed_range",
     FAULT_ACC_RANGE: "acc_range",
@@ -42,6 +47,7 @@ FAULT_NAMES = {
     FAULT_SPEED_UNSTEADY: "speed_unsteady",
     FAULT_FIT: "fit",
     FAULT_ACC_CLIPPED: "acc_clipped",
+    FAULT_HELD: "held",
 }
 
 
@@ -75,6 +81,9 @@ class ClassifierOutput:
         Welch segments averaged (0 if none).
     band : int
         Speed band index whose table was used (-1 if none).
+    held_permille, clipped_permille : int
+        Share of the window's input cycles (segments counted with their overlap) that were
+        held samples (gap tolerance) or at the int16 rails, in 1/1000 rounded (0 if no estimate).
     """
 
     level: int
@@ -87,6 +96,8 @@ class ClassifierOutput:
     raw_level: int = LEVEL_UNKNOWN
     n_segments: int = 0
     band: int = -1
+    held_permille: int = 0
+    clipped_permille: int = 0
 
     @property
     def log_gd(self) -> float:

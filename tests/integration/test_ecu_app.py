@@ -1,8 +1,8 @@
 """EcuApp: frames in, frames out - control cycles, E2E, fault counts, failsafe, status, fuzz.
 
 The classifier is a small test double here (the app's contract with it is
-``push_sample(acc_raw | None, speed_uq8_8 | None) -> ClassifierOutput | None``), so the
-app is tested on its own.
+``push_sample(acc_raw | None, speed_uq8_8 | None) -> ClassifierOutput | None``, one call per
+plant cycle, None for a missing sample), so the app is tested on its own.
 """
 
 from __future__ import annotations
@@ -346,3 +346,72 @@ def test_lockstep_with_the_plant_app_no_bus() -> None:
     # beta is 0.6 until C is confirmed (~12 s of the 29 s), so the gain is below the 0.2 of a
     # fixed beta = 1 (test_closed_loop_comfort)
     assert r["comfort"]["jacc"] < 0.9 * passive.comfort()["jacc"]
+
+
+# ----------------------------------------------------------------------------- gaps (R8)
+def test_lost_axle_frames_reach_the_classifier_as_missing_samples() -> None:
+    """One classifier sample per plant cycle: lost frames (CycleCounter jump) become None."""
+    app, fake = _app()
+    plant = FakePlant()
+    _run(app, plant, 100)
+    n0 = len(fake.pushed)
+    plant.cycle += 2                       # cycles 100 and 101 lost on the bus
+    _run(app, plant, 5, t0=102 * CYCLE_NS)
+    got = fake.pushed[n0:]
+    assert [a for a, _s in got] == [None, None, 100, 100, 100, 100, 100]
+
+
+def test_a_late_axle_frame_after_a_catch_up_cycle_is_not_fed_twice() -> None:
+    app, fake = _app()
+    plant = FakePlant()
+    _run(app, plant, 100)
+    n0 = len(fake.pushed)
+    late = plant.cycle_frames(axle=(7, 7))          # cycle 100, delivered 1.5 cycles late
+    assert app.step(100 * CYCLE_NS + CYCLE_NS // 2, [])   # the app's catch-up cycle: None
+    more = plant.cycle_frames(axle=(9, 9))          # cycle 101
+    assert len(_cmds(app.step(101 * CYCLE_NS + CYCLE_NS // 2, late + more))) == 2
+    assert [a for a, _s in fake.pushed[n0:]] == [None, 9]
+
+
+def test_each_trigger_uses_its_own_axle_values() -> None:
+    app, fake = _app()
+    plant = FakePlant()
+    _run(app, plant, 100)
+    n0 = len(fake.pushed)
+    frames = plant.cycle_frames(axle=(11, 0)) + plant.cycle_frames(axle=(22, 0))
+    app.step(101 * CYCLE_NS, frames)
+    assert [a for a, _s in fake.pushed[n0:]] == [11, 22]
+
+
+def test_a_reused_body_frame_is_a_missing_sample_for_the_body_classifier() -> None:
+    app, fake = _app(classifier_sensor="body")
+    plant = FakePlant()
+    _run(app, plant, 100)
+    n0 = len(fake.pushed)
+    _run(app, plant, 1, t0=100 * CYCLE_NS, send_body=False)   # controller reuses the old frame
+    _run(app, plant, 1, t0=101 * CYCLE_NS)
+    assert [a for a, _s in fake.pushed[n0:]] == [None, 5]
+    assert app.last_output.mode.name == "NORMAL"
+
+
+def test_realtime_like_dropouts_still_classify() -> None:
+    """R8 with the real classifier: 1 % of the axle frames lost, isolated -> windows complete."""
+    import numpy as np
+
+    from ecu.classifier_calib import assemble_tables
+    from ecu.classifier_config import ClassifierConfig, band_plan
+
+    ccfg = ClassifierConfig()
+    h = {("axle", b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1) for b in band_plan(ccfg) for lvl in range(8)}
+    app = EcuApp(EcuConfig(), assemble_tables({"axle": ccfg}, h, {}, {}))
+    plant = FakePlant()
+    rng = np.random.default_rng(5)
+    for k in range(5500):
+        a = rng.integers(-800, 800, 2)
+        frames = plant.cycle_frames(axle=(int(a[0]), int(a[1])))
+        if k % 97 == 50:
+            frames = [f for f in frames if f.can_id != dbc.FRAME_IDS[dbc.MSG_ACCEL_AXLE]]
+        app.step(k * CYCLE_NS, frames)
+    assert app.faults["internal"] == 0
+    assert app.classifier.hold.outages == 0 and app.classifier.hold.held_total == sum(k % 97 == 50 for k in range(5500))
+    assert app.last_classifier is not None and app.last_classifier.valid

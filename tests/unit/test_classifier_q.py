@@ -25,6 +25,7 @@ from ecu.classifier_types import (
     FAULT_ACC_CLIPPED,
     FAULT_ACC_RANGE,
     FAULT_FILLING,
+    FAULT_HELD,
     FAULT_SPEED_RANGE,
     FAULT_STALE,
     LEVEL_UNKNOWN,
@@ -34,7 +35,8 @@ from ecu.errors import CalibrationError
 
 ROOT = Path(__file__).resolve().parents[2]
 #: Modules of the integer path: scanned for floats, true division and float math.
-INTEGER_MODULES = ("ecu/classifier_q.py", "ecu/psd_q.py", "ecu/classifier_fit_q.py", "ecu/fixed_point.py")
+INTEGER_MODULES = ("ecu/classifier_q.py", "ecu/psd_q.py", "ecu/classifier_fit_q.py", "ecu/fixed_point.py",
+                   "ecu/classifier_gaps.py")
 #: Integer decision rules in classifier_config that both paths call.
 INTEGER_RULES = (ccfg.select_band, ccfg.segments_for_window, ccfg.fit_bins, ccfg.confirm_level)
 #: Calls that would bring floats into the integer path.
@@ -121,7 +123,8 @@ def _assert_invalid(o, bit):
     (True, 3556, FAULT_ACC_RANGE), ("7", 3556, FAULT_ACC_RANGE),
 ])
 def test_bad_inputs_give_unknown_and_a_fault_bit(synth_tables, cls, acc, speed, bit) -> None:
-    c = cls(CFG, synth_tables)
+    # no gap tolerance here: one missing sample must halt (the hold is tested below)
+    c = cls(dataclasses.replace(CFG, hold_max_cycles=0), synth_tables)
     raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=8)
     out = _feed(c, raw, kmh_to_raw(50))
     assert out[-1].valid and out[-1].level == 2
@@ -133,12 +136,67 @@ def test_bad_inputs_give_unknown_and_a_fault_bit(synth_tables, cls, acc, speed, 
     assert after[0].level == LEVEL_UNKNOWN and after[-1].valid and after[-1].level == 2
 
 
+def _feed_with_gaps(clf, raw, speed_raw, missing):
+    return [o for i, x in enumerate(raw)
+            if (o := clf.push_sample(None if missing[i] else int(x), speed_raw)) is not None]
+
+
+@pytest.mark.parametrize("cls", [RoadClassifierQ, RoadClassifierFloat])
+def test_short_gaps_are_held_and_counted_not_restarts(synth_tables, cls) -> None:
+    """R8: single missing cycles (a loaded realtime host) must not restart the window."""
+    raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=8)
+    missing = np.zeros(len(raw), dtype=bool)
+    missing[500::97] = True                      # ~1 % of the cycles, isolated
+    missing[3000:3000 + CFG.hold_max_cycles] = True   # one gap of exactly the limit
+    ref = _feed(cls(CFG, synth_tables), raw, kmh_to_raw(50))
+    c = cls(CFG, synth_tables)
+    out = _feed_with_gaps(c, raw, kmh_to_raw(50), missing)
+    assert len(out) == len(ref) and c.hold.outages == 0
+    assert c.hold.held_total == int(missing.sum())
+    assert not any(o.fault_bits & FAULT_STALE for o in out)
+    valid = [o for o in out if o.valid]
+    assert valid and valid[-1].level == 2 and all(0 < o.held_permille <= 20 for o in valid)
+    assert not any(o.fault_bits & FAULT_HELD for o in valid)        # 1 % < held_max_pct 5 %
+    assert abs(valid[-1].log_gd - ref[-1].log_gd) < 0.05
+
+
+@pytest.mark.parametrize("cls", [RoadClassifierQ, RoadClassifierFloat])
+def test_a_gap_longer_than_the_hold_restarts_the_window(synth_tables, cls) -> None:
+    raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=8)
+    c = cls(CFG, synth_tables)
+    out = _feed(c, raw, kmh_to_raw(50))
+    assert out[-1].valid
+    for _ in range(CFG.hold_max_cycles):
+        assert c.push_sample(None, kmh_to_raw(50)) is None      # held
+    _assert_invalid(c.push_sample(None, kmh_to_raw(50)), FAULT_STALE)
+    assert c.hold.outages == 1
+    # the held sample is forgotten: a single valid sample then a gap is not bridged by it
+    after = _feed(c, raw, kmh_to_raw(50))
+    assert after[0].level == LEVEL_UNKNOWN and after[0].fault_bits & FAULT_FILLING and after[-1].valid
+
+
+@pytest.mark.parametrize("cls", [RoadClassifierQ, RoadClassifierFloat])
+def test_a_window_with_many_held_samples_is_flagged(synth_tables, cls) -> None:
+    raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=8)
+    missing = np.zeros(len(raw), dtype=bool)
+    missing[::10] = True                         # 10 % held > held_max_pct = 5
+    out = [o for o in _feed_with_gaps(cls(CFG, synth_tables), raw, kmh_to_raw(50), missing) if o.valid]
+    assert out and all(o.fault_bits & FAULT_HELD for o in out)
+    assert all(95 <= o.held_permille <= 105 for o in out)
+
+
+def test_nothing_to_hold_after_reset_is_an_outage(synth_tables) -> None:
+    c = RoadClassifierQ(CFG, synth_tables)
+    _assert_invalid(c.push_sample(None, kmh_to_raw(50)), FAULT_STALE)
+
+
 def test_saturated_samples_are_used_and_flagged(synth_tables) -> None:
     raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=9)
     raw = raw.copy()
     raw[::997] = 32767
     out = _feed(RoadClassifierQ(CFG, synth_tables), raw, kmh_to_raw(50))
     assert out[-1].valid and out[-1].fault_bits & FAULT_ACC_CLIPPED
+    assert 0 < out[-1].clipped_permille <= 2     # 1 in 997 input cycles
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

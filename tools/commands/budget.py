@@ -188,8 +188,10 @@ def classifier_figures(ccfg, tables=None) -> tuple[Component, dict[str, Any], li
         "fir_delay_line": 2 * taps + 2,            # int16 ring + index
         "segment_buffer": 4 * n,                   # FIR outputs (int32) of the current segment
         "fft_in_out": 4 * n + 4 * 2 * n,           # q31 input and CMSIS rfft output (2N q31)
-        "spectrum_ring": k_max * (4 * nbins + 2 + 2),   # uint32 mantissas + exponent + speed
+        # uint32 mantissas + exponent + speed + held and clipped input-cycle counts (uint16)
+        "spectrum_ring": k_max * (4 * nbins + 2 + 2 + 2 + 2),
         "window_log_psd": 2 * 4 * nbins,           # log2 PSD and its H-corrected copy (Q16)
+        "gap_hold": 16,                            # held sample, gap run, counters, half counts
         "scalars": 48,
     }
     h_rom = (tables.rom_bytes(ccfg.sensor) if tables is not None and ccfg.sensor in getattr(tables, "sensors", {})
