@@ -42,6 +42,7 @@ from ecu.classifier_types import (
     LEVEL_UNKNOWN,
     LOG_GD_Q10_NONE,
     ClassifierOutput,
+    WindowDetail,
 )
 from ecu.fixed_point import div_round
 from ecu.psd_float import fir_float, hann_float
@@ -134,6 +135,12 @@ class RoadClassifierFloat:
         self._stall = 0
         self._pending = 0
         self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
+        self._last_window: WindowDetail | None = None
+
+    def last_window(self) -> WindowDetail | None:
+        """The last successful evaluation's window (see
+        :meth:`ecu.classifier_q.RoadClassifierQ.last_window`); float64 values."""
+        return self._last_window
 
     def _restart_window(self, decimation: int) -> None:
         h = fir_float(self._rom.fir_q15[decimation])
@@ -269,12 +276,17 @@ class RoadClassifierFloat:
         level = cfg.first_pass_level
         results = []
         for _ in range(2):
+            table_level = level
             y10 = lpsd - self._h[band.index][level][a:z] + math.log10(v)
-            slope, _b, costs, log_gd = fit_iso_float(x10, y10)
+            slope, intercept, costs, log_gd = fit_iso_float(x10, y10)
             level = int(np.argmin(costs))
             results.append((slope, costs, log_gd, level))
         first_level = results[0][3]
         slope, costs, log_gd, raw = results[1]
+        self._last_window = WindowDetail(
+            n_cpm=np.power(10.0, x10), log10_road_psd=y10, slope=slope, intercept=intercept,
+            table_level=table_level, costs=tuple(float(c) for c in costs), log_gd=log_gd, speed_mps=v,
+            n_segments=k)
         cur = self._confirm[0]
         gain = (costs[cur] - costs[raw]) * 64.0 if cur != LEVEL_UNKNOWN else 0.0
         self._confirm = confirm_level(self._confirm, raw, gain, cfg.confirm_margin_q6, cfg.confirm_hops)

@@ -22,6 +22,11 @@ acceleration integer and the latest raw speed (uq8_8) and, when a hop completes,
    (:func:`ecu.classifier_fit_q.fit_iso_q`); level = argmin.
 6. confirmation rule (:func:`ecu.classifier_config.confirm_level`).
 
+:meth:`RoadClassifierQ.last_window` returns the last evaluation's per-bin road PSD estimate,
+line, table level and costs (:class:`ecu.classifier_types.WindowDetail`, floats, for the
+paper's Figures 11-14); it keeps references to the hop's integer arrays and dequantises only
+when asked, so the ECU path pays nothing for it.
+
 Gap tolerance (:mod:`ecu.classifier_gaps`): a missing sample (None) is replaced by the last
 valid sample for up to ``hold_max_cycles`` consecutive cycles and counted per segment; a
 window with more than ``held_max_pct`` held input cycles is flagged (FAULT_HELD).
@@ -64,6 +69,7 @@ from ecu.classifier_types import (
     LEVEL_UNKNOWN,
     LOG_GD_Q10_NONE,
     ClassifierOutput,
+    WindowDetail,
 )
 from ecu.fixed_point import INT16_MAX, INT16_MIN, UINT16_MAX, div_round, log2_q16
 from ecu.psd_q import FirDecimatorQ, RfftQ31, log2_bins_q12, segment_power_q, welch_log2_q16
@@ -143,6 +149,21 @@ class RoadClassifierQ:
         self._stall = 0
         self._pending = 0
         self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
+        self._last_eval: tuple | None = None
+
+    def last_window(self) -> WindowDetail | None:
+        """The last successful evaluation's per-bin road PSD, line, table level and costs.
+
+        Read-only debug/study view (paper Figures 11-14), dequantised to floats on request
+        (:func:`ecu.classifier_view.window_detail_q`); None before the first estimate since
+        :meth:`reset`. It is kept across later invalid outputs (a stall, a filling window),
+        so compare ``n_segments``/the output's ``valid`` when it matters.
+        """
+        if self._last_eval is None:
+            return None
+        from ecu.classifier_view import window_detail_q
+
+        return window_detail_q(*self._last_eval)
 
     def _restart_window(self, decimation: int) -> None:
         self._fir = FirDecimatorQ(self._rom.fir_q15[decimation], decimation)
@@ -289,7 +310,9 @@ class RoadClassifierQ:
         fits = []
         level = cfg.first_pass_level
         for _ in range(2):
-            fit = fit_iso_q(u, lpsd - self._h_q16[band.index][level][a:z], log2_v,
+            table_level = level
+            y = lpsd - self._h_q16[band.index][level][a:z]
+            fit = fit_iso_q(u, y, log2_v,
                             self._rom.log2_rate_over_n_q16[band.index], self._rom.log2_gd_a_q16,
                             self._rom.log2_n0_q16, self._rom.log10_2_q30, self._rom.log10_2_sq_q16)
             if fit is None:
@@ -299,6 +322,9 @@ class RoadClassifierQ:
             fits.append(fit)
             level = fit.level
         first, second = fits
+        # references only (the arrays are this hop's anyway): last_window() dequantises
+        self._last_eval = (u, y, log2_v, self._rom.log2_rate_over_n_q16[band.index], v_raw, second,
+                           table_level, k)
         cur = self._confirm[0]
         gain = second.costs_q6[cur] - second.costs_q6[second.level] if cur != LEVEL_UNKNOWN else 0
         self._confirm = confirm_level(self._confirm, second.level, gain, cfg.confirm_margin_q6,

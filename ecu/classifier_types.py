@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 #: ``level`` when no level is known (ECU_Status.RoadLevel "unknown").
 LEVEL_UNKNOWN = 15
 #: ``error_q6`` when there is no estimate, and its saturation value (uint16).
@@ -108,3 +110,45 @@ class ClassifierOutput:
     def error(self) -> float:
         """``error_q6`` as a cost (NaN when there is no estimate); for logs and tests."""
         return float("nan") if not self.valid else self.error_q6 / 64.0
+
+
+@dataclass(frozen=True)
+class WindowDetail:
+    """The last evaluated window's spectrum and line, for plots (paper Figures 11-14).
+
+    A read-only debug/study view: the integer classifier keeps references to the integer
+    arrays of its last successful evaluation (no work per cycle, no copy per hop) and
+    dequantises them only when :meth:`last_window` is asked; the float reference keeps its
+    float arrays. Values are the second pass's (the table of the first pass's level).
+
+    Attributes
+    ----------
+    n_cpm : numpy.ndarray
+        Spatial frequency of each fitted bin [cycles/m] (``j * fs_c / N / v``).
+    log10_road_psd : numpy.ndarray
+        Estimated road PSD per bin, log10 G(n) [log10 m^3]: Welch average of the window's
+        segments, Welch log bias corrected, minus log10 H of ``table_level``, spatial
+        (``G = v G_t``).
+    slope, intercept : float
+        The fitted least-squares line ``log10 G = slope * log10 n + intercept``.
+    table_level : int
+        Level 0..7 whose transfer table H the second pass used.
+    costs : tuple of 8 float
+        ISO costs of levels A..H (PHYSICS.md section 4; the integer path's costs_q6 / 64).
+    log_gd : float
+        log10 Gd(n0) of the best ISO-slope line [log10 m^3] (as ``ClassifierOutput.log_gd``).
+    speed_mps : float
+        Mean segment speed of the window [m/s].
+    n_segments : int
+        Welch segments averaged.
+    """
+
+    n_cpm: np.ndarray
+    log10_road_psd: np.ndarray
+    slope: float
+    intercept: float
+    table_level: int
+    costs: tuple[float, ...]
+    log_gd: float
+    speed_mps: float
+    n_segments: int

@@ -342,3 +342,31 @@ def test_integer_classifier_state_is_integer_at_runtime(synth_tables) -> None:
             if not isinstance(v, (int, bool)):
                 bad.append(f"output.{f.name} = {v!r}")
     assert not bad, "non-integer state: " + ", ".join(bad[:10])
+
+
+# ----------------------------------------------------------------------------- window view (S1)
+def test_last_window_of_both_paths_agrees_and_matches_the_output(synth_tables) -> None:
+    raw, _q = synthetic_run(GD_C, 60 / 3.6, 30, seed=21)
+    cq, cf = RoadClassifierQ(CFG, synth_tables), RoadClassifierFloat(CFG, synth_tables)
+    assert cq.last_window() is None and cf.last_window() is None
+    oq, of = _feed(cq, raw, kmh_to_raw(60)), _feed(cf, raw, kmh_to_raw(60))
+    wq, wf = cq.last_window(), cf.last_window()
+    assert oq[-1].valid and of[-1].valid
+    for w, o in ((wq, oq[-1]), (wf, of[-1])):
+        assert w.table_level == o.first_pass_level and int(np.argmin(w.costs)) == o.raw_level
+        assert w.n_segments == o.n_segments and len(w.costs) == 8
+        assert abs(w.log_gd - o.log_gd) < 1e-3
+        assert w.n_cpm.shape == w.log10_road_psd.shape and np.all(np.diff(w.n_cpm) > 0)
+        # the line is the least-squares line through the per-bin points
+        a, b = np.polyfit(np.log10(w.n_cpm), w.log10_road_psd, 1)
+        assert abs(a - w.slope) < 2e-3 and abs(b - w.intercept) < 5e-3
+        # class C road: the points scatter around the ISO C line
+        iso_c = math.log10(GD_C) - 2 * (np.log10(w.n_cpm) + 1.0)     # n0 = 0.1 cycles/m
+        assert abs(float(np.mean(w.log10_road_psd - iso_c))) < 0.3
+    np.testing.assert_allclose(wq.n_cpm, wf.n_cpm, rtol=1e-3)   # log2 j in Q4.12, log2 v in Q16
+    assert float(np.max(np.abs(wq.log10_road_psd - wf.log10_road_psd))) < 0.01
+    assert abs(wq.slope - wf.slope) < 0.01 and abs(wq.intercept - wf.intercept) < 0.02
+    assert max(abs(x - y) for x, y in zip(wq.costs, wf.costs)) < 0.5
+    c = cq
+    c.reset()
+    assert c.last_window() is None
