@@ -194,7 +194,9 @@ def log2_q16(x: int) -> int:
     bits needs ``- (m << 16)`` by the caller. Method: ``e = msb_index(x)``; the mantissa is
     normalised to 31 bits ``u = x * 2**(30-e)`` (a right shift truncates for ``e > 30``);
     its top 6 fraction bits index :data:`LOG2_TABLE_Q16`, the next 24 interpolate linearly
-    with rounding. Error: <= 4.5e-5 (3 LSB of Q16) below the true log2, for any x >= 1.
+    with rounding. Error (measured over 3e5 inputs): at most 3.5 LSB of Q16 (5.3e-5) below
+    the true log2 (the chord lies below the concave curve) and at most 1 LSB above (the
+    rounding of the table entries and of the interpolation), for any x >= 1.
     Saturation: ``x <= 0`` returns :data:`LOG2_Q16_OF_ZERO`; inputs up to 2**64 - 1 fit
     (e <= 63, result < 64 * 2**16).
     """
@@ -218,7 +220,7 @@ def log2_q16_array(x: np.ndarray) -> np.ndarray:
     x = np.asarray(x, dtype=np.int64)
     pos = x > 0
     xs = np.where(pos, x, 1)
-    # msb index by binary search on the bit length (5 compare-and-shift steps, as a C
+    # msb index by binary search on the bit length (6 compare-and-shift steps, as a C
     # port without CLZ would do)
     e = np.zeros(x.shape, dtype=np.int64)
     t = xs.copy()

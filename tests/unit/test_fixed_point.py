@@ -13,8 +13,10 @@ from hypothesis import strategies as st
 from ecu import fixed_point as fp
 
 #: log2_q16 may undershoot the true log2 by at most this many Q16 LSB (interpolation chord
-#: below a concave curve, plus truncation of the mantissa below 2^-30).
-LOG2_MAX_ERR_LSB = 4
+#: below a concave curve, plus truncation of the mantissa below 2^-30) ...
+LOG2_MAX_ERR_LSB = 3.5
+#: ... and overshoot it by at most this many (rounding of the table and the interpolation).
+LOG2_MAX_OVER_LSB = 1.0
 #: exp2_q16 relative error limit (chord above a convex curve, 1/64 octave segments).
 EXP2_MAX_REL_ERR = 4e-5
 
@@ -91,7 +93,7 @@ def test_q_products_round_and_saturate() -> None:
 def test_log2_q16_error_bound(x: int) -> None:
     got = fp.log2_q16(x)
     want = math.log2(x) * 65536
-    assert -1.0 <= want - got <= LOG2_MAX_ERR_LSB, (x, got, want)
+    assert -LOG2_MAX_OVER_LSB <= want - got <= LOG2_MAX_ERR_LSB, (x, got, want)
 
 
 def test_log2_q16_exact_powers_and_zero_sentinel() -> None:
