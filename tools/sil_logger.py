@@ -8,9 +8,10 @@ hub's). In lockstep mode each frame is stamped with the *simulated* time of the 
 it belongs to, so two runs with the same seed write byte-identical files:
 
 - a PLANT_AccelAxle with a correct E2E CRC closes the plant's group of a cycle (the plant
-  sends it last); its cycle counter (unwrapped) times the cycle is the group's time. A
-  repeated or slightly older counter (a duplicate or stale copy from another sender) keeps
-  the time; lost frames advance it by the gap; a far jump (a restarted plant) by one cycle. Frames that arrive before
+  sends it last); its cycle counter, unwrapped by :class:`ecu.drive.CycleClock` (the ECU's
+  own lockstep rule, so a frame gets the time the ECU stepped at: duplicates keep the time,
+  lost frames advance it by the gap, a restart by one cycle, a stale copy followed by the
+  old sequence is taken back), times the cycle is the group's time. Frames that arrive before
   it (speed, truth, body of the same cycle, or anything else) wait in a buffer and are
   written, in arrival order, with that time;
 - the ECU's frames (command, status, fault counters) follow the axle frame they answer and
@@ -31,10 +32,6 @@ import time
 #: python-can's ``.log`` writer prints the channel; fixed so the file does not depend on the bus
 LOG_CHANNEL = "cdc0"
 DRAIN_S = 0.3
-#: an axle counter this far behind the last one is a stale copy (same cycle), not a restart
-STALE_COUNTER_WINDOW = 64
-#: a counter step larger than this is a restarted plant, not lost frames
-MAX_COUNTER_JUMP = 1000
 #: the logger reads in batches: one wake-up per this period instead of one per frame [s]
 BATCH_S = 0.01
 #: the drain ends after this long even if the bus never goes quiet [s]
@@ -47,8 +44,12 @@ class SimTimeStamper:
     def __init__(self, cycle_s: float = 0.002) -> None:
         from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD, MSG_ECU_STATUS, MSG_FAULT_COUNTERS
         from dbc.codec import RawCodec
+        from ecu.drive import CycleClock
 
         self.cycle_s = cycle_s
+        # one unwrapping rule for the ECU and its log: a rule of the logger's own stamped a
+        # stale copy of an old frame as a restart and the next real frame as a forward jump
+        self._clock = CycleClock(round(cycle_s * 1e9))
         self._axle = RawCodec()[MSG_ACCEL_AXLE]
         self._axle_id = FRAME_IDS[MSG_ACCEL_AXLE]
         from dbc import e2e
@@ -56,24 +57,11 @@ class SimTimeStamper:
         self._check_crc = e2e.check_crc
         self._axle_data_id = e2e.DATA_IDS[MSG_ACCEL_AXLE]
         self._ecu_ids = {FRAME_IDS[n] for n in (MSG_DAMPER_CMD, MSG_ECU_STATUS, MSG_FAULT_COUNTERS)}
-        self._cycles = -1
-        self._last: int | None = None
         self._buffer: list = []
 
     @property
     def t_s(self) -> float:
-        return max(self._cycles, 0) * self.cycle_s
-
-    def _advance(self, counter: int) -> None:
-        if self._last is None:
-            self._cycles = 0 if self._cycles < 0 else self._cycles + 1
-        else:
-            delta = (counter - self._last) & 0xFFFF
-            if delta == 0 or delta >= 0x10000 - STALE_COUNTER_WINDOW:
-                return  # a duplicate or a stale copy of a recent cycle: same time
-            # lost frames advance by the gap; a far jump is a restarted plant: one cycle on
-            self._cycles += delta if delta <= MAX_COUNTER_JUMP else 1
-        self._last = counter
+        return max(self._clock.cycles, 0) * self.cycle_s
 
     def push(self, msg) -> list:
         """Take one received message; return the messages ready to write (timestamps set)."""
@@ -83,7 +71,7 @@ class SimTimeStamper:
             return [msg]
         if (cid == self._axle_id and not msg.is_extended_id and not msg.is_error_frame
                 and len(msg.data) == self._axle.length and self._check_crc(self._axle_data_id, msg.data)):
-            self._advance(self._axle.decode_raw(bytes(msg.data))[2])
+            self._clock.t_ns(self._axle.decode_raw(bytes(msg.data))[2])
             out = self._buffer
             out.append(msg)
             self._buffer = []
@@ -97,7 +85,8 @@ class SimTimeStamper:
     def flush(self) -> list:
         """What is still buffered, stamped one cycle after the last (the end of a run)."""
         out, self._buffer = self._buffer, []
-        t = (self._cycles + 1) * self.cycle_s if self._cycles >= 0 else 0.0
+        cycles = self._clock.cycles
+        t = (cycles + 1) * self.cycle_s if cycles >= 0 else 0.0
         for m in out:
             m.timestamp = t
         return out

@@ -42,7 +42,9 @@ def test_corrupt_duplicate_and_stale_axle_frames_do_not_move_time() -> None:
     assert out[0] == [(0x110, 0.0)] and out[1] == [(0x110, 0.002)]
     assert out[2] == [(0x110, 0.002)]  # duplicate: same cycle
     assert out[3] == []  # bad CRC: waits, written with the next good axle frame
-    assert out[4] == [(0x110, 0.002), (0x110, 0.002)]  # stale copy of 100: same cycle
+    # stale copy of 100: stamped where the ECU's CycleClock steps it (one cycle on, as a
+    # possible restart); the old sequence going on takes that back, so 102 is not pushed further
+    assert out[4] == [(0x110, 0.004), (0x110, 0.004)]
     assert out[5] == [(0x110, 0.004)]
 
 
@@ -52,3 +54,20 @@ def test_lost_frames_and_restart_and_counter_wrap() -> None:
     assert ts == pytest.approx([0.0, 0.002, 0.004, 0.010, 0.012])
     rest = st.push(other(0x111))
     assert rest == [] and [m.timestamp for m in st.flush()] == pytest.approx([0.014])
+
+
+def test_stale_copy_of_an_old_frame_does_not_shift_later_stamps() -> None:
+    """Cycles 0..1999, one valid copy of cycle 1203, then 2000..2004: stamps follow the ECU.
+
+    The logger's former rule took the copy (> 64 cycles back) as a restart and 2000 as a
+    797-cycle jump, ending at 5.602 s while the ECU (ecu.drive.CycleClock) ended at 4.008 s.
+    """
+    from ecu.drive import CycleClock
+
+    st = SimTimeStamper()
+    clock = CycleClock()
+    counters = list(range(2000)) + [1203] + list(range(2000, 2005))
+    for k in counters:
+        (m,) = st.push(axle(k))
+        assert m.timestamp == pytest.approx(clock.t_ns(k) * 1e-9)
+    assert m.timestamp == pytest.approx(4.008)
