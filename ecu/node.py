@@ -28,9 +28,8 @@ from __future__ import annotations
 import time
 from typing import Callable
 
-from dbc import FRAME_IDS, MSG_DAMPER_CMD
 from dbc.frame import Frame
-from ecu.drive import CYCLE_NS, MAX_COUNTER_JUMP, CycleClock, EcuAppLike, TriggerRule, send_order
+from ecu.drive import CYCLE_NS, MAX_COUNTER_JUMP, CycleClock, EcuAppLike, LockstepDriver
 from tools.nodeio import BusLink, StopFlag, Timings, frame_of, named_counts
 
 #: after a reconnect the node holds its sends this long, so the logger is back first [s]
@@ -83,15 +82,15 @@ class EcuNode:
         self.max_cycles = max_cycles
         self.idle_exit_s = idle_exit_s
         self.progress = progress
-        # the trigger and ordering rules are ecu.drive's, shared with cdc-sil replay
-        self._rule = TriggerRule(db)
-        self._cmd_id = FRAME_IDS[MSG_DAMPER_CMD]
+        # the stepping rule (pending frames, trigger, cycle clock, increasing t_ns, send order)
+        # is ecu.drive's LockstepDriver, the one cdc-sil replay runs: the two cannot drift
+        self.driver = LockstepDriver(app, cycle_ns=self.cycle_ns, db=db)
+        self._rule = self.driver.rule
         self.on_event = on_event  # called with each peer and bus event as it happens
         self.link = BusLink(bus, reopen=reopen, on_event=on_event, resume_grace_s=RESUME_GRACE_S)
         self.sender = self.link  # send() and the sent/errors counts
-        self.clock = CycleClock(self.cycle_ns)
+        self.clock = self.driver.clock
         self.received: dict[int, int] = {}
-        self.steps = 0
         self.self_steps = 0
         self.peer_events: list[dict] = []
         self.t_step = Timings()
@@ -103,7 +102,15 @@ class EcuNode:
         self.plant_seen = False
         self.plant_lost = False
         self._t0_ns = time.monotonic_ns()
-        self._last_t_ns = -1
+
+    @property
+    def steps(self) -> int:
+        """App steps so far (the driver's count)."""
+        return self.driver.steps
+
+    @property
+    def _last_t_ns(self) -> int:
+        return self.driver.last_t_ns
 
     # -- helpers ---------------------------------------------------------------------------
     def _recv(self, timeout_s: float):
@@ -122,18 +129,17 @@ class EcuNode:
         if self.on_event is not None:
             self.on_event(ev)
 
-    def _step(self, t_ns: int, frames: list[Frame], t_trigger: float | None) -> None:
-        if t_ns <= self._last_t_ns:  # the app's time must increase
-            t_ns = self._last_t_ns + 1
-        self._last_t_ns = t_ns
+    def _step(self, step: Callable[[], list[Frame] | None], t_trigger: float | None) -> None:
+        """Run one driver call (push, free_run or step_at) and send what it returns."""
         perf = time.perf_counter
         ta = perf()
-        # status and fault counters before the command: the command closes the cycle on the bus
-        out = send_order(self.app.step(t_ns, frames), self._cmd_id)
+        # the driver orders status and fault counters before the command (it closes the cycle)
+        out = step()
         tb = perf()
+        if out is None:
+            return
         self.sender.send(out)
         tc = perf()
-        self.steps += 1
         self.t_step.add_s(tb - ta)
         self.t_send.add_s(tc - tb)
         if t_trigger is not None:
@@ -161,7 +167,8 @@ class EcuNode:
     def _loop(self) -> None:
         perf = time.perf_counter
         stop = self.stop
-        pending: list[Frame] = []
+        driver = self.driver
+        pending: list[Frame] = []  # realtime only; lockstep frames wait in the driver
         last_plant = perf()
         last_any = perf()
         next_self_step = 0.0
@@ -183,20 +190,21 @@ class EcuNode:
             if msg is not None:
                 f = frame_of(msg)
                 self.received[f.can_id] = self.received.get(f.can_id, 0) + 1
-                pending.append(f)
                 last_any = now
-                if self._is_trigger(f):
+                trigger = self._is_trigger(f)
+                if trigger:
                     if self.plant_lost:
                         self.plant_lost = False
                         self._event("plant_back", "plant cycles arrive again")
                     self.plant_seen = True
                     last_plant = now
-                    if lockstep:
-                        t_ns = self.clock.t_ns(self._rule.counter(f))
-                    else:
-                        t_ns = self._now_ns()
-                    self._step(t_ns, pending, now)
-                    pending = []
+                if lockstep:
+                    self._step(lambda: driver.push(f), now if trigger else None)
+                else:
+                    pending.append(f)
+                    if trigger:
+                        self._step(lambda: driver.step_at(self._now_ns(), pending), now)
+                        pending = []
                 continue
             # nothing arrived within the timeout
             if not self.plant_seen:
@@ -209,16 +217,18 @@ class EcuNode:
                                           "alone so the ECU's deadlines take it to failsafe")
                 next_self_step = now
             if self.plant_lost and now >= next_self_step:
-                t_ns = self.clock.free_run() if lockstep else self._now_ns()
-                self._step(t_ns, pending, None)
-                pending = []
+                if lockstep:
+                    self._step(driver.free_run, None)
+                else:
+                    self._step(lambda: driver.step_at(self._now_ns(), pending), None)
+                    pending = []
                 self.self_steps += 1
                 next_self_step += cycle_s
                 if next_self_step < now:  # fell behind: do not burst to catch up
                     next_self_step = now + cycle_s
             elif not lockstep and not self.plant_lost and now - last_plant >= 1.5 * cycle_s:
                 # realtime: a late plant cycle; step on time so the deadlines run on wall time
-                self._step(self._now_ns(), pending, None)
+                self._step(lambda: driver.step_at(self._now_ns(), pending), None)
                 pending = []
                 self.self_steps += 1
                 last_plant = now - 0.5 * cycle_s
