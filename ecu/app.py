@@ -66,8 +66,9 @@ class ClassifierLike(Protocol):
 def build_classifier(config: EcuConfig, tables: Any) -> ClassifierLike:
     """The integer classifier for ``tables`` (:class:`ecu.transfer_tables.TransferTables`).
 
-    The classifier settings are the ones stored with the tables for the sensor of
-    ``config.classifier_sensor`` (a calibration is only valid for the front end it was made
+    "fused": a :class:`ecu.classifier_fused.FusedClassifier` of an axle and a body
+    :class:`ecu.classifier_q.RoadClassifierQ`. The classifier settings are the ones stored
+    with the tables for each sensor of ``config.classifier_sensor`` (a calibration is only valid for the front end it was made
     with); the classifier checks the match and raises
     :class:`ecu.errors.CalibrationError` otherwise.
 
@@ -78,26 +79,38 @@ def build_classifier(config: EcuConfig, tables: Any) -> ClassifierLike:
     CalibrationError
         The tables have no entry for the sensor or do not fit the classifier.
     """
-    import dataclasses
-
-    from ecu.classifier_config import ClassifierConfig
     from ecu.classifier_q import RoadClassifierQ
 
     if tables is None:
         raise ConfigError("EcuApp needs transfer tables (ecu.transfer_tables.load_transfer_tables()) "
                           "or a classifier")
-    sensor = config.classifier_sensor
+    if config.classifier_sensor == "fused":
+        from ecu.classifier_fused import FusedClassifier
+
+        return FusedClassifier(RoadClassifierQ(classifier_config_for(tables, "axle"), tables),
+                               RoadClassifierQ(classifier_config_for(tables, "body"), tables))
+    return RoadClassifierQ(classifier_config_for(tables, config.classifier_sensor), tables)
+
+
+def classifier_config_for(tables: Any, sensor: str):
+    """The :class:`ClassifierConfig` stored with ``tables`` for ``sensor`` (defaults if none).
+
+    Fields the stored settings do not name (added after the calibration, e.g. the gap
+    tolerance) keep their defaults.
+    """
+    import dataclasses
+
+    from ecu.classifier_config import ClassifierConfig, default_config
+
     stored = getattr(tables, "sensors", {}).get(sensor)
-    if stored is not None:
-        names = {f.name for f in dataclasses.fields(ClassifierConfig)}
-        kw = {k: v for k, v in dict(stored.classifier).items() if k in names}
-        if isinstance(kw.get("band_centres_kmh"), list):
-            kw["band_centres_kmh"] = tuple(kw["band_centres_kmh"])
-        kw["sensor"] = sensor
-        ccfg = ClassifierConfig(**kw)
-    else:
-        ccfg = ClassifierConfig(sensor=sensor)
-    return RoadClassifierQ(ccfg, tables)
+    if stored is None:
+        return default_config(sensor)
+    names = {f.name for f in dataclasses.fields(ClassifierConfig)}
+    kw = {k: v for k, v in dict(stored.classifier).items() if k in names}
+    if isinstance(kw.get("band_centres_kmh"), list):
+        kw["band_centres_kmh"] = tuple(kw["band_centres_kmh"])
+    kw["sensor"] = sensor
+    return ClassifierConfig(**kw)
 
 
 @dataclass

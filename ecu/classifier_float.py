@@ -135,6 +135,8 @@ class RoadClassifierFloat:
         self._stall = 0
         self._pending = 0
         self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
+        self._deferred: tuple | None = None
+        self.hop_ran = False
         self._last_window: WindowDetail | None = None
 
     def last_window(self) -> WindowDetail | None:
@@ -178,8 +180,20 @@ class RoadClassifierFloat:
                                  first_pass_level=LEVEL_UNKNOWN, sensor=self.config.sensor_code,
                                  valid=False, fault_bits=bits, n_segments=n_segments, band=self._band)
 
-    def push_sample(self, acc_raw: int | None, speed_uq8_8: int | None) -> ClassifierOutput | None:
+    def push_sample(self, acc_raw: int | None, speed_uq8_8: int | None,
+                    defer_hop: bool = False) -> ClassifierOutput | None:
         """Feed one control cycle (see :meth:`ecu.classifier_q.RoadClassifierQ.push_sample`)."""
+        self.hop_ran = False
+        done = None
+        if self._deferred is not None:
+            seg, seg_speed, held, clip = self._deferred
+            self._deferred = None
+            self.hop_ran = True
+            done = self._run_hop(seg, seg_speed, held, clip)
+        out = self._intake(acc_raw, speed_uq8_8, defer_hop or self.hop_ran)
+        return out if out is not None else done
+
+    def _intake(self, acc_raw: int | None, speed_uq8_8: int | None, defer: bool) -> ClassifierOutput | None:
         if speed_uq8_8 is None:
             return self._halt(FAULT_STALE)
         if isinstance(speed_uq8_8, bool) or not isinstance(speed_uq8_8, (int, np.integer)) or \
@@ -227,8 +241,17 @@ class RoadClassifierFloat:
         if len(self._seg) < self._n:
             return None
         seg_speed = div_round(prev + self._half_speed_prev, self._n)
+        seg = np.asarray(self._seg)
+        del self._seg[:self._hop]
+        if defer:
+            self._deferred = (seg, seg_speed, held, clip)
+            return None
+        self.hop_ran = True
+        return self._run_hop(seg, seg_speed, held, clip)
+
+    def _run_hop(self, seg: np.ndarray, seg_speed: int, held: int, clip: int) -> ClassifierOutputF:
         band_obj = self._bands[self._band]
-        x = np.asarray(self._seg) * (self._w * self._lsb)
+        x = seg * (self._w * self._lsb)
         spec = np.fft.rfft(x)[self._bin0:self._bin1 + 1]
         psd = (2.0 / (band_obj.rate_hz * self._s2)) * (spec.real ** 2 + spec.imag ** 2)
         i = self._ring_next
@@ -238,7 +261,6 @@ class RoadClassifierFloat:
         self._ring_clip[i] = clip
         self._ring_next = (i + 1) % self.config.k_max
         self._ring_count = min(self._ring_count + 1, self.config.k_max)
-        del self._seg[:self._hop]
         return self._evaluate()
 
     def _evaluate(self) -> ClassifierOutputF:

@@ -149,6 +149,8 @@ class RoadClassifierQ:
         self._stall = 0
         self._pending = 0
         self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
+        self._deferred: tuple | None = None
+        self.hop_ran = False
         self._last_eval: tuple | None = None
 
     def last_window(self) -> WindowDetail | None:
@@ -199,8 +201,17 @@ class RoadClassifierQ:
                                 valid=False, fault_bits=bits, n_segments=n_segments, band=self._band)
 
     # ----------------------------------------------------------------- per cycle
-    def push_sample(self, acc_raw: int | None, speed_uq8_8: int | None) -> ClassifierOutput | None:
+    def push_sample(self, acc_raw: int | None, speed_uq8_8: int | None,
+                    defer_hop: bool = False) -> ClassifierOutput | None:
         """Feed one control cycle; a :class:`ClassifierOutput` when a hop completes, else None.
+
+        With ``defer_hop`` a hop that completes in this cycle (segment spectrum, Welch
+        average, fits) is postponed to the start of the next call, which returns its output
+        (a halt in that same call wins: its output is returned, the window restarts anyway).
+        A caller running two classifiers staggers them so at most one hop runs per cycle
+        (bounded work; ``hop_ran`` tells whether one ran in this call). The segment buffer
+        is intact for one cycle since the next decimated sample comes D >= 2 cycles later.
+        At most one hop runs per call whatever the flags.
 
         Parameters
         ----------
@@ -212,6 +223,18 @@ class RoadClassifierQ:
         speed_uq8_8 : int or None
             Latest vehicle speed, LSB 2^-8 m/s; None = speed stale.
         """
+        self.hop_ran = False
+        done = None
+        if self._deferred is not None:
+            seg, seg_speed, held, clip = self._deferred
+            self._deferred = None
+            self.hop_ran = True
+            done = self._run_hop(seg, seg_speed, held, clip)
+        out = self._intake(acc_raw, speed_uq8_8, defer_hop or self.hop_ran)
+        return out if out is not None else done
+
+    def _intake(self, acc_raw: int | None, speed_uq8_8: int | None, defer: bool) -> ClassifierOutput | None:
+        """One cycle's input checks, gap hold, band, FIR; a hop when a half segment completes."""
         if speed_uq8_8 is None:
             return self._halt(FAULT_STALE)
         if not _is_int(speed_uq8_8) or not self._speed_lo_raw <= speed_uq8_8 <= self._speed_hi_raw:
@@ -257,8 +280,16 @@ class RoadClassifierQ:
         if len(self._seg) < self._n:
             return None
         seg_speed = div_round(prev + self._half_speed_prev, self._n)
-        self._store_segment(np.array(self._seg, dtype=np.int64), seg_speed, held, clip)
+        seg = np.array(self._seg, dtype=np.int64)
         del self._seg[:self._hop]
+        if defer:
+            self._deferred = (seg, seg_speed, held, clip)
+            return None
+        self.hop_ran = True
+        return self._run_hop(seg, seg_speed, held, clip)
+
+    def _run_hop(self, seg: np.ndarray, seg_speed: int, held: int, clip: int) -> ClassifierOutput:
+        self._store_segment(seg, seg_speed, held, clip)
         return self._evaluate()
 
     def _store_segment(self, seg: np.ndarray, seg_speed: int, held: int, clip: int) -> None:

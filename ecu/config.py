@@ -113,8 +113,11 @@ class EcuConfig:
     classifier_sensor : str
         Sensor fed to the road classifier: "axle" (front axle accelerometer AccAxleFront,
         the default: the paper's and PHYSICS.md's better sensor, error 0.45 vs 1.36) or
-        "body" (centre-of-mass body accelerometer AccBodyCoM, the paper's P1). The app
-        builds the classifier with this choice (``ClassifierConfig.sensor``).
+        "body" (centre-of-mass body accelerometer AccBodyCoM, the paper's P1) or "fused"
+        (both classifiers, axle 180 m and body 360 m windows, their log10 Gd(n0) estimates
+        averaged: the axle's tyre-stiffness bias and the body's body-mass bias cancel in
+        part; body only when the axle window saturates; :mod:`ecu.classifier_fused`;
+        ECU_Status.SensorUsed = 2). The app builds the classifier with this choice.
     damper_a0p_n ... damper_v0m_mps : float
         The ECU's copy of the CDC damper characteristic (PHYSICS.md section 2).
     """
@@ -163,8 +166,8 @@ class EcuConfig:
                 set_(f.name, _int(f.name, v))
         _need(isinstance(self.hold_beta_on_unknown, bool), "hold_beta_on_unknown", "a bool",
               self.hold_beta_on_unknown)
-        _need(isinstance(self.classifier_sensor, str) and self.classifier_sensor in ("axle", "body"),
-              "classifier_sensor", "'axle' or 'body'", self.classifier_sensor)
+        _need(isinstance(self.classifier_sensor, str) and self.classifier_sensor in SENSOR_CODES,
+              "classifier_sensor", "'axle', 'body' or 'fused'", self.classifier_sensor)
         betas = self.beta_by_level
         _need(isinstance(betas, (tuple, list)) and len(betas) == N_LEVELS, "beta_by_level",
               f"a sequence of {N_LEVELS} numbers (levels A..H)", betas)

@@ -38,6 +38,11 @@ BODY_OVER_AXLE_ERROR_MIN = 2.0
 #: included): at least this fraction of windows.
 ACCURACY_MIN = {"axle": 0.90, "body": 0.80}
 
+#: The fused classifier (axle + body, ecu.classifier_fused) is at least this accurate on the
+#: test set, and never less accurate than the axle alone by more than FUSED_VS_AXLE_MAX_LOSS.
+ACCURACY_MIN["fused"] = 0.90
+FUSED_VS_AXLE_MAX_LOSS = 0.01
+
 SPEEDS_KMH = (30, 50, 70, 90, 120)
 #: Class-centre F roads at these speeds must read F on the axle sensor: the former Q7.8
 #: axle signal (+-128 m/s^2) clipped ~60 % of their samples and read them as E.
@@ -66,8 +71,28 @@ def _cases_for_speed(kmh: int) -> list[tuple[str, int, float, float, int]]:
     return out
 
 
-def _run_speed(kmh: int) -> tuple[list, float, float]:
-    """Simulate one speed and run both classifiers on both sensors."""
+def _fused_pair(tables):
+    from ecu.classifier_fused import FusedClassifier
+
+    return (FusedClassifier(RoadClassifierQ(default_config("axle"), tables), RoadClassifierQ(default_config("body"), tables)),
+            FusedClassifier(RoadClassifierFloat(default_config("axle"), tables),
+                            RoadClassifierFloat(default_config("body"), tables)))
+
+
+def _run_fused(clf, axle, body, speed_raw) -> tuple[list, int, int]:
+    """Outputs of one fused run, cycles with two hops (must be 0) and deferred body hops."""
+    out, both, deferred = [], 0, 0
+    for a, b in zip(axle, body):
+        o = clf.push_samples(a, b, speed_raw)
+        both += clf.axle.hop_ran and clf.body.hop_ran
+        deferred += clf.body._deferred is not None
+        if o is not None:
+            out.append(o)
+    return out, both, deferred
+
+
+def _run_speed(kmh: int) -> tuple[list, float, float, int]:
+    """Simulate one speed and run both classifiers on both sensors, and fused."""
     t0 = time.perf_counter()
     cases = _cases_for_speed(kmh)
     runs = simulate_cases(kmh, [(gd, beta, seed) for _k, _l, gd, beta, seed in cases], ROAD_M, SIGMA_MPS2)
@@ -76,6 +101,7 @@ def _run_speed(kmh: int) -> tuple[list, float, float]:
     speed_raw = kmh_to_raw(kmh)
     rows = []
     t_q = 0.0
+    deferred = 0
     for (kind, lvl, gd, _b, _s), (axle, body, _q) in zip(cases, runs):
         for sensor, raw in (("axle", axle), ("body", body)):
             cfg = default_config(sensor)
@@ -86,7 +112,14 @@ def _run_speed(kmh: int) -> tuple[list, float, float]:
             t_q += time.perf_counter() - t1
             of = [o for x in samples if (o := cf.push_sample(x, speed_raw)) is not None]
             rows.append((kind, sensor, kmh, lvl, float(np.log10(gd)), oq, of))
-    return rows, t_sim, t_q
+        fq, ff = _fused_pair(tables)
+        ax_i, bd_i = [int(x) for x in axle], [int(x) for x in body]
+        oq, both_q, defer_q = _run_fused(fq, ax_i, bd_i, speed_raw)
+        of, both_f, defer_f = _run_fused(ff, ax_i, bd_i, speed_raw)
+        assert both_q == both_f == 0 and defer_q == defer_f
+        deferred += defer_q
+        rows.append((kind, "fused", kmh, lvl, float(np.log10(gd)), oq, of))
+    return rows, t_sim, t_q, deferred
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +131,8 @@ def results():
     with ctx.Pool(2) as pool:
         parts = pool.map(_run_speed, sorted(SPEEDS_KMH))
     rows = [r for p in parts for r in p[0]]
-    return {"rows": rows, "t_sim": sum(p[1] for p in parts), "t_q": sum(p[2] for p in parts)}
+    return {"rows": rows, "t_sim": sum(p[1] for p in parts), "t_q": sum(p[2] for p in parts),
+            "deferred": sum(p[3] for p in parts)}
 
 
 def _windows(results, kind=None, sensor=None):
@@ -139,7 +173,7 @@ def test_nominal_classifier_errors_are_the_papers(results) -> None:
     assert mean_err["body"] >= BODY_OVER_AXLE_ERROR_MIN * mean_err["axle"]
 
 
-@pytest.mark.parametrize("sensor", ["axle", "body"])
+@pytest.mark.parametrize("sensor", ["axle", "body", "fused"])
 def test_all_classes_a_to_f_correct_at_50_kmh(results, sensor) -> None:
     seen = set()
     for _k, _s, _kmh, lvl, _lg, a, b in _windows(results, "centre", sensor):
@@ -149,15 +183,16 @@ def test_all_classes_a_to_f_correct_at_50_kmh(results, sensor) -> None:
     assert seen == set(LEVELS)
 
 
-def test_class_f_reads_f_at_high_speed_on_the_axle(results) -> None:
+@pytest.mark.parametrize("sensor", ["axle", "fused"])
+def test_class_f_reads_f_at_high_speed_on_the_axle(results, sensor) -> None:
     for kmh in ROUGH_SPEEDS_KMH:
-        levels = [a.level for _k, _s, v, _l, _lg, a, _b in _windows(results, "rough", "axle")
+        levels = [a.level for _k, _s, v, _l, _lg, a, _b in _windows(results, "rough", sensor)
                   if v == kmh and a.valid and a.level != LEVEL_UNKNOWN]
-        print(f"\nclass-centre F at {kmh} km/h, axle: confirmed levels {levels}")
+        print(f"\nclass-centre F at {kmh} km/h, {sensor}: confirmed levels {levels}")
         assert len(levels) >= 3 and np.mean([lv == 5 for lv in levels]) >= ROUGH_CORRECT_MIN, (kmh, levels)
 
 
-@pytest.mark.parametrize("sensor", ["axle", "body"])
+@pytest.mark.parametrize("sensor", ["axle", "body", "fused"])
 def test_accuracy_and_errors_per_class_on_the_test_set(results, sensor) -> None:
     per = {}
     hits = []
@@ -177,6 +212,22 @@ def test_accuracy_and_errors_per_class_on_the_test_set(results, sensor) -> None:
           "windows; by speed " + ", ".join(f"{k} km/h {np.mean(v):.3f}" for k, v in sorted(by_speed.items()))
           + "\n" + "\n".join(lines))
     assert acc >= ACCURACY_MIN[sensor]
+
+
+def _accuracy(results, sensor) -> tuple[float, int]:
+    hits = [a.level == lvl for _k, _s, _kmh, lvl, _lg, a, _b in _windows(results, "set", sensor)
+            if a.valid and a.level != LEVEL_UNKNOWN]
+    return float(np.mean(hits)), len(hits)
+
+
+def test_fused_is_at_least_as_accurate_as_the_axle(results) -> None:
+    acc = {s: _accuracy(results, s) for s in ("axle", "body", "fused")}
+    used = [a.sensor for _k, s, *_x, a, _b in _windows(results, "set", "fused") if a.valid]
+    print("\nnominal vehicle test set accuracy: " + ", ".join(f"{s} {v:.3f} ({n} windows)" for s, (v, n) in acc.items())
+          + f"; fused estimates from both {used.count(2)}, axle only {used.count(0)}, body only {used.count(1)}; "
+          f"body hops deferred (staggering) {results['deferred']}")
+    assert acc["fused"][0] >= acc["axle"][0] - FUSED_VS_AXLE_MAX_LOSS
+    assert used.count(2) > used.count(0) + used.count(1)
 
 
 def test_python_time_per_window(results) -> None:

@@ -415,3 +415,28 @@ def test_realtime_like_dropouts_still_classify() -> None:
     assert app.faults["internal"] == 0
     assert app.classifier.hold.outages == 0 and app.classifier.hold.held_total == sum(k % 97 == 50 for k in range(5500))
     assert app.last_classifier is not None and app.last_classifier.valid
+
+
+def test_fused_classifier_in_lockstep_with_the_plant_app() -> None:
+    """classifier_sensor = "fused": both classifiers, class C found, SensorUsed 2 on ECU_Status."""
+    from ecu.classifier_fused import FusedClassifier
+    from ecu.transfer_tables import load_transfer_tables
+    from plant.app import PlantApp
+    from plant.scenario import scenario_from_mapping, vehicle_params_for
+
+    sc = scenario_from_mapping({"name": "C 50", "seed": 3, "mode": "lockstep",
+                                "road": [{"level": "C", "length_m": 400.0, "v_kmh": 50.0}],
+                                "sensors": {"sigma_mps2": 0.05, "bias_mps2": 0.0}})
+    plant = PlantApp(sc, vehicle_params_for(sc))
+    ecu = EcuApp(EcuConfig(classifier_sensor="fused"), load_transfer_tables())
+    assert isinstance(ecu.classifier, FusedClassifier)
+    back: list[Frame] = []
+    status = []
+    for k in range(plant.n_cycles):
+        back = ecu.step(k * plant.cycle_ns, plant.step(k * plant.cycle_ns, back))
+        status += [_decode(f) for f in back if f.can_id == dbc.FRAME_IDS[dbc.MSG_ECU_STATUS]]
+    assert all(v == 0 for v in ecu.faults.values()), ecu.faults
+    assert ecu.level == 2 and ecu.last_classifier.valid and ecu.last_classifier.sensor == 2
+    assert {s["SensorUsed"] for s in status} == {2} and status[-1]["RoadLevel"] == 2
+    used = ecu.classifier.used_counts
+    assert used["both"] > used["axle"] + used["body"]

@@ -66,3 +66,19 @@ def test_bench_ecu_runs(capsys) -> None:
     assert d["app_internal_faults"] == 0
     # a control step well under the 2 ms cycle (CPU time, generous for a loaded CI machine)
     assert d["app_step_full_cycle"]["p50_us"] < 1000
+
+
+def test_fused_budget_shares_the_fft_scratch_and_fits() -> None:
+    from ecu.classifier_config import default_config
+    from tools.commands.budget import SHARED_RAM, classifier_figures
+
+    b = compute_budget(EcuConfig(classifier_sensor="fused"))
+    comps = {c.name: c for c in b.components}
+    assert list(comps)[-3:] == ["classifier_axle", "classifier_body", "classifier_fusion"]
+    assert b.ram <= RAM_TARGET_BYTES and b.rom <= ROM_TARGET_BYTES
+    body_alone, _o, _n = classifier_figures(default_config("body"))
+    shared = sum(int(p.split()[-1]) for p in body_alone.detail.split("; ROM")[0][4:].split(", ")
+                 if p.split()[0] in SHARED_RAM)
+    assert shared == 12 * 512 and comps["classifier_body"].ram == body_alone.ram - shared
+    # staggered hops: the worst cycle runs one hop, not two
+    assert b.classifier_ops["per_hop"] == max(b.classifier_ops["per_hop"], b.classifier_ops["body"]["per_hop"])

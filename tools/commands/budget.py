@@ -173,8 +173,29 @@ def app_ops_per_cycle() -> int:
     return 2 * 50 + 3 + 40
 
 
-def classifier_figures(ccfg, tables=None) -> tuple[Component, dict[str, Any], list[str]]:
-    """RAM, ROM and operation counts of the classifier for a :class:`ClassifierConfig`."""
+#: RAM/ROM items of a classifier that a second classifier of the same FFT length shares:
+#: the FFT scratch (used only inside one segment spectrum; with the hops staggered two
+#: classifiers never need it at the same time, and it is dead between calls), the CMSIS
+#: rfft tables of N and the log2/exp2 tables.
+SHARED_RAM = ("fft_in_out",)
+SHARED_ROM = ("rfft_tables", "log2_exp2_tables")
+#: Fusion state (ecu.classifier_fused): per sensor the latest output (log Gd int16, error
+#: uint16, held and clipped permille uint16, level, raw level, fault bits, valid, segments,
+#: band uint8 = 14 B), the confirmation state (3 x uint8), the use counters (5 x uint16)
+#: and the deferred-hop flag and segment speed / held / clipped counts (1 + 3 x uint16).
+FUSION_RAM_BYTES = 2 * 14 + 3 + 10 + 1 + 6
+#: Fusion ROM: log10 Gd_K(n0) of the 8 ISO classes (int16 Q10) and the clip limit.
+FUSION_ROM_BYTES = 8 * 2 + 2
+
+
+def classifier_figures(ccfg, tables=None, name: str = "classifier",
+                       shared_with: str | None = None) -> tuple[Component, dict[str, Any], list[str]]:
+    """RAM, ROM and operation counts of the classifier for a :class:`ClassifierConfig`.
+
+    ``shared_with``: the name of a classifier of the same FFT length whose FFT scratch and
+    CMSIS/log tables this one uses (:data:`SHARED_RAM`, :data:`SHARED_ROM`); they are then
+    not counted again.
+    """
     from ecu.classifier_config import band_plan, kmh_to_raw, segments_for_window, select_band
     from ecu.classifier_rom import build_rom
     from ecu.fixed_point import TABLES_ROM_BYTES
@@ -227,10 +248,37 @@ def classifier_figures(ccfg, tables=None) -> tuple[Component, dict[str, Any], li
         "classifier ROM counts N-specific CMSIS rfft tables; the stock CMSIS-DSP realCoefA/BQ31 "
         "arrays are 2 x 8192 q31 (64 KiB) and must be regenerated for N in a C build",
     ]
-    comp = Component("classifier", sum(ram.values()), sum(rom.values()),
+    extra = ""
+    if shared_with is not None:
+        for k in SHARED_RAM:
+            ram.pop(k)
+        for k in SHARED_ROM:
+            rom.pop(k)
+        extra = f"; shares {', '.join(SHARED_RAM + SHARED_ROM)} with {shared_with}"
+    comp = Component(name, sum(ram.values()), sum(rom.values()),
                      "RAM " + ", ".join(f"{k} {v}" for k, v in ram.items())
-                     + "; ROM " + ", ".join(f"{k} {v}" for k, v in rom.items()))
+                     + "; ROM " + ", ".join(f"{k} {v}" for k, v in rom.items()) + extra)
     return comp, ops, notes
+
+
+def _fused_figures(fcfg, tables) -> tuple[list[Component], dict[str, Any], list[str]]:
+    """Axle and body classifiers (the body sharing the FFT scratch and tables) and the fusion."""
+    if fcfg.axle.fft_len != fcfg.body.fft_len:
+        raise ValueError("the fused classifiers share one FFT: fft_len must be equal")
+    ca, ops_a, notes = classifier_figures(fcfg.axle, tables, "classifier_axle")
+    cb, ops_b, _n = classifier_figures(fcfg.body, tables, "classifier_body", shared_with="classifier_axle")
+    cf = Component("classifier_fusion", FUSION_RAM_BYTES, FUSION_ROM_BYTES,
+                   "latest output per sensor, confirmation state, counters; ISO line table")
+    # staggered hops: at most one segment spectrum + evaluation per cycle, so the worst
+    # cycle is the larger hop; per window both run
+    ops = dict(ops_a)
+    ops["per_hop"] = max(ops_a["per_hop"], ops_b["per_hop"])
+    ops["per_window_at_50kmh"] = ops_a["per_window_at_50kmh"] + ops_b["per_window_at_50kmh"]
+    ops["body"] = {k: ops_b[k] for k in ("per_segment", "per_evaluation", "per_hop", "segments_per_window_at_50kmh",
+                                         "per_window_at_50kmh", "hop_cycles_at_50kmh", "fit_bins")}
+    notes = notes + ["fused: the body classifier defers a hop that falls in a cycle in which the axle ran "
+                     "one, so per_hop is the larger of the two and one FFT scratch serves both"]
+    return [ca, cb, cf], ops, notes
 
 
 def compute_budget(config=None, classifier_config=None, tables=None) -> Budget:
@@ -240,8 +288,15 @@ def compute_budget(config=None, classifier_config=None, tables=None) -> Budget:
     from ecu.config import EcuConfig
     from ecu.controller import HybridControllerQ
 
+    from ecu.classifier_config import default_config
+    from ecu.classifier_fused import FusionConfig, default_fusion_config
+
     config = EcuConfig() if config is None else config
-    ccfg = ClassifierConfig(sensor=config.classifier_sensor) if classifier_config is None else classifier_config
+    if classifier_config is None:
+        ccfg = default_fusion_config() if config.classifier_sensor == "fused" else \
+            default_config(config.classifier_sensor)
+    else:
+        ccfg = classifier_config
     ctrl = HybridControllerQ(config)
     est = ctrl.estimator.memory_bytes()
     dmap = ctrl.damper_map.memory_bytes()
@@ -253,8 +308,12 @@ def compute_budget(config=None, classifier_config=None, tables=None) -> Budget:
                   "law, beta table, limits, failsafe state"),
         Component("app_io", *EcuApp.memory_bytes().values(), "3 E2E receivers, latest frames, fault counters"),
     ]
-    ccomp, cops, notes = classifier_figures(ccfg, tables)
-    comps.append(ccomp)
+    if isinstance(ccfg, FusionConfig):
+        ccomps, cops, notes = _fused_figures(ccfg, tables)
+        comps.extend(ccomps)
+    else:
+        ccomp, cops, notes = classifier_figures(ccfg, tables)
+        comps.append(ccomp)
     return Budget(components=comps, control_ops=control_cycle_ops(config), app_ops_per_cycle=app_ops_per_cycle(),
                   classifier_ops=cops, notes=notes)
 
@@ -289,27 +348,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _tables_and_config(args, config):
-    """The classifier configuration stored with the tables (if any) and the tables."""
-    import dataclasses
+    """The classifier configuration stored with the tables (if any) and the tables.
 
-    from ecu.classifier_config import ClassifierConfig
+    "fused": a :class:`ecu.classifier_fused.FusionConfig` of the stored axle and body
+    configurations.
+    """
+    from ecu.app import classifier_config_for
+    from ecu.classifier_config import default_config
+    from ecu.classifier_fused import FusionConfig, default_fusion_config
     from ecu.errors import CalibrationError
     from ecu.transfer_tables import load_transfer_tables
 
+    fused = config.classifier_sensor == "fused"
     try:
         tables = load_transfer_tables(args.tables)
     except CalibrationError:
         if args.tables is not None:
             raise
-        return None, ClassifierConfig(sensor=config.classifier_sensor)
-    st = tables.sensors.get(config.classifier_sensor)
-    if st is None:
-        return tables, ClassifierConfig(sensor=config.classifier_sensor)
-    names = {f.name for f in dataclasses.fields(ClassifierConfig)}
-    kw = {k: v for k, v in dict(st.classifier).items() if k in names}
-    if isinstance(kw.get("band_centres_kmh"), list):
-        kw["band_centres_kmh"] = tuple(kw["band_centres_kmh"])
-    return tables, ClassifierConfig(**kw)
+        return None, default_fusion_config() if fused else default_config(config.classifier_sensor)
+    if fused:
+        return tables, FusionConfig(axle=classifier_config_for(tables, "axle"),
+                                    body=classifier_config_for(tables, "body"))
+    return tables, classifier_config_for(tables, config.classifier_sensor)
 
 
 def run(args: argparse.Namespace) -> int:
