@@ -31,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rt-priority", type=int, metavar="PRIO",
                         help="run under SCHED_FIFO at PRIO (1..99) for low cycle jitter (needs CAP_SYS_NICE)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    parser.add_argument("--progress", choices=("auto", "redraw", "sparse", "all"), default="auto",
+                        help="progress on stderr: auto redraws one line on a terminal, else a line every "
+                             "10 %% of the run or 10 s; all: a line per update (for a supervisor)")
     add_bus_arguments(parser)
 
 
@@ -72,21 +75,32 @@ def run(args: argparse.Namespace) -> int:
     print(f"plant: ready ({sc.name}, {sc.mode}, {app.n_cycles} cycles, seed {sc.seed})", file=sys.stderr,
           flush=True)
 
+    from tools.progress import ProgressLine
+
+    printer = ProgressLine(mode=args.progress)
+    announce = announcer("plant")
+
     def progress(k: int, n: int, live: dict) -> None:
-        print(f"plant: {100.0 * k / max(n, 1):5.1f}%  t={live['sim_time_s']:.1f} s  "
-              f"{live['real_time_factor']:.1f}x real time  misses={live['deadline_misses']}",
-              file=sys.stderr, flush=True)
+        printer.update(f"plant: {100.0 * k / max(n, 1):5.1f}%  t={live['sim_time_s']:.1f} s  "
+                       f"{live['real_time_factor']:.1f}x real time  misses={live['deadline_misses']}",
+                       k / max(n, 1))
+
+    def on_event(ev: dict) -> None:
+        printer.end_line()  # an event line never lands on a redrawn progress line
+        announce(ev)
 
     node = None
     try:
-        node = PlantNode(bus, app, reopen=lambda: open_bus(args), on_event=announcer("plant"),
+        node = PlantNode(bus, app, reopen=lambda: open_bus(args), on_event=on_event,
                          stop=stop,
                          progress=None if args.quiet else progress,
                          lockstep_timeout_s=args.lockstep_timeout_s or LOCKSTEP_TIMEOUT_S)
         stats = node.run()
+        printer.end_line()
         # before the files are written: a supervisor stops the ECU on this line
         print(f"plant: finished ({'complete' if stats['complete'] else 'stopped'})", file=sys.stderr, flush=True)
     finally:
+        printer.end_line()
         try:
             (node.link.bus if node is not None else bus).shutdown()
         finally:

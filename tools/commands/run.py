@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     # -P: the current directory must not shadow modules in the children (a stray e2e.py would
     # replace autosar-e2e); the project root goes on PYTHONPATH instead (source checkouts)
     py = [sys.executable, "-P", "-m"]
-    progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    progress, plant_progress_mode, end_progress = _progress_printer(args.quiet)
     plan = _cpu_plan(args.cpu) or {}
     if progress and plan:
         progress("run: CPUs " + ", ".join(f"{k} {sorted(v)}" for k, v in plan.items()))
@@ -154,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
             sup.wait_ready(logger, args.startup_timeout_s)
             sup.wait_ready(ecu, args.startup_timeout_s)
             plant_cmd = py + ["plant", "--seed", str(sc.seed), "--mode", sc.mode, "--duration-s", repr(sc.duration_s),
+                              "--progress", plant_progress_mode,
                               "--stats-file", str(out / "plant.json"), "--trace-file", str(out / "trace.npz")]
             if args.scenario:
                 plant_cmd += ["--scenario", args.scenario]
@@ -172,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
             interrupted = True
         finally:
             interrupted = sup.stop_all() or interrupted
+            end_progress()
     wall = time.perf_counter() - t0
     return _finish(args, sc, out, sup, wall, interrupted)
 
@@ -220,6 +222,33 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     if interrupted:
         return 130
     return 0 if summary["complete"] else 1
+
+
+def _progress_printer(quiet: bool):
+    """``(progress, plant_mode, end)``: the relay callback, the plant's --progress, a finisher.
+
+    On a terminal the plant reports every update (``all``) and its percentage lines redraw
+    one line here; otherwise the plant itself writes a line only every 10 % or 10 s
+    (``sparse``) and every relayed line is printed as it comes. Other lines (events, ``run:``
+    notes) always get their own line.
+    """
+    import re
+
+    from tools.progress import ProgressLine
+
+    printer = ProgressLine(mode="auto")
+    redraw = printer.mode == "redraw"
+    if quiet:
+        return None, "sparse", printer.end_line
+    plant_line = re.compile(r"plant: +[0-9.]+%")
+
+    def progress(line: str) -> None:
+        if redraw and plant_line.match(line):
+            printer.update(line)
+        else:
+            printer.line(line)
+
+    return progress, "all" if redraw else "sparse", printer.end_line
 
 
 def _check_inputs(args, sc) -> None:
