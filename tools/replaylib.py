@@ -155,8 +155,6 @@ def _candump_frames(path: Path, skipped: dict[str, int]) -> Iterator[Frame]:
     except (OSError, EOFError) as exc:  # unreadable, or a truncated .gz
         raise ReplayError(f"{path}: cannot be read after line {line_no}: "
                           f"{getattr(exc, 'strerror', None) or exc}") from None
-    if n == 0:
-        raise ReplayError(f"{path}: no frame lines (empty or not a candump -L log)")
 
 
 def _logreader_frames(path: Path, skipped: dict[str, int]) -> Iterator[Frame]:
@@ -195,10 +193,12 @@ def _logreader_frames(path: Path, skipped: dict[str, int]) -> Iterator[Frame]:
 
 def read_log_frames(path: str | Path, skipped: dict[str, int] | None = None) -> Iterator[Frame]:
     """Frames of a log in log order; :class:`ReplayError` on any unreadable part."""
-    path = Path(path)
-    if not path.is_file():
-        raise ReplayError(f"{path}: no such log file")
+    from tools.logpaths import check_log_path
+
+    path = check_log_path(path, ReplayError)
     skipped = {} if skipped is None else skipped
+    if path.stat().st_size == 0:
+        return iter(())  # an empty log is valid input: no frames (as cdc-sil decode reads it)
     if _is_candump(path):
         return _candump_frames(path, skipped)
     return _logreader_frames(path, skipped)

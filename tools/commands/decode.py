@@ -57,12 +57,11 @@ def run(args: argparse.Namespace) -> int:
 
     from tools.errors import CliError, UsageError
     from tools.logdecode import LogReadError, decode_log, stderr_progress
+    from tools.logpaths import check_log_path
 
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
-    log = Path(args.log)
-    if not log.is_file():
-        raise CliError(f"{log}: no such log file")
+    log = check_log_path(args.log, CliError)
     db = _load_db(args.dbc)
     if args.out == "-":
         out = sys.stdout.buffer

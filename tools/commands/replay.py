@@ -65,10 +65,10 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from tools.errors import CliError
+    from tools.logpaths import check_log_path
     from tools.replaylib import ReplayError, replay_log
 
-    if not Path(args.log).is_file():
-        raise CliError(f"{args.log}: no such log file")
+    check_log_path(args.log, CliError)
     app = build_app(args.config, args.tables)
     out_path = args.out if args.out is not None else _default_out(args.log)
     explicit = args.compare is True

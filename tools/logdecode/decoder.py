@@ -18,6 +18,7 @@ from typing import BinaryIO, Callable, Iterator
 
 import numpy as np
 
+from tools.logpaths import check_log_path
 from tools.logdecode.candump import (CHUNK_BYTES, iter_blocks, iter_text_chunks, open_log,
                                      parse_chunk)
 from tools.logdecode.csvout import CsvEncoder
@@ -203,9 +204,7 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
         ``message`` is not in the DBC.
     """
     t0 = time.perf_counter()
-    path = Path(log_path)
-    if not path.is_file():
-        raise LogReadError(f"{path}: no such log file")
+    path = check_log_path(log_path, LogReadError)
     plans = compile_database(db, message)
     if not db.messages:
         raise ValueError("the DBC has no messages")
@@ -221,9 +220,11 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
     try:
         sink.write(encoder.header())
         parallel = jobs > 1 and not fill and _is_candump(path)
-        stream = open_log(path) if _is_candump(path) else None
+        stream = open_log(path) if _is_candump(path) and total else None
         try:
-            if parallel:
+            if not total:
+                pass  # an empty file is an empty log in any format (python-can's BLF reader fails on it)
+            elif parallel:
                 _decode_parallel(path, stream, sink, encoder, stats, plans, names, strict,
                                  chunk_bytes, jobs, progress, total)
             else:
