@@ -70,7 +70,8 @@ def wait_text(path: Path, text: str, timeout_s: float = 60.0) -> float | None:
     return None
 
 
-def _free_port() -> int:
+def free_port() -> int:
+    """An ephemeral port on 127.0.0.1 that was free a moment ago (for a hub that restarts)."""
     import socket
 
     with socket.socket() as s:
@@ -307,7 +308,7 @@ def hub_stop(out: Path, *, duration_s: float = 8.0, stop_after_s: float = 0.8, d
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     settings = load_default_scenario().plant
-    port = _free_port()
+    port = free_port()
     py = _py()
     t: dict[str, float] = {}
     err: list[str] = []

@@ -14,6 +14,9 @@ import sys
 import time
 from pathlib import Path
 
+# one copy of these helpers: the process-fault tool's (re-exported for the tests)
+from tools.process_faults import free_port, wait_text  # noqa: F401
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -67,28 +70,6 @@ def cdc_sil(argv: list[str], **kw) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-P", "-m", "tools.cli", *argv], cwd=str(ROOT), env=env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True, **kw)
-
-
-def wait_text(path: Path, text: str, timeout_s: float = 60.0) -> float | None:
-    """Poll a (growing) text file until it contains ``text``; the monotonic time seen, or None."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            if text in Path(path).read_text(errors="replace"):
-                return time.monotonic()
-        except OSError:
-            pass
-        time.sleep(0.01)
-    return None
-
-
-def free_port() -> int:
-    """An ephemeral port on 127.0.0.1 that was free a moment ago (for a hub that restarts)."""
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def pid_of(out: Path, stats_name: str, module: str) -> int:
