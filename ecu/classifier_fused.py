@@ -185,7 +185,11 @@ class FusedClassifier:
                 self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
             return self._output_invalid(bits, a, b)
         lg_q10, costs_q6, lg_f, costs_f = self._combine(src)
-        raw = min(range(N_LEVELS), key=lambda k: (costs_q6[k] if costs_f is None else costs_f[k], k))
+        # argmin on the unsaturated cost (|e| to the nearest class line): the uint16 costs
+        # saturate 1.6 decades from a class line, and an estimate far off every class must
+        # still take the nearest one
+        raw = min(range(N_LEVELS), key=lambda k: (abs(lg_q10 - ISO_LOG_GD_Q10[k]) if costs_f is None
+                                                  else costs_f[k], k))
         cur = self._confirm[0]
         if cur == LEVEL_UNKNOWN:
             gain = 0

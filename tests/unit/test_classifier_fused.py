@@ -119,3 +119,13 @@ def test_iso_table_and_config_checks() -> None:
     with pytest.raises(ConfigError, match="clip_max_permille"):
         FusionConfig(axle=default_config("axle"), body=default_config("body"), clip_max_permille=-1)
     assert FusionConfig(axle=default_config("axle"), body=default_config("body")).sensor == "fused"
+
+
+@pytest.mark.parametrize("arith,cls", [("q", ClassifierOutput), ("float", ClassifierOutputF)])
+def test_an_estimate_far_beyond_every_class_takes_the_nearest(arith, cls) -> None:
+    """The uint16 costs saturate ~1.6 decades off a class line: the level must not."""
+    for lg, want in ((LG_C + 9.0, 7), (LG_C - 6.0, 0)):
+        f, a, b = _fused(arith)
+        a.script[0] = _out(lg, cls=cls)
+        o = f.push_samples(1, 1, 3556)
+        assert o.raw_level == want and o.error_q6 == 65535
