@@ -56,13 +56,19 @@ def _write_atomic(path: Path, text: str) -> None:
 def run(args: argparse.Namespace) -> int:
     import logging
 
-    from tools.hub.server import Hub, HubLimits
+    from tools.errors import CliError
+    from tools.hub.server import Hub, HubLimits, NonLoopbackRefusedError
 
     level = logging.WARNING if args.verbose == 0 else logging.INFO if args.verbose == 1 else logging.DEBUG
     logging.basicConfig(level=level, format="cdc-sil bus: %(message)s", stream=sys.stderr)
     limits = HubLimits(max_clients=args.max_clients, max_out_bytes=args.max_out_bytes,
                        max_bad_commands=args.max_bad_commands)
-    hub = Hub(args.host, args.port, allow_non_loopback=args.allow_non_loopback, limits=limits)
+    try:
+        hub = Hub(args.host, args.port, allow_non_loopback=args.allow_non_loopback, limits=limits)
+    except NonLoopbackRefusedError:
+        # the API's message explains Hub(allow_non_loopback=True); a CLI user needs the flag only
+        raise CliError(f"refusing non-loopback --host {args.host} (the hub has no authentication): "
+                       "pass --allow-non-loopback") from None
     host, port = hub.bind()
     if args.port_file is not None:  # first, so a parent that read stdout finds the file too
         _write_atomic(args.port_file, f"{port}\n")
