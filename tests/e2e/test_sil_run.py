@@ -1,9 +1,10 @@
 """``cdc-sil run`` end to end: real processes (hub, logger, ECU, plant) on an ephemeral port.
 
-A short two-segment scenario (C then B at 72 km/h, 30 s simulated; rough classes are left
-out because their axle accelerations saturate the signal, see briefs R6) keeps the runs short: it must classify both
-segments, keep a comfort gain over the passive reference, give byte-identical logs when
-repeated, and write a log that cantools and can-utils read line by line. A Ctrl-C in the
+A short three-segment scenario (C and B at 72 km/h around a rough D at 50 km/h, ~44 s
+simulated; each segment holds the 180 m window plus a hop or two, so 2-3 windows lie wholly
+inside it) keeps the runs short: it must classify every segment as its true level, keep a
+comfort gain over the passive reference, give byte-identical logs when repeated, and write
+a log that cantools and can-utils read line by line. A Ctrl-C in the
 middle must leave a complete log and no process behind.
 """
 
@@ -23,18 +24,23 @@ import pytest
 pytestmark = pytest.mark.slow
 
 SCENARIO = """
-name = "e2e: C then B"
+name = "e2e: C, D, B"
 seed = 7
 mode = "lockstep"
 
 [[road]]
 level = "C"
-length_m = 300.0
+length_m = 260.0
 v_kmh = 72.0
 
 [[road]]
+level = "D"
+length_m = 250.0
+v_kmh = 50.0
+
+[[road]]
 level = "B"
-length_m = 300.0
+length_m = 260.0
 v_kmh = 72.0
 
 [speed]
@@ -87,10 +93,11 @@ def test_run_classifies_and_beats_passive(two_runs) -> None:
                 "classification_accuracy", "comfort", "faults"):
         assert key in s
     assert s["complete"] and s["mode"] == "lockstep" and s["deadline_misses"] == 0
-    assert s["windows_scored"] >= 4
-    assert s["classification_accuracy"] >= 0.75
-    majority = {seg["true_level"]: seg["estimated_majority"] for seg in s["segments"]}
-    assert majority == {"C": "C", "B": "B"}
+    # per segment: true level, windows wholly inside it, their majority estimate, correct ones
+    report = [(seg["true_level"], seg["windows"], seg["estimated_majority"], seg["correct_windows"])
+              for seg in s["segments"]]
+    assert [r[0] for r in report] == ["C", "D", "B"], report
+    assert all(n >= 2 and est == true for true, n, est, _ in report), report
     assert s["comfort"]["jacc"] < s["comfort"]["passive"]["jacc"]
     assert {"levels.png", "psd_last_window.png", "response.png", "currents.png"} <= set(s["plots"])
     assert "road level" in res.stdout and "comfort" in res.stdout
