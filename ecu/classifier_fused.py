@@ -14,10 +14,15 @@ float64 on the classifiers' unquantised estimates):
 1. a sensor counts when its latest output is valid (it is replaced at each of its hops;
    a halted or filling window makes it invalid);
 2. both valid, and the axle window has at most ``clip_max_permille`` of its input cycles at
-   the int16 rails: the fused estimate is the mean of the two log10 Gd(n0) estimates,
-   ``(lg_axle + lg_body) / 2`` (Q10, rounded half away from zero);
+   the int16 rails, and the two estimates differ by at most ``disagree_max_q10``: the fused
+   estimate is the mean of the two log10 Gd(n0) estimates, ``(lg_axle + lg_body) / 2``
+   (Q10, rounded half away from zero);
 3. both valid but the axle window saturated beyond that (ISO class F at high speed): the
    body estimate alone (the body sensor never saturates there);
+3b. both valid but further apart than ``disagree_max_q10`` (0.4 decades; the vehicle
+   uncertainty moves them 0.1-0.25 decades each): the road changed and the body's 360 m
+   window still holds the old road, so the axle estimate alone (its 180 m window is the
+   fresher one) until the body window has caught up;
 4. one valid: that one; none: an invalid output (level kept while a window fills, unknown
    when both classifiers are stopped);
 5. the fused line is the ISO-slope line through the fused log10 Gd(n0); its cost against
@@ -71,11 +76,16 @@ class FusionConfig:
         Axle windows with more of their input cycles at the int16 rails than this [1/1000]
         are left out (body only). 20 = 2 %: ISO class F clips ~0.6 % of the Q9.6 axle
         samples at 50 km/h, ~6 % at 90 and ~14 % at 120 km/h.
+    disagree_max_q10 : int
+        Largest difference of the two log10 Gd(n0) estimates that is averaged [2^-10
+        decades]; beyond it the axle estimate is used alone (a road change the body window
+        has not caught up with). 410 = 0.4 decades, two thirds of a class.
     """
 
     axle: ClassifierConfig
     body: ClassifierConfig
     clip_max_permille: int = 20
+    disagree_max_q10: int = 410
 
     def __post_init__(self) -> None:
         if not isinstance(self.axle, ClassifierConfig) or self.axle.sensor != "axle":
@@ -85,6 +95,9 @@ class FusionConfig:
         c = self.clip_max_permille
         if isinstance(c, bool) or not isinstance(c, int) or not 0 <= c <= 1000:
             raise ConfigError(f"clip_max_permille must be an integer in [0, 1000], got {c!r}")
+        d = self.disagree_max_q10
+        if isinstance(d, bool) or not isinstance(d, int) or not 0 <= d <= 32767:
+            raise ConfigError(f"disagree_max_q10 must be an integer in [0, 32767], got {d!r}")
 
     @property
     def sensor(self) -> str:
@@ -109,15 +122,17 @@ class FusedClassifier:
     ----------
     axle, body : RoadClassifierQ or RoadClassifierFloat
         The two classifiers (same kind), built for sensors "axle" and "body".
-    clip_max_permille : int
+    clip_max_permille, disagree_max_q10 : int
         See :class:`FusionConfig`.
     arithmetic : str
         "q" (integer rule on ``log_gd_q10``, the ECU) or "float" (the float reference, on
         ``log_gd_f``); default from the classifiers' kind.
     """
 
-    def __init__(self, axle: Any, body: Any, clip_max_permille: int = 20, arithmetic: str | None = None) -> None:
-        self.config = FusionConfig(axle=axle.config, body=body.config, clip_max_permille=clip_max_permille)
+    def __init__(self, axle: Any, body: Any, clip_max_permille: int = 20, arithmetic: str | None = None,
+                 disagree_max_q10: int = 410) -> None:
+        self.config = FusionConfig(axle=axle.config, body=body.config, clip_max_permille=clip_max_permille,
+                                   disagree_max_q10=disagree_max_q10)
         self.axle, self.body = axle, body
         if arithmetic is None:
             from ecu.classifier_float import RoadClassifierFloat
@@ -137,7 +152,7 @@ class FusedClassifier:
         self._last_axle: ClassifierOutput | None = None
         self._last_body: ClassifierOutput | None = None
         self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
-        self.used_counts = {"both": 0, "axle": 0, "body": 0, "none": 0, "axle_clipped": 0}
+        self.used_counts = {"both": 0, "axle": 0, "body": 0, "none": 0, "axle_clipped": 0, "apart": 0}
         self.last_used: str | None = None
 
     # ------------------------------------------------------------------ per cycle
@@ -168,8 +183,12 @@ class FusedClassifier:
         a_ok = a is not None and a.valid
         b_ok = b is not None and b.valid
         a_clipped = a_ok and a.clipped_permille > self.config.clip_max_permille
-        if a_ok and b_ok and not a_clipped:
+        apart = a_ok and b_ok and abs(a.log_gd_q10 - b.log_gd_q10) > self.config.disagree_max_q10
+        if a_ok and b_ok and not a_clipped and not apart:
             used, src = "both", (a, b)
+        elif a_ok and b_ok and apart and not a_clipped:
+            used, src = "axle", (a,)
+            self.used_counts["apart"] += 1
         elif b_ok:
             used, src = "body", (b,)
         elif a_ok:

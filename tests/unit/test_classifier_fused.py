@@ -58,13 +58,13 @@ LG_C = math.log10(256e-6)
 @pytest.mark.parametrize("arith,cls", [("q", ClassifierOutput), ("float", ClassifierOutputF)])
 def test_mean_of_both_estimates(arith, cls) -> None:
     f, a, b = _fused(arith)
-    a.script[0] = _out(LG_C - 0.25, cls=cls)          # axle reads low (soft tyre) ...
+    a.script[0] = _out(LG_C - 0.15, cls=cls)          # axle reads low (soft tyre) ...
     b.script[1] = _out(LG_C + 0.20, cls=cls, sensor=1)  # ... body high
     o0 = f.push_samples(1, 1, 3556)
     assert o0.valid and o0.sensor == 0 and f.last_used == "axle"
     o1 = f.push_samples(1, 1, 3556)
     assert o1.valid and o1.sensor == 2 and f.last_used == "both"
-    assert abs(o1.log_gd - (LG_C - 0.025)) < 2e-3 and o1.raw_level == 2
+    assert abs(o1.log_gd - (LG_C + 0.025)) < 2e-3 and o1.raw_level == 2
     # the cost is the 101-point cost of the ISO-slope line through the mean
     assert abs(o1.error - 101 * (0.025 ** 2)) < 0.05
 
@@ -129,3 +129,17 @@ def test_an_estimate_far_beyond_every_class_takes_the_nearest(arith, cls) -> Non
         a.script[0] = _out(lg, cls=cls)
         o = f.push_samples(1, 1, 3556)
         assert o.raw_level == want and o.error_q6 == 65535
+
+
+def test_estimates_far_apart_use_the_axle_alone() -> None:
+    """A road change: the body's 360 m window still holds the old road; the axle is fresher."""
+    f, a, b = _fused()
+    lg_b = math.log10(64e-6)      # class B under the axle ...
+    a.script[0] = _out(lg_b, level=1)
+    b.script[0] = _out(lg_b + 1.2, level=3, sensor=1)   # ... class D still in the body window
+    o = f.push_samples(1, 1, 3556)
+    assert f.last_used == "axle" and o.sensor == 0 and o.raw_level == 1 and f.used_counts["apart"] == 1
+    a.script[1] = _out(lg_b, level=1)
+    b.script[1] = _out(lg_b + 0.35, level=1, sensor=1)  # caught up within 0.4 decades: averaged
+    o = f.push_samples(1, 1, 3556)
+    assert f.last_used == "both" and o.raw_level == 1
