@@ -111,13 +111,16 @@ class EcuConfig:
     speed_max_mps : float
         Plausibility limit of the vehicle speed [m/s]; faster counts as out of range.
     classifier_sensor : str
-        Sensor fed to the road classifier: "axle" (front axle accelerometer AccAxleFront,
-        the default: the paper's and PHYSICS.md's better sensor, error 0.45 vs 1.36) or
-        "body" (centre-of-mass body accelerometer AccBodyCoM, the paper's P1) or "fused"
-        (both classifiers, axle 180 m and body 360 m windows, their log10 Gd(n0) estimates
-        averaged: the axle's tyre-stiffness bias and the body's body-mass bias cancel in
-        part; body only when the axle window saturates; :mod:`ecu.classifier_fused`;
-        ECU_Status.SensorUsed = 2). The app builds the classifier with this choice.
+        Sensor fed to the road classifier: "fused" (the default: both classifiers, axle
+        180 m and body 360 m windows, their log10 Gd(n0) estimates averaged, so the axle's
+        tyre-stiffness bias and the body's body-mass bias cancel in part; body only when the
+        axle window saturates; :mod:`ecu.classifier_fused`; ECU_Status.SensorUsed = 2),
+        "axle" (front axle accelerometer AccAxleFront alone: the paper's and PHYSICS.md's
+        lower-error sensor, 0.45 vs 1.36) or "body" (centre-of-mass body accelerometer
+        AccBodyCoM alone, the paper's P1). Fused is the default because it classifies more
+        windows correctly than the axle alone (b2b nominal test set 98.6 vs 95.4 %; A-F,
+        30-120 km/h, reasonable uncertainty 91.9 vs 88.0 %) within the RAM budget (28.0 of
+        32 KiB with one shared FFT scratch). The app builds the classifier with this choice.
     damper_a0p_n ... damper_v0m_mps : float
         The ECU's copy of the CDC damper characteristic (PHYSICS.md section 2).
     """
@@ -146,7 +149,7 @@ class EcuConfig:
     acc_axle_limit_mps2: float = 490.0
     acc_body_limit_mps2: float = 30.0
     speed_max_mps: float = 90.0
-    classifier_sensor: str = "axle"
+    classifier_sensor: str = "fused"
     damper_a0p_n: float = 4002.75
     damper_a1p_n_per_a: float = -1567.91
     damper_b0p: float = 3.41

@@ -74,7 +74,8 @@ class FakePlant:
 
 
 def _app(**cfg) -> tuple[EcuApp, FakeClassifier]:
-    fake = FakeClassifier(sensor=cfg.get("classifier_sensor", "axle"))
+    cfg.setdefault("classifier_sensor", "axle")   # the double is a single-sensor classifier
+    fake = FakeClassifier(sensor=cfg["classifier_sensor"])
     return EcuApp(EcuConfig(**cfg), classifier=fake), fake
 
 
@@ -273,7 +274,7 @@ def test_classifier_exception_is_contained() -> None:
         def push_sample(self, acc_raw, speed):
             raise RuntimeError("boom")
 
-    app = EcuApp(EcuConfig(), classifier=Broken())
+    app = EcuApp(EcuConfig(classifier_sensor="axle"), classifier=Broken())
     out = app.step(0, FakePlant().cycle_frames())
     assert app.faults["internal"] == 1 and isinstance(out, list)
 
@@ -289,7 +290,7 @@ def test_with_the_real_integer_classifier() -> None:
     ccfg = ClassifierConfig()
     h = {("axle", b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1) for b in band_plan(ccfg) for lvl in range(8)}
     tables = assemble_tables({"axle": ccfg}, h, {}, {})
-    app = EcuApp(EcuConfig(), tables)
+    app = EcuApp(EcuConfig(classifier_sensor="axle"), tables)
     assert isinstance(app.classifier, RoadClassifierQ)
     plant = FakePlant()
     rng = np.random.default_rng(4)
@@ -403,7 +404,7 @@ def test_realtime_like_dropouts_still_classify() -> None:
 
     ccfg = ClassifierConfig()
     h = {("axle", b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1) for b in band_plan(ccfg) for lvl in range(8)}
-    app = EcuApp(EcuConfig(), assemble_tables({"axle": ccfg}, h, {}, {}))
+    app = EcuApp(EcuConfig(classifier_sensor="axle"), assemble_tables({"axle": ccfg}, h, {}, {}))
     plant = FakePlant()
     rng = np.random.default_rng(5)
     for k in range(5500):

@@ -45,14 +45,16 @@ CORRUPT_AXLE = {400}
 
 
 def flat_tables():
+    """Flat (log10 H = 0) tables of both sensors: the default ECU classifier is the fused one."""
     import numpy as np
 
     from ecu.classifier_calib import assemble_tables
-    from ecu.classifier_config import ClassifierConfig, band_plan
+    from ecu.classifier_config import band_plan, default_config
 
-    ccfg = ClassifierConfig()
-    h = {("axle", b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1) for b in band_plan(ccfg) for lvl in range(8)}
-    return assemble_tables({"axle": ccfg}, h, {}, {})
+    cfgs = {s: default_config(s) for s in ("axle", "body")}
+    h = {(s, b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1)
+         for s, ccfg in cfgs.items() for b in band_plan(ccfg) for lvl in range(8)}
+    return assemble_tables(cfgs, h, {}, {})
 
 
 def virtual(channel: str):

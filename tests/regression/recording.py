@@ -48,15 +48,17 @@ UNKNOWN_ID = 0x7AB
 
 
 def flat_tables():
-    """Transfer tables with log10 H = 0 for every sensor band and level."""
+    """Transfer tables with log10 H = 0 for every band and level of both sensors (the default
+    ECU classifier is the fused one, axle + body)."""
     import numpy as np
 
     from ecu.classifier_calib import assemble_tables
-    from ecu.classifier_config import ClassifierConfig, band_plan
+    from ecu.classifier_config import band_plan, default_config
 
-    ccfg = ClassifierConfig()
-    h = {("axle", b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1) for b in band_plan(ccfg) for lvl in range(8)}
-    return assemble_tables({"axle": ccfg}, h, {}, {})
+    cfgs = {s: default_config(s) for s in ("axle", "body")}
+    h = {(s, b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1)
+         for s, ccfg in cfgs.items() for b in band_plan(ccfg) for lvl in range(8)}
+    return assemble_tables(cfgs, h, {}, {})
 
 
 def _inject(k: int, frames: list):

@@ -44,19 +44,21 @@ def _tables(config):
     import numpy as np
 
     from ecu.classifier_calib import assemble_tables
-    from ecu.classifier_config import ClassifierConfig, band_plan
+    from ecu.classifier_config import band_plan, default_config
     from ecu.errors import CalibrationError
     from ecu.transfer_tables import load_transfer_tables
 
+    sensors = ("axle", "body") if config.classifier_sensor == "fused" else (config.classifier_sensor,)
     try:
         t = load_transfer_tables()
-        if config.classifier_sensor in t.sensors:
+        if all(s in t.sensors for s in sensors):
             return t, "packaged transfer tables"
     except CalibrationError:
         pass
-    ccfg = ClassifierConfig(sensor=config.classifier_sensor)
-    h = {(ccfg.sensor, b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1) for b in band_plan(ccfg) for lvl in range(8)}
-    return assemble_tables({ccfg.sensor: ccfg}, h, {}, {"note": "flat tables for benchmarking"}), \
+    cfgs = {s: default_config(s) for s in sensors}
+    h = {(s, b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1)
+         for s, ccfg in cfgs.items() for b in band_plan(ccfg) for lvl in range(8)}
+    return assemble_tables(cfgs, h, {}, {"note": "flat tables for benchmarking"}), \
         "flat tables (no packaged calibration found)"
 
 
@@ -158,7 +160,10 @@ def run(args: argparse.Namespace) -> int:
     for k in range(args.cycles):
         acc = int(ax[k, 0]) if cfg.classifier_sensor == "axle" else int(bd[k, 2])
         t0 = clock()
-        out = clf.push_sample(acc, speed_raw)
+        if cfg.classifier_sensor == "fused":
+            out = clf.push_samples(int(ax[k, 0]), int(bd[k, 2]), speed_raw)
+        else:
+            out = clf.push_sample(acc, speed_raw)
         dt = clock() - t0
         (hop_t if out is not None and out.valid else other_t).append(dt)
     gc.enable()
