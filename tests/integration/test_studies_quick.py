@@ -83,9 +83,15 @@ def test_accuracy_quick(tmp_path):
               "log_gd_body.png", "confusion_axle.png", "confusion_axle_nominal.csv", "delays.png"):
         assert (tmp_path / f).stat().st_size > 0, f
     assert "### Targets (issue 7)" in md and "| true \\ estimated |" in md
-    assert "### What-if: fusing the two sensors" in md
+    assert "### The ECU's fused classifier beside the single sensors" in md
+    assert "what-if" not in md.lower()
+    for f in ("log_gd_fused.png", "confusion_fused.png", "confusion_fused_nominal.csv"):
+        assert (tmp_path / f).stat().st_size > 0, f
     windows = _rows(tmp_path / "windows.csv")
-    assert {w["sensor"] for w in windows} == {"axle", "body"}
+    assert {w["sensor"] for w in windows} == {"axle", "body", "fused"}
+    # the fused row is the ECU's rule: every scored output says what it used
+    assert {w["used"] for w in windows if w["sensor"] == "fused"} <= {"both", "axle", "body"}
+    assert any(w["used"] == "both" for w in windows if w["sensor"] == "fused")
     assert {int(w["level"]) for w in windows} == set(range(6))
     assert {float(w["speed_kmh"]) for w in windows} == {50.0, 120.0}
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -97,6 +103,7 @@ def test_accuracy_quick(tmp_path):
     assert acc == pytest.approx(ok / n)
     tr = _rows(tmp_path / "transitions.csv")
     assert {(t["from_level"], t["to_level"]) for t in tr} == {("2", "4"), ("4", "2")}
+    assert {t["sensor"] for t in tr} == {"axle", "fused"}
 
 
 def test_bad_options_give_one_line_and_exit_2(capsys, tmp_path):

@@ -1,6 +1,9 @@
 """``cdc-sil study accuracy``: how the ECU's fixed-point classifier does where the paper never
 looked: levels A-F, 30-120 km/h, Gd(n0) drawn anywhere inside each class, the Tables 5/6
-uncertainty grid, both sensors, and roads that change class (detection delay in metres).
+uncertainty grid, roads that change class (detection delay in metres), and three
+classifiers: the axle and the body classifier alone, and the ECU's default one, ``fused``
+(:class:`ecu.classifier_fused.FusedClassifier`: both classifiers plus the integer fusion
+rule, fed cycle by cycle as on the ECU, so its row is what the ECU reports).
 
 Writes into ``--out``: ``accuracy.md`` (printed too), ``windows.csv`` (every scored window),
 ``transitions.csv``, ``confusion_<sensor>_<set>.csv``, ``summary.json`` and the plots
@@ -48,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="classifier window override, e.g. --window-m axle 360 (default: the ECU's)")
     parser.add_argument("--quick", action="store_true",
                         help="CI-sized run: 50 and 120 km/h, nominal and one reasonable variant, 1 seed, "
-                             "two class changes at 120 km/h on the axle sensor")
+                             "two class changes at 120 km/h on the axle sensor and the fused classifier")
     add_sweep_arguments(parser)
 
 
@@ -76,7 +79,7 @@ def spec_from_args(args: argparse.Namespace):
     if args.quick:
         return AccuracySpec(speeds_kmh=(50.0, 120.0), vehicles=((0.0, 0.0), (15.0, -20.0)), seeds=1,
                             transitions=((2, 4), (4, 2)), transition_speeds_kmh=(120.0,), transition_seeds=1,
-                            transition_tail_m=400.0, transition_sensors=("axle",), **common)
+                            transition_tail_m=400.0, transition_sensors=("axle", "fused"), **common)
     return AccuracySpec(speeds_kmh=speeds, vehicles=tuple(VEHICLE_SETS[args.vehicles]), seeds=args.seeds,
                         **common)
 
@@ -200,11 +203,12 @@ def _plot_delays(records, path: Path) -> None:
     for i, k in enumerate(keys):
         rs = groups[k]
         ys = [r.delay_confirmed_m for r in rs if math.isfinite(r.delay_confirmed_m)]
-        ax.scatter([i] * len(ys), ys, color="tab:blue" if k[0] == "axle" else "tab:orange", s=14)
+        ax.scatter([i] * len(ys), ys, s=14,
+                   color={"axle": "tab:blue", "body": "tab:orange"}.get(k[0], "tab:green"))
         ax.hlines(rs[0].span_m, i - 0.3, i + 0.3, color="0.5", lw=1)
     ax.set_xticks(range(len(keys)), [f"{s[0]} {v:g}\n{LETTERS[a]}->{LETTERS[b]}" for s, v, a, b in keys], fontsize=7)
     ax.set_ylabel("delay to the confirmed new level [m]")
-    ax.set_title("class-change detection delay (blue axle, orange body; grey: window span)")
+    ax.set_title("class-change detection delay (blue axle, orange body, green fused; grey: window span)")
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -225,7 +229,7 @@ def _write_csv(path: Path, records) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from tools.studies.accuracy_core import VEHICLE_SETS, accuracy, accuracy_by, accuracy_by_boundary_distance, \
-        confusion, expected_accuracy, fused_what_if, in_set, log_gd_errors, run_accuracy
+        confusion, expected_accuracy, in_set, log_gd_errors, run_accuracy
     from tools.studies.pipeline import describe_tables
     from tools.sweep import options_from_args
 
@@ -247,13 +251,18 @@ def run(args: argparse.Namespace) -> int:
           f"true level. Classifier tables: {t['mode']} ({t['path']}). Every full window is scored "
           f"(its own decision); road per run: {spec.settle_m:g} m run-in + the body sensor's first window + "
           f"{spec.extra_hops} hops ({', '.join(f'{spec.road_m(v):.0f} m at {v:g}' for v in spec.speeds_kmh)}). "
-          f"The ECU offers no sensor fusion, so each sensor is scored alone. Root seed {spec.root_seed}; "
+          f"Classifiers: {', '.join(spec.sensors)}; 'fused' is the ECU's default classifier "
+          f"(ecu.classifier_fused: axle and body classifiers run cycle by cycle with bounded work, the body hop "
+          f"deferred when the axle ran one, the integer fusion rule), on the same raw CAN integers as the "
+          f"single-sensor rows; a fused output is scored once both windows behind it are full. "
+          f"Root seed {spec.root_seed}; "
           f"engine {engine}; wall time {wall:.1f} s.", ""]
     summary: dict = {"spec": dataclasses.asdict(spec), "wall_time_s": wall, "engine": engine, "sensors": {}}
     for sensor in spec.sensors:
         rs = [r for r in windows if r.sensor == sensor]
         s_sum: dict = {}
-        md.append(f"### {sensor} sensor\n")
+        md.append("### fused: the ECU's default classifier (axle + body, integer fusion rule)\n" if sensor == "fused"
+                  else f"### {sensor} sensor alone\n")
         md.append("| vehicles | windows | accuracy (drawn class) | accuracy (class of the driven road) "
                   "| log10 Gd error vs drawn: mean +- sd; median +- robust sd | Gaussian expectation |")
         md.append("|---|---|---|---|---|---|")
@@ -315,14 +324,14 @@ def run(args: argparse.Namespace) -> int:
                 w.writerow(["true\\estimated", *LETTERS])
                 for k in spec.levels:
                     w.writerow([LETTERS[k], *[int(x) for x in m[k]]])
-    fused = fused_what_if(windows) if {"axle", "body"} <= set(spec.sensors) else []
+    fused = [r for r in windows if r.sensor == "fused"]
     if fused:
-        md.append("### What-if: fusing the two sensors (not an ECU feature)\n")
-        md.append("At each body window, the mean of its log10 Gd(n0) estimate and the latest axle window's of "
-                  "the same run, classified by the ISO boundaries. The axle estimate moves with the tyre "
-                  "stiffness, the body estimate with the body mass, so the mean is more robust than either.\n")
-        md.append("| vehicles | windows | axle alone | body alone | fused |")
-        md.append("|---|---|---|---|---|")
+        md.append("### The ECU's fused classifier beside the single sensors\n")
+        md.append("Same runs, same raw integers. 'mean' / 'axle alone' / 'body alone': share of the scored fused "
+                  "outputs for which the fusion rule took the mean of the two estimates, the axle alone (the "
+                  "estimates more than 0.4 decades apart) or the body alone (axle window clipped).\n")
+        md.append("| vehicles | axle alone | body alone | fused (ECU) | fused windows | mean | axle alone | body alone |")
+        md.append("|---|---|---|---|---|---|---|---|")
         f_sum = {}
         for name, veh in sets.items():
             fs = [r for r in fused if in_set(r, veh)]
@@ -330,9 +339,12 @@ def run(args: argparse.Namespace) -> int:
                 continue
             a_ax = accuracy([r for r in windows if r.sensor == "axle" and in_set(r, veh)])
             a_bo = accuracy([r for r in windows if r.sensor == "body" and in_set(r, veh)])
-            f_sum[name] = {"windows": len(fs), "accuracy": accuracy(fs)}
-            md.append(f"| {name} ({len(veh)}) | {len(fs)} | {a_ax:.1%} | {a_bo:.1%} | {accuracy(fs):.1%} |")
-        summary["fused_what_if"] = f_sum
+            share = {u: sum(r.used == u for r in fs) / len(fs) for u in ("both", "axle", "body")}
+            f_sum[name] = {"windows": len(fs), "accuracy": accuracy(fs), "axle": a_ax, "body": a_bo,
+                           "used_share": share}
+            md.append(f"| {name} ({len(veh)}) | {a_ax:.1%} | {a_bo:.1%} | {accuracy(fs):.1%} | {len(fs)} | "
+                      f"{share['both']:.0%} | {share['axle']:.0%} | {share['body']:.0%} |")
+        summary["fused_vs_single"] = f_sum
         md.append("")
     if transitions:
         md.append("### Roads that change class (nominal vehicle, class centres)\n")
@@ -353,12 +365,8 @@ def run(args: argparse.Namespace) -> int:
         sel = [r for r in windows if r.sensor == sensor and in_set(r, sets["reasonable"])]
         if sel:
             a = accuracy(sel)
-            checks.append((f"reasonable uncertainty, {sensor}: >= 95 % of windows correct", a >= 0.95, f"{a:.1%}"))
-    fs = [r for r in fused if in_set(r, sets["reasonable"])]
-    if fs:
-        a = accuracy(fs)
-        checks.append(("reasonable uncertainty, fused what-if (not in the ECU): >= 95 % of windows correct",
-                       a >= 0.95, f"{a:.1%}"))
+            who = "fused (the ECU's default classifier)" if sensor == "fused" else sensor
+            checks.append((f"reasonable uncertainty, {who}: >= 95 % of windows correct", a >= 0.95, f"{a:.1%}"))
     for name, ok, detail in checks:
         md.append(f"- {'met' if ok else 'MISSED'}: {name}: {detail}")
     summary["targets"] = [{"target": n, "met": ok, "detail": d} for n, ok, d in checks]

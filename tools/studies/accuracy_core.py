@@ -18,8 +18,15 @@ Changing roads
     the road driven after the boundary until the ECU's *confirmed* level (the anti-chatter
     rule) first shows Y, and until the window's own decision first does.
 
-The ECU offers no sensor fusion (its classifier runs one sensor; ECU_Status.SensorUsed 2
-is unused), so the study reports the axle and the body sensor separately.
+Sensors
+    "axle" and "body": each classifier alone (the ECU with ``classifier_sensor`` "axle" or
+    "body"). "fused": the ECU's default classifier, :class:`ecu.classifier_fused.FusedClassifier`
+    (both classifiers and the integer fusion rule, fed cycle by cycle as the ECU app feeds
+    it, :func:`tools.studies.pipeline.classify_fused_stream`) on the very same raw integers
+    as the two single-sensor rows (common random numbers). A fused output is scored once the
+    latest axle and body outputs behind it are both full windows; its ``used`` column says
+    what the fusion rule took (the mean, or one sensor alone) and its driven-road Gd is the
+    mean of the axle's and the body's window stretch.
 """
 
 from __future__ import annotations
@@ -33,7 +40,10 @@ import numpy as np
 from tools.studies.pipeline import (
     CYCLE_S,
     DEFAULT_SETTLE_M,
+    FUSED,
+    FUSED_INPUTS,
     Run,
+    classify_fused_stream,
     classify_stream,
     road_log_gd,
     sensor_raw,
@@ -74,7 +84,7 @@ class AccuracySpec:
     vehicles: tuple[tuple[float, float], ...] = tuple(VEHICLE_SETS["grid"])
     seeds: int = 3
     sigma_mps2: float = 0.05
-    sensors: tuple[str, ...] = ("axle", "body")
+    sensors: tuple[str, ...] = ("axle", "body", FUSED)
     root_seed: int = 0
     settle_m: float = DEFAULT_SETTLE_M
     extra_hops: int = 3
@@ -99,7 +109,7 @@ class AccuracySpec:
     def road_m(self, speed_kmh: float) -> float:
         """Scored road of a uniform run: the slowest sensor's first full window + extra hops."""
         need = 0.0
-        for s in self.sensors:
+        for s in inputs_of(self.sensors):
             g = window_geometry(s, speed_kmh, self.window_of(s))
             need = max(need, (g.first_window_cycles + self.extra_hops * g.hop_cycles) * CYCLE_S * speed_kmh / 3.6)
         return math.ceil(need) + 1.0
@@ -108,8 +118,37 @@ class AccuracySpec:
         """First segment of a changing road: the slowest sensor's first full window + 2 hops."""
         need = max((window_geometry(s, speed_kmh, self.window_of(s)).first_window_cycles
                     + 2 * window_geometry(s, speed_kmh, self.window_of(s)).hop_cycles)
-                   * CYCLE_S * speed_kmh / 3.6 for s in self.change_sensors)
+                   * CYCLE_S * speed_kmh / 3.6 for s in inputs_of(self.change_sensors))
         return math.ceil(need)
+
+
+def inputs_of(sensors: Sequence[str]) -> tuple[str, ...]:
+    """The physical sensors behind ``sensors`` ("fused" reads the axle and the body), in order."""
+    out: list[str] = []
+    for s in sensors:
+        for x in (FUSED_INPUTS if s == FUSED else (s,)):
+            if x not in out:
+                out.append(x)
+    return tuple(out)
+
+
+def classify_runs(spec: "AccuracySpec", sensors: Sequence[str], raws: dict, speed_kmh: float) -> dict:
+    """Windows of each of ``sensors`` for one run: {sensor: (windows, full)}; ``full(w)`` tells
+    whether an output stands on full windows. ``raws``: raw integers per physical sensor."""
+    out = {}
+    for sensor in sensors:
+        if sensor == FUSED:
+            ga, gb = (window_geometry(s, speed_kmh, spec.window_of(s)) for s in FUSED_INPUTS)
+            wins = classify_fused_stream(raws["axle"], raws["body"], ga.speed_raw, window_m=dict(spec.window_m),
+                                         tables_mode=spec.tables_mode, tables_path=spec.tables_path)
+            out[sensor] = (wins, lambda w, ka=ga.k_target, kb=gb.k_target:
+                           w.axle_segments >= ka and w.body_segments >= kb)
+        else:
+            geo = window_geometry(sensor, speed_kmh, spec.window_of(sensor))
+            wins = classify_stream(raws[sensor], geo.speed_raw, sensor, window_m=spec.window_of(sensor),
+                                   tables_mode=spec.tables_mode, tables_path=spec.tables_path)
+            out[sensor] = (wins, lambda w, k=geo.k_target: w.n_segments >= k)
+    return out
 
 
 @dataclass(frozen=True)
@@ -147,6 +186,7 @@ class WindowRecord:
     log_gd_est: float
     log_gd_road: float
     clipped: bool
+    used: str = ""
 
 
 def drawn_gd(level: int, seed: int, root_seed: int, n_seeds: int = 1) -> float:
@@ -183,23 +223,23 @@ def run_uniform_chunk(chunk: UniformChunk) -> list[WindowRecord]:
     out = []
     for i, (c, r) in enumerate(zip(chunk.cases, runs)):
         lg_true = math.log10(r.segments[0][1])
-        for sensor in spec.sensors:
-            geo = window_geometry(sensor, v_kmh, spec.window_of(sensor))
-            raw = sensor_raw(res, i, sensor, spec.sigma_mps2, r.noise_key, spec.root_seed, start_cycle=start)
-            wins = classify_stream(raw, geo.speed_raw, sensor, window_m=spec.window_of(sensor), tables_mode=spec.tables_mode,
-                                   tables_path=spec.tables_path)
+        raws = {s: sensor_raw(res, i, s, spec.sigma_mps2, r.noise_key, spec.root_seed, start_cycle=start)
+                for s in inputs_of(spec.sensors)}
+        for sensor, (wins, full) in classify_runs(spec, spec.sensors, raws, v_kmh).items():
+            geos = [window_geometry(s, v_kmh, spec.window_of(s)) for s in inputs_of((sensor,))]
             for w in wins:
-                if w.n_segments < geo.k_target:
+                if not full(w):
                     continue
                 end = (start + w.cycle + 1) * steps
-                begin = max(0, end - int(round(geo.span_m / ds)))
+                road = [road_log_gd(res.q_front_m[i, max(0, end - int(round(g.span_m / ds))):end], ds, g)
+                        for g in geos]
                 out.append(WindowRecord(
                     sensor=sensor, speed_kmh=v_kmh, level=c.level, log_gd_true=lg_true,
                     body_mass_pct=c.body_mass_pct, tyre_pct=c.tyre_pct, seed=c.seed,
                     x_end_m=(w.cycle + 1) * CYCLE_S * v, raw_level=w.raw_level, confirmed_level=w.level,
                     error=w.error, log_gd_est=w.log_gd,
-                    log_gd_road=road_log_gd(res.q_front_m[i, begin:end], ds, geo),
-                    clipped=bool(w.fault_bits & FAULT_ACC_CLIPPED)))
+                    log_gd_road=float(np.mean(road)),
+                    clipped=bool(w.fault_bits & FAULT_ACC_CLIPPED), used=getattr(w, "used", "")))
     return out
 
 
@@ -241,11 +281,10 @@ def run_transition_chunk(chunk: TransitionChunk) -> list[TransitionRecord]:
     start = int(round(spec.settle_m / v / CYCLE_S))
     out = []
     for i, ((a, b, s), r) in enumerate(zip(chunk.cases, runs)):
-        for sensor in spec.change_sensors:
-            geo = window_geometry(sensor, v_kmh, spec.window_of(sensor))
-            raw = sensor_raw(res, i, sensor, spec.sigma_mps2, r.noise_key, spec.root_seed, start_cycle=start)
-            wins = classify_stream(raw, geo.speed_raw, sensor, window_m=spec.window_of(sensor), tables_mode=spec.tables_mode,
-                                   tables_path=spec.tables_path)
+        raws = {s: sensor_raw(res, i, s, spec.sigma_mps2, r.noise_key, spec.root_seed, start_cycle=start)
+                for s in inputs_of(spec.change_sensors)}
+        for sensor, (wins, _full) in classify_runs(spec, spec.change_sensors, raws, v_kmh).items():
+            span = max(window_geometry(s, v_kmh, spec.window_of(s)).span_m for s in inputs_of((sensor,)))
             xs = [(w.cycle + 1) * CYCLE_S * v for w in wins]
             before = [w for w, x in zip(wins, xs) if x <= lead]
             settled = bool(before) and before[-1].level == a
@@ -254,7 +293,7 @@ def run_transition_chunk(chunk: TransitionChunk) -> list[TransitionRecord]:
             rawd = next((x - lead for w, x in after if w.raw_level == b), math.nan)
             out.append(TransitionRecord(sensor=sensor, speed_kmh=v_kmh, from_level=a, to_level=b, seed=s,
                                         boundary_m=lead, settled_before=settled, delay_confirmed_m=conf,
-                                        delay_raw_m=rawd, span_m=geo.span_m))
+                                        delay_raw_m=rawd, span_m=span))
     return out
 
 
@@ -373,42 +412,3 @@ def expected_accuracy(bias_dec: float, sd_dec: float, width_dec: float = CLASS_W
     x = np.linspace(0.0, width_dec, 401)
     p = norm.cdf((width_dec - x - bias_dec) / sd_dec) - norm.cdf((-x - bias_dec) / sd_dec)
     return float(np.trapezoid(p, x) / width_dec) if hasattr(np, "trapezoid") else float(np.trapz(p, x) / width_dec)
-
-
-def fused_what_if(records: Sequence[WindowRecord]) -> list[WindowRecord]:
-    """What-if fusion (not an ECU feature): at each body window, the mean of its log10 Gd(n0)
-    and the latest axle window's of the same run, classified by the ISO boundaries.
-
-    The axle estimate moves with the tyre stiffness (the wheel-hop mode), the body estimate
-    with the body mass; the two errors are nearly independent, so their mean is more robust
-    to the uncertainty grid than either sensor alone.
-    """
-    import bisect
-
-    from plant.road import level_of_gd
-
-    def run(r):
-        return (r.speed_kmh, r.level, r.body_mass_pct, r.tyre_pct, r.seed)
-
-    axle: dict = {}
-    for r in records:
-        if r.sensor == "axle":
-            axle.setdefault(run(r), []).append(r)
-    for v in axle.values():
-        v.sort(key=lambda r: r.x_end_m)
-    out = []
-    for b in records:
-        if b.sensor != "body":
-            continue
-        lst = axle.get(run(b), [])
-        i = bisect.bisect_right([r.x_end_m for r in lst], b.x_end_m + 1e-6) - 1
-        if i < 0:
-            continue
-        a = lst[i]
-        lg = 0.5 * (a.log_gd_est + b.log_gd_est)
-        out.append(WindowRecord(sensor="fused (what-if)", speed_kmh=b.speed_kmh, level=b.level,
-                                log_gd_true=b.log_gd_true, body_mass_pct=b.body_mass_pct, tyre_pct=b.tyre_pct,
-                                seed=b.seed, x_end_m=b.x_end_m, raw_level=int(level_of_gd(10.0 ** lg)),
-                                confirmed_level=15, error=math.nan, log_gd_est=lg,
-                                log_gd_road=0.5 * (a.log_gd_road + b.log_gd_road), clipped=a.clipped))
-    return out

@@ -12,7 +12,11 @@ Pure compute (no file I/O, no clock): the sweep cases of ``study table5/table6/a
    :func:`plant.sensors.raw_counts`: exactly the integers the ECU decodes.
 3. :func:`classify_stream`: those integers, one per cycle, through
    :class:`ecu.classifier_q.RoadClassifierQ` (the fixed-point ECU code; the float reference
-   :class:`ecu.classifier_float.RoadClassifierFloat` on request) with the raw uq8_8 speed.
+   :class:`ecu.classifier_float.RoadClassifierFloat` on request) with the raw uq8_8 speed;
+   :func:`classify_fused_stream`: both sensors' integers through the ECU's default
+   classifier, :class:`ecu.classifier_fused.FusedClassifier` (axle 180 m + body 360 m, the
+   integer fusion rule, the body hop deferred in a cycle in which the axle ran one), built
+   as ``ecu.app.build_classifier`` builds it.
 
 Random numbers are keyed by the run, never by the worker (:func:`tools.sweep.case_seed`):
 the road by ``road_key`` and the noise by ``noise_key`` plus the sensor, so runs that differ
@@ -45,6 +49,9 @@ DEFAULT_SETTLE_M = 20.0
 #: single H (the level-C row of every band used for every level).
 TABLE_MODES = ("ecu", "paper")
 SENSORS = ("axle", "body")
+#: The ECU's fused classifier (ECU_Status.SensorUsed 2) and the sensors it reads.
+FUSED = "fused"
+FUSED_INPUTS = ("axle", "body")
 
 
 # --------------------------------------------------------------------------- classifier set-up
@@ -99,6 +106,20 @@ def _classifier(sensor: str, window_m: int | None, mode: str, path: str | None, 
 
     cls = RoadClassifierFloat if float_ref else RoadClassifierQ
     return cls(classifier_config(sensor, window_m), load_tables(mode, path))
+
+
+@lru_cache(maxsize=16)
+def _fused_classifier(axle_window_m: int | None, body_window_m: int | None, mode: str, path: str | None,
+                      float_ref: bool):
+    """The ECU's fused classifier (default fusion settings, as ``ecu.app.build_classifier``)."""
+    from ecu.classifier_float import RoadClassifierFloat
+    from ecu.classifier_fused import FusedClassifier
+    from ecu.classifier_q import RoadClassifierQ
+
+    cls = RoadClassifierFloat if float_ref else RoadClassifierQ
+    tables = load_tables(mode, path)
+    return FusedClassifier(cls(classifier_config("axle", axle_window_m), tables),
+                           cls(classifier_config("body", body_window_m), tables))
 
 
 @dataclass(frozen=True)
@@ -333,6 +354,55 @@ def classify_stream(raw: np.ndarray, speed_raw: int, sensor: str, *, window_m: i
                               slope=float(getattr(o, "slope_f", float("nan")))))
             if stop_at_segments is not None and o.n_segments >= stop_at_segments:
                 break
+    return out
+
+
+@dataclass(frozen=True)
+class FusedWindow(Window):
+    """One output of the fused classifier with a valid estimate.
+
+    Attributes (besides :class:`Window`'s)
+    ----------
+    used : str
+        What the fusion rule used: "both" (the mean), "axle" or "body" alone.
+    axle_segments, body_segments : int
+        Welch segments of the latest axle and body outputs behind it (0 if none yet).
+    """
+
+    used: str = ""
+    axle_segments: int = 0
+    body_segments: int = 0
+
+
+def classify_fused_stream(raw_axle: np.ndarray, raw_body: np.ndarray, speed_raw: int, *,
+                          window_m: dict[str, int] | None = None, tables_mode: str = "ecu",
+                          tables_path: str | None = None, float_ref: bool = False) -> list[FusedWindow]:
+    """Feed one run's axle and body integers (one pair per 2 ms cycle) to the ECU's fused classifier.
+
+    The same cycle loop as the ECU app's (``FusedClassifier.push_samples`` once per cycle:
+    bounded work, the body hop deferred when the axle ran one). Returns the outputs that
+    carry an estimate, in order, with the fusion rule's choice; the instance is cached per
+    process and reset before the run.
+    """
+    w = window_m or {}
+    clf = _fused_classifier(w.get("axle"), w.get("body"), tables_mode, tables_path, float_ref)
+    clf.reset()
+    push = clf.push_samples
+    out: list[FusedWindow] = []
+    if len(raw_axle) != len(raw_body):
+        raise ValueError(f"axle and body streams must be equally long, got {len(raw_axle)} and {len(raw_body)}")
+    for i, (a, b) in enumerate(zip(raw_axle.tolist(), raw_body.tolist())):
+        o = push(a, b, speed_raw)
+        if o is not None and o.valid:
+            # the fusion keeps its inputs' latest outputs; their segment counts tell whether
+            # both windows behind this output are full (read only, for scoring)
+            la, lb = clf._last_axle, clf._last_body
+            out.append(FusedWindow(cycle=i, level=o.level, raw_level=o.raw_level,
+                                   first_pass_level=o.first_pass_level, error=o.error, log_gd=o.log_gd,
+                                   n_segments=o.n_segments, fault_bits=o.fault_bits,
+                                   slope=float(getattr(o, "slope_f", float("nan"))), used=clf.last_used or "",
+                                   axle_segments=la.n_segments if la is not None else 0,
+                                   body_segments=lb.n_segments if lb is not None else 0))
     return out
 
 
