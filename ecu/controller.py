@@ -117,7 +117,11 @@ class ControlOutputQ:
     inputs_degraded : bool
         CmdStatus bit2: this cycle had no valid sample.
     current_limited : bool
-        CmdStatus bit3: a range or slew limit was active on a corner this cycle.
+        CmdStatus bit3: on a corner this cycle the slew limit was active or the force
+        request genuinely saturated (the unclipped inverse-map current below
+        ``current_min_ma`` or beyond the zero-force current, see
+        :meth:`ecu.damper_map.InverseDamperMapQ.current_and_saturated_ma`); a soft request
+        ending at ``current_max_ma`` (physics, the designed soft end) does not set it.
     velocities : CornerVelocitiesQ7_24 or None
         The estimates of this cycle (None when the estimator did not run).
     """
@@ -198,9 +202,10 @@ class HybridControllerQ:
         for k, (vb, vw, vd) in enumerate(((v.vb_front, v.vw_front, v.vd_front),
                                           (v.vb_rear, v.vw_rear, v.vd_rear))):
             f = hybrid_force_q15_16(vb, vw, vd, beta_q15, c.c_sky_nspm, c.c_grd_nspm, c.c_min_nspm)
-            target = self.damper_map.current_ma(f, vd)
+            target, saturated = self.damper_map.current_and_saturated_ma(f, vd)
             i = slew_limit_ma(target, self._prev_ma[k], c.slew_ma_per_cycle)
-            limited = limited or i != target or target == c.current_min_ma or target == c.current_max_ma
+            # not "target at a range end": every soft request ends at i_max by physics
+            limited = limited or i != target or saturated
             out.append(i)
         return out, limited
 

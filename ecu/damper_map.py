@@ -123,29 +123,46 @@ class InverseDamperMapQ:
     def current_ma(self, force_q15_16: int, vd_q7_24: int) -> int:
         """Current [mA] that makes the damper produce ``force`` at damper velocity ``vd``.
 
+        The current of :meth:`current_and_saturated_ma` (see there for the scaling).
+        """
+        return self.current_and_saturated_ma(force_q15_16, vd_q7_24)[0]
+
+    def current_and_saturated_ma(self, force_q15_16: int, vd_q7_24: int) -> tuple[int, bool]:
+        """``(current_mA, saturated)`` for ``force`` at damper velocity ``vd``.
+
         ``i = clip((F/g - a0s)/a1s, i_min, i_max)``; the soft end ``i_max`` when
         ``|vd| < deadband`` (no force possible at V ~ 0) or ``g == 0``. A force of the wrong
         sign (pull in compression, push in rebound) comes out as the soft end too, a force
         beyond the hard end as ``i_min``.
 
+        ``saturated`` tells a genuine saturation of the force request from the designed
+        soft end: it is True when the unclipped current lies below ``current_min_ma`` (more
+        force than the hardest setting gives at this velocity) or above the zero-force
+        current ``-a0s/a1s`` of the side, i.e. beyond what the soft-end request (F ~ 0, as
+        at |V| ~ 0) asks for: an active force a semi-active damper cannot make. A request
+        softer than the softest setting (between zero force and ``A(i_max)*g``) clips at
+        ``i_max`` by physics (PHYSICS.md section 2) and is not saturated; neither is the
+        deadband/``g == 0`` soft end.
+
         Scaling and rounding: ``F/g = (F << 30)/g`` in int64 (< 2^61), rounded to nearest
         (halves away from zero) and saturated to int32 (Q15.16 N); ``i_mA =
         round(1000*(F/g - a0s)/a1s)`` in int64 (< 2^43), halves away from zero; then the
-        clip to ``[current_min_ma, current_max_ma]``.
+        clip to ``[current_min_ma, current_max_ma]``. The zero-force current is
+        ``round(-1000*a0s/a1s)`` with the same rounding.
         """
         if abs(vd_q7_24) < self.deadband_q7_24:
-            return self.current_max_ma
+            return self.current_max_ma, False
         g = self.shape_q30(vd_q7_24)
         if g <= 0:
-            return self.current_max_ma
+            return self.current_max_ma, False
         side = self.rebound if vd_q7_24 > 0 else self.compression
         fg_q16 = sat_int32(div_round(force_q15_16 << G_FRAC_BITS, g))
         i_ma = div_round(1000 * (fg_q16 - side.a0_q16), side.a1_q16)
         if i_ma < self.current_min_ma:
-            return self.current_min_ma
+            return self.current_min_ma, True
         if i_ma > self.current_max_ma:
-            return self.current_max_ma
-        return i_ma
+            return self.current_max_ma, i_ma > div_round(-1000 * side.a0_q16, side.a1_q16)
+        return i_ma, False
 
     def memory_bytes(self) -> dict[str, int]:
         """Bytes a C port needs: ROM = secant table (int32) + six side constants + limits."""

@@ -142,3 +142,27 @@ def test_memory_bytes_counts_state_and_tables() -> None:
 def test_outputs_are_plain_ints(level: int) -> None:
     o = HybridControllerQ(CFG).step(0, SensorSampleQ(1000, -1000, 200, -200), level)
     assert type(o.i_front_ma) is int and type(o.i_rear_ma) is int and type(o.beta_q15) is int
+
+
+def test_current_limited_not_set_by_the_soft_end() -> None:
+    # At rest the law asks ~0 N: the soft end i_max is physics, not a limit. Once the slew
+    # limit has brought the current there, the bit must clear.
+    ctrl = HybridControllerQ(CFG)
+    outs = _drive(ctrl, [ZERO] * 40)
+    assert outs[0].current_limited  # slewing up from the failsafe current
+    assert outs[-1].i_front_ma == CFG.current_max_ma and not outs[-1].current_limited
+    assert outs[-1].cmd_status & 0b1000 == 0
+
+
+def test_current_limited_set_by_a_genuine_saturation() -> None:
+    # a huge slew limit takes the slew out; a hard request beyond the hardest setting remains
+    c = dataclasses.replace(CFG, slew_ma_per_cycle=2500, c_sky_nspm=65535, c_grd_nspm=65535)
+    ctrl = HybridControllerQ(c)
+    f = ctrl.damper_map
+    vd = 1 << 23  # 0.5 m/s rebound
+    i, sat = f.current_and_saturated_ma(1 << 30, vd)  # 16384 N: beyond the hard end
+    assert i == c.current_min_ma and sat
+    i, sat = f.current_and_saturated_ma(1 << 16, vd)  # 1 N: softer than the soft end
+    assert i == c.current_max_ma and not sat
+    i, sat = f.current_and_saturated_ma(-(1000 << 16), vd)  # a push in rebound: active force
+    assert i == c.current_max_ma and sat

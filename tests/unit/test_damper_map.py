@@ -94,3 +94,20 @@ def test_any_int32_input_gives_a_current_in_range(f_q16: int, v_q24: int) -> Non
     # far from the deadband edge the map is well conditioned: within rounding of the exact map
     if abs(v_q24) > 2 * MAP.deadband_q7_24:
         assert abs(i - r) <= 1.0
+
+
+def test_saturated_flag_tells_hard_end_from_soft_end() -> None:
+    dead = MAP.deadband_q7_24
+    assert MAP.current_and_saturated_ma(1 << 30, max(dead - 1, 0)) == (CFG.current_max_ma, False)
+    for vd in (1 << 22, -(1 << 22)):
+        sign = 1 if vd > 0 else -1
+        i, sat = MAP.current_and_saturated_ma(sign * (20000 << 16), vd)
+        assert (i, sat) == (CFG.current_min_ma, True)
+        i, sat = MAP.current_and_saturated_ma(sign * (1 << 16), vd)
+        assert (i, sat) == (CFG.current_max_ma, False)
+        i, sat = MAP.current_and_saturated_ma(-sign * (500 << 16), vd)
+        assert (i, sat) == (CFG.current_max_ma, True)
+        # inside the range: no saturation, same current as current_ma
+        f = sign * (800 << 16)
+        i, sat = MAP.current_and_saturated_ma(f, vd)
+        assert CFG.current_min_ma < i < CFG.current_max_ma and not sat and i == MAP.current_ma(f, vd)
