@@ -190,10 +190,12 @@ class EcuConfig:
               self.damper_deadband_mps)
         for name in ("c_sky_nspm", "c_grd_nspm", "c_min_nspm"):
             _need(0 <= getattr(self, name) <= 65535, name, "in [0, 65535] N s/m", getattr(self, name))
-        _need(0 <= self.current_min_ma < self.current_max_ma <= CAN_MAX_CURRENT_MA, "current_min_ma",
+        # each bound names its own field: current_max_ma out of the CAN range first, so a
+        # bad maximum is not reported as a bad minimum
+        _need(0 < self.current_max_ma <= CAN_MAX_CURRENT_MA, "current_max_ma",
+              f"in (0, {CAN_MAX_CURRENT_MA}] mA", self.current_max_ma)
+        _need(0 <= self.current_min_ma < self.current_max_ma, "current_min_ma",
               f"in [0, current_max_ma={self.current_max_ma}) mA", self.current_min_ma)
-        _need(self.current_max_ma <= CAN_MAX_CURRENT_MA, "current_max_ma",
-              f"<= {CAN_MAX_CURRENT_MA} mA", self.current_max_ma)
         _need(1 <= self.slew_ma_per_cycle <= CAN_MAX_CURRENT_MA, "slew_ma_per_cycle",
               f"in [1, {CAN_MAX_CURRENT_MA}] mA", self.slew_ma_per_cycle)
         _need(self.current_min_ma <= self.failsafe_current_ma <= self.current_max_ma,

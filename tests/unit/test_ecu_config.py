@@ -64,3 +64,15 @@ def test_toml_errors_name_file_and_key(tmp_path) -> None:
     p.write_text("unknown_thing = 3\n")
     with pytest.raises(ConfigError, match="unknown_thing"):
         load_ecu_config(p)
+
+
+@pytest.mark.parametrize("kw,field", [
+    ({"current_max_ma": 5000}, "current_max_ma"),           # beyond the CAN field
+    ({"current_max_ma": 0, "current_min_ma": 0}, "current_max_ma"),
+    ({"current_min_ma": 1700}, "current_min_ma"),           # above the maximum
+    ({"current_min_ma": -1}, "current_min_ma"),
+])
+def test_current_range_errors_name_the_offending_field(kw: dict, field: str) -> None:
+    # the message must start with the field at fault, not merely mention it
+    with pytest.raises(ConfigError, match=rf"^{field} "):
+        dataclasses.replace(EcuConfig(), **kw)
