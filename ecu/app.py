@@ -7,7 +7,11 @@ the last call and returns the frames to send:
   and every ECU input (PLANT_AccelAxle, PLANT_AccelBody, PLANT_VehicleSpeed) is checked by its
   own :class:`dbc.e2e.E2EReceiver` (length, CRC, counter, deadline); faults are counted by
   kind (unknown ID, wrong length, CRC, counter, timeout, out of range, error frames);
-- each PLANT_AccelAxle frame of the right length starts a control cycle: the controller
+- each PLANT_AccelAxle frame with a correct CRC and a CycleCounter not answered yet starts
+  a control cycle; a corrupt one (bad CRC) at most one per step, and only for a cycle
+  neither answered already nor carried by a CRC-correct frame of the same step (R12: at most
+  one control cycle and one command per plant cycle, also under ``cdc-sil fuzz
+  crc_storm``). The controller
   (:class:`ecu.controller.HybridControllerQ`) gets the cycle's accelerations if the axle
   frame is usable and the body frame of the same cycle (at most one cycle old) is usable,
   both in range; otherwise it gets "no sample" and its failsafe takes over. The reply
@@ -250,10 +254,56 @@ class EcuApp:
             latest.values, latest.t_ns, latest.in_range = values, t_ns, ok
             latest.seq += 1
         if can_id == self._axle_id:
-            # a corrupt frame still starts the cycle (the plant waits for the echo); its data
-            # are used only when usable and in range
+            # a frame of the right length is a trigger candidate; :meth:`_cycles_to_run`
+            # decides (a corrupt one may still have to answer its cycle: the plant waits for
+            # the echo); its data are used only when usable and in range
             ok = usable and latest.in_range
-            triggers.append((values[self._i_counter], values if ok else None))
+            triggers.append((values[self._i_counter], values if ok else None, st is not E2EStatus.WRONGCRC))
+
+    def _cycles_to_run(self, triggers: list) -> list[tuple[int, tuple[int, ...] | None]]:
+        """At most one control cycle per plant cycle from this step's axle triggers (R12).
+
+        ``triggers``: ``(counter, values or None, crc_ok)`` per axle frame of the right
+        length, in arrival order (``values`` only when the frame is usable and in range).
+
+        - A frame with a correct CRC is the plant's: each distinct CycleCounter not
+          answered yet is its own plant cycle (two in one step, as on a late host, are two
+          cycles); a repeated frame of the cycle answered last is none.
+        - A frame with a wrong CRC runs at most one no-sample cycle per step, echoing the
+          newest such counter, and only for a cycle not answered yet: not the counter
+          answered last nor one behind it (a corrupt copy of a cycle already answered, e.g.
+          ``cdc-sil fuzz crc_storm``), not the counter of a CRC-correct frame in the same
+          step, and, with CRC-correct frames in the step, only a cycle before theirs (the
+          lockstep driver hands a corrupt frame of cycle k over with the trigger of k+1:
+          cycle k is still answered, so the plant waiting for its echo goes on).
+
+        So the failsafe ramp and the slew limit advance once per real plant cycle.
+        """
+        answered = self._last_echo if self._last_cycle_t_ns is not None else None
+        good: list[tuple[int, tuple[int, ...] | None]] = []
+        good_ctrs = {ctr for ctr, _, crc_ok in triggers if crc_ok}
+        first_good = next((ctr for ctr, _, crc_ok in triggers if crc_ok and ctr != answered), None)
+        bad: int | None = None
+        for ctr, ax, crc_ok in triggers:
+            if crc_ok:
+                if ctr == answered:
+                    continue
+                if any(g == ctr for g, _ in good):  # the same cycle twice: keep the usable data
+                    if ax is not None:
+                        good = [(g, ax if g == ctr else a) for g, a in good]
+                    continue
+                good.append((ctr, ax))
+                continue
+            if ctr in good_ctrs:
+                continue
+            if answered is not None and not 1 <= (ctr - answered) & 0xFFFF <= MAX_CATCH_UP_CYCLES:
+                continue
+            if first_good is not None and not 1 <= (first_good - ctr) & 0xFFFF <= MAX_CATCH_UP_CYCLES:
+                continue
+            bad = ctr
+        if bad is None:
+            return good
+        return [(bad, None)] + good
 
     def _in_range(self, can_id: int, v: tuple[int, ...]) -> bool:
         if can_id == self._axle_id:
@@ -409,7 +459,7 @@ class EcuApp:
         try:
             t_ns = int(t_ns)
             cfg = self.config
-            triggers: list[tuple[int, tuple[int, ...] | None]] = []
+            triggers: list[tuple[int, tuple[int, ...] | None, bool]] = []
             seen: set[int] = set()
             for fr in frames:
                 try:
@@ -422,9 +472,10 @@ class EcuApp:
                 if rx_id not in seen:
                     rx.tick(t_ns)
             self.faults["timeout"] = sum(rx.timeouts for rx in self._rx.values())
-            for echo, ax in triggers:
+            cycles = self._cycles_to_run(triggers)
+            for echo, ax in cycles:
                 out.append(self._cycle(t_ns, echo, ax))
-            if triggers:
+            if cycles:
                 self._timed = False
             elif self._last_cycle_t_ns is not None:
                 gap = t_ns - self._last_cycle_t_ns

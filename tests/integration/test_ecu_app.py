@@ -441,3 +441,57 @@ def test_fused_classifier_in_lockstep_with_the_plant_app() -> None:
     assert {s["SensorUsed"] for s in status} == {2} and status[-1]["RoadLevel"] == 2
     used = ecu.classifier.used_counts
     assert used["both"] > used["axle"] + used["body"]
+
+
+def _corrupt(frames: list[Frame], flip: int) -> list[Frame]:
+    """Copies of the axle and body frames with the CRC byte XOR ``flip`` (as fuzz crc_storm)."""
+    ids = (dbc.FRAME_IDS[dbc.MSG_ACCEL_AXLE], dbc.FRAME_IDS[dbc.MSG_ACCEL_BODY])
+    return [Frame(f.can_id, bytes([f.data[0] ^ flip]) + f.data[1:]) for f in frames if f.can_id in ids]
+
+
+def test_crc_storm_runs_one_cycle_and_one_command_per_plant_cycle() -> None:
+    # R12: two corrupted copies of each axle frame, in the same step as the real frame
+    # (before and after it) and in a step of their own, must not run extra cycles
+    app, _ = _app()
+    plant = FakePlant()
+    _run(app, plant, 150, axle=(0, 0), body=(0, 0, 0))  # at rest: the soft end, 1600 mA
+    cycles0 = app.cycles
+    t = 150 * CYCLE_NS
+    n_cmds, currents = [], []
+    for k in range(60):
+        fr = plant.cycle_frames(axle=(0, 0), body=(0, 0, 0))
+        bad = _corrupt(fr, 0x5A) + _corrupt(fr, 0x6B)
+        batch = (bad + fr) if k % 2 else (fr + bad)
+        out = app.step(t + k * CYCLE_NS, batch)
+        out += app.step(t + k * CYCLE_NS + CYCLE_NS // 2, _corrupt(fr, 0x7C))  # late copy
+        cmds = _cmds(out)
+        n_cmds.append(len(cmds))
+        currents.append(cmds[0]["I_Front_mA"])
+        assert [c["CycleEcho"] for c in cmds] == [(150 + k) & 0xFFFF]
+    assert n_cmds == [1] * 60 and app.cycles - cycles0 == 60
+    assert app.faults["crc"] == 60 * 2 * 2 + 60 * 2 and app.faults["internal"] == 0
+    # the storm makes the E2E window invalid: failsafe, ramping at its rate per plant cycle
+    cfg = app.config
+    assert app.last_output.failsafe_active and currents[0] == cfg.current_max_ma
+    step = max(cfg.slew_ma_per_cycle, cfg.failsafe_ramp_ma_per_cycle)
+    assert all(abs(a - b) <= step for a, b in zip(currents, currents[1:]))
+    ramp = [a - b for a, b in zip(currents, currents[1:]) if b != a]
+    assert ramp and all(abs(d) == cfg.failsafe_ramp_ma_per_cycle for d in ramp[1:-1])
+
+
+def test_only_corrupt_frames_run_one_no_sample_cycle_per_step() -> None:
+    # every axle frame corrupt, three copies each: one no-sample cycle per plant cycle, so the
+    # failsafe ramp advances by its configured rate once per real cycle
+    app, _ = _app(failsafe_hold_ns=0, failsafe_ramp_ma_per_cycle=10)
+    plant = FakePlant()
+    _run(app, plant, 50)
+    i0 = app.last_output.i_front_ma
+    t = 50 * CYCLE_NS
+    for k in range(20):
+        fr = plant.cycle_frames()
+        out = app.step(t + k * CYCLE_NS, _corrupt(fr, 0x5A) + _corrupt(fr, 0x6B) + _corrupt(fr, 0x11))
+        cmds = _cmds(out)
+        assert [c["CycleEcho"] for c in cmds] == [(50 + k) & 0xFFFF]
+        assert cmds[0]["CmdStatus"] & dbc.CMD_STATUS_INPUTS_DEGRADED
+    expect = max(EcuConfig().failsafe_current_ma, i0 - 10 * 20) if i0 > 800 else min(800, i0 + 200)
+    assert app.last_output.i_front_ma == expect
