@@ -18,6 +18,13 @@ low current = hard) and the failsafe bit is set, and the velocity estimator is r
 The controller recovers by itself after ``recover_cycles`` consecutive valid samples, then
 slews from the failsafe current back to the control law.
 
+Start-up is not a fault: from reset until the first valid sample the mode is STARTUP, the
+command is the failsafe current (the safe medium-hard value) but the failsafe bit is
+clear (the E2E receivers need a few frames before their window is valid; a clean run
+must report no failsafe). The first valid sample goes straight to NORMAL, slewing from
+the failsafe current to the law. Once a valid sample has been seen, a loss goes
+HOLD -> FAILSAFE -> RECOVER as above.
+
 Number formats: velocities Q7.24 m/s, forces Q15.16 N, beta Q1.15 (1.0 = 32768, held in
 int32), damping constants integer N s/m, currents integer mA.
 """
@@ -97,6 +104,7 @@ class ControlMode(IntEnum):
     HOLD = 1        #: sample missing, last current held (inputs degraded)
     FAILSAFE = 2    #: ramping to / holding the failsafe current
     RECOVER = 3     #: valid samples again, estimator settling, still on the failsafe current
+    STARTUP = 4     #: no valid sample since reset yet: failsafe current, failsafe bit clear
 
 
 @dataclass(frozen=True)
@@ -111,7 +119,9 @@ class ControlOutputQ:
         Beta in use, Q1.15.
     mode : ControlMode
     failsafe_active : bool
-        CmdStatus bit0 / FaultBits bit3: failsafe current commanded or being ramped to.
+        CmdStatus bit0 / FaultBits bit3: failsafe current commanded or being ramped to after
+        a loss of valid samples (FAILSAFE, RECOVER); clear in STARTUP, which commands the
+        failsafe current before the first valid sample since reset.
     level_unknown : bool
         CmdStatus bit1: no confirmed level this cycle (beta from the unknown policy).
     inputs_degraded : bool
@@ -182,12 +192,12 @@ class HybridControllerQ:
         self.reset()
 
     def reset(self) -> None:
-        """Start state: estimator at rest, currents at the failsafe (medium-hard) value."""
+        """Start state: STARTUP, estimator at rest, currents at the failsafe (medium-hard) value."""
         self.estimator.reset()
         self.schedule.reset()
         fs = self.config.failsafe_current_ma
         self._prev_ma = [fs, fs]
-        self._mode = ControlMode.NORMAL
+        self._mode = ControlMode.STARTUP
         self._last_valid_t_ns: int | None = None
         self._valid_run = 0
 
@@ -244,6 +254,9 @@ class HybridControllerQ:
             else:
                 self._mode = ControlMode.NORMAL
                 out, limited = self._law(v, beta_q15)
+        elif self._mode is ControlMode.STARTUP:
+            # no valid sample since reset: not a fault, the failsafe current without its bit
+            out = self._ramp_to_failsafe()
         else:
             self._valid_run = 0
             age = None if self._last_valid_t_ns is None else t_ns - self._last_valid_t_ns

@@ -107,9 +107,12 @@ def test_one_protected_command_per_cycle_echoing_the_counter() -> None:
         d = _decode(cmds[0])
         assert d["CycleEcho"] == k and d["E2E_Counter"] == k % 15
         assert 300 <= d["I_Front_mA"] <= 1600 and 300 <= d["I_Rear_mA"] <= 1600
-    # start-up: E2E INIT then recover_cycles on the failsafe current; later the law runs
+    # start-up: E2E INIT on the failsafe current (STARTUP, not a fault: no failsafe bit);
+    # later the law runs
     assert app.last_output.mode.name == "NORMAL" and not (_cmds(sent[-1])[0]["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE)
-    assert _cmds(sent[0])[0]["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE
+    first = _cmds(sent[0])[0]
+    assert not first["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE
+    assert first["I_Front_mA"] == app.config.failsafe_current_ma
     assert all(v == 0 for k, v in app.faults.items()), app.faults
     # the classifier got the front axle sample and the speed every cycle (once both were usable)
     assert fake.pushed[-1] == (100, SPEED_RAW) and len(fake.pushed) == 300
@@ -495,3 +498,20 @@ def test_only_corrupt_frames_run_one_no_sample_cycle_per_step() -> None:
         assert cmds[0]["CmdStatus"] & dbc.CMD_STATUS_INPUTS_DEGRADED
     expect = max(EcuConfig().failsafe_current_ma, i0 - 10 * 20) if i0 > 800 else min(800, i0 + 200)
     assert app.last_output.i_front_ma == expect
+
+
+def test_a_clean_start_reports_no_failsafe() -> None:
+    # start-up (E2E window not valid yet) commands the failsafe current without the
+    # failsafe bit; a later loss of the axle frames is a fault and sets it
+    app, _ = _app()
+    plant = FakePlant()
+    sent = _run(app, plant, 200)
+    cmds = [c for fr in sent for c in _cmds(fr)]
+    assert cmds[0]["I_Front_mA"] == app.config.failsafe_current_ma
+    assert not any(c["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE for c in cmds)
+    status = [_decode(f) for fr in sent for f in fr if f.can_id == dbc.FRAME_IDS[dbc.MSG_ECU_STATUS]]
+    assert status and not any(s["FaultBits"] & dbc.FAULT_FAILSAFE for s in status)
+    assert app.last_output.mode.name == "NORMAL"
+    t = 200 * CYCLE_NS
+    out = [app.step(t + k * CYCLE_NS, [f for f in plant.cycle_frames() if f.can_id != 0x110]) for k in range(100)]
+    assert any(c["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE for fr in out for c in _cmds(fr))

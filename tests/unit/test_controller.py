@@ -117,10 +117,26 @@ def test_single_lost_sample_only_holds() -> None:
     assert o.mode == ControlMode.NORMAL and o.cmd_status & 0b101 == 0
 
 
-def test_no_valid_sample_ever_means_failsafe_at_once() -> None:
-    ctrl = HybridControllerQ(CFG)
-    o = ctrl.step(0, None, LEVEL_UNKNOWN)
-    assert o.failsafe_active and o.i_front_ma == CFG.failsafe_current_ma and o.cmd_status & 0b11 == 0b11
+def test_startup_is_failsafe_current_without_the_failsafe_bit() -> None:
+    c = dataclasses.replace(CFG, failsafe_hold_ns=10 * CYCLE, failsafe_ramp_ma_per_cycle=50, recover_cycles=20)
+    ctrl = HybridControllerQ(c)
+    # no valid sample since reset, far beyond the hold time: start-up, not a fault
+    outs = _drive(ctrl, [None] * 100, level=LEVEL_UNKNOWN)
+    assert all(o.mode == ControlMode.STARTUP and not o.failsafe_active for o in outs)
+    assert all(o.i_front_ma == o.i_rear_ma == c.failsafe_current_ma for o in outs)
+    assert all(o.cmd_status & 0b111 == 0b110 for o in outs)  # level unknown, inputs degraded
+    # the first valid sample goes straight to the law (no RECOVER), slewing from the failsafe current
+    outs = _drive(ctrl, [ZERO] * 10, t0=100 * CYCLE)
+    assert all(o.mode == ControlMode.NORMAL and not o.failsafe_active for o in outs)
+    assert outs[0].i_front_ma == c.failsafe_current_ma + c.slew_ma_per_cycle
+    # a later loss is a fault: HOLD, then FAILSAFE with its bit, then RECOVER
+    outs = _drive(ctrl, [None] * 20, t0=110 * CYCLE)
+    assert [o.mode for o in outs[:10]] == [ControlMode.HOLD] * 10
+    assert outs[-1].mode == ControlMode.FAILSAFE and outs[-1].failsafe_active
+    o = ctrl.step(130 * CYCLE, ZERO, 2)
+    assert o.mode == ControlMode.RECOVER and o.failsafe_active
+    ctrl.reset()
+    assert ctrl.mode == ControlMode.STARTUP
 
 
 def test_reset_restores_start_state() -> None:
