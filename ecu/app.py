@@ -258,17 +258,21 @@ class EcuApp:
             # decides (a corrupt one may still have to answer its cycle: the plant waits for
             # the echo); its data are used only when usable and in range
             ok = usable and latest.in_range
-            triggers.append((values[self._i_counter], values if ok else None, st is not E2EStatus.WRONGCRC))
+            triggers.append((values[self._i_counter], values if ok else None, st is not E2EStatus.WRONGCRC,
+                             usable))
 
     def _cycles_to_run(self, triggers: list) -> list[tuple[int, tuple[int, ...] | None]]:
         """At most one control cycle per plant cycle from this step's axle triggers (R12).
 
-        ``triggers``: ``(counter, values or None, crc_ok)`` per axle frame of the right
+        ``triggers``: ``(counter, values or None, crc_ok, usable)`` per axle frame of the right
         length, in arrival order (``values`` only when the frame is usable and in range).
 
         - A frame with a correct CRC is the plant's: each distinct CycleCounter not
           answered yet is its own plant cycle (two in one step, as on a late host, are two
-          cycles); a repeated frame of the cycle answered last is none.
+          cycles); a repeated frame of the cycle answered last is none, and so is a stale
+          copy the E2E check rejects whose counter is 1..MAX_CATCH_UP_CYCLES behind the one
+          answered last (a cycle already answered; a plant restarted from counter 0 is
+          farther behind, or is answered once its E2E check passes).
         - A frame with a wrong CRC runs at most one no-sample cycle per step, echoing the
           newest such counter, and only for a cycle not answered yet: not the counter
           answered last nor one behind it (a corrupt copy of a cycle already answered, e.g.
@@ -281,12 +285,18 @@ class EcuApp:
         """
         answered = self._last_echo if self._last_cycle_t_ns is not None else None
         good: list[tuple[int, tuple[int, ...] | None]] = []
-        good_ctrs = {ctr for ctr, _, crc_ok in triggers if crc_ok}
-        first_good = next((ctr for ctr, _, crc_ok in triggers if crc_ok and ctr != answered), None)
+
+        def answered_already(ctr: int, usable: bool) -> bool:
+            return ctr == answered or (not usable and answered is not None
+                                       and 1 <= (answered - ctr) & 0xFFFF <= MAX_CATCH_UP_CYCLES)
+
+        good_ctrs = {ctr for ctr, _, crc_ok, _ in triggers if crc_ok}
+        first_good = next((ctr for ctr, _, crc_ok, usable in triggers
+                           if crc_ok and not answered_already(ctr, usable)), None)
         bad: int | None = None
-        for ctr, ax, crc_ok in triggers:
+        for ctr, ax, crc_ok, usable in triggers:
             if crc_ok:
-                if ctr == answered:
+                if answered_already(ctr, usable):
                     continue
                 if any(g == ctr for g, _ in good):  # the same cycle twice: keep the usable data
                     if ax is not None:

@@ -515,3 +515,19 @@ def test_a_clean_start_reports_no_failsafe() -> None:
     t = 200 * CYCLE_NS
     out = [app.step(t + k * CYCLE_NS, [f for f in plant.cycle_frames() if f.can_id != 0x110]) for k in range(100)]
     assert any(c["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE for fr in out for c in _cmds(fr))
+
+
+def test_a_stale_valid_copy_of_an_answered_cycle_runs_no_cycle() -> None:
+    # a CRC-correct copy of an older cycle (as cdc-sil fuzz out_of_range/stale injections)
+    # fails the E2E sequence check: it is a cycle already answered, not a new one
+    app, _ = _app()
+    plant = FakePlant()
+    _run(app, plant, 140)
+    stale = plant.cycle_frames()[0]  # cycle 140
+    _run(app, plant, 15, t0=141 * CYCLE_NS)
+    t = 156 * CYCLE_NS
+    for k, batch in enumerate(([stale] + plant.cycle_frames(), plant.cycle_frames() + [stale])):
+        cmds = _cmds(app.step(t + k * CYCLE_NS, batch))
+        assert [c["CycleEcho"] for c in cmds] == [156 + k]
+    assert _cmds(app.step(t + 2 * CYCLE_NS, [stale])) == []  # alone, within the grace time
+    assert app.faults["counter"] >= 1 and app.faults["internal"] == 0
