@@ -272,8 +272,8 @@ def report_markdown(rep: dict) -> str:
              f"{rep.get('commands', {}).get('max_ma')} mA)",
              f"commands per plant cycle: up to {rep.get('commands', {}).get('max_commands_per_plant_cycle')} "
              f"({rep.get('commands', {}).get('count')} commands in "
-             f"{rep.get('commands', {}).get('plant_cycles_with_commands')} cycles; the ECU app runs a cycle "
-             "for every axle frame of the right length, corrupt copies included)",
+             f"{rep.get('commands', {}).get('plant_cycles_with_commands')} cycles; the ECU runs at most one "
+             "control cycle per plant cycle, whatever copies arrive)",
              f"deadlines: flag {dl['flag_s'] * 1e3:.0f} ms, failsafe {dl['failsafe_s'] * 1e3:.0f} ms, "
              f"recovery {dl['recovery_s'] * 1e3:.0f} ms", "",
              "detected: first injection -> first ECU_FaultCounters showing it; counted: first injection -> "
