@@ -281,14 +281,27 @@ def load_vehicle_params(path: str | Path, *, base: VehicleParams = NOMINAL) -> V
         The file cannot be read.
     """
     p = Path(path)
+    return vehicle_params_from_mapping(read_toml(p), source=str(p), base=base)
+
+
+def read_toml(path: str | Path) -> dict:
+    """The plant's one TOML reader: a mapping, or a ParameterError naming the file.
+
+    Raises
+    ------
+    ParameterError
+        Invalid TOML or text that is not UTF-8.
+    OSError
+        The file cannot be read.
+    """
+    p = Path(path)
     with p.open("rb") as fh:
         try:
-            data = tomllib.load(fh)
+            return tomllib.load(fh)
         except tomllib.TOMLDecodeError as exc:
             raise ParameterError(f"{p}: invalid TOML: {exc}") from None
         except UnicodeDecodeError as exc:  # tomllib decodes the bytes itself: not UTF-8 text
             raise ParameterError(f"{p}: invalid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    return vehicle_params_from_mapping(data, source=str(p), base=base)
 
 
 def builtin_variant_names() -> list[str]:

@@ -52,7 +52,6 @@ from __future__ import annotations
 
 import math
 import numbers
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -618,15 +617,10 @@ def load_scenario(path: str | Path) -> Scenario:
     OSError
         The file cannot be read.
     """
+    from plant.params import read_toml
+
     p = Path(path)
-    with p.open("rb") as fh:
-        try:
-            data = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"{p}: invalid TOML: {exc}") from None
-        except UnicodeDecodeError as exc:  # tomllib decodes the bytes itself: not UTF-8 text
-            raise ParameterError(f"{p}: invalid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    return scenario_from_mapping(data, base_dir=p.parent, source=str(p))
+    return scenario_from_mapping(read_toml(p), base_dir=p.parent, source=str(p))
 
 
 def load_default_scenario() -> Scenario:
