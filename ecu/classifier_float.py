@@ -40,10 +40,10 @@ from ecu.classifier_types import (
     FAULT_SPEED_UNSTEADY,
     FAULT_STALE,
     LEVEL_UNKNOWN,
-    LOG_GD_Q10_NONE,
     ClassifierOutput,
     WindowDetail,
 )
+from ecu.classifier_window import ClassifierWindowMixin
 from ecu.fixed_point import div_round
 from ecu.psd_float import fir_float, hann_float
 from ecu.transfer_tables import TransferTables
@@ -78,8 +78,10 @@ def fit_iso_float(x10: np.ndarray, y10: np.ndarray) -> tuple[float, float, np.nd
     return float(a), float(b), costs, c - 2.0 * lg_n0
 
 
-class RoadClassifierFloat:
+class RoadClassifierFloat(ClassifierWindowMixin):
     """Float reference of :class:`ecu.classifier_q.RoadClassifierQ` (same constructor and API)."""
+
+    _OUTPUT = ClassifierOutputF
 
     def __init__(self, config: ClassifierConfig, tables: TransferTables) -> None:
         tables.check_compatible(config)
@@ -150,48 +152,10 @@ class RoadClassifierFloat:
         self._line = deque([0.0] * len(h), maxlen=len(h))
         self._count = 0
         self._dec = decimation
-        self._seg = []
-        self._half_speed_sum = 0
-        self._half_speed_prev = 0
-        self._half_count = 0
-        self._half_held = self._half_held_prev = 0
-        self._half_clip = self._half_clip_prev = 0
-        self._ring_count = 0
-        self._ring_next = 0
+        self._reset_window_counts()
 
-    def _halt(self, bits: int) -> ClassifierOutput | None:
-        self._pending |= bits
-        first = not self._halted
-        self._halted = True
-        self._band = -1
+    def _drop_filter(self) -> None:
         self._fir_h = None
-        self.hold.reset()
-        self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
-        self._stall = self._stall + 1 if not first else 0
-        if first or self._stall >= self.config.stall_cycles:
-            self._stall = 0
-            return self._invalid_output(LEVEL_UNKNOWN)
-        return None
-
-    def _invalid_output(self, level: int, n_segments: int = 0) -> ClassifierOutputF:
-        bits = self._pending
-        self._pending = 0
-        return ClassifierOutputF(level=level, error_q6=ERROR_Q6_NONE, log_gd_q10=LOG_GD_Q10_NONE,
-                                 first_pass_level=LEVEL_UNKNOWN, sensor=self.config.sensor_code,
-                                 valid=False, fault_bits=bits, n_segments=n_segments, band=self._band)
-
-    def push_sample(self, acc_raw: int | None, speed_uq8_8: int | None,
-                    defer_hop: bool = False) -> ClassifierOutput | None:
-        """Feed one control cycle (see :meth:`ecu.classifier_q.RoadClassifierQ.push_sample`)."""
-        self.hop_ran = False
-        done = None
-        if self._deferred is not None:
-            seg, seg_speed, held, clip = self._deferred
-            self._deferred = None
-            self.hop_ran = True
-            done = self._run_hop(seg, seg_speed, held, clip)
-        out = self._intake(acc_raw, speed_uq8_8, defer_hop or self.hop_ran)
-        return out if out is not None else done
 
     def _intake(self, acc_raw: int | None, speed_uq8_8: int | None, defer: bool) -> ClassifierOutput | None:
         if speed_uq8_8 is None:

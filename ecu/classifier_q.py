@@ -57,7 +57,6 @@ from ecu.classifier_fit_q import fit_iso_q
 from ecu.classifier_gaps import SampleHold
 from ecu.classifier_rom import build_rom
 from ecu.classifier_types import (
-    ERROR_Q6_NONE,
     FAULT_ACC_CLIPPED,
     FAULT_ACC_RANGE,
     FAULT_FILLING,
@@ -67,10 +66,10 @@ from ecu.classifier_types import (
     FAULT_SPEED_UNSTEADY,
     FAULT_STALE,
     LEVEL_UNKNOWN,
-    LOG_GD_Q10_NONE,
     ClassifierOutput,
     WindowDetail,
 )
+from ecu.classifier_window import ClassifierWindowMixin
 from ecu.fixed_point import INT16_MAX, INT16_MIN, UINT16_MAX, div_round, log2_q16
 from ecu.psd_q import FirDecimatorQ, RfftQ31, log2_bins_q12, segment_power_q, welch_log2_q16
 from ecu.transfer_tables import H_FRAC_BITS, TransferTables
@@ -82,7 +81,7 @@ def _is_int(v: object) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
-class RoadClassifierQ:
+class RoadClassifierQ(ClassifierWindowMixin):
     """Integer ISO 8608 road classifier fed one sample per control cycle.
 
     Parameters
@@ -169,70 +168,12 @@ class RoadClassifierQ:
 
     def _restart_window(self, decimation: int) -> None:
         self._fir = FirDecimatorQ(self._rom.fir_q15[decimation], decimation)
-        self._seg = []
-        self._half_speed_sum = 0
-        self._half_speed_prev = 0
-        self._half_count = 0
-        self._half_held = self._half_held_prev = 0
-        self._half_clip = self._half_clip_prev = 0
-        self._ring_count = 0
-        self._ring_next = 0
+        self._reset_window_counts()
 
-    def _halt(self, bits: int) -> ClassifierOutput | None:
-        """Stop the pipeline (bad input): level unknown; output now, then every stall_cycles."""
-        self._pending |= bits
-        first = not self._halted
-        self._halted = True
-        self._band = -1
+    def _drop_filter(self) -> None:
         self._fir = None
-        self.hold.reset()
-        self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
-        self._stall = self._stall + 1 if not first else 0
-        if first or self._stall >= self.config.stall_cycles:
-            self._stall = 0
-            return self._invalid_output(LEVEL_UNKNOWN)
-        return None
-
-    def _invalid_output(self, level: int, n_segments: int = 0) -> ClassifierOutput:
-        bits = self._pending
-        self._pending = 0
-        return ClassifierOutput(level=level, error_q6=ERROR_Q6_NONE, log_gd_q10=LOG_GD_Q10_NONE,
-                                first_pass_level=LEVEL_UNKNOWN, sensor=self.config.sensor_code,
-                                valid=False, fault_bits=bits, n_segments=n_segments, band=self._band)
 
     # ----------------------------------------------------------------- per cycle
-    def push_sample(self, acc_raw: int | None, speed_uq8_8: int | None,
-                    defer_hop: bool = False) -> ClassifierOutput | None:
-        """Feed one control cycle; a :class:`ClassifierOutput` when a hop completes, else None.
-
-        With ``defer_hop`` a hop that completes in this cycle (segment spectrum, Welch
-        average, fits) is postponed to the start of the next call, which returns its output
-        (a halt in that same call wins: its output is returned, the window restarts anyway).
-        A caller running two classifiers staggers them so at most one hop runs per cycle
-        (bounded work; ``hop_ran`` tells whether one ran in this call). The segment buffer
-        is intact for one cycle since the next decimated sample comes D >= 2 cycles later.
-        At most one hop runs per call whatever the flags.
-
-        Parameters
-        ----------
-        acc_raw : int or None
-            Raw acceleration of the configured sensor (int16; axle LSB 2^-6 (Q9.6), body
-            2^-10 (Q5.10) m/s^2). None = no valid sample this cycle (frame missing, late or
-            failed its checks): the last valid sample is held for up to ``hold_max_cycles``
-            consecutive cycles, then the window restarts.
-        speed_uq8_8 : int or None
-            Latest vehicle speed, LSB 2^-8 m/s; None = speed stale.
-        """
-        self.hop_ran = False
-        done = None
-        if self._deferred is not None:
-            seg, seg_speed, held, clip = self._deferred
-            self._deferred = None
-            self.hop_ran = True
-            done = self._run_hop(seg, seg_speed, held, clip)
-        out = self._intake(acc_raw, speed_uq8_8, defer_hop or self.hop_ran)
-        return out if out is not None else done
-
     def _intake(self, acc_raw: int | None, speed_uq8_8: int | None, defer: bool) -> ClassifierOutput | None:
         """One cycle's input checks, gap hold, band, FIR; a hop when a half segment completes."""
         if speed_uq8_8 is None:

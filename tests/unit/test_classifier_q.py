@@ -35,7 +35,7 @@ from ecu.errors import CalibrationError
 
 ROOT = Path(__file__).resolve().parents[2]
 #: Modules of the integer path: scanned for floats, true division and float math.
-INTEGER_MODULES = ("ecu/classifier_q.py", "ecu/psd_q.py", "ecu/classifier_fit_q.py", "ecu/fixed_point.py",
+INTEGER_MODULES = ("ecu/classifier_q.py", "ecu/classifier_window.py", "ecu/psd_q.py", "ecu/classifier_fit_q.py", "ecu/fixed_point.py",
                    "ecu/classifier_gaps.py")
 #: Integer decision rules in classifier_config that both paths call.
 INTEGER_RULES = (ccfg.select_band, ccfg.segments_for_window, ccfg.fit_bins, ccfg.confirm_level)
