@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from ecu.calibration_build import BETA_BY_LEVEL, simulate_cases
+from tools.calibration.build import BETA_BY_LEVEL, simulate_cases
 from ecu.classifier_config import default_config, kmh_to_raw
 from ecu.classifier_float import RoadClassifierFloat
 from ecu.classifier_q import RoadClassifierQ

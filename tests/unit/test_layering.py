@@ -18,8 +18,6 @@ NODE_FILES = {"node.py", "__main__.py"}
 #: modules that a pure (core or app) module must not import
 IO_MODULES = {"can", "socket", "selectors", "subprocess", "threading", "multiprocessing",
               "signal", "time", "asyncio"}
-#: build-time tooling inside ecu/ that legitimately drives the plant model (never run on the ECU)
-ECU_BUILD_TOOLS = {"calibration_build.py"}
 
 
 def _imports(path: Path) -> set[str]:
@@ -46,7 +44,7 @@ def _modules(pkg: str) -> list[Path]:
 def test_core_and_app_do_no_io(pkg: str) -> None:
     bad = []
     for path in _modules(pkg):
-        if path.name in NODE_FILES or path.name in ECU_BUILD_TOOLS:
+        if path.name in NODE_FILES:
             continue
         hits = _imports(path) & IO_MODULES
         if hits or _uses_environ(path):
@@ -55,8 +53,7 @@ def test_core_and_app_do_no_io(pkg: str) -> None:
 
 
 def test_ecu_never_imports_plant() -> None:
-    bad = [str(p.relative_to(ROOT)) for p in _modules("ecu")
-           if p.name not in ECU_BUILD_TOOLS and "plant" in _imports(p)]
+    bad = [str(p.relative_to(ROOT)) for p in _modules("ecu") if "plant" in _imports(p)]
     assert not bad, f"ECU modules importing the plant: {bad}"
 
 

@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ecu.calibration_build import CalibrationSettings, calibrate
+    from tools.calibration.build import CalibrationSettings, calibrate
     from ecu.transfer_tables import DEFAULT_FILE, load_transfer_tables, save_transfer_tables
     from tools.errors import UsageError
 

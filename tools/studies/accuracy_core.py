@@ -70,7 +70,7 @@ _BYTES_PER_CASE_STEP = 8 * (8 + 16)
 
 def beta_for_level(level: int) -> float:
     """The calibration's hybrid weight for a level (the ECU schedules beta by level)."""
-    from ecu.calibration_build import BETA_BY_LEVEL
+    from tools.calibration.build import BETA_BY_LEVEL
 
     return float(BETA_BY_LEVEL[level])
 

@@ -6,7 +6,7 @@ Pure compute (no file I/O, no clock): the sweep cases of ``study table5/table6/a
 1. :func:`simulate_group`: one :func:`plant.simulate.simulate_batch` call for a group of runs
    at one constant speed (vehicles x roads, vectorised over the case axis), with the plant's
    true-state :class:`plant.reference_control.HybridController` every 2 ms (the ECU cycle,
-   as in ``ecu.calibration_build``).
+   as in ``tools.calibration.build``).
 2. the accelerometer of each sensor sampled every 2 ms (the CAN cycle) through
    :func:`plant.sensors.measure` (noise, quantised to the CAN LSB, saturated) and
    :func:`plant.sensors.raw_counts`: exactly the integers the ECU decodes.

@@ -1,6 +1,6 @@
 """Build the classifier's transfer-function tables from the plant model (``cdc-sil calibrate``).
 
-Build-time tooling, never part of the ECU: it imports :mod:`plant`. For every speed band
+Build-time tooling, never part of the ECU: it imports :mod:`plant` (so it lives in ``tools/``). For every speed band
 centre of the classifier configurations and every level A..H it simulates ``runs`` roads of
 that level's ISO geometric-mean Gd(n0) (PHYSICS.md section 3) with the plant's
 :class:`plant.reference_control.HybridController` at the beta of the level table (A-C 1.0,
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -222,7 +221,3 @@ def calibrate(settings: CalibrationSettings | None = None, configs: dict[str, Cl
                                   "controller": "plant.reference_control.HybridController (true states)",
                                   "sensor_lsb_mps2": {s: configs[s].acc_lsb_mps2 for s in settings.sensors}}
     return assemble_tables({s: configs[s] for s in settings.sensors}, results, model, calib)
-
-
-def _stderr(msg: str) -> None:  # pragma: no cover - CLI helper
-    print(msg, file=sys.stderr, flush=True)
