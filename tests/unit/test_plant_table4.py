@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from plant.comfort_study import (RECONSTRUCTION_TABLE3_CM, RECONSTRUCTION_TABLE4, pareto_mask, run_table3,
+from tools.studies.comfort import (RECONSTRUCTION_TABLE3_CM, RECONSTRUCTION_TABLE4, pareto_mask, run_table3,
                                  run_table4)
 from plant.params import NOMINAL
 from plant.reference_control import CombinedController, HybridController, PassiveController

@@ -125,7 +125,7 @@ def band_verdict(mean_cm, per_seed_cm, band: tuple[float, float]) -> str:
 
 def markdown_table3(res) -> str:
     """Table 3 as Markdown: ours (mean over seeds) and the paper's, per level and beta."""
-    from plant.comfort_study import PAPER_TABLE3_CM, RECONSTRUCTION_TABLE3_CM, level_name
+    from tools.studies.comfort import PAPER_TABLE3_CM, RECONSTRUCTION_TABLE3_CM, level_name
 
     mean_cm = res.mean_max_deflection_m * 100.0
     head = "| level | " + " | ".join(f"beta={b:g}: ours (paper)" for b in res.betas) + \
@@ -153,7 +153,7 @@ def markdown_table3(res) -> str:
 
 def markdown_figure8(res) -> str:
     """Figure 8 data as Markdown: Jacc and Jhand (mean over seeds) per level and beta."""
-    from plant.comfort_study import level_name, pareto_mask
+    from tools.studies.comfort import level_name, pareto_mask
 
     jacc = res.jacc.mean(axis=2)
     jhand = res.jhand_m.mean(axis=2)
@@ -174,7 +174,7 @@ def plot_figure8(res, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from plant.comfort_study import level_name, pareto_mask
+    from tools.studies.comfort import level_name, pareto_mask
 
     jacc = res.jacc.mean(axis=2)
     jhand = res.jhand_m.mean(axis=2) * 100.0
@@ -205,7 +205,7 @@ def plot_figure8(res, path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from plant.comfort_study import PAPER_TABLE3_CM, level_name, run_table3
+    from tools.studies.comfort import PAPER_TABLE3_CM, level_name, run_table3
 
     check_common(args)
     params = vehicle_from_args(args)

@@ -27,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def markdown_table4(res) -> str:
     """Per-seed rows, the mean, the paper's rows and the reconstruction's means."""
-    from plant.comfort_study import PAPER_TABLE4, RECONSTRUCTION_TABLE4, RECONSTRUCTION_TABLE4_WIDE_TH
+    from tools.studies.comfort import PAPER_TABLE4, RECONSTRUCTION_TABLE4, RECONSTRUCTION_TABLE4_WIDE_TH
 
     lines = ["| No. | seed | rms th'' passive: ours (paper) | rms th'' hybrid: ours (paper) "
              "| rms y3'' passive: ours (paper) | rms y3'' hybrid: ours (paper) |",
@@ -59,7 +59,7 @@ def plot_table4(res, path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from plant.comfort_study import PAPER_TABLE4
+    from tools.studies.comfort import PAPER_TABLE4
 
     n = len(res.seeds)
     x = np.arange(n)
@@ -84,7 +84,7 @@ def plot_table4(res, path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from plant.comfort_study import run_table4
+    from tools.studies.comfort import run_table4
     from plant.road import LEVEL_NAMES
     from tools.errors import UsageError
 
