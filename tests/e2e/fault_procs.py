@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 # one copy of these helpers: the process-fault tool's (re-exported for the tests)
-from tools.process_faults import free_port, wait_text  # noqa: F401
+from tools.faults.process_faults import free_port, wait_text  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[2]
 

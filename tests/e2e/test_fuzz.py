@@ -15,7 +15,7 @@ import subprocess
 import pytest
 
 from fault_procs import cdc_sil, kill_mentioning, wait_none_left
-from tools.faultinject import KINDS
+from tools.faults.inject import KINDS
 
 RUN_TIMEOUT_S = 150
 

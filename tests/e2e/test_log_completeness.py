@@ -22,7 +22,7 @@ import can
 import pytest
 
 from fault_procs import cdc_sil, free_port, kill_mentioning, py_module, stop, wait_none_left, wait_port, wait_text
-from tools.faultinject import bus_limit_frames_per_s
+from tools.faults.inject import bus_limit_frames_per_s
 
 SEQ_ID = 0x123
 RUN_TIMEOUT_S = 120
@@ -83,7 +83,7 @@ def _hub_and_logger(out: Path, name: str = "bus.log"):
     port = free_port()
     hub = py_module(["tools.hub", "--port", str(port)], out / "hub.stderr")
     assert wait_port(port)
-    logger = py_module(["tools.sil_logger", "--out", str(out / name), "--stats-file", str(out / "logger.json"),
+    logger = py_module(["tools.sil.logger", "--out", str(out / name), "--stats-file", str(out / "logger.json"),
                         "--hub", f"127.0.0.1:{port}"], out / "logger.stderr")
     assert wait_text(out / "logger.stderr", "logger: ready", 30)
     return port, hub, logger

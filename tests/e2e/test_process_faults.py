@@ -1,6 +1,6 @@
 """Process faults: the ECU SIGKILLed and restarted, the plant SIGKILLed, the hub stopped.
 
-Real processes on ephemeral ports, run by the scenarios of :mod:`tools.process_faults` (what
+Real processes on ephemeral ports, run by the scenarios of :mod:`tools.faults.process_faults` (what
 ``cdc-sil fuzz --process-faults`` reports). Each survivor must detect the loss within its
 deadline, do the safe thing (plant: hold the last current, then its default current after
 ``command_timeout_s``; ECU: failsafe), report it, and follow the peer again when it comes
@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from fault_procs import cdc_sil, kill_mentioning, pid_of, wait_none_left, wait_text
-from tools import process_faults as pf
+from tools.faults import process_faults as pf
 
 RUN_TIMEOUT_S = 120
 CYCLE_S = 0.002

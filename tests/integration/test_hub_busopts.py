@@ -1,4 +1,4 @@
-"""python-can's bus options everywhere, with the SIL hub as the default bus (tools.busopts)."""
+"""python-can's bus options everywhere, with the SIL hub as the default bus (tools.sil.busopts)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 import can
 import pytest
 
-from tools import busopts
+from tools.sil import busopts
 from tools.errors import CliError, UsageError
 from tools.hub import Hub
 

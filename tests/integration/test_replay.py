@@ -1,7 +1,7 @@
 """``cdc-sil replay`` against a log made by the real node code path.
 
 The plant node, the ECU node (the real :class:`ecu.app.EcuApp`) and a logger that stamps
-frames as ``tools/sil_logger.py`` does in lockstep run on python-can's in-process ``virtual``
+frames as ``tools/sil/logger.py`` does in lockstep run on python-can's in-process ``virtual``
 bus; the plant's bus corrupts a few frames on the way out (CRC of some body frames and of one
 axle frame), so the node's rule for corrupt triggers is in the log too. Then:
 
@@ -33,8 +33,8 @@ from plant.app import PlantApp  # noqa: E402
 from plant.node import PlantNode  # noqa: E402
 from plant.scenario import scenario_from_mapping, vehicle_params_for  # noqa: E402
 from tools.cli import main as cli_main  # noqa: E402
-from tools.replaylib import ReplayError, replay_log  # noqa: E402
-from tools.sil_logger import LOG_CHANNEL, SimTimeStamper  # noqa: E402
+from tools.logs.replay import ReplayError, replay_log  # noqa: E402
+from tools.sil.logger import LOG_CHANNEL, SimTimeStamper  # noqa: E402
 
 AXLE_ID = dbc.FRAME_IDS[dbc.MSG_ACCEL_AXLE]
 BODY_ID = dbc.FRAME_IDS[dbc.MSG_ACCEL_BODY]

@@ -20,7 +20,7 @@ from plant.sensors import axle_config, measure
 from plant.simulate import simulate_batch
 from plant.uncertainty import scaled_params
 from tools.errors import UsageError
-from tools.sweep import SweepError, SweepOptions, case_rng, case_seed, case_seed_sequence, run_cases
+from tools.studies.sweep import SweepError, SweepOptions, case_rng, case_seed, case_seed_sequence, run_cases
 
 SPEED_MPS = 50.0 / 3.6
 DURATION_S = 0.3

@@ -3,7 +3,7 @@
 The plant app (:class:`plant.app.PlantApp`) and the ECU app (:class:`ecu.app.EcuApp`, driven by
 :class:`ecu.drive.LockstepDriver`, the node's rule) run in closed loop, cycle by cycle, as the
 lockstep nodes do over the bus; every frame the ECU receives and every frame it sends is
-logged in bus order with the cycle's simulated time, as ``tools/sil_logger.py`` stamps a
+logged in bus order with the cycle's simulated time, as ``tools/sil/logger.py`` stamps a
 lockstep run. On the way to the ECU a few bus faults are injected, so the recording also pins
 the fault paths: corrupted CRCs (body and axle), a dropped stretch of speed frames (speed
 timeout), a wrong-length frame, an unknown ID, and 60 lost plant cycles (axle and body),

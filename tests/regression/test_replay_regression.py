@@ -31,7 +31,7 @@ def _replay():
     from ecu.app import EcuApp
     from ecu.config import EcuConfig
     from ecu.transfer_tables import load_transfer_tables
-    from tools.replaylib import replay_log
+    from tools.logs.replay import replay_log
 
     app = EcuApp(EcuConfig(), load_transfer_tables(recording.TABLES_PATH))
     buf = io.StringIO()

@@ -2,7 +2,7 @@
 
 The app-level part drives :class:`ecu.app.EcuApp` with the frames of a real
 :class:`plant.app.PlantApp` in lockstep (no processes), injects one kind at a time through
-:func:`tools.faultinject.frames_for_cycle` right after the plant's frames of a cycle, and
+:func:`tools.faults.inject.frames_for_cycle` right after the plant's frames of a cycle, and
 holds the ECU's own counts to the frames injected.
 """
 
@@ -15,7 +15,7 @@ import pytest
 import dbc
 from dbc import e2e
 from dbc.codec import RawCodec
-from tools import faultinject as fi
+from tools.faults import inject as fi
 
 CODEC = RawCodec()
 

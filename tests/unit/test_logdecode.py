@@ -1,4 +1,4 @@
-"""tools.logdecode / ``cdc-sil decode``: our CSV equals cantools' decoding, frame by frame."""
+"""tools.logs.decode / ``cdc-sil decode``: our CSV equals cantools' decoding, frame by frame."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from tools.cli import main as cli_main
-from tools.logdecode import LogReadError, decode_log, measure_decode_throughput
+from tools.logs.decode import LogReadError, decode_log, measure_decode_throughput
 
 # The project's matrix shape (little-endian, power-of-two factors, E2E bytes) plus messages
 # that exercise what the matrix lacks: big-endian, odd scales/offsets, a 29-bit ID,
@@ -416,7 +416,7 @@ def test_project_dbc_if_present(tmp_path):
 
 def test_regular_lines_take_the_vectorised_path(db, log_rt, log_plain, tmp_path, monkeypatch):
     """The per-line fallback is for odd lines only: a regular log must never reach it."""
-    from tools.logdecode import candump
+    from tools.logs import candump
 
     def refuse(line):
         raise AssertionError(f"slow path taken for {line!r}")

@@ -7,7 +7,7 @@ import os
 import pytest
 
 from tools.cli import main as cli_main
-from tools.logpaths import check_log_path, log_path_problem
+from tools.logs.paths import check_log_path, log_path_problem
 
 
 def test_missing_and_not_regular_paths_are_named_apart(tmp_path) -> None:

@@ -6,7 +6,7 @@ import io
 
 import pytest
 
-from tools.progress import ProgressLine
+from tools.sil.progress import ProgressLine
 
 
 class Tty(io.StringIO):

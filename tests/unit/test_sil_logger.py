@@ -8,7 +8,7 @@ can = pytest.importorskip("can")
 
 from dbc import FRAME_IDS, e2e  # noqa: E402
 from dbc.codec import RawCodec  # noqa: E402
-from tools.sil_logger import SimTimeStamper  # noqa: E402
+from tools.sil.logger import SimTimeStamper  # noqa: E402
 
 AX = RawCodec()["PLANT_AccelAxle"]
 

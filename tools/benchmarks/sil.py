@@ -88,7 +88,7 @@ def bare_round_trip(n: int = 2000) -> dict:
     """Median/p99 round trip [us] between two python-can socketcand clients through a hub process."""
     import can
 
-    from tools.busopts import quiet_socketcand_logger
+    from tools.sil.busopts import quiet_socketcand_logger
 
     quiet_socketcand_logger()
     with tempfile.TemporaryDirectory() as td:
@@ -231,9 +231,9 @@ def bare_timer_jitter(seconds: float = 5.0, period_ns: int = 2_000_000, spin_ns:
 def decode_ratio(src: Path, min_frames: int = 1_000_000) -> dict:
     """Both decoders on the run's log repeated to at least ``min_frames`` lines (start-up of
     either command would otherwise dominate a short log), measured by
-    :func:`tools.logdecode.bench.measure_decode_throughput` in one run."""
+    :func:`tools.logs.decode.bench.measure_decode_throughput` in one run."""
     from dbc import default_dbc_path
-    from tools.logdecode.bench import measure_decode_throughput
+    from tools.logs.decode.bench import measure_decode_throughput
 
     text = src.read_text()
     n0 = text.count("\n")
@@ -258,7 +258,7 @@ def run(args: argparse.Namespace) -> int:
                                          "cycle_us": t["plant"]["cycle"], "round_trip_us": t["plant"]["round_trip"],
                                          "ecu_frame_in_to_command_out_us": t["ecu"]["trigger_to_command_sent"],
                                          "ecu_app_step_us": t["ecu"]["app_step"]}
-            from tools.sil_report import cycle_time_line
+            from tools.sil.report import cycle_time_line
 
             r = res["lockstep_processes"]
             print(f"lockstep, 4 processes on the hub: {r['real_time_factor']}x real time "

@@ -32,7 +32,7 @@ PAPER_CASES = 36
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tools.sweep import add_sweep_arguments
+    from tools.studies.sweep import add_sweep_arguments
 
     parser.add_argument("--seeds", type=int, default=4, metavar="N", help="seeds per case (default 4)")
     parser.add_argument("--no-micro", action="store_true",
@@ -65,7 +65,7 @@ def _plant_per_step(batch_sizes=(1, 16, 64, 128), seconds: float = 1.0) -> dict[
 def run(args: argparse.Namespace) -> int:
     from tools.errors import UsageError
     from tools.studies.robustness import RobustnessSpec, run_robustness, score, signed_vehicles, summarise
-    from tools.sweep import options_from_args
+    from tools.studies.sweep import options_from_args
 
     if args.seeds < 1:
         raise UsageError(f"--seeds must be >= 1, got {args.seeds}")

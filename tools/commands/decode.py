@@ -56,8 +56,8 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from tools.errors import CliError, UsageError
-    from tools.logdecode import LogReadError, decode_log, stderr_progress
-    from tools.logpaths import check_log_path
+    from tools.logs.decode import LogReadError, decode_log, stderr_progress
+    from tools.logs.paths import check_log_path
 
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")

@@ -16,7 +16,7 @@ DESCRIPTION = ("Run the suspension ECU on a CAN bus: sensor frames in, damper co
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tools.busopts import add_bus_arguments
+    from tools.sil.busopts import add_bus_arguments
 
     parser.add_argument("--config", metavar="FILE", help="ECU configuration TOML (keys = EcuConfig fields)")
     parser.add_argument("--tables", metavar="FILE", help="transfer-function table file (default: packaged)")
@@ -59,7 +59,7 @@ def build_app(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from ecu.node import EcuNode
-    from tools.busopts import open_bus
+    from tools.sil.busopts import open_bus
     from tools.errors import UsageError
     from tools.nodeio import StopFlag, announcer, emit_stats
 

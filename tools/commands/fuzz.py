@@ -1,19 +1,19 @@
 """``cdc-sil fuzz``: a normal SIL run with a fault injector on the same hub, checked.
 
-The command starts the SIL hub and the injector (:mod:`tools.faultinject_node`), then runs
+The command starts the SIL hub and the injector (:mod:`tools.faults.injector`), then runs
 ``cdc-sil run`` itself (:func:`tools.commands.run.run`, on that hub, so the run's own
 orchestration, logger and summary are used unchanged). The injector follows the plant's
-cycles and injects, one kind at a time with quiet gaps (:func:`tools.faultinject.default_schedule`):
+cycles and injects, one kind at a time with quiet gaps (:func:`tools.faults.inject.default_schedule`):
 random IDs, every wrong length of each ECU input, bad CRCs, repeated and skipped alive
 counters, out-of-range signals, error frames, a CRC storm that makes the sensor data
 unusable, and a burst at the bus limit. Afterwards the log and the processes' stats are
-checked (:mod:`tools.fuzz_report`):
+checked (:mod:`tools.faults.fuzz_report`):
 
 - the ECU never crashed (its process ran to the stop, no internal fault counted);
 - every ECU_DamperCmd in the log lies within [current_min_ma, current_max_ma];
 - each fault kind is counted by the ECU and shows on ECU_FaultCounters (with the count)
   within one status period of the count (when the ECU counted what: the log replayed
-  through the ECU app, :func:`tools.fuzz_report.app_count_times`);
+  through the ECU app, :func:`tools.faults.fuzz_report.app_count_times`);
 - the CRC storm takes the ECU to failsafe within its deadline and it recovers by itself
   within the stated time once valid frames return;
 - every frame sent (plant + ECU + injector) is in the log;
@@ -73,8 +73,8 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from tools.commands import run as run_cmd
-    from tools.faultinject import default_schedule, schedule_end_s
-    from tools.sil_processes import Supervisor
+    from tools.faults.inject import default_schedule, schedule_end_s
+    from tools.sil.processes import Supervisor
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
                         ready_file=out / "fuzz-hub.port")
         sup.wait_ready(hub, args.startup_timeout_s)
         port = int((out / "fuzz-hub.port").read_text().split()[-1].rsplit(":", 1)[-1])
-        inj = sup.start("injector", py + ["tools.faultinject_node", "--schedule", str(out / "schedule.json"),
+        inj = sup.start("injector", py + ["tools.faults.injector", "--schedule", str(out / "schedule.json"),
                                           "--seed", str(args.seed), "--stats-file", str(out / "injector.json"),
                                           "--hub", f"127.0.0.1:{port}"], ready_text="injector: ready")
         sup.wait_ready(inj, args.startup_timeout_s)
@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         sup.stop(hub, timeout_s=5.0)
     process = []
     if args.process_faults:
-        from tools.process_faults import SCENARIOS
+        from tools.faults.process_faults import SCENARIOS
 
         for name, scenario in SCENARIOS.items():
             if progress:
@@ -149,7 +149,7 @@ def error_frames_app_level(log_path, n_cycles: int = 500, every: int = 5) -> dic
     from ecu.config import EcuConfig
     from ecu.drive import LockstepDriver
     from ecu.transfer_tables import load_transfer_tables
-    from tools.replaylib import read_log_frames
+    from tools.logs.replay import read_log_frames
 
     inputs = {dbc.FRAME_IDS[n] for n in (dbc.MSG_ACCEL_AXLE, dbc.MSG_ACCEL_BODY, dbc.MSG_VEHICLE_SPEED)}
     axle_id = dbc.FRAME_IDS[dbc.MSG_ACCEL_AXLE]
@@ -189,7 +189,7 @@ def error_frames_app_level(log_path, n_cycles: int = 500, every: int = 5) -> dic
 def build_report(out, *, rc_run, wall_s: float, quick: bool) -> dict:
     """Checks and figures of a fuzz run from its files (see the module doc)."""
     from ecu.config import EcuConfig
-    from tools.fuzz_report import (analyse_episode, app_count_times, command_range, deadlines_s, frames_sent,
+    from tools.faults.fuzz_report import (analyse_episode, app_count_times, command_range, deadlines_s, frames_sent,
                                    load_json, read_timeline)
 
     cfg = EcuConfig()
@@ -299,7 +299,7 @@ def report_markdown(rep: dict) -> str:
                      f"{ef.get('error_frames_injected')} injected, {ef.get('error_frames_counted')} counted, "
                      f"commands identical: {ef.get('commands_identical')}")
     if rep.get("process_faults"):
-        from tools.process_faults import markdown
+        from tools.faults.process_faults import markdown
 
         lines += ["", markdown(rep["process_faults"]).rstrip("\n")]
     failed = [k for k, v in rep["checks"].items() if not v]

@@ -16,7 +16,7 @@ DESCRIPTION = ("Run the half-car plant of a scenario on a CAN bus: sensor frames
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tools.busopts import add_bus_arguments
+    from tools.sil.busopts import add_bus_arguments
 
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the built-in scenario)")
     parser.add_argument("--seed", type=int, help="override the scenario's seed")
@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from plant.app import PlantApp
     from plant.node import LOCKSTEP_TIMEOUT_S, PlantNode, cycle_breakdown
     from plant.scenario import vehicle_params_for
-    from tools.busopts import open_bus
+    from tools.sil.busopts import open_bus
     from tools.errors import UsageError
     from tools.nodeio import StopFlag, announcer, emit_stats
 
@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"plant: ready ({sc.name}, {sc.mode}, {app.n_cycles} cycles, seed {sc.seed})", file=sys.stderr,
           flush=True)
 
-    from tools.progress import ProgressLine
+    from tools.sil.progress import ProgressLine
 
     printer = ProgressLine(mode=args.progress)
     announce = announcer("plant")

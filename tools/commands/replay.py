@@ -65,8 +65,8 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from tools.errors import CliError
-    from tools.logpaths import check_log_path
-    from tools.replaylib import ReplayError, replay_log
+    from tools.logs.paths import check_log_path
+    from tools.logs.replay import ReplayError, replay_log
 
     check_log_path(args.log, CliError)
     app = build_app(args.config, args.tables)

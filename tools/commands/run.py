@@ -29,7 +29,7 @@ DESCRIPTION = ("Run a SIL scenario (the built-in one by default) with the plant,
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tools.busopts import add_bus_arguments
+    from tools.sil.busopts import add_bus_arguments
 
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the built-in scenario)")
     parser.add_argument("--out", metavar="DIR", default="sil-run", help="output directory (default: sil-run)")
@@ -58,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def bus_argv(args: argparse.Namespace) -> list[str]:
     """The user's bus options as command-line arguments for the child processes."""
-    from tools.busopts import given_bus_options
+    from tools.sil.busopts import given_bus_options
     from tools.errors import UsageError
 
     opts = given_bus_options(args)
@@ -90,10 +90,10 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from tools.busopts import needs_own_hub
+    from tools.sil.busopts import needs_own_hub
     from tools.commands.plant_node import load_scenario_from_args
     from tools.errors import UsageError
-    from tools.sil_processes import Supervisor
+    from tools.sil.processes import Supervisor
 
     if not args.startup_timeout_s > 0:
         raise UsageError(f"--startup-timeout-s must be > 0, got {args.startup_timeout_s}")
@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
             else:
                 bus = user_bus
             lockstep = sc.mode == "lockstep"
-            logger = sup.start("logger", py + ["tools.sil_logger", "--out", str(out / "bus.log"),
+            logger = sup.start("logger", py + ["tools.sil.logger", "--out", str(out / "bus.log"),
                                                "--stats-file", str(out / "logger.json"), "--nice", "10"]
                                + (["--lockstep"] if lockstep else []) + bus, ready_text="logger: ready",
                                relay_prefix="logger: ",
@@ -184,7 +184,7 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     from plant.app import PlantApp
     from plant.scenario import vehicle_params_for
     from tools.errors import CliError
-    from tools.sil_report import (build_summary, load_run_files, passive_reference, report_text,
+    from tools.sil.report import (build_summary, load_run_files, passive_reference, report_text,
                                   write_plots)
 
     plant, ecu, logger, trace = load_run_files(out)
@@ -234,7 +234,7 @@ def _progress_printer(quiet: bool):
     """
     import re
 
-    from tools.progress import ProgressLine
+    from tools.sil.progress import ProgressLine
 
     printer = ProgressLine(mode="auto")
     redraw = printer.mode == "redraw"
@@ -272,7 +272,7 @@ def _cpu_plan(choice: str) -> dict[str, set[int]] | None:
     import os
 
     from tools.errors import UsageError
-    from tools.sil_processes import idlest_cpu
+    from tools.sil.processes import idlest_cpu
 
     if choice == "none":
         return None

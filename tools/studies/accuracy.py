@@ -31,7 +31,7 @@ TARGET_REASONABLE_ACCURACY = 0.95
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tools.sweep import add_sweep_arguments
+    from tools.studies.sweep import add_sweep_arguments
 
     parser.add_argument("--out", type=Path, default=Path("out/study_accuracy"), metavar="DIR",
                         help="output folder (default out/study_accuracy)")
@@ -231,7 +231,7 @@ def run(args: argparse.Namespace) -> int:
     from tools.studies.accuracy_core import VEHICLE_SETS, accuracy, accuracy_by, accuracy_by_boundary_distance, \
         confusion, expected_accuracy, in_set, log_gd_errors, run_accuracy
     from tools.studies.pipeline import describe_tables
-    from tools.sweep import options_from_args
+    from tools.studies.sweep import options_from_args
 
     spec = spec_from_args(args)
     opts = options_from_args(args)

@@ -198,7 +198,7 @@ def drawn_gd(level: int, seed: int, root_seed: int, n_seeds: int = 1) -> float:
     from boundary to boundary instead of clustering by chance.
     """
     from plant.road import class_bounds_gd_n0_m3
-    from tools.sweep import case_rng
+    from tools.studies.sweep import case_rng
 
     lower, upper = class_bounds_gd_n0_m3(level)
     u = (seed + case_rng("accuracy-gd", level, seed, n_seeds, root_seed=root_seed).uniform()) / n_seeds
@@ -318,7 +318,7 @@ def transition_chunks(spec: AccuracySpec) -> list[TransitionChunk]:
 
 def run_accuracy(spec: AccuracySpec, options=None) -> tuple[list[WindowRecord], list[TransitionRecord]]:
     """Both parts on the sweep engine."""
-    from tools.sweep import run_cases
+    from tools.studies.sweep import run_cases
 
     uni = run_cases(run_uniform_chunk, uniform_chunks(spec), options, label="accuracy uniform")
     tra = run_cases(run_transition_chunk, transition_chunks(spec), options, label="accuracy changing roads")

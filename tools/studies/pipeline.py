@@ -18,7 +18,7 @@ Pure compute (no file I/O, no clock): the sweep cases of ``study table5/table6/a
    integer fusion rule, the body hop deferred in a cycle in which the axle ran one), built
    as ``ecu.app.build_classifier`` builds it.
 
-Random numbers are keyed by the run, never by the worker (:func:`tools.sweep.case_seed`):
+Random numbers are keyed by the run, never by the worker (:func:`tools.studies.sweep.case_seed`):
 the road by ``road_key`` and the noise by ``noise_key`` plus the sensor, so runs that differ
 only in the vehicle or in sigma share their road and their noise draws (common random
 numbers: a table's rows differ by the uncertainty, not by luck). ``measure`` draws the noise
@@ -248,7 +248,7 @@ def simulate_group(runs: Sequence[Run], speed_kmh: float, settle_m: float, root_
     from plant.road import RoadSegment, temporal_road_inputs
     from plant.simulate import simulate_batch
     from plant.uncertainty import scaled_params
-    from tools.sweep import case_seed
+    from tools.studies.sweep import case_seed
 
     lengths = {round(sum(s[0] for s in r.segments), 6) for r in runs}
     if len(lengths) != 1:
@@ -279,7 +279,7 @@ def sensor_raw(result, case: int, sensor: str, sigma_mps2: float, noise_key: tup
     (LSB 2^-10 m/s^2), the paper's P1.
     """
     from plant.sensors import axle_config, body_config, measure, raw_counts
-    from tools.sweep import case_rng
+    from tools.studies.sweep import case_rng
 
     steps = int(round(CYCLE_S / result.dt_s))
     if sensor == "axle":

@@ -218,7 +218,7 @@ def run_robustness(spec: RobustnessSpec, options=None, plant_chunks: int = 1,
     all variants beats two batches on two cores); stage 2 spreads the classifier runs over
     the workers. With a ``timings`` dict, the busy seconds per phase are added to it.
     """
-    from tools.sweep import SweepOptions, run_cases
+    from tools.studies.sweep import SweepOptions, run_cases
 
     opts = options or SweepOptions()
     label = "robustness " + "+".join(spec.sensors)

@@ -23,7 +23,7 @@ QUICK_SEEDS = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
-    from tools.sweep import add_sweep_arguments
+    from tools.studies.sweep import add_sweep_arguments
 
     parser.add_argument("--out", type=Path, default=Path(f"out/study_{name}"), metavar="DIR",
                         help=f"output folder (default out/study_{name})")
@@ -181,7 +181,7 @@ def run_table(args: argparse.Namespace, sensor: str) -> int:
     """The whole ``study table5/table6`` command for one sensor."""
     from tools.studies.robustness import CSV_FIELDS, csv_rows, figure_data, markdown_table, run_robustness, \
         score, summarise
-    from tools.sweep import options_from_args
+    from tools.studies.sweep import options_from_args
 
     _check(args)
     n = TABLE_OF_SENSOR[sensor]

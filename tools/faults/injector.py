@@ -1,10 +1,10 @@
 """The fault injector process: a bus client that injects the episodes of a schedule.
 
-``python -m tools.faultinject_node --schedule FILE.json [--seed N] [--stats-file F] [bus options]``
+``python -m tools.faults.injector --schedule FILE.json [--seed N] [--stats-file F] [bus options]``
 
 It follows the plant's simulated time from the PLANT_AccelAxle frames it receives (their
 CycleCounter, unwrapped; the hub never echoes its own frames, so every axle frame it sees is
-the plant's) and, on each new plant cycle, sends what :func:`tools.faultinject.frames_for_cycle`
+the plant's) and, on each new plant cycle, sends what :func:`tools.faults.inject.frames_for_cycle`
 gives for every active episode. The frames react to the plant's latest frames, so a fault
 lands in the cycle it was scheduled for. A ``burst`` episode is paced on wall time at its
 rate (the bus limit) for its duration, reading the bus in between so the hub never sees a
@@ -33,7 +33,7 @@ CYCLE_S = 0.002
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tools.busopts import add_bus_arguments
+    from tools.sil.busopts import add_bus_arguments
 
     parser.add_argument("--schedule", required=True, metavar="FILE", help="episodes as JSON (list of Episode fields)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random generators (default 0)")
@@ -45,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def load_schedule(path: str) -> list:
     from tools.errors import UsageError
-    from tools.faultinject import Episode
+    from tools.faults.inject import Episode
 
     try:
         with open(path, encoding="utf-8") as fh:
@@ -64,7 +64,7 @@ class Injector:
         from dbc import FRAME_IDS, MSG_ACCEL_AXLE
         from dbc.codec import RawCodec
         from dbc.e2e import DATA_IDS, check_crc
-        from tools.faultinject import ECU_INPUTS
+        from tools.faults.inject import ECU_INPUTS
         from tools.nodeio import FrameSender, StopFlag
 
         self._can = can
@@ -147,7 +147,7 @@ class Injector:
         """Inject what is due at the newest plant cycle (see :meth:`run`: the bus is drained
         first, so the frames copy the plant's latest state; a slow injector skips injections
         rather than sending stale copies late)."""
-        from tools.faultinject import frames_for_cycle
+        from tools.faults.inject import frames_for_cycle
 
         t_s = self.cycle * CYCLE_S
         for i, ep in enumerate(self.episodes):
@@ -168,7 +168,7 @@ class Injector:
                     self.ep_stats[i]["late_cycles"] = self.ep_stats[i].get("late_cycles", 0) + (k - due)
 
     def _burst(self, i: int, ep) -> None:
-        from tools.faultinject import gen_burst
+        from tools.faults.inject import gen_burst
 
         self._burst_done[i] = True
         slot_s = 0.005
@@ -240,7 +240,7 @@ class Injector:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tools.busopts import open_bus
+    from tools.sil.busopts import open_bus
     from tools.nodeio import StopFlag, emit_stats
 
     episodes = load_schedule(args.schedule)
@@ -262,7 +262,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tools.faultinject_node",
+    parser = argparse.ArgumentParser(prog="python -m tools.faults.injector",
                                      description="inject bus faults in step with the plant's cycles")
     add_arguments(parser)
     args = parser.parse_args(argv)

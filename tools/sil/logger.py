@@ -1,6 +1,6 @@
 """The SIL run's bus logger: every frame on the bus into a python-can log file.
 
-``python -m tools.sil_logger --out bus.log [bus options] [--lockstep]``
+``python -m tools.sil.logger --out bus.log [bus options] [--lockstep]``
 
 The file format follows the suffix through python-can's ``can.Logger`` (``.log`` candump -L,
 ``.asc``, ``.blf`` ...). In realtime mode frames keep the timestamps the bus gave them (the
@@ -93,7 +93,7 @@ class SimTimeStamper:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tools.busopts import add_bus_arguments
+    from tools.sil.busopts import add_bus_arguments
 
     parser.add_argument("--out", required=True, metavar="FILE", help="log file (.log candump -L, .asc, .blf ...)")
     parser.add_argument("--lockstep", action="store_true", help="stamp frames with the simulated time of their cycle")
@@ -113,7 +113,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import can
 
-    from tools.busopts import open_bus
+    from tools.sil.busopts import open_bus
     from tools.nodeio import BusLink, StopFlag, announcer, emit_stats, named_counts
 
     if args.nice > 0:
@@ -195,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tools.sil_logger",
+    parser = argparse.ArgumentParser(prog="python -m tools.sil.logger",
                                      description="log every frame on the bus (the cdc-sil run's logger)")
     add_arguments(parser)
     args = parser.parse_args(argv)

@@ -29,9 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tools.logdecode.frames import CLASSIC, FrameBlock
-from tools.logdecode.signals import MessagePlan, SignalPlan, extract_raw, physical_float
-from tools.logdecode.textfmt import (COMMA, NEWLINE, PAD, compact, fixed_width, write_fixed,
+from tools.logs.blocks import CLASSIC, FrameBlock
+from tools.logs.decode.signals import MessagePlan, SignalPlan, extract_raw, physical_float
+from tools.logs.decode.textfmt import (COMMA, NEWLINE, PAD, compact, fixed_width, write_fixed,
                                      write_hex, write_hex_bytes, write_repr)
 
 #: signals up to this many bits are formatted through a table of all their raw values

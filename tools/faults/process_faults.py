@@ -149,7 +149,7 @@ def ecu_kill_restart(out: Path, *, duration_s: float = 9.0, kill_after_s: float 
                      progress=None) -> dict:
     """SIGKILL the ECU of a ``cdc-sil run`` mid-run, start a new one on its hub (see module doc)."""
     from plant.scenario import load_default_scenario
-    from tools.sil_processes import Supervisor
+    from tools.sil.processes import Supervisor
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -225,8 +225,8 @@ def plant_kill(out: Path, *, peer_timeout_s: float = 0.5, kill_after_s: float = 
     """SIGKILL the plant; the ECU runs on alone, then follows a new plant (see module doc)."""
     import dbc
     from ecu.config import EcuConfig
-    from tools.fuzz_report import deadlines_s
-    from tools.sil_processes import Supervisor
+    from tools.faults.fuzz_report import deadlines_s
+    from tools.sil.processes import Supervisor
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -242,7 +242,7 @@ def plant_kill(out: Path, *, peer_timeout_s: float = 0.5, kill_after_s: float = 
             sup.wait_ready(hub, 30)
             port = int((out / "hub.port").read_text().split()[-1].rsplit(":", 1)[-1])
             bus = ["--hub", f"127.0.0.1:{port}"]
-            logger = sup.start("logger", py + ["tools.sil_logger", "--out", str(out / "bus.log"), "--lockstep",
+            logger = sup.start("logger", py + ["tools.sil.logger", "--out", str(out / "bus.log"), "--lockstep",
                                                "--stats-file", str(out / "logger.json"), *bus],
                                ready_text="logger: ready")
             ecu = sup.start("ecu", py + ["ecu", "--mode", "lockstep", "--stats-file", str(out / "ecu.json"),
@@ -303,7 +303,7 @@ def hub_stop(out: Path, *, duration_s: float = 8.0, stop_after_s: float = 0.8, d
              progress=None) -> dict:
     """Stop the hub of a ``cdc-sil run`` mid-run and start it again on its port (see module doc)."""
     from plant.scenario import load_default_scenario
-    from tools.sil_processes import Supervisor
+    from tools.sil.processes import Supervisor
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

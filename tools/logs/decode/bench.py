@@ -94,7 +94,7 @@ def measure_decode_throughput(log_path: str | Path, dbc_path: str | Path,
     """
     import cantools
 
-    from tools.logdecode.decoder import decode_log
+    from tools.logs.decode.decoder import decode_log
 
     log_path, dbc_path = Path(log_path), Path(dbc_path)
     with tempfile.TemporaryDirectory(prefix="cdc-sil-decode-") as tmp:

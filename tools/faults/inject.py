@@ -3,7 +3,7 @@
 Every generator is a pure function of a seeded ``random.Random`` and of the plant's latest
 frames (``last``: message name -> payload bytes of the newest PLANT_AccelAxle,
 PLANT_AccelBody, PLANT_VehicleSpeed seen on the bus); none reads a clock or touches a bus.
-The injector process (:mod:`tools.faultinject_node`) calls them once per plant cycle while
+The injector process (:mod:`tools.faults.injector`) calls them once per plant cycle while
 an episode of their kind is active, so faults land in step with the simulated time.
 
 Kinds (:data:`KINDS`) and what the ECU must make of them (:data:`EXPECTED_COUNTER`):

@@ -18,12 +18,12 @@ from typing import BinaryIO, Callable, Iterator
 
 import numpy as np
 
-from tools.logpaths import check_log_path
-from tools.logdecode.candump import (CHUNK_BYTES, iter_blocks, iter_text_chunks, open_log,
+from tools.logs.paths import check_log_path
+from tools.logs.candump import (CHUNK_BYTES, iter_blocks, iter_text_chunks, open_log,
                                      parse_chunk)
-from tools.logdecode.csvout import CsvEncoder
-from tools.logdecode.frames import ERROR, FD, REMOTE, FrameBlock
-from tools.logdecode.signals import EXTENDED_KEY_BIT, compile_database, frame_key
+from tools.logs.decode.csvout import CsvEncoder
+from tools.logs.blocks import ERROR, FD, REMOTE, FrameBlock
+from tools.logs.decode.signals import EXTENDED_KEY_BIT, compile_database, frame_key
 
 #: suffixes read by the vectorised candump -L reader; others go through can.LogReader
 CANDUMP_SUFFIXES = (".log",)
@@ -110,8 +110,8 @@ def _logreader_blocks(path: Path, chunk_frames: int = 200_000) -> Iterator[tuple
     """Blocks from python-can's LogReader (asc, blf, trc, csv, mf4, ...): the slower path."""
     import can
 
-    from tools.logdecode.frames import CLASSIC
-    from tools.logdecode.textfmt import write_fixed
+    from tools.logs.blocks import CLASSIC
+    from tools.logs.decode.textfmt import write_fixed
 
     try:
         reader = can.LogReader(str(path))

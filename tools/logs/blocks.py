@@ -19,7 +19,7 @@ class FrameBlock:
     ts_text : ndarray of uint8, shape (n, width)
         Timestamp text in seconds as the CSV prints it, padded with zero bytes.
     key : ndarray of int64
-        Frame key (:func:`tools.logdecode.signals.frame_key`).
+        Frame key (:func:`tools.logs.decode.signals.frame_key`).
     dlc : ndarray of int16
         Payload length in bytes.
     payload : ndarray of uint64

@@ -19,7 +19,7 @@ from typing import BinaryIO, Iterator
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from tools.logdecode.frames import CLASSIC, ERROR, FD, REMOTE, FrameBlock
+from tools.logs.blocks import CLASSIC, ERROR, FD, REMOTE, FrameBlock
 
 #: bytes read per chunk: ~85 000 lines of python-can output, ~25 MB of working arrays; larger
 #: chunks are slower (fresh memory is page-faulted in for every chunk, caches miss)

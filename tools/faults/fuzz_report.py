@@ -109,7 +109,7 @@ def app_count_times(log_path: str | Path) -> list[tuple[float, dict[str, int]]]:
     from ecu.config import EcuConfig
     from ecu.drive import LockstepDriver
     from ecu.transfer_tables import load_transfer_tables
-    from tools.replaylib import read_log_frames
+    from tools.logs.replay import read_log_frames
     import dbc
 
     app = EcuApp(EcuConfig(), load_transfer_tables())
@@ -155,7 +155,7 @@ def analyse_episode(tl: LogTimeline, ep: dict, next_start_s: float | None, dl: d
     the ECU's first count) and ``flag_latency_s`` (that count to the frame showing it); the
     deadline applies to the latency, the ECU's part.
     """
-    from tools.faultinject import EXPECTED_COUNTER
+    from tools.faults.inject import EXPECTED_COUNTER
 
     kind = ep["kind"]
     sig = EXPECTED_COUNTER[kind]

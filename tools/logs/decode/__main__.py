@@ -1,7 +1,7 @@
-"""``python -m tools.logdecode``: decode throughput benchmark and synthetic logs.
+"""``python -m tools.logs.decode``: decode throughput benchmark and synthetic logs.
 
-    python -m tools.logdecode --make-log big.log --frames 1000000 [--dbc PATH]
-    python -m tools.logdecode --bench big.log [--dbc PATH]
+    python -m tools.logs.decode --make-log big.log --frames 1000000 [--dbc PATH]
+    python -m tools.logs.decode --bench big.log [--dbc PATH]
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ def _dbc_path(arg: str | None) -> str:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m tools.logdecode", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m tools.logs.decode", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--bench", metavar="LOG", help="time our decode and `cantools decode` on LOG")
@@ -33,13 +33,13 @@ def main(argv=None) -> int:
     if args.make_log:
         import cantools
 
-        from tools.logdecode.bench import write_synthetic_log
+        from tools.logs.decode.bench import write_synthetic_log
 
         db = cantools.database.load_file(dbc_path, strict=True)
         n = write_synthetic_log(args.make_log, db, args.frames, seed=args.seed)
         print(f"wrote {n} frames to {args.make_log}", file=sys.stderr)
         return 0
-    from tools.logdecode.bench import measure_decode_throughput
+    from tools.logs.decode.bench import measure_decode_throughput
 
     r = measure_decode_throughput(args.bench, dbc_path)
     print(f"decode {r['frames']} frames: ours {r['ours_frames_per_s']:,.0f} frames/s "

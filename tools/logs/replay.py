@@ -193,7 +193,7 @@ def _logreader_frames(path: Path, skipped: dict[str, int]) -> Iterator[Frame]:
 
 def read_log_frames(path: str | Path, skipped: dict[str, int] | None = None) -> Iterator[Frame]:
     """Frames of a log in log order; :class:`ReplayError` on any unreadable part."""
-    from tools.logpaths import check_log_path
+    from tools.logs.paths import check_log_path
 
     path = check_log_path(path, ReplayError)
     skipped = {} if skipped is None else skipped

@@ -91,7 +91,7 @@ class Child:
         self._log = open(log_path, "w", encoding="utf-8", errors="replace")
         env = dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")
-        root = str(Path(__file__).resolve().parents[1])
+        root = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         self.popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                       stderr=subprocess.PIPE, text=True, errors="replace", bufsize=1,
