@@ -2,8 +2,9 @@
 
 Each subcommand module defines ``HELP`` (one line), ``add_arguments(parser)`` and
 ``run(args) -> int``; heavy imports live inside ``run`` so ``--help`` stays fast.
-Errors of the project's packages, ``OSError`` and ``ValueError`` become one line on stderr
-and exit code 2 (1 for a failed check); ``--debug`` shows the traceback instead.
+Errors follow the entry-point policy of :mod:`tools.errors`: the project's packages' errors,
+``OSError`` and ``ValueError`` become one line on stderr and exit code 2 (a failed check is
+1); ``--debug`` shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ import argparse
 import importlib
 import sys
 from typing import Sequence
+
+from tools.errors import add_debug_argument, run_entry_point
 
 #: subcommand name -> module under tools.commands
 SUBCOMMANDS: dict[str, str] = {
@@ -30,15 +33,13 @@ SUBCOMMANDS: dict[str, str] = {
 }
 
 
+def _load(name: str):
+    return importlib.import_module(f"tools.commands.{SUBCOMMANDS[name]}")
+
+
 def _available() -> dict[str, object]:
-    mods = {}
-    for name, modname in SUBCOMMANDS.items():
-        try:
-            mods[name] = importlib.import_module(f"tools.commands.{modname}")
-        except ModuleNotFoundError as exc:  # a subcommand not built yet
-            if exc.name != f"tools.commands.{modname}":
-                raise
-    return mods
+    """Every subcommand's module, by subcommand name."""
+    return {name: _load(name) for name in SUBCOMMANDS}
 
 
 def _selected(argv: Sequence[str]) -> str | None:
@@ -59,35 +60,15 @@ def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
         description="CAN-bus software-in-the-loop emulator for a road-adaptive semi-active "
         "suspension ECU (half-car plant, fixed-point ECU, SIL hub).",
     )
-    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    add_debug_argument(parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    if selected is not None:
-        mods = {selected: importlib.import_module(f"tools.commands.{SUBCOMMANDS[selected]}")}
-    else:
-        mods = _available()
+    mods = {selected: _load(selected)} if selected is not None else _available()
     for name, mod in mods.items():
         p = sub.add_parser(name, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP))
-        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                       help="show tracebacks on errors")
+        add_debug_argument(p, default=argparse.SUPPRESS)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
-
-
-def _expected_errors() -> tuple[type[BaseException], ...]:
-    from dbc.errors import DbcError
-    from ecu.errors import EcuError
-    from plant.errors import PlantError
-    from tools.errors import CliError
-
-    errs: list[type[BaseException]] = [CliError, PlantError, EcuError, DbcError, OSError, ValueError]
-    try:
-        import can
-
-        errs.append(can.CanError)
-    except ImportError:  # pragma: no cover
-        pass
-    return tuple(errs)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -97,17 +78,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "command", None):
         parser.print_help()
         return 2
-    try:
-        return int(args._run(args) or 0)
-    except KeyboardInterrupt:
-        print("cdc-sil: interrupted", file=sys.stderr)
-        return 130
-    except _expected_errors() as exc:
-        if args.debug:
-            raise
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"cdc-sil {args.command}: error: {msg}", file=sys.stderr)
-        return 2
+    return run_entry_point(f"cdc-sil {args.command}", lambda: args._run(args), debug=args.debug,
+                           interrupted_prog="cdc-sil")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -262,18 +262,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tools.faults.injector",
-                                     description="inject bus faults in step with the plant's cycles")
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    from tools.cli import _expected_errors
+    from tools.errors import module_main
 
-    try:
-        return run(args)
-    except _expected_errors() as exc:
-        text = str(exc).strip().splitlines()
-        print(f"faultinject: error: {text[0] if text else type(exc).__name__}", file=sys.stderr)
-        return 2
+    return module_main(argv, prog="python -m tools.faults.injector",
+                       description="inject bus faults in step with the plant's cycles",
+                       add_arguments=add_arguments, run=run, name="injector")
 
 
 if __name__ == "__main__":

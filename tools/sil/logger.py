@@ -195,18 +195,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tools.sil.logger",
-                                     description="log every frame on the bus (the cdc-sil run's logger)")
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    from tools.cli import _expected_errors
+    from tools.errors import module_main
 
-    try:
-        return run(args)
-    except _expected_errors() as exc:
-        print(f"sil_logger: error: {str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__}",
-              file=sys.stderr)
-        return 2
+    return module_main(argv, prog="python -m tools.sil.logger",
+                       description="log every frame on the bus (the cdc-sil run's logger)",
+                       add_arguments=add_arguments, run=run, name="logger")
 
 
 if __name__ == "__main__":

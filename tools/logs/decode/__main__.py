@@ -10,6 +10,8 @@ import argparse
 import json
 import sys
 
+from tools.errors import add_debug_argument, run_entry_point
+
 
 def _dbc_path(arg: str | None) -> str:
     if arg:
@@ -28,7 +30,12 @@ def main(argv=None) -> int:
     p.add_argument("--frames", type=int, default=1_000_000, help="frames for --make-log")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dbc", help="DBC file (default: the package's dbc/suspension.dbc)")
+    add_debug_argument(p)
     args = p.parse_args(argv)
+    return run_entry_point("python -m tools.logs.decode", lambda: _run(args), debug=args.debug)
+
+
+def _run(args: argparse.Namespace) -> int:
     dbc_path = _dbc_path(args.dbc)
     if args.make_log:
         import cantools
