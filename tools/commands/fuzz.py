@@ -1,7 +1,7 @@
 """``cdc-sil fuzz``: a normal SIL run with a fault injector on the same hub, checked.
 
 The command starts the SIL hub and the injector (:mod:`tools.faults.injector`), then runs
-``cdc-sil run`` itself (:func:`tools.commands.run.run`, on that hub, so the run's own
+``cdc-sil run`` itself (:func:`tools.commands.run.run_captured`, on that hub, so the run's own
 orchestration, logger and summary are used unchanged). The injector follows the plant's
 cycles and injects, one kind at a time with quiet gaps (:func:`tools.faults.inject.default_schedule`):
 random IDs, every wrong length of each ECU input, bad CRCs, repeated and skipped alive
@@ -49,32 +49,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
-def _run_args(args, out, port: int, duration_s: float) -> argparse.Namespace:
-    from tools.commands import run as run_cmd
+def _run_argv(args, out, port: int, duration_s: float) -> list[str]:
+    from tools.sil.launcher import hub_bus
 
-    p = argparse.ArgumentParser()
-    run_cmd.add_arguments(p)
     argv = ["--out", str(out), "--seed", str(args.seed), "--duration-s", repr(duration_s),
-            "--no-passive", "--no-plots", "--hub", f"127.0.0.1:{port}",
+            "--no-passive", "--no-plots", *hub_bus(port),
             "--startup-timeout-s", repr(args.startup_timeout_s)]
     if args.scenario:
         argv += ["--scenario", args.scenario]
     if args.quiet:
         argv += ["--quiet"]
-    return p.parse_args(argv)
+    return argv
 
 
 def run(args: argparse.Namespace) -> int:
-    import contextlib
-    import io
     import json
     import signal
     import time
     from pathlib import Path
 
-    from tools.commands import run as run_cmd
+    from tools.commands.run import run_captured
     from tools.faults.inject import default_schedule, schedule_end_s
-    from tools.sil.processes import Supervisor
+    from tools.sil.launcher import SilLauncher, hub_bus
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -85,34 +81,23 @@ def run(args: argparse.Namespace) -> int:
     duration_s = round(schedule_end_s(episodes) + (3.5 if args.quick else 5.0), 3)
     (out / "schedule.json").write_text(json.dumps([e.to_dict() for e in episodes], indent=1) + "\n",
                                        encoding="utf-8")
-    py = [sys.executable, "-P", "-m"]
     progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     t0 = time.perf_counter()
-    sup = Supervisor(out / "logs", progress=progress)
+    sil = SilLauncher(out / "logs", progress=progress)
     rc_run = None
-    with sup:
-        hub = sup.start("fuzz-hub", py + ["tools.hub", "--port", "0", "--port-file", str(out / "fuzz-hub.port"),
-                                          "--stats-file", str(out / "fuzz-hub.json")],
-                        ready_file=out / "fuzz-hub.port")
-        sup.wait_ready(hub, args.startup_timeout_s)
-        port = int((out / "fuzz-hub.port").read_text().split()[-1].rsplit(":", 1)[-1])
-        inj = sup.start("injector", py + ["tools.faults.injector", "--schedule", str(out / "schedule.json"),
-                                          "--seed", str(args.seed), "--stats-file", str(out / "injector.json"),
-                                          "--hub", f"127.0.0.1:{port}"], ready_text="injector: ready")
-        sup.wait_ready(inj, args.startup_timeout_s)
+    with sil:
+        hub = sil.start_hub("fuzz-hub", port_file=out / "fuzz-hub.port", stats_file=out / "fuzz-hub.json")
+        port = sil.wait_hub(hub, args.startup_timeout_s)
+        inj = sil.start_injector(schedule=out / "schedule.json", seed=args.seed, stats_file=out / "injector.json",
+                                 bus=hub_bus(port), wait_s=args.startup_timeout_s)
         if progress:
             progress(f"fuzz: hub on 127.0.0.1:{port}, injector ready, {len(episodes)} episodes; starting the run")
         # the run's own report goes to a file: its "differ from sent" line cannot know the
         # injector's frames; the fuzz report below accounts for all three senders
-        buf = io.StringIO()
-        try:
-            with contextlib.redirect_stdout(buf):
-                rc_run = run_cmd.run(_run_args(args, out, port, duration_s))
-        finally:
-            (out / "run_report.txt").write_text(buf.getvalue(), encoding="utf-8")
+        rc_run, _ = run_captured(_run_argv(args, out, port, duration_s), report_file=out / "run_report.txt")
         inj.signal_group(signal.SIGTERM)
-        sup.wait_exit(inj, timeout_s=10.0)
-        sup.stop(hub, timeout_s=5.0)
+        sil.wait_exit(inj, timeout_s=10.0)
+        sil.stop(hub, timeout_s=5.0)
     process = []
     if args.process_faults:
         from tools.faults.process_faults import SCENARIOS

@@ -90,10 +90,10 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from tools.sil.busopts import needs_own_hub
     from tools.commands.plant_node import load_scenario_from_args
     from tools.errors import UsageError
-    from tools.sil.processes import Supervisor
+    from tools.sil.busopts import needs_own_hub
+    from tools.sil.launcher import SilLauncher, hub_bus
 
     if not args.startup_timeout_s > 0:
         raise UsageError(f"--startup-timeout-s must be > 0, got {args.startup_timeout_s}")
@@ -106,76 +106,80 @@ def run(args: argparse.Namespace) -> int:
     for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
                   "hub.port", "trace.npz"):
         (out / stale).unlink(missing_ok=True)
-    # -P: the current directory must not shadow modules in the children (a stray e2e.py would
-    # replace autosar-e2e); the project root goes on PYTHONPATH instead (source checkouts)
-    py = [sys.executable, "-P", "-m"]
     progress, plant_progress_mode, end_progress = _progress_printer(args.quiet)
     plan = _cpu_plan(args.cpu) or {}
     if progress and plan:
         progress("run: CPUs " + ", ".join(f"{k} {sorted(v)}" for k, v in plan.items()))
     t0 = time.perf_counter()
-    sup = Supervisor(out / "logs", progress=progress)
+    sil = SilLauncher(out / "logs", progress=progress)
     interrupted = False
-    with sup:
+    with sil:
         try:
             if own_hub:
-                hub = sup.start("hub", py + ["tools.hub", "--port", "0", "--port-file", str(out / "hub.port"),
-                                             "--stats-file", str(out / "hub.json")], ready_file=out / "hub.port",
-                                cpus=plan.get("hub"))
-                sup.wait_ready(hub, args.startup_timeout_s)
+                hub = sil.start_hub(port_file=out / "hub.port", stats_file=out / "hub.json", cpus=plan.get("hub"))
+                port = sil.wait_hub(hub, args.startup_timeout_s)
                 if args.rt_priority is not None:  # the hub is on the round trip too
                     from tools.nodeio import set_realtime_priority
 
                     note = set_realtime_priority(args.rt_priority, pid=hub.popen.pid)
                     if progress:
                         progress(f"hub: {note}")
-                port = int((out / "hub.port").read_text().split()[-1].rsplit(":", 1)[-1])
-                bus = ["--hub", f"127.0.0.1:{port}"]
+                bus = hub_bus(port)
             else:
                 bus = user_bus
             lockstep = sc.mode == "lockstep"
-            logger = sup.start("logger", py + ["tools.sil.logger", "--out", str(out / "bus.log"),
-                                               "--stats-file", str(out / "logger.json"), "--nice", "10"]
-                               + (["--lockstep"] if lockstep else []) + bus, ready_text="logger: ready",
-                               relay_prefix="logger: ",
-                               cpus=plan.get("logger"))
-            ecu_cmd = py + ["ecu", "--mode", sc.mode, "--stats-file", str(out / "ecu.json")]
-            if lockstep:
-                # the ECU is stopped on the plant's "finished" line; a plant-loss timeout well
-                # above that stop's delay keeps wall-clock (unreplayable) steps out of bus.log
-                ecu_cmd += ["--peer-timeout-s", repr(LOCKSTEP_ECU_PEER_TIMEOUT_S)]
-            if args.ecu_config:
-                ecu_cmd += ["--config", args.ecu_config]
-            if args.tables:
-                ecu_cmd += ["--tables", args.tables]
-            rt = ["--rt-priority", str(args.rt_priority)] if args.rt_priority is not None else []
-            ecu = sup.start("ecu", ecu_cmd + rt + bus, ready_text="ecu: ready", relay_prefix="ecu: ",
-                            cpus=plan.get("ecu"))
-            sup.wait_ready(logger, args.startup_timeout_s)
-            sup.wait_ready(ecu, args.startup_timeout_s)
-            plant_cmd = py + ["plant", "--seed", str(sc.seed), "--mode", sc.mode, "--duration-s", repr(sc.duration_s),
-                              "--progress", plant_progress_mode,
-                              "--stats-file", str(out / "plant.json"), "--trace-file", str(out / "trace.npz")]
-            if args.scenario:
-                plant_cmd += ["--scenario", args.scenario]
-            if args.lockstep_timeout_s is not None:
-                plant_cmd += ["--lockstep-timeout-s", repr(args.lockstep_timeout_s)]
-            plant = sup.start("plant", plant_cmd + rt + bus, ready_text="plant: ready", relay_prefix="plant: ",
-                              cpus=plan.get("plant"))
-            sup.wait_ready(plant, args.startup_timeout_s)
+            logger = sil.start_logger(log_file=out / "bus.log", stats_file=out / "logger.json", nice=10,
+                                      lockstep=lockstep, bus=bus, relay=True, cpus=plan.get("logger"))
+            # lockstep: the ECU is stopped on the plant's "finished" line; a plant-loss timeout
+            # well above that stop's delay keeps wall-clock (unreplayable) steps out of bus.log
+            ecu = sil.start_ecu(mode=sc.mode, stats_file=out / "ecu.json",
+                                peer_timeout_s=LOCKSTEP_ECU_PEER_TIMEOUT_S if lockstep else None,
+                                config=args.ecu_config, tables=args.tables, rt_priority=args.rt_priority,
+                                bus=bus, relay=True, cpus=plan.get("ecu"))
+            sil.wait_ready(logger, args.startup_timeout_s)
+            sil.wait_ready(ecu, args.startup_timeout_s)
+            plant = sil.start_plant(seed=sc.seed, mode=sc.mode, duration_s=sc.duration_s,
+                                    progress=plant_progress_mode, stats_file=out / "plant.json",
+                                    trace_file=out / "trace.npz", scenario=args.scenario,
+                                    lockstep_timeout_s=args.lockstep_timeout_s, rt_priority=args.rt_priority,
+                                    bus=bus, relay=True, cpus=plan.get("plant"), wait_s=args.startup_timeout_s)
             # the plant says "finished" after its last cycle, before writing its files: stop
             # the ECU then, before it would take the silence for a lost plant
-            interrupted = sup.wait_for(plant, marker="plant: finished", others=(ecu, logger))
-            sup.stop(ecu, timeout_s=10.0)
-            sup.wait_exit(plant, timeout_s=60.0)
-            sup.stop(logger, timeout_s=15.0)
+            interrupted = sil.wait_for(plant, marker="plant: finished", others=(ecu, logger))
+            sil.stop(ecu, timeout_s=10.0)
+            sil.wait_exit(plant, timeout_s=60.0)
+            sil.stop(logger, timeout_s=15.0)
         except KeyboardInterrupt:
             interrupted = True
         finally:
-            interrupted = sup.stop_all() or interrupted
+            interrupted = sil.stop_all() or interrupted
             end_progress()
     wall = time.perf_counter() - t0
-    return _finish(args, sc, out, sup, wall, interrupted)
+    return _finish(args, sc, out, sil, wall, interrupted)
+
+
+def run_captured(argv: list[str], report_file=None) -> tuple[int, str]:
+    """``cdc-sil run ARGV`` inside this process, its printed report captured: (exit code, report).
+
+    For the commands that run a whole SIL run as one step of theirs (``cdc-sil fuzz``, the
+    process faults). With ``report_file`` the report is also written there, even when the
+    run raises.
+    """
+    import contextlib
+    import io
+    from pathlib import Path
+
+    parser = argparse.ArgumentParser(prog="cdc-sil run")
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    buf = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(buf):
+            rc = run(args)
+    finally:
+        if report_file is not None:
+            Path(report_file).write_text(buf.getvalue(), encoding="utf-8")
+    return rc, buf.getvalue()
 
 
 def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:

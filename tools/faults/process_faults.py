@@ -23,13 +23,9 @@ log (CycleEcho of the commands) and the plant's events.
 
 from __future__ import annotations
 
-import argparse
-import contextlib
-import io
 import json
 import os
 import signal
-import sys
 import threading
 import time
 from pathlib import Path
@@ -121,27 +117,12 @@ def plant_detection_deadline_s() -> float:
     return LOST_AFTER_MISSES * LOCKSTEP_TIMEOUT_S + WALL_MARGIN_S
 
 
-def _run_args(out: Path, hub: str | None, duration_s: float) -> argparse.Namespace:
-    from tools.commands import run as run_cmd
+def _run_quietly(out: Path, hub: list[str], duration_s: float) -> tuple[int, str]:
+    """``cdc-sil run`` of these scenarios in this process (short plant timeout, no extras)."""
+    from tools.commands.run import run_captured
 
-    p = argparse.ArgumentParser()
-    run_cmd.add_arguments(p)
-    argv = ["--out", str(out), "--duration-s", repr(duration_s), "--no-passive", "--no-plots", "--quiet",
-            "--lockstep-timeout-s", repr(LOCKSTEP_TIMEOUT_S)]
-    return p.parse_args(argv + (["--hub", hub] if hub else []))
-
-
-def _run_quietly(args) -> tuple[int | None, str]:
-    from tools.commands import run as run_cmd
-
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        rc = run_cmd.run(args)
-    return rc, buf.getvalue()
-
-
-def _py() -> list[str]:
-    return [sys.executable, "-P", "-m"]
+    return run_captured(["--out", str(out), "--duration-s", repr(duration_s), "--no-passive", "--no-plots",
+                         "--quiet", "--lockstep-timeout-s", repr(LOCKSTEP_TIMEOUT_S), *hub])
 
 
 # ----------------------------------------------------------------------------- scenarios
@@ -149,14 +130,14 @@ def ecu_kill_restart(out: Path, *, duration_s: float = 9.0, kill_after_s: float 
                      progress=None) -> dict:
     """SIGKILL the ECU of a ``cdc-sil run`` mid-run, start a new one on its hub (see module doc)."""
     from plant.scenario import load_default_scenario
-    from tools.sil.processes import Supervisor
+    from tools.sil.launcher import SilLauncher, hub_bus, read_hub_port
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     settings = load_default_scenario().plant
     t: dict[str, float] = {}
     err: list[str] = []
-    sup = Supervisor(out / "logs-fault", progress=progress)
+    sil = SilLauncher(out / "logs-fault", progress=progress)
 
     def watcher() -> None:
         try:
@@ -166,11 +147,8 @@ def ecu_kill_restart(out: Path, *, duration_s: float = 9.0, kill_after_s: float 
             os.kill(ecu[0], signal.SIGKILL)
             t["kill"] = time.monotonic()
             time.sleep(down_s)
-            port = (out / "hub.port").read_text().split()[-1].rsplit(":", 1)[-1]
-            c = sup.start("ecu2", _py() + ["ecu", "--mode", "lockstep", "--hub", f"127.0.0.1:{port}",
-                                           "--stats-file", str(out / "ecu2.json"), "--peer-timeout-s", "3.0"],
-                          ready_text="ecu: ready")
-            sup.wait_ready(c, 60)
+            sil.start_ecu("ecu2", mode="lockstep", bus=hub_bus(read_hub_port(out / "hub.port")),
+                          stats_file=out / "ecu2.json", peer_timeout_s=3.0, wait_s=60)
             t["ecu2_ready"] = time.monotonic()
         except Exception as exc:  # noqa: BLE001 - reported in the result
             err.append(f"{type(exc).__name__}: {exc}")
@@ -180,10 +158,10 @@ def ecu_kill_restart(out: Path, *, duration_s: float = 9.0, kill_after_s: float 
     (out / "hub.port").unlink(missing_ok=True)
     run_over = threading.Event()
     th = threading.Thread(target=watcher, daemon=True)
-    with sup:
+    with sil:
         th.start()
         try:
-            rc, report = _run_quietly(_run_args(out, None, duration_s))
+            rc, report = _run_quietly(out, [], duration_s)
         finally:
             run_over.set()
             th.join(10)
@@ -226,43 +204,35 @@ def plant_kill(out: Path, *, peer_timeout_s: float = 0.5, kill_after_s: float = 
     import dbc
     from ecu.config import EcuConfig
     from tools.faults.fuzz_report import deadlines_s
-    from tools.sil.processes import Supervisor
+    from tools.sil.launcher import SilLauncher, hub_bus
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("bus.log", "ecu.json", "logger.json", "plant1.json", "plant2.json", "hub.port"):
         (out / stale).unlink(missing_ok=True)
     cfg, dl = EcuConfig(), deadlines_s(EcuConfig())
-    py = _py()
     err: list[str] = []
-    with Supervisor(out / "logs", progress=progress) as sup:
+    with SilLauncher(out / "logs", progress=progress) as sil:
         try:
-            hub = sup.start("hub", py + ["tools.hub", "--port", "0", "--port-file", str(out / "hub.port")],
-                            ready_file=out / "hub.port")
-            sup.wait_ready(hub, 30)
-            port = int((out / "hub.port").read_text().split()[-1].rsplit(":", 1)[-1])
-            bus = ["--hub", f"127.0.0.1:{port}"]
-            logger = sup.start("logger", py + ["tools.sil.logger", "--out", str(out / "bus.log"), "--lockstep",
-                                               "--stats-file", str(out / "logger.json"), *bus],
-                               ready_text="logger: ready")
-            ecu = sup.start("ecu", py + ["ecu", "--mode", "lockstep", "--stats-file", str(out / "ecu.json"),
-                                         "--peer-timeout-s", repr(peer_timeout_s), *bus], ready_text="ecu: ready")
-            sup.wait_ready(logger, 60)
+            hub = sil.start_hub(port_file=out / "hub.port")
+            bus = hub_bus(sil.wait_hub(hub, 30))
+            logger = sil.start_logger(log_file=out / "bus.log", lockstep=True, stats_file=out / "logger.json",
+                                      bus=bus)
+            ecu = sil.start_ecu(mode="lockstep", stats_file=out / "ecu.json", peer_timeout_s=peer_timeout_s,
+                                bus=bus)
+            sil.wait_ready(logger, 60)
             t_ecu = wait_text(out / "logs" / "ecu.stderr", "ecu: ready", 60)
-            p1 = sup.start("plant1", py + ["plant", "--duration-s", "30", "--stats-file", str(out / "plant1.json"),
-                                           *bus], ready_text="plant: ready")
-            sup.wait_ready(p1, 60)
+            p1 = sil.start_plant("plant1", duration_s=30.0, stats_file=out / "plant1.json", bus=bus, wait_s=60)
             time.sleep(kill_after_s)
             p1.signal_group(signal.SIGKILL)
             p1.popen.wait(5)
             t_kill = time.monotonic()
             time.sleep(peer_timeout_s + down_s)
-            p2 = sup.start("plant2", py + ["plant", "--duration-s", "1.5", "--stats-file", str(out / "plant2.json"),
-                                           *bus], ready_text="plant: ready")
-            sup.wait_exit(p2, 60)
+            p2 = sil.start_plant("plant2", duration_s=1.5, stats_file=out / "plant2.json", bus=bus)
+            sil.wait_exit(p2, 60)
             time.sleep(0.3)
-            sup.stop(ecu, timeout_s=10)
-            sup.stop(logger, timeout_s=15)
+            sil.stop(ecu, timeout_s=10)
+            sil.stop(logger, timeout_s=15)
         except Exception as exc:  # noqa: BLE001 - reported in the result
             err.append(f"{type(exc).__name__}: {exc}")
             t_ecu = t_kill = None
@@ -303,41 +273,38 @@ def hub_stop(out: Path, *, duration_s: float = 8.0, stop_after_s: float = 0.8, d
              progress=None) -> dict:
     """Stop the hub of a ``cdc-sil run`` mid-run and start it again on its port (see module doc)."""
     from plant.scenario import load_default_scenario
-    from tools.sil.processes import Supervisor
+    from tools.sil.launcher import SilLauncher, hub_bus
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     settings = load_default_scenario().plant
     port = free_port()
-    py = _py()
     t: dict[str, float] = {}
     err: list[str] = []
-    sup = Supervisor(out / "logs-hub", progress=progress)
-    hub_cmd = py + ["tools.hub", "--port", str(port)]
+    sil = SilLauncher(out / "logs-hub", progress=progress)
 
     def watcher(first) -> None:
         try:
             wait_text(out / "logs" / "plant.stderr", "plant: ready")
             time.sleep(stop_after_s)
-            sup.stop(first, timeout_s=5)
+            sil.stop(first, timeout_s=5)
             t["stop"] = time.monotonic()
             time.sleep(down_s)
-            h2 = sup.start("hub2", hub_cmd, ready_text="")
+            sil.start_hub("hub2", port=port)  # stopped with the launcher
             t["restart"] = time.monotonic()
-            del h2  # stopped with the supervisor
         except Exception as exc:  # noqa: BLE001 - reported in the result
             err.append(f"{type(exc).__name__}: {exc}")
         finally:
             run_over.wait()  # see _KEEP_THREAD
 
-    with sup:
-        h1 = sup.start("hub1", hub_cmd)
-        _wait_port(port)
+    with sil:
+        h1 = sil.start_hub("hub1", port=port)
+        sil.wait_hub(h1, 20.0)
         run_over = threading.Event()
         th = threading.Thread(target=watcher, args=(h1,), daemon=True)
         th.start()
         try:
-            rc, report = _run_quietly(_run_args(out, f"127.0.0.1:{port}", duration_s))
+            rc, report = _run_quietly(out, hub_bus(port), duration_s)
         finally:
             run_over.set()
             th.join(10)
@@ -371,18 +338,6 @@ def hub_stop(out: Path, *, duration_s: float = 8.0, stop_after_s: float = 0.8, d
                      and (res["frames_logged"] or 0) >= sent - 10
                      and not res["leftover_processes"])
     return res
-
-
-def _wait_port(port: int, timeout_s: float = 20.0) -> None:
-    import socket
-
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
-                return
-        except OSError:
-            time.sleep(0.05)
 
 
 SCENARIOS = {"ecu_kill": ecu_kill_restart, "plant_kill": plant_kill, "hub_stop": hub_stop}
