@@ -41,12 +41,11 @@ class LogTimeline:
 
 
 def read_timeline(log_path: str | Path) -> LogTimeline:
-    """Parse a run's log with ``can.LogReader`` (every line must parse)."""
-    import can
-
+    """Read a run's log (:func:`tools.logs.reader.read_log_frames`: every line must parse)."""
     import dbc
     from dbc.codec import RawCodec
     from dbc.e2e import DATA_IDS, check_crc
+    from tools.logs.reader import read_log_frames
     from tools.nodeio import id_names
 
     codec = RawCodec()
@@ -59,16 +58,16 @@ def read_timeline(log_path: str | Path) -> LogTimeline:
     fc_names = [n for n in fc.signal_names if not n.startswith("E2E")]
     tl = LogTimeline()
     cycles, last = -1, None
-    for msg in can.LogReader(str(log_path)):
+    for f in read_log_frames(log_path):
         tl.lines += 1
-        cid = msg.arbitration_id
-        if msg.is_error_frame:
+        if f.is_error_frame:
             tl.error_frames += 1
-        key = names.get(cid, f"0x{cid:03X}") if not msg.is_extended_id else f"0x{cid:03X}"
+        cid = 0 if f.is_error_frame else f.can_id  # an error frame has no ID of its own
+        key = names.get(cid, f"0x{cid:03X}") if not f.is_extended_id else f"0x{cid:03X}"
         tl.frames_by_id[key] = tl.frames_by_id.get(key, 0) + 1
-        if msg.is_extended_id or msg.is_error_frame:
+        if f.is_extended_id or f.is_error_frame:
             continue
-        data = bytes(msg.data)
+        data = f.data
         if cid == axle.frame_id and len(data) == axle.length and check_crc(DATA_IDS[axle.name], data):
             ctr = axle.decode_raw(data)[i_ctr]
             if last is None:
@@ -109,8 +108,8 @@ def app_count_times(log_path: str | Path) -> list[tuple[float, dict[str, int]]]:
     from ecu.config import EcuConfig
     from ecu.drive import LockstepDriver
     from ecu.transfer_tables import load_transfer_tables
-    from tools.logs.replay import read_log_frames
     import dbc
+    from tools.logs.reader import read_log_frames
 
     app = EcuApp(EcuConfig(), load_transfer_tables())
     drv = LockstepDriver(app)

@@ -84,20 +84,21 @@ def _json(path: Path) -> dict:
 
 def _log_sequence(log: Path) -> list[tuple]:
     """The log in order, reduced to ('axle', CycleCounter) and ('cmd', CmdStatus, CycleEcho, i_f, i_r)."""
-    import can
-
     import dbc
     from dbc.codec import RawCodec
     from dbc.e2e import DATA_IDS, check_crc
+    from tools.logs.reader import read_log_frames
 
     codec = RawCodec()
     axle, cmd = codec[dbc.MSG_ACCEL_AXLE], codec[dbc.MSG_DAMPER_CMD]
     seq = []
-    for m in can.LogReader(str(log)):
-        d = bytes(m.data)
-        if m.arbitration_id == axle.frame_id and len(d) == axle.length and check_crc(DATA_IDS[axle.name], d):
+    for f in read_log_frames(log):
+        d = f.data
+        if f.is_extended_id or f.is_error_frame:
+            continue
+        if f.can_id == axle.frame_id and len(d) == axle.length and check_crc(DATA_IDS[axle.name], d):
             seq.append(("axle", axle.decode_raw(d)[2]))
-        elif m.arbitration_id == cmd.frame_id and len(d) == cmd.length:
+        elif f.can_id == cmd.frame_id and len(d) == cmd.length:
             v = cmd.decode_raw(d)
             seq.append(("cmd", v[2], v[3], v[4], v[5]))
     return seq

@@ -8,6 +8,13 @@ import numpy as np
 
 #: frame kinds of :attr:`FrameBlock.kind`
 CLASSIC, REMOTE, FD, ERROR = 0, 1, 2, 3
+#: keys of frames: the CAN ID with bit 31 set for a 29-bit ID (the ID itself is below 2**29)
+EXTENDED_KEY_BIT = 1 << 31
+
+
+def frame_key(can_id: int, is_extended: bool) -> int:
+    """Key of a frame ID: the ID, with bit 31 set for an extended (29-bit) ID."""
+    return int(can_id) | (EXTENDED_KEY_BIT if is_extended else 0)
 
 
 @dataclass
@@ -19,7 +26,7 @@ class FrameBlock:
     ts_text : ndarray of uint8, shape (n, width)
         Timestamp text in seconds as the CSV prints it, padded with zero bytes.
     key : ndarray of int64
-        Frame key (:func:`tools.logs.decode.signals.frame_key`).
+        Frame key (:func:`frame_key`).
     dlc : ndarray of int16
         Payload length in bytes.
     payload : ndarray of uint64
@@ -30,6 +37,8 @@ class FrameBlock:
         The first malformed lines of the chunk: 1-based line number and text.
     n_malformed : int
         Malformed lines in the chunk (blank lines are not counted).
+    first_malformed_row : int or None
+        Rows of the block that come before its first malformed line (None: none is).
     """
 
     ts_text: np.ndarray
@@ -39,6 +48,7 @@ class FrameBlock:
     kind: np.ndarray
     malformed: list[tuple[int, str]] = field(default_factory=list)
     n_malformed: int = 0
+    first_malformed_row: int | None = None
 
     def __len__(self) -> int:
         return int(self.key.shape[0])

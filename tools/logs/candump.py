@@ -1,4 +1,4 @@
-"""Vectorised reader of candump ``-L`` logs (python-can's ``.log`` format).
+"""The one reader of candump ``-L`` logs (python-can's ``.log`` format), vectorised.
 
 Lines look like ``(1700000000.123456) vcan0 110#0011223344556677 R``: the trailing direction
 (``R``/``T``, candump ``-L -x`` and python-can) is optional. A chunk of the file is parsed as
@@ -6,7 +6,8 @@ a whole: the positions of newlines, ``#``, spaces and ``)`` are found with numpy
 timestamp, ID and data of every line are gathered from fixed-size windows around them. Lines
 that do not fit that fast path (remote frames ``123#R``, CAN FD ``123##1...``, odd spacing)
 go through a per-line regular expression; lines that fit neither are malformed and reported
-with their line number.
+with their line number. :mod:`tools.logs.reader` turns the blocks into frames for replay
+and the checks; ``cdc-sil decode`` formats the blocks directly.
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ MAX_TS_CHARS = 32
 _NL, _CR, _SP, _HASH = 10, 13, 32, 35
 _LPAREN, _RPAREN, _DOT = 40, 41, 46
 _R, _T = ord("R"), ord("T")
-_CAN_ERR_FLAG = 0x20000000
+#: the error-frame flag of a 29-bit candump ID (Linux can.h CAN_ERR_FLAG)
+CAN_ERR_FLAG = 0x20000000
 
 _HEXVAL = np.full(256, 255, dtype=np.uint8)
 for _i, _c in enumerate(b"0123456789"):
@@ -192,7 +194,7 @@ def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
 
     ext = id_len > 3
     key = can_id | (ext.astype(np.int64) << 31)
-    kind = np.where(ext & ((can_id & _CAN_ERR_FLAG) != 0), ERROR, CLASSIC).astype(np.uint8)
+    kind = np.where(ext & ((can_id & CAN_ERR_FLAG) != 0), ERROR, CLASSIC).astype(np.uint8)
     ts_len = rp - 1
     widths = ts_len[ok]
     ts_width = int(widths.max()) if widths.size else 17
@@ -205,6 +207,7 @@ def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
     keep = ok.copy()
     malformed: list[tuple[int, str]] = []
     n_malformed = 0
+    first_malformed_row = None
     slow = np.flatnonzero(~ok)
     if slow.size:
         raw = pb.tobytes() if slow.size > 64 else None
@@ -214,6 +217,8 @@ def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
             parsed = _parse_line_slow(line)
             if parsed is None:
                 if line.strip():
+                    if first_malformed_row is None:  # rows before it are final: slow lines go in order
+                        first_malformed_row = int(np.count_nonzero(keep[:i]))
                     n_malformed += 1
                     if len(malformed) < MAX_MALFORMED_KEPT:
                         malformed.append((first_line + int(i), line.decode("ascii", "replace")))
@@ -230,7 +235,8 @@ def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
     if not keep.all():
         ts_text, key, dlc, payload, kind = (a[keep] for a in (ts_text, key, dlc, payload, kind))
     block = FrameBlock(ts_text=ts_text, key=key, dlc=dlc, payload=payload, kind=kind,
-                       malformed=malformed, n_malformed=n_malformed)
+                       malformed=malformed, n_malformed=n_malformed,
+                       first_malformed_row=first_malformed_row)
     return block, n
 
 
@@ -257,13 +263,13 @@ def _parse_line_slow(line: bytes):
     if not _HEX_RE.match(data) or len(data) > 16:
         return None
     payload = int.from_bytes(bytes.fromhex(data.decode()).ljust(8, b"\0"), "little")
-    kind = ERROR if ext and can_id & _CAN_ERR_FLAG else CLASSIC
+    kind = ERROR if ext and can_id & CAN_ERR_FLAG else CLASSIC
     return ts, key, len(data) // 2, payload, kind
 
 
 def open_log(path: Path) -> BinaryIO:
     """Open a ``.log`` (or ``.log.gz``) file for binary reading."""
-    if path.suffix == ".gz":
+    if path.suffix.lower() == ".gz":
         return gzip.open(path, "rb")
     return open(path, "rb")
 

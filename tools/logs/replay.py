@@ -1,9 +1,10 @@
 """The ECU app over a recorded CAN log: frames in log order, decisions and a comparison out.
 
-``replay_log(path, app)`` reads the log (``.log``/``.log.gz`` candump -L with a strict line
-parser that names a bad line, every other suffix through python-can's ``can.LogReader``), hands every
-frame the ECU would have received to :class:`ecu.drive.LockstepDriver` (the node's lockstep
-rule: one app step per valid PLANT_AccelAxle, time from its cycle counter) and
+``replay_log(path, app)`` reads the log (:func:`tools.logs.reader.read_log_frames`: strict,
+a bad line is named; ``.log``/``.log.gz`` through the candump -L reader, every other suffix
+through python-can's ``can.LogReader``), hands every frame the ECU would have received to
+:class:`ecu.drive.LockstepDriver` (the node's lockstep rule: one app step per valid
+PLANT_AccelAxle, time from its cycle counter) and
 
 - writes one decision row per ECU_DamperCmd and per ECU_Status the app produces
   (:data:`DECISION_COLUMNS`, raw DBC integers, Q format in the column name);
@@ -20,9 +21,10 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Callable, Iterator
+from typing import IO, Callable
 
 from dbc.frame import Frame
+from tools.logs.reader import LogReadError, read_log_frames
 
 #: columns of the decisions CSV (empty cells where a field does not belong to the row's frame)
 DECISION_COLUMNS = (
@@ -36,7 +38,7 @@ _CLASS_NAMES = "ABCDEFGH"
 PROGRESS_EVERY = 200_000
 
 
-class ReplayError(ValueError):
+class ReplayError(LogReadError):
     """The log cannot be replayed (unreadable, malformed line, unsupported frames)."""
 
 
@@ -93,115 +95,6 @@ class ReplayResult:
                 "first_mismatch": self.first_mismatch.describe() if self.first_mismatch else None,
                 "skipped": dict(self.skipped), "decisions": self.decisions, "sim_time_s": self.sim_time_s,
                 "wall_s": round(self.wall_s, 4), "frames_per_s": round(self.frames_per_s)}
-
-
-# ---------------------------------------------------------------------------------- reading
-def _is_candump(path: Path) -> bool:
-    suffixes = [s.lower() for s in path.suffixes]
-    if suffixes and suffixes[-1] == ".gz":
-        suffixes = suffixes[:-1]
-    return bool(suffixes) and suffixes[-1] == ".log"
-
-
-def _candump_frames(path: Path, skipped: dict[str, int]) -> Iterator[Frame]:
-    """Frames of a candump -L log (python-can's ``.log``: ``(SECONDS) CHANNEL ID#DATA [R|T]``).
-
-    A line-by-line parser (~1-2 us a line) that stops at the first line that is not a frame
-    line, naming it; blank lines are skipped. Error frames (29-bit ID with CAN_ERR_FLAG) and
-    remote frames (``ID#R``) are kept, CAN FD frames (``ID##F...``) skipped and counted.
-    """
-    import gzip
-
-    opener = gzip.open if path.suffix.lower() == ".gz" else open
-    err_flag = 0x20000000
-    n = 0
-    line_no = 0
-    try:
-        with opener(path, "rb") as fh:
-            for line_no, line in enumerate(fh, 1):
-                parts = line.split()
-                if not parts:
-                    continue
-                try:
-                    if len(parts) not in (3, 4) or parts[0][:1] != b"(" or parts[0][-1:] != b")" \
-                            or (len(parts) == 4 and parts[3] not in (b"R", b"T")):
-                        raise ValueError
-                    float(parts[0][1:-1])
-                    ident, sep, data = parts[2].partition(b"#")
-                    if not sep or not 1 <= len(ident) <= 8:
-                        raise ValueError
-                    can_id = int(ident, 16)
-                    ext = len(ident) > 3
-                    if data[:1] == b"#":
-                        skipped["fd"] = skipped.get("fd", 0) + 1
-                        continue
-                    if data[:1] == b"R":
-                        if data[1:] and not data[1:].isdigit():
-                            raise ValueError
-                        frame = Frame(can_id, b"", ext)  # the node gives remote frames no data
-                    else:
-                        payload = bytes.fromhex(data.decode("ascii"))
-                        if len(payload) > 8 or len(data) != 2 * len(payload):
-                            raise ValueError
-                        if ext and can_id & err_flag:
-                            frame = Frame(can_id & ~err_flag, b"", True, True)
-                        else:
-                            frame = Frame(can_id, payload, ext)
-                except (ValueError, UnicodeDecodeError):
-                    shown = line.decode("utf-8", "replace").strip()
-                    raise ReplayError(f"{path}:{line_no}: not a candump -L frame line: {shown[:80]!r}") from None
-                n += 1
-                yield frame
-    except (OSError, EOFError) as exc:  # unreadable, or a truncated .gz
-        raise ReplayError(f"{path}: cannot be read after line {line_no}: "
-                          f"{getattr(exc, 'strerror', None) or exc}") from None
-
-
-def _logreader_frames(path: Path, skipped: dict[str, int]) -> Iterator[Frame]:
-    import can
-
-    try:
-        reader = can.LogReader(str(path))
-    except ValueError as exc:
-        raise ReplayError(f"{path}: {exc}") from None
-    except Exception as exc:  # python-can readers raise a variety of errors on bad files
-        raise ReplayError(f"{path}: cannot be read: {type(exc).__name__}: {exc}") from None
-    # python-can reads a cut BLF up to its last whole container without a word; the header
-    # holds the size the writer closed the file with
-    announced = getattr(reader, "file_size", None)
-    if isinstance(announced, int) and announced > 0 and path.stat().st_size < announced:
-        reader.stop()
-        raise ReplayError(f"{path}: truncated: the BLF header announces {announced} bytes, "
-                          f"the file has {path.stat().st_size}")
-    n = 0
-    try:
-        with reader:
-            for msg in reader:
-                n += 1
-                if msg.is_fd:
-                    skipped["fd"] = skipped.get("fd", 0) + 1
-                    continue
-                data = b"" if msg.is_remote_frame else bytes(msg.data)
-                yield Frame(msg.arbitration_id, data, bool(msg.is_extended_id), bool(msg.is_error_frame))
-    except ReplayError:
-        raise
-    except Exception as exc:
-        raise ReplayError(f"{path}: cannot be read after {n} frames: {type(exc).__name__}: {exc}") from None
-    if n == 0:
-        raise ReplayError(f"{path}: no frames (empty or unreadable log)")
-
-
-def read_log_frames(path: str | Path, skipped: dict[str, int] | None = None) -> Iterator[Frame]:
-    """Frames of a log in log order; :class:`ReplayError` on any unreadable part."""
-    from tools.logs.paths import check_log_path
-
-    path = check_log_path(path, ReplayError)
-    skipped = {} if skipped is None else skipped
-    if path.stat().st_size == 0:
-        return iter(())  # an empty log is valid input: no frames (as cdc-sil decode reads it)
-    if _is_candump(path):
-        return _candump_frames(path, skipped)
-    return _logreader_frames(path, skipped)
 
 
 # ---------------------------------------------------------------------------------- decisions
@@ -312,7 +205,7 @@ def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compa
     t0 = time.perf_counter()
     push = driver.push
     n = 0
-    for f in read_log_frames(path, res.skipped):
+    for f in read_log_frames(path, res.skipped, error=ReplayError):
         n += 1
         if not f.is_extended_id and f.can_id in ecu_ids and not f.is_error_frame:
             res.ecu_frames_logged += 1

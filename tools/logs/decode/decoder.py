@@ -18,20 +18,15 @@ from typing import BinaryIO, Callable, Iterator
 
 import numpy as np
 
-from tools.logs.paths import check_log_path
+from tools.logs.blocks import ERROR, EXTENDED_KEY_BIT, FD, REMOTE, FrameBlock, frame_key
 from tools.logs.candump import (CHUNK_BYTES, iter_blocks, iter_text_chunks, open_log,
-                                     parse_chunk)
+                                parse_chunk)
 from tools.logs.decode.csvout import CsvEncoder
-from tools.logs.blocks import ERROR, FD, REMOTE, FrameBlock
-from tools.logs.decode.signals import EXTENDED_KEY_BIT, compile_database, frame_key
+from tools.logs.decode.signals import compile_database
+from tools.logs.paths import check_log_path
+from tools.logs.reader import LogReadError, is_candump, logreader_messages
 
-#: suffixes read by the vectorised candump -L reader; others go through can.LogReader
-CANDUMP_SUFFIXES = (".log",)
 _KIND_NAMES = {REMOTE: "remote frames", FD: "CAN FD frames", ERROR: "error frames"}
-
-
-class LogReadError(ValueError):
-    """The log cannot be read (missing, unsupported format, no frame line at all)."""
 
 
 @dataclass
@@ -108,17 +103,8 @@ def _key_text(key: int) -> str:
 
 def _logreader_blocks(path: Path, chunk_frames: int = 200_000) -> Iterator[tuple[FrameBlock, int]]:
     """Blocks from python-can's LogReader (asc, blf, trc, csv, mf4, ...): the slower path."""
-    import can
-
     from tools.logs.blocks import CLASSIC
     from tools.logs.decode.textfmt import write_fixed
-
-    try:
-        reader = can.LogReader(str(path))
-    except ValueError as exc:
-        raise LogReadError(f"{path}: {exc}") from exc
-    except Exception as exc:  # python-can readers raise a variety of parse errors
-        raise LogReadError(f"{path}: cannot be read: {exc}") from exc
 
     def flush(ts, keys, dlcs, payloads, kinds):
         us = np.rint(np.asarray(ts, dtype=np.float64) * 1e6).astype(np.int64)
@@ -133,32 +119,19 @@ def _logreader_blocks(path: Path, chunk_frames: int = 200_000) -> Iterator[tuple
         return block
 
     ts, keys, dlcs, payloads, kinds = [], [], [], [], []
-    try:
-        with reader:
-            for msg in reader:
-                ts.append(msg.timestamp)
-                keys.append(frame_key(msg.arbitration_id, msg.is_extended_id))
-                data = bytes(msg.data)
-                dlcs.append(len(data) if not msg.is_remote_frame else msg.dlc)
-                payloads.append(data[:8].ljust(8, b"\0"))
-                kinds.append(REMOTE if msg.is_remote_frame else FD if msg.is_fd
-                             else ERROR if msg.is_error_frame else CLASSIC)
-                if len(keys) >= chunk_frames:
-                    yield flush(ts, keys, dlcs, payloads, kinds), 0
-                    ts, keys, dlcs, payloads, kinds = [], [], [], [], []
-    except (OSError, ValueError) as exc:
-        raise LogReadError(f"{path}: cannot be read: {exc}") from exc
-    except Exception as exc:
-        raise LogReadError(f"{path}: cannot be read: {type(exc).__name__}: {exc}") from exc
+    for msg in logreader_messages(path, LogReadError):
+        ts.append(msg.timestamp)
+        keys.append(frame_key(msg.arbitration_id, msg.is_extended_id))
+        data = bytes(msg.data)
+        dlcs.append(len(data) if not msg.is_remote_frame else msg.dlc)
+        payloads.append(data[:8].ljust(8, b"\0"))
+        kinds.append(REMOTE if msg.is_remote_frame else FD if msg.is_fd
+                     else ERROR if msg.is_error_frame else CLASSIC)
+        if len(keys) >= chunk_frames:
+            yield flush(ts, keys, dlcs, payloads, kinds), 0
+            ts, keys, dlcs, payloads, kinds = [], [], [], [], []
     if keys:
         yield flush(ts, keys, dlcs, payloads, kinds), 0
-
-
-def _is_candump(path: Path) -> bool:
-    suffixes = [s.lower() for s in path.suffixes]
-    if suffixes and suffixes[-1] == ".gz":
-        suffixes = suffixes[:-1]
-    return bool(suffixes) and suffixes[-1] in CANDUMP_SUFFIXES
 
 
 def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
@@ -219,8 +192,8 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
     sink = open(out, "wb") if own else out
     try:
         sink.write(encoder.header())
-        parallel = jobs > 1 and not fill and _is_candump(path)
-        stream = open_log(path) if _is_candump(path) and total else None
+        parallel = jobs > 1 and not fill and is_candump(path)
+        stream = open_log(path) if is_candump(path) and total else None
         try:
             if not total:
                 pass  # an empty file is an empty log in any format (python-can's BLF reader fails on it)

@@ -21,16 +21,10 @@ from fractions import Fraction
 
 import numpy as np
 
-#: keys of frames: the CAN ID with bit 31 set for a 29-bit ID (the ID itself is below 2**29)
-EXTENDED_KEY_BIT = 1 << 31
+from tools.logs.blocks import frame_key
 
 #: largest number of fractional digits tried for an exact decimal rendering
 MAX_FRACTION_DIGITS = 12
-
-
-def frame_key(can_id: int, is_extended: bool) -> int:
-    """Key of a frame ID: the ID, with bit 31 set for an extended (29-bit) ID."""
-    return int(can_id) | (EXTENDED_KEY_BIT if is_extended else 0)
 
 
 @dataclass(frozen=True)
