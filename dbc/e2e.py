@@ -62,6 +62,7 @@ except ImportError as exc:  # e.g. a directory named "e2e" (tests/e2e with an __
 
 from dbc import FRAME_IDS
 from dbc.errors import CodecError, DbcError
+from dbc.validate import require
 
 __all__ = [
     "DATA_IDS", "COUNTER_MAX", "E2EStatus", "E2EState", "E2EResult", "E2EConfig", "E2EReceiver",
@@ -208,18 +209,18 @@ class E2EConfig:
     max_error_invalid: int = 0
 
     def __post_init__(self) -> None:
-        if not 1 <= self.max_delta_counter <= COUNTER_MAX:
-            raise CodecError(f"max_delta_counter must be 1..{COUNTER_MAX}, got {self.max_delta_counter}")
-        if not 1 <= self.window_size <= 64:
-            raise CodecError(f"window_size must be 1..64, got {self.window_size}")
+        require(1 <= self.max_delta_counter <= COUNTER_MAX, "max_delta_counter", f"1..{COUNTER_MAX}",
+                self.max_delta_counter, CodecError)
+        require(1 <= self.window_size <= 64, "window_size", "1..64", self.window_size, CodecError)
         for name in ("min_ok_init", "max_error_init", "min_ok_valid", "max_error_valid",
                      "min_ok_invalid", "max_error_invalid"):
             value = getattr(self, name)
-            if not 0 <= value <= self.window_size:
-                raise CodecError(f"{name} must be 0..window_size ({self.window_size}), got {value}")
+            require(0 <= value <= self.window_size, name, f"0..window_size ({self.window_size})", value,
+                    CodecError)
         for state in ("init", "valid", "invalid"):
-            if getattr(self, f"min_ok_{state}") < 1:
-                raise CodecError(f"min_ok_{state} must be >= 1 (0 would accept no data as valid)")
+            name = f"min_ok_{state}"
+            require(getattr(self, name) >= 1, name, ">= 1 (0 would accept no data as valid)",
+                    getattr(self, name), CodecError)
 
 
 class E2EReceiver:

@@ -11,13 +11,12 @@ default; unknown keys are rejected with a :class:`ecu.errors.ConfigError` naming
 from __future__ import annotations
 
 import dataclasses
-import math
-import numbers
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from dbc.validate import integer, real, require
 from ecu.errors import ConfigError
 
 #: ISO 8608 road levels A..H are 0..7 on the bus; 15 is "unknown" (ECU_Status.RoadLevel).
@@ -29,24 +28,8 @@ CAN_MAX_CURRENT_MA = 2500
 SENSOR_CODES = {"axle": 0, "body": 1, "fused": 2}
 
 
-def _real(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
-    out = float(value)
-    if not math.isfinite(out):
-        raise ConfigError(f"{name} must be finite, got {out!r}")
-    return out
-
-
-def _int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ConfigError(f"{name} must be an integer, got {value!r} ({type(value).__name__})")
-    return int(value)
-
-
 def _need(cond: bool, name: str, what: str, value: Any) -> None:
-    if not cond:
-        raise ConfigError(f"{name} must be {what}, got {value!r}")
+    require(cond, name, what, value, ConfigError)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -164,9 +147,9 @@ class EcuConfig:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if f.type in ("float", float):
-                set_(f.name, _real(f.name, v))
+                set_(f.name, real(f.name, v, ConfigError))
             elif f.type in ("int", int):
-                set_(f.name, _int(f.name, v))
+                set_(f.name, integer(f.name, v, ConfigError))
         _need(isinstance(self.hold_beta_on_unknown, bool), "hold_beta_on_unknown", "a bool",
               self.hold_beta_on_unknown)
         _need(isinstance(self.classifier_sensor, str) and self.classifier_sensor in SENSOR_CODES,
@@ -174,7 +157,7 @@ class EcuConfig:
         betas = self.beta_by_level
         _need(isinstance(betas, (tuple, list)) and len(betas) == N_LEVELS, "beta_by_level",
               f"a sequence of {N_LEVELS} numbers (levels A..H)", betas)
-        betas = tuple(_real(f"beta_by_level[{k}]", b) for k, b in enumerate(betas))
+        betas = tuple(real(f"beta_by_level[{k}]", b, ConfigError) for k, b in enumerate(betas))
         for k, b in enumerate(betas):
             _need(0.0 <= b <= 1.0, f"beta_by_level[{k}]", "in [0, 1]", b)
         set_("beta_by_level", betas)

@@ -10,39 +10,21 @@ Keys left out keep their nominal value, so a variant file lists only what it cha
 from __future__ import annotations
 
 import dataclasses
-import math
-import numbers
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
+from dbc.validate import coerce_reals, real, reject_unknown, require, table
 from plant.errors import ParameterError
 
 #: Highest current the CAN matrix can command (ECU_DamperCmd, uint12 mA, 0..2500).
 CAN_MAX_CURRENT_A = 2.5
 
 
-def _check_real(owner: str, name: str, value: Any) -> float:
-    """Return ``value`` as a float or raise ParameterError naming ``owner.name``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ParameterError(f"{name} must be a real number, got {value!r} ({type(value).__name__}) in {owner}")
-    out = float(value)
-    if not math.isfinite(out):
-        raise ParameterError(f"{name} must be finite, got {out!r} in {owner}")
-    return out
-
-
 def _require(cond: bool, name: str, what: str, value: float, owner: str) -> None:
-    if not cond:
-        raise ParameterError(f"{name} must be {what}, got {value!r} in {owner}")
-
-
-def _coerce_floats(obj: Any, names: tuple[str, ...]) -> None:
-    owner = type(obj).__name__
-    for name in names:
-        object.__setattr__(obj, name, _check_real(owner, name, getattr(obj, name)))
+    require(cond, name, what, value, ParameterError, where=f" in {owner}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -82,9 +64,8 @@ class DamperParams:
     i_max_a: float = 1.6
 
     def __post_init__(self) -> None:
-        names = tuple(f.name for f in dataclasses.fields(self))
-        _coerce_floats(self, names)
         own = "DamperParams"
+        coerce_reals(self, (f.name for f in dataclasses.fields(self)), ParameterError, where=f" in {own}")
         for name in ("b0p", "v0p_mps", "b0m", "v0m_mps"):
             _require(getattr(self, name) > 0.0, name, "> 0", getattr(self, name), own)
         # The inverse map divides by the slopes, so a flat map has no inverse.
@@ -154,9 +135,9 @@ class VehicleParams:
     g_mps2: float = 9.81
 
     def __post_init__(self) -> None:
-        names = tuple(f.name for f in dataclasses.fields(self) if f.name not in ("damper", "unilateral_tyre"))
-        _coerce_floats(self, names)
         own = "VehicleParams"
+        coerce_reals(self, (f.name for f in dataclasses.fields(self) if f.name not in ("damper", "unilateral_tyre")),
+                     ParameterError, where=f" in {own}")
         for name in ("m3_kg", "m1_kg", "m2_kg", "l1_m", "l2_m", "i3_kgm2", "kt_npm", "ks_npm", "g_mps2"):
             _require(getattr(self, name) > 0.0, name, "> 0", getattr(self, name), own)
         _require(self.delta_1pm2 >= 0.0, "delta_1pm2", ">= 0 (a softening spring has no stable rest)",
@@ -202,8 +183,8 @@ class VehicleParams:
         tyre_stiffness_factor : float
             Factor on ``kt_npm`` (e.g. 0.8 for -20 %).
         """
-        b = _check_real("scaled()", "body_mass_factor", body_mass_factor)
-        t = _check_real("scaled()", "tyre_stiffness_factor", tyre_stiffness_factor)
+        b = real("body_mass_factor", body_mass_factor, ParameterError, where=" in scaled()")
+        t = real("tyre_stiffness_factor", tyre_stiffness_factor, ParameterError, where=" in scaled()")
         _require(b > 0.0, "body_mass_factor", "> 0", b, "scaled()")
         _require(t > 0.0, "tyre_stiffness_factor", "> 0", t, "scaled()")
         return dataclasses.replace(self, m3_kg=self.m3_kg * b, i3_kgm2=self.i3_kgm2 * b,
@@ -242,32 +223,28 @@ def vehicle_params_from_mapping(data: Mapping[str, Any], *, source: str = "mappi
         On an unknown key, a wrong type, a non-finite or an out-of-range value; the
         message names the key and the source.
     """
+    try:
+        return _vehicle_params(data, base)
+    except ParameterError as exc:
+        raise ParameterError(f"{source}: {exc}") from None
+
+
+def _vehicle_params(data: Mapping[str, Any], base: VehicleParams) -> VehicleParams:
     if not isinstance(data, Mapping):
-        raise ParameterError(f"{source}: vehicle parameters must be a table, got {type(data).__name__}")
-    unknown = sorted(set(data) - set(_VEHICLE_FIELDS))
-    if unknown:
-        raise ParameterError(f"{source}: unknown key(s) {', '.join(unknown)} "
-                             f"(known: {', '.join(_VEHICLE_FIELDS)})")
+        raise ParameterError(f"vehicle parameters must be a table, got {type(data).__name__}")
+    reject_unknown("", data, _VEHICLE_FIELDS, ParameterError)
     kwargs = dict(data)
     damper = base.damper
     if "damper" in kwargs:
-        dtab = kwargs.pop("damper")
-        if not isinstance(dtab, Mapping):
-            raise ParameterError(f"{source}: damper must be a table, got {type(dtab).__name__}")
-        dunknown = sorted(set(dtab) - set(_DAMPER_FIELDS))
-        if dunknown:
-            raise ParameterError(f"{source}: unknown key(s) damper.{', damper.'.join(dunknown)} "
-                                 f"(known: {', '.join(_DAMPER_FIELDS)})")
+        dtab = table("damper", kwargs.pop("damper"), ParameterError)
+        reject_unknown("damper", dtab, _DAMPER_FIELDS, ParameterError)
         try:
             damper = dataclasses.replace(base.damper, **dict(dtab))
         except ParameterError as exc:
-            raise ParameterError(f"{source}: damper.{exc}") from None
+            raise ParameterError(f"damper.{exc}") from None
     if "unilateral_tyre" in kwargs and not isinstance(kwargs["unilateral_tyre"], bool):
-        raise ParameterError(f"{source}: unilateral_tyre must be true or false, got {kwargs['unilateral_tyre']!r}")
-    try:
-        return dataclasses.replace(base, damper=damper, **kwargs)
-    except ParameterError as exc:
-        raise ParameterError(f"{source}: {exc}") from None
+        raise ParameterError(f"unilateral_tyre must be true or false, got {kwargs['unilateral_tyre']!r}")
+    return dataclasses.replace(base, damper=damper, **kwargs)
 
 
 def load_vehicle_params(path: str | Path, *, base: VehicleParams = NOMINAL) -> VehicleParams:

@@ -51,12 +51,12 @@ TOML layout (units in every key)::
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
 
+from dbc.validate import non_negative, positive, real, reject_unknown, table
 from plant.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -69,45 +69,6 @@ SENSOR_CHANNELS = ("front_axle", "rear_axle", "body_front", "body_rear", "body_c
 KMH_PER_MPS = 3.6
 #: Longest scenario accepted [s]: a bound on the plant's per-cycle records (1 h at 500 Hz).
 MAX_DURATION_S = 3600.0
-
-
-# -- small validators (messages name the key) ---------------------------------------------
-
-def _real(key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ParameterError(f"{key} must be a number, got {value!r}")
-    out = float(value)
-    if not math.isfinite(out):
-        raise ParameterError(f"{key} must be finite, got {out!r}")
-    return out
-
-
-def _positive(key: str, value: Any) -> float:
-    out = _real(key, value)
-    if not out > 0.0:
-        raise ParameterError(f"{key} must be finite and > 0, got {out!r}")
-    return out
-
-
-def _non_negative(key: str, value: Any) -> float:
-    out = _real(key, value)
-    if not out >= 0.0:
-        raise ParameterError(f"{key} must be finite and >= 0, got {out!r}")
-    return out
-
-
-def _table(key: str, value: Any) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise ParameterError(f"{key} must be a table, got {type(value).__name__}")
-    return value
-
-
-def _reject_unknown(key: str, data: Mapping[str, Any], known: tuple[str, ...]) -> None:
-    unknown = sorted(set(data) - set(known))
-    if unknown:
-        where = f"{key}." if key else ""
-        names = ", ".join(f"{where}{u}" for u in unknown)
-        raise ParameterError(f"unknown key(s) {names} (known: {', '.join(known)})")
 
 
 # -- the parts of a scenario ---------------------------------------------------------------
@@ -135,7 +96,7 @@ class RoadSegmentSpec:
     v_mps: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "length_m", _positive("length_m", self.length_m))
+        object.__setattr__(self, "length_m", positive("length_m", self.length_m, ParameterError))
         if (self.level is None) == (self.gd_n0_m3 is None):
             raise ParameterError("exactly one of level and gd_n0_m3 must be given, got "
                                  f"level={self.level!r}, gd_n0_m3={self.gd_n0_m3!r}")
@@ -143,9 +104,9 @@ class RoadSegmentSpec:
                                        or len(self.level) != 1):
             raise ParameterError(f"level must be one of {', '.join(LEVEL_LETTERS)}, got {self.level!r}")
         if self.gd_n0_m3 is not None:
-            object.__setattr__(self, "gd_n0_m3", _positive("gd_n0_m3", self.gd_n0_m3))
+            object.__setattr__(self, "gd_n0_m3", positive("gd_n0_m3", self.gd_n0_m3, ParameterError))
         if self.v_mps is not None:
-            object.__setattr__(self, "v_mps", _non_negative("v_mps", self.v_mps))
+            object.__setattr__(self, "v_mps", non_negative("v_mps", self.v_mps, ParameterError))
 
     @property
     def level_index(self) -> int | None:
@@ -161,8 +122,8 @@ class ChannelNoise:
     bias_mps2: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "sigma_mps2", _non_negative("sigma_mps2", self.sigma_mps2))
-        object.__setattr__(self, "bias_mps2", _real("bias_mps2", self.bias_mps2))
+        object.__setattr__(self, "sigma_mps2", non_negative("sigma_mps2", self.sigma_mps2, ParameterError))
+        object.__setattr__(self, "bias_mps2", real("bias_mps2", self.bias_mps2, ParameterError))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -199,7 +160,7 @@ class UncertaintySpec:
 
     def __post_init__(self) -> None:
         for name in ("mass_pct", "tyre_pct"):
-            v = _real(name, getattr(self, name))
+            v = real(name, getattr(self, name), ParameterError)
             if not v > -100.0:
                 raise ParameterError(f"{name} must be > -100, got {v!r}")
             object.__setattr__(self, name, v)
@@ -221,8 +182,8 @@ class CurrentRange:
     i_max_a: float
 
     def __post_init__(self) -> None:
-        lo = _non_negative("i_min_a", self.i_min_a)
-        hi = _real("i_max_a", self.i_max_a)
+        lo = non_negative("i_min_a", self.i_min_a, ParameterError)
+        hi = real("i_max_a", self.i_max_a, ParameterError)
         if not hi > lo:
             raise ParameterError(f"i_max_a must be > i_min_a={lo!r}, got {hi!r}")
         if hi > 2.5:
@@ -251,12 +212,12 @@ class PlantSettings:
     command_timeout_s: float = 0.1
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "valve_tau_s", _non_negative("valve_tau_s", self.valve_tau_s))
+        object.__setattr__(self, "valve_tau_s", non_negative("valve_tau_s", self.valve_tau_s, ParameterError))
         object.__setattr__(self, "default_current_a",
-                           _non_negative("default_current_a", self.default_current_a))
+                           non_negative("default_current_a", self.default_current_a, ParameterError))
         if self.default_current_a > 2.5:
             raise ParameterError(f"default_current_a must be <= 2.5, got {self.default_current_a!r}")
-        object.__setattr__(self, "command_timeout_s", _positive("command_timeout_s", self.command_timeout_s))
+        object.__setattr__(self, "command_timeout_s", positive("command_timeout_s", self.command_timeout_s, ParameterError))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -311,7 +272,7 @@ class Scenario:
             raise ParameterError("road must be a non-empty sequence of segments")
         object.__setattr__(self, "road", road)
         object.__setattr__(self, "speed_points", _check_points("speed_points", self.speed_points))
-        dur = _positive("duration_s", self.duration_s)
+        dur = positive("duration_s", self.duration_s, ParameterError)
         if dur > MAX_DURATION_S:
             raise ParameterError(f"duration_s must be <= {MAX_DURATION_S:g}, got {dur!r}")
         object.__setattr__(self, "duration_s", dur)
@@ -360,8 +321,8 @@ def _check_points(key: str, points: Any) -> tuple[tuple[float, float], ...]:
     for i, p in enumerate(pts):
         if len(p) != 2:
             raise ParameterError(f"{key}[{i}] must be a [t_s, v] pair, got {list(p)!r}")
-        t = _non_negative(f"{key}[{i}].t_s", p[0])
-        v = _non_negative(f"{key}[{i}].v", p[1])
+        t = non_negative(f"{key}[{i}].t_s", p[0], ParameterError)
+        v = non_negative(f"{key}[{i}].v", p[1], ParameterError)
         if out and not t > out[-1][0]:
             raise ParameterError(f"{key}[{i}].t_s must be > {out[-1][0]!r} (strictly increasing), got {t!r}")
         out.append((t, v))
@@ -451,16 +412,16 @@ def _speed_value(key: str, tab: Mapping[str, Any]) -> float | None:
     if "v_kmh" in tab and "v_mps" in tab:
         raise ParameterError(f"{key}: give v_kmh or v_mps, not both")
     if "v_kmh" in tab:
-        return _non_negative(f"{key}.v_kmh", tab["v_kmh"]) / KMH_PER_MPS
+        return non_negative(f"{key}.v_kmh", tab["v_kmh"], ParameterError) / KMH_PER_MPS
     if "v_mps" in tab:
-        return _non_negative(f"{key}.v_mps", tab["v_mps"])
+        return non_negative(f"{key}.v_mps", tab["v_mps"], ParameterError)
     return None
 
 
 def _parse_segment(i: int, tab: Any) -> RoadSegmentSpec:
     key = f"road[{i}]"
-    tab = _table(key, tab)
-    _reject_unknown(key, tab, _SEGMENT_KEYS)
+    tab = table(key, tab, ParameterError)
+    reject_unknown(key, tab, _SEGMENT_KEYS, ParameterError)
     if "length_m" not in tab:
         raise ParameterError(f"{key}.length_m is missing")
     level = tab.get("level")
@@ -477,13 +438,13 @@ def _parse_segment(i: int, tab: Any) -> RoadSegmentSpec:
 
 
 def _parse_speed(tab: Mapping[str, Any], road: tuple[RoadSegmentSpec, ...]) -> tuple[tuple[float, float], ...]:
-    _reject_unknown("speed", tab, _SPEED_KEYS)
+    reject_unknown("speed", tab, _SPEED_KEYS, ParameterError)
     per_segment = [s.v_mps is not None for s in road]
     forms = [k for k in ("v_kmh", "v_mps", "profile_kmh", "profile_mps") if k in tab]
     if any(per_segment):
         if forms:
             raise ParameterError(f"speed.{forms[0]} conflicts with per-segment speeds in [[road]]: use one")
-        ramp = _positive("speed.ramp_mps2", tab.get("ramp_mps2", _DEFAULT_RAMP_MPS2))
+        ramp = positive("speed.ramp_mps2", tab.get("ramp_mps2", _DEFAULT_RAMP_MPS2), ParameterError)
         return segment_speed_points(road, ramp)
     if "ramp_mps2" in tab:
         raise ParameterError("speed.ramp_mps2 only applies to per-segment speeds in [[road]]")
@@ -504,7 +465,7 @@ def _parse_speed(tab: Mapping[str, Any], road: tuple[RoadSegmentSpec, ...]) -> t
 
 
 def _parse_sensors(tab: Mapping[str, Any]) -> SensorNoiseSpec:
-    _reject_unknown("sensors", tab, _NOISE_KEYS + SENSOR_CHANNELS)
+    reject_unknown("sensors", tab, _NOISE_KEYS + SENSOR_CHANNELS, ParameterError)
     try:
         base = ChannelNoise(**{k: tab[k] for k in _NOISE_KEYS if k in tab})
     except ParameterError as exc:
@@ -514,8 +475,8 @@ def _parse_sensors(tab: Mapping[str, Any]) -> SensorNoiseSpec:
         if ch not in tab:
             chans[ch] = base
             continue
-        sub = _table(f"sensors.{ch}", tab[ch])
-        _reject_unknown(f"sensors.{ch}", sub, _NOISE_KEYS)
+        sub = table(f"sensors.{ch}", tab[ch], ParameterError)
+        reject_unknown(f"sensors.{ch}", sub, _NOISE_KEYS, ParameterError)
         kw = {"sigma_mps2": base.sigma_mps2, "bias_mps2": base.bias_mps2, **sub}
         try:
             chans[ch] = ChannelNoise(**kw)
@@ -525,8 +486,8 @@ def _parse_sensors(tab: Mapping[str, Any]) -> SensorNoiseSpec:
 
 
 def _parse_section(key: str, tab: Any, cls: type, known: tuple[str, ...]) -> Any:
-    tab = _table(key, tab)
-    _reject_unknown(key, tab, known)
+    tab = table(key, tab, ParameterError)
+    reject_unknown(key, tab, known, ParameterError)
     try:
         return cls(**tab)
     except ParameterError as exc:
@@ -560,19 +521,19 @@ def scenario_from_mapping(data: Mapping[str, Any], *, base_dir: str | Path | Non
 
 
 def _from_mapping(data: Mapping[str, Any], base_dir: str | Path | None) -> Scenario:
-    data = _table("scenario", data)
-    _reject_unknown("", data, _TOP_KEYS)
+    data = table("scenario", data, ParameterError)
+    reject_unknown("", data, _TOP_KEYS, ParameterError)
     if "road" not in data:
         raise ParameterError("road is missing: give at least one [[road]] segment")
     raw_road = data["road"]
     if not isinstance(raw_road, list) or not raw_road:
         raise ParameterError("road must be a non-empty array of tables ([[road]])")
     road = tuple(_parse_segment(i, s) for i, s in enumerate(raw_road))
-    speed_tab = _table("speed", data.get("speed", {}))
+    speed_tab = table("speed", data.get("speed", {}), ParameterError)
     points = _parse_speed(speed_tab, road)
     points = _check_points("speed", points)
     if "duration_s" in data:
-        duration = _positive("duration_s", data["duration_s"])
+        duration = positive("duration_s", data["duration_s"], ParameterError)
     else:
         total = math.fsum(s.length_m for s in road)
         t_end = _time_at_distance(points, total)
@@ -586,7 +547,7 @@ def _from_mapping(data: Mapping[str, Any], base_dir: str | Path | None) -> Scena
         if k in data:
             kw[k] = data[k]
     if "sensors" in data:
-        kw["sensors"] = _parse_sensors(_table("sensors", data["sensors"]))
+        kw["sensors"] = _parse_sensors(table("sensors", data["sensors"], ParameterError))
     if "uncertainty" in data:
         kw["uncertainty"] = _parse_section("uncertainty", data["uncertainty"], UncertaintySpec,
                                            ("mass_pct", "tyre_pct"))
