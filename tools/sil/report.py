@@ -67,11 +67,14 @@ def _segment_speed_kmh(scenario, i: int) -> float:
     seg = scenario.road[i]
     if seg.v_mps is not None:
         return round(seg.v_mps * 3.6, 1)
-    from plant.scenario import _time_at_distance
+    from plant.errors import ParameterError
 
     mid = scenario.segment_starts_m()[i] + 0.5 * seg.length_m
-    t = _time_at_distance(scenario.speed_points, mid)
-    return round(scenario.speed_mps_at(t if t is not None else 0.0) * 3.6, 1)
+    try:
+        t = float(scenario.speed_profile.time_at_position_s(mid))
+    except ParameterError:  # never reached: the speed drops to 0 before
+        t = 0.0
+    return round(scenario.speed_mps_at(t) * 3.6, 1)
 
 
 def accuracy(windows: list[dict]) -> tuple[float | None, int, int]:

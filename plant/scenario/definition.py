@@ -1,0 +1,108 @@
+"""A complete, validated SIL scenario (:class:`Scenario`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+
+from dbc.validate import positive
+from plant.errors import ParameterError
+from plant.scenario.parts import (CurrentRange, PlantSettings, RoadSegmentSpec, SensorNoiseSpec,
+                                  UncertaintySpec)
+from plant.scenario.speed import check_points
+from plant.speed_profile import PiecewiseLinearSpeed
+
+MODES = ("lockstep", "realtime")
+#: Longest scenario accepted [s]: a bound on the plant's per-cycle records (1 h at 500 Hz).
+MAX_DURATION_S = 3600.0
+
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario:
+    """A complete, validated SIL scenario.
+
+    Attributes
+    ----------
+    name : str
+        Label for reports.
+    seed : int
+        Seed of road and sensor noise, >= 0.
+    mode : str
+        ``"lockstep"`` or ``"realtime"``.
+    road : tuple of RoadSegmentSpec
+        Segments driven in order, at least one.
+    speed_points : tuple of (t_s, v_mps)
+        Piecewise-linear speed over time, first point at t = 0, times strictly increasing;
+        the last speed holds after the last point.
+    duration_s : float
+        Simulated time [s]; the road must be long enough for it.
+    sensors : SensorNoiseSpec
+    uncertainty : UncertaintySpec
+    vehicle_params_path : str or None
+        Absolute path of a vehicle parameter file (plant.params TOML), None for nominal.
+    current_range : CurrentRange or None
+        Damper current range, None for the vehicle file's range.
+    plant : PlantSettings
+    """
+
+    name: str = "scenario"
+    seed: int = 0
+    mode: str = "lockstep"
+    road: tuple[RoadSegmentSpec, ...]
+    speed_points: tuple[tuple[float, float], ...]
+    duration_s: float
+    sensors: SensorNoiseSpec = field(default_factory=SensorNoiseSpec)
+    uncertainty: UncertaintySpec = field(default_factory=UncertaintySpec)
+    vehicle_params_path: str | None = None
+    current_range: CurrentRange | None = None
+    plant: PlantSettings = field(default_factory=PlantSettings)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise ParameterError(f"name must be a string, got {self.name!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if self.mode not in MODES:
+            raise ParameterError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        road = tuple(self.road)
+        if not road or not all(isinstance(s, RoadSegmentSpec) for s in road):
+            raise ParameterError("road must be a non-empty sequence of segments")
+        object.__setattr__(self, "road", road)
+        object.__setattr__(self, "speed_points", check_points("speed_points", self.speed_points))
+        dur = positive("duration_s", self.duration_s, ParameterError)
+        if dur > MAX_DURATION_S:
+            raise ParameterError(f"duration_s must be <= {MAX_DURATION_S:g}, got {dur!r}")
+        object.__setattr__(self, "duration_s", dur)
+        need_m = self.distance_m_at(dur)
+        if need_m > self.road_length_m + 1e-9:
+            raise ParameterError(f"duration_s={dur:g} drives {need_m:.1f} m but the road is only "
+                                 f"{self.road_length_m:.1f} m long")
+
+    # -- derived -----------------------------------------------------------------------
+    @property
+    def road_length_m(self) -> float:
+        """Total road length [m]."""
+        return math.fsum(s.length_m for s in self.road)
+
+    def segment_starts_m(self) -> tuple[float, ...]:
+        """Start distance of each segment [m] (first is 0)."""
+        out, s = [], 0.0
+        for seg in self.road:
+            out.append(s)
+            s += seg.length_m
+        return tuple(out)
+
+    @cached_property
+    def speed_profile(self) -> PiecewiseLinearSpeed:
+        """The speed over time (linear between :attr:`speed_points`, the last value held)."""
+        return PiecewiseLinearSpeed(points=self.speed_points)
+
+    def speed_mps_at(self, t_s: float) -> float:
+        """Speed [m/s] at time ``t_s`` (linear between points, last value held)."""
+        return float(self.speed_profile.speed_mps(t_s))
+
+    def distance_m_at(self, t_s: float) -> float:
+        """Distance driven [m] at time ``t_s`` >= 0 (exact integral of the linear speed)."""
+        return float(self.speed_profile.positions_m(t_s))
