@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 from dataclasses import dataclass
 from typing import Any
 
+from dbc.validate import is_int, is_real, require
 from ecu.errors import ConfigError
 
 #: Sensor codes, as ECU_Status.SensorUsed: 0 front axle, 1 body (centre of mass).
@@ -39,16 +39,7 @@ KMH_PER_MPS = 3.6
 
 
 def _need(cond: bool, name: str, what: str, value: Any) -> None:
-    if not cond:
-        raise ConfigError(f"{name} must be {what}, got {value!r}")
-
-
-def _is_int(v: Any) -> bool:
-    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
-
-
-def _is_real(v: Any) -> bool:
-    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(float(v))
+    require(cond, name, what, value, ConfigError)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -157,9 +148,9 @@ class ClassifierConfig:
                      "fir_taps_per_decimation", "fit_min_bin", "fit_nyquist_fraction_pct",
                      "fit_min_bins", "first_pass_level", "confirm_hops", "speed_unsteady_pct",
                      "stall_cycles", "hold_max_cycles", "held_max_pct"):
-            _need(_is_int(getattr(self, name)), name, "an integer", getattr(self, name))
+            _need(is_int(getattr(self, name)), name, "an integer", getattr(self, name))
         for name in ("fit_n_min_cpm", "fit_n_max_cpm", "confirm_margin"):
-            _need(_is_real(getattr(self, name)), name, "a finite real number", getattr(self, name))
+            _need(is_real(getattr(self, name)), name, "a finite real number", getattr(self, name))
         _need(self.input_rate_hz == 500, "input_rate_hz", "500 (the 2 ms cycle of the matrix)",
               self.input_rate_hz)
         _need(self.fft_len in (128, 256, 512, 1024, 2048), "fft_len", "128, 256, 512, 1024 or 2048",
@@ -168,7 +159,7 @@ class ClassifierConfig:
         _need(1 <= self.k_min <= self.k_max <= 64, "k_min", f"in [1, k_max={self.k_max}]", self.k_min)
         _need(self.k_max <= 64, "k_max", "<= 64", self.k_max)
         c = self.band_centres_kmh
-        _need(isinstance(c, tuple) and len(c) >= 1 and all(_is_int(x) for x in c)
+        _need(isinstance(c, tuple) and len(c) >= 1 and all(is_int(x) for x in c)
               and all(a < b for a, b in zip(c, c[1:])), "band_centres_kmh",
               "a strictly increasing tuple of integers", c)
         _need(5 <= self.speed_min_kmh < c[0], "speed_min_kmh", f"in [5, {c[0]}) km/h", self.speed_min_kmh)
