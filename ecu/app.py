@@ -46,7 +46,7 @@ import dbc
 from dbc.codec import DecodeStatus, RawCodec
 from dbc.e2e import DATA_IDS, E2EConfig, E2EStatus, next_counter, protect, receiver_for
 from dbc.frame import Frame
-from ecu.classifier_types import FAULT_FILLING, FAULT_SPEED_RANGE, ClassifierOutput
+from ecu.classifier.types import FAULT_FILLING, FAULT_SPEED_RANGE, ClassifierOutput
 from ecu.config import LEVEL_UNKNOWN, EcuConfig
 from ecu.controller import ControlMode, ControlOutputQ, HybridControllerQ, SensorSampleQ
 from ecu.errors import ConfigError
@@ -83,13 +83,13 @@ def build_classifier(config: EcuConfig, tables: Any) -> ClassifierLike:
     CalibrationError
         The tables have no entry for the sensor or do not fit the classifier.
     """
-    from ecu.classifier_q import RoadClassifierQ
+    from ecu.classifier.classifier_q import RoadClassifierQ
 
     if tables is None:
         raise ConfigError("EcuApp needs transfer tables (ecu.transfer_tables.load_transfer_tables()) "
                           "or a classifier")
     if config.classifier_sensor == "fused":
-        from ecu.classifier_fused import FusedClassifier
+        from ecu.classifier.fused import FusedClassifier
 
         return FusedClassifier(RoadClassifierQ(classifier_config_for(tables, "axle"), tables),
                                RoadClassifierQ(classifier_config_for(tables, "body"), tables))
@@ -104,7 +104,7 @@ def classifier_config_for(tables: Any, sensor: str):
     """
     import dataclasses
 
-    from ecu.classifier_config import ClassifierConfig, default_config
+    from ecu.classifier.config import ClassifierConfig, default_config
 
     stored = getattr(tables, "sensors", {}).get(sensor)
     if stored is None:

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 from tools.calibration.build import BETA_BY_LEVEL, simulate_cases
-from ecu.classifier_config import default_config, kmh_to_raw
-from ecu.classifier_float import RoadClassifierFloat
-from ecu.classifier_q import RoadClassifierQ
-from ecu.classifier_types import LEVEL_UNKNOWN
-from ecu.transfer_tables import load_transfer_tables
+from ecu.classifier.config import default_config, kmh_to_raw
+from ecu.classifier.classifier_float import RoadClassifierFloat
+from ecu.classifier.classifier_q import RoadClassifierQ
+from ecu.classifier.types import LEVEL_UNKNOWN
+from ecu.classifier.tables import load_transfer_tables
 
 #: Integer and float confirmed level agree on at least this fraction of windows.
 LEVEL_AGREEMENT_MIN = 0.999
@@ -38,7 +38,7 @@ BODY_OVER_AXLE_ERROR_MIN = 2.0
 #: included): at least this fraction of windows.
 ACCURACY_MIN = {"axle": 0.90, "body": 0.80}
 
-#: The fused classifier (axle + body, ecu.classifier_fused) is at least this accurate on the
+#: The fused classifier (axle + body, ecu.classifier.fused) is at least this accurate on the
 #: test set, and never less accurate than the axle alone by more than FUSED_VS_AXLE_MAX_LOSS.
 ACCURACY_MIN["fused"] = 0.90
 FUSED_VS_AXLE_MAX_LOSS = 0.01
@@ -72,7 +72,7 @@ def _cases_for_speed(kmh: int) -> list[tuple[str, int, float, float, int]]:
 
 
 def _fused_pair(tables):
-    from ecu.classifier_fused import FusedClassifier
+    from ecu.classifier.fused import FusedClassifier
 
     return (FusedClassifier(RoadClassifierQ(default_config("axle"), tables), RoadClassifierQ(default_config("body"), tables)),
             FusedClassifier(RoadClassifierFloat(default_config("axle"), tables),

@@ -12,7 +12,7 @@ import numpy as np
 
 import dbc
 from dbc.codec import PhysicalCodec, RawCodec
-from ecu.classifier_config import default_config
+from ecu.classifier.config import default_config
 from ecu.config import EcuConfig
 from ecu.controller_float import AXLE_LSB_MPS2 as ECU_AXLE_LSB_MPS2
 from ecu.controller_float import BODY_LSB_MPS2 as ECU_BODY_LSB_MPS2

@@ -18,7 +18,7 @@ from dbc.codec import RawCodec
 from dbc.e2e import DATA_IDS, check_crc, next_counter, protect
 from dbc.frame import Frame
 from ecu.app import EcuApp
-from ecu.classifier_types import FAULT_FILLING, LEVEL_UNKNOWN, ClassifierOutput
+from ecu.classifier.types import FAULT_FILLING, LEVEL_UNKNOWN, ClassifierOutput
 from ecu.config import EcuConfig
 from ecu.errors import ConfigError
 
@@ -286,9 +286,9 @@ def test_with_the_real_integer_classifier() -> None:
     """The app drives RoadClassifierQ (flat H tables: the content does not matter here)."""
     import numpy as np
 
-    from ecu.classifier_calib import assemble_tables
-    from ecu.classifier_config import ClassifierConfig, band_plan
-    from ecu.classifier_q import RoadClassifierQ
+    from ecu.classifier.calib import assemble_tables
+    from ecu.classifier.config import ClassifierConfig, band_plan
+    from ecu.classifier.classifier_q import RoadClassifierQ
 
     ccfg = ClassifierConfig()
     h = {("axle", b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1) for b in band_plan(ccfg) for lvl in range(8)}
@@ -324,7 +324,7 @@ def test_time_going_backwards_keeps_commands_and_status_flowing() -> None:
 def test_lockstep_with_the_plant_app_no_bus() -> None:
     """PlantApp and EcuApp exchanging frames directly (lockstep, no bus), packaged tables:
     every cycle answered and applied, no faults, class C found, comfort better than passive."""
-    from ecu.transfer_tables import load_transfer_tables
+    from ecu.classifier.tables import load_transfer_tables
     from plant.app import PlantApp
     from plant.scenario import scenario_from_mapping, vehicle_params_for
 
@@ -402,8 +402,8 @@ def test_realtime_like_dropouts_still_classify() -> None:
     """R8 with the real classifier: 1 % of the axle frames lost, isolated -> windows complete."""
     import numpy as np
 
-    from ecu.classifier_calib import assemble_tables
-    from ecu.classifier_config import ClassifierConfig, band_plan
+    from ecu.classifier.calib import assemble_tables
+    from ecu.classifier.config import ClassifierConfig, band_plan
 
     ccfg = ClassifierConfig()
     h = {("axle", b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1) for b in band_plan(ccfg) for lvl in range(8)}
@@ -423,8 +423,8 @@ def test_realtime_like_dropouts_still_classify() -> None:
 
 def test_fused_classifier_in_lockstep_with_the_plant_app() -> None:
     """classifier_sensor = "fused": both classifiers, class C found, SensorUsed 2 on ECU_Status."""
-    from ecu.classifier_fused import FusedClassifier
-    from ecu.transfer_tables import load_transfer_tables
+    from ecu.classifier.fused import FusedClassifier
+    from ecu.classifier.tables import load_transfer_tables
     from plant.app import PlantApp
     from plant.scenario import scenario_from_mapping, vehicle_params_for
 

@@ -48,8 +48,8 @@ def flat_tables():
     """Flat (log10 H = 0) tables of both sensors: the default ECU classifier is the fused one."""
     import numpy as np
 
-    from ecu.classifier_calib import assemble_tables
-    from ecu.classifier_config import band_plan, default_config
+    from ecu.classifier.calib import assemble_tables
+    from ecu.classifier.config import band_plan, default_config
 
     cfgs = {s: default_config(s) for s in ("axle", "body")}
     h = {(s, b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1)
@@ -123,7 +123,7 @@ def _logger(bus, path: Path, done: threading.Event) -> None:
 
 @pytest.fixture(scope="module")
 def tables_file(tmp_path_factory) -> Path:
-    from ecu.transfer_tables import save_transfer_tables
+    from ecu.classifier.tables import save_transfer_tables
 
     path = tmp_path_factory.mktemp("tables") / "flat_tables.json"
     save_transfer_tables(flat_tables(), path)
@@ -167,7 +167,7 @@ def node_log(tmp_path_factory):
 
 
 def _replay(path, tables_file, **kw):
-    from ecu.transfer_tables import load_transfer_tables
+    from ecu.classifier.tables import load_transfer_tables
 
     buf = io.StringIO()
     res = replay_log(path, EcuApp(EcuConfig(), load_transfer_tables(tables_file)), decisions=buf, **kw)

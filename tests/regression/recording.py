@@ -52,8 +52,8 @@ def flat_tables():
     ECU classifier is the fused one, axle + body)."""
     import numpy as np
 
-    from ecu.classifier_calib import assemble_tables
-    from ecu.classifier_config import band_plan, default_config
+    from ecu.classifier.calib import assemble_tables
+    from ecu.classifier.config import band_plan, default_config
 
     cfgs = {s: default_config(s) for s in ("axle", "body")}
     h = {(s, b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1)
@@ -91,7 +91,7 @@ def record(path: Path = LOG_PATH, tables_path: Path = TABLES_PATH) -> dict:
     from ecu.app import EcuApp
     from ecu.config import EcuConfig
     from ecu.drive import LockstepDriver
-    from ecu.transfer_tables import save_transfer_tables
+    from ecu.classifier.tables import save_transfer_tables
     from plant.app import PlantApp
     from plant.scenario import scenario_from_mapping, vehicle_params_for
 

@@ -30,7 +30,7 @@ STABLE_KEYS = ("frames_read", "frames_to_ecu", "steps", "ecu_frames_logged", "ec
 def _replay():
     from ecu.app import EcuApp
     from ecu.config import EcuConfig
-    from ecu.transfer_tables import load_transfer_tables
+    from ecu.classifier.tables import load_transfer_tables
     from tools.logs.replay import replay_log
 
     app = EcuApp(EcuConfig(), load_transfer_tables(recording.TABLES_PATH))

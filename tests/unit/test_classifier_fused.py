@@ -1,4 +1,4 @@
-"""The fusion rule of ecu.classifier_fused on scripted sub-classifier outputs (integer and
+"""The fusion rule of ecu.classifier.fused on scripted sub-classifier outputs (integer and
 float arithmetic), the configuration checks and the hop staggering contract."""
 
 from __future__ import annotations
@@ -7,10 +7,10 @@ import math
 
 import pytest
 
-from ecu.classifier_config import default_config
-from ecu.classifier_float import ClassifierOutputF
-from ecu.classifier_fused import ISO_LOG_GD_Q10, FusedClassifier, FusionConfig
-from ecu.classifier_types import FAULT_ACC_CLIPPED, FAULT_FILLING, FAULT_STALE, LEVEL_UNKNOWN, ClassifierOutput
+from ecu.classifier.config import default_config
+from ecu.classifier.classifier_float import ClassifierOutputF
+from ecu.classifier.fused import ISO_LOG_GD_Q10, FusedClassifier, FusionConfig
+from ecu.classifier.types import FAULT_ACC_CLIPPED, FAULT_FILLING, FAULT_STALE, LEVEL_UNKNOWN, ClassifierOutput
 from ecu.errors import ConfigError
 
 

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter, welch
 
-from ecu.classifier_config import ClassifierConfig, band_plan, default_config
-from ecu.classifier_fit_q import fit_iso_q
-from ecu.classifier_float import fit_iso_float
-from ecu.classifier_rom import build_rom, welch_log10_bias
+from ecu.classifier.config import ClassifierConfig, band_plan, default_config
+from ecu.classifier.fit_q import fit_iso_q
+from ecu.classifier.classifier_float import fit_iso_float
+from ecu.classifier.rom import build_rom, welch_log10_bias
 from ecu.fixed_point import log2_q16
-from ecu.psd_float import decimate_float, hann_float, segment_psd
-from ecu.psd_q import DEC_FRAC_BITS, FirDecimatorQ, RfftQ31, log2_bins_q12, segment_power_q, welch_log2_q16
+from ecu.classifier.psd_float import decimate_float, hann_float, segment_psd
+from ecu.classifier.psd_q import DEC_FRAC_BITS, FirDecimatorQ, RfftQ31, log2_bins_q12, segment_power_q, welch_log2_q16
 
 #: SNR of the Q31 real FFT (block floating point input) against numpy's double FFT [dB].
 RFFT_Q31_MIN_SNR_DB = 120.0
@@ -161,7 +161,7 @@ def test_degenerate_fit_returns_none() -> None:
 @pytest.mark.parametrize("sensor", ["axle", "body"])
 def test_fit_band_stays_inside_the_physics_limits(sensor: str) -> None:
     """At every speed the fit bins lie in [max(3 bins, 0.011), min(n_max, 0.8 Nyquist)]."""
-    from ecu.classifier_config import fit_bins, kmh_to_raw, select_band
+    from ecu.classifier.config import fit_bins, kmh_to_raw, select_band
 
     cfg = default_config(sensor)
     bands = band_plan(cfg)

@@ -14,13 +14,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import ecu.classifier_config as ccfg
-from ecu.classifier_calib import assemble_tables, estimate_log10_h
-from ecu.classifier_config import ClassifierConfig, band_plan, confirm_level, kmh_to_raw, select_band
-from ecu.classifier_float import RoadClassifierFloat
-from ecu.classifier_q import RoadClassifierQ
-from ecu.classifier_synthetic import synthetic_run
-from ecu.classifier_types import (
+import ecu.classifier.config as ccfg
+from ecu.classifier.calib import assemble_tables, estimate_log10_h
+from ecu.classifier.config import ClassifierConfig, band_plan, confirm_level, kmh_to_raw, select_band
+from ecu.classifier.classifier_float import RoadClassifierFloat
+from ecu.classifier.classifier_q import RoadClassifierQ
+from ecu.classifier.synthetic import synthetic_run
+from ecu.classifier.types import (
     ERROR_Q6_NONE,
     FAULT_ACC_CLIPPED,
     FAULT_ACC_RANGE,
@@ -35,8 +35,8 @@ from ecu.errors import CalibrationError
 
 ROOT = Path(__file__).resolve().parents[2]
 #: Modules of the integer path: scanned for floats, true division and float math.
-INTEGER_MODULES = ("ecu/classifier_q.py", "ecu/classifier_window.py", "ecu/psd_q.py", "ecu/classifier_fit_q.py", "ecu/fixed_point.py",
-                   "ecu/classifier_gaps.py")
+INTEGER_MODULES = ("ecu/classifier/classifier_q.py", "ecu/classifier/window.py", "ecu/classifier/psd_q.py",
+                   "ecu/classifier/fit_q.py", "ecu/fixed_point.py", "ecu/classifier/gaps.py")
 #: Integer decision rules in classifier_config that both paths call.
 INTEGER_RULES = (ccfg.select_band, ccfg.segments_for_window, ccfg.fit_bins, ccfg.confirm_level)
 #: Calls that would bring floats into the integer path.

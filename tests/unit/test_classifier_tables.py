@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from ecu.classifier_config import ClassifierConfig, band_plan, default_config
+from ecu.classifier.config import ClassifierConfig, band_plan, default_config
 from ecu.errors import CalibrationError
-from ecu.transfer_tables import (
+from ecu.classifier.tables import (
     FORMAT_VERSION,
     H_FRAC_BITS,
     checksum_of,

@@ -113,7 +113,7 @@ def _lockstep(kind: str, n_cycles: int = 700, start: int = 300, stop: int = 500,
     from ecu.app import EcuApp
     from ecu.config import EcuConfig
     from ecu.drive import LockstepDriver
-    from ecu.transfer_tables import load_transfer_tables
+    from ecu.classifier.tables import load_transfer_tables
     from plant.app import PlantApp
     from plant.scenario import load_default_scenario, vehicle_params_for, with_overrides
 

@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 
 from ecu.config import EcuConfig, load_ecu_config
 from ecu.errors import CalibrationError, ConfigError
-from ecu.transfer_tables import checksum_of, load_transfer_tables
+from ecu.classifier.tables import checksum_of, load_transfer_tables
 from plant.errors import ParameterError
 from plant.params import load_vehicle_params
 from plant.scenario import load_scenario

@@ -43,10 +43,10 @@ def _tables(config):
     """(tables, description): the packaged tables, or flat ones for the default classifier."""
     import numpy as np
 
-    from ecu.classifier_calib import assemble_tables
-    from ecu.classifier_config import band_plan, default_config
+    from ecu.classifier.calib import assemble_tables
+    from ecu.classifier.config import band_plan, default_config
     from ecu.errors import CalibrationError
-    from ecu.transfer_tables import load_transfer_tables
+    from ecu.classifier.tables import load_transfer_tables
 
     sensors = ("axle", "body") if config.classifier_sensor == "fused" else (config.classifier_sensor,)
     try:

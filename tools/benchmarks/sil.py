@@ -154,7 +154,7 @@ bus.shutdown()
 def _ecu_app():
     from ecu.app import EcuApp
     from ecu.config import EcuConfig
-    from ecu.transfer_tables import load_transfer_tables
+    from ecu.classifier.tables import load_transfer_tables
 
     return EcuApp(EcuConfig(), load_transfer_tables())
 

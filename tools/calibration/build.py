@@ -21,10 +21,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ecu.classifier_calib import assemble_tables, estimate_log10_h
-from ecu.classifier_config import ClassifierConfig, band_plan, default_config
+from ecu.classifier.calib import assemble_tables, estimate_log10_h
+from ecu.classifier.config import ClassifierConfig, band_plan, default_config
 from ecu.errors import CalibrationError
-from ecu.transfer_tables import N_LEVELS, TransferTables
+from ecu.classifier.tables import N_LEVELS, TransferTables
 
 #: Hybrid weight per level used while calibrating (paper 2.5.4; F-H 0.3, PHYSICS.md section 5).
 BETA_BY_LEVEL = (1.0, 1.0, 1.0, 0.6, 0.6, 0.3, 0.3, 0.3)

@@ -179,7 +179,7 @@ def app_ops_per_cycle() -> int:
 #: rfft tables of N and the log2/exp2 tables.
 SHARED_RAM = ("fft_in_out",)
 SHARED_ROM = ("rfft_tables", "log2_exp2_tables")
-#: Fusion state (ecu.classifier_fused): per sensor the latest output (log Gd int16, error
+#: Fusion state (ecu.classifier.fused): per sensor the latest output (log Gd int16, error
 #: uint16, held and clipped permille uint16, level, raw level, fault bits, valid, segments,
 #: band uint8 = 14 B), the confirmation state (3 x uint8), the use counters (5 x uint16)
 #: and the deferred-hop flag and segment speed / held / clipped counts (1 + 3 x uint16).
@@ -196,8 +196,8 @@ def classifier_figures(ccfg, tables=None, name: str = "classifier",
     CMSIS/log tables this one uses (:data:`SHARED_RAM`, :data:`SHARED_ROM`); they are then
     not counted again.
     """
-    from ecu.classifier_config import band_plan, kmh_to_raw, segments_for_window, select_band
-    from ecu.classifier_rom import build_rom
+    from ecu.classifier.config import band_plan, kmh_to_raw, segments_for_window, select_band
+    from ecu.classifier.rom import build_rom
     from ecu.fixed_point import TABLES_ROM_BYTES
 
     bands = band_plan(ccfg)
@@ -284,12 +284,12 @@ def _fused_figures(fcfg, tables) -> tuple[list[Component], dict[str, Any], list[
 def compute_budget(config=None, classifier_config=None, tables=None) -> Budget:
     """The whole ECU's budget for an :class:`EcuConfig` and a :class:`ClassifierConfig`."""
     from ecu.app import EcuApp
-    from ecu.classifier_config import ClassifierConfig
+    from ecu.classifier.config import ClassifierConfig
     from ecu.config import EcuConfig
     from ecu.controller import HybridControllerQ
 
-    from ecu.classifier_config import default_config
-    from ecu.classifier_fused import FusionConfig, default_fusion_config
+    from ecu.classifier.config import default_config
+    from ecu.classifier.fused import FusionConfig, default_fusion_config
 
     config = EcuConfig() if config is None else config
     if classifier_config is None:
@@ -350,14 +350,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _tables_and_config(args, config):
     """The classifier configuration stored with the tables (if any) and the tables.
 
-    "fused": a :class:`ecu.classifier_fused.FusionConfig` of the stored axle and body
+    "fused": a :class:`ecu.classifier.fused.FusionConfig` of the stored axle and body
     configurations.
     """
     from ecu.app import classifier_config_for
-    from ecu.classifier_config import default_config
-    from ecu.classifier_fused import FusionConfig, default_fusion_config
+    from ecu.classifier.config import default_config
+    from ecu.classifier.fused import FusionConfig, default_fusion_config
     from ecu.errors import CalibrationError
-    from ecu.transfer_tables import load_transfer_tables
+    from ecu.classifier.tables import load_transfer_tables
 
     fused = config.classifier_sensor == "fused"
     try:

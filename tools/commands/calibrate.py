@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from tools.calibration.build import CalibrationSettings, calibrate
-    from ecu.transfer_tables import DEFAULT_FILE, load_transfer_tables, save_transfer_tables
+    from ecu.classifier.tables import DEFAULT_FILE, load_transfer_tables, save_transfer_tables
     from tools.errors import UsageError
 
     if args.runs < 10:

@@ -49,7 +49,7 @@ def build_app(args: argparse.Namespace):
 
     config = load_ecu_config(args.config) if args.config else EcuConfig()
     try:
-        from ecu.transfer_tables import load_transfer_tables
+        from ecu.classifier.tables import load_transfer_tables
     except ModuleNotFoundError:  # pragma: no cover - tables module ships with the app
         tables = None
     else:

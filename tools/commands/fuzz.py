@@ -133,7 +133,7 @@ def error_frames_app_level(log_path, n_cycles: int = 500, every: int = 5) -> dic
     from ecu.app import EcuApp
     from ecu.config import EcuConfig
     from ecu.drive import LockstepDriver
-    from ecu.transfer_tables import load_transfer_tables
+    from ecu.classifier.tables import load_transfer_tables
     from tools.logs.reader import read_log_frames
 
     inputs = {dbc.FRAME_IDS[n] for n in (dbc.MSG_ACCEL_AXLE, dbc.MSG_ACCEL_BODY, dbc.MSG_VEHICLE_SPEED)}

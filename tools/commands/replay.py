@@ -41,7 +41,7 @@ def build_app(config_path: str | None, tables_path: str | None):
     """The ECU app the node would run with the same ``--config`` and ``--tables``."""
     from ecu.app import EcuApp
     from ecu.config import EcuConfig, load_ecu_config
-    from ecu.transfer_tables import load_transfer_tables
+    from ecu.classifier.tables import load_transfer_tables
 
     config = load_ecu_config(config_path) if config_path else EcuConfig()
     return EcuApp(config, load_transfer_tables(tables_path))

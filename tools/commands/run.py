@@ -304,7 +304,7 @@ def _cpu_plan(choice: str) -> dict[str, set[int]] | None:
 def _window_m(args) -> float:
     """The ECU classifier's window length [m] (for scoring), from its configuration."""
     try:
-        from ecu.classifier_config import ClassifierConfig
+        from ecu.classifier.config import ClassifierConfig
 
         return float(ClassifierConfig().window_m)
     except Exception:  # scoring still works with the documented default

@@ -107,7 +107,7 @@ def app_count_times(log_path: str | Path) -> list[tuple[float, dict[str, int]]]:
     from ecu.app import EcuApp
     from ecu.config import EcuConfig
     from ecu.drive import LockstepDriver
-    from ecu.transfer_tables import load_transfer_tables
+    from ecu.classifier.tables import load_transfer_tables
     import dbc
     from tools.logs.reader import read_log_frames
 

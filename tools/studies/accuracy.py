@@ -2,7 +2,7 @@
 looked: levels A-F, 30-120 km/h, Gd(n0) drawn anywhere inside each class, the Tables 5/6
 uncertainty grid, roads that change class (detection delay in metres), and three
 classifiers: the axle and the body classifier alone, and the ECU's default one, ``fused``
-(:class:`ecu.classifier_fused.FusedClassifier`: both classifiers plus the integer fusion
+(:class:`ecu.classifier.fused.FusedClassifier`: both classifiers plus the integer fusion
 rule, fed cycle by cycle as on the ECU, so its row is what the ECU reports).
 
 Writes into ``--out``: ``accuracy.md`` (printed too), ``windows.csv`` (every scored window),
@@ -252,7 +252,7 @@ def run(args: argparse.Namespace) -> int:
           f"(its own decision); road per run: {spec.settle_m:g} m run-in + the body sensor's first window + "
           f"{spec.extra_hops} hops ({', '.join(f'{spec.road_m(v):.0f} m at {v:g}' for v in spec.speeds_kmh)}). "
           f"Classifiers: {', '.join(spec.sensors)}; 'fused' is the ECU's default classifier "
-          f"(ecu.classifier_fused: axle and body classifiers run cycle by cycle with bounded work, the body hop "
+          f"(ecu.classifier.fused: axle and body classifiers run cycle by cycle with bounded work, the body hop "
           f"deferred when the axle ran one, the integer fusion rule), on the same raw CAN integers as the "
           f"single-sensor rows; a fused output is scored once both windows behind it are full. "
           f"Root seed {spec.root_seed}; "

@@ -20,7 +20,7 @@ Changing roads
 
 Sensors
     "axle" and "body": each classifier alone (the ECU with ``classifier_sensor`` "axle" or
-    "body"). "fused": the ECU's default classifier, :class:`ecu.classifier_fused.FusedClassifier`
+    "body"). "fused": the ECU's default classifier, :class:`ecu.classifier.fused.FusedClassifier`
     (both classifiers and the integer fusion rule, fed cycle by cycle as the ECU app feeds
     it, :func:`tools.studies.pipeline.classify_fused_stream`) on the very same raw integers
     as the two single-sensor rows (common random numbers). A fused output is scored once the
@@ -207,7 +207,7 @@ def drawn_gd(level: int, seed: int, root_seed: int, n_seeds: int = 1) -> float:
 
 def run_uniform_chunk(chunk: UniformChunk) -> list[WindowRecord]:
     """Sweep worker: one plant batch at one speed, every full window of every sensor."""
-    from ecu.classifier_types import FAULT_ACC_CLIPPED
+    from ecu.classifier.types import FAULT_ACC_CLIPPED
 
     spec, v_kmh = chunk.spec, chunk.speed_kmh
     length = spec.road_m(v_kmh)

@@ -11,10 +11,10 @@ Pure compute (no file I/O, no clock): the sweep cases of ``study table5/table6/a
    :func:`plant.sensors.measure` (noise, quantised to the CAN LSB, saturated) and
    :func:`plant.sensors.raw_counts`: exactly the integers the ECU decodes.
 3. :func:`classify_stream`: those integers, one per cycle, through
-   :class:`ecu.classifier_q.RoadClassifierQ` (the fixed-point ECU code; the float reference
-   :class:`ecu.classifier_float.RoadClassifierFloat` on request) with the raw uq8_8 speed;
+   :class:`ecu.classifier.classifier_q.RoadClassifierQ` (the fixed-point ECU code; the float reference
+   :class:`ecu.classifier.classifier_float.RoadClassifierFloat` on request) with the raw uq8_8 speed;
    :func:`classify_fused_stream`: both sensors' integers through the ECU's default
-   classifier, :class:`ecu.classifier_fused.FusedClassifier` (axle 180 m + body 360 m, the
+   classifier, :class:`ecu.classifier.fused.FusedClassifier` (axle 180 m + body 360 m, the
    integer fusion rule, the body hop deferred in a cycle in which the axle ran one), built
    as ``ecu.app.build_classifier`` builds it.
 
@@ -68,7 +68,7 @@ def load_tables(mode: str = "ecu", path: str | None = None, paper_level: int = 2
     path : str, optional
         A table file; default the packaged ``ecu/data/transfer_tables_v1.json``.
     """
-    from ecu.transfer_tables import load_transfer_tables
+    from ecu.classifier.tables import load_transfer_tables
 
     if mode not in TABLE_MODES:
         from tools.errors import UsageError
@@ -80,7 +80,7 @@ def load_tables(mode: str = "ecu", path: str | None = None, paper_level: int = 2
 
 def single_level_tables(tables, level: int = 2):
     """A copy of ``tables`` in which every level of every band carries ``level``'s H."""
-    from ecu.transfer_tables import N_LEVELS
+    from ecu.classifier.tables import N_LEVELS
 
     sensors = {}
     for name, st in tables.sensors.items():
@@ -93,7 +93,7 @@ def single_level_tables(tables, level: int = 2):
 
 def classifier_config(sensor: str, window_m: int | None = None):
     """The shipped classifier configuration of ``sensor``, optionally with another window."""
-    from ecu.classifier_config import default_config
+    from ecu.classifier.config import default_config
 
     cfg = default_config(sensor)
     return cfg if window_m is None else dataclasses.replace(cfg, window_m=int(window_m))
@@ -101,8 +101,8 @@ def classifier_config(sensor: str, window_m: int | None = None):
 
 @lru_cache(maxsize=32)
 def _classifier(sensor: str, window_m: int | None, mode: str, path: str | None, float_ref: bool):
-    from ecu.classifier_float import RoadClassifierFloat
-    from ecu.classifier_q import RoadClassifierQ
+    from ecu.classifier.classifier_float import RoadClassifierFloat
+    from ecu.classifier.classifier_q import RoadClassifierQ
 
     cls = RoadClassifierFloat if float_ref else RoadClassifierQ
     return cls(classifier_config(sensor, window_m), load_tables(mode, path))
@@ -112,9 +112,9 @@ def _classifier(sensor: str, window_m: int | None, mode: str, path: str | None, 
 def _fused_classifier(axle_window_m: int | None, body_window_m: int | None, mode: str, path: str | None,
                       float_ref: bool):
     """The ECU's fused classifier (default fusion settings, as ``ecu.app.build_classifier``)."""
-    from ecu.classifier_float import RoadClassifierFloat
-    from ecu.classifier_fused import FusedClassifier
-    from ecu.classifier_q import RoadClassifierQ
+    from ecu.classifier.classifier_float import RoadClassifierFloat
+    from ecu.classifier.fused import FusedClassifier
+    from ecu.classifier.classifier_q import RoadClassifierQ
 
     cls = RoadClassifierFloat if float_ref else RoadClassifierQ
     tables = load_tables(mode, path)
@@ -161,8 +161,8 @@ class WindowGeometry:
 
 def window_geometry(sensor: str, speed_kmh: float, window_m: int | None = None) -> WindowGeometry:
     """Window geometry of the shipped classifier for ``sensor`` at ``speed_kmh``."""
-    from ecu.classifier_config import band_plan, fit_bins, kmh_to_raw, segments_for_window, select_band
-    from ecu.classifier_rom import build_rom
+    from ecu.classifier.config import band_plan, fit_bins, kmh_to_raw, segments_for_window, select_band
+    from ecu.classifier.rom import build_rom
 
     cfg = classifier_config(sensor, window_m)
     bands = band_plan(cfg)
@@ -192,7 +192,7 @@ def road_log_gd(q_m: np.ndarray, ds_m: float, geo: WindowGeometry) -> float:
     """
     import scipy.signal
 
-    from ecu.classifier_rom import welch_log10_bias
+    from ecu.classifier.rom import welch_log10_bias
 
     nseg = int(round(geo.segment_m / ds_m))
     q = np.asarray(q_m, dtype=float)

@@ -1,6 +1,6 @@
 """Dequantisation of the integer classifier's last window for :class:`WindowDetail`.
 
-Floats live here, not in :mod:`ecu.classifier_q` (whose source a test holds to integers):
+Floats live here, not in :mod:`ecu.classifier.classifier_q` (whose source a test holds to integers):
 the integer classifier keeps references to the integer arrays of its last evaluation and
 calls :func:`window_detail_q` only when someone asks (a study, a plot, a debugger), so the
 ECU path pays nothing per cycle and nothing per hop beyond keeping a few references.
@@ -12,9 +12,9 @@ import math
 
 import numpy as np
 
-from ecu.classifier_config import SPEED_LSB_EXP
-from ecu.classifier_fit_q import FitQ
-from ecu.classifier_types import WindowDetail
+from ecu.classifier.config import SPEED_LSB_EXP
+from ecu.classifier.fit_q import FitQ
+from ecu.classifier.types import WindowDetail
 
 _Q16 = float(1 << 16)
 _LOG10_2 = math.log10(2.0)

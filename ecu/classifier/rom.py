@@ -2,7 +2,7 @@
 
 This is the classifier's offline table generator: float design code (numpy/scipy) that a C
 build would run once and compile in as ``const`` arrays. Nothing here runs per cycle; the
-integer path (:mod:`ecu.classifier_q`, :mod:`ecu.psd_q`, :mod:`ecu.classifier_fit_q`) only
+integer path (:mod:`ecu.classifier.classifier_q`, :mod:`ecu.classifier.psd_q`, :mod:`ecu.classifier.fit_q`) only
 reads the integer tuples of :class:`ClassifierRom`. The float reference reads the same
 tuples (as floats), so both paths filter with bit-identical coefficients, and
 :meth:`ClassifierRom.frontend_digest` fingerprints them so a calibration made with another
@@ -14,7 +14,7 @@ Tables
 - ``hann_q15``: periodic Hann taper of ``fft_len`` points, Q15, saturated at 32767.
 - ``bias_q16[K]``: log2 bias correction of a K-segment Welch average (K = 0..k_max; entry 0
   unused), Q16.16; added to log2 PSD.
-- ``psd_const_q16[band]``: log2 of the PSD scale of each band (see :mod:`ecu.psd_q`).
+- ``psd_const_q16[band]``: log2 of the PSD scale of each band (see :mod:`ecu.classifier.psd_q`).
 - ``log2_rate_over_n_q16[band]``: log2(fs_c / N) per band, Q16.16.
 - scalar constants: log2 Gd_A(n0), log2 n0 (Q16.16), log10(2) (Q30), (log10 2)^2 (Q16).
 """
@@ -31,7 +31,7 @@ import numpy as np
 from scipy.signal import firwin
 from scipy.special import digamma
 
-from ecu.classifier_config import ClassifierConfig, band_plan
+from ecu.classifier.config import ClassifierConfig, band_plan
 
 #: ISO 8608 geometric-mean Gd(n0) of class A [m^3] and the reference n0 [cycles/m].
 GD_A_N0_M3 = 16e-6

@@ -29,7 +29,7 @@ float64 on the classifiers' unquantised estimates):
    class K is the paper's 101-point cost of that line, ``101 * (lg - lg_K)^2`` (an
    ISO-slope line has no slope term), ``lg_K = log10(16e-6 * 4^K)``; level = argmin
    (lowest index on ties) and the same confirmation rule as one classifier
-   (:func:`ecu.classifier_config.confirm_level`, margin and hops of the axle configuration).
+   (:func:`ecu.classifier.config.confirm_level`, margin and hops of the axle configuration).
 
 Work per cycle stays bounded: the body classifier defers a hop that completes in a cycle in
 which the axle classifier ran one (``push_sample(..., defer_hop=True)``), so at most one
@@ -43,9 +43,9 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from ecu.classifier_config import ClassifierConfig, confirm_level, default_config
-from ecu.classifier_rom import GD_A_N0_M3
-from ecu.classifier_types import (
+from ecu.classifier.config import ClassifierConfig, confirm_level, default_config
+from ecu.classifier.rom import GD_A_N0_M3
+from ecu.classifier.types import (
     ERROR_Q6_NONE,
     FAULT_FILLING,
     LEVEL_UNKNOWN,
@@ -135,7 +135,7 @@ class FusedClassifier:
                                    disagree_max_q10=disagree_max_q10)
         self.axle, self.body = axle, body
         if arithmetic is None:
-            from ecu.classifier_float import RoadClassifierFloat
+            from ecu.classifier.classifier_float import RoadClassifierFloat
 
             arithmetic = "float" if isinstance(axle, RoadClassifierFloat) else "q"
         if arithmetic not in ("q", "float"):
@@ -161,7 +161,7 @@ class FusedClassifier:
         """Feed one control cycle to both classifiers; a fused output when either has one.
 
         ``acc_axle_raw`` (Q9.6) and ``acc_body_raw`` (Q5.10) as for
-        :meth:`ecu.classifier_q.RoadClassifierQ.push_sample` (None = missing, held over short
+        :meth:`ecu.classifier.classifier_q.RoadClassifierQ.push_sample` (None = missing, held over short
         gaps by each classifier); the body's hop is deferred by one cycle when the axle ran
         one in this cycle.
         """
@@ -227,7 +227,7 @@ class FusedClassifier:
             clipped_permille=a.clipped_permille if a_ok else 0)
         if costs_f is None:
             return out
-        from ecu.classifier_float import ClassifierOutputF
+        from ecu.classifier.classifier_float import ClassifierOutputF
 
         return ClassifierOutputF(**{**out.__dict__, "error_f": costs_f[raw], "log_gd_f": lg_f,
                                     "slope_f": -2.0, "costs_f": tuple(costs_f)})
@@ -258,13 +258,13 @@ class FusedClassifier:
                                n_segments=n_seg, band=a.band if a is not None else -1)
         if self.arithmetic == "q":
             return out
-        from ecu.classifier_float import ClassifierOutputF
+        from ecu.classifier.classifier_float import ClassifierOutputF
 
         return ClassifierOutputF(**out.__dict__)
 
     # ------------------------------------------------------------------ views
     def last_window(self):
-        """The axle classifier's :class:`ecu.classifier_types.WindowDetail` (None if none)."""
+        """The axle classifier's :class:`ecu.classifier.types.WindowDetail` (None if none)."""
         return self.axle.last_window()
 
     @property

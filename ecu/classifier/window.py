@@ -13,7 +13,7 @@ A subclass provides ``config``, ``_band``, ``_pending``, ``_halted``, ``_stall``
 
 from __future__ import annotations
 
-from ecu.classifier_types import ERROR_Q6_NONE, LEVEL_UNKNOWN, LOG_GD_Q10_NONE, ClassifierOutput
+from ecu.classifier.types import ERROR_Q6_NONE, LEVEL_UNKNOWN, LOG_GD_Q10_NONE, ClassifierOutput
 
 
 class ClassifierWindowMixin:

@@ -1,9 +1,9 @@
 """Float (numpy) spectral front end of the classifier: batch decimation and Welch segments.
 
 The same filters and taper as the integer path (the ROM tables of
-:mod:`ecu.classifier_rom`, read as floats), in whole-array form for the float reference's
+:mod:`ecu.classifier.rom`, read as floats), in whole-array form for the float reference's
 kernel tests and for calibration, where the plant produces whole runs at once. The
-streaming float reference (:mod:`ecu.classifier_float`) produces the same decimated
+streaming float reference (:mod:`ecu.classifier.classifier_float`) produces the same decimated
 samples and segments one cycle at a time.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ecu.classifier_config import ClassifierConfig
+from ecu.classifier.config import ClassifierConfig
 
 
 def fir_float(h_q15: tuple[int, ...]) -> np.ndarray:

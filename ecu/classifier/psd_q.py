@@ -1,7 +1,7 @@
 """Integer spectral kernels of the classifier: FIR decimator, segment power spectrum, Welch
 average in log2. Integers only (Python ``int`` and ``numpy.int64``/``int32`` arrays).
 
-Scaling chain (one place, so the constant in :mod:`ecu.classifier_rom` can be checked):
+Scaling chain (one place, so the constant in :mod:`ecu.classifier.rom` can be checked):
 
 - raw acceleration ``a_raw`` (int16, LSB 2^-lsb m/s^2) -> FIR output
   ``y = sat32(rshift_round(sum(h_q15 * a_raw), 15 - 8))``: the acceleration with 8 extra

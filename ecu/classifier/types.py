@@ -1,7 +1,7 @@
 """What the road classifiers return: :class:`ClassifierOutput` and the fault bits.
 
-Shared by the integer classifier (:mod:`ecu.classifier_q`) and its float reference
-(:mod:`ecu.classifier_float`), so back-to-back tests compare like with like.
+Shared by the integer classifier (:mod:`ecu.classifier.classifier_q`) and its float reference
+(:mod:`ecu.classifier.classifier_float`), so back-to-back tests compare like with like.
 """
 
 from __future__ import annotations

@@ -72,7 +72,7 @@ def fit_iso_q(u_q12: np.ndarray, y_q16: np.ndarray, log2_speed_q16: int, log2_ra
     log2_rate_over_n_q16 : int
         log2(fs_c / N), Q16.16: with ``log2 j`` it makes log2 f_j; minus log2 v, log2 n_j.
     log2_gd_a_q16, log2_n0_q16, log10_2_q30, log10_2_sq_q16 : int
-        ROM constants (:mod:`ecu.classifier_rom`).
+        ROM constants (:mod:`ecu.classifier.rom`).
 
     Returns
     -------

@@ -33,8 +33,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ecu.classifier_config import ClassifierConfig, band_plan
-from ecu.classifier_rom import build_rom
+from ecu.classifier.config import ClassifierConfig, band_plan
+from ecu.classifier.rom import build_rom
 from ecu.errors import CalibrationError
 
 FORMAT_NAME = "cdc-sil-transfer-tables"

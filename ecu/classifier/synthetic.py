@@ -15,7 +15,7 @@ import math
 import numpy as np
 from scipy.signal import bilinear, lfilter
 
-from ecu.classifier_config import SENSOR_LSB_EXP
+from ecu.classifier.config import SENSOR_LSB_EXP
 
 ALPHA_PER_M = 0.111
 GD_A_N0_M3 = 16e-6

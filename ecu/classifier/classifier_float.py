@@ -1,11 +1,11 @@
-"""Float reference of the road classifier: the pipeline of :mod:`ecu.classifier_q` in
+"""Float reference of the road classifier: the pipeline of :mod:`ecu.classifier.classifier_q` in
 numpy float64, same configuration, same tables (as floats), same API and outputs.
 
 What differs from the integer path is only the arithmetic: float FIR, ``numpy.fft.rfft``
 power spectra in physical units (m/s^2)^2/Hz, ``log10``, ``numpy.polyfit`` for the line and
 the 101-point ISO cost summed explicitly (the integer path uses the closed form). The
 decision rules (speed band, segments per window, fit bins, confirmation) are the shared
-integer functions of :mod:`ecu.classifier_config`, so back-to-back differences are numeric.
+integer functions of :mod:`ecu.classifier.config`, so back-to-back differences are numeric.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ecu.classifier_config import (
+from ecu.classifier.config import (
     SPEED_LSB_EXP,
     ClassifierConfig,
     band_plan,
@@ -27,9 +27,9 @@ from ecu.classifier_config import (
     segments_for_window,
     select_band,
 )
-from ecu.classifier_gaps import SampleHold
-from ecu.classifier_rom import GD_A_N0_M3, N0_CPM, build_rom, welch_log10_bias
-from ecu.classifier_types import (
+from ecu.classifier.gaps import SampleHold
+from ecu.classifier.rom import GD_A_N0_M3, N0_CPM, build_rom, welch_log10_bias
+from ecu.classifier.types import (
     ERROR_Q6_NONE,
     FAULT_ACC_CLIPPED,
     FAULT_ACC_RANGE,
@@ -43,10 +43,10 @@ from ecu.classifier_types import (
     ClassifierOutput,
     WindowDetail,
 )
-from ecu.classifier_window import ClassifierWindowMixin
+from ecu.classifier.window import ClassifierWindowMixin
 from ecu.fixed_point import div_round
-from ecu.psd_float import fir_float, hann_float
-from ecu.transfer_tables import TransferTables
+from ecu.classifier.psd_float import fir_float, hann_float
+from ecu.classifier.tables import TransferTables
 
 N_LEVELS = 8
 GRID_POINTS = 101
@@ -79,7 +79,7 @@ def fit_iso_float(x10: np.ndarray, y10: np.ndarray) -> tuple[float, float, np.nd
 
 
 class RoadClassifierFloat(ClassifierWindowMixin):
-    """Float reference of :class:`ecu.classifier_q.RoadClassifierQ` (same constructor and API)."""
+    """Float reference of :class:`ecu.classifier.classifier_q.RoadClassifierQ` (same constructor and API)."""
 
     _OUTPUT = ClassifierOutputF
 
@@ -114,7 +114,7 @@ class RoadClassifierFloat(ClassifierWindowMixin):
         self.reset()
 
     def reset(self) -> None:
-        """Back to power-on (see :meth:`ecu.classifier_q.RoadClassifierQ.reset`)."""
+        """Back to power-on (see :meth:`ecu.classifier.classifier_q.RoadClassifierQ.reset`)."""
         self._band = -1
         self._fir_h: tuple[float, ...] | None = None
         self._line: deque[float] = deque()
@@ -143,7 +143,7 @@ class RoadClassifierFloat(ClassifierWindowMixin):
 
     def last_window(self) -> WindowDetail | None:
         """The last successful evaluation's window (see
-        :meth:`ecu.classifier_q.RoadClassifierQ.last_window`); float64 values."""
+        :meth:`ecu.classifier.classifier_q.RoadClassifierQ.last_window`); float64 values."""
         return self._last_window
 
     def _restart_window(self, decimation: int) -> None:

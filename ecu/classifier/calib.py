@@ -7,7 +7,7 @@ anti-alias filter exactly as the classifier sees it. H is the ratio of the run-a
 spectra, ``sum_runs sum_segments PSD_acc / sum_runs sum_segments PSD_road``: an unbiased
 estimate of E[PSD_acc] / E[PSD_road] (PHYSICS.md section 4: one raw ratio is too noisy).
 :func:`assemble_tables` packs per-(sensor, band, level) results into
-:class:`ecu.transfer_tables.TransferTables`. The plant-driving part is
+:class:`ecu.classifier.tables.TransferTables`. The plant-driving part is
 :mod:`ecu.calibration_build`.
 """
 
@@ -17,11 +17,11 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from ecu.classifier_config import Band, ClassifierConfig, band_plan
-from ecu.classifier_rom import build_rom
+from ecu.classifier.config import Band, ClassifierConfig, band_plan
+from ecu.classifier.rom import build_rom
 from ecu.errors import CalibrationError
-from ecu.psd_float import decimate_float, road_segment_psd, segment_psd
-from ecu.transfer_tables import N_LEVELS, BandTable, SensorTables, TransferTables
+from ecu.classifier.psd_float import decimate_float, road_segment_psd, segment_psd
+from ecu.classifier.tables import N_LEVELS, BandTable, SensorTables, TransferTables
 
 
 def spectra_sums(acc_raw: np.ndarray, road_q_m: np.ndarray, cfg: ClassifierConfig, band: Band,

@@ -4,30 +4,30 @@ Per 2 ms cycle, :meth:`RoadClassifierQ.push_sample` takes the configured sensor'
 acceleration integer and the latest raw speed (uq8_8) and, when a hop completes, returns a
 :class:`ClassifierOutput`. Pipeline:
 
-1. speed band with hysteresis (:func:`ecu.classifier_config.select_band`); its decimation D
+1. speed band with hysteresis (:func:`ecu.classifier.config.select_band`); its decimation D
    sets the classifier rate 500/D Hz (100 Hz up to 45 km/h, 125 Hz to 55, 167 Hz to 75,
    250 Hz above). A change of D restarts the window (segments of two rates cannot be
    averaged); the confirmed level is kept meanwhile.
-2. anti-alias FIR + decimation (:class:`ecu.psd_q.FirDecimatorQ`).
+2. anti-alias FIR + decimation (:class:`ecu.classifier.psd_q.FirDecimatorQ`).
 3. every ``N/2`` decimated samples (50 % overlap) a Hann-tapered Q31 FFT of the last N
    samples (CMSIS-DSP ``arm_rfft_q31``, block floating point) whose power spectrum goes
    into a ring of ``k_max`` segment spectra (uint32 mantissas + one exponent each), so the
    work per hop is bounded and nothing is re-transformed.
 4. the hop's window: the newest K segments, K = the number that covers ``window_m`` of
-   road at the current speed; their average in log2 (:func:`ecu.psd_q.welch_log2_q16`),
+   road at the current speed; their average in log2 (:func:`ecu.classifier.psd_q.welch_log2_q16`),
    plus the K-segment Welch log bias correction.
 5. first pass with the table of ``first_pass_level``, second pass with the table of the
    first pass's level: subtract log2 H per bin, convert to the spatial PSD
    (n = f/v, G = v G_t), least-squares line and the 8 ISO costs
-   (:func:`ecu.classifier_fit_q.fit_iso_q`); level = argmin.
-6. confirmation rule (:func:`ecu.classifier_config.confirm_level`).
+   (:func:`ecu.classifier.fit_q.fit_iso_q`); level = argmin.
+6. confirmation rule (:func:`ecu.classifier.config.confirm_level`).
 
 :meth:`RoadClassifierQ.last_window` returns the last evaluation's per-bin road PSD estimate,
-line, table level and costs (:class:`ecu.classifier_types.WindowDetail`, floats, for the
+line, table level and costs (:class:`ecu.classifier.types.WindowDetail`, floats, for the
 paper's Figures 11-14); it keeps references to the hop's integer arrays and dequantises only
 when asked, so the ECU path pays nothing for it.
 
-Gap tolerance (:mod:`ecu.classifier_gaps`): a missing sample (None) is replaced by the last
+Gap tolerance (:mod:`ecu.classifier.gaps`): a missing sample (None) is replaced by the last
 valid sample for up to ``hold_max_cycles`` consecutive cycles and counted per segment; a
 window with more than ``held_max_pct`` held input cycles is flagged (FAULT_HELD).
 
@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ecu.classifier_config import (
+from ecu.classifier.config import (
     SPEED_LSB_EXP,
     ClassifierConfig,
     band_plan,
@@ -53,10 +53,10 @@ from ecu.classifier_config import (
     segments_for_window,
     select_band,
 )
-from ecu.classifier_fit_q import fit_iso_q
-from ecu.classifier_gaps import SampleHold
-from ecu.classifier_rom import build_rom
-from ecu.classifier_types import (
+from ecu.classifier.fit_q import fit_iso_q
+from ecu.classifier.gaps import SampleHold
+from ecu.classifier.rom import build_rom
+from ecu.classifier.types import (
     FAULT_ACC_CLIPPED,
     FAULT_ACC_RANGE,
     FAULT_FILLING,
@@ -69,10 +69,10 @@ from ecu.classifier_types import (
     ClassifierOutput,
     WindowDetail,
 )
-from ecu.classifier_window import ClassifierWindowMixin
+from ecu.classifier.window import ClassifierWindowMixin
 from ecu.fixed_point import INT16_MAX, INT16_MIN, UINT16_MAX, div_round, log2_q16
-from ecu.psd_q import FirDecimatorQ, RfftQ31, log2_bins_q12, segment_power_q, welch_log2_q16
-from ecu.transfer_tables import H_FRAC_BITS, TransferTables
+from ecu.classifier.psd_q import FirDecimatorQ, RfftQ31, log2_bins_q12, segment_power_q, welch_log2_q16
+from ecu.classifier.tables import H_FRAC_BITS, TransferTables
 
 N_LEVELS = 8
 
@@ -156,13 +156,13 @@ class RoadClassifierQ(ClassifierWindowMixin):
         """The last successful evaluation's per-bin road PSD, line, table level and costs.
 
         Read-only debug/study view (paper Figures 11-14), dequantised to floats on request
-        (:func:`ecu.classifier_view.window_detail_q`); None before the first estimate since
+        (:func:`ecu.classifier.view.window_detail_q`); None before the first estimate since
         :meth:`reset`. It is kept across later invalid outputs (a stall, a filling window),
         so compare ``n_segments``/the output's ``valid`` when it matters.
         """
         if self._last_eval is None:
             return None
-        from ecu.classifier_view import window_detail_q
+        from ecu.classifier.view import window_detail_q
 
         return window_detail_q(*self._last_eval)
 
