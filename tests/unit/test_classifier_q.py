@@ -242,15 +242,23 @@ def test_tables_must_match_the_configuration(synth_tables) -> None:
         RoadClassifierQ(dataclasses.replace(CFG, band_centres_kmh=(30, 50, 70, 90, 110)), synth_tables)
 
 
-def test_memory_and_ops_budget(synth_tables) -> None:
-    c = RoadClassifierQ(CFG, synth_tables)
-    mem = c.memory_bytes()
+def test_memory_and_operations_budget(synth_tables) -> None:
+    from ecu.classifier.budget import SHARED_RAM, SHARED_ROM, memory_bytes, operations
+
+    mem = memory_bytes(CFG, synth_tables)
     assert mem["ram"] == sum(mem["ram_detail"].values()) <= 20 * 1024
     assert mem["rom"] == sum(mem["rom_detail"].values()) <= 40 * 1024
-    assert mem["rom_detail"]["h_tables"] == synth_tables.rom_bytes("axle")
-    cyc, win = c.ops_per_cycle(), c.ops_per_window()
-    assert cyc["total"] == cyc["mac"] + cyc["add"] + cyc["shift"] + cyc["cmp"] and 0 < cyc["avg_total"] < cyc["total"]
-    assert win["total"] > 10 * cyc["total"]
+    assert mem["rom_detail"]["transfer_tables"] == synth_tables.rom_bytes("axle")
+    # the ring holds k_max spectra of every fitted bin (uint32) plus 8 bytes of bookkeeping
+    nbins = max(b.bin_hi for b in band_plan(CFG)) - CFG.fit_min_bin + 1
+    assert mem["ram_detail"]["spectrum_ring"] == CFG.k_max * (4 * nbins + 8)
+    shared = memory_bytes(CFG, synth_tables, shared=True)
+    assert set(mem["ram_detail"]) - set(shared["ram_detail"]) == set(SHARED_RAM)
+    assert set(mem["rom_detail"]) - set(shared["rom_detail"]) == set(SHARED_ROM)
+    ops = operations(CFG)
+    assert ops["per_segment"] == sum(ops["per_segment_by_stage"].values())
+    assert ops["per_hop"] == ops["per_segment"] + ops["per_evaluation"]
+    assert ops["per_window_at_50kmh"] > ops["per_hop"]
 
 
 # ----------------------------------------------------------------------------- integers only

@@ -71,7 +71,8 @@ def test_bench_ecu_runs(capsys) -> None:
 
 def test_fused_budget_shares_the_fft_scratch_and_fits() -> None:
     from ecu.classifier.config import default_config
-    from tools.commands.budget import SHARED_RAM, classifier_figures
+    from ecu.classifier.budget import SHARED_RAM
+    from tools.commands.budget import classifier_figures
 
     b = compute_budget(EcuConfig(classifier_sensor="fused"))
     comps = {c.name: c for c in b.components}

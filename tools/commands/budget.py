@@ -173,96 +173,34 @@ def app_ops_per_cycle() -> int:
     return 2 * 50 + 3 + 40
 
 
-#: RAM/ROM items of a classifier that a second classifier of the same FFT length shares:
-#: the FFT scratch (used only inside one segment spectrum; with the hops staggered two
-#: classifiers never need it at the same time, and it is dead between calls), the CMSIS
-#: rfft tables of N and the log2/exp2 tables.
-SHARED_RAM = ("fft_in_out",)
-SHARED_ROM = ("rfft_tables", "log2_exp2_tables")
-#: Fusion state (ecu.classifier.fused): per sensor the latest output (log Gd int16, error
-#: uint16, held and clipped permille uint16, level, raw level, fault bits, valid, segments,
-#: band uint8 = 14 B), the confirmation state (3 x uint8), the use counters (5 x uint16)
-#: and the deferred-hop flag and segment speed / held / clipped counts (1 + 3 x uint16).
-FUSION_RAM_BYTES = 2 * 14 + 3 + 10 + 1 + 6
-#: Fusion ROM: log10 Gd_K(n0) of the 8 ISO classes (int16 Q10) and the clip limit.
-FUSION_ROM_BYTES = 8 * 2 + 2
-
-
 def classifier_figures(ccfg, tables=None, name: str = "classifier",
                        shared_with: str | None = None) -> tuple[Component, dict[str, Any], list[str]]:
     """RAM, ROM and operation counts of the classifier for a :class:`ClassifierConfig`.
 
+    The figures are the classifier's own accounting (:mod:`ecu.classifier.budget`).
     ``shared_with``: the name of a classifier of the same FFT length whose FFT scratch and
     CMSIS/log tables this one uses (:data:`SHARED_RAM`, :data:`SHARED_ROM`); they are then
     not counted again.
     """
-    from ecu.classifier.config import band_plan, kmh_to_raw, segments_for_window, select_band
-    from ecu.classifier.rom import build_rom
-    from ecu.fixed_point import TABLES_ROM_BYTES
+    from ecu.classifier.budget import SHARED_RAM, SHARED_ROM, memory_bytes, operations
 
-    bands = band_plan(ccfg)
-    n = ccfg.fft_len
-    nbins = max(b.bin_hi for b in bands) - ccfg.fit_min_bin + 1
-    taps = max(ccfg.fir_taps_per_decimation * b.decimation + 1 for b in bands)
-    k_max = ccfg.k_max
-    ram = {
-        "fir_delay_line": 2 * taps + 2,            # int16 ring + index
-        "segment_buffer": 4 * n,                   # FIR outputs (int32) of the current segment
-        "fft_in_out": 4 * n + 4 * 2 * n,           # q31 input and CMSIS rfft output (2N q31)
-        # uint32 mantissas + exponent + speed + held and clipped input-cycle counts (uint16)
-        "spectrum_ring": k_max * (4 * nbins + 2 + 2 + 2 + 2),
-        "window_log_psd": 2 * 4 * nbins,           # log2 PSD and its H-corrected copy (Q16)
-        "gap_hold": 16,                            # held sample, gap run, counters, half counts
-        "scalars": 48,
-    }
-    h_rom = (tables.rom_bytes(ccfg.sensor) if tables is not None and ccfg.sensor in getattr(tables, "sensors", {})
-             else sum(2 * 8 * (b.bin_hi - b.bin_lo + 1) for b in bands))
-    m = n // 2
-    rom = {
-        "fir_hann_constants": build_rom(ccfg).rom_bytes(),
-        "transfer_tables": h_rom,
-        "log2_exp2_tables": TABLES_ROM_BYTES,
-        "log2_bin_frequencies": 2 * nbins,
-        # N-specific CMSIS tables: real-split coefficients A and B (N q31 each), the
-        # N/2-point CFFT twiddles (3/4 of N/2 complex q31) and its bit-reversal table
-        "rfft_tables": 2 * 4 * n + 2 * 4 * (3 * m // 4) + 2 * (m // 2 + m // 8),
-    }
-    # operations
-    logm = int(math.log2(m))
-    fft_ops = (m // 2) * logm * (4 + 6) + m * (4 + 6)
-    seg_ops = {"fir_mac": (n // 2) * 2 * taps, "hann": 2 * n, "block_float": 3 * n, "rfft_q31": fft_ops,
-               "power": nbins * 4}
-    per_segment = sum(seg_ops.values())
-    band = bands[select_band(bands, -1, kmh_to_raw(50), kmh_to_raw(ccfg.band_hysteresis_kmh))]
-    k50 = segments_for_window(ccfg, band, kmh_to_raw(50))
-    points = 101
-    evaluation = (k50 * nbins * 2 + nbins * 10            # Welch sum with exponent alignment, log2
-                  + 2 * (nbins * 2                        # per pass: minus log H, spatial shift
-                         + nbins * 7                      # least-squares sums
-                         + 8 * points * 5 + 16))          # 8 ISO costs on the 101-point grid
-    ops = {"per_segment": per_segment, "per_segment_by_stage": seg_ops, "per_evaluation": evaluation,
-           "per_hop": per_segment + evaluation, "segments_per_window_at_50kmh": k50,
-           "per_window_at_50kmh": k50 * per_segment + evaluation, "hop_cycles_at_50kmh": (n // 2) * band.decimation,
-           "fft_len": n, "fit_bins": nbins}
+    mem = memory_bytes(ccfg, tables, shared=shared_with is not None)
+    ram, rom = mem["ram_detail"], mem["rom_detail"]
     notes = [
         "classifier ROM counts N-specific CMSIS rfft tables; the stock CMSIS-DSP realCoefA/BQ31 "
         "arrays are 2 x 8192 q31 (64 KiB) and must be regenerated for N in a C build",
     ]
-    extra = ""
-    if shared_with is not None:
-        for k in SHARED_RAM:
-            ram.pop(k)
-        for k in SHARED_ROM:
-            rom.pop(k)
-        extra = f"; shares {', '.join(SHARED_RAM + SHARED_ROM)} with {shared_with}"
-    comp = Component(name, sum(ram.values()), sum(rom.values()),
+    extra = "" if shared_with is None else f"; shares {', '.join(SHARED_RAM + SHARED_ROM)} with {shared_with}"
+    comp = Component(name, mem["ram"], mem["rom"],
                      "RAM " + ", ".join(f"{k} {v}" for k, v in ram.items())
                      + "; ROM " + ", ".join(f"{k} {v}" for k, v in rom.items()) + extra)
-    return comp, ops, notes
+    return comp, operations(ccfg), notes
 
 
 def _fused_figures(fcfg, tables) -> tuple[list[Component], dict[str, Any], list[str]]:
     """Axle and body classifiers (the body sharing the FFT scratch and tables) and the fusion."""
+    from ecu.classifier.budget import FUSION_RAM_BYTES, FUSION_ROM_BYTES
+
     if fcfg.axle.fft_len != fcfg.body.fft_len:
         raise ValueError("the fused classifiers share one FFT: fft_len must be equal")
     ca, ops_a, notes = classifier_figures(fcfg.axle, tables, "classifier_axle")
