@@ -83,7 +83,7 @@ def build_classifier(config: EcuConfig, tables: Any) -> ClassifierLike:
     CalibrationError
         The tables have no entry for the sensor or do not fit the classifier.
     """
-    from ecu.classifier.classifier_q import RoadClassifierQ
+    from ecu.classifier.classifiers import RoadClassifierQ
 
     if tables is None:
         raise ConfigError("EcuApp needs transfer tables (ecu.transfer_tables.load_transfer_tables()) "

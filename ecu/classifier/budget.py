@@ -14,7 +14,7 @@ from typing import Any
 
 from ecu.classifier.config import ClassifierConfig, band_plan, kmh_to_raw
 from ecu.classifier.rom import build_rom
-from ecu.classifier.config import segments_for_window, select_band
+from ecu.classifier.rules import segments_for_window, select_band
 from ecu.fixed_point import TABLES_ROM_BYTES
 
 #: RAM/ROM items of a classifier that a second classifier of the same FFT length shares:

@@ -1,16 +1,12 @@
-"""Configuration of the road classifier and the integer decision rules it implies.
+"""Configuration of the road classifier and the speed bands it implies.
 
 :class:`ClassifierConfig` holds every tunable of the classifier pipeline (PHYSICS.md section
 4). From it, :func:`band_plan` derives the speed bands: each band has a centre speed (the
 speed its transfer-function table was calibrated at), a decimation factor from the 500 Hz
 sensor rate (the smallest classifier rate that keeps the whole ISO fit band below 0.8 of
 Nyquist at the band's top speed, and never below ``min_rate_hz``), and the range of FFT bins
-its table must cover.
-
-The small integer rules that both the integer classifier and its float reference must take
-identically (band selection with hysteresis, number of Welch segments per window, fit-band
-bin limits) live here as pure integer functions, so back-to-back tests compare the numerics
-and not two readings of a rule.
+its table must cover. The integer rules the pipeline applies per cycle and per hop live in
+:mod:`ecu.classifier.rules`.
 """
 
 from __future__ import annotations
@@ -36,6 +32,25 @@ SPEED_LSB_EXP = 8
 #: Decimation factors the classifier may use from the 500 Hz cycle rate.
 DECIMATIONS = (2, 3, 4, 5, 6, 8, 10)
 KMH_PER_MPS = 3.6
+
+
+#: Inclusive range of each plain-range field, with the unit its error message names.
+_RANGES = {
+    "window_m": (20, 2000, " m"),
+    "k_max": (1, 64, ""),
+    "band_hysteresis_kmh": (0, 10, " km/h"),
+    "min_rate_hz": (50, 250, " Hz"),
+    "fir_taps_per_decimation": (4, 40, ""),
+    "fit_min_bin": (2, 16, ""),
+    "fit_nyquist_fraction_pct": (10, 95, " %"),
+    "fit_min_bins": (3, 64, ""),
+    "confirm_hops": (1, 10, ""),
+    "confirm_margin": (0, 100, ""),
+    "speed_unsteady_pct": (1, 100, " %"),
+    "stall_cycles": (50, 50_000, ""),
+    "hold_max_cycles": (0, 50, " cycles"),
+    "held_max_pct": (0, 100, " %"),
+}
 
 
 def _need(cond: bool, name: str, what: str, value: Any) -> None:
@@ -155,9 +170,7 @@ class ClassifierConfig:
               self.input_rate_hz)
         _need(self.fft_len in (128, 256, 512, 1024, 2048), "fft_len", "128, 256, 512, 1024 or 2048",
               self.fft_len)
-        _need(20 <= self.window_m <= 2000, "window_m", "in [20, 2000] m", self.window_m)
         _need(1 <= self.k_min <= self.k_max <= 64, "k_min", f"in [1, k_max={self.k_max}]", self.k_min)
-        _need(self.k_max <= 64, "k_max", "<= 64", self.k_max)
         c = self.band_centres_kmh
         _need(isinstance(c, tuple) and len(c) >= 1 and all(is_int(x) for x in c)
               and all(a < b for a, b in zip(c, c[1:])), "band_centres_kmh",
@@ -165,25 +178,12 @@ class ClassifierConfig:
         _need(5 <= self.speed_min_kmh < c[0], "speed_min_kmh", f"in [5, {c[0]}) km/h", self.speed_min_kmh)
         _need(c[-1] < self.speed_max_kmh <= 250, "speed_max_kmh", f"in ({c[-1]}, 250] km/h",
               self.speed_max_kmh)
-        _need(0 <= self.band_hysteresis_kmh <= 10, "band_hysteresis_kmh", "in [0, 10] km/h",
-              self.band_hysteresis_kmh)
-        _need(50 <= self.min_rate_hz <= 250, "min_rate_hz", "in [50, 250] Hz", self.min_rate_hz)
-        _need(4 <= self.fir_taps_per_decimation <= 40, "fir_taps_per_decimation", "in [4, 40]",
-              self.fir_taps_per_decimation)
         _need(0.0 < self.fit_n_min_cpm < self.fit_n_max_cpm <= 10.0, "fit_n_min_cpm",
               f"in (0, fit_n_max_cpm={self.fit_n_max_cpm}) cycles/m", self.fit_n_min_cpm)
-        _need(2 <= self.fit_min_bin <= 16, "fit_min_bin", "in [2, 16]", self.fit_min_bin)
-        _need(10 <= self.fit_nyquist_fraction_pct <= 95, "fit_nyquist_fraction_pct", "in [10, 95] %",
-              self.fit_nyquist_fraction_pct)
-        _need(3 <= self.fit_min_bins <= 64, "fit_min_bins", "in [3, 64]", self.fit_min_bins)
+        for name, (lo, hi, unit) in _RANGES.items():
+            v = getattr(self, name)
+            _need(lo <= v <= hi, name, f"in [{lo}, {hi}]{unit}", v)
         _need(0 <= self.first_pass_level <= 7, "first_pass_level", "a level 0..7", self.first_pass_level)
-        _need(1 <= self.confirm_hops <= 10, "confirm_hops", "in [1, 10]", self.confirm_hops)
-        _need(0.0 <= self.confirm_margin <= 100.0, "confirm_margin", "in [0, 100]", self.confirm_margin)
-        _need(1 <= self.speed_unsteady_pct <= 100, "speed_unsteady_pct", "in [1, 100] %",
-              self.speed_unsteady_pct)
-        _need(50 <= self.stall_cycles <= 50_000, "stall_cycles", "in [50, 50000]", self.stall_cycles)
-        _need(0 <= self.hold_max_cycles <= 50, "hold_max_cycles", "in [0, 50] cycles", self.hold_max_cycles)
-        _need(0 <= self.held_max_pct <= 100, "held_max_pct", "in [0, 100] %", self.held_max_pct)
         # a band must be able to hold its fit band: the decimation search must succeed
         band_plan(self)
 
@@ -294,72 +294,13 @@ def band_plan(cfg: ClassifierConfig) -> tuple[Band, ...]:
     return tuple(bands)
 
 
-# --------------------------------------------------------------------------- integer rules
-def select_band(bands: tuple[Band, ...], current: int, speed_raw: int, hyst_raw: int) -> int:
-    """Band index for ``speed_raw`` given the current band (-1: none yet), with hysteresis.
+def spectrum_bins(cfg: ClassifierConfig) -> tuple[int, int]:
+    """First and last FFT bin (inclusive) a segment spectrum keeps: every band's fit bins.
 
-    Integer comparisons only. The current band is kept while the speed stays within its
-    edges widened by ``hyst_raw``; otherwise the band whose nominal edges contain the speed
-    is taken (the first band also takes everything below it, the last everything above).
+    ``fit_min_bin`` up to the highest ``bin_hi`` of :func:`band_plan`; the ring of segment
+    spectra, the log2 bin table and the H rows of both kernel sets span this range.
     """
-    if 0 <= current < len(bands):
-        b = bands[current]
-        if b.lo_raw - hyst_raw <= speed_raw < b.hi_raw + hyst_raw:
-            return current
-    for b in bands:
-        if speed_raw < b.hi_raw:
-            return b.index
-    return bands[-1].index
-
-
-def segments_for_window(cfg: ClassifierConfig, band: Band, speed_raw: int) -> int:
-    """Welch segments (50 % overlap) that cover ``window_m`` at ``speed_raw``, clipped.
-
-    K segments cover ``(K + 1) * L_seg / 2`` metres with ``L_seg = N * D * v / 500``, so
-    ``K = floor(2 * window / L_seg) - 1 = floor(1000 * W * 256 / (N * D * v_raw)) - 1``
-    (integer division), clipped to ``[k_min, k_max]``.
-    """
-    if speed_raw <= 0:
-        return cfg.k_max
-    k = (1000 * cfg.window_m * (1 << SPEED_LSB_EXP)) // (cfg.fft_len * band.decimation * speed_raw) - 1
-    return max(cfg.k_min, min(cfg.k_max, k))
-
-
-def fit_bins(cfg: ClassifierConfig, band: Band, speed_raw: int) -> tuple[int, int]:
-    """First and last FFT bin of the fit band at ``speed_raw`` (inclusive), integers only.
-
-    Bin j is at ``n_j = j * 500 / (N * D * v)`` cycles/m. Low end: ``max(fit_min_bin,
-    ceil(n_min * N * D * v / 500))``; high end: ``min(floor(n_max * N * D * v / 500),
-    Nyquist fraction, band.bin_hi)``. n in milli-cycles/m, v in uq8_8.
-    """
-    den = 500 * 1000 * (1 << SPEED_LSB_EXP)
-    num = cfg.fft_len * band.decimation * speed_raw
-    lo = -((-cfg.fit_n_min_mcpm * num) // den)  # ceil
-    hi = (cfg.fit_n_max_mcpm * num) // den
-    nyq_bin = cfg.fft_len // 2 * cfg.fit_nyquist_fraction_pct // 100
-    return max(cfg.fit_min_bin, lo), min(hi, nyq_bin, band.bin_hi)
-
-
-def confirm_level(state: tuple[int, int, int], raw_level: int, cost_gain_q6: int,
-                  margin_q6: int, hops: int) -> tuple[int, int, int]:
-    """Confirmation rule against chattering; returns the new ``(level, candidate, count)``.
-
-    ``state`` is (confirmed level or 15, candidate or 15, consecutive wins). With no
-    confirmed level the first valid estimate is taken at once. Otherwise a level different
-    from the confirmed one becomes the candidate when it beats the confirmed level's cost by
-    at least ``margin_q6`` (``cost_gain_q6 = cost[confirmed] - cost[raw]``, both LSB 2^-6);
-    it replaces the confirmed level after ``hops`` such wins in a row. A hop that the confirmed level
-    wins, or a win below the margin, clears the candidate.
-    """
-    level, cand, count = state
-    if level == 15:
-        return raw_level, 15, 0
-    if raw_level == level or cost_gain_q6 < margin_q6:
-        return level, 15, 0
-    count = count + 1 if raw_level == cand else 1
-    if count >= hops:
-        return raw_level, 15, 0
-    return level, raw_level, count
+    return cfg.fit_min_bin, max(b.bin_hi for b in band_plan(cfg))
 
 
 def default_config(sensor: str = "axle") -> ClassifierConfig:

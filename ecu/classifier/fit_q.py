@@ -19,18 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ecu.fixed_point import (
-    div_round,
-    div_trunc,
-    rshift_round,
-    sat_int16,
-    sat_signed,
-    sat_uint16,
-)
+from ecu.classifier.types import COST_GRID_POINTS, N_LEVELS
+from ecu.fixed_point import UINT16_MAX, div_round, div_trunc, rshift_round, sat_int16, sat_signed, sat_uint16
 
-N_LEVELS = 8
-#: sum_{k=0..100} (k-50)^2 and the grid's 101 points.
-GRID_POINTS = 101
+#: sum_{k=0..100} (k-50)^2 over the cost grid's 101 points.
 GRID_SPREAD = 85850
 #: Costs above this (Q32, log2 units^2) saturate; 2^46 is > 1024 cost units in log10, so
 #: the Q6 output (max 65535 = 1024) saturates before it.
@@ -39,21 +31,43 @@ _OFFSET_Q16_MAX = 64 << 16
 
 
 @dataclass(frozen=True)
-class FitQ:
-    """Result of one integer fit.
+class EstimateQ:
+    """An integer estimate of the road: its ISO costs, the level they choose, log10 Gd(n0).
+
+    ``costs_q6``: per level in log10 units, LSB 2^-6, uint16; ``level``: argmin (lowest
+    index on ties); ``log_gd_q10``: log10 Gd(n0), LSB 2^-10, int16.
+    """
+
+    costs_q6: tuple[int, ...]
+    level: int
+    log_gd_q10: int
+
+    @property
+    def error_q6(self) -> int:
+        """Cost of the chosen level, LSB 2^-6, uint16 (the output's ``error_q6``)."""
+        return min(UINT16_MAX, self.costs_q6[self.level])
+
+    def cost_gain_q6(self, level: int) -> int:
+        """``costs_q6[level] - costs_q6[self.level]``: how much the chosen level beats ``level``."""
+        return self.costs_q6[level] - self.costs_q6[self.level]
+
+    def output_extras(self) -> dict:
+        """The integer output has no fields beyond :class:`ClassifierOutput`."""
+        return {}
+
+
+@dataclass(frozen=True)
+class FitQ(EstimateQ):
+    """Result of one integer fit: an :class:`EstimateQ` and the line behind it.
 
     ``slope_q16``: A (Q16.16, dimensionless); ``log2_gd_q16``: log2 Gd(n0) of the best
     ISO-slope line (Q16.16, log2 m^3); ``costs_q32``: per level, log2 units^2 in Q32 (the
-    argmin uses these, exact); ``costs_q6``: per level in log10 units, LSB 2^-6, uint16;
-    ``level``: argmin (lowest index on ties); ``log_gd_q10``: log10 Gd(n0), LSB 2^-10.
+    argmin uses these, exact).
     """
 
     slope_q16: int
     log2_gd_q16: int
     costs_q32: tuple[int, ...]
-    costs_q6: tuple[int, ...]
-    level: int
-    log_gd_q10: int
 
 
 def fit_iso_q(u_q12: np.ndarray, y_q16: np.ndarray, log2_speed_q16: int, log2_rate_over_n_q16: int,
@@ -117,7 +131,7 @@ def fit_iso_q(u_q12: np.ndarray, y_q16: np.ndarray, log2_speed_q16: int, log2_ra
     for k in range(N_LEVELS):
         e = log2_gd_q16 - log2_gd_a_q16 - (2 * k << 16)
         e = max(-_OFFSET_Q16_MAX, min(_OFFSET_Q16_MAX, e))
-        costs_q32.append(min(_COST_Q32_MAX, GRID_POINTS * e * e + slope_term_q32))
+        costs_q32.append(min(_COST_Q32_MAX, COST_GRID_POINTS * e * e + slope_term_q32))
     costs_q6 = tuple(sat_uint16(rshift_round(c * log10_2_sq_q16, 42)) for c in costs_q32)
     level = min(range(N_LEVELS), key=lambda k: (costs_q32[k], k))
     log_gd_q10 = sat_int16(rshift_round(log2_gd_q16 * log10_2_q30, 36))

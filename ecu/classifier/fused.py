@@ -8,8 +8,9 @@ uncertainty 92.1 / 95.5 / 97.7 %). :class:`FusedClassifier` runs both classifier
 window 180 m, body 360 m, each with its own calibrated tables) and fuses their latest
 outputs whenever either produces one.
 
-Fusion rule (integer on the ECU, ``arithmetic="q"``; the float reference does the same in
-float64 on the classifiers' unquantised estimates):
+Fusion rule (the classifiers' kernel set does the arithmetic: integer on the ECU,
+:meth:`ecu.classifier.kernels_q.IntegerKernels.fuse`; the float reference the same in
+float64 on the unquantised estimates, :meth:`ecu.classifier.kernels_float.FloatKernels.fuse`):
 
 1. a sensor counts when its latest output is valid (it is replaced at each of its hops;
    a halted or filling window makes it invalid);
@@ -29,39 +30,31 @@ float64 on the classifiers' unquantised estimates):
    class K is the paper's 101-point cost of that line, ``101 * (lg - lg_K)^2`` (an
    ISO-slope line has no slope term), ``lg_K = log10(16e-6 * 4^K)``; level = argmin
    (lowest index on ties) and the same confirmation rule as one classifier
-   (:func:`ecu.classifier.config.confirm_level`, margin and hops of the axle configuration).
+   (:func:`ecu.classifier.rules.confirm_level`, margin and hops of the axle configuration).
 
 Work per cycle stays bounded: the body classifier defers a hop that completes in a cycle in
 which the axle classifier ran one (``push_sample(..., defer_hop=True)``), so at most one
-segment spectrum and one window evaluation run per cycle, and the two classifiers can share
-one FFT scratch buffer (``cdc-sil budget`` counts it once).
+segment spectrum and one window evaluation run per cycle, and the two classifiers share one
+FFT (one CMSIS instance per FFT length, :func:`ecu.classifier.psd_q.rfft_q31`) and its
+scratch buffer (``cdc-sil budget`` counts it once). Integers only in this module (a test
+scans it).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
-from ecu.classifier.config import ClassifierConfig, confirm_level, default_config
-from ecu.classifier.rom import GD_A_N0_M3
-from ecu.classifier.types import (
-    ERROR_Q6_NONE,
-    FAULT_FILLING,
-    LEVEL_UNKNOWN,
-    LOG_GD_Q10_NONE,
-    ClassifierOutput,
-)
+from ecu.classifier.classifiers import KERNEL_SETS
+from ecu.classifier.config import ClassifierConfig, default_config
+from ecu.classifier.kernel import Fit
+from ecu.classifier.rules import confirm_fit
+from ecu.classifier.types import ERROR_Q6_NONE, FAULT_FILLING, LEVEL_UNKNOWN, LOG_GD_Q10_NONE, ClassifierOutput
 from ecu.errors import ConfigError
-from ecu.fixed_point import div_round, rshift_round, sat_uint16
 
-N_LEVELS = 8
-GRID_POINTS = 101
 #: ECU_Status.SensorUsed codes: the estimate came from the axle only, the body only, both.
 USED_AXLE, USED_BODY, USED_BOTH = 0, 1, 2
-#: ROM: log10 Gd_K(n0) of the ISO classes A..H in Q10 (rounded half up), int16.
-ISO_LOG_GD_Q10 = tuple(int(math.floor((math.log10(GD_A_N0_M3) + k * math.log10(4.0)) * 1024 + 0.5))
-                       for k in range(N_LEVELS))
+_USED_CODES = {"both": USED_BOTH, "body": USED_BODY, "axle": USED_AXLE}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -120,14 +113,29 @@ class FusedClassifier:
 
     Parameters
     ----------
-    axle, body : RoadClassifierQ or RoadClassifierFloat
-        The two classifiers (same kind), built for sensors "axle" and "body".
+    axle, body : ClassifierPipeline
+        The two classifiers (same kernel set), built for sensors "axle" and "body".
     clip_max_permille, disagree_max_q10 : int
         See :class:`FusionConfig`.
     arithmetic : str
-        "q" (integer rule on ``log_gd_q10``, the ECU) or "float" (the float reference, on
-        ``log_gd_f``); default from the classifiers' kind.
+        The kernel set whose fusion rule runs: "q" (integer, on ``log_gd_q10``: the ECU) or
+        "float" (the reference, on ``log_gd_f``); default the classifiers' own.
+
+    Attributes
+    ----------
+    used_counts : dict
+        Fused outputs by source ("both", "axle", "body", "none") and how often the axle was
+        left out as saturated ("axle_clipped") or the two were too far apart ("apart").
+    last_used : str or None
+        Source of the last fused output.
     """
+
+    config: FusionConfig
+    used_counts: dict[str, int]
+    last_used: str | None
+    _last_axle: ClassifierOutput | None     # latest output of each classifier
+    _last_body: ClassifierOutput | None
+    _confirm: tuple[int, int, int]          # confirmation state of the fused level
 
     def __init__(self, axle: Any, body: Any, clip_max_permille: int = 20, arithmetic: str | None = None,
                  disagree_max_q10: int = 410) -> None:
@@ -135,12 +143,11 @@ class FusedClassifier:
                                    disagree_max_q10=disagree_max_q10)
         self.axle, self.body = axle, body
         if arithmetic is None:
-            from ecu.classifier.classifier_float import RoadClassifierFloat
-
-            arithmetic = "float" if isinstance(axle, RoadClassifierFloat) else "q"
-        if arithmetic not in ("q", "float"):
-            raise ConfigError(f"arithmetic must be 'q' or 'float', got {arithmetic!r}")
+            arithmetic = axle.kernels.name
+        if arithmetic not in KERNEL_SETS:
+            raise ConfigError(f"arithmetic must be one of {sorted(KERNEL_SETS)}, got {arithmetic!r}")
         self.arithmetic = arithmetic
+        self._kernels = KERNEL_SETS[arithmetic]
         self._margin_q6 = axle.config.confirm_margin_q6
         self._hops = axle.config.confirm_hops
         self.reset()
@@ -149,11 +156,11 @@ class FusedClassifier:
         """Both classifiers and the fusion state back to power-on."""
         self.axle.reset()
         self.body.reset()
-        self._last_axle: ClassifierOutput | None = None
-        self._last_body: ClassifierOutput | None = None
+        self._last_axle = None
+        self._last_body = None
         self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
         self.used_counts = {"both": 0, "axle": 0, "body": 0, "none": 0, "axle_clipped": 0, "apart": 0}
-        self.last_used: str | None = None
+        self.last_used = None
 
     # ------------------------------------------------------------------ per cycle
     def push_samples(self, acc_axle_raw: int | None, acc_body_raw: int | None,
@@ -161,9 +168,9 @@ class FusedClassifier:
         """Feed one control cycle to both classifiers; a fused output when either has one.
 
         ``acc_axle_raw`` (Q9.6) and ``acc_body_raw`` (Q5.10) as for
-        :meth:`ecu.classifier.classifier_q.RoadClassifierQ.push_sample` (None = missing, held over short
-        gaps by each classifier); the body's hop is deferred by one cycle when the axle ran
-        one in this cycle.
+        :meth:`ecu.classifier.pipeline.ClassifierPipeline.push_sample` (None = missing, held
+        over short gaps by each classifier); the body's hop is deferred by one cycle when
+        the axle ran one in this cycle.
         """
         oa = self.axle.push_sample(acc_axle_raw, speed_uq8_8)
         ob = self.body.push_sample(acc_body_raw, speed_uq8_8, defer_hop=self.axle.hop_ran)
@@ -178,7 +185,8 @@ class FusedClassifier:
             bits |= ob.fault_bits
         return self._fuse(bits)
 
-    def _fuse(self, bits: int) -> ClassifierOutput:
+    def _sources(self) -> tuple[str, tuple[ClassifierOutput, ...]]:
+        """Which estimates the fused output uses (rules 1-4), counted in ``used_counts``."""
         a, b = self._last_axle, self._last_body
         a_ok = a is not None and a.valid
         b_ok = b is not None and b.valid
@@ -198,69 +206,28 @@ class FusedClassifier:
         self.used_counts[used] += 1
         self.used_counts["axle_clipped"] += int(a_clipped)
         self.last_used = used
+        return used, src
+
+    def _fuse(self, bits: int) -> ClassifierOutput:
+        a, b = self._last_axle, self._last_body
+        used, src = self._sources()
         if not src:
-            stopped = all(o is None or o.level == LEVEL_UNKNOWN for o in (a, b))
-            if stopped:
+            if all(o is None or o.level == LEVEL_UNKNOWN for o in (a, b)):
                 self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
-            return self._output_invalid(bits, a, b)
-        lg_q10, costs_q6, lg_f, costs_f = self._combine(src)
-        # argmin on the unsaturated cost (|e| to the nearest class line): the uint16 costs
-        # saturate 1.6 decades from a class line, and an estimate far off every class must
-        # still take the nearest one
-        raw = min(range(N_LEVELS), key=lambda k: (abs(lg_q10 - ISO_LOG_GD_Q10[k]) if costs_f is None
-                                                  else costs_f[k], k))
-        cur = self._confirm[0]
-        if cur == LEVEL_UNKNOWN:
-            gain = 0
-        elif costs_f is None:
-            gain = costs_q6[cur] - costs_q6[raw]
-        else:
-            gain = (costs_f[cur] - costs_f[raw]) * 64.0
-        self._confirm = confirm_level(self._confirm, raw, gain, self._margin_q6, self._hops)
-        code = {"both": USED_BOTH, "body": USED_BODY, "axle": USED_AXLE}[used]
+            n_seg = max((o.n_segments for o in (a, b) if o is not None), default=0)
+            return self._kernels.output_type(
+                level=self._confirm[0], error_q6=ERROR_Q6_NONE, log_gd_q10=LOG_GD_Q10_NONE,
+                first_pass_level=LEVEL_UNKNOWN, sensor=USED_BOTH, valid=False, fault_bits=bits,
+                n_segments=n_seg, band=a.band if a is not None else -1)
+        fit: Fit = self._kernels.fuse(src)
+        self._confirm = confirm_fit(self._confirm, fit, self._margin_q6, self._hops)
         lead = src[0]
-        out = ClassifierOutput(
-            level=self._confirm[0], error_q6=costs_q6[raw], log_gd_q10=lg_q10,
-            first_pass_level=raw, sensor=code, valid=True, fault_bits=bits & ~FAULT_FILLING,
-            raw_level=raw, n_segments=lead.n_segments, band=lead.band,
+        return self._kernels.output_type(
+            level=self._confirm[0], error_q6=fit.error_q6, log_gd_q10=fit.log_gd_q10,
+            first_pass_level=fit.level, sensor=_USED_CODES[used], valid=True, fault_bits=bits & ~FAULT_FILLING,
+            raw_level=fit.level, n_segments=lead.n_segments, band=lead.band,
             held_permille=max(o.held_permille for o in src),
-            clipped_permille=a.clipped_permille if a_ok else 0)
-        if costs_f is None:
-            return out
-        from ecu.classifier.classifier_float import ClassifierOutputF
-
-        return ClassifierOutputF(**{**out.__dict__, "error_f": costs_f[raw], "log_gd_f": lg_f,
-                                    "slope_f": -2.0, "costs_f": tuple(costs_f)})
-
-    def _combine(self, src: tuple[ClassifierOutput, ...]):
-        """Fused log10 Gd(n0) and the 8 ISO costs: (lg_q10, costs_q6, lg_f or None, costs_f or None).
-
-        Integer (``"q"``): ``lg = div_round(sum lg_q10, n)`` (Q10); ``e_K = lg - ISO_K`` (Q10,
-        |e| < 2^15); ``cost_K = sat_uint16(rshift_round(101 e_K^2, 14))`` (Q20 -> Q6, int64).
-        Float: the same in float64 on ``log_gd_f``, then quantised like the float classifier.
-        """
-        if self.arithmetic == "q":
-            lg = div_round(sum(o.log_gd_q10 for o in src), len(src))
-            costs = tuple(sat_uint16(rshift_round(GRID_POINTS * (lg - iso) * (lg - iso), 14))
-                          for iso in ISO_LOG_GD_Q10)
-            return lg, costs, None, None
-        lg_f = sum(float(o.log_gd_f) for o in src) / len(src)
-        iso_f = [math.log10(GD_A_N0_M3) + k * math.log10(4.0) for k in range(N_LEVELS)]
-        costs_f = [GRID_POINTS * (lg_f - x) ** 2 for x in iso_f]
-        lg_q10 = max(-32768, min(32767, int(math.floor(lg_f * 1024.0 + 0.5))))
-        costs_q6 = tuple(min(ERROR_Q6_NONE, int(math.floor(c * 64.0 + 0.5))) for c in costs_f)
-        return lg_q10, costs_q6, lg_f, costs_f
-
-    def _output_invalid(self, bits: int, a: ClassifierOutput | None, b: ClassifierOutput | None) -> ClassifierOutput:
-        n_seg = max((o.n_segments for o in (a, b) if o is not None), default=0)
-        out = ClassifierOutput(level=self._confirm[0], error_q6=ERROR_Q6_NONE, log_gd_q10=LOG_GD_Q10_NONE,
-                               first_pass_level=LEVEL_UNKNOWN, sensor=USED_BOTH, valid=False, fault_bits=bits,
-                               n_segments=n_seg, band=a.band if a is not None else -1)
-        if self.arithmetic == "q":
-            return out
-        from ecu.classifier.classifier_float import ClassifierOutputF
-
-        return ClassifierOutputF(**out.__dict__)
+            clipped_permille=a.clipped_permille if a is not None and a.valid else 0, **fit.output_extras())
 
     # ------------------------------------------------------------------ views
     def last_window(self):

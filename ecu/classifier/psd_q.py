@@ -22,6 +22,7 @@ Scaling chain (one place, so the constant in :mod:`ecu.classifier.rom` can be ch
 from __future__ import annotations
 
 from collections import deque
+from functools import lru_cache
 from operator import mul
 
 import cmsisdsp as dsp
@@ -53,12 +54,12 @@ class FirDecimatorQ:
     Rounding: half up. Saturation: int32 (unreachable for int16 input and unit DC gain).
     """
 
-    __slots__ = ("_h", "_d", "_line", "_count")
+    __slots__ = ("decimation", "_h", "_line", "_count")
 
     def __init__(self, h_q15: tuple[int, ...], decimation: int) -> None:
         # the delay line is newest-last; reversing h once makes the dot product a zip
         self._h = tuple(reversed(h_q15))
-        self._d = decimation
+        self.decimation = decimation
         self._line: deque[int] = deque([0] * len(h_q15), maxlen=len(h_q15))
         self._count = 0
 
@@ -66,7 +67,7 @@ class FirDecimatorQ:
         """Feed one raw sample; the decimated output or None (see class docstring)."""
         self._line.append(a_raw)
         self._count += 1
-        if self._count % self._d or self._count < len(self._h):
+        if self._count % self.decimation or self._count < len(self._h):
             return None
         acc = sum(map(mul, self._h, self._line))
         return sat_int32((acc + (1 << (_FIR_SHIFT - 1))) >> _FIR_SHIFT)
@@ -90,6 +91,17 @@ class RfftQ31:
     def __call__(self, x_q31: np.ndarray) -> np.ndarray:
         """Interleaved re/im of DFT(x)/N, bins 0..N-1 (int32, 2N values)."""
         return dsp.arm_rfft_q31(self._inst, x_q31)
+
+
+@lru_cache(maxsize=8)
+def rfft_q31(n: int) -> RfftQ31:
+    """The one ``arm_rfft_q31`` instance of length N that every classifier of this N uses.
+
+    A C build keeps one instance (its twiddle and split tables are ``const``) and one FFT
+    scratch buffer; classifiers that share them stagger their hops so that no two segment
+    spectra run in one cycle (:mod:`ecu.classifier.fused`).
+    """
+    return RfftQ31(n)
 
 
 def segment_power_q(seg_q8: np.ndarray, hann_q15: np.ndarray, rfft_q31: RfftQ31,

@@ -2,7 +2,7 @@
 
 This is the classifier's offline table generator: float design code (numpy/scipy) that a C
 build would run once and compile in as ``const`` arrays. Nothing here runs per cycle; the
-integer path (:mod:`ecu.classifier.classifier_q`, :mod:`ecu.classifier.psd_q`, :mod:`ecu.classifier.fit_q`) only
+integer path (:mod:`ecu.classifier.kernels_q`, :mod:`ecu.classifier.psd_q`, :mod:`ecu.classifier.fit_q`) only
 reads the integer tuples of :class:`ClassifierRom`. The float reference reads the same
 tuples (as floats), so both paths filter with bit-identical coefficients, and
 :meth:`ClassifierRom.frontend_digest` fingerprints them so a calibration made with another
@@ -17,6 +17,7 @@ Tables
 - ``psd_const_q16[band]``: log2 of the PSD scale of each band (see :mod:`ecu.classifier.psd_q`).
 - ``log2_rate_over_n_q16[band]``: log2(fs_c / N) per band, Q16.16.
 - scalar constants: log2 Gd_A(n0), log2 n0 (Q16.16), log10(2) (Q30), (log10 2)^2 (Q16).
+- :data:`ISO_LOG_GD_Q10`: log10 Gd(n0) of the eight ISO class lines (Q10), for the fusion.
 """
 
 from __future__ import annotations
@@ -32,10 +33,15 @@ from scipy.signal import firwin
 from scipy.special import digamma
 
 from ecu.classifier.config import ClassifierConfig, band_plan
+from ecu.classifier.types import N_LEVELS
 
 #: ISO 8608 geometric-mean Gd(n0) of class A [m^3] and the reference n0 [cycles/m].
 GD_A_N0_M3 = 16e-6
 N0_CPM = 0.1
+#: log10 Gd_K(n0) of the ISO classes A..H in Q10 (rounded half up), int16: the class lines
+#: the fused classifier's costs measure from.
+ISO_LOG_GD_Q10 = tuple(int(math.floor((math.log10(GD_A_N0_M3) + k * math.log10(4.0)) * 1024 + 0.5))
+                       for k in range(N_LEVELS))
 #: Hann 50 %-overlap correlation of adjacent periodograms: (sum w[n] w[n+N/2] / sum w^2)^2.
 HANN_OVERLAP_RHO2 = (1.0 / 6.0) ** 2
 #: Kaiser beta of the anti-alias FIR (about 60 dB stop band).

@@ -35,12 +35,12 @@ import numpy as np
 
 from ecu.classifier.config import ClassifierConfig, band_plan
 from ecu.classifier.rom import build_rom
+from ecu.classifier.types import N_LEVELS
 from ecu.errors import CalibrationError
 
 FORMAT_NAME = "cdc-sil-transfer-tables"
 FORMAT_VERSION = 1
 DEFAULT_FILE = "transfer_tables_v1.json"
-N_LEVELS = 8
 #: Q fraction bits of the integer table (log2 H in Q6.9, int16).
 H_FRAC_BITS = 9
 _LOG2_10 = math.log2(10.0)
@@ -102,6 +102,21 @@ class TransferTables:
         """Integer view: log2 H in Q6.9 (int16 values in an int64 array), rounded half up."""
         v = np.floor(self._band(sensor, band).log10_h[level] * _LOG2_10 * (1 << H_FRAC_BITS) + 0.5)
         return np.clip(v, -32768, 32767).astype(np.int64)
+
+    def on_bins(self, sensor: str, band: int, bin0: int, bin1: int, q9: bool = False) -> np.ndarray:
+        """Every level's H of a band on the bins ``bin0..bin1``, zero where the table has none.
+
+        Shape (levels, bins): the float view (log10 H) or, with ``q9``, the integer view
+        (log2 H in Q6.9, int64 array) on a classifier's spectrum bin range, so a pass
+        subtracts a row slice per bin.
+        """
+        lo, hi = self.bin_range(sensor, band)
+        a, z = max(lo, bin0), min(hi, bin1)
+        out = np.zeros((N_LEVELS, bin1 - bin0 + 1), dtype=np.int64 if q9 else np.float64)
+        for lvl in range(N_LEVELS):
+            row = self.log2_h_q9(sensor, band, lvl) if q9 else self.log10_h(sensor, band, lvl)
+            out[lvl, a - bin0:z - bin0 + 1] = row[a - lo:z - lo + 1]
+        return out
 
     def bin_range(self, sensor: str, band: int) -> tuple[int, int]:
         """Inclusive bin range stored for a band."""

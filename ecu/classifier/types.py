@@ -1,7 +1,8 @@
 """What the road classifiers return: :class:`ClassifierOutput` and the fault bits.
 
-Shared by the integer classifier (:mod:`ecu.classifier.classifier_q`) and its float reference
-(:mod:`ecu.classifier.classifier_float`), so back-to-back tests compare like with like.
+Shared by both kernel sets of the pipeline (:mod:`ecu.classifier.pipeline`) and by the
+fused classifier, so back-to-back tests compare like with like. :class:`ClassifierOutputF`
+adds the float reference's unquantised figures.
 """
 
 from __future__ import annotations
@@ -10,6 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: ISO 8608 road levels the classifier tells apart: A..H (0..7).
+N_LEVELS = 8
+#: Points of the paper's ISO cost grid over the fit band.
+COST_GRID_POINTS = 101
 #: ``level`` when no level is known (ECU_Status.RoadLevel "unknown").
 LEVEL_UNKNOWN = 15
 #: ``error_q6`` when there is no estimate, and its saturation value (uint16).
@@ -110,6 +115,16 @@ class ClassifierOutput:
     def error(self) -> float:
         """``error_q6`` as a cost (NaN when there is no estimate); for logs and tests."""
         return float("nan") if not self.valid else self.error_q6 / 64.0
+
+
+@dataclass(frozen=True)
+class ClassifierOutputF(ClassifierOutput):
+    """:class:`ClassifierOutput` plus the unquantised float figures of the reference."""
+
+    error_f: float = float("nan")
+    log_gd_f: float = float("nan")
+    slope_f: float = float("nan")
+    costs_f: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,9 @@
 """Dequantisation of the integer classifier's last window for :class:`WindowDetail`.
 
-Floats live here, not in :mod:`ecu.classifier.classifier_q` (whose source a test holds to integers):
-the integer classifier keeps references to the integer arrays of its last evaluation and
-calls :func:`window_detail_q` only when someone asks (a study, a plot, a debugger), so the
-ECU path pays nothing per cycle and nothing per hop beyond keeping a few references.
+Floats live here, not in :mod:`ecu.classifier.kernels_q` (whose source a test holds to
+integers): the pipeline keeps references to its last window and fit, and the integer kernels
+call :func:`window_detail_q` only when someone asks (a study, a plot, a debugger), so the ECU
+path pays nothing per cycle and nothing per hop beyond keeping a few references.
 """
 
 from __future__ import annotations

@@ -17,8 +17,7 @@ import pytest
 
 from tools.calibration.build import BETA_BY_LEVEL, simulate_cases
 from ecu.classifier.config import default_config, kmh_to_raw
-from ecu.classifier.classifier_float import RoadClassifierFloat
-from ecu.classifier.classifier_q import RoadClassifierQ
+from ecu.classifier.classifiers import RoadClassifierFloat, RoadClassifierQ
 from ecu.classifier.types import LEVEL_UNKNOWN
 from ecu.classifier.tables import load_transfer_tables
 

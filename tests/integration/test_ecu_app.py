@@ -288,7 +288,7 @@ def test_with_the_real_integer_classifier() -> None:
 
     from ecu.classifier.calib import assemble_tables
     from ecu.classifier.config import ClassifierConfig, band_plan
-    from ecu.classifier.classifier_q import RoadClassifierQ
+    from ecu.classifier.classifiers import RoadClassifierQ
 
     ccfg = ClassifierConfig()
     h = {("axle", b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1) for b in band_plan(ccfg) for lvl in range(8)}

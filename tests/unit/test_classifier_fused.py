@@ -8,9 +8,17 @@ import math
 import pytest
 
 from ecu.classifier.config import default_config
-from ecu.classifier.classifier_float import ClassifierOutputF
-from ecu.classifier.fused import ISO_LOG_GD_Q10, FusedClassifier, FusionConfig
-from ecu.classifier.types import FAULT_ACC_CLIPPED, FAULT_FILLING, FAULT_STALE, LEVEL_UNKNOWN, ClassifierOutput
+from ecu.classifier.fused import FusedClassifier, FusionConfig
+from ecu.classifier.kernels_q import IntegerKernels
+from ecu.classifier.rom import ISO_LOG_GD_Q10
+from ecu.classifier.types import (
+    FAULT_ACC_CLIPPED,
+    FAULT_FILLING,
+    FAULT_STALE,
+    LEVEL_UNKNOWN,
+    ClassifierOutput,
+    ClassifierOutputF,
+)
 from ecu.errors import ConfigError
 
 
@@ -19,6 +27,7 @@ class Scripted:
 
     def __init__(self, sensor: str, hop_every: int | None = None) -> None:
         self.config = default_config(sensor)
+        self.kernels = IntegerKernels
         self.script: dict[int, ClassifierOutput] = {}
         self.hop_every = hop_every
         self.reset()

@@ -10,7 +10,7 @@ from scipy.signal import lfilter, welch
 
 from ecu.classifier.config import ClassifierConfig, band_plan, default_config
 from ecu.classifier.fit_q import fit_iso_q
-from ecu.classifier.classifier_float import fit_iso_float
+from ecu.classifier.kernels_float import fit_iso_float
 from ecu.classifier.rom import build_rom, welch_log10_bias
 from ecu.fixed_point import log2_q16
 from ecu.classifier.psd_float import decimate_float, hann_float, segment_psd
@@ -161,7 +161,8 @@ def test_degenerate_fit_returns_none() -> None:
 @pytest.mark.parametrize("sensor", ["axle", "body"])
 def test_fit_band_stays_inside_the_physics_limits(sensor: str) -> None:
     """At every speed the fit bins lie in [max(3 bins, 0.011), min(n_max, 0.8 Nyquist)]."""
-    from ecu.classifier.config import fit_bins, kmh_to_raw, select_band
+    from ecu.classifier.config import kmh_to_raw
+    from ecu.classifier.rules import fit_bins, select_band
 
     cfg = default_config(sensor)
     bands = band_plan(cfg)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import ast
 import dataclasses
-import inspect
 import math
 from pathlib import Path
 
@@ -14,11 +13,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import ecu.classifier.config as ccfg
 from ecu.classifier.calib import assemble_tables, estimate_log10_h
-from ecu.classifier.config import ClassifierConfig, band_plan, confirm_level, kmh_to_raw, select_band
-from ecu.classifier.classifier_float import RoadClassifierFloat
-from ecu.classifier.classifier_q import RoadClassifierQ
+from ecu.classifier.classifiers import RoadClassifierFloat, RoadClassifierQ
+from ecu.classifier.config import ClassifierConfig, band_plan, kmh_to_raw
+from ecu.classifier.rules import confirm_level, select_band
 from ecu.classifier.synthetic import synthetic_run
 from ecu.classifier.types import (
     ERROR_Q6_NONE,
@@ -35,10 +33,8 @@ from ecu.errors import CalibrationError
 
 ROOT = Path(__file__).resolve().parents[2]
 #: Modules of the integer path: scanned for floats, true division and float math.
-INTEGER_MODULES = ("ecu/classifier/classifier_q.py", "ecu/classifier/window.py", "ecu/classifier/psd_q.py",
-                   "ecu/classifier/fit_q.py", "ecu/fixed_point.py", "ecu/classifier/gaps.py")
-#: Integer decision rules in classifier_config that both paths call.
-INTEGER_RULES = (ccfg.select_band, ccfg.segments_for_window, ccfg.fit_bins, ccfg.confirm_level)
+INTEGER_MODULES = tuple(f"ecu/classifier/{m}.py" for m in ("pipeline", "rules", "kernel", "kernels_q", "psd_q", "fit_q",
+                                                            "gaps", "fused", "classifiers")) + ("ecu/fixed_point.py",)
 #: Calls that would bring floats into the integer path.
 FLOAT_CALLS = {"float", "round", "log", "log2", "log10", "exp", "sqrt", "mean", "polyfit", "rfft", "fft",
                "float64", "float32", "divide", "true_divide", "linspace", "isfinite"}
@@ -294,11 +290,6 @@ def test_integer_path_source_has_no_floats() -> None:
                     isinstance(node.body[0], ast.Expr) and isinstance(node.body[0].value, ast.Constant):
                 node.body = node.body[1:]
         bad += _float_uses(tree, rel)
-    for fn in INTEGER_RULES:
-        tree = ast.parse(inspect.getsource(fn))
-        fdef = tree.body[0]
-        fdef.body = fdef.body[1:]  # drop the docstring
-        bad += _float_uses(tree, fn.__name__)
     assert not bad, "float arithmetic in the integer path:\n" + "\n".join(bad)
 
 
@@ -338,12 +329,14 @@ def test_integer_classifier_state_is_integer_at_runtime(synth_tables) -> None:
     outs = _feed(c, raw, kmh_to_raw(50))
     assert outs[-1].valid
     bad: list[str] = []
-    skip = {"config", "_rom", "_bands", "_fft"}  # configuration, ROM tables (ints), CMSIS handle
-    for name, value in vars(c).items():
-        if name not in skip:
+    skip = {"config", "kernels", "_rom", "_bands", "_fft"}  # configuration, ROM tables (ints), CMSIS handle
+    state = {**vars(c), **{f"kernels.{k}": v for k, v in vars(c.kernels).items()}}
+    assert "kernels._ring" in state and "_ring_speed" in state and "hold" in state
+    for name, value in state.items():
+        if name.split(".")[-1] not in skip:
             _walk_state(value, name, set(), bad)
     for name in ("fir_q15", "hann_q15", "bias_q16", "psd_const_q16", "log2_rate_over_n_q16"):
-        _walk_state(getattr(c._rom, name), f"rom.{name}", set(), bad)
+        _walk_state(getattr(c.kernels._rom, name), f"rom.{name}", set(), bad)
     for o in outs:
         for f in dataclasses.fields(o):
             v = getattr(o, f.name)

@@ -11,8 +11,8 @@ Pure compute (no file I/O, no clock): the sweep cases of ``study table5/table6/a
    :func:`plant.sensors.measure` (noise, quantised to the CAN LSB, saturated) and
    :func:`plant.sensors.raw_counts`: exactly the integers the ECU decodes.
 3. :func:`classify_stream`: those integers, one per cycle, through
-   :class:`ecu.classifier.classifier_q.RoadClassifierQ` (the fixed-point ECU code; the float reference
-   :class:`ecu.classifier.classifier_float.RoadClassifierFloat` on request) with the raw uq8_8 speed;
+   :class:`ecu.classifier.classifiers.RoadClassifierQ` (the fixed-point ECU code; the float reference
+   :class:`ecu.classifier.classifiers.RoadClassifierFloat` on request) with the raw uq8_8 speed;
    :func:`classify_fused_stream`: both sensors' integers through the ECU's default
    classifier, :class:`ecu.classifier.fused.FusedClassifier` (axle 180 m + body 360 m, the
    integer fusion rule, the body hop deferred in a cycle in which the axle ran one), built
@@ -101,8 +101,7 @@ def classifier_config(sensor: str, window_m: int | None = None):
 
 @lru_cache(maxsize=32)
 def _classifier(sensor: str, window_m: int | None, mode: str, path: str | None, float_ref: bool):
-    from ecu.classifier.classifier_float import RoadClassifierFloat
-    from ecu.classifier.classifier_q import RoadClassifierQ
+    from ecu.classifier.classifiers import RoadClassifierFloat, RoadClassifierQ
 
     cls = RoadClassifierFloat if float_ref else RoadClassifierQ
     return cls(classifier_config(sensor, window_m), load_tables(mode, path))
@@ -112,9 +111,8 @@ def _classifier(sensor: str, window_m: int | None, mode: str, path: str | None, 
 def _fused_classifier(axle_window_m: int | None, body_window_m: int | None, mode: str, path: str | None,
                       float_ref: bool):
     """The ECU's fused classifier (default fusion settings, as ``ecu.app.build_classifier``)."""
-    from ecu.classifier.classifier_float import RoadClassifierFloat
+    from ecu.classifier.classifiers import RoadClassifierFloat, RoadClassifierQ
     from ecu.classifier.fused import FusedClassifier
-    from ecu.classifier.classifier_q import RoadClassifierQ
 
     cls = RoadClassifierFloat if float_ref else RoadClassifierQ
     tables = load_tables(mode, path)
@@ -161,7 +159,8 @@ class WindowGeometry:
 
 def window_geometry(sensor: str, speed_kmh: float, window_m: int | None = None) -> WindowGeometry:
     """Window geometry of the shipped classifier for ``sensor`` at ``speed_kmh``."""
-    from ecu.classifier.config import band_plan, fit_bins, kmh_to_raw, segments_for_window, select_band
+    from ecu.classifier.config import band_plan, kmh_to_raw
+    from ecu.classifier.rules import fit_bins, segments_for_window, select_band
     from ecu.classifier.rom import build_rom
 
     cfg = classifier_config(sensor, window_m)

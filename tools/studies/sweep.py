@@ -49,7 +49,7 @@ ENGINES = ("serial", "process", "dask")
 #: Seconds a Dask client waits for the scheduler before giving up.
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
 #: Modules the local workers' fork server imports once (missing ones are skipped).
-_PRELOAD = ("numpy", "scipy.signal", "tools.studies.sweep", "plant.simulate", "ecu.classifier.classifier_q")
+_PRELOAD = ("numpy", "scipy.signal", "tools.studies.sweep", "plant.simulate", "ecu.classifier.classifiers")
 #: Shortest interval between two progress lines [s] (the last case always prints).
 PROGRESS_INTERVAL_S = 1.0
 

@@ -1,0 +1,93 @@
+"""The integer decision rules of the road classifier, shared by both kernel sets.
+
+Band selection with hysteresis, the number of Welch segments per window, the fit-band bin
+limits and the confirmation rule are pure integer functions of the configuration and raw
+speeds: the pipeline (:mod:`ecu.classifier.pipeline`) calls them whichever kernels it runs,
+so back-to-back tests compare numerics and not two readings of a rule. Integers only (a test
+scans this module).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from ecu.classifier.config import SPEED_LSB_EXP, Band, ClassifierConfig
+from ecu.classifier.types import LEVEL_UNKNOWN
+
+if TYPE_CHECKING:
+    from ecu.classifier.kernel import Fit
+
+def select_band(bands: tuple[Band, ...], current: int, speed_raw: int, hyst_raw: int) -> int:
+    """Band index for ``speed_raw`` given the current band (-1: none yet), with hysteresis.
+
+    Integer comparisons only. The current band is kept while the speed stays within its
+    edges widened by ``hyst_raw``; otherwise the band whose nominal edges contain the speed
+    is taken (the first band also takes everything below it, the last everything above).
+    """
+    if 0 <= current < len(bands):
+        b = bands[current]
+        if b.lo_raw - hyst_raw <= speed_raw < b.hi_raw + hyst_raw:
+            return current
+    for b in bands:
+        if speed_raw < b.hi_raw:
+            return b.index
+    return bands[-1].index
+
+
+def segments_for_window(cfg: ClassifierConfig, band: Band, speed_raw: int) -> int:
+    """Welch segments (50 % overlap) that cover ``window_m`` at ``speed_raw``, clipped.
+
+    K segments cover ``(K + 1) * L_seg / 2`` metres with ``L_seg = N * D * v / 500``, so
+    ``K = floor(2 * window / L_seg) - 1 = floor(1000 * W * 256 / (N * D * v_raw)) - 1``
+    (integer division), clipped to ``[k_min, k_max]``.
+    """
+    if speed_raw <= 0:
+        return cfg.k_max
+    k = (1000 * cfg.window_m * (1 << SPEED_LSB_EXP)) // (cfg.fft_len * band.decimation * speed_raw) - 1
+    return max(cfg.k_min, min(cfg.k_max, k))
+
+
+def fit_bins(cfg: ClassifierConfig, band: Band, speed_raw: int) -> tuple[int, int]:
+    """First and last FFT bin of the fit band at ``speed_raw`` (inclusive), integers only.
+
+    Bin j is at ``n_j = j * 500 / (N * D * v)`` cycles/m. Low end: ``max(fit_min_bin,
+    ceil(n_min * N * D * v / 500))``; high end: ``min(floor(n_max * N * D * v / 500),
+    Nyquist fraction, band.bin_hi)``. n in milli-cycles/m, v in uq8_8.
+    """
+    den = 500 * 1000 * (1 << SPEED_LSB_EXP)
+    num = cfg.fft_len * band.decimation * speed_raw
+    lo = -((-cfg.fit_n_min_mcpm * num) // den)  # ceil
+    hi = (cfg.fit_n_max_mcpm * num) // den
+    nyq_bin = cfg.fft_len // 2 * cfg.fit_nyquist_fraction_pct // 100
+    return max(cfg.fit_min_bin, lo), min(hi, nyq_bin, band.bin_hi)
+
+
+def confirm_level(state: tuple[int, int, int], raw_level: int, cost_gain_q6: int,
+                  margin_q6: int, hops: int) -> tuple[int, int, int]:
+    """Confirmation rule against chattering; returns the new ``(level, candidate, count)``.
+
+    ``state`` is (confirmed level or LEVEL_UNKNOWN, candidate or LEVEL_UNKNOWN, consecutive
+    wins). With no confirmed level the first valid estimate is taken at once. Otherwise a level different
+    from the confirmed one becomes the candidate when it beats the confirmed level's cost by
+    at least ``margin_q6`` (``cost_gain_q6 = cost[confirmed] - cost[raw]``, both LSB 2^-6);
+    it replaces the confirmed level after ``hops`` such wins in a row. A hop that the confirmed level
+    wins, or a win below the margin, clears the candidate.
+    """
+    level, cand, count = state
+    if level == LEVEL_UNKNOWN:
+        return raw_level, LEVEL_UNKNOWN, 0
+    if raw_level == level or cost_gain_q6 < margin_q6:
+        return level, LEVEL_UNKNOWN, 0
+    count = count + 1 if raw_level == cand else 1
+    if count >= hops:
+        return raw_level, LEVEL_UNKNOWN, 0
+    return level, raw_level, count
+
+
+
+
+def confirm_fit(state: tuple[int, int, int], fit: Fit, margin_q6: int, hops: int) -> tuple[int, int, int]:
+    """:func:`confirm_level` for an estimate: its level, and its cost gain over the confirmed level."""
+    cur = state[0]
+    gain = fit.cost_gain_q6(cur) if cur != LEVEL_UNKNOWN else 0
+    return confirm_level(state, fit.level, gain, margin_q6, hops)
