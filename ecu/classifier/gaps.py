@@ -7,8 +7,8 @@ repeats (holds) the last valid sample for a few cycles and counts it: a zero-ord
 up to ``hold_max_cycles`` cycles (5 cycles = 10 ms) is a small, counted error on a spectrum
 whose fit band ends at 39-80 Hz; a longer outage restarts the window as before.
 
-:class:`SampleHold` is the integer state machine both classifiers (integer and float
-reference) use, so back-to-back tests compare numerics and not two readings of the rule.
+:class:`SampleHold` is the integer state machine of the one pipeline (whichever kernels it
+runs), so back-to-back tests compare numerics and not two readings of the rule.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ class SampleHold:
     Attributes
     ----------
     held_total : int
-        Samples held since construction or :meth:`clear_counts` (diagnostic counter).
+        Samples held since construction (diagnostic counter).
     outages : int
         Gaps longer than ``max_cycles`` (each restarts the classifier window).
     """
@@ -44,11 +44,6 @@ class SampleHold:
         """Forget the last sample (after a restart nothing may be held); counters stay."""
         self._last = None
         self._run = 0
-
-    def clear_counts(self) -> None:
-        """Zero the diagnostic counters."""
-        self.held_total = 0
-        self.outages = 0
 
     def take(self, acc_raw: int) -> None:
         """A valid sample arrived: remember it and end any gap."""
@@ -71,8 +66,3 @@ class SampleHold:
         self._run += 1
         self.held_total += 1
         return self._last
-
-    @property
-    def gap_cycles(self) -> int:
-        """Consecutive cycles held so far in the current gap (0 when the last sample was valid)."""
-        return self._run

@@ -46,17 +46,6 @@ FAULT_ACC_CLIPPED = 0x40
 #: bridged by holding the last valid one (gap tolerance); the estimate is still made.
 FAULT_HELD = 0x80
 
-FAULT_NAMES = {
-    FAULT_SPEED_RANGE: "speed_range",
-    FAULT_ACC_RANGE: "acc_range",
-    FAULT_STALE: "stale",
-    FAULT_FILLING: "filling",
-    FAULT_SPEED_UNSTEADY: "speed_unsteady",
-    FAULT_FIT: "fit",
-    FAULT_ACC_CLIPPED: "acc_clipped",
-    FAULT_HELD: "held",
-}
-
 
 @dataclass(frozen=True)
 class ClassifierOutput:
