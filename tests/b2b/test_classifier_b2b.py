@@ -1,33 +1,73 @@
-"""Back-to-back: the integer road classifier against its float reference, on the plant.
+"""Back-to-back: the integer kernels of the road classifier against the float kernels, on the plant.
 
 One module fixture simulates, with the plant and the true-state hybrid controller at each
 level's beta, a test set of A-F roads (Gd(n0) drawn anywhere inside the class, so boundary
-cases occur) at 30-120 km/h, plus class-centre roads at 50 km/h, and runs both classifiers
-on the front-axle and the body centre-of-mass sensors (noise sigma 0.05 m/s^2). Speeds are
-spread over two processes. ``pytest -s`` prints the figures.
+cases occur) at 30-120 km/h, plus class-centre roads at 50 km/h, on the front-axle and the
+body centre-of-mass sensors (noise sigma 0.05 m/s^2). Speeds are spread over two processes.
+On that data it
+
+- holds each integer kernel to its float twin on the same input (FIR decimation, segment
+  spectrum, Welch window, fit and costs, fusion), with the limits below;
+- runs the one pipeline end to end with each kernel set (``RoadClassifierQ`` and
+  ``RoadClassifierFloat``, single sensors and fused) and compares the decisions window by
+  window.
+
+``pytest -s`` prints the figures.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import multiprocessing as mp
 import time
 
 import numpy as np
 import pytest
 
-from tools.calibration.build import BETA_BY_LEVEL, simulate_cases
-from ecu.classifier.config import default_config, kmh_to_raw
 from ecu.classifier.classifiers import RoadClassifierFloat, RoadClassifierQ
-from ecu.classifier.types import LEVEL_UNKNOWN
+from ecu.classifier.config import band_plan, default_config, kmh_to_raw, spectrum_bins
+from ecu.classifier.fused import FusedClassifier
+from ecu.classifier.kernels_float import FloatKernels, WindowF
+from ecu.classifier.kernels_q import IntegerKernels
+from ecu.classifier.psd_q import DEC_FRAC_BITS
+from ecu.classifier.rules import fit_bins, segments_for_window, select_band
 from ecu.classifier.tables import load_transfer_tables
+from ecu.classifier.types import LEVEL_UNKNOWN, ClassifierOutputF
+from tools.calibration.build import BETA_BY_LEVEL, simulate_cases
 
+# --------------------------------------------------------------------------- kernel limits
+#: FIR decimator: integer output (8 extra fraction bits) against the float filter of the
+#: same taps [LSB of the integer output]: the one final rounding.
+FIR_MAX_ERR_LSB = 0.5 + 1e-6
+#: One segment's power spectrum over the fit bins: SNR of the integer PSD against the float
+#: PSD [dB] (block floating point Q31 FFT, uint32 mantissas; measured 93-96 dB) ...
+SPECTRUM_MIN_SNR_DB = 80.0
+#: ... and the largest error of a bin [dB] (CAN-NOTES: 0.00-0.02 dB for a Q31 FFT with
+#: 64-bit accumulation; measured <= 0.001 dB).
+SPECTRUM_MAX_ERR_DB = 0.02
+#: Welch window (K segments, exponent alignment, log2 by table, bias correction) against
+#: the float mean in log10 [dB] per bin.
+WELCH_MAX_ERR_DB = 0.02
+#: One pass on the same window (the integer log2 PSD, dequantised, given to both fits):
+#: slope, log10 Gd(n0) [LSB 2^-10 of the output] and costs [LSB 2^-6 of the output, plus
+#: a relative part: the integer cost is the closed form, the float one the 101-point sum].
+FIT_MAX_SLOPE_ERR = 1e-3
+FIT_MAX_LOG_GD_ERR_LSB = 1
+FIT_MAX_COST_ERR_LSB = 2
+FIT_MAX_COST_ERR_REL = 1e-3
+#: Fusion of the same two estimates: the fused log10 Gd(n0) [LSB 2^-10]; the levels agree
+#: unless the estimate lies within this many LSB of a boundary between two class lines.
+FUSE_MAX_LOG_GD_ERR_LSB = 1
+
+# --------------------------------------------------------------------------- pipeline limits
 #: Integer and float confirmed level agree on at least this fraction of windows.
 LEVEL_AGREEMENT_MIN = 0.999
 #: |log10 Gd(n0) integer - float| limit [decades].
 LOG_GD_MAX_DELTA_DEC = 0.02
 #: Mean classifier error (min ISO cost), class C, 50 km/h, sigma 0.05, 5 seeds, within these
-#: bands. Paper: axle 0.45, body 1.36; PHYSICS.md's reconstruction 0.46 and 1.23-1.57 with
-#: the paper's single 100 m periodogram. Our 180 m (axle) / 360 m (body) Welch windows
+#: bands. Paper: axle 0.45, body 1.36; a reconstruction with the paper's single 100 m
+#: periodogram gives 0.46 and 1.23-1.57. Our 180 m (axle) / 360 m (body) Welch windows
 #: average the slope noise, so both figures come out lower (axle ~0.19-0.27, body ~0.8-1.3
 #: depending on the seeds); the bands are the paper's figures within a factor of 3-4.5, and
 #: the body must stay the clearly worse sensor (the paper's ratio is 3).
@@ -51,6 +91,11 @@ LEVELS = range(6)
 SEEDS_PER_ENTRY = 2
 ROAD_M = 600.0
 SIGMA_MPS2 = 0.05
+_LOG10_2 = math.log10(2.0)
+_KERNEL_STATS = ("fir_lsb", "spectrum_snr_db", "spectrum_db", "welch_db", "slope", "log_gd_lsb", "cost_excess_lsb",
+                 "fuse_log_gd_lsb", "fuse_level_differs_lsb")
+#: Boundaries between adjacent ISO class lines, log10 Gd(n0) [decades].
+_CLASS_BOUNDARIES = tuple(math.log10(16e-6) + (k + 0.5) * math.log10(4.0) for k in range(7))
 
 
 def _cases_for_speed(kmh: int) -> list[tuple[str, int, float, float, int]]:
@@ -70,9 +115,75 @@ def _cases_for_speed(kmh: int) -> list[tuple[str, int, float, float, int]]:
     return out
 
 
-def _fused_pair(tables):
-    from ecu.classifier.fused import FusedClassifier
+# --------------------------------------------------------------------------- kernel by kernel
+def _log10_psd_of(wq) -> np.ndarray:
+    """The integer window's log2 PSD (Q16.16) in log10."""
+    return wq.log2_psd_q16 / 65536.0 * _LOG10_2
 
+
+def _fit_errors(kq: IntegerKernels, kf: FloatKernels, wq, wf: WindowF, stats: dict) -> None:
+    """Both fits of every level's table on the same points: the integer window's log PSD."""
+    same = dataclasses.replace(wf, log10_psd=_log10_psd_of(wq))
+    for level in range(8):
+        fq, ff = kq.fit(wq, level), kf.fit(same, level)
+        cost_f_lsb = np.minimum(np.asarray(ff.costs) * 64.0, 65535.0)
+        excess = np.abs(np.asarray(fq.costs_q6) - cost_f_lsb) - FIT_MAX_COST_ERR_REL * cost_f_lsb
+        stats["slope"].append(abs(fq.slope_q16 / 65536.0 - ff.slope))
+        stats["log_gd_lsb"].append(abs(fq.log_gd_q10 - ff.log_gd_q10))
+        stats["cost_excess_lsb"].append(float(np.max(excess)))
+
+
+def _kernel_errors(cfg, tables, raw: np.ndarray, speed_raw: int, stats: dict) -> None:
+    """Each integer kernel against its float twin on one run (the same input to both)."""
+    kq, kf = IntegerKernels(cfg, tables), FloatKernels(cfg, tables)
+    bands = band_plan(cfg)
+    band = bands[select_band(bands, -1, speed_raw, kmh_to_raw(cfg.band_hysteresis_kmh))]
+    dq, df = kq.decimator(band.decimation), kf.decimator(band.decimation)
+    y_q8, y_f = [], []
+    for x in raw:
+        a, b = dq.push(int(x)), df.push(int(x))
+        assert (a is None) == (b is None)
+        if a is not None:
+            y_q8.append(a)
+            y_f.append(b)
+    stats["fir_lsb"].append(float(np.max(np.abs(np.asarray(y_q8) - np.asarray(y_f) * 2 ** DEC_FRAC_BITS))))
+    # segments of the integer stream; the float kernels get the same samples in raw units
+    n, k = cfg.fft_len, segments_for_window(cfg, band, speed_raw)
+    bin0 = spectrum_bins(cfg)[0]
+    j_lo, j_hi = fit_bins(cfg, band, speed_raw)
+    a, z = j_lo - bin0, j_hi - bin0 + 1
+    for i, start in enumerate(range(0, len(y_q8) - n + 1, n // 2)):
+        seg = y_q8[start:start + n]
+        slot = i % cfg.k_max
+        kq.store_spectrum(slot, seg, band)
+        kf.store_spectrum(slot, [v / 2 ** DEC_FRAC_BITS for v in seg], band)
+        wq, wf = kq.window([slot], band, a, z, speed_raw), kf.window([slot], band, a, z, speed_raw)
+        pq, pf = 10.0 ** _log10_psd_of(wq), 10.0 ** wf.log10_psd
+        stats["spectrum_snr_db"].append(float(10 * np.log10(np.sum(pf ** 2) / np.sum((pq - pf) ** 2))))
+        stats["spectrum_db"].append(float(np.max(np.abs(10 * (_log10_psd_of(wq) - wf.log10_psd)))))
+        if i + 1 >= k:
+            slots = [(slot - j) % cfg.k_max for j in range(k)]
+            wq, wf = kq.window(slots, band, a, z, speed_raw), kf.window(slots, band, a, z, speed_raw)
+            stats["welch_db"].append(float(np.max(np.abs(10 * (_log10_psd_of(wq) - wf.log10_psd)))))
+            _fit_errors(kq, kf, wq, wf, stats)
+
+
+def _fusion_errors(axle_outs: list, body_outs: list, stats: dict) -> None:
+    """Both fusion rules on the same pairs of valid integer estimates."""
+    for oa, ob in zip(axle_outs, body_outs):
+        if not (oa.valid and ob.valid):
+            continue
+        src = (oa, ob)
+        same_f = [ClassifierOutputF(**{**o.__dict__, "log_gd_f": o.log_gd_q10 / 1024.0}) for o in src]
+        fq, ff = IntegerKernels.fuse(src), FloatKernels.fuse(same_f)
+        stats["fuse_log_gd_lsb"].append(abs(fq.log_gd_q10 - ff.log_gd_q10))
+        if fq.level != ff.level:    # how close to a class boundary the estimate was [LSB]
+            lg = ff.output_extras()["log_gd_f"]
+            stats["fuse_level_differs_lsb"].append(min(abs(lg - x) for x in _CLASS_BOUNDARIES) * 1024.0)
+
+
+# --------------------------------------------------------------------------- end to end
+def _fused_pair(tables):
     return (FusedClassifier(RoadClassifierQ(default_config("axle"), tables), RoadClassifierQ(default_config("body"), tables)),
             FusedClassifier(RoadClassifierFloat(default_config("axle"), tables),
                             RoadClassifierFloat(default_config("body"), tables)))
@@ -84,26 +195,29 @@ def _run_fused(clf, axle, body, speed_raw) -> tuple[list, int, int]:
     for a, b in zip(axle, body):
         o = clf.push_samples(a, b, speed_raw)
         both += clf.axle.hop_ran and clf.body.hop_ran
-        deferred += clf.body._deferred is not None
+        deferred += clf.body.hop_pending
         if o is not None:
             out.append(o)
     return out, both, deferred
 
 
-def _run_speed(kmh: int) -> tuple[list, float, float, int]:
-    """Simulate one speed and run both classifiers on both sensors, and fused."""
+def _run_speed(kmh: int) -> dict:
+    """Simulate one speed; kernel comparisons, and the pipeline with each kernel set."""
     t0 = time.perf_counter()
     cases = _cases_for_speed(kmh)
     runs = simulate_cases(kmh, [(gd, beta, seed) for _k, _l, gd, beta, seed in cases], ROAD_M, SIGMA_MPS2)
     t_sim = time.perf_counter() - t0
     tables = load_transfer_tables()
     speed_raw = kmh_to_raw(kmh)
+    stats: dict[str, list] = {s: [] for s in _KERNEL_STATS}
     rows = []
     t_q = 0.0
     deferred = 0
     for (kind, lvl, gd, _b, _s), (axle, body, _q) in zip(cases, runs):
+        outs_q = {}
         for sensor, raw in (("axle", axle), ("body", body)):
             cfg = default_config(sensor)
+            _kernel_errors(cfg, tables, raw, speed_raw, stats)
             cq, cf = RoadClassifierQ(cfg, tables), RoadClassifierFloat(cfg, tables)
             samples = [int(x) for x in raw]
             t1 = time.perf_counter()
@@ -111,6 +225,8 @@ def _run_speed(kmh: int) -> tuple[list, float, float, int]:
             t_q += time.perf_counter() - t1
             of = [o for x in samples if (o := cf.push_sample(x, speed_raw)) is not None]
             rows.append((kind, sensor, kmh, lvl, float(np.log10(gd)), oq, of))
+            outs_q[sensor] = oq
+        _fusion_errors(outs_q["axle"], outs_q["body"], stats)
         fq, ff = _fused_pair(tables)
         ax_i, bd_i = [int(x) for x in axle], [int(x) for x in body]
         oq, both_q, defer_q = _run_fused(fq, ax_i, bd_i, speed_raw)
@@ -118,7 +234,7 @@ def _run_speed(kmh: int) -> tuple[list, float, float, int]:
         assert both_q == both_f == 0 and defer_q == defer_f
         deferred += defer_q
         rows.append((kind, "fused", kmh, lvl, float(np.log10(gd)), oq, of))
-    return rows, t_sim, t_q, deferred
+    return {"rows": rows, "t_sim": t_sim, "t_q": t_q, "deferred": deferred, "kernels": stats}
 
 
 @pytest.fixture(scope="module")
@@ -129,11 +245,54 @@ def results():
         ctx = mp.get_context("spawn")
     with ctx.Pool(2) as pool:
         parts = pool.map(_run_speed, sorted(SPEEDS_KMH))
-    rows = [r for p in parts for r in p[0]]
-    return {"rows": rows, "t_sim": sum(p[1] for p in parts), "t_q": sum(p[2] for p in parts),
-            "deferred": sum(p[3] for p in parts)}
+    return {"rows": [r for p in parts for r in p["rows"]], "t_sim": sum(p["t_sim"] for p in parts),
+            "t_q": sum(p["t_q"] for p in parts), "deferred": sum(p["deferred"] for p in parts),
+            "kernels": {s: [v for p in parts for v in p["kernels"][s]] for s in _KERNEL_STATS}}
 
 
+# --------------------------------------------------------------------------- kernel tests
+def test_fir_decimators_agree(results) -> None:
+    err = results["kernels"]["fir_lsb"]
+    print(f"\nkernel b2b: FIR decimation max |error| {max(err):.4f} LSB (Q{DEC_FRAC_BITS} output) over {len(err)} runs")
+    assert max(err) <= FIR_MAX_ERR_LSB
+
+
+def test_segment_spectra_agree(results) -> None:
+    snr, err = results["kernels"]["spectrum_snr_db"], results["kernels"]["spectrum_db"]
+    print(f"\nkernel b2b: segment spectrum over {len(snr)} segments: SNR min {min(snr):.1f} dB "
+          f"(median {np.median(snr):.1f}), max bin error {max(err):.5f} dB")
+    assert min(snr) >= SPECTRUM_MIN_SNR_DB
+    assert max(err) <= SPECTRUM_MAX_ERR_DB
+
+
+def test_welch_windows_agree(results) -> None:
+    err = results["kernels"]["welch_db"]
+    print(f"\nkernel b2b: Welch window over {len(err)} windows: max bin error {max(err):.5f} dB")
+    assert len(err) >= 500 and max(err) <= WELCH_MAX_ERR_DB
+
+
+def test_fits_and_costs_agree_on_the_same_points(results) -> None:
+    k = results["kernels"]
+    print(f"\nkernel b2b: fit over {len(k['slope'])} passes: |d slope| max {max(k['slope']):.2e}, "
+          f"|d log Gd| max {max(k['log_gd_lsb'])} LSB (Q10), cost error beyond {FIT_MAX_COST_ERR_REL:g} relative "
+          f"max {max(k['cost_excess_lsb']):.2f} LSB (Q6)")
+    assert max(k["slope"]) <= FIT_MAX_SLOPE_ERR
+    assert max(k["log_gd_lsb"]) <= FIT_MAX_LOG_GD_ERR_LSB
+    assert max(k["cost_excess_lsb"]) <= FIT_MAX_COST_ERR_LSB
+
+
+def test_fusions_agree_on_the_same_estimates(results) -> None:
+    k = results["kernels"]
+    differ = k["fuse_level_differs_lsb"]
+    print(f"\nkernel b2b: fusion of {len(k['fuse_log_gd_lsb'])} estimate pairs: |d log Gd| max "
+          f"{max(k['fuse_log_gd_lsb'])} LSB (Q10), levels differ {len(differ)} times, "
+          f"{max(differ, default=0.0):.2f} LSB or less from a class boundary")
+    assert len(k["fuse_log_gd_lsb"]) >= 500
+    assert max(k["fuse_log_gd_lsb"]) <= FUSE_MAX_LOG_GD_ERR_LSB
+    assert max(differ, default=0.0) <= FUSE_MAX_LOG_GD_ERR_LSB
+
+
+# --------------------------------------------------------------------------- end-to-end tests
 def _windows(results, kind=None, sensor=None):
     for k, s, kmh, lvl, lg, oq, of in results["rows"]:
         if (kind is None or k == kind) and (sensor is None or s == sensor):
@@ -151,9 +310,12 @@ def test_integer_and_float_agree_window_by_window(results) -> None:
     d_log = np.array([abs(a.log_gd - b.log_gd_f) for a, b in valid])
     same_raw = np.mean([a.raw_level == b.raw_level for a, b in valid])
     d_err = np.array([abs(a.error - b.error_f) for a, b in valid])
+    n_q = sum(1 for *_x, a, _b in _windows(results) if a is not None)
     print(f"\nb2b: {len(pairs)} windows ({len(valid)} valid): confirmed level agreement "
           f"{same_level:.5f}, raw level agreement {same_raw:.5f}, |d log Gd| max {d_log.max():.5f} "
-          f"mean {d_log.mean():.5f} decades, |d error| max {d_err.max():.4f}")
+          f"mean {d_log.mean():.5f} decades, |d error| max {d_err.max():.4f}; integer pipeline in Python "
+          f"{results['t_q'] / n_q * 1e3:.2f} ms per window (incl. its ~256*D cycles), plant simulation "
+          f"{results['t_sim']:.1f} s")
     assert same_valid
     assert same_level >= LEVEL_AGREEMENT_MIN
     assert d_log.max() <= LOG_GD_MAX_DELTA_DEC
@@ -227,11 +389,3 @@ def test_fused_is_at_least_as_accurate_as_the_axle(results) -> None:
           f"body hops deferred (staggering) {results['deferred']}")
     assert acc["fused"][0] >= acc["axle"][0] - FUSED_VS_AXLE_MAX_LOSS
     assert used.count(2) > used.count(0) + used.count(1)
-
-
-def test_python_time_per_window(results) -> None:
-    n = sum(1 for *_x, a, _b in _windows(results) if a is not None)
-    per_window_ms = results["t_q"] / n * 1e3
-    print(f"\ninteger classifier in Python: {per_window_ms:.2f} ms per window (incl. its ~256*D cycles), "
-          f"plant simulation {results['t_sim']:.1f} s")
-    assert per_window_ms < 1000.0
