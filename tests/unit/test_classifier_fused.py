@@ -152,3 +152,18 @@ def test_estimates_far_apart_use_the_axle_alone() -> None:
     b.script[1] = _out(lg_b + 0.35, level=1, sensor=1)  # caught up within 0.4 decades: averaged
     o = f.push_samples(1, 1, 3556)
     assert f.last_used == "both" and o.raw_level == 1
+
+
+def test_real_classifiers_give_the_arithmetic_and_share_one_fft() -> None:
+    from ecu.classifier.classifiers import RoadClassifierFloat, RoadClassifierQ
+    from ecu.classifier.tables import load_transfer_tables
+
+    tables = load_transfer_tables()
+    fq = FusedClassifier(RoadClassifierQ(default_config("axle"), tables), RoadClassifierQ(default_config("body"), tables))
+    ff = FusedClassifier(RoadClassifierFloat(default_config("axle"), tables),
+                         RoadClassifierFloat(default_config("body"), tables))
+    assert fq.arithmetic == "q" and ff.arithmetic == "float"
+    # one CMSIS rfft instance for both (the staggered hops never use it at once)
+    assert fq.axle.kernels._fft is fq.body.kernels._fft
+    with pytest.raises(ConfigError, match="arithmetic"):
+        FusedClassifier(fq.axle, fq.body, arithmetic="double")

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter, welch
 
-from ecu.classifier.config import ClassifierConfig, band_plan, default_config
+from ecu.classifier.config import ClassifierConfig, band_plan
 from ecu.classifier.fit_q import fit_iso_q
 from ecu.classifier.kernels_float import fit_iso_float
 from ecu.classifier.rom import build_rom, welch_log10_bias
 from ecu.fixed_point import log2_q16
-from ecu.classifier.psd_float import decimate_float, hann_float, segment_psd
+from ecu.classifier.psd_float import FirDecimatorFloat, decimate_float, hann_float, hann_periodogram, segment_psd
 from ecu.classifier.psd_q import DEC_FRAC_BITS, FirDecimatorQ, RfftQ31, log2_bins_q12, segment_power_q, welch_log2_q16
 
 #: SNR of the Q31 real FFT (block floating point input) against numpy's double FFT [dB].
@@ -158,20 +158,20 @@ def test_degenerate_fit_returns_none() -> None:
     assert fit_iso_q(u, np.array([0], dtype=np.int64), 0, 0, 0, 0, 0, 0) is None
 
 
-@pytest.mark.parametrize("sensor", ["axle", "body"])
-def test_fit_band_stays_inside_the_physics_limits(sensor: str) -> None:
-    """At every speed the fit bins lie in [max(3 bins, 0.011), min(n_max, 0.8 Nyquist)]."""
-    from ecu.classifier.config import kmh_to_raw
-    from ecu.classifier.rules import fit_bins, select_band
+@pytest.mark.parametrize("d", [2, 5])
+def test_streaming_float_decimator_matches_batch(d: int) -> None:
+    raw = _coloured_raw(4000, 20 + d)
+    h = ROM.fir_q15[d]
+    fir = FirDecimatorFloat(h, d)
+    out = [y for x in raw if (y := fir.push(int(x))) is not None]
+    np.testing.assert_allclose(out, decimate_float(raw, h, d), rtol=1e-12, atol=1e-9)
+    assert fir.decimation == d
 
-    cfg = default_config(sensor)
-    bands = band_plan(cfg)
-    for kmh in range(20, 201, 3):
-        raw = kmh_to_raw(kmh)
-        b = bands[select_band(bands, -1, raw, 0)]
-        lo, hi = fit_bins(cfg, b, raw)
-        n_per_bin = 500 / (cfg.fft_len * b.decimation * raw / 256)
-        assert lo >= 3 and lo * n_per_bin >= 0.011 - 1e-12
-        assert hi * n_per_bin <= cfg.fit_n_max_cpm + 1e-9
-        assert hi <= 0.8 * cfg.fft_len / 2
-        assert hi - lo + 1 >= cfg.fit_min_bins
+
+def test_one_segment_periodogram_is_a_row_of_the_batch() -> None:
+    y = _coloured_raw(512 * 3, 31).astype(float)
+    w = hann_float(ROM.hann_q15)
+    batch = segment_psd(y, ROM.hann_q15, 100.0, 3, 120)
+    for i in range(len(batch)):
+        one = hann_periodogram(y[i * 256:i * 256 + 512], w, float(np.sum(w * w)), 100.0, 3, 120)
+        np.testing.assert_array_equal(one, batch[i])

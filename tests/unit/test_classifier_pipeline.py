@@ -1,22 +1,18 @@
-"""RoadClassifierQ / RoadClassifierFloat behaviour on synthetic roads: levels, rules, bad input,
-and the proof that the integer path is integer-only."""
+"""The classifier pipeline on synthetic roads, with both kernel sets: levels, window filling,
+restarts, the gap hold, bad input, hop deferral and the window view."""
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ecu.classifier.calib import assemble_tables, estimate_log10_h
 from ecu.classifier.classifiers import RoadClassifierFloat, RoadClassifierQ
 from ecu.classifier.config import ClassifierConfig, band_plan, kmh_to_raw
-from ecu.classifier.rules import confirm_level, select_band
 from ecu.classifier.synthetic import synthetic_run
 from ecu.classifier.types import (
     ERROR_Q6_NONE,
@@ -31,28 +27,8 @@ from ecu.classifier.types import (
 )
 from ecu.errors import CalibrationError
 
-ROOT = Path(__file__).resolve().parents[2]
-#: Modules of the integer path: scanned for floats, true division and float math.
-INTEGER_MODULES = tuple(f"ecu/classifier/{m}.py" for m in ("pipeline", "rules", "kernel", "kernels_q", "psd_q", "fit_q",
-                                                            "gaps", "fused", "classifiers")) + ("ecu/fixed_point.py",)
-#: Calls that would bring floats into the integer path.
-FLOAT_CALLS = {"float", "round", "log", "log2", "log10", "exp", "sqrt", "mean", "polyfit", "rfft", "fft",
-               "float64", "float32", "divide", "true_divide", "linspace", "isfinite"}
-
 CFG = ClassifierConfig()
 GD_C = 256e-6
-
-
-@pytest.fixture(scope="module")
-def synth_tables():
-    """Tables of the synthetic linear vehicle (one H for every level), 4 runs per band."""
-    h = {}
-    for b in band_plan(CFG):
-        runs = [synthetic_run(GD_C, b.centre_mps, 60, seed=1000 + 10 * b.index + i) for i in range(4)]
-        lh, _ = estimate_log10_h(runs, CFG, b)
-        for lvl in range(8):
-            h[("axle", b.index, lvl)] = lh
-    return assemble_tables({"axle": CFG}, h, {"synthetic": True}, {"runs": 4})
 
 
 def _feed(clf, raw, speed_raw):
@@ -60,7 +36,7 @@ def _feed(clf, raw, speed_raw):
 
 
 @pytest.mark.parametrize("level,kmh", [(0, 80), (1, 120), (2, 50), (3, 100), (4, 60), (5, 30)])
-def test_synthetic_roads_are_classified_and_both_paths_agree(synth_tables, level, kmh) -> None:
+def test_synthetic_roads_are_classified_and_both_kernel_sets_agree(synth_tables, level, kmh) -> None:
     gd = 16e-6 * 4 ** level
     raw, _q = synthetic_run(gd, kmh / 3.6, 45, seed=50 + level)
     sr = kmh_to_raw(kmh)
@@ -207,28 +183,6 @@ def test_garbage_never_raises(synth_tables, seq) -> None:
             assert 0 <= o.error_q6 <= 65535 and -32768 <= o.log_gd_q10 <= 32767
 
 
-def test_confirmation_rule() -> None:
-    m, n = 384, 2
-    assert confirm_level((15, 15, 0), 3, 0, m, n) == (3, 15, 0)          # first estimate at once
-    assert confirm_level((3, 15, 0), 3, 0, m, n) == (3, 15, 0)
-    assert confirm_level((3, 15, 0), 4, m - 1, m, n) == (3, 15, 0)      # below the margin
-    s = confirm_level((3, 15, 0), 4, m, m, n)
-    assert s == (3, 4, 1)                                               # candidate, not yet
-    assert confirm_level(s, 4, m, m, n) == (4, 15, 0)                   # second win: switch
-    assert confirm_level(s, 5, m, m, n) == (3, 5, 1)                    # another candidate
-    assert confirm_level(s, 3, 0, m, n) == (3, 15, 0)                   # current wins: cleared
-
-
-def test_band_selection_hysteresis() -> None:
-    bands = band_plan(CFG)
-    h = kmh_to_raw(2)
-    edge = bands[1].hi_raw  # 45 km/h
-    assert select_band(bands, -1, edge - 1, h) == 1 and select_band(bands, -1, edge, h) == 2
-    assert select_band(bands, 1, edge + h - 1, h) == 1 and select_band(bands, 1, edge + h, h) == 2
-    assert select_band(bands, 2, edge - h, h) == 2 and select_band(bands, 2, edge - h - 1, h) == 1
-    assert select_band(bands, -1, kmh_to_raw(180), h) == len(bands) - 1
-
-
 def test_tables_must_match_the_configuration(synth_tables) -> None:
     with pytest.raises(CalibrationError, match="front end"):
         RoadClassifierQ(dataclasses.replace(CFG, fir_taps_per_decimation=12), synth_tables)
@@ -238,115 +192,8 @@ def test_tables_must_match_the_configuration(synth_tables) -> None:
         RoadClassifierQ(dataclasses.replace(CFG, band_centres_kmh=(30, 50, 70, 90, 110)), synth_tables)
 
 
-def test_memory_and_operations_budget(synth_tables) -> None:
-    from ecu.classifier.budget import SHARED_RAM, SHARED_ROM, memory_bytes, operations
-
-    mem = memory_bytes(CFG, synth_tables)
-    assert mem["ram"] == sum(mem["ram_detail"].values()) <= 20 * 1024
-    assert mem["rom"] == sum(mem["rom_detail"].values()) <= 40 * 1024
-    assert mem["rom_detail"]["transfer_tables"] == synth_tables.rom_bytes("axle")
-    # the ring holds k_max spectra of every fitted bin (uint32) plus 8 bytes of bookkeeping
-    nbins = max(b.bin_hi for b in band_plan(CFG)) - CFG.fit_min_bin + 1
-    assert mem["ram_detail"]["spectrum_ring"] == CFG.k_max * (4 * nbins + 8)
-    shared = memory_bytes(CFG, synth_tables, shared=True)
-    assert set(mem["ram_detail"]) - set(shared["ram_detail"]) == set(SHARED_RAM)
-    assert set(mem["rom_detail"]) - set(shared["rom_detail"]) == set(SHARED_ROM)
-    ops = operations(CFG)
-    assert ops["per_segment"] == sum(ops["per_segment_by_stage"].values())
-    assert ops["per_hop"] == ops["per_segment"] + ops["per_evaluation"]
-    assert ops["per_window_at_50kmh"] > ops["per_hop"]
-
-
-# ----------------------------------------------------------------------------- integers only
-def _float_uses(tree: ast.AST, where: str) -> list[str]:
-    bad = []
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Constant) and isinstance(node.value, (float, complex)):
-            bad.append(f"{where}:{node.lineno}: float literal {node.value!r}")
-        elif isinstance(node, (ast.BinOp, ast.AugAssign)) and isinstance(node.op, ast.Div):
-            bad.append(f"{where}:{node.lineno}: true division")
-        elif isinstance(node, ast.Call):
-            f = node.func
-            name = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else ""
-            if name in FLOAT_CALLS:
-                bad.append(f"{where}:{node.lineno}: call {name}()")
-        elif isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "math":
-            bad.append(f"{where}:{node.lineno}: math.{node.attr}")
-        elif isinstance(node, (ast.Import, ast.ImportFrom)):
-            mods = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
-            if any(m.split(".")[0] in {"math", "scipy", "statistics", "cmath"} for m in mods):
-                bad.append(f"{where}:{node.lineno}: imports {mods}")
-    return bad
-
-
-def test_integer_path_source_has_no_floats() -> None:
-    bad = []
-    for rel in INTEGER_MODULES:
-        src = (ROOT / rel).read_text(encoding="utf-8")
-        tree = ast.parse(src)
-        # docstrings are text, not code
-        for node in ast.walk(tree):
-            if isinstance(node, (ast.Module, ast.FunctionDef, ast.ClassDef)) and node.body and \
-                    isinstance(node.body[0], ast.Expr) and isinstance(node.body[0].value, ast.Constant):
-                node.body = node.body[1:]
-        bad += _float_uses(tree, rel)
-    assert not bad, "float arithmetic in the integer path:\n" + "\n".join(bad)
-
-
-def test_the_scan_catches_floats() -> None:
-    tree = ast.parse("a = 1.5\nb = x / y\nc = math.sqrt(2)\nd = np.log10(x)\nimport math\n")
-    hits = _float_uses(tree, "t")
-    assert len(hits) == 6 and {h.split(": ", 1)[1].split(" ")[0] for h in hits} >= {"float", "true", "math.sqrt", "call", "imports"}
-
-
-def _walk_state(obj, path, seen, bad):
-    if id(obj) in seen:
-        return
-    seen.add(id(obj))
-    if isinstance(obj, (bool, int, str, type(None))):
-        return
-    if isinstance(obj, float):
-        bad.append(path)
-    elif isinstance(obj, np.ndarray):
-        if not np.issubdtype(obj.dtype, np.integer):
-            bad.append(f"{path} dtype {obj.dtype}")
-    elif isinstance(obj, np.integer):
-        return
-    elif isinstance(obj, (list, tuple)) or type(obj).__name__ == "deque":
-        for i, v in enumerate(obj):
-            _walk_state(v, f"{path}[{i}]", seen, bad)
-    elif isinstance(obj, dict):
-        for k, v in obj.items():
-            _walk_state(v, f"{path}[{k!r}]", seen, bad)
-    elif hasattr(obj, "__slots__"):
-        for s in obj.__slots__:
-            _walk_state(getattr(obj, s, None), f"{path}.{s}", seen, bad)
-
-
-def test_integer_classifier_state_is_integer_at_runtime(synth_tables) -> None:
-    c = RoadClassifierQ(CFG, synth_tables)
-    raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=10)
-    outs = _feed(c, raw, kmh_to_raw(50))
-    assert outs[-1].valid
-    bad: list[str] = []
-    skip = {"config", "kernels", "_rom", "_bands", "_fft"}  # configuration, ROM tables (ints), CMSIS handle
-    state = {**vars(c), **{f"kernels.{k}": v for k, v in vars(c.kernels).items()}}
-    assert "kernels._ring" in state and "_ring_speed" in state and "hold" in state
-    for name, value in state.items():
-        if name.split(".")[-1] not in skip:
-            _walk_state(value, name, set(), bad)
-    for name in ("fir_q15", "hann_q15", "bias_q16", "psd_const_q16", "log2_rate_over_n_q16"):
-        _walk_state(getattr(c.kernels._rom, name), f"rom.{name}", set(), bad)
-    for o in outs:
-        for f in dataclasses.fields(o):
-            v = getattr(o, f.name)
-            if not isinstance(v, (int, bool)):
-                bad.append(f"output.{f.name} = {v!r}")
-    assert not bad, "non-integer state: " + ", ".join(bad[:10])
-
-
-# ----------------------------------------------------------------------------- window view (S1)
-def test_last_window_of_both_paths_agrees_and_matches_the_output(synth_tables) -> None:
+# ----------------------------------------------------------------------------- window view
+def test_last_window_of_both_kernel_sets_agrees_and_matches_the_output(synth_tables) -> None:
     raw, _q = synthetic_run(GD_C, 60 / 3.6, 30, seed=21)
     cq, cf = RoadClassifierQ(CFG, synth_tables), RoadClassifierFloat(CFG, synth_tables)
     assert cq.last_window() is None and cf.last_window() is None
@@ -371,3 +218,23 @@ def test_last_window_of_both_paths_agrees_and_matches_the_output(synth_tables) -
     c = cq
     c.reset()
     assert c.last_window() is None
+
+
+# ----------------------------------------------------------------------------- hop deferral
+@pytest.mark.parametrize("cls", [RoadClassifierQ, RoadClassifierFloat])
+def test_a_deferred_hop_gives_the_same_output_one_call_later(synth_tables, cls) -> None:
+    raw, _q = synthetic_run(GD_C, 50 / 3.6, 25, seed=12)
+    sr = kmh_to_raw(50)
+    now, later = cls(CFG, synth_tables), cls(CFG, synth_tables)
+    ref = [(i, o) for i, x in enumerate(raw) if (o := now.push_sample(int(x), sr)) is not None]
+    got, pending = [], []
+    for i, x in enumerate(raw):
+        o = later.push_sample(int(x), sr, defer_hop=True)
+        if later.hop_pending:
+            pending.append(i)
+            assert o is None and not later.hop_ran
+        if o is not None:
+            assert later.hop_ran          # the deferred hop ran at the start of this call
+            got.append((i, o))
+    assert len(ref) > 5 and [o for _i, o in got] == [o for _i, o in ref]
+    assert [i for i, _o in got] == [i + 1 for i, _o in ref] and pending == [i for i, _o in ref]

@@ -222,12 +222,10 @@ def _fused_figures(fcfg, tables) -> tuple[list[Component], dict[str, Any], list[
 def compute_budget(config=None, classifier_config=None, tables=None) -> Budget:
     """The whole ECU's budget for an :class:`EcuConfig` and a :class:`ClassifierConfig`."""
     from ecu.app import EcuApp
-    from ecu.classifier.config import ClassifierConfig
-    from ecu.config import EcuConfig
-    from ecu.controller import HybridControllerQ
-
     from ecu.classifier.config import default_config
     from ecu.classifier.fused import FusionConfig, default_fusion_config
+    from ecu.config import EcuConfig
+    from ecu.controller import HybridControllerQ
 
     config = EcuConfig() if config is None else config
     if classifier_config is None:
