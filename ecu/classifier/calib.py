@@ -5,7 +5,7 @@ q1(t), both at the 500 Hz cycle rate) into log10 H on a band's bin grid, through
 classifier's own front end (the same FIR, decimation and Hann segments), so H contains the
 anti-alias filter exactly as the classifier sees it. H is the ratio of the run-averaged
 spectra, ``sum_runs sum_segments PSD_acc / sum_runs sum_segments PSD_road``: an unbiased
-estimate of E[PSD_acc] / E[PSD_road] (PHYSICS.md section 4: one raw ratio is too noisy).
+estimate of E[PSD_acc] / E[PSD_road] (docs/model.md#calibration: one raw ratio is too noisy).
 :func:`assemble_tables` packs per-(sensor, band, level) results into
 :class:`ecu.classifier.tables.TransferTables`. The plant-driving part is
 :mod:`ecu.calibration_build`.

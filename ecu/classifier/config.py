@@ -1,7 +1,7 @@
 """Configuration of the road classifier and the speed bands it implies.
 
-:class:`ClassifierConfig` holds every tunable of the classifier pipeline (PHYSICS.md section
-4). From it, :func:`band_plan` derives the speed bands: each band has a centre speed (the
+:class:`ClassifierConfig` holds every tunable of the classifier pipeline (docs/model.md#classifier).
+From it, :func:`band_plan` derives the speed bands: each band has a centre speed (the
 speed its transfer-function table was calibrated at), a decimation factor from the 500 Hz
 sensor rate (the smallest classifier rate that keeps the whole ISO fit band below 0.8 of
 Nyquist at the band's top speed, and never below ``min_rate_hz``), and the range of FFT bins
@@ -24,7 +24,7 @@ SENSOR_CODES = {"axle": 0, "body": 1}
 #: LSB of the raw acceleration integer as a power of two: axle 2^-6 (AccAxleFront, Q9.6,
 #: +-512 m/s^2), body 2^-10 m/s^2 (AccBodyCoM, Q5.10).
 SENSOR_LSB_EXP = {"axle": 6, "body": 10}
-#: Upper end of the fit band by sensor [cycles/m] (PHYSICS.md section 4: ISO 2.83; the
+#: Upper end of the fit band by sensor [cycles/m] (docs/model.md#fit-band: ISO 2.83; the
 #: body sensor stops below the first wheelbase notch).
 SENSOR_FIT_MAX_CPM = {"axle": 2.83, "body": 0.35}
 #: Speed LSB: uq8_8, 2^-8 m/s.
@@ -59,7 +59,7 @@ def _need(cond: bool, name: str, what: str, value: Any) -> None:
 
 @dataclass(frozen=True, kw_only=True)
 class ClassifierConfig:
-    """Every tunable of the road classifier (PHYSICS.md section 4).
+    """Every tunable of the road classifier (docs/model.md#classifier).
 
     Attributes
     ----------
@@ -90,7 +90,7 @@ class ClassifierConfig:
     band_hysteresis_kmh : int
         A band is left only this far beyond its edge [km/h] (no band flapping).
     min_rate_hz : int
-        Lowest classifier sample rate [Hz] (PHYSICS.md: >= 100 Hz at 50 km/h).
+        Lowest classifier sample rate [Hz] (docs/model.md#speed-bands: >= 100 Hz at 50 km/h).
     fir_taps_per_decimation : int
         Anti-alias FIR length is ``fir_taps_per_decimation * D + 1`` taps (Kaiser window,
         60 dB, cut-off at half the decimated Nyquist band edge 0.5*fs_c).
@@ -107,7 +107,7 @@ class ClassifierConfig:
         A fit band with fewer bins is a fault (FAULT_FIT).
     first_pass_level : int
         Level whose table the first pass uses (2 = C); the second pass uses the table of the
-        first pass's level (PHYSICS.md: H depends on the level).
+        first pass's level (docs/model.md#two-passes: H depends on the level).
     confirm_hops : int
         Hops a new level must win in a row before it replaces the confirmed level.
     confirm_margin : float
@@ -123,7 +123,7 @@ class ClassifierConfig:
         Gap tolerance: a missing sample (``acc_raw`` None) is replaced by the last valid one
         for up to this many consecutive cycles (5 = 10 ms) and counted; a longer gap
         restarts the window (FAULT_STALE). 0: every missing sample restarts the window.
-        Realtime SIL on a loaded host misses single cycles often (R8).
+        Realtime SIL on a loaded host misses single cycles often.
     held_max_pct : int
         A window with more than this percentage of its input cycles held is flagged
         FAULT_HELD (the estimate is still made; a consumer may distrust it).
@@ -308,7 +308,7 @@ def default_config(sensor: str = "axle") -> ClassifierConfig:
 
     Axle: the class defaults (180 m window, up to 10 segments). Body: a 360 m window and up
     to 16 segments, since the body sensor's narrow fit band (to 0.35 cycles/m) needs about
-    twice the road for the same spread (PHYSICS.md section 4).
+    twice the road for the same spread (docs/model.md#window).
     """
     if sensor == "body":
         return ClassifierConfig(sensor="body", window_m=360, k_max=16)

@@ -1,4 +1,4 @@
-"""Integer least-squares line and ISO 8608 costs (PHYSICS.md section 4), integers only.
+"""Integer least-squares line and ISO 8608 costs (docs/model.md#least-squares), integers only.
 
 The fit works in log2 (a log2-log2 slope equals the log10-log10 slope; offsets convert by
 log10(2)). With the fit-band abscissa ``x_j = log2 n_j`` and ordinate

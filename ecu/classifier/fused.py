@@ -1,4 +1,4 @@
-"""Sensor fusion of the road classifier (request S5): axle and body estimates combined.
+"""Sensor fusion of the road classifier: axle and body estimates combined.
 
 The front-axle estimate of log10 Gd(n0) moves with the tyre stiffness (-20 % tyre: -0.10
 decades), the body (centre-of-mass) estimate with the body mass (+30 %: -0.10..-0.15

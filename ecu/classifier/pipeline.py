@@ -1,4 +1,4 @@
-"""The road classifier's control flow, written once over a kernel set (PHYSICS.md section 4).
+"""The road classifier's control flow, written once over a kernel set (docs/model.md#classifier).
 
 Per 2 ms cycle, :meth:`ClassifierPipeline.push_sample` takes the configured sensor's raw
 acceleration integer and the latest raw speed (uq8_8) and, when a hop completes, returns a

@@ -57,7 +57,8 @@ class FirDecimatorFloat:
 
 def hann_periodogram(seg: np.ndarray, w: np.ndarray, s2: float, rate_hz: float, bin_lo: int,
                      bin_hi: int) -> np.ndarray:
-    """One-sided periodogram(s) of tapered segments (PHYSICS.md Eq. 10), bins ``bin_lo..bin_hi``.
+    """One-sided periodogram(s) of tapered segments, bins ``bin_lo..bin_hi``
+    (docs/model.md#periodogram-and-welch-average).
 
     ``PSD_j = 2 / (fs * S2) * |DFT(seg * w)_j|^2`` along the last axis: ``seg`` one segment
     (N,) or a batch (segments, N); ``w`` the taper (with any unit scale folded in), ``S2``
@@ -94,7 +95,7 @@ def decimate_float(x: np.ndarray, h_q15: tuple[int, ...], decimation: int) -> np
 
 def segment_psd(y: np.ndarray, hann_q15: tuple[int, ...], rate_hz: float, bin_lo: int, bin_hi: int,
                 scale: float = 1.0) -> np.ndarray:
-    """One-sided Hann periodograms of the 50 %-overlap segments of ``y`` (PHYSICS.md Eq. 10).
+    """One-sided Hann periodograms of the 50 %-overlap segments of ``y`` (docs/model.md#periodogram-and-welch-average).
 
     ``PSD_j = 2 / (fs * sum w^2) * |DFT(w * y * scale)_j|^2`` for bins ``bin_lo..bin_hi``;
     returns an array (segments, bins). ``scale`` converts raw units to physical ones.

@@ -16,7 +16,7 @@ Scaling chain (one place, so the constant in :mod:`ecu.classifier.rom` can be ch
   to the rounding of each aligned mantissa), and
   ``log2 PSD_t = log2(acc) - log2(K) + Emax + C_band`` with
   ``C_band = log2(2 N^2 / (fs S2)) - 2 (15 + 8 + lsb)``, ``S2 = sum (w_q15/2^15)^2``
-  (PHYSICS.md Eq. 10 with a taper), everything Q16.16.
+  (the one-sided Welch PSD of docs/model.md#periodogram-and-welch-average with a taper), everything Q16.16.
 """
 
 from __future__ import annotations

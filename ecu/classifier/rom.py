@@ -67,7 +67,7 @@ def welch_dof(k: int) -> float:
 def welch_log10_bias(k: int) -> float:
     """E[log10(Welch/true)] for K segments: (digamma(nu/2) - ln(nu/2)) / ln 10, negative.
 
-    K = 1 gives -gamma/ln10 = -0.2507 decades (PHYSICS.md section 4).
+    K = 1 gives -gamma/ln10 = -0.2507 decades (docs/model.md#bias-correction).
     """
     if k == 1:
         half = 1.0

@@ -1,7 +1,7 @@
 """Synthetic roads and a known linear "vehicle" for checking the classifier without the plant.
 
-Not ECU code: a test-signal generator. The road is the exact discrete form of PHYSICS.md
-section 3 (``q[k+1] = phi q[k] + rho sqrt(1 - phi^2) xi[k]``, phi = exp(-alpha v dt)); the
+Not ECU code: a test-signal generator. The road is the exact discrete AR(1) road of docs/model.md#shaping-filter
+(``q[k+1] = phi q[k] + rho sqrt(1 - phi^2) xi[k]``, phi = exp(-alpha v dt)); the
 "sensor" is a fixed LTI filter of the road (a damped 1.2 Hz and 11 Hz resonance pair acting
 on the road acceleration, roughly an axle's shape) plus white noise, quantised to the
 sensor's raw LSB. Because the filter is linear, one calibrated H serves every level, and a
@@ -24,7 +24,7 @@ RATE_HZ = 500
 
 
 def rho_m(gd_n0_m3: float) -> float:
-    """rho of the AR(1) road for a given Gd(n0) (PHYSICS.md section 3)."""
+    """rho of the AR(1) road for a given Gd(n0) (docs/model.md#roughness-from-the-iso-class)."""
     return math.sqrt(gd_n0_m3 * (ALPHA_PER_M ** 2 + (2 * math.pi * N0_CPM) ** 2) / (4 * ALPHA_PER_M))
 
 

@@ -1,6 +1,6 @@
 """Transfer-function tables H(f) of the classifier: data model, JSON file, integer view.
 
-H is stored per sensor, per speed band and per road level (PHYSICS.md section 4: the
+H is stored per sensor, per speed band and per road level (docs/model.md#transfer-functions: the
 nonlinear damper and the level-scheduled control make H depend on both), in **temporal
 frequency** on the FFT bin grid of the band (bin j at ``f_j = j * fs_c / N``), so the
 classifier divides by H with a subtraction per bin and no interpolation; with n = f/v one

@@ -56,7 +56,7 @@ class ClassifierOutput:
     level : int
         Confirmed ISO level 0..7 (A..H) after the anti-chatter rule, or 15 (unknown).
     error_q6 : int
-        Classifier cost (min over levels of the 101-point ISO cost, PHYSICS.md section 4) of
+        Classifier cost (min over levels of the 101-point ISO cost, docs/model.md#iso-costs) of
         the second pass, LSB 2^-6, saturated at 65535 (also the value when no estimate).
     log_gd_q10 : int
         Estimated log10 Gd(n0) [decades of m^3], LSB 2^-10, int16: the ISO-slope line that
@@ -138,7 +138,7 @@ class WindowDetail:
     table_level : int
         Level 0..7 whose transfer table H the second pass used.
     costs : tuple of 8 float
-        ISO costs of levels A..H (PHYSICS.md section 4; the integer path's costs_q6 / 64).
+        ISO costs of levels A..H (docs/model.md#iso-costs; the integer path's costs_q6 / 64).
     log_gd : float
         log10 Gd(n0) of the best ISO-slope line [log10 m^3] (as ``ClassifierOutput.log_gd``).
     speed_mps : float

@@ -184,7 +184,8 @@ def _fusion_errors(axle_outs: list, body_outs: list, stats: dict) -> None:
 
 # --------------------------------------------------------------------------- end to end
 def _fused_pair(tables):
-    return (FusedClassifier(RoadClassifierQ(default_config("axle"), tables), RoadClassifierQ(default_config("body"), tables)),
+    return (FusedClassifier(RoadClassifierQ(default_config("axle"), tables),
+                            RoadClassifierQ(default_config("body"), tables)),
             FusedClassifier(RoadClassifierFloat(default_config("axle"), tables),
                             RoadClassifierFloat(default_config("body"), tables)))
 

@@ -159,7 +159,8 @@ def test_real_classifiers_give_the_arithmetic_and_share_one_fft() -> None:
     from ecu.classifier.tables import load_transfer_tables
 
     tables = load_transfer_tables()
-    fq = FusedClassifier(RoadClassifierQ(default_config("axle"), tables), RoadClassifierQ(default_config("body"), tables))
+    fq = FusedClassifier(RoadClassifierQ(default_config("axle"), tables),
+                         RoadClassifierQ(default_config("body"), tables))
     ff = FusedClassifier(RoadClassifierFloat(default_config("axle"), tables),
                          RoadClassifierFloat(default_config("body"), tables))
     assert fq.arithmetic == "q" and ff.arithmetic == "float"

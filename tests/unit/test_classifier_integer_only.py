@@ -66,7 +66,8 @@ def test_integer_path_source_has_no_floats() -> None:
 def test_the_scan_catches_floats() -> None:
     tree = ast.parse("a = 1.5\nb = x / y\nc = math.sqrt(2)\nd = np.log10(x)\nimport math\n")
     hits = _float_uses(tree, "t")
-    assert len(hits) == 6 and {h.split(": ", 1)[1].split(" ")[0] for h in hits} >= {"float", "true", "math.sqrt", "call", "imports"}
+    kinds = {h.split(": ", 1)[1].split(" ")[0] for h in hits}
+    assert len(hits) == 6 and kinds >= {"float", "true", "math.sqrt", "call", "imports"}
 
 
 def _walk_state(obj, path, seen, bad):

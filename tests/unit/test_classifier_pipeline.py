@@ -115,7 +115,7 @@ def _feed_with_gaps(clf, raw, speed_raw, missing):
 
 @pytest.mark.parametrize("cls", [RoadClassifierQ, RoadClassifierFloat])
 def test_short_gaps_are_held_and_counted_not_restarts(synth_tables, cls) -> None:
-    """R8: single missing cycles (a loaded realtime host) must not restart the window."""
+    """Single missing cycles (a loaded realtime host) must not restart the window."""
     raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=8)
     missing = np.zeros(len(raw), dtype=bool)
     missing[500::97] = True                      # ~1 % of the cycles, isolated

@@ -149,8 +149,8 @@ def test_h_rows_on_a_classifier_bin_range(shipped) -> None:
         rows, rows_q9 = (shipped.on_bins("axle", band.index, bin0, bin1, q9=q9) for q9 in (False, True))
         assert rows.shape == rows_q9.shape == (8, bin1 - bin0 + 1) and rows_q9.dtype == np.int64
         a, z = max(lo, bin0) - bin0, min(hi, bin1) - bin0 + 1
+        stored = slice(a + bin0 - lo, z + bin0 - lo)
         for lvl in (0, 5):
-            np.testing.assert_array_equal(rows[lvl, a:z], shipped.log10_h("axle", band.index, lvl)[a + bin0 - lo:z + bin0 - lo])
-            np.testing.assert_array_equal(rows_q9[lvl, a:z],
-                                          shipped.log2_h_q9("axle", band.index, lvl)[a + bin0 - lo:z + bin0 - lo])
+            np.testing.assert_array_equal(rows[lvl, a:z], shipped.log10_h("axle", band.index, lvl)[stored])
+            np.testing.assert_array_equal(rows_q9[lvl, a:z], shipped.log2_h_q9("axle", band.index, lvl)[stored])
         assert not rows[:, z:].any() and not rows_q9[:, z:].any()
