@@ -7,8 +7,8 @@ anti-alias filter exactly as the classifier sees it. H is the ratio of the run-a
 spectra, ``sum_runs sum_segments PSD_acc / sum_runs sum_segments PSD_road``: an unbiased
 estimate of E[PSD_acc] / E[PSD_road] (docs/model.md#calibration: one raw ratio is too noisy).
 :func:`assemble_tables` packs per-(sensor, band, level) results into
-:class:`ecu.classifier.tables.TransferTables`. The plant-driving part is
-:mod:`ecu.calibration_build`.
+:class:`ecu.classifier.tables.TransferTables`. The plant-driving part is build-time tooling
+(``tools/calibration/build.py``, ``cdc-sil calibrate``).
 """
 
 from __future__ import annotations
