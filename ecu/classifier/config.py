@@ -12,6 +12,7 @@ its table must cover. The integer rules the pipeline applies per cycle and per h
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -53,8 +54,8 @@ _RANGES = {
 }
 
 
-def _need(cond: bool, name: str, what: str, value: Any) -> None:
-    require(cond, name, what, value, ConfigError)
+#: ``_need(cond, name, what, value)``: the shared check with this package's error.
+_need = functools.partial(require, error=ConfigError)
 
 
 @dataclass(frozen=True, kw_only=True)
