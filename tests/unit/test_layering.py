@@ -63,8 +63,10 @@ def test_plant_never_imports_ecu() -> None:
 
 
 def test_dbc_is_independent() -> None:
+    # the node runtime (dbc/link/) is the one part of dbc/ that talks to the bus
     bad = [str(p.relative_to(ROOT)) for p in _modules("dbc")
-           if _imports(p) & {"plant", "ecu", "tools", "can", "socket"}]
+           if _imports(p) & {"plant", "ecu", "tools"}
+           or (not p.is_relative_to(ROOT / "dbc" / "link") and _imports(p) & {"can", "socket"})]
     assert not bad, f"dbc modules importing other layers or the bus: {bad}"
 
 

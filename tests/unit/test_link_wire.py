@@ -1,0 +1,97 @@
+"""The socketcand raw-mode wire format, client side (dbc.link.wire), without sockets."""
+
+from __future__ import annotations
+
+import can
+import pytest
+from can.interfaces.socketcand.socketcand import convert_can_message_to_ascii_message
+
+from dbc.link import wire
+from tools.hub import protocol
+
+
+def _msg(can_id: int, data: bytes, ext: bool = False, **kw) -> can.Message:
+    return can.Message(arbitration_id=can_id, data=data, is_extended_id=ext, **kw)
+
+
+@pytest.mark.parametrize(("can_id", "data", "ext"), [
+    (0x110, bytes(range(8)), False), (0x7FF, b"", False), (0x000, b"\x0a", False),
+    (0x1ABCDEF0, b"\xff\x00", True), (0x0, b"\x01", True)])
+def test_send_command_parses_as_python_cans_does(can_id: int, data: bytes, ext: bool) -> None:
+    ours = wire.send_command(_msg(can_id, data, ext))
+    theirs = convert_can_message_to_ascii_message(_msg(can_id, data, ext)).encode()
+    # the hub's parser (socketcand's rules) reads both as the same frame
+    parse = lambda cmd: protocol.parse_send(cmd[:-1].split())  # noqa: E731
+    assert parse(ours) == parse(theirs)
+    assert ours.startswith(b"< send ") and ours.endswith(b" >")
+
+
+def test_send_command_refuses_what_raw_mode_cannot_carry() -> None:
+    with pytest.raises(wire.WireError, match="classic data frames only"):
+        wire.send_command(_msg(0x100, b"", is_remote_frame=True, dlc=2))
+    with pytest.raises(wire.WireError, match="classic data frames only"):
+        wire.send_command(_msg(0x100, bytes(12), is_fd=True))
+    with pytest.raises(wire.WireError, match="exceeds 0x7FF"):
+        wire.send_command(_msg(0x800, b"\x00"))
+    with pytest.raises(wire.WireError, match="exceeds 0x1FFFFFFF"):
+        wire.send_command(_msg(0x20000000, b"\x00", ext=True))
+    assert isinstance(wire.WireError("x"), can.CanOperationError)
+
+
+def test_an_error_frame_goes_out_as_a_data_frame_of_its_id() -> None:
+    # as python-can's socketcand client does: the client side has no form for an error frame
+    assert wire.send_command(can.Message(arbitration_id=0, is_extended_id=False, is_error_frame=True)) == \
+        b"< send 000 0  >"
+
+
+def test_parser_joins_elements_split_across_reads() -> None:
+    p = wire.FrameParser("cdc0")
+    stream = b"< frame 110 12.000500 0011223344556677 >< frame 1ABCDEF0 12.000501  >< frame 7FF 3.5 AB >"
+    for i in range(0, len(stream), 7):
+        p.feed(stream[i:i + 7])
+    got = [(m.arbitration_id, m.is_extended_id, bytes(m.data), m.timestamp, m.dlc, m.channel, m.is_rx)
+           for m in p.messages]
+    assert got == [(0x110, False, bytes.fromhex("0011223344556677"), 12.0005, 8, "cdc0", True),
+                   (0x1ABCDEF0, True, b"", 12.000501, 0, "cdc0", True),
+                   (0x7FF, False, b"\xab", 3.5, 1, "cdc0", True)]
+    assert p.bad_elements == 0 and p.notices == []
+
+
+def test_parser_counts_bad_elements_and_keeps_going() -> None:
+    p = wire.FrameParser("cdc0")
+    p.feed(b"garbage >< frame XYZ 1.0 00 >< frame 110 1.0 0 >< frame 110 x 00 >< frame 111 2.0 01 >")
+    assert [m.arbitration_id for m in p.messages] == [0x111]
+    assert p.bad_elements == 4 and len(p.notices) == 4
+
+
+def test_parser_tells_error_frames_from_error_texts() -> None:
+    p = wire.FrameParser("cdc0")
+    p.feed(b"< error 20000004 7.250000 >< error bad DLC b'9' (classic CAN: 0..8) >< echo >")
+    (m,) = p.messages
+    assert m.is_error_frame and m.arbitration_id == 0x4 and m.timestamp == 7.25
+    assert p.notices == [b"< error bad DLC b'9' (classic CAN: 0..8) >", b"< echo >"]
+    assert p.bad_elements == 0
+
+
+def test_parser_drops_an_endless_element() -> None:
+    p = wire.FrameParser("cdc0")
+    p.feed(b"< frame " + b"0" * (wire.MAX_ELEMENT_BYTES + 1))
+    assert p.bad_elements == 1
+    p.feed(b"< frame 110 1.0 01 >")
+    assert [bytes(m.data) for m in p.messages] == [b"\x01"]
+
+
+def test_handshake_elements_then_frames_behind_them() -> None:
+    p = wire.FrameParser("cdc0")
+    p.buffer(b"< hi >< ok")
+    assert p.next_element() == b"< hi >" and p.next_element() is None
+    p.buffer(b" >< frame 123 1.500000 AB >")
+    assert p.next_element() == b"< ok >"
+    p.take_buffered()
+    assert [(m.arbitration_id, m.timestamp) for m in p.messages] == [(0x123, 1.5)]
+
+
+def test_open_command_checks_the_channel() -> None:
+    assert wire.open_command("cdc0") == b"< open cdc0 >"
+    with pytest.raises(ValueError, match="channel"):
+        wire.open_command("a b")
