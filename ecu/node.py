@@ -29,8 +29,12 @@ import time
 from typing import Callable
 
 from dbc.frame import Frame
+from dbc.link.frames import frame_of
+from dbc.link.link import BusLink
+from dbc.link.stats import named_counts
+from dbc.link.stop import StopFlag
+from dbc.link.timings import Timings
 from ecu.drive import CYCLE_NS, MAX_COUNTER_JUMP, CycleClock, EcuAppLike, LockstepDriver
-from tools.nodeio import BusLink, StopFlag, Timings, frame_of, named_counts
 
 #: after a reconnect the node holds its sends this long, so the logger is back first [s]
 RESUME_GRACE_S = 0.5

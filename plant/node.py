@@ -27,8 +27,12 @@ import math
 import time
 from typing import Callable
 
+from dbc.link.frames import frame_of
+from dbc.link.link import BusLink
+from dbc.link.stats import named_counts
+from dbc.link.stop import StopFlag
+from dbc.link.timings import Timings
 from plant.app import PlantApp
-from tools.nodeio import BusLink, StopFlag, Timings, frame_of, named_counts
 
 #: after a reconnect the node holds its sends this long, so the logger is back first [s]
 RESUME_GRACE_S = 0.5
@@ -201,7 +205,7 @@ class PlantNode:
             if not app.done:
                 app.begin_cycle()  # the frames just sent; counts them
             t4 = perf()
-            self._account(got, t_prev_sent, t1, t2)
+            self._account(got, t_prev_sent, t2)
             first = False
             self.t_integrate.add_s(t1 - t0)
             self.t_end.add_s(t4 - t3)
@@ -212,7 +216,7 @@ class PlantNode:
             self.t_cycle.add_s(t4 - t0)
             self._tick_progress()
 
-    def _account(self, got: bool, t_sent: float, t_integrated: float, t_got: float) -> None:
+    def _account(self, got: bool, t_sent: float, t_got: float) -> None:
         if got:
             self.t_round_trip.add_s(t_got - t_sent)
             if self._ecu_lost:

@@ -1,4 +1,4 @@
-"""python-can's bus options everywhere, with the SIL hub as the default bus (tools.sil.busopts)."""
+"""python-can's bus options everywhere, with the SIL hub as the default bus (dbc.link.options)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,9 @@ from pathlib import Path
 import can
 import pytest
 
-from tools.sil import busopts
-from tools.errors import CliError, UsageError
+from dbc.link import options as busopts
+from dbc.link.bus import SocketcandRawBus
+from dbc.link.errors import BusOpenError, OptionError
 from tools.hub import Hub
 
 HAVE_VCAN = os.path.exists("/sys/class/net/vcan0")
@@ -81,6 +82,7 @@ def test_needs_own_hub_reads_config_files(monkeypatch: pytest.MonkeyPatch, tmp_p
 def test_no_options_join_the_default_hub(hub: Hub) -> None:
     with busopts.open_bus(_args()) as a, busopts.open_bus(_args()) as b:
         assert hub.wait_for_clients(2, channel=busopts.DEFAULT_CHANNEL)
+        assert isinstance(a, SocketcandRawBus)
         assert f":{hub.port}" in a.channel_info and "cdc0" in a.channel_info
         _exchange(a, b)
     assert logging.getLogger("can.interfaces.socketcand.socketcand").level == logging.ERROR
@@ -97,7 +99,23 @@ def test_channel_option_selects_the_hub_channel(hub: Hub) -> None:
 def test_hub_option(hub: Hub) -> None:
     arg = f"127.0.0.1:{hub.port}"
     with busopts.open_bus(_args("--hub", arg)) as a, busopts.open_bus(_args("--hub", arg)) as b:
+        assert isinstance(a, SocketcandRawBus)
         _exchange(b, a)
+
+
+def test_hub_option_with_python_cans_socketcand_client(hub: Hub) -> None:
+    arg = f"127.0.0.1:{hub.port}"
+    with busopts.open_bus(_args("--hub", arg, "-i", "socketcand")) as a, \
+            busopts.open_bus(_args("--hub", arg, "-i", "cdcsil")) as b:
+        assert type(a).__name__ == "SocketCanDaemonBus" and isinstance(b, SocketcandRawBus)
+        _exchange(b, a)
+        _exchange(a, b)
+
+
+def test_interface_cdcsil_gets_the_hub_defaults(hub: Hub) -> None:
+    with busopts.open_bus(_args("-i", "cdcsil")) as a, busopts.open_bus(_args("-i", "cdcsil", "-c", "cdc0")) as b:
+        assert isinstance(a, SocketcandRawBus) and a.channel == "cdc0"
+        _exchange(a, b)
 
 
 def test_interface_socketcand_reaches_a_socketcand_server_unchanged(hub: Hub) -> None:
@@ -123,9 +141,9 @@ def test_command_line_beats_environment(monkeypatch: pytest.MonkeyPatch) -> None
 
 
 def test_contradictions_and_bad_values_are_usage_errors(hub: Hub) -> None:
-    with pytest.raises(UsageError, match="contradict"):
+    with pytest.raises(OptionError, match="contradict"):
         busopts.open_bus(_args("--hub", f"127.0.0.1:{hub.port}", "-i", "virtual"))
-    with pytest.raises(UsageError, match="classic CAN"):
+    with pytest.raises(OptionError, match="classic CAN"):
         busopts.open_bus(_args("--fd"))
     with pytest.raises(SystemExit):
         _args("--hub", "localhost")
@@ -140,12 +158,12 @@ def test_missing_hub_is_a_one_line_error(monkeypatch: pytest.MonkeyPatch) -> Non
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     monkeypatch.setattr(busopts, "HUB_CONNECT_TIMEOUT_S", 0.2)
-    with pytest.raises(CliError, match=f"no SIL hub at 127.0.0.1:{port}"):
+    with pytest.raises(BusOpenError, match=f"no SIL hub at 127.0.0.1:{port} \\(Connection refused\\)"):
         busopts.open_bus(_args("--hub", f"127.0.0.1:{port}"))
 
 
-def test_python_can_failure_becomes_cli_error() -> None:
-    with pytest.raises(CliError, match="cannot open the CAN bus"):
+def test_python_can_failure_becomes_a_bus_open_error() -> None:
+    with pytest.raises(BusOpenError, match="cannot open the CAN bus"):
         busopts.open_bus(_args("-i", "socketcan", "-c", "nosuchcan9"))
 
 

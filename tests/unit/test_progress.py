@@ -6,7 +6,7 @@ import io
 
 import pytest
 
-from tools.sil.progress import ProgressLine
+from dbc.link.progress import ProgressLine
 
 
 class Tty(io.StringIO):

@@ -88,7 +88,7 @@ def bare_round_trip(n: int = 2000) -> dict:
     """Median/p99 round trip [us] between two python-can socketcand clients through a hub process."""
     import can
 
-    from tools.sil.busopts import quiet_socketcand_logger
+    from dbc.link.options import quiet_socketcand_logger
 
     quiet_socketcand_logger()
     with tempfile.TemporaryDirectory() as td:

@@ -16,7 +16,7 @@ DESCRIPTION = ("Run the suspension ECU on a CAN bus: sensor frames in, damper co
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tools.sil.busopts import add_bus_arguments
+    from dbc.link.options import add_bus_arguments
 
     parser.add_argument("--config", metavar="FILE", help="ECU configuration TOML (keys = EcuConfig fields)")
     parser.add_argument("--tables", metavar="FILE", help="transfer-function table file (default: packaged)")
@@ -58,10 +58,12 @@ def build_app(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    from dbc.link.events import announcer
+    from dbc.link.options import open_bus
+    from dbc.link.stats import emit_stats
+    from dbc.link.stop import StopFlag
     from ecu.node import EcuNode
-    from tools.sil.busopts import open_bus
     from tools.errors import UsageError
-    from tools.nodeio import StopFlag, announcer, emit_stats
 
     for name in ("peer_timeout_s", "idle_exit_s"):
         v = getattr(args, name)
@@ -72,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     app = build_app(args)
     stop = StopFlag().install()
     if args.rt_priority is not None:
-        from tools.nodeio import set_realtime_priority
+        from dbc.link.realtime import set_realtime_priority
 
         if not 1 <= args.rt_priority <= 99:
             raise UsageError(f"--rt-priority must be in 1..99, got {args.rt_priority}")

@@ -16,7 +16,7 @@ DESCRIPTION = ("Run the half-car plant of a scenario on a CAN bus: sensor frames
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tools.sil.busopts import add_bus_arguments
+    from dbc.link.options import add_bus_arguments
 
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the built-in scenario)")
     parser.add_argument("--seed", type=int, help="override the scenario's seed")
@@ -53,12 +53,14 @@ def load_scenario_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    from dbc.link.events import announcer
+    from dbc.link.options import open_bus
+    from dbc.link.stats import emit_stats
+    from dbc.link.stop import StopFlag
     from plant.app import PlantApp
     from plant.node import LOCKSTEP_TIMEOUT_S, PlantNode, cycle_breakdown
     from plant.scenario import vehicle_params_for
-    from tools.sil.busopts import open_bus
     from tools.errors import UsageError
-    from tools.nodeio import StopFlag, announcer, emit_stats
 
     if args.lockstep_timeout_s is not None and not args.lockstep_timeout_s > 0:
         raise UsageError(f"--lockstep-timeout-s must be > 0, got {args.lockstep_timeout_s}")
@@ -66,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     app = PlantApp(sc, vehicle_params_for(sc))
     stop = StopFlag().install()
     if args.rt_priority is not None:
-        from tools.nodeio import set_realtime_priority
+        from dbc.link.realtime import set_realtime_priority
 
         if not 1 <= args.rt_priority <= 99:
             raise UsageError(f"--rt-priority must be in 1..99, got {args.rt_priority}")
@@ -75,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"plant: ready ({sc.name}, {sc.mode}, {app.n_cycles} cycles, seed {sc.seed})", file=sys.stderr,
           flush=True)
 
-    from tools.sil.progress import ProgressLine
+    from dbc.link.progress import ProgressLine
 
     printer = ProgressLine(mode=args.progress)
     announce = announcer("plant")

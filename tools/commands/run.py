@@ -29,7 +29,7 @@ DESCRIPTION = ("Run a SIL scenario (the built-in one by default) with the plant,
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tools.sil.busopts import add_bus_arguments
+    from dbc.link.options import add_bus_arguments
 
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the built-in scenario)")
     parser.add_argument("--out", metavar="DIR", default="sil-run", help="output directory (default: sil-run)")
@@ -58,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def bus_argv(args: argparse.Namespace) -> list[str]:
     """The user's bus options as command-line arguments for the child processes."""
-    from tools.sil.busopts import given_bus_options
+    from dbc.link.options import given_bus_options
     from tools.errors import UsageError
 
     opts = given_bus_options(args)
@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
 
     from tools.commands.plant_node import load_scenario_from_args
     from tools.errors import UsageError
-    from tools.sil.busopts import needs_own_hub
+    from dbc.link.options import needs_own_hub
     from tools.sil.launcher import SilLauncher, hub_bus
 
     if not args.startup_timeout_s > 0:
@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
                 hub = sil.start_hub(port_file=out / "hub.port", stats_file=out / "hub.json", cpus=plan.get("hub"))
                 port = sil.wait_hub(hub, args.startup_timeout_s)
                 if args.rt_priority is not None:  # the hub is on the round trip too
-                    from tools.nodeio import set_realtime_priority
+                    from dbc.link.realtime import set_realtime_priority
 
                     note = set_realtime_priority(args.rt_priority, pid=hub.popen.pid)
                     if progress:
@@ -238,7 +238,7 @@ def _progress_printer(quiet: bool):
     """
     import re
 
-    from tools.sil.progress import ProgressLine
+    from dbc.link.progress import ProgressLine
 
     printer = ProgressLine(mode="auto")
     redraw = printer.mode == "redraw"

@@ -46,7 +46,7 @@ def read_timeline(log_path: str | Path) -> LogTimeline:
     from dbc.codec import RawCodec
     from dbc.e2e import DATA_IDS, check_crc
     from tools.logs.reader import read_log_frames
-    from tools.nodeio import id_names
+    from dbc.link.stats import id_names
 
     codec = RawCodec()
     names = id_names()

@@ -33,7 +33,7 @@ CYCLE_S = 0.002
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tools.sil.busopts import add_bus_arguments
+    from dbc.link.options import add_bus_arguments
 
     parser.add_argument("--schedule", required=True, metavar="FILE", help="episodes as JSON (list of Episode fields)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random generators (default 0)")
@@ -64,8 +64,9 @@ class Injector:
         from dbc import FRAME_IDS, MSG_ACCEL_AXLE
         from dbc.codec import RawCodec
         from dbc.e2e import DATA_IDS, check_crc
+        from dbc.link.sender import FrameSender
+        from dbc.link.stop import StopFlag
         from tools.faults.inject import ECU_INPUTS
-        from tools.nodeio import FrameSender, StopFlag
 
         self._can = can
         self.bus = bus
@@ -229,7 +230,7 @@ class Injector:
         return self.stats(time.monotonic() - t0)
 
     def stats(self, wall_s: float = 0.0) -> dict:
-        from tools.nodeio import named_counts
+        from dbc.link.stats import named_counts
 
         return {"node": "injector", "frames_by_kind": dict(self.by_kind),
                 "frames_total": sum(self.by_kind.values()),
@@ -240,8 +241,9 @@ class Injector:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tools.sil.busopts import open_bus
-    from tools.nodeio import StopFlag, emit_stats
+    from dbc.link.options import open_bus
+    from dbc.link.stats import emit_stats
+    from dbc.link.stop import StopFlag
 
     episodes = load_schedule(args.schedule)
     stop = StopFlag().install()

@@ -39,7 +39,7 @@ class _PyCan:
     def __init__(self, args: argparse.Namespace) -> None:
         import can
 
-        from tools.sil.busopts import open_bus
+        from dbc.link.options import open_bus
 
         self._can = can
         self.bus = open_bus(args, **({"tcp_tune": args.tcp_tune} if args.tcp_tune is not None else {}))
@@ -273,7 +273,7 @@ ROLES = {"exchange": _exchange, "source": _source, "sink": _sink, "echo": _echo,
 
 
 def main(argv: list[str] | None = None) -> int:
-    from tools.sil.busopts import add_bus_arguments
+    from dbc.link.options import add_bus_arguments
 
     p = argparse.ArgumentParser(prog="python -m tools.hub.peers", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -83,7 +83,7 @@ class SilLauncher(Supervisor):
         port = self._hub_ports.get(id(c))
         if port is None:
             raise CliError(f"{c.name}: a hub on an ephemeral port needs a port file to be read from")
-        from tools.sil.busopts import wait_for_hub
+        from dbc.link.options import wait_for_hub
 
         wait_for_hub(HUB_HOST, port, timeout_s)
         return port

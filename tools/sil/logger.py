@@ -93,7 +93,7 @@ class SimTimeStamper:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tools.sil.busopts import add_bus_arguments
+    from dbc.link.options import add_bus_arguments
 
     parser.add_argument("--out", required=True, metavar="FILE", help="log file (.log candump -L, .asc, .blf ...)")
     parser.add_argument("--lockstep", action="store_true", help="stamp frames with the simulated time of their cycle")
@@ -113,8 +113,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import can
 
-    from tools.sil.busopts import open_bus
-    from tools.nodeio import BusLink, StopFlag, announcer, emit_stats, named_counts
+    from dbc.link.events import announcer
+    from dbc.link.link import BusLink
+    from dbc.link.options import open_bus
+    from dbc.link.stats import emit_stats, named_counts
+    from dbc.link.stop import StopFlag
 
     if args.nice > 0:
         import os

@@ -4,14 +4,15 @@
 --bus-kwargs`` (``can.cli.add_bus_arguments``) and ``--hub HOST:PORT``; ``open_bus(args)``
 opens what they select:
 
-1. ``--hub HOST:PORT``: python-can's ``socketcand`` interface to that hub (channel ``-c`` or
-   ``cdc0``).
+1. ``--hub HOST:PORT``: the project's ``cdcsil`` bus (:class:`~dbc.link.bus.SocketcandRawBus`)
+   to that hub or socketcand daemon (channel ``-c`` or ``cdc0``); with ``-i socketcand``
+   python-can's own socketcand client to it instead.
 2. An interface from ``-i``, python-can's config files (``~/can.conf``, ``/etc/can.conf``,
    ``~/.can``, ``~/.canrc``) or ``CAN_INTERFACE``/``CAN_CONFIG``: python-can opens it through
    ``can.cli.create_bus_from_namespace``, so channel, bitrate and the rest merge with the
-   config exactly as in python-can's own tools. ``-i socketcand`` without ``host``, ``port``
-   or ``-c`` gets the hub's defaults.
-3. Nothing: the SIL hub at 127.0.0.1:29536, channel ``cdc0`` (or ``-c``).
+   config exactly as in python-can's own tools. ``-i cdcsil`` or ``-i socketcand`` without
+   ``host``, ``port`` or ``-c`` gets the hub's defaults.
+3. Nothing: the SIL hub at 127.0.0.1:29536, channel ``cdc0`` (or ``-c``), through ``cdcsil``.
 
 ``needs_own_hub(args)`` says whether case 3 applies (``cdc-sil run`` then starts a hub).
 """
@@ -24,16 +25,23 @@ import socket
 import time
 from typing import TYPE_CHECKING, Any, Final
 
-from tools.errors import CliError, UsageError
+from dbc.link.bus import DEFAULT_CHANNEL, DEFAULT_HOST, DEFAULT_PORT
+from dbc.link.errors import BusOpenError, OptionError
 
 if TYPE_CHECKING:
     import can
 
-DEFAULT_HUB_HOST: Final = "127.0.0.1"
-DEFAULT_HUB_PORT: Final = 29536
-DEFAULT_CHANNEL: Final = "cdc0"
-#: how long open_bus waits for a hub that is still starting
+DEFAULT_HUB_HOST: Final = DEFAULT_HOST
+DEFAULT_HUB_PORT: Final = DEFAULT_PORT
+__all__ = ["DEFAULT_CHANNEL", "DEFAULT_HUB_HOST", "DEFAULT_HUB_PORT", "HUB_CONNECT_TIMEOUT_S",
+           "HUB_INTERFACES", "add_bus_arguments", "parse_hub_address", "given_bus_options",
+           "configured_interface", "needs_own_hub", "open_bus", "quiet_socketcand_logger", "wait_for_hub"]
+#: how long open_bus waits for a hub that is still starting [s]
 HUB_CONNECT_TIMEOUT_S: Final = 5.0
+#: interfaces that speak socketcand raw mode: ``--hub`` may name one, they get the hub's defaults
+HUB_INTERFACES: Final = ("cdcsil", "socketcand")
+
+log = logging.getLogger(__name__)
 
 #: the namespace attributes can.cli.add_bus_arguments may set (it uses default=SUPPRESS)
 _STD_KEYS: Final = ("interface", "channel", "bitrate", "fd", "data_bitrate", "timing",
@@ -53,10 +61,10 @@ def add_bus_arguments(parser: argparse.ArgumentParser, *, filter_arg: bool = Fal
     group = next(g for g in parser._action_groups if g.title == "bus arguments")
     group.add_argument(
         "--hub", metavar="HOST:PORT", default=None, type=parse_hub_address,
-        help="connect to a SIL hub (or socketcand daemon) at HOST:PORT with python-can's "
-             "socketcand interface. Without --hub and without an interface from -i, python-can "
-             f"config files or CAN_INTERFACE, the bus is the SIL hub at {DEFAULT_HUB_HOST}:"
-             f"{DEFAULT_HUB_PORT}, channel {DEFAULT_CHANNEL}.")
+        help="connect to a SIL hub (or socketcand daemon) at HOST:PORT with the project's cdcsil "
+             "interface (-i socketcand: python-can's socketcand client). Without --hub and "
+             "without an interface from -i, python-can config files or CAN_INTERFACE, the bus is "
+             f"the SIL hub at {DEFAULT_HUB_HOST}:{DEFAULT_HUB_PORT}, channel {DEFAULT_CHANNEL}.")
 
 
 def parse_hub_address(text: str) -> tuple[str, int]:
@@ -103,30 +111,32 @@ def needs_own_hub(args: argparse.Namespace) -> bool:
 
 
 def open_bus(args: argparse.Namespace, **kwargs: Any) -> "can.BusABC":
-    """Open the bus the options select (see the module docstring).
+    """Open the bus the options select (see the module doc).
 
     ``kwargs`` go to the bus constructor (e.g. ``receive_own_messages``), under anything the
-    user gave. Raises :class:`~tools.errors.CliError` with python-can's reason if it fails.
+    user gave. Raises :class:`~dbc.link.errors.BusOpenError` with the reason if it fails,
+    :class:`~dbc.link.errors.OptionError` for contradicting options.
     """
     quiet_socketcand_logger()
     opts = given_bus_options(args)
     hub = getattr(args, "hub", None)
     if hub is not None:
-        if opts.get("interface", "socketcand") != "socketcand":
-            raise UsageError(f"--hub and -i {opts['interface']} contradict each other")
-        return _open_hub(hub[0], hub[1], opts, kwargs)
+        interface = opts.get("interface", "cdcsil")
+        if interface not in HUB_INTERFACES:
+            raise OptionError(f"--hub and -i {interface} contradict each other")
+        return _open_hub(interface, hub[0], hub[1], opts, kwargs)
     if "interface" not in opts:
         interface = configured_interface()
         if interface is None:
-            return _open_hub(DEFAULT_HUB_HOST, DEFAULT_HUB_PORT, opts, kwargs)
+            return _open_hub("cdcsil", DEFAULT_HUB_HOST, DEFAULT_HUB_PORT, opts, kwargs)
     else:
         interface = opts["interface"]
-    if interface == "socketcand":
-        _default_socketcand_address(opts, kwargs)
+    if interface in HUB_INTERFACES:
+        _default_hub_address(opts, kwargs)
     return _python_can_bus(args, kwargs)
 
 
-def _default_socketcand_address(opts: dict[str, Any], kwargs: dict[str, Any]) -> None:
+def _default_hub_address(opts: dict[str, Any], kwargs: dict[str, Any]) -> None:
     import can.util
 
     given = {**can.util.load_file_config(), **can.util.load_environment_config(),
@@ -145,35 +155,46 @@ def _python_can_bus(args: argparse.Namespace, kwargs: dict[str, Any]) -> "can.Bu
         return can.cli.create_bus_from_namespace(args, **kwargs)
     except argparse.ArgumentError as exc:
         cause = exc.__cause__ or exc
-        raise CliError(f"cannot open the CAN bus: {type(cause).__name__}: {cause}") from exc
+        raise BusOpenError(f"cannot open the CAN bus: {type(cause).__name__}: {cause}") from exc
 
 
-def _open_hub(host: str, port: int, opts: dict[str, Any], kwargs: dict[str, Any]) -> "can.BusABC":
+def _open_hub(interface: str, host: str, port: int, opts: dict[str, Any],
+              kwargs: dict[str, Any]) -> "can.BusABC":
     import can
 
-    wait_for_hub(host, port, HUB_CONNECT_TIMEOUT_S)
-    config: dict[str, Any] = {"tcp_tune": True, **kwargs}
+    from dbc.link.bus import NoServerError, SocketcandRawBus
+
     if opts.get("fd"):
-        raise UsageError("--fd: the SIL hub and python-can's socketcand client carry classic CAN only")
+        raise OptionError("--fd: the SIL hub and socketcand raw mode carry classic CAN only")
+    config: dict[str, Any] = dict(kwargs)
     # bitrate and timing describe a physical bus; socketcand carries frames: nothing to set
     if "can_filters" in opts:
         config["can_filters"] = opts["can_filters"]
     config.update(opts.get("bus_kwargs", {}))
     channel = opts.get("channel", DEFAULT_CHANNEL)
     try:
+        if interface == "cdcsil":
+            config.setdefault("connect_timeout_s", HUB_CONNECT_TIMEOUT_S)
+            return SocketcandRawBus(channel, host, port, **config)
+        # python-can's client retries a refused connect in a busy loop with a warning per
+        # attempt: wait for the hub with the project's client first (a probe, closed at once)
+        SocketcandRawBus(channel, host, port, connect_timeout_s=HUB_CONNECT_TIMEOUT_S).shutdown()
         # ignore_config: the user's can.conf must not turn the hub connection into another bus
         return can.Bus(interface="socketcand", channel=channel, host=host, port=port,
-                       ignore_config=True, **config)
+                       ignore_config=True, **{"tcp_tune": True, **config})
+    except NoServerError as exc:
+        raise BusOpenError(f"no SIL hub at {host}:{port} ({exc.reason}); start one "
+                           "with 'cdc-sil bus' or give bus options (-i/-c or --hub)") from None
     except (can.CanError, OSError) as exc:
-        raise CliError(f"cannot join the SIL hub at {host}:{port} channel {channel}: {exc}") from exc
+        raise BusOpenError(f"cannot join the SIL hub at {host}:{port} channel {channel}: {exc}") from exc
+
 
 
 def wait_for_hub(host: str, port: int, timeout_s: float) -> None:
-    """Wait until something accepts TCP connections at ``host:port``.
+    """Wait until something accepts TCP connections at ``host:port`` (a hub process starting).
 
-    python-can's socketcand client retries a refused connect in a busy loop for 10 s, with a
-    warning per attempt; a short probe with back-off first makes a hub that is still starting
-    cheap to wait for and a missing one a clear error.
+    Raises :class:`~dbc.link.errors.BusOpenError` naming the address if nothing does within
+    ``timeout_s``.
     """
     deadline = time.monotonic() + timeout_s
     delay_s = 0.01
@@ -182,12 +203,12 @@ def wait_for_hub(host: str, port: int, timeout_s: float) -> None:
             with socket.create_connection((host, port), timeout=1.0) as probe:
                 try:
                     probe.recv(64)  # the greeting: closing with it unread would reset the link
-                except OSError:
-                    pass
+                except OSError as exc:  # a hub that closes at once is still listening
+                    log.debug("probe of %s:%d: %s", host, port, exc)
                 return
         except OSError as exc:
             if time.monotonic() + delay_s > deadline:
-                raise CliError(f"no SIL hub at {host}:{port} ({exc.strerror or exc}); start one "
-                               "with 'cdc-sil bus' or give bus options (-i/-c or --hub)") from None
+                raise BusOpenError(f"no SIL hub at {host}:{port} ({exc.strerror or exc}); start one "
+                                   "with 'cdc-sil bus' or give bus options (-i/-c or --hub)") from None
             time.sleep(delay_s)
             delay_s = min(delay_s * 2, 0.2)

@@ -1,0 +1,36 @@
+"""A node's final stats: frame counts by message name, written as one JSON document."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from typing import IO
+
+
+def id_names() -> dict[int, str]:
+    """Arbitration ID -> message name of the matrix."""
+    from dbc import FRAME_IDS
+
+    return {fid: name for name, fid in FRAME_IDS.items()}
+
+
+def named_counts(counts: dict[int, int]) -> dict[str, int]:
+    """``{id: n}`` -> ``{message name (or hex id): n}``."""
+    names = id_names()
+    return {names.get(i, f"0x{i:03X}"): n for i, n in sorted(counts.items())}
+
+
+def emit_stats(stats: dict, path: str | None, stream: IO[str] | None = None) -> None:
+    """Write the final stats as JSON to ``path`` (atomically: a reader never sees half a file)
+    or as one line on ``stream`` (default stdout)."""
+    text = json.dumps(stats, sort_keys=True)
+    if path:
+        tmp = f"{path}.tmp{os.getpid()}"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+        os.replace(tmp, path)
+    else:
+        out = stream or sys.stdout
+        out.write(text + "\n")
+        out.flush()

@@ -1,0 +1,189 @@
+"""The node runtime's link: a lost bus is detected, dropped frames counted, the bus reopened,
+every survived fault counted and logged."""
+
+from __future__ import annotations
+
+import logging
+
+import can
+import pytest
+
+from dbc.frame import Frame
+from dbc.link.link import BusLink
+from dbc.link.lograte import RateLimitedLog
+from dbc.link.sender import FrameSender
+from dbc.link.stop import StopFlag
+from dbc.link.timings import Timings
+
+
+class FakeBus:
+    def __init__(self, fail: bool = False, recv_exc: Exception | None = None) -> None:
+        self.fail = fail
+        self.recv_exc = recv_exc
+        self.sent: list[tuple[int, bytes]] = []
+        self.closed = False
+
+    def send(self, msg, timeout=None):
+        if self.fail:
+            raise OSError(32, "Broken pipe")
+        self.sent.append((msg.arbitration_id, bytes(msg.data)))
+
+    def recv(self, timeout=None):
+        if self.recv_exc is not None:
+            raise self.recv_exc
+        return None
+
+    def shutdown(self):
+        self.closed = True
+
+
+class BatchBus(FakeBus):
+    """A bus with ``send_many``, as dbc.link.bus.SocketcandRawBus has."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.writes: list[list[tuple[int, bytes]]] = []
+
+    def send_many(self, msgs):
+        self.writes.append([(m.arbitration_id, bytes(m.data)) for m in msgs])
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+F = [Frame(0x110, bytes(8)), Frame(0x111, bytes([1] * 8))]
+
+
+def test_sender_reuses_messages_but_sends_the_right_bytes() -> None:
+    bus = FakeBus()
+    s = FrameSender(bus)
+    s.send(F)
+    s.send([Frame(0x110, bytes([7] * 8))])
+    assert bus.sent == [(0x110, bytes(8)), (0x111, bytes([1] * 8)), (0x110, bytes([7] * 8))]
+    assert s.sent == {0x110: 2, 0x111: 1}
+
+
+def test_sender_batches_a_call_into_one_write_and_keeps_repeated_ids_apart() -> None:
+    bus = BatchBus()
+    s = FrameSender(bus)
+    s.send([*F, Frame(0x110, bytes([9] * 8))])
+    s.send([Frame(0x110, bytes([3] * 2))])
+    assert bus.writes == [[(0x110, bytes(8)), (0x111, bytes([1] * 8)), (0x110, bytes([9] * 8))],
+                          [(0x110, bytes([3] * 2))]]
+    assert s.sent == {0x110: 3, 0x111: 1} and bus.sent == []
+
+
+def test_sender_counts_and_logs_a_refused_send(caplog: pytest.LogCaptureFixture) -> None:
+    s = FrameSender(FakeBus(fail=True))
+    with caplog.at_level(logging.WARNING, logger="dbc.link.sender"):
+        assert not s.send(F)
+        assert not s.send(F)
+    assert s.errors == 4 and s.sent == {} and "Broken pipe" in s.last_error
+    # a dead bus fails every cycle: one line, the rest counted
+    assert len([r for r in caplog.records if "send refused" in r.getMessage()]) == 1
+
+
+def test_link_detects_loss_drops_and_reconnects() -> None:
+    clock = Clock()
+    bad, good = FakeBus(fail=True), FakeBus()
+    reopened = []
+
+    def reopen():
+        if clock.t < 2.0:
+            raise OSError("hub still down")
+        reopened.append(good)
+        return good
+
+    link = BusLink(bad, reopen=reopen, dead_after=3, retry_s=1.0, clock=clock)
+    for _ in range(3):
+        assert not link.send(F)
+    assert link.lost and [e["event"] for e in link.events] == ["bus_lost"]
+    clock.t = 1.5
+    assert not link.send(F)  # retry at t >= 1.0 fails, frames dropped
+    assert link.lost and link.dropped == 2 and link.faults == {"reopen": 1}
+    clock.t = 3.0
+    assert link.send(F)
+    assert not link.lost and bad.closed and reopened == [good]
+    assert [e["event"] for e in link.events] == ["bus_lost", "bus_back"]
+    assert link.sent == {0x110: 1, 0x111: 1}
+    assert link.errors == 3 * 2 + 2  # refused + dropped
+
+
+def test_a_closed_connection_is_lost_after_dead_after_receives_and_reopened() -> None:
+    clock = Clock()
+    closed, good = FakeBus(recv_exc=ConnectionResetError("closed")), FakeBus()
+    link = BusLink(closed, reopen=lambda: good, dead_after=3, retry_s=1.0, clock=clock)
+    for _ in range(3):
+        assert link.recv(0.0) is None
+    assert link.lost and link.recv_errors == 3 and link.faults == {"recv": 3}
+    assert link.events[0]["detail"] == "ConnectionResetError: closed"
+    clock.t = 1.0
+    assert link.recv(0.0) is None
+    assert not link.lost and link.bus is good and closed.closed
+
+
+def test_a_good_send_between_receive_errors_restarts_the_count() -> None:
+    bus = FakeBus(recv_exc=can.CanOperationError("glitch"))
+    link = BusLink(bus, dead_after=3, clock=Clock())
+    for _ in range(2):
+        link.recv(0.0)
+    assert link.send(F)
+    for _ in range(2):
+        link.recv(0.0)
+    assert not link.lost and link.recv_errors == 4 and link.faults == {"recv": 4}
+
+
+def test_a_failing_shutdown_is_counted_not_raised() -> None:
+    class BadClose(FakeBus):
+        def shutdown(self):
+            raise OSError("already gone")
+
+    link = BusLink(BadClose())
+    link.shutdown()
+    assert link.faults == {"shutdown": 1}
+
+
+def test_timings_percentiles() -> None:
+    t = Timings()
+    for v in range(1, 101):
+        t.add_s(v * 1e-6)
+    s = t.summary()
+    assert s["count"] == 100 and s["p50_us"] == 50.0 and s["p99_us"] == 99.0 and s["max_us"] == 100.0
+
+
+def test_link_holds_sends_after_a_reconnect() -> None:
+    clock = Clock()
+    bad, good = FakeBus(fail=True), FakeBus()
+    link = BusLink(bad, reopen=lambda: good, dead_after=1, retry_s=0.0, resume_grace_s=0.5, clock=clock)
+    assert not link.send(F) and link.lost
+    clock.t = 1.0
+    assert not link.send(F)  # reconnects, then holds
+    assert not link.lost and good.sent == []
+    clock.t = 1.6
+    assert link.send(F) and len(good.sent) == 2
+
+
+def test_rate_limited_log_reports_what_it_left_out(caplog: pytest.LogCaptureFixture) -> None:
+    clock = Clock()
+    rl = RateLimitedLog(logging.getLogger("test.lograte"), interval_s=5.0, clock=clock)
+    with caplog.at_level(logging.WARNING, logger="test.lograte"):
+        assert rl.warning("a", "fault %s", 1)
+        assert not rl.warning("a", "fault %s", 2)
+        assert rl.warning("b", "other")  # keys are limited apart
+        assert not rl.warning("a", "fault %s", 3)
+        clock.t = 5.0
+        assert rl.warning("a", "fault %s", 4)
+    assert [r.getMessage() for r in caplog.records] == [
+        "fault 1", "other", "fault 4 (2 more since the last such line)"]
+
+
+def test_stop_flag_set_and_exit_code() -> None:
+    stop = StopFlag()
+    assert not stop and stop.exit_code == 0 and stop.name is None
+    stop.set()
+    assert stop and stop.name == "SIGTERM" and stop.exit_code == 128 + 15
