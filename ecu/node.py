@@ -25,16 +25,17 @@ SIGINT/SIGTERM stop the loop cleanly (bus shut down, stats written by the caller
 
 from __future__ import annotations
 
+import logging
 import time
 from typing import Callable
 
 from dbc.frame import Frame
-from dbc.link.frames import frame_of
-from dbc.link.link import BusLink
-from dbc.link.stats import named_counts
+from dbc.link.node import NodeBase
 from dbc.link.stop import StopFlag
 from dbc.link.timings import Timings
 from ecu.drive import CYCLE_NS, MAX_COUNTER_JUMP, CycleClock, EcuAppLike, LockstepDriver
+
+log = logging.getLogger(__name__)
 
 #: after a reconnect the node holds its sends this long, so the logger is back first [s]
 RESUME_GRACE_S = 0.5
@@ -48,7 +49,7 @@ __all__ = ["EcuNode", "CycleClock", "MAX_COUNTER_JUMP", "CYCLE_NS", "LOCKSTEP_PE
            "REALTIME_PEER_TIMEOUT_S"]
 
 
-class EcuNode:
+class EcuNode(NodeBase):
     """Runs an ECU app on a python-can bus.
 
     Parameters
@@ -67,19 +68,18 @@ class EcuNode:
         a run); None runs until stopped.
     """
 
+    name = "ecu"
+
     def __init__(self, bus, app: EcuAppLike, *, mode: str = "lockstep", cycle_ns: int = CYCLE_NS,
                  stop: StopFlag | None = None, peer_timeout_s: float | None = None,
                  max_cycles: int | None = None, idle_exit_s: float | None = None,
                  progress: Callable[[dict], None] | None = None, db=None,
                  reopen: Callable[[], object] | None = None,
                  on_event: Callable[[dict], None] | None = None) -> None:
-        if mode not in ("lockstep", "realtime"):
-            raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
-        self.bus = bus
+        super().__init__(bus, mode=mode, stop=stop, reopen=reopen, on_event=on_event,
+                         resume_grace_s=RESUME_GRACE_S)
         self.app = app
-        self.mode = mode
         self.cycle_ns = int(cycle_ns)
-        self.stop = stop if stop is not None else StopFlag()
         if peer_timeout_s is None:
             peer_timeout_s = LOCKSTEP_PEER_TIMEOUT_S if mode == "lockstep" else REALTIME_PEER_TIMEOUT_S
         self.peer_timeout_s = float(peer_timeout_s)
@@ -90,19 +90,12 @@ class EcuNode:
         # is ecu.drive's LockstepDriver, the one cdc-sil replay runs: the two cannot drift
         self.driver = LockstepDriver(app, cycle_ns=self.cycle_ns, db=db)
         self._rule = self.driver.rule
-        self.on_event = on_event  # called with each peer and bus event as it happens
-        self.link = BusLink(bus, reopen=reopen, on_event=on_event, resume_grace_s=RESUME_GRACE_S)
-        self.sender = self.link  # send() and the sent/errors counts
         self.clock = self.driver.clock
-        self.received: dict[int, int] = {}
         self.self_steps = 0
-        self.peer_events: list[dict] = []
         self.t_step = Timings()
         self.t_send = Timings()
         self.t_react = Timings()  # trigger frame received -> command sent
-        self.wall_time_s = 0.0
-        self.cpu_time_s = 0.0  # CPU seconds of this process during run()
-        self.stopped_by: str | None = None
+        self.app_stats_errors = 0
         self.plant_seen = False
         self.plant_lost = False
         self._t0_ns = time.monotonic_ns()
@@ -117,9 +110,6 @@ class EcuNode:
         return self.driver.last_t_ns
 
     # -- helpers ---------------------------------------------------------------------------
-    def _recv(self, timeout_s: float):
-        return self.link.recv(timeout_s)
-
     def _is_trigger(self, f: Frame) -> bool:
         return self._rule.is_trigger(f)
 
@@ -127,11 +117,7 @@ class EcuNode:
         return time.monotonic_ns() - self._t0_ns
 
     def _event(self, kind: str, detail: str) -> None:
-        ev = {"t_s": round(max(self._last_t_ns, 0) * 1e-9, 6), "event": kind,
-              "detail": detail, "wall_s": round(time.perf_counter() - self._t_start, 3)}
-        self.peer_events.append(ev)
-        if self.on_event is not None:
-            self.on_event(ev)
+        self._peer_event(max(self._last_t_ns, 0), kind, detail)
 
     def _step(self, step: Callable[[], list[Frame] | None], t_trigger: float | None) -> None:
         """Run one driver call (push, free_run or step_at) and send what it returns."""
@@ -149,25 +135,7 @@ class EcuNode:
         if t_trigger is not None:
             self.t_react.add_s(tc - t_trigger)
 
-    # -- run -------------------------------------------------------------------------------
-    def run(self) -> dict:
-        import gc
-
-        # everything built so far (road, tables, codecs) is long-lived: keep it out of the
-        # collector's scans so a full collection does not stall a cycle
-        gc.collect()
-        gc.freeze()
-        self._cpu_start = time.process_time()
-        self._t_start = time.perf_counter()
-        try:
-            self._loop()
-        finally:
-            self.wall_time_s = time.perf_counter() - self._t_start
-            self.cpu_time_s = time.process_time() - self._cpu_start
-            if self.stop:
-                self.stopped_by = self.stop.name
-        return self.stats()
-
+    # -- run (NodeBase.run times it) --------------------------------------------------------
     def _loop(self) -> None:
         perf = time.perf_counter
         stop = self.stop
@@ -192,8 +160,7 @@ class EcuNode:
             msg = self._recv(timeout)
             now = perf()
             if msg is not None:
-                f = frame_of(msg)
-                self.received[f.can_id] = self.received.get(f.can_id, 0) + 1
+                f = self._count(msg)
                 last_any = now
                 trigger = self._is_trigger(f)
                 if trigger:
@@ -242,21 +209,11 @@ class EcuNode:
 
     def stats(self) -> dict:
         out = {
-            "node": "ecu",
-            "mode": self.mode,
+            **self.node_stats(),
             "steps": self.steps,
             "self_steps": self.self_steps,
-            "stopped_by": self.stopped_by,
-            "wall_time_s": round(self.wall_time_s, 4),
-            "cpu_time_s": round(self.cpu_time_s, 4),
             "sim_time_s": round(max(self._last_t_ns, 0) * 1e-9, 6),
             "plant_restarts_seen": self.clock.restarts,
-            "frames_sent_bus": named_counts(self.sender.sent),
-            "frames_received_bus": named_counts(self.received),
-            "send_errors": self.sender.errors,
-            "bus_errors": self.link.recv_errors,
-            "bus_events": self.link.events,
-            "peer_events": self.peer_events,
             "timing_us": {"app_step": self.t_step.summary(), "send": self.t_send.summary(),
                           "trigger_to_command_sent": self.t_react.summary()},
         }
@@ -268,5 +225,7 @@ class EcuNode:
             try:
                 out["app"] = app_stats()
             except Exception as exc:  # stats are a report, never a crash
-                out["app"] = {"error": f"{type(exc).__name__}: {exc}"}
+                self.app_stats_errors += 1
+                log.warning("ECU app stats failed: %s: %s", type(exc).__name__, exc)
+                out["app"] = {"error": f"{type(exc).__name__}: {exc}", "failures": self.app_stats_errors}
         return out

@@ -1,7 +1,113 @@
-"""``python -m plant``: the plant node, exactly ``cdc-sil plant`` (same options and errors)."""
+"""``python -m plant`` and ``cdc-sil plant``: the plant node alone on any bus, lockstep or realtime.
 
+Start the ECU first (in lockstep the plant is the time master and begins at once). The
+final stats go to ``--stats-file`` (JSON) or as one JSON line on stdout; where the time of a
+cycle goes is printed on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
 import sys
 
-from tools.cli import main
+HELP = "the plant node alone on any bus (lockstep or realtime); start the ECU first"
+DESCRIPTION = ("Run the half-car plant of a scenario on a CAN bus: sensor frames every 2 ms, damper "
+               "commands in. Without bus options it joins the SIL hub at 127.0.0.1:29536.")
 
-sys.exit(main(["plant", *sys.argv[1:]]))
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from dbc.link.command import add_node_arguments
+
+    parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the built-in scenario)")
+    parser.add_argument("--seed", type=int, help="override the scenario's seed")
+    parser.add_argument("--mode", choices=("lockstep", "realtime"), help="override the scenario's mode")
+    parser.add_argument("--duration-s", type=float, metavar="S", help="override the scenario's duration")
+    parser.add_argument("--trace-file", metavar="FILE.npz",
+                        help="write per-cycle records (accelerations, deflections, currents) as .npz")
+    parser.add_argument("--lockstep-timeout-s", type=float, default=None, metavar="S",
+                        help="lockstep: wall-clock wait for a cycle's command before it is a deadline miss "
+                             "(default 1.0)")
+    parser.add_argument("--progress", choices=("auto", "redraw", "sparse", "all"), default="auto",
+                        help="progress on stderr: auto redraws one line on a terminal, else a line every "
+                             "10 %% of the run or 10 s; all: a line per update (for a supervisor)")
+    add_node_arguments(parser, quiet_help="no progress on stderr")
+
+
+def load_scenario_from_args(args: argparse.Namespace):
+    """The scenario of ``--scenario`` (or the built-in one) with the command-line overrides."""
+    from plant.scenario import load_default_scenario, load_scenario, with_overrides
+
+    sc = load_scenario(args.scenario) if args.scenario else load_default_scenario()
+    changes = {}
+    if getattr(args, "seed", None) is not None:
+        changes["seed"] = args.seed
+    if getattr(args, "mode", None) is not None:
+        changes["mode"] = args.mode
+    if getattr(args, "duration_s", None) is not None:
+        changes["duration_s"] = args.duration_s
+    return with_overrides(sc, **changes) if changes else sc
+
+
+def run(args: argparse.Namespace) -> int:
+    from dbc.link.command import run_node, say
+    from dbc.link.errors import OptionError
+    from dbc.link.events import announcer
+    from dbc.link.progress import ProgressLine
+    from plant.app import PlantApp
+    from plant.node import LOCKSTEP_TIMEOUT_S, PlantNode, cycle_breakdown
+    from plant.scenario import vehicle_params_for
+
+    if args.lockstep_timeout_s is not None and not args.lockstep_timeout_s > 0:
+        raise OptionError(f"--lockstep-timeout-s must be > 0, got {args.lockstep_timeout_s}")
+    sc = load_scenario_from_args(args)
+    app = PlantApp(sc, vehicle_params_for(sc))
+    printer = ProgressLine(mode=args.progress)
+    announce = announcer("plant")
+
+    def progress(k: int, n: int, live: dict) -> None:
+        printer.update(f"plant: {100.0 * k / max(n, 1):5.1f}%  t={live['sim_time_s']:.1f} s  "
+                       f"{live['real_time_factor']:.1f}x real time  misses={live['deadline_misses']}",
+                       k / max(n, 1))
+
+    def on_event(ev: dict) -> None:
+        printer.end_line()  # an event line never lands on a redrawn progress line
+        announce(ev)
+
+    def finished(stats: dict) -> None:
+        printer.end_line()
+        # before the files are written: a supervisor stops the ECU on this line
+        say(f"plant: finished ({'complete' if stats['complete'] else 'stopped'})")
+
+    def outputs(stats: dict) -> None:
+        if args.trace_file:
+            import numpy as np
+
+            np.savez_compressed(args.trace_file, **app.trace())
+
+    def make_node(bus, **link) -> PlantNode:
+        return PlantNode(bus, app, progress=None if args.quiet else progress,
+                         lockstep_timeout_s=args.lockstep_timeout_s or LOCKSTEP_TIMEOUT_S, **link)
+
+    def summary(stats: dict) -> list[str]:
+        if sc.mode == "lockstep":
+            lines = ["plant: " + cycle_breakdown(stats)]
+        else:
+            j = stats.get("jitter_us", {})
+            lines = [f"plant: jitter p50 {j.get('p50_us')} us, p99 {j.get('p99_us')} us, max {j.get('max_us')} us; "
+                     f"late cycles {stats.get('realtime_deadline_misses')}"]
+        return lines + [f"plant: {stats['sim_time_s']:.2f} s simulated in {stats['wall_time_s']:.2f} s "
+                        f"({stats['real_time_factor']}x), deadline misses {stats['app']['deadline_misses']}"]
+
+    try:
+        return run_node(args, "plant", make_node, on_event=on_event, finished=finished, outputs=outputs,
+                        summary=summary,
+                        ready=f"ready ({sc.name}, {sc.mode}, {app.n_cycles} cycles, seed {sc.seed})")[1]
+    finally:
+        printer.end_line()
+
+
+if __name__ == "__main__":
+    from dbc.link.command import node_main
+    from plant.errors import PlantError
+
+    sys.exit(node_main("python -m plant", DESCRIPTION, add_arguments, run, sys.argv[1:], expected=(PlantError,)))

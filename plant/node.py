@@ -27,9 +27,7 @@ import math
 import time
 from typing import Callable
 
-from dbc.link.frames import frame_of
-from dbc.link.link import BusLink
-from dbc.link.stats import named_counts
+from dbc.link.node import NodeBase
 from dbc.link.stop import StopFlag
 from dbc.link.timings import Timings
 from plant.app import PlantApp
@@ -53,7 +51,7 @@ REALTIME_REBASE_CYCLES = 25
 REALTIME_SPIN_S = 0.0002
 
 
-class PlantNode:
+class PlantNode(NodeBase):
     """Runs a :class:`PlantApp` on a python-can bus.
 
     Parameters
@@ -69,6 +67,8 @@ class PlantNode:
         Called with ``(cycle, n_cycles, stats_so_far)`` about twice per wall second.
     """
 
+    name = "plant"
+
     def __init__(self, bus, app: PlantApp, *, mode: str | None = None, stop: StopFlag | None = None,
                  lockstep_timeout_s: float = LOCKSTEP_TIMEOUT_S,
                  first_cycle_timeout_s: float = FIRST_CYCLE_TIMEOUT_S,
@@ -77,12 +77,9 @@ class PlantNode:
                  progress: Callable[[int, int, dict], None] | None = None,
                  reopen: Callable[[], object] | None = None,
                  on_event: Callable[[dict], None] | None = None) -> None:
-        self.bus = bus
+        super().__init__(bus, mode=app.mode if mode is None else mode, stop=stop, reopen=reopen,
+                         on_event=on_event, resume_grace_s=RESUME_GRACE_S)
         self.app = app
-        self.mode = app.mode if mode is None else mode
-        if self.mode not in ("lockstep", "realtime"):
-            raise ValueError(f"mode must be lockstep or realtime, got {self.mode!r}")
-        self.stop = stop if stop is not None else StopFlag()
         self.lockstep_timeout_s = float(lockstep_timeout_s)
         self.first_cycle_timeout_s = float(first_cycle_timeout_s)
         self.lost_after_misses = int(lost_after_misses)
@@ -90,11 +87,7 @@ class PlantNode:
         self.realtime_lost_s = float(realtime_lost_s)
         self.realtime_spin_s = float(realtime_spin_s)
         self.progress = progress
-        self.on_event = on_event  # called with each peer and bus event as it happens
-        self.link = BusLink(bus, reopen=reopen, on_event=on_event, resume_grace_s=RESUME_GRACE_S)
-        self.sender = self.link  # send() and the sent/errors counts
-        self.received: dict[int, int] = {}
-        self.peer_events: list[dict] = []
+        self._next_progress = 0.0
         self.t_integrate = Timings()   # integrate(k) + building frames(k+1)
         self.t_wait = Timings()        # after integrate until the command arrived
         self.t_round_trip = Timings()  # frames(k) sent -> command(k) received
@@ -103,52 +96,25 @@ class PlantNode:
         self.t_cycle = Timings()       # one whole cycle
         self.jitter = Timings()        # realtime: lateness of each cycle start
         self.realtime_misses = 0
-        self.wall_time_s = 0.0
-        self.cpu_time_s = 0.0  # CPU seconds of this process during run()
-        self.stopped_by: str | None = None
         self._ecu_lost = False
         self._misses_in_row = 0
 
     # -- bus -----------------------------------------------------------------------------
-    def _recv(self, timeout_s: float):
-        return self.link.recv(timeout_s)
-
     def _take(self, msg, pending: list) -> object:
-        f = frame_of(msg)
-        self.received[f.can_id] = self.received.get(f.can_id, 0) + 1
+        f = self._count(msg)
         pending.append(f)
         return f
 
     def _peer(self, kind: str, detail: str) -> None:
-        ev = {"t_s": round(self.app.t_ns * 1e-9, 6), "event": kind, "detail": detail,
-              "wall_s": round(time.perf_counter() - self._t_start, 3)}
-        self.peer_events.append(ev)
-        if self.on_event is not None:
-            self.on_event(ev)
+        self._peer_event(self.app.t_ns, kind, detail)
 
-    # -- run -----------------------------------------------------------------------------
-    def run(self) -> dict:
-        """Run the scenario to its end (or until stopped); returns the stats."""
-        import gc
-
-        # everything built so far (road, tables, codecs) is long-lived: keep it out of the
-        # collector's scans so a full collection does not stall a cycle
-        gc.collect()
-        gc.freeze()
-        self._cpu_start = time.process_time()
-        self._t_start = time.perf_counter()
+    # -- run (NodeBase.run times it: to the scenario's end or until stopped) -------------
+    def _loop(self) -> None:
         self._next_progress = self._t_start + 0.5
-        try:
-            if self.mode == "lockstep":
-                self._run_lockstep()
-            else:
-                self._run_realtime()
-        finally:
-            self.wall_time_s = time.perf_counter() - self._t_start
-            self.cpu_time_s = time.process_time() - self._cpu_start
-            if self.stop:
-                self.stopped_by = self.stop.name
-        return self.stats()
+        if self.mode == "lockstep":
+            self._run_lockstep()
+        else:
+            self._run_realtime()
 
     def _tick_progress(self) -> None:
         if self.progress is not None:
@@ -295,22 +261,12 @@ class PlantNode:
         sim = res["sim_time_s"]
         wall = self.wall_time_s
         out = {
-            "node": "plant",
-            "mode": self.mode,
+            **self.node_stats(),
             "scenario": app.scenario.name,
             "seed": app.scenario.seed,
             "complete": app.done,
-            "stopped_by": self.stopped_by,
             "sim_time_s": sim,
-            "wall_time_s": round(wall, 4),
-            "cpu_time_s": round(self.cpu_time_s, 4),
             "real_time_factor": round(sim / wall, 3) if wall > 0 else None,
-            "frames_sent_bus": named_counts(self.sender.sent),
-            "frames_received_bus": named_counts(self.received),
-            "send_errors": self.sender.errors,
-            "bus_errors": self.link.recv_errors,
-            "bus_events": self.link.events,
-            "peer_events": self.peer_events,
             "timing_us": {
                 "integrate_and_next_frames": self.t_integrate.summary(),
                 "wait_for_command": self.t_wait.summary(),

@@ -1,24 +1,24 @@
-"""Errors raised by the command line layer, and the one error policy of every entry point.
+"""Errors raised by the command line layer, and tools' face of the one entry-point policy.
 
-Every entry point (``cdc-sil`` and, through it, ``python -m plant``, ``python -m ecu`` and
-``python -m tools.hub``; the run's logger and the fault injector processes; ``python -m
-tools.logs.decode``) runs its work through :func:`run_entry_point`: an error of
-:func:`expected_errors` (bad input, an unreadable file, a bus that cannot be opened) becomes
-one line ``PROG: error: MESSAGE`` on stderr and exit code :data:`EXIT_ERROR`; with
-``--debug`` (:func:`add_debug_argument`) the traceback is shown instead; Ctrl-C exits with
-:data:`EXIT_INTERRUPTED`. Anything else is a bug and keeps its traceback.
+Every entry point (``cdc-sil``; ``python -m plant`` and ``python -m ecu``; ``python -m
+tools.hub``; the run's logger and the fault injector processes; ``python -m
+tools.logs.decode``) runs its work under :func:`dbc.link.command.guarded`: an error of
+:func:`expected_errors` becomes one line ``PROG: error: MESSAGE`` on stderr and exit code
+:data:`EXIT_ERROR`; with ``--debug`` (:func:`add_debug_argument`) the traceback is shown
+instead; Ctrl-C exits with :data:`EXIT_INTERRUPTED`. The policy lives with the node runtime
+so that the nodes' own mains reach it without importing ``tools``; the functions here add
+the errors of the command line and of both nodes.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Callable
 
-#: exit code of an entry point stopped by bad input (argparse's own usage errors use it too)
-EXIT_ERROR = 2
-#: exit code of an entry point stopped by Ctrl-C (128 + SIGINT, as a shell reports it)
-EXIT_INTERRUPTED = 130
+from dbc.link.command import EXIT_ERROR, EXIT_INTERRUPTED, add_debug_argument, guarded, node_main, one_line
+
+__all__ = ["CliError", "UsageError", "EXIT_ERROR", "EXIT_INTERRUPTED", "expected_errors", "one_line",
+           "add_debug_argument", "run_entry_point", "module_main"]
 
 
 class CliError(Exception):
@@ -29,37 +29,24 @@ class UsageError(CliError, ValueError):
     """An argument value that is out of range or inconsistent with another."""
 
 
-def expected_errors() -> tuple[type[BaseException], ...]:
-    """The exception classes an entry point reports as one line (the packages' base errors,
-    ``OSError``, ``ValueError`` and python-can's ``CanError``)."""
-    from dbc.errors import DbcError
+def _package_errors() -> tuple[type[BaseException], ...]:
     from ecu.errors import EcuError
     from plant.errors import PlantError
 
-    errs: list[type[BaseException]] = [CliError, PlantError, EcuError, DbcError, OSError, ValueError]
-    try:
-        import can
-
-        errs.append(can.CanError)
-    except ImportError:  # pragma: no cover - python-can is a dependency
-        pass
-    return tuple(errs)
+    return (CliError, PlantError, EcuError)
 
 
-def one_line(exc: BaseException) -> str:
-    """The first line of the error's message (its class name when it has none)."""
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
+def expected_errors() -> tuple[type[BaseException], ...]:
+    """The exception classes an entry point reports as one line (the packages' base errors,
+    ``OSError``, ``ValueError`` and python-can's ``CanError``)."""
+    from dbc.link.command import expected_errors as runtime_errors
 
-
-def add_debug_argument(parser: argparse.ArgumentParser, **kwargs) -> None:
-    """``--debug``: show the traceback instead of the one-line error."""
-    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors", **kwargs)
+    return runtime_errors(*_package_errors())
 
 
 def run_entry_point(prog: str, work: Callable[[], int | None], *, debug: bool = False,
                     interrupted_prog: str | None = None) -> int:
-    """Run ``work()`` under the error policy of the module docstring; its exit code.
+    """Run ``work()`` under the entry-point policy (see the module doc); its exit code.
 
     Parameters
     ----------
@@ -72,25 +59,12 @@ def run_entry_point(prog: str, work: Callable[[], int | None], *, debug: bool = 
     interrupted_prog : str, optional
         Prefix of the "interrupted" line (default ``prog``).
     """
-    try:
-        return int(work() or 0)
-    except KeyboardInterrupt:
-        print(f"{interrupted_prog or prog}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except expected_errors() as exc:
-        if debug:
-            raise
-        print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
-        return EXIT_ERROR
+    return guarded(prog, work, expected=expected_errors(), debug=debug, interrupted_prog=interrupted_prog)
 
 
 def module_main(argv, *, prog: str, description: str,
                 add_arguments: Callable[[argparse.ArgumentParser], None],
                 run: Callable[[argparse.Namespace], int | None], name: str) -> int:
-    """``main(argv)`` of a ``python -m`` process: its parser (with ``--debug``), then ``run(args)``
-    under :func:`run_entry_point` with ``name`` as the error line's prefix."""
-    parser = argparse.ArgumentParser(prog=prog, description=description)
-    add_arguments(parser)
-    add_debug_argument(parser)
-    args = parser.parse_args(argv)
-    return run_entry_point(name, lambda: run(args), debug=args.debug)
+    """``main(argv)`` of a ``python -m`` process of ``tools``: its parser (with ``--debug``),
+    then ``run(args)`` under the policy with ``name`` as the error line's prefix."""
+    return node_main(prog, description, add_arguments, run, argv, expected=_package_errors(), name=name)

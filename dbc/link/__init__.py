@@ -10,11 +10,15 @@ One concept per module:
   resume grace;
 - :mod:`dbc.link.sender`: :class:`~dbc.link.sender.FrameSender`, app frames onto a bus;
   :mod:`dbc.link.frames`: received messages into app frames;
+- :mod:`dbc.link.node`: :class:`~dbc.link.node.NodeBase`, the common part of the two nodes;
+  :mod:`dbc.link.command`: the node commands' run wrapper and error policy;
 - :mod:`dbc.link.stop` (signals), :mod:`dbc.link.timings` (timing statistics),
   :mod:`dbc.link.stats` (stats output), :mod:`dbc.link.realtime` (SCHED_FIFO),
   :mod:`dbc.link.events` (event announcer), :mod:`dbc.link.progress` (progress lines),
   :mod:`dbc.link.lograte` (rate-limited logging of swallowed faults).
 
-The rest of :mod:`dbc` (matrix, codecs, E2E) never imports this package. Nothing here is
-imported by ``import dbc.link`` itself, so a command's ``--help`` stays cheap.
+The rest of :mod:`dbc` (matrix, codecs, E2E) never imports this package, and the pure core
+and app modules of ``plant/`` and ``ecu/`` never do either: only their ``node.py`` and
+``__main__.py``. Nothing here is imported by ``import dbc.link`` itself, so a command's
+``--help`` stays cheap.
 """
