@@ -184,7 +184,8 @@ def test_bench_bus_runs_and_reports_lossless_rows(tmp_path: Path) -> None:
     assert out.returncode == 0, out.stderr
     assert "RTT median ms" in out.stdout and "targets:" in out.stdout
     rows = json.loads(out_json.read_text())["rows"]
-    assert [r["transport"].split()[0] for r in rows] == ["python-can", "SIL", "SIL", "SIL"]
+    assert [r["transport"].split()[0] for r in rows] == ["python-can", "SIL", "SIL", "SIL", "SIL"]
+    assert [r["client"].split()[0] for r in rows[1:]] == ["cdcsil", "python-can", "python-can", "raw"]
     for r in rows:
         assert r["lossless"] and r["received"] == 2000 and r["frames_per_s"] > 0
         assert r["median_ms"] > 0 and r["p99_ms"] >= r["median_ms"]

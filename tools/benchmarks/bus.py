@@ -7,10 +7,11 @@ that runs as its own process (``python -m tools.hub --port 0``), as in a SIL run
   the sequence (lossless and in order); frames/s = N / (time from GO to the sink's last frame);
 - round trip: ping sends a frame, echo sends it back; median and p99 over M round trips;
 
-with python-can's own socketcand client at both ends (``tcp_tune`` as ``open_bus`` sets it,
-and python-can's default without it), and with raw sockets (:class:`RawClient`, batched
-sends) to show the hub's own share. The ``virtual`` rows are python-can's in-process bus in
-this process (threads), the reference for what python-can itself costs.
+with the nodes' bus at both ends (python-can's API on the project's ``cdcsil`` interface, what
+``open_bus`` opens), with python-can's own ``socketcand`` client (``tcp_tune`` on and off), and
+with raw sockets (:class:`RawClient`, batched sends) to show the hub's own share. The
+``virtual`` row is python-can's in-process bus in this process (threads), the reference for
+what python-can itself costs.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, metavar="FILE", help="also write the figures as JSON")
     parser.add_argument("--check", action="store_true",
                         help="exit 1 if a target (>= 30000 frames/s lossless, median round trip "
-                             "<= 0.3 ms with python-can both ends) is missed")
+                             "<= 0.3 ms with the nodes' bus both ends) is missed")
 
 
 def _virtual(frames: int, round_trips: int) -> dict[str, Any]:
@@ -122,8 +123,11 @@ def _start_hub_process() -> tuple[Any, int]:
 def _hub_rows(port: int, frames: int, round_trips: int, repeat: int) -> list[dict[str, Any]]:
     from tools.hub.peers import launch
 
-    variants = [("python-can, tcp_tune (open_bus)", ["--client", "python-can", "--tcp-tune", "1"]),
-                ("python-can, default", ["--client", "python-can", "--tcp-tune", "0"]),
+    variants = [("cdcsil (open_bus, the nodes' bus)", ["--client", "python-can"]),
+                ("python-can socketcand, tcp_tune", ["--client", "python-can", "-i", "socketcand",
+                                                     "--tcp-tune", "1"]),
+                ("python-can socketcand, default", ["--client", "python-can", "-i", "socketcand",
+                                                    "--tcp-tune", "0"]),
                 ("raw sockets", ["--client", "raw"])]
     rows = []
     for label, client in variants:
@@ -201,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
     ok_rtt = main["median_ms"] is not None and main["median_ms"] <= TARGET_MEDIAN_RTT_MS
     print(f"targets: >= {TARGET_FRAMES_PER_S:,} frames/s lossless through the hub: "
           f"{'met' if ok_tp else 'MISSED'}; median round trip <= {TARGET_MEDIAN_RTT_MS} ms with "
-          f"python-can both ends ({main['client']}): {'met' if ok_rtt else 'MISSED'} "
+          f"the nodes' bus both ends ({main['client']}): {'met' if ok_rtt else 'MISSED'} "
           f"({main['median_ms']:.3f} ms)")
     if args.json is not None:
         args.json.write_text(json.dumps({"rows": rows, "hub": hub_summary, "python": platform.python_version(),

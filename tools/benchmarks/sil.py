@@ -5,9 +5,10 @@ Rows (issue 5's targets in brackets):
 1. **lockstep across processes** [>= 6x]: a real ``cdc-sil run`` (hub, logger, ECU, plant as
    processes, the default scenario cut to ``--duration-s``); simulated / wall seconds of the
    plant's loop and where a cycle's time goes (from the nodes' own timers).
-2. **bare round trip**: python-can's socketcand client at both ends of the same hub, one
-   frame each way, no ECU work: the floor of any lockstep design that waits for each command
-   (2 ms / this round trip is its real-time cap).
+2. **bare round trip**: the nodes' bus (python-can's ``cdcsil`` interface) at both ends of the
+   same hub, one frame each way, no ECU work: the floor of any lockstep design that waits for
+   each command (2 ms / this round trip is its real-time cap); beside it the same with
+   python-can's own ``socketcand`` client.
 3. **both nodes in one process** [>= 50x]: PlantNode and EcuNode (real apps) on python-can's
    ``virtual`` bus, the ECU in a thread; and both apps called directly without a bus, the
    ceiling set by the apps' own Python cost.
@@ -84,8 +85,9 @@ def _sil_run(out: Path, duration_s: float, mode: str, rt: int | None) -> dict:
     return json.loads((out / "summary.json").read_text())
 
 
-def bare_round_trip(n: int = 2000) -> dict:
-    """Median/p99 round trip [us] between two python-can socketcand clients through a hub process."""
+def bare_round_trip(n: int = 2000, interface: str = "cdcsil") -> dict:
+    """Median/p99 round trip [us] between two python-can clients of ``interface`` (``cdcsil``
+    or ``socketcand``) through a hub process."""
     import can
 
     from dbc.link.options import quiet_socketcand_logger
@@ -101,13 +103,15 @@ def bare_round_trip(n: int = 2000) -> dict:
             while not port_file.exists() and time.monotonic() < t_end:
                 time.sleep(0.02)
             port = int(port_file.read_text().strip())
-            echo = subprocess.Popen([*_py(), "-c", _ECHO, str(port), str(n + 50)],
+            echo = subprocess.Popen([*_py(), "-c", _ECHO, str(port), str(n + 50), interface],
                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
                                     start_new_session=True, env=_env())
             try:
                 assert echo.stdout.readline().strip() == "ready"
-                bus = can.Bus(interface="socketcand", channel="cdc0", host="127.0.0.1", port=port, tcp_tune=True,
-                              ignore_config=True)
+                # tcp_tune as open_bus sets it: on for python-can's client, off for cdcsil (its
+                # TCP_NODELAY is always on)
+                bus = can.Bus(interface=interface, channel="cdc0", host="127.0.0.1", port=port,
+                              tcp_tune=interface == "socketcand", ignore_config=True)
                 msg = can.Message(arbitration_id=0x110, data=bytes(8), is_extended_id=False)
                 lat = []
                 for k in range(n + 50):
@@ -136,8 +140,9 @@ def bare_round_trip(n: int = 2000) -> dict:
 _ECHO = r"""
 import sys, can, logging
 logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.CRITICAL)
-port, n = int(sys.argv[1]), int(sys.argv[2])
-bus = can.Bus(interface="socketcand", channel="cdc0", host="127.0.0.1", port=port, tcp_tune=True, ignore_config=True)
+port, n, interface = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+bus = can.Bus(interface=interface, channel="cdc0", host="127.0.0.1", port=port, tcp_tune=interface == "socketcand",
+              ignore_config=True)
 print("ready", flush=True)
 reply = can.Message(arbitration_id=0x100, data=bytes(8), is_extended_id=False)
 k = 0
@@ -273,8 +278,12 @@ def run(args: argparse.Namespace) -> int:
         if "baseline" not in args.skip:
             b = bare_round_trip()
             res["bare_round_trip"] = b
-            print(f"bare round trip, python-can client both ends, no ECU work: p50 {b['p50_us']} us, "
+            print(f"bare round trip, the nodes' bus (cdcsil) both ends, no ECU work: p50 {b['p50_us']} us, "
                   f"p99 {b['p99_us']} us -> a wait-for-each-command design caps at {b['cap_rtf']}x", flush=True)
+            b = bare_round_trip(interface="socketcand")
+            res["bare_round_trip_socketcand"] = b
+            print(f"  the same with python-can's socketcand client both ends: p50 {b['p50_us']} us, "
+                  f"p99 {b['p99_us']} us (cap {b['cap_rtf']}x)", flush=True)
         if "inprocess" not in args.skip:
             ip = in_process(args.duration_s)
             res["in_process"] = ip
