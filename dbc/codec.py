@@ -8,31 +8,33 @@ Three ways to turn signals into payloads and back, all driven by the DBC:
   the caller (missing or unknown signal, NaN, unknown choice name), never an out-of-range
   value. It also decodes to raw integers (``scaling=False``), checking the length itself
   because cantools accepts over-long frames.
-* :class:`RawFrameCodec` - the hot path of the 2 ms loop: one message, raw integers in signal
-  order, compiled once from the cantools signal definitions into straight-line code over a
-  single little-endian ``int`` (``int.from_bytes``). Bit-identical to cantools with
-  ``scaling=False`` (a hypothesis test holds it so).
+* :class:`RawFrameCodec` - the hot path of the 2 ms loop: one message, raw integers as named
+  fields (a NamedTuple per message, :attr:`RawFrameCodec.fields`: ``fields.CycleCounter``,
+  never an index), compiled once from the cantools signal definitions into straight-line
+  code over a single little-endian ``int`` (``int.from_bytes``). Bit-identical to cantools
+  with ``scaling=False`` (a hypothesis test holds it so).
 * :class:`RawCodec` - the receiving side: dispatches on the arbitration ID and returns a
   :class:`DecodeStatus` for an unknown ID or a wrong length instead of raising, because bus
   faults are counted, not fatal.
 
 Saturation of raw values: the raw limits of a signal are its DBC minimum and maximum converted
-to raw (``ceil((min - offset) / scale)``, ``floor((max - offset) / scale)``) and intersected
-with what its bit field can hold. Encoding a value outside them stores the nearest limit and
+to raw and intersected with what its bit field can hold (:func:`dbc.signals.signal_limits`,
+re-exported here). Encoding a value outside them stores the nearest limit and
 counts one clamp for that signal; no value is ever truncated or wrapped into its bit field
 (cantools' generated C code truncates, which would turn 2501 mA into 2501 & 0xFFF).
 """
 
 from __future__ import annotations
 
+import collections
 import enum
-import math
 import numbers
 import operator
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, Callable, NamedTuple
 
 from dbc.errors import CodecError
+from dbc.signals import SignalLimits, signal_limits
 
 if TYPE_CHECKING:
     import cantools.database
@@ -44,9 +46,6 @@ __all__ = [
 
 #: signals an E2E-protected frame carries; the E2E layer fills them, so encoders default them to 0
 E2E_SIGNALS: frozenset[str] = frozenset({"E2E_CRC", "E2E_Counter"})
-
-_NEAR_INT = 1e-9  # a DBC limit within this of an integer raw value is that integer
-
 
 class ClampCounter:
     """Saturation events per ``(message, signal)``.
@@ -98,8 +97,8 @@ class RawDecoded(NamedTuple):
     """Result of :meth:`RawCodec.decode` / :meth:`PhysicalCodec.decode_raw`.
 
     ``name`` is None for an unknown ID; ``values`` is None unless ``status`` is OK. For
-    :class:`RawCodec` ``values`` is a tuple in the order of
-    :attr:`RawFrameCodec.signal_names`; for :class:`PhysicalCodec` a ``{signal: int}`` dict.
+    :class:`RawCodec` ``values`` is the message's named fields (:attr:`RawFrameCodec.fields`);
+    for :class:`PhysicalCodec` a ``{signal: int}`` dict.
     """
 
     status: DecodeStatus
@@ -113,51 +112,6 @@ class PhysicalDecoded(NamedTuple):
     status: DecodeStatus
     name: str | None
     values: dict[str, float] | None
-
-
-class SignalLimits(NamedTuple):
-    """Limits of one signal: raw integers and the physical values they stand for."""
-
-    raw_min: int
-    raw_max: int
-    phys_min: float
-    phys_max: float
-
-
-def _ceil_raw(x: float) -> int:
-    r = round(x)
-    return int(r) if abs(x - r) < _NEAR_INT else math.ceil(x)
-
-
-def _floor_raw(x: float) -> int:
-    r = round(x)
-    return int(r) if abs(x - r) < _NEAR_INT else math.floor(x)
-
-
-def signal_limits(signal: "cantools.database.can.Signal") -> SignalLimits:
-    """Raw and physical saturation limits of an integer signal.
-
-    The DBC ``[minimum, maximum]`` converted to raw and intersected with the bit field's range
-    (a missing DBC limit means the bit field's limit). Physical limits are the raw limits
-    scaled back, so they are exactly representable.
-
-    Raises
-    ------
-    CodecError
-        For a float signal or a non-positive scale (not used in this matrix).
-    """
-    if signal.is_float:
-        raise CodecError(f"signal {signal.name}: float signals are not supported")
-    scale, offset = float(signal.scale), float(signal.offset)
-    if not scale > 0:
-        raise CodecError(f"signal {signal.name}: scale must be > 0, got {scale}")
-    n = signal.length
-    bit_lo, bit_hi = (-(1 << (n - 1)), (1 << (n - 1)) - 1) if signal.is_signed else (0, (1 << n) - 1)
-    lo = bit_lo if signal.minimum is None else max(bit_lo, _ceil_raw((signal.minimum - offset) / scale))
-    hi = bit_hi if signal.maximum is None else min(bit_hi, _floor_raw((signal.maximum - offset) / scale))
-    if lo > hi:
-        raise CodecError(f"signal {signal.name}: empty range [{signal.minimum}, {signal.maximum}]")
-    return SignalLimits(lo, hi, lo * scale + offset, hi * scale + offset)
 
 
 def _database(db: "cantools.database.can.Database | None") -> "cantools.database.can.Database":
@@ -302,6 +256,10 @@ class RawFrameCodec:
     signal_names : tuple of str
         Order of the values of :meth:`encode_raw` and :meth:`decode_raw` (the DBC's order,
         which is start-bit order in ``suspension.dbc``: E2E_CRC, E2E_Counter, ...).
+    fields : type
+        The message's NamedTuple of raw integers, one field per signal in that order, named
+        like the signal (``PLANT_AccelAxle(E2E_CRC, E2E_Counter, CycleCounter, ...)``):
+        what :meth:`decode_raw` returns and :meth:`encode_raw` accepts.
     limits : tuple of SignalLimits
         Raw saturation limits, same order.
     source : str
@@ -324,20 +282,32 @@ class RawFrameCodec:
                 raise CodecError(f"{message.name}.{s.name}: beyond the {self.length}-byte frame")
         self.signal_names: tuple[str, ...] = tuple(s.name for s in sigs)
         self.limits: tuple[SignalLimits, ...] = tuple(signal_limits(s) for s in sigs)
+        try:
+            self.fields: type = collections.namedtuple(self.name, self.signal_names)
+        except ValueError as exc:  # a name that is no Python identifier: no named fields
+            raise CodecError(f"{message.name}: signal names must be identifiers: {exc}") from None
+        self.fields.__doc__ = f"Raw integers of {self.name}, one field per signal."
         self._index = {n: i for i, n in enumerate(self.signal_names)}
         self.source = self._generate(sigs)
         namespace: dict[str, Any] = {"_from_bytes": int.from_bytes, "_clamped": self._clamped,
-                                     "_index": operator.index,
-                                     "_CodecError": CodecError}
+                                     "_index": operator.index, "_new": tuple.__new__,
+                                     "_fields": self.fields, "_CodecError": CodecError}
         exec(compile(self.source, f"<RawFrameCodec {self.name}>", "exec"), namespace)
         self.encode_raw: Callable[[Sequence[int]], bytes] = namespace["encode_raw"]
         self.decode_raw: Callable[[bytes], tuple[int, ...]] = namespace["decode_raw"]
+        #: Raw integers by signal name -> payload bytes; E2E_CRC and E2E_Counter default to 0
+        #: (:func:`dbc.e2e.protect` fills them). Saturates and counts clamps as
+        #: :meth:`encode_raw`; a value that is not an integer raises CodecError, a missing or
+        #: unknown signal a TypeError naming it (a plain call error: the caller's bug).
+        self.encode: Callable[..., bytes] = namespace["encode"]
+        self.encode.__qualname__ = f"{self.name}.encode"
 
     def _clamped(self, k: int) -> None:
         self.clamps.add(self.name, self.signal_names[k])
 
     def index(self, signal: str) -> int:
-        """Position of ``signal`` in :attr:`signal_names` (CodecError if absent)."""
+        """Position of ``signal`` in :attr:`signal_names` (CodecError if absent); prefer the
+        named :attr:`fields`."""
         try:
             return self._index[signal]
         except KeyError:
@@ -376,7 +346,7 @@ class RawFrameCodec:
 
         dec = [
             "def decode_raw(data):",
-            '    """Payload bytes -> raw integers (signal order); CodecError on a wrong length."""',
+            '    """Payload bytes -> named raw integers (signal order); CodecError on a wrong length."""',
             f"    if len(data) != {self.length}:",
             f"        raise _CodecError('{self.name}: expected {self.length} bytes, got %d' % len(data))",
             "    x = _from_bytes(data, 'little')",
@@ -389,8 +359,16 @@ class RawFrameCodec:
                 sign = 1 << (s.length - 1)
                 field = f"(({field} ^ {sign:#x}) - {sign:#x})"
             items.append(field)
-        dec.append(f"    return ({', '.join(items)}{',' if n == 1 else ''})")
-        return "\n".join(enc) + "\n\n\n" + "\n".join(dec) + "\n"
+        dec.append(f"    return _new(_fields, ({', '.join(items)}{',' if n == 1 else ''}))")
+
+        # keyword form: E2E signals default to 0, every other signal is required
+        params = ", ".join(f"{nm}=0" if nm in E2E_SIGNALS else nm for nm in self.signal_names)
+        kw = [
+            f"def encode(*, {params}):",
+            '    """Raw integers by signal name -> payload bytes (E2E signals default to 0)."""',
+            f"    return encode_raw(({', '.join(self.signal_names)}{',' if n == 1 else ''}))",
+        ]
+        return "\n".join(enc) + "\n\n\n" + "\n".join(dec) + "\n\n\n" + "\n".join(kw) + "\n"
 
     def __repr__(self) -> str:
         return f"RawFrameCodec({self.name}, id={self.frame_id:#x}, signals={self.signal_names})"
@@ -426,7 +404,7 @@ class RawCodec:
         return self._by_id.get(can_id)
 
     def decode(self, can_id: int, data: bytes, is_extended_id: bool = False) -> RawDecoded:
-        """Decode a received frame to a raw tuple; UNKNOWN_ID / WRONG_LENGTH instead of raising."""
+        """Decode a received frame to its named fields; UNKNOWN_ID / WRONG_LENGTH instead of raising."""
         codec = None if is_extended_id else self._by_id.get(can_id)
         if codec is None:
             return RawDecoded(DecodeStatus.UNKNOWN_ID, None, None)

@@ -187,3 +187,28 @@ def test_raw_path_cost():
         print(f"{codec.name:20s} encode_raw {enc:.2f} us  decode_raw {dec:.2f} us  RawCodec.decode {rx:.2f} us")
         worst = max(worst, enc, dec, rx)
     assert worst < RAW_PATH_BUDGET_US
+
+
+# ----------------------------------------------------------------- named fields --------------
+
+def test_decoded_raw_values_are_named_fields():
+    fast = RawCodec()
+    axle = fast["PLANT_AccelAxle"]
+    got = axle.decode_raw(axle.encode(CycleCounter=7, AccAxleFront=-64, AccAxleRear=3))
+    assert isinstance(got, axle.fields) and type(got).__name__ == "PLANT_AccelAxle"
+    assert (got.E2E_CRC, got.E2E_Counter, got.CycleCounter, got.AccAxleFront, got.AccAxleRear) == (0, 0, 7, -64, 3)
+    assert got._fields == axle.signal_names
+    res = fast.decode(0x110, axle.encode_raw(got))  # the named tuple encodes like any sequence
+    assert res.values == got and res.values.CycleCounter == 7
+
+
+def test_keyword_encode_equals_positional_and_needs_every_signal():
+    cmd = RawCodec()["ECU_DamperCmd"]
+    assert cmd.encode(CmdStatus=1, CycleEcho=0x1234, I_Front_mA=2500, I_Rear_mA=300) == \
+        cmd.encode_raw((0, 0, 1, 0x1234, 2500, 300))
+    with pytest.raises(TypeError, match="ECU_DamperCmd.encode.*I_Rear_mA"):
+        cmd.encode(CmdStatus=1, CycleEcho=0, I_Front_mA=0)
+    with pytest.raises(TypeError, match="Nope"):
+        cmd.encode(CmdStatus=1, CycleEcho=0, I_Front_mA=0, I_Rear_mA=0, Nope=1)
+    with pytest.raises(CodecError, match="integers"):
+        cmd.encode(CmdStatus=1, CycleEcho=0, I_Front_mA=0.5, I_Rear_mA=0)
