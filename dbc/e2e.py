@@ -66,7 +66,7 @@ from dbc.validate import require
 
 __all__ = [
     "DATA_IDS", "COUNTER_MAX", "E2EStatus", "E2EState", "E2EResult", "E2EConfig", "E2EReceiver",
-    "protect", "protected", "check_crc", "next_counter", "data_id_of", "receiver_for",
+    "protect", "protected", "check_crc", "integrity", "next_counter", "data_id_of", "receiver_for",
 ]
 
 #: message name -> E2E data ID (16 bits, mode BOTH): the CAN ID, unique on this bus
@@ -132,6 +132,21 @@ def check_crc(data_id: int, data: bytes | bytearray) -> bool:
         return False
     # the library insists on a writable buffer even for checking
     return _check(data if isinstance(data, bytearray) else bytearray(data), data_id, data_id_mode=_BOTH)
+
+
+def integrity(data_id: int, length: int, data: bytes | bytearray) -> "E2EStatus":
+    """What a payload's own bytes say, before any counter state: OK, WRONGLENGTH or WRONGCRC.
+
+    WRONGLENGTH unless ``len(data) == length`` (the DLC); WRONGCRC unless :func:`check_crc`
+    holds (which also fails the invalid counter 15). This is the one CRC computation per
+    received frame: a front end that needs the result early (the lockstep trigger) passes
+    it on to :meth:`E2EReceiver.check_verified`.
+    """
+    if len(data) != length:
+        return _WRONGLENGTH
+    if not _check(data if isinstance(data, bytearray) else bytearray(data), data_id, data_id_mode=_BOTH):
+        return _WRONGCRC
+    return _OK
 
 
 class E2EStatus(enum.IntEnum):
@@ -279,13 +294,9 @@ class E2EReceiver:
 
     # -- profile check -------------------------------------------------------------------------
 
-    def _profile_status(self, data: bytes | bytearray) -> tuple[E2EStatus, bool]:
-        if len(data) != self.length:
-            return _WRONGLENGTH, False
-        if not _check(data if isinstance(data, bytearray) else bytearray(data), self.data_id,
-                      data_id_mode=_BOTH):
-            return _WRONGCRC, False
-        received = data[1] & 0x0F
+    def _profile_status(self, integrity: E2EStatus, received: int) -> tuple[E2EStatus, bool]:
+        if integrity is not _OK:
+            return integrity, False
         delta = (received - self.reference_counter) % _COUNTER_MOD
         self.reference_counter = received
         if delta == 1:
@@ -308,13 +319,7 @@ class E2EReceiver:
         """WRONGCRC/WRONGLENGTH statuses in the current window."""
         return self._errors
 
-    @property
-    def window(self) -> tuple[E2EStatus | None, ...]:
-        """The window's statuses, oldest first (None = empty slot)."""
-        return tuple(self._window[self._top:] + self._window[:self._top])
-
     def _clear_window(self) -> None:
-        self._window = [None] * self.config.window_size
         self._classes = [_NEITHER] * self.config.window_size
         self._top = 0
         self._oks = 0
@@ -342,7 +347,6 @@ class E2EReceiver:
             elif cls == _AS_ERROR:
                 self._errors += 1
         self._classes[top] = cls
-        self._window[top] = status
         self._top = top + 1 if top + 1 < cfg.window_size else 0
         oks, errors = self._oks, self._errors
         if state is _VALID:
@@ -377,11 +381,27 @@ class E2EReceiver:
     def check(self, t_ns: int, data: bytes | bytearray) -> E2EResult:
         """Check one received payload at time ``t_ns`` (ns, monotonic, from the caller).
 
-        Never raises on bus input: a wrong length or CRC is a status.
+        Never raises on bus input: a wrong length or CRC is a status. Computes the CRC; a
+        receiver whose front end has done so already calls :meth:`check_verified`.
+        """
+        status = integrity(self.data_id, self.length, data)
+        return self.check_verified(t_ns, status, data[1] & 0x0F if status is _OK else 0)
+
+    def check_verified(self, t_ns: int, integrity: E2EStatus, counter: int) -> E2EResult:
+        """:meth:`check` of a payload whose length and CRC were checked where it entered.
+
+        Parameters
+        ----------
+        t_ns : int
+            Time of reception [ns], from the caller.
+        integrity : E2EStatus
+            :func:`integrity` of the payload: OK, WRONGLENGTH or WRONGCRC.
+        counter : int
+            Its alive counter (E2E_Counter); read only when ``integrity`` is OK.
         """
         self._start(t_ns)
         self._catch_up(t_ns)
-        status, fresh = self._profile_status(data)
+        status, fresh = self._profile_status(integrity, counter)
         self.counts[status] += 1
         self._next_due_ns = t_ns + self._late_ns
         if fresh:

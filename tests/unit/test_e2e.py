@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 import dbc
 from dbc.e2e import (COUNTER_MAX, DATA_IDS, E2EConfig, E2EReceiver, E2EState, E2EStatus, check_crc,
-                     data_id_of, next_counter, protect, protected, receiver_for)
+                     data_id_of, integrity, next_counter, protect, protected, receiver_for)
 from dbc.errors import CodecError
 
 CYCLE_NS = 2_000_000
@@ -361,6 +361,38 @@ def test_random_event_streams_never_raise_and_keep_invariants(events):
         if res.state is E2EState.VALID and rx.state is E2EState.VALID:
             assert rx.error_count <= max(rx.config.max_error_valid, rx.config.max_error_init)
     assert sum(n for s, n in rx.counts.items() if s is not E2EStatus.NONEWDATA) == n_checks
+
+
+def test_integrity_is_length_then_crc():
+    good = protected(0x110, bytes(8), 3)
+    assert integrity(0x110, 8, good) is E2EStatus.OK and integrity(0x110, 8, bytearray(good)) is E2EStatus.OK
+    assert integrity(0x110, 8, good[:7]) is E2EStatus.WRONGLENGTH
+    assert integrity(0x110, 8, good + b"\x00") is E2EStatus.WRONGLENGTH
+    assert integrity(0x111, 8, good) is E2EStatus.WRONGCRC  # masquerade
+    assert integrity(0x110, 8, bytes([good[0] ^ 1]) + good[1:]) is E2EStatus.WRONGCRC
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(st.sampled_from(["ok", "skip", "jump", "repeat", "crc", "len", "gap"]),
+                          st.integers(1, 3)), max_size=60))
+def test_check_verified_with_a_precomputed_integrity_equals_check(events):
+    a, b = _receiver(), _receiver()
+    tx = Sender()
+    last = None
+    for kind, k in events:
+        if kind == "gap":
+            tx.t_ns += k * 7 * CYCLE_NS
+            continue
+        t, data = (tx.t_ns + 1, last) if kind == "repeat" and last is not None else \
+            tx.frame(skip={"skip": 1, "jump": 6}.get(kind, 0))
+        last = data
+        if kind == "crc":
+            data = bytes([data[0] ^ 0x55]) + data[1:]
+        elif kind == "len":
+            data = data[:k + 2] if k < 3 else data + b"\x00"
+        status = integrity(a.data_id, a.length, data)
+        assert a.check(t, data) == b.check_verified(t, status, data[1] & 0x0F if status is E2EStatus.OK else 0)
+    assert a.counts == b.counts and a.timeouts == b.timeouts and a.reference_counter == b.reference_counter
 
 
 # --- cost -----------------------------------------------------------------------------------
