@@ -3,10 +3,14 @@
 :meth:`EcuApp.step` takes the simulated or node time ``t_ns`` and the frames received since
 the last call and returns the frames to send:
 
-- every received frame is decoded with the DBC's fast raw codec (:class:`dbc.codec.RawCodec`)
-  and every ECU input (PLANT_AccelAxle, PLANT_AccelBody, PLANT_VehicleSpeed) is checked by its
-  own :class:`dbc.e2e.E2EReceiver` (length, CRC, counter, deadline); faults are counted by
-  kind (unknown ID, wrong length, CRC, counter, timeout, out of range, error frames);
+- every received frame is classified, CRC-checked and decoded once, where it enters, by the
+  app's receive front end (:attr:`EcuApp.receive`, a :class:`dbc.intake.FrameIntake`): the
+  lockstep driver (:mod:`ecu.drive`) takes its trigger decision from that record and hands
+  the same records to :meth:`EcuApp.step_received`, so nothing is checked or decoded twice.
+  Every ECU input (PLANT_AccelAxle, PLANT_AccelBody, PLANT_VehicleSpeed) then goes through
+  its own :class:`dbc.e2e.E2EReceiver` (counter, window, deadline) with the precomputed
+  length and CRC result; faults are counted by kind (unknown ID, wrong length, CRC, counter,
+  timeout, out of range, error frames);
 - each PLANT_AccelAxle frame with a correct CRC and a CycleCounter not answered yet starts
   a control cycle; a corrupt one (bad CRC) at most one per step, and only for a cycle
   neither answered already nor carried by a CRC-correct frame of the same step (R12: at most
@@ -40,12 +44,13 @@ and the step returns what it has (tests hold that count at zero for any input).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 import dbc
-from dbc.codec import DecodeStatus, RawCodec
+from dbc.codec import RawCodec, RawFrameCodec
 from dbc.e2e import DATA_IDS, E2EConfig, E2EStatus, next_counter, protect, receiver_for
 from dbc.frame import Frame
+from dbc.intake import FrameIntake, Received, RxKind
 from ecu.classifier.types import FAULT_FILLING, FAULT_SPEED_RANGE, ClassifierOutput
 from ecu.config import LEVEL_UNKNOWN, EcuConfig
 from ecu.controller import ControlMode, ControlOutputQ, HybridControllerQ, SensorSampleQ
@@ -57,6 +62,10 @@ FAULT_KINDS = ("unknown_id", "wrong_length", "crc", "counter", "timeout", "out_o
 #: Most missed cycles the app runs by itself in one call (bounds the work of a step).
 MAX_CATCH_UP_CYCLES = 64
 _U8 = 255
+#: the messages the ECU consumes; the rest of the matrix is ignored, as an acceptance filter would
+INPUT_MESSAGES = (dbc.MSG_ACCEL_AXLE, dbc.MSG_ACCEL_BODY, dbc.MSG_VEHICLE_SPEED)
+_CONSUMED, _IGNORED, _ERROR, _UNKNOWN, _NOT_A_FRAME = (
+    RxKind.CONSUMED, RxKind.IGNORED, RxKind.ERROR_FRAME, RxKind.UNKNOWN_ID, RxKind.NOT_A_FRAME)
 
 
 class ClassifierLike(Protocol):
@@ -121,7 +130,7 @@ def classifier_config_for(tables: Any, sensor: str):
 class _Rx:
     """Latest usable values of one input message and when they arrived."""
 
-    values: tuple[int, ...] | None = None
+    values: tuple[int, ...] | None = None  # the frame's named raw fields
     t_ns: int | None = None
     in_range: bool = False
     seq: int = 0  # usable frames received (tells a new frame from a reused one)
@@ -154,21 +163,19 @@ class EcuApp:
             raise ConfigError(f"classifier_sensor is {config.classifier_sensor!r} but the classifier "
                               f"was built for {csensor!r}")
         self.codec = RawCodec(self.db)
+        #: The receive front end: a frame -> :class:`dbc.intake.Received` (kind, length and
+        #: CRC check, named fields), stateless. The lockstep driver calls it once per frame
+        #: and passes the records to :meth:`step_received`; :meth:`step` calls it itself.
+        #: Frames of the matrix the ECU does not consume (its own, the plant's truth) come
+        #: out IGNORED, as a hardware acceptance filter would drop them.
+        self.receive: Callable[[Frame], Received] = FrameIntake(self.codec, INPUT_MESSAGES)
         self.controller = HybridControllerQ(config)
         c = self.codec
         ax, bd, sp = c[dbc.MSG_ACCEL_AXLE], c[dbc.MSG_ACCEL_BODY], c[dbc.MSG_VEHICLE_SPEED]
-        self._i_counter = ax.index("CycleCounter")
-        self._i_axf, self._i_axr = ax.index("AccAxleFront"), ax.index("AccAxleRear")
-        self._i_bf, self._i_br, self._i_bc = bd.index("AccBodyFront"), bd.index("AccBodyRear"), bd.index("AccBodyCoM")
-        self._i_speed = sp.index("VehicleSpeed")
         self._cmd = c[dbc.MSG_DAMPER_CMD]
         self._status = c[dbc.MSG_ECU_STATUS]
         self._counters = c[dbc.MSG_FAULT_COUNTERS]
         self._axle_id, self._body_id, self._speed_id = ax.frame_id, bd.frame_id, sp.frame_id
-        # Frames of the matrix the ECU does not consume (its own, the plant's truth): ignored,
-        # as a hardware acceptance filter would.
-        self._ignored_ids = {c[n].frame_id for n in (dbc.MSG_DAMPER_CMD, dbc.MSG_ECU_STATUS,
-                                                      dbc.MSG_FAULT_COUNTERS, dbc.MSG_TRUTH)}
         # plausibility limits as raw integers, scaled by the DBC factors (axle Q9.6, body Q5.10,
         # speed uq8_8), so a change of a signal's scaling cannot leave a stale limit behind
         self._acc_axle_lim = self._raw_limit(dbc.MSG_ACCEL_AXLE, "AccAxleFront", config.acc_axle_limit_mps2)
@@ -214,27 +221,22 @@ class EcuApp:
     def _count(self, kind: str) -> None:
         self.faults[kind] += 1
 
-    def _receive(self, t_ns: int, frame: Frame, triggers: list) -> None:
-        if frame.is_error_frame:
-            self._count("error_frames")
+    def _receive(self, t_ns: int, received: Received, triggers: list) -> None:
+        kind = received.kind
+        if kind is not _CONSUMED:
+            if kind is _ERROR:
+                self._count("error_frames")
+            elif kind is _UNKNOWN:
+                self._count("unknown_id")
+                self._bad_frames_since_status = True
+            elif kind is not _IGNORED:  # a payload that is not bytes, or not a frame at all
+                self._count("wrong_length")
+                self._bad_frames_since_status = True
             return
-        can_id = frame.can_id
-        data = frame.data
-        if not isinstance(data, (bytes, bytearray)):
-            self._count("wrong_length")
-            self._bad_frames_since_status = True
-            return
-        if not frame.is_extended_id and can_id in self._ignored_ids:
-            return
-        dec = self.codec.decode(can_id, bytes(data), bool(frame.is_extended_id))
-        if dec.status is DecodeStatus.UNKNOWN_ID:
-            self._count("unknown_id")
-            self._bad_frames_since_status = True
-            return
-        rx = self._rx.get(can_id)
-        if rx is None:  # pragma: no cover - every non-ignored matrix ID is an input
-            return
-        res = rx.check(t_ns, data)
+        can_id = received.can_id
+        values = received.fields
+        res = self._rx[can_id].check_verified(t_ns, received.integrity,
+                                              values.E2E_Counter if values is not None else 0)
         st = res.status
         if st is E2EStatus.WRONGLENGTH:
             self._count("wrong_length")
@@ -244,7 +246,6 @@ class EcuApp:
             self._count("crc")
         elif st in (E2EStatus.REPEATED, E2EStatus.WRONGSEQUENCE):
             self._count("counter")
-        values = dec.values
         usable = res.usable
         latest = self._latest[can_id]
         if usable:
@@ -258,7 +259,7 @@ class EcuApp:
             # decides (a corrupt one may still have to answer its cycle: the plant waits for
             # the echo); its data are used only when usable and in range
             ok = usable and latest.in_range
-            triggers.append((values[self._i_counter], values if ok else None, st is not E2EStatus.WRONGCRC,
+            triggers.append((values.CycleCounter, values if ok else None, st is not E2EStatus.WRONGCRC,
                              usable))
 
     def _cycles_to_run(self, triggers: list) -> list[tuple[int, tuple[int, ...] | None]]:
@@ -315,14 +316,14 @@ class EcuApp:
             return good
         return [(bad, None)] + good
 
-    def _in_range(self, can_id: int, v: tuple[int, ...]) -> bool:
+    def _in_range(self, can_id: int, v: Any) -> bool:
         if can_id == self._axle_id:
             lim = self._acc_axle_lim
-            return abs(v[self._i_axf]) <= lim and abs(v[self._i_axr]) <= lim
+            return abs(v.AccAxleFront) <= lim and abs(v.AccAxleRear) <= lim
         if can_id == self._body_id:
             lim = self._acc_body_lim
-            return abs(v[self._i_bf]) <= lim and abs(v[self._i_br]) <= lim and abs(v[self._i_bc]) <= lim
-        return v[self._i_speed] <= self._speed_lim
+            return abs(v.AccBodyFront) <= lim and abs(v.AccBodyRear) <= lim and abs(v.AccBodyCoM) <= lim
+        return v.VehicleSpeed <= self._speed_lim
 
     def _fresh(self, can_id: int, t_ns: int, max_age_ns: int) -> tuple[int, ...] | None:
         r = self._latest[can_id]
@@ -340,20 +341,20 @@ class EcuApp:
         sp = self._fresh(self._speed_id, t_ns, cfg.speed_timeout_ns)
         sample = None
         if ax is not None and bd is not None:
-            sample = SensorSampleQ(ax[self._i_axf], ax[self._i_axr], bd[self._i_bf], bd[self._i_br])
+            sample = SensorSampleQ(ax.AccAxleFront, ax.AccAxleRear, bd.AccBodyFront, bd.AccBodyRear)
         self._invalid_since_status[0] |= ax is None
         self._invalid_since_status[1] |= bd is None
         self._invalid_since_status[2] |= sp is None
         # classifier: its sensor's new sample, None when missing (it holds the last one over
         # short gaps); a body frame already fed in an earlier cycle is not new
-        slots = self._classifier_slots(ax[self._i_counter] if ax is not None else None)
+        slots = self._classifier_slots(ax.CycleCounter if ax is not None else None)
         body_seq = self._latest[self._body_id].seq
         acc_body = None
         if slots and bd is not None and body_seq != self._clf_body_seq:
-            acc_body = bd[self._i_bc]
+            acc_body = bd.AccBodyCoM
             self._clf_body_seq = body_seq
-        acc_axle = ax[self._i_axf] if ax is not None else None
-        speed = sp[self._i_speed] if sp is not None else None
+        acc_axle = ax.AccAxleFront if ax is not None else None
+        speed = sp.VehicleSpeed if sp is not None else None
         for k in range(slots):
             # cycles the CycleCounter says were lost come first, as missing samples
             newest = k == slots - 1
@@ -371,8 +372,8 @@ class EcuApp:
         self._last_echo = echo
         self.cycles += 1
         status = o.cmd_status | (dbc.CMD_STATUS_INPUTS_DEGRADED if sp is None else 0)
-        return self._frame(self._cmd, {"CmdStatus": status, "CycleEcho": echo,
-                                       "I_Front_mA": o.i_front_ma, "I_Rear_mA": o.i_rear_ma})
+        return self._protected(self._cmd, self._cmd.encode(CmdStatus=status, CycleEcho=echo,
+                                                           I_Front_mA=o.i_front_ma, I_Rear_mA=o.i_rear_ma))
 
     def _push_classifier(self, acc_axle: int | None, acc_body: int | None,
                          speed: int | None) -> ClassifierOutput | None:
@@ -406,10 +407,10 @@ class EcuApp:
         self._clf_counter = counter
         return d if d <= MAX_CATCH_UP_CYCLES else 1
 
-    def _frame(self, codec, values: dict[str, int]) -> Frame:
+    def _protected(self, codec: RawFrameCodec, payload: bytes) -> Frame:
+        """The frame of an encoded payload with this message's next alive counter and CRC."""
         fid = codec.frame_id
-        raw = [values.get(n, 0) for n in codec.signal_names]
-        buf = bytearray(codec.encode_raw(raw))
+        buf = bytearray(payload)
         ctr = self._tx_counter[fid]
         protect(DATA_IDS[codec.name], buf, ctr)
         self._tx_counter[fid] = next_counter(ctr)
@@ -440,20 +441,20 @@ class EcuApp:
             self.controller.schedule.beta_q15(LEVEL_UNKNOWN)[0]
         err = co.error_q6 if co is not None else 65535
         log_gd = co.log_gd_q10 if co is not None else -32768
-        status = self._frame(self._status, {
-            "RoadLevel": self.level if 0 <= self.level <= 7 else LEVEL_UNKNOWN,
-            "SensorUsed": self.config.sensor_code,
-            "ClassifierError": err,          # saturated to the 14-bit field by the codec
-            "LogGdEstimate": log_gd,
-            "Beta": (beta_q15 + 128) >> 8,   # Q1.15 -> Q1.7, rounded
-            "FaultBits": self.fault_bits(),
-        })
+        status = self._protected(self._status, self._status.encode(
+            RoadLevel=self.level if 0 <= self.level <= 7 else LEVEL_UNKNOWN,
+            SensorUsed=self.config.sensor_code,
+            ClassifierError=err,          # saturated to the 14-bit field by the codec
+            LogGdEstimate=log_gd,
+            Beta=(beta_q15 + 128) >> 8,   # Q1.15 -> Q1.7, rounded
+            FaultBits=self.fault_bits(),
+        ))
         f = self.faults
-        counters = self._frame(self._counters, {
-            "CrcErrors": min(_U8, f["crc"]), "CounterErrors": min(_U8, f["counter"]),
-            "LengthErrors": min(_U8, f["wrong_length"]), "Timeouts": min(_U8, f["timeout"]),
-            "UnknownIds": min(_U8, f["unknown_id"]), "OutOfRange": min(_U8, f["out_of_range"]),
-        })
+        counters = self._protected(self._counters, self._counters.encode(
+            CrcErrors=min(_U8, f["crc"]), CounterErrors=min(_U8, f["counter"]),
+            LengthErrors=min(_U8, f["wrong_length"]), Timeouts=min(_U8, f["timeout"]),
+            UnknownIds=min(_U8, f["unknown_id"]), OutOfRange=min(_U8, f["out_of_range"]),
+        ))
         self._bad_frames_since_status = False
         self._invalid_since_status = [False, False, False]
         self._failsafe_since_status = False
@@ -463,21 +464,31 @@ class EcuApp:
     def step(self, t_ns: int, frames: Sequence[Frame]) -> list[Frame]:
         """Process the frames received up to ``t_ns`` [ns]; return the frames to send.
 
-        Never raises on any input (frames of any ID, length and content, error frames).
+        The pure frames-in, frames-out contract (replay tests, scripts): each frame goes
+        through :attr:`receive` and the records through :meth:`step_received`. Never raises
+        on any input (frames of any ID, length and content, error frames).
         """
+        try:
+            receive = self.receive
+            received = [receive(f) for f in frames]
+        except Exception:  # noqa: BLE001 - not a sequence of frames: counted (see module doc)
+            self.faults["internal"] += 1
+            return []
+        return self.step_received(t_ns, received)
+
+    def step_received(self, t_ns: int, received: Sequence[Received]) -> list[Frame]:
+        """:meth:`step` for frames already through :attr:`receive` (the lockstep driver's call)."""
         out: list[Frame] = []
         try:
             t_ns = int(t_ns)
             cfg = self.config
             triggers: list[tuple[int, tuple[int, ...] | None, bool]] = []
             seen: set[int] = set()
-            for fr in frames:
-                try:
-                    self._receive(t_ns, fr, triggers)
-                    seen.add(fr.can_id)
-                except (AttributeError, TypeError, ValueError):  # not a Frame at all
-                    self._count("wrong_length")
-                    self._bad_frames_since_status = True
+            receive = self._receive
+            for rx in received:
+                receive(t_ns, rx, triggers)
+                if rx.kind is not _NOT_A_FRAME:
+                    seen.add(rx.can_id)
             for rx_id, rx in self._rx.items():
                 if rx_id not in seen:
                     rx.tick(t_ns)

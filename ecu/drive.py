@@ -5,7 +5,10 @@ The ECU node (:mod:`ecu.node`) and the log replay (``cdc-sil replay``) must call
 reproduce the commands of a recorded run byte for byte. This module is that rule, without a
 bus or a clock:
 
-- received frames wait in a pending list, in arrival order;
+- each received frame goes once through the app's receive front end (``app.receive``, a
+  :class:`dbc.intake.FrameIntake`: kind, E2E length and CRC check, named fields), and the
+  record waits in a pending list, in arrival order; the app later consumes these records
+  (``app.step_received``), so no frame is CRC-checked or decoded twice;
 - a *trigger* (PLANT_AccelAxle, 11-bit ID, not an error frame, the DBC length, a correct E2E
   CRC) steps the app with the pending frames including the trigger; a corrupt or short axle
   frame never triggers (it is still handed to the app with the next step, which counts it);
@@ -28,10 +31,12 @@ lost for ``peer_timeout_s``, see :meth:`LockstepDriver.free_run`), and the realt
 
 from __future__ import annotations
 
-from typing import Protocol, Sequence
+from typing import Callable, Protocol, Sequence
 
 from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD
+from dbc.e2e import E2EStatus
 from dbc.frame import Frame
+from dbc.intake import FrameIntake, Received
 
 #: default control cycle [ns] (the node's CYCLE_NS)
 CYCLE_NS = 2_000_000
@@ -40,6 +45,14 @@ MAX_COUNTER_JUMP = 1000
 
 
 class EcuAppLike(Protocol):
+    """An ECU app: ``step(t_ns, frames) -> frames``.
+
+    :class:`ecu.app.EcuApp` also offers ``receive(frame) -> Received`` and
+    ``step_received(t_ns, records) -> frames``, which the driver uses so that each frame is
+    checked and decoded once; an app with ``step`` only (a test double) gets the driver's
+    own front end and the frames themselves.
+    """
+
     def step(self, t_ns: int, frames: Sequence[Frame]) -> list[Frame]: ...
 
 
@@ -90,28 +103,27 @@ class CycleClock:
         return self.cycles * self.cycle_ns
 
 
+_OK = E2EStatus.OK
+
+
 class TriggerRule:
-    """Which received frame starts an ECU step, and the cycle counter it carries."""
+    """Which received frame starts an ECU step, and the cycle counter it carries.
 
-    def __init__(self, db=None) -> None:
-        from dbc import e2e
-        from dbc.codec import RawCodec
+    It reads the :class:`dbc.intake.Received` record of the frame (checked once, where it
+    entered): a consumed PLANT_AccelAxle whose length and CRC are right.
+    """
 
-        self._axle = RawCodec(db)[MSG_ACCEL_AXLE]
-        self._axle_id = FRAME_IDS[MSG_ACCEL_AXLE]
-        self._length = self._axle.length
-        self._data_id = e2e.DATA_IDS[MSG_ACCEL_AXLE]
-        self._check_crc = e2e.check_crc
-        self._i_counter = self._axle.index("CycleCounter")
+    def __init__(self, axle_id: int = FRAME_IDS[MSG_ACCEL_AXLE]) -> None:
+        self._axle_id = axle_id
 
-    def is_trigger(self, f: Frame) -> bool:
-        """True for a PLANT_AccelAxle of the right length with a correct E2E CRC."""
-        return (f.can_id == self._axle_id and not f.is_extended_id and not f.is_error_frame
-                and len(f.data) == self._length and self._check_crc(self._data_id, f.data))
+    def is_trigger(self, rx: Received) -> bool:
+        """True for a PLANT_AccelAxle data frame of the right length with a correct E2E CRC."""
+        return rx.integrity is _OK and rx.can_id == self._axle_id
 
-    def counter(self, f: Frame) -> int:
+    @staticmethod
+    def counter(rx: Received) -> int:
         """CycleCounter of a trigger frame."""
-        return self._axle.decode_raw(f.data)[self._i_counter]
+        return rx.fields.CycleCounter
 
 
 def send_order(frames: list[Frame], cmd_id: int = FRAME_IDS[MSG_DAMPER_CMD]) -> list[Frame]:
@@ -126,10 +138,13 @@ class LockstepDriver:
 
     Parameters
     ----------
-    app : object with ``step(t_ns, frames) -> frames``
+    app : EcuAppLike
+        With ``receive`` and ``step_received`` (:class:`ecu.app.EcuApp`) the driver steps it
+        with the records of its own front end; with ``step`` only, with the frames.
     cycle_ns : int
         Control cycle [ns] of the cycle clock.
     db : cantools Database, optional
+        The matrix of the driver's own front end (an app with ``step`` only).
 
     Attributes
     ----------
@@ -142,28 +157,46 @@ class LockstepDriver:
     def __init__(self, app: EcuAppLike, *, cycle_ns: int = CYCLE_NS, db=None) -> None:
         self.app = app
         self.clock = CycleClock(cycle_ns)
-        self.rule = TriggerRule(db)
-        self.pending: list[Frame] = []
+        self.rule = TriggerRule()
+        receive = getattr(app, "receive", None)
+        step_received = getattr(app, "step_received", None)
+        if receive is None or step_received is None:  # an app with step() only
+            from dbc.codec import RawCodec
+
+            receive = FrameIntake(RawCodec(db), (MSG_ACCEL_AXLE,))
+
+            def step_received(t_ns: int, received: Sequence[Received]) -> list[Frame]:
+                return app.step(t_ns, [r.frame for r in received])
+        #: the front end: one received frame -> its checked and decoded record
+        self.receive: Callable[[Frame], Received] = receive
+        self._step_received = step_received
+        self.pending: list[Received] = []
         self.steps = 0
         self.last_t_ns = -1
 
-    def step_at(self, t_ns: int, frames: list[Frame]) -> list[Frame]:
-        """Step the app at ``t_ns`` (made strictly increasing); output in :func:`send_order`."""
+    def step_at(self, t_ns: int, received: list[Received]) -> list[Frame]:
+        """Step the app at ``t_ns`` (made strictly increasing) with records of :attr:`receive`;
+        output in :func:`send_order`."""
         if t_ns <= self.last_t_ns:
             t_ns = self.last_t_ns + 1
         self.last_t_ns = t_ns
         self.steps += 1
-        return send_order(self.app.step(t_ns, frames))
+        return send_order(self._step_received(t_ns, received))
 
     def push(self, frame: Frame) -> list[Frame] | None:
         """Take one received frame; the app's output if it triggered a step, else None."""
-        self.pending.append(frame)
-        if not self.rule.is_trigger(frame):
+        return self.push_received(self.receive(frame))
+
+    def push_received(self, rx: Received) -> list[Frame] | None:
+        """:meth:`push` for a frame already through :attr:`receive` (the node, which needs the
+        trigger decision itself, checks each frame once too)."""
+        self.pending.append(rx)
+        if not self.rule.is_trigger(rx):
             return None
-        frames, self.pending = self.pending, []
-        return self.step_at(self.clock.t_ns(self.rule.counter(frame)), frames)
+        received, self.pending = self.pending, []
+        return self.step_at(self.clock.t_ns(self.rule.counter(rx)), received)
 
     def free_run(self) -> list[Frame]:
         """A step without a trigger (the node's plant-lost cycle) with the pending frames."""
-        frames, self.pending = self.pending, []
-        return self.step_at(self.clock.free_run(), frames)
+        received, self.pending = self.pending, []
+        return self.step_at(self.clock.free_run(), received)

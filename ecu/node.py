@@ -110,8 +110,8 @@ class EcuNode(NodeBase):
         return self.driver.last_t_ns
 
     # -- helpers ---------------------------------------------------------------------------
-    def _is_trigger(self, f: Frame) -> bool:
-        return self._rule.is_trigger(f)
+    def _is_trigger(self, rx) -> bool:
+        return self._rule.is_trigger(rx)
 
     def _now_ns(self) -> int:
         return time.monotonic_ns() - self._t0_ns
@@ -140,7 +140,7 @@ class EcuNode(NodeBase):
         perf = time.perf_counter
         stop = self.stop
         driver = self.driver
-        pending: list[Frame] = []  # realtime only; lockstep frames wait in the driver
+        pending: list = []  # realtime only (received records); lockstep frames wait in the driver
         last_plant = perf()
         last_any = perf()
         next_self_step = 0.0
@@ -162,7 +162,8 @@ class EcuNode(NodeBase):
             if msg is not None:
                 f = self._count(msg)
                 last_any = now
-                trigger = self._is_trigger(f)
+                rx = driver.receive(f)  # checked and decoded once, here
+                trigger = self._is_trigger(rx)
                 if trigger:
                     if self.plant_lost:
                         self.plant_lost = False
@@ -170,9 +171,9 @@ class EcuNode(NodeBase):
                     self.plant_seen = True
                     last_plant = now
                 if lockstep:
-                    self._step(lambda: driver.push(f), now if trigger else None)
+                    self._step(lambda: driver.push_received(rx), now if trigger else None)
                 else:
-                    pending.append(f)
+                    pending.append(rx)
                     if trigger:
                         self._step(lambda: driver.step_at(self._now_ns(), pending), now)
                         pending = []
