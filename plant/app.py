@@ -33,14 +33,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
 from dbc import (CMD_STATUS_FAILSAFE, FRAME_IDS, MSG_ACCEL_AXLE, MSG_ACCEL_BODY, MSG_DAMPER_CMD,
                  MSG_ECU_STATUS, MSG_FAULT_COUNTERS, MSG_TRUTH, MSG_VEHICLE_SPEED, ROAD_LEVEL_UNKNOWN)
 from dbc.codec import RawCodec
+from dbc.e2e import E2EStatus
 from dbc.frame import Frame
+from dbc.intake import FrameIntake, Received, RxKind
 from plant.errors import ParameterError
 from plant.params import VehicleParams
 from plant.road import RoadSegment, generate_road_profile, level_of_gd
@@ -142,7 +144,11 @@ class PlantApp:
         self._enc = {name: self._codec[name] for name in FRAME_IDS}
         self._e2e = _E2E(self._codec)
         self._cmd_codec = self._codec[MSG_DAMPER_CMD]
-        self._cmd_id, self._cmd_len = self._cmd_codec.frame_id, self._cmd_codec.length
+        self._cmd_id = self._cmd_codec.frame_id
+        #: The receive front end: a frame -> :class:`dbc.intake.Received` (kind, E2E length
+        #: and CRC check, named fields), stateless. The node calls it once per frame, asks
+        #: :meth:`answers_cycle` and hands the records to :meth:`end_cycle_received`.
+        self.receive: Callable[[Frame], Received] = FrameIntake(self._codec, (MSG_DAMPER_CMD, MSG_ECU_STATUS))
         self._segments = tuple(
             RoadSegment(length_m=s.length_m, level=s.level, gd_n0_m3=s.gd_n0_m3) for s in scenario.road)
         self._seg_starts = np.concatenate(([0.0], np.cumsum([s.length_m for s in self._segments])[:-1]))
@@ -292,12 +298,17 @@ class PlantApp:
 
     def end_cycle(self, frames: Iterable[Frame] = ()) -> None:
         """Take the frames received during the current cycle and move to the next one."""
+        receive = self.receive
+        self.end_cycle_received([receive(f) for f in frames])
+
+    def end_cycle_received(self, received: Iterable[Received] = ()) -> None:
+        """:meth:`end_cycle` for frames already through :attr:`receive` (the node's call)."""
         if self.done:
             return
         k = self._k
         cmd = None
-        for f in frames:
-            got = self._receive(k, f)
+        for rx in received:
+            got = self._receive(k, rx)
             if got is not None:
                 cmd = got  # the last valid command of the cycle wins
         c = self.counters
@@ -334,12 +345,12 @@ class PlantApp:
         """Arbitration ID of ECU_DamperCmd."""
         return self._cmd_id
 
-    def answers_cycle(self, f: Frame) -> bool:
-        """True if ``f`` is an ECU_DamperCmd echoing the current cycle (the lockstep node
-        stops waiting on it; :meth:`end_cycle` still checks its E2E protection)."""
-        if f.can_id != self._cmd_id or f.is_extended_id or len(f.data) != self._cmd_len:
-            return False
-        return self._cmd_codec.decode_raw(f.data)[3] == (self._k & 0xFFFF)
+    def answers_cycle(self, rx: Received) -> bool:
+        """True if ``rx`` (from :attr:`receive`) is an ECU_DamperCmd of the right length echoing
+        the current cycle: the lockstep node stops waiting on it, whatever its CRC says
+        (:meth:`end_cycle_received` applies it only if its E2E check passes)."""
+        fields = rx.fields
+        return fields is not None and rx.can_id == self._cmd_id and fields.CycleEcho == (self._k & 0xFFFF)
 
     def step(self, t_ns: int, received_frames: Sequence[Frame] = ()) -> list[Frame]:
         """One whole cycle for replay tests: finish the previous cycle, start and integrate this one.
@@ -391,30 +402,34 @@ class PlantApp:
         return frames
 
     # -- frames in -------------------------------------------------------------------------
-    def _receive(self, k: int, f: Frame) -> tuple[float, float] | None:
+    def _receive(self, k: int, rx: Received) -> tuple[float, float] | None:
         c = self.counters
-        if f.is_error_frame:
+        kind = rx.kind
+        if kind is RxKind.ERROR_FRAME:
             c.error_frames += 1
             return None
-        codec = None if f.is_extended_id else self._codec.by_id(f.can_id)
-        if codec is None:
+        if kind is RxKind.UNKNOWN_ID:
             c.unknown_ids += 1
             return None
-        c.received[f.can_id] = c.received.get(f.can_id, 0) + 1
-        name = codec.name
-        if name not in (MSG_DAMPER_CMD, MSG_ECU_STATUS):
+        if kind is not RxKind.CONSUMED and kind is not RxKind.IGNORED:
+            return None  # not a bus frame at all (a caller's bug): nothing to count it as
+        c.received[rx.can_id] = c.received.get(rx.can_id, 0) + 1
+        if kind is RxKind.IGNORED:
             return None  # logger-only or our own IDs from another sender: counted, not used
-        status = self._e2e.check(name, k * self.cycle_ns, f.data)
+        name = rx.codec.name
+        values = rx.fields
+        status = self._e2e.check(name, k * self.cycle_ns, rx.integrity,
+                                 values.E2E_Counter if values is not None else 0)
         c.e2e[status] = c.e2e.get(status, 0) + 1
         if status not in _E2E.ACCEPT:
             return None
-        values = codec.decode_raw(f.data)
         if name == MSG_ECU_STATUS:
-            _, _, level, sensor, err, log_gd, beta, faults = values
-            self.status_log.append((round(k * self.cycle_ns * 1e-9, 6), level, sensor, err * 2.0**-6,
-                                    log_gd * LOG_GD_LSB, faults))
+            self.status_log.append((round(k * self.cycle_ns * 1e-9, 6), values.RoadLevel, values.SensorUsed,
+                                    values.ClassifierError * 2.0**-6, values.LogGdEstimate * LOG_GD_LSB,
+                                    values.FaultBits))
             return None
-        _, _, cmd_status, echo, i_front_ma, i_rear_ma = values
+        cmd_status, echo = values.CmdStatus, values.CycleEcho
+        i_front_ma, i_rear_ma = values.I_Front_mA, values.I_Rear_mA
         if cmd_status & CMD_STATUS_FAILSAFE:
             c.ecu_failsafe_cycles += 1
         if self.mode == "lockstep":
@@ -606,6 +621,7 @@ class _E2E:
         self._counter[name] = self._mod.next_counter(c)
         return Frame(self._ids[name], self._mod.protected(self._ids[name], payload, c))
 
-    def check(self, name: str, t_ns: int, data: bytes) -> str:
-        """The profile 11 status name of a received payload (``"ok"``, ``"wrongcrc"`` ...)."""
-        return self._rx[name].check(t_ns, data).status.name.lower()
+    def check(self, name: str, t_ns: int, integrity: E2EStatus, counter: int) -> str:
+        """The profile 11 status name (``"ok"``, ``"wrongcrc"`` ...) of a received payload whose
+        length and CRC the front end checked (``integrity``, ``counter``: its E2E_Counter)."""
+        return self._rx[name].check_verified(t_ns, integrity, counter).status.name.lower()

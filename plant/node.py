@@ -101,7 +101,7 @@ class PlantNode(NodeBase):
 
     # -- bus -----------------------------------------------------------------------------
     def _take(self, msg, pending: list) -> object:
-        f = self._count(msg)
+        f = self.app.receive(self._count(msg))  # checked and decoded once, here
         pending.append(f)
         return f
 
@@ -166,7 +166,7 @@ class PlantNode(NodeBase):
                 t_sent = perf()
                 sender.send(app.next_frames)
             t3 = perf()
-            app.end_cycle(pending)
+            app.end_cycle_received(pending)
             pending = []
             if not app.done:
                 app.begin_cycle()  # the frames just sent; counts them
@@ -232,7 +232,7 @@ class PlantNode(NodeBase):
                 t0_ns += late_ns
                 self._peer("schedule_rebased", f"stalled {late_ns * 1e-6:.0f} ms: schedule restarted")
             if k > 0:
-                app.end_cycle(pending)
+                app.end_cycle_received(pending)
                 pending = []
             ts = time.perf_counter()
             sender.send(app.begin_cycle())
@@ -251,7 +251,7 @@ class PlantNode(NodeBase):
             k += 1
             self._tick_progress()
         if not stop and k > 0:
-            app.end_cycle(pending)
+            app.end_cycle_received(pending)
 
     # -- report --------------------------------------------------------------------------
     def stats(self) -> dict:

@@ -137,3 +137,35 @@ def test_a_step_only_app_gets_frames_and_the_drivers_own_front_end():
     assert [t for t, _ in app.calls] == [0, 2_000_000]
     assert app.calls[0][1] == [body, _axle(0)] and all(isinstance(f, Frame) for f in app.calls[0][1])
     assert isinstance(driver.receive(body), Received)
+
+
+def test_the_lockstep_plant_checks_and_decodes_each_command_once(monkeypatch):
+    """The node's wait (answers_cycle) and the app's acceptance share one record per frame."""
+    from plant.app import PlantApp
+    from plant.scenario import scenario_from_mapping, vehicle_params_for
+
+    sc = scenario_from_mapping({"name": "short", "seed": 1, "mode": "lockstep", "duration_s": 0.1,
+                                "road": [{"level": "B", "length_m": 50.0, "v_kmh": 40.0}]})
+    spy = _Spy(monkeypatch)
+    app = PlantApp(sc, vehicle_params_for(sc))
+    cmd, status = CODEC[dbc.MSG_DAMPER_CMD], CODEC[dbc.MSG_ECU_STATUS]
+    spy.crc = spy.decodes = 0
+    n = 0
+    while not app.done:
+        k = app.cycle
+        app.begin_cycle()
+        app.integrate()
+        frames = [Frame(cmd.frame_id, e2e.protected(cmd.frame_id, cmd.encode(
+            CmdStatus=0, CycleEcho=k, I_Front_mA=900, I_Rear_mA=900), k % 15))]
+        if k % 10 == 0:
+            frames.insert(0, Frame(status.frame_id, e2e.protected(status.frame_id, status.encode(
+                RoadLevel=1, SensorUsed=2, ClassifierError=30, LogGdEstimate=-4000, Beta=128, FaultBits=0),
+                (k // 10) % 15)))
+        received = [app.receive(f) for f in frames]
+        assert [app.answers_cycle(r) for r in received] == [False] * (len(frames) - 1) + [True]
+        app.end_cycle_received(received)
+        n += len(frames)
+    res = app.results()
+    assert res["commands_applied"] == app.n_cycles and res["deadline_misses"] == 0
+    assert len(res["ecu_status"]) == 5
+    assert (spy.crc, spy.decodes) == (n, n)
