@@ -1,0 +1,74 @@
+"""The plant's frames: encoded with the DBC's raw codec, protected with the E2E alive counter and CRC."""
+
+from __future__ import annotations
+
+import math
+
+from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_ACCEL_BODY, MSG_TRUTH, MSG_VEHICLE_SPEED, e2e
+from dbc.codec import RawCodec
+from dbc.frame import Frame
+
+#: LSB of the speed signal [m/s] and of log10 Gd [decades] and distance [m] on the bus
+SPEED_LSB_MPS = 2.0**-8
+LOG_GD_LSB = 2.0**-10
+DISTANCE_LSB_M = 2.0**-4
+
+
+def _round_half_away(x: float) -> int:
+    return int(math.copysign(math.floor(abs(x) + 0.5), x))
+
+
+class FrameBuilder:
+    """Encodes and protects the plant's frames; one alive counter per message.
+
+    Parameters
+    ----------
+    codec : RawCodec
+    """
+
+    def __init__(self, codec: RawCodec) -> None:
+        self._speed = codec[MSG_VEHICLE_SPEED]
+        self._truth = codec[MSG_TRUTH]
+        self._body = codec[MSG_ACCEL_BODY]
+        self._axle = codec[MSG_ACCEL_AXLE]
+        self._ids = dict(e2e.DATA_IDS)
+        self.reset()
+
+    def reset(self) -> None:
+        """Every alive counter back to 0."""
+        self._counter = {name: 0 for name in FRAME_IDS}
+
+    def _frame(self, name: str, payload: bytes) -> Frame:
+        c = self._counter[name]
+        self._counter[name] = e2e.next_counter(c)
+        return Frame(self._ids[name], e2e.protected(self._ids[name], payload, c))
+
+    def cycle(self, k: int, raw: list[int], speed_mps: float | None,
+              truth: tuple[int, float, float] | None) -> list[Frame]:
+        """The frames of cycle ``k``, in bus order (AccelAxle last: it closes the cycle's group).
+
+        Parameters
+        ----------
+        k : int
+            Cycle index (CycleCounter is its low 16 bits).
+        raw : list of int
+            Sensor raw counts in :data:`plant.app.sensor_channels.SENSOR_ORDER`.
+        speed_mps : float or None
+            Vehicle speed, for a PLANT_VehicleSpeed frame this cycle; None for none.
+        truth : (level, log10 Gd, x_m) or None
+            For a PLANT_Truth frame this cycle; None for none.
+        """
+        frames = []
+        if speed_mps is not None:
+            frames.append(self._frame(MSG_VEHICLE_SPEED, self._speed.encode(
+                VehicleSpeed=_round_half_away(speed_mps / SPEED_LSB_MPS))))
+        if truth is not None:
+            level, log_gd, x_m = truth
+            frames.append(self._frame(MSG_TRUTH, self._truth.encode(
+                TrueLevel=level, TrueLogGd=_round_half_away(log_gd / LOG_GD_LSB),
+                Distance=_round_half_away(max(x_m, 0.0) / DISTANCE_LSB_M))))
+        frames.append(self._frame(MSG_ACCEL_BODY, self._body.encode(
+            AccBodyFront=raw[2], AccBodyRear=raw[3], AccBodyCoM=raw[4])))
+        frames.append(self._frame(MSG_ACCEL_AXLE, self._axle.encode(
+            CycleCounter=k & 0xFFFF, AccAxleFront=raw[0], AccAxleRear=raw[1])))
+        return frames

@@ -1,0 +1,97 @@
+"""What the plant app keeps of a run: counters, the per-cycle trace and the comfort sums."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class Counters:
+    """Frame and command counts of one run (the app's own, reported beside the bus log's)."""
+
+    def __init__(self) -> None:
+        self.sent: dict[int, int] = {}
+        self.received: dict[int, int] = {}
+        self.e2e: dict[str, int] = {}
+        self.deadline_misses = 0
+        self.missing_after_first = 0
+        self.commands_applied = 0
+        self.stale_commands = 0
+        self.late_commands = 0
+        self.out_of_range_commands = 0
+        self.ecu_failsafe_cycles = 0
+        self.timeout_cycles = 0
+        self.lift_off_cycles = 0
+        self.unknown_ids = 0
+        self.error_frames = 0
+
+
+class CycleRecords:
+    """Per-cycle trace (float32) and the squared sums behind the comfort figures.
+
+    Comfort (docs/model.md): Jacc = rms(th'') + rms(y3''), Jhand = rms(d1) + rms(d2), over
+    the whole run and per road segment (the cycles with the front axle on it).
+
+    Parameters
+    ----------
+    n_cycles : int
+        Cycles of the scenario (the trace's length).
+    n_segments : int
+        Road segments.
+    """
+
+    FIELDS = ("x_m", "v_mps", "acc_y3_mps2", "acc_th_radps2", "d1_m", "d2_m",
+              "i_front_a", "i_rear_a", "target_front_a", "target_rear_a")
+
+    def __init__(self, n_cycles: int, n_segments: int) -> None:
+        self._a = np.zeros((len(self.FIELDS), max(n_cycles, 1)), dtype=np.float32)
+        # Python-level writes into one numpy row are the cheapest per-cycle store
+        self._rows = [self._a[i] for i in range(len(self.FIELDS))]
+        self._acc_sums = np.zeros(4)  # y3'', th'', d1, d2 squared sums over cycles
+        self._seg_sums = np.zeros((n_segments, 5))  # per segment: n, y3'', th'', d1, d2
+
+    def record(self, k: int, seg: int, x_m: float, v_mps: float, s, i_front_a: float, i_rear_a: float,
+               target_front_a: float, target_rear_a: float) -> None:
+        """Cycle ``k``'s state ``s`` (a HalfCarSample) at position ``x_m`` on segment ``seg``."""
+        for row, v in zip(self._rows, (x_m, v_mps, s.acc_y3_mps2, s.acc_th_radps2, s.d1_m, s.d2_m,
+                                       i_front_a, i_rear_a, target_front_a, target_rear_a)):
+            row[k] = v
+        a3, ath, d1, d2 = s.acc_y3_mps2, s.acc_th_radps2, s.d1_m, s.d2_m
+        sums = self._acc_sums
+        sums[0] += a3 * a3
+        sums[1] += ath * ath
+        sums[2] += d1 * d1
+        sums[3] += d2 * d2
+        row = self._seg_sums[seg]
+        row[0] += 1.0
+        row[1] += a3 * a3
+        row[2] += ath * ath
+        row[3] += d1 * d1
+        row[4] += d2 * d2
+
+    def comfort(self, n_cycles: int) -> dict[str, float]:
+        """Jacc, Jhand and their rms terms over the first ``n_cycles`` cycles."""
+        n = max(n_cycles, 1)
+        rms = np.sqrt(self._acc_sums / n)
+        return {"jacc": float(rms[1] + rms[0]), "jhand": float(rms[2] + rms[3]),
+                "rms_y3_mps2": float(rms[0]), "rms_th_radps2": float(rms[1]),
+                "rms_d1_m": float(rms[2]), "rms_d2_m": float(rms[3])}
+
+    def comfort_by_segment(self) -> list[dict[str, float]]:
+        """Jacc and Jhand per road segment (cycles with the front axle on the segment)."""
+        out = []
+        for i, row in enumerate(self._seg_sums):
+            n = row[0]
+            if n == 0:
+                out.append({"segment": i, "cycles": 0})
+                continue
+            r = np.sqrt(row[1:] / n)
+            out.append({"segment": i, "cycles": int(n), "jacc": float(r[1] + r[0]),
+                        "jhand": float(r[2] + r[3])})
+        return out
+
+    def arrays(self, n: int, cycle_ns: int) -> dict[str, np.ndarray]:
+        """The first ``n`` cycles' trace, with ``t_s``."""
+        out = {"t_s": (np.arange(n) * (cycle_ns * 1e-9)).astype(np.float64)}
+        for name, row in zip(self.FIELDS, self._rows):
+            out[name] = row[:n].copy()
+        return out
