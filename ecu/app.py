@@ -51,6 +51,7 @@ from dbc.codec import RawCodec, RawFrameCodec
 from dbc.e2e import DATA_IDS, E2EConfig, E2EStatus, next_counter, protect, receiver_for
 from dbc.frame import Frame
 from dbc.intake import FrameIntake, Received, RxKind
+from dbc.signals import signal_spec
 from ecu.classifier.types import FAULT_FILLING, FAULT_SPEED_RANGE, ClassifierOutput
 from ecu.config import LEVEL_UNKNOWN, EcuConfig
 from ecu.controller import ControlMode, ControlOutputQ, HybridControllerQ, SensorSampleQ
@@ -178,14 +179,13 @@ class EcuApp:
         self._axle_id, self._body_id, self._speed_id = ax.frame_id, bd.frame_id, sp.frame_id
         # plausibility limits as raw integers, scaled by the DBC factors (axle Q9.6, body Q5.10,
         # speed uq8_8), so a change of a signal's scaling cannot leave a stale limit behind
-        self._acc_axle_lim = self._raw_limit(dbc.MSG_ACCEL_AXLE, "AccAxleFront", config.acc_axle_limit_mps2)
-        self._acc_body_lim = self._raw_limit(dbc.MSG_ACCEL_BODY, "AccBodyCoM", config.acc_body_limit_mps2)
-        self._speed_lim = self._raw_limit(dbc.MSG_VEHICLE_SPEED, "VehicleSpeed", config.speed_max_mps)
+        db = self.db
+        self._acc_axle_lim = signal_spec(dbc.MSG_ACCEL_AXLE, "AccAxleFront", db).raw_within(config.acc_axle_limit_mps2)
+        self._acc_body_lim = signal_spec(dbc.MSG_ACCEL_BODY, "AccBodyCoM", db).raw_within(config.acc_body_limit_mps2)
+        self._speed_lim = signal_spec(dbc.MSG_VEHICLE_SPEED, "VehicleSpeed", db).raw_within(config.speed_max_mps)
+        # beta is Q1.15 in the controller; the status frame carries it with the DBC's LSB
+        self._beta_shift = 15 - signal_spec(dbc.MSG_ECU_STATUS, "Beta", db).frac_bits
         self.reset()
-
-    def _raw_limit(self, message: str, signal: str, limit_phys: float) -> int:
-        """A physical plausibility limit in raw counts of ``message.signal`` (truncated)."""
-        return int(limit_phys / self.db.get_message_by_name(message).get_signal_by_name(signal).scale)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -446,7 +446,7 @@ class EcuApp:
             SensorUsed=self.config.sensor_code,
             ClassifierError=err,          # saturated to the 14-bit field by the codec
             LogGdEstimate=log_gd,
-            Beta=(beta_q15 + 128) >> 8,   # Q1.15 -> Q1.7, rounded
+            Beta=(beta_q15 + (1 << (self._beta_shift - 1))) >> self._beta_shift,  # Q1.15 -> Q1.7, rounded
             FaultBits=self.fault_bits(),
         ))
         f = self.faults

@@ -16,14 +16,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from dbc import MSG_DAMPER_CMD
+from dbc.signals import signal_spec
 from dbc.validate import integer, real, require
 from ecu.errors import ConfigError
 
 #: ISO 8608 road levels A..H are 0..7 on the bus; 15 is "unknown" (ECU_Status.RoadLevel).
 LEVEL_UNKNOWN = 15
 N_LEVELS = 8
-#: Highest current the command frame can carry (ECU_DamperCmd.I_*_mA, uint12, 0..2500 mA).
-CAN_MAX_CURRENT_MA = 2500
+#: Highest current the command frame can carry (ECU_DamperCmd.I_*_mA: 2500 mA in the DBC).
+CAN_MAX_CURRENT_MA = int(min(signal_spec(MSG_DAMPER_CMD, s).phys_max for s in ("I_Front_mA", "I_Rear_mA")))
 #: Sensor choices of the classifier, in the ECU_Status.SensorUsed encoding.
 SENSOR_CODES = {"axle": 0, "body": 1, "fused": 2}
 

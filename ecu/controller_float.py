@@ -15,11 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ecu.config import N_LEVELS, EcuConfig
-from ecu.velocity_q31 import AXLE_FRAC_BITS, BODY_FRAC_BITS
-
-#: LSBs of the CAN raw accelerations [m/s^2]: axle Q9.6 (2^-6), body Q5.10 (2^-10).
-AXLE_LSB_MPS2 = 2.0 ** -AXLE_FRAC_BITS
-BODY_LSB_MPS2 = 2.0 ** -BODY_FRAC_BITS
+from ecu.velocity_q31 import ACC_AXLE, ACC_BODY
 
 
 @dataclass(frozen=True)
@@ -121,8 +117,9 @@ class HybridControllerFloat:
     def step_raw(self, acc_axle_front_q9_6: int, acc_axle_rear_q9_6: int,
                  acc_body_front_q5_10: int, acc_body_rear_q5_10: int, level: int) -> tuple[int, int]:
         """One cycle from the CAN raw integers; returns the commanded currents [mA]."""
-        v = self.estimator.step(acc_axle_front_q9_6 * AXLE_LSB_MPS2, acc_axle_rear_q9_6 * AXLE_LSB_MPS2,
-                                acc_body_front_q5_10 * BODY_LSB_MPS2, acc_body_rear_q5_10 * BODY_LSB_MPS2)
+        ax, bd = ACC_AXLE.lsb, ACC_BODY.lsb  # the DBC factors [m/s^2 per count]
+        v = self.estimator.step(acc_axle_front_q9_6 * ax, acc_axle_rear_q9_6 * ax,
+                                acc_body_front_q5_10 * bd, acc_body_rear_q5_10 * bd)
         return self.command(v, self.beta(level))
 
     def command(self, v: CornerVelocitiesFloat, beta: float) -> tuple[int, int]:

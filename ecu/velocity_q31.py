@@ -15,7 +15,8 @@ mode (1 Hz) the pair leads the true velocity by ~14 degrees at the defaults (0.2
 
 Number formats (all state is int32, all products are formed in int64, as in C):
 
-- accelerations in: the CAN raw integers, axle LSB 2^-6 m/s^2 (Q9.6, +-512 m/s^2), body LSB
+- accelerations in: the CAN raw integers, in the formats the DBC gives them
+  (:data:`ACC_AXLE`, :data:`ACC_BODY`): axle LSB 2^-6 m/s^2 (Q9.6, +-512 m/s^2), body LSB
   2^-10 m/s^2 (Q5.10), int16;
 - DC-blocker state and output: the input LSB times 2^-15 (axle Q9.21, body Q5.25), int32
   (the axle state must hold +-512 m/s^2; its rounding to 2^-21 m/s^2 costs ~3e-6 m/s against
@@ -30,15 +31,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from dbc import MSG_ACCEL_AXLE, MSG_ACCEL_BODY
+from dbc.signals import signal_spec
 from ecu.fixed_point import INT32_MAX, rshift_round, sat_int32
 
 #: Fractional bits of the velocity estimates (Q7.24 m/s).
 VEL_FRAC_BITS = 24
 #: Extra fractional bits of the DC-blocker state over the input LSB.
 DC_EXTRA_BITS = 15
-#: Fractional bits of the CAN raw accelerations.
-AXLE_FRAC_BITS = 6
-BODY_FRAC_BITS = 10
+#: The CAN raw accelerations (front and rear share the format): LSB, fractional bits, range.
+ACC_AXLE = signal_spec(MSG_ACCEL_AXLE, "AccAxleFront")
+ACC_BODY = signal_spec(MSG_ACCEL_BODY, "AccBodyFront")
 #: Channel order of :class:`VelocityEstimatorQ31`.
 CHANNELS = ("body_front", "body_rear", "wheel_front", "wheel_rear")
 
@@ -121,8 +124,8 @@ class VelocityCoefficientsQ31:
         """Coefficients for an integrator corner, a DC-blocker corner (0 = off) and a cycle [s]."""
         return cls(a_q31=leak_coefficient_q31(corner_hz, cycle_s),
                    alpha_q31=dc_block_coefficient_q31(dc_block_hz, cycle_s),
-                   gain_axle_q31=input_gain_q31(cycle_s, AXLE_FRAC_BITS),
-                   gain_body_q31=input_gain_q31(cycle_s, BODY_FRAC_BITS))
+                   gain_axle_q31=input_gain_q31(cycle_s, ACC_AXLE.frac_bits),
+                   gain_body_q31=input_gain_q31(cycle_s, ACC_BODY.frac_bits))
 
 
 @dataclass(frozen=True)

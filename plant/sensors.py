@@ -12,10 +12,12 @@ BODY_REAR  ``y3'' - L2*th''``           AccBodyRear (2^-10 m/s^2)
 BODY_COM   ``y3''``                     AccBodyCoM (2^-10 m/s^2)
 ========== =========================== ==============================
 
-The true accelerations come from the equations of motion (never from differencing); a
-measurement adds a constant bias and white Gaussian noise, rounds to the LSB of the CAN
-signal and saturates at the int16 range, so that ``value / lsb`` is exactly the raw integer
-the ECU receives.
+The LSBs and ranges are the DBC's (:mod:`dbc.signals`), read from the matrix, never
+restated here. The true accelerations come from the equations of motion (never from
+differencing); a measurement adds a constant bias and white Gaussian noise, rounds to the
+LSB of the CAN signal (half away from zero, the project's quantiser
+:func:`dbc.signals.round_half_away_array`) and saturates symmetrically at the int16 range,
+so that ``value / lsb`` is exactly the raw integer the ECU receives.
 """
 
 from __future__ import annotations
@@ -28,20 +30,20 @@ from numbers import Real
 
 import numpy as np
 
+from dbc import MSG_ACCEL_AXLE, MSG_ACCEL_BODY
+from dbc.signals import SignalSpec, round_half_away_array, signal_spec
 from plant.errors import ParameterError
 
-#: LSB of the axle accelerations on CAN (AccAxleFront/Rear, q9_6), m/s^2. Q9.6 rather than
+#: The axle accelerations on CAN (AccAxleFront/Rear, q9_6 in the DBC). Q9.6 rather than
 #: Q7.8: rough roads (ISO class F) drive the wheels beyond +-128 m/s^2.
-AXLE_LSB_MPS2 = 2.0**-6
-#: LSB of the body accelerations on CAN (AccBodyFront/Rear/CoM, q5_10), m/s^2.
-BODY_LSB_MPS2 = 2.0**-10
-#: Largest int16 magnitude used; symmetric so that -32768 never appears and a sign flip of
-#: any sample still fits.
-_INT16_MAX = 2**15 - 1
-#: Axle saturation: +-32767 LSB = +-511.984 m/s^2 (the "+-512" of the int16 signal, +-52 g).
-AXLE_SATURATION_MPS2 = _INT16_MAX * AXLE_LSB_MPS2
+AXLE_SIGNAL: SignalSpec = signal_spec(MSG_ACCEL_AXLE, "AccAxleFront")
+#: The body accelerations on CAN (AccBodyFront/Rear/CoM, q5_10 in the DBC).
+BODY_SIGNAL: SignalSpec = signal_spec(MSG_ACCEL_BODY, "AccBodyCoM")
+#: Axle saturation: +-32767 LSB = +-511.984 m/s^2 (the "+-512" of the int16 signal, +-52 g);
+#: symmetric so that -32768 never appears and a sign flip of any sample still fits.
+AXLE_SATURATION_MPS2 = AXLE_SIGNAL.raw_symmetric_max * AXLE_SIGNAL.lsb
 #: Body saturation: +-32767 LSB = +-31.999 m/s^2 (the "+-32" of the int16 signal).
-BODY_SATURATION_MPS2 = _INT16_MAX * BODY_LSB_MPS2
+BODY_SATURATION_MPS2 = BODY_SIGNAL.raw_symmetric_max * BODY_SIGNAL.lsb
 
 
 class SensorName(enum.Enum):
@@ -127,14 +129,14 @@ class SensorConfig:
 
 
 def axle_config(sigma_mps2: float = 0.0, bias_mps2: float = 0.0) -> SensorConfig:
-    """Axle accelerometer with the CAN signal's LSB 2^-6 m/s^2 and int16 saturation."""
-    return SensorConfig(sigma_mps2=sigma_mps2, bias_mps2=bias_mps2, lsb_mps2=AXLE_LSB_MPS2,
+    """Axle accelerometer with the CAN signal's LSB (2^-6 m/s^2) and symmetric int16 saturation."""
+    return SensorConfig(sigma_mps2=sigma_mps2, bias_mps2=bias_mps2, lsb_mps2=AXLE_SIGNAL.lsb,
                         saturation_mps2=AXLE_SATURATION_MPS2)
 
 
 def body_config(sigma_mps2: float = 0.0, bias_mps2: float = 0.0) -> SensorConfig:
-    """Body accelerometer with the CAN signal's LSB 2^-10 m/s^2 and int16 saturation."""
-    return SensorConfig(sigma_mps2=sigma_mps2, bias_mps2=bias_mps2, lsb_mps2=BODY_LSB_MPS2,
+    """Body accelerometer with the CAN signal's LSB (2^-10 m/s^2) and symmetric int16 saturation."""
+    return SensorConfig(sigma_mps2=sigma_mps2, bias_mps2=bias_mps2, lsb_mps2=BODY_SIGNAL.lsb,
                         saturation_mps2=BODY_SATURATION_MPS2)
 
 
@@ -205,12 +207,6 @@ def sensing_point_accelerations_from_xdot(xdot: np.ndarray, *, l1_m: float,
                                             l1_m=l1_m, l2_m=l2_m)
 
 
-def _quantise(value: np.ndarray, lsb: float) -> np.ndarray:
-    # Round half away from zero (as a C ECU's lround would), then back to m/s^2; the
-    # result is an exact multiple of a power-of-two LSB.
-    return np.copysign(np.floor(np.abs(value) / lsb + 0.5), value) * lsb
-
-
 def measure(true_accel_mps2: float | np.ndarray, config: SensorConfig,
             rng: np.random.Generator | None) -> np.ndarray:
     """Measured accelerations: true value + bias + noise, quantised, saturated.
@@ -246,7 +242,9 @@ def measure(true_accel_mps2: float | np.ndarray, config: SensorConfig,
     elif config.sigma_mps2 > 0.0:
         raise ParameterError(f"rng is required when sigma_mps2 > 0 (sigma_mps2={config.sigma_mps2!r})")
     if config.lsb_mps2 is not None:
-        y = _quantise(y, config.lsb_mps2)
+        # to whole LSBs, halves away from zero (as a C ECU's lround), then back to m/s^2:
+        # an exact multiple of a power-of-two LSB
+        y = round_half_away_array(y / config.lsb_mps2) * config.lsb_mps2
     sat = config.effective_saturation_mps2
     if sat is not None:
         y = np.clip(y, -sat, sat)

@@ -18,12 +18,12 @@ from dbc import CMD_STATUS_FAILSAFE, MSG_DAMPER_CMD, MSG_ECU_STATUS, e2e
 from dbc.codec import RawCodec
 from dbc.frame import Frame
 from dbc.intake import FrameIntake, Received, RxKind
+from dbc.signals import signal_spec
 
 #: a realtime command older than this many cycles is not applied (it is stale, not late)
 REALTIME_MAX_ECHO_AGE = 50
 #: E2E statuses (lower-case names) whose payload the plant uses
 ACCEPT = frozenset({"ok", "oksomelost"})
-_LOG_GD_LSB = 2.0**-10
 
 
 class CommandInput:
@@ -56,6 +56,8 @@ class CommandInput:
         self.cycle_ns = cycle_ns
         self._clip = clip_current
         self.cmd_id = codec[MSG_DAMPER_CMD].frame_id
+        self._error_phys = signal_spec(MSG_ECU_STATUS, "ClassifierError", codec.db).to_phys
+        self._log_gd_phys = signal_spec(MSG_ECU_STATUS, "LogGdEstimate", codec.db).to_phys
         self.receive: Callable[[Frame], Received] = FrameIntake(codec, (MSG_DAMPER_CMD, MSG_ECU_STATUS))
         self.reset()
 
@@ -98,7 +100,7 @@ class CommandInput:
             return None
         if name == MSG_ECU_STATUS:
             self.status_log.append((round(t_ns * 1e-9, 6), values.RoadLevel, values.SensorUsed,
-                                    values.ClassifierError * 2.0**-6, values.LogGdEstimate * _LOG_GD_LSB,
+                                    self._error_phys(values.ClassifierError), self._log_gd_phys(values.LogGdEstimate),
                                     values.FaultBits))
             return None
         if values.CmdStatus & CMD_STATUS_FAILSAFE:

@@ -2,24 +2,18 @@
 
 from __future__ import annotations
 
-import math
-
 from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_ACCEL_BODY, MSG_TRUTH, MSG_VEHICLE_SPEED, e2e
 from dbc.codec import RawCodec
 from dbc.frame import Frame
-
-#: LSB of the speed signal [m/s] and of log10 Gd [decades] and distance [m] on the bus
-SPEED_LSB_MPS = 2.0**-8
-LOG_GD_LSB = 2.0**-10
-DISTANCE_LSB_M = 2.0**-4
-
-
-def _round_half_away(x: float) -> int:
-    return int(math.copysign(math.floor(abs(x) + 0.5), x))
+from dbc.signals import signal_spec
 
 
 class FrameBuilder:
     """Encodes and protects the plant's frames; one alive counter per message.
+
+    Physical values (speed, log10 Gd, distance) become raw integers with the DBC's scaling
+    through the project's quantiser (:meth:`dbc.signals.SignalSpec.to_raw`: half away from
+    zero, saturated to the signal's range); the sensor counts arrive as raw integers.
 
     Parameters
     ----------
@@ -27,6 +21,10 @@ class FrameBuilder:
     """
 
     def __init__(self, codec: RawCodec) -> None:
+        db = codec.db
+        self._speed_raw = signal_spec(MSG_VEHICLE_SPEED, "VehicleSpeed", db).to_raw
+        self._log_gd_raw = signal_spec(MSG_TRUTH, "TrueLogGd", db).to_raw
+        self._distance_raw = signal_spec(MSG_TRUTH, "Distance", db).to_raw
         self._speed = codec[MSG_VEHICLE_SPEED]
         self._truth = codec[MSG_TRUTH]
         self._body = codec[MSG_ACCEL_BODY]
@@ -61,12 +59,11 @@ class FrameBuilder:
         frames = []
         if speed_mps is not None:
             frames.append(self._frame(MSG_VEHICLE_SPEED, self._speed.encode(
-                VehicleSpeed=_round_half_away(speed_mps / SPEED_LSB_MPS))))
+                VehicleSpeed=self._speed_raw(speed_mps))))
         if truth is not None:
             level, log_gd, x_m = truth
             frames.append(self._frame(MSG_TRUTH, self._truth.encode(
-                TrueLevel=level, TrueLogGd=_round_half_away(log_gd / LOG_GD_LSB),
-                Distance=_round_half_away(max(x_m, 0.0) / DISTANCE_LSB_M))))
+                TrueLevel=level, TrueLogGd=self._log_gd_raw(log_gd), Distance=self._distance_raw(x_m))))
         frames.append(self._frame(MSG_ACCEL_BODY, self._body.encode(
             AccBodyFront=raw[2], AccBodyRear=raw[3], AccBodyCoM=raw[4])))
         frames.append(self._frame(MSG_ACCEL_AXLE, self._axle.encode(

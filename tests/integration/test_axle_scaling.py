@@ -14,9 +14,8 @@ import dbc
 from dbc.codec import PhysicalCodec, RawCodec
 from ecu.classifier.config import default_config
 from ecu.config import EcuConfig
-from ecu.controller_float import AXLE_LSB_MPS2 as ECU_AXLE_LSB_MPS2
-from ecu.controller_float import BODY_LSB_MPS2 as ECU_BODY_LSB_MPS2
-from plant.sensors import AXLE_LSB_MPS2, AXLE_SATURATION_MPS2, BODY_LSB_MPS2
+from ecu.velocity_q31 import ACC_AXLE, ACC_BODY
+from plant.sensors import AXLE_SATURATION_MPS2, AXLE_SIGNAL, BODY_SIGNAL, CAN_SIGNALS, default_sensor_configs
 
 
 def _scale(msg: str, sig: str) -> float:
@@ -26,10 +25,16 @@ def _scale(msg: str, sig: str) -> float:
 def test_every_layer_scales_the_raw_integers_like_the_dbc() -> None:
     for sig in ("AccAxleFront", "AccAxleRear"):
         assert _scale(dbc.MSG_ACCEL_AXLE, sig) == 2.0**-6
-    assert AXLE_LSB_MPS2 == ECU_AXLE_LSB_MPS2 == default_config("axle").acc_lsb_mps2 == 2.0**-6
     for sig in ("AccBodyFront", "AccBodyRear", "AccBodyCoM"):
         assert _scale(dbc.MSG_ACCEL_BODY, sig) == 2.0**-10
-    assert BODY_LSB_MPS2 == ECU_BODY_LSB_MPS2 == default_config("body").acc_lsb_mps2 == 2.0**-10
+    # plant and ECU read one spec per signal from the DBC (dbc.signals), no copy of their own
+    assert AXLE_SIGNAL.lsb == ACC_AXLE.lsb == 2.0**-6 and ACC_AXLE.q_format == "q9_6"
+    assert BODY_SIGNAL.lsb == ACC_BODY.lsb == 2.0**-10 and ACC_BODY.q_format == "q5_10"
+    configs = default_sensor_configs()
+    for name, (msg, sig) in CAN_SIGNALS.items():  # each channel on the LSB of its own signal
+        assert configs[name].lsb_mps2 == _scale(msg, sig)
+    assert default_config("axle").acc_lsb_mps2 == ACC_AXLE.lsb
+    assert default_config("body").acc_lsb_mps2 == ACC_BODY.lsb
     # the speed signal is not an axle signal: it stays uq8_8
     assert _scale(dbc.MSG_VEHICLE_SPEED, "VehicleSpeed") == 2.0**-8
     # the ECU's plausibility limit lies inside the signal and above the old +-128 m/s^2
@@ -45,12 +50,11 @@ def test_plant_app_puts_class_f_wheel_accelerations_beyond_128_on_the_bus() -> N
                                 "sensors": {"sigma_mps2": 0.05, "bias_mps2": 0.0}})
     plant = PlantApp(sc, vehicle_params_for(sc), fixed_current_a=0.95)
     raw, phys = RawCodec()[dbc.MSG_ACCEL_AXLE], PhysicalCodec()
-    i_f = raw.index("AccAxleFront")
     counts, values = [], []
     for k in range(plant.n_cycles):
         for f in plant.step(k * plant.cycle_ns, []):
             if f.can_id == raw.frame_id:
-                counts.append(raw.decode_raw(f.data)[i_f])
+                counts.append(raw.decode_raw(f.data).AccAxleFront)
                 values.append(phys.decode(f.can_id, f.data).values["AccAxleFront"])
     counts, values = np.array(counts), np.array(values)
     np.testing.assert_array_equal(values, counts * 2.0**-6)  # raw = physical / LSB, exactly

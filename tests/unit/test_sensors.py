@@ -9,9 +9,9 @@ from hypothesis import strategies as st
 
 from plant.errors import ParameterError
 from plant.sensors import (
-    AXLE_LSB_MPS2,
     AXLE_SATURATION_MPS2,
-    BODY_LSB_MPS2,
+    AXLE_SIGNAL,
+    BODY_SIGNAL,
     SensorConfig,
     SensorName,
     axle_config,
@@ -72,7 +72,7 @@ def test_noise_and_bias_statistics():
 
 
 def test_quantisation_is_to_nearest_lsb():
-    lsb = AXLE_LSB_MPS2
+    lsb = AXLE_SIGNAL.lsb
     true = rng(2).uniform(-5.0, 5.0, N_SAMPLES)
     out = measure(true, SensorConfig(lsb_mps2=lsb), None)
     counts = out / lsb
@@ -97,15 +97,15 @@ def test_saturation_at_int16_of_the_can_signals():
     body = measure(big, configs[SensorName.BODY_COM], None)
     np.testing.assert_array_equal(raw_counts(axle, configs[SensorName.FRONT_AXLE]), [-32767, 32767])
     np.testing.assert_array_equal(raw_counts(body, configs[SensorName.BODY_COM]), [-32767, 32767])
-    assert axle[1] == pytest.approx(512.0, abs=AXLE_LSB_MPS2)
-    assert body[1] == pytest.approx(32.0, abs=BODY_LSB_MPS2)
+    assert axle[1] == pytest.approx(512.0, abs=AXLE_SIGNAL.lsb)
+    assert body[1] == pytest.approx(32.0, abs=BODY_SIGNAL.lsb)
 
 
 def test_axle_range_holds_a_rough_road_unclipped():
     # 300 m/s^2 (a class F peak at the wheel) passes the axle channel within half an LSB;
     # the +-128 m/s^2 of the former Q7.8 signal would have clipped it
     axle = measure(np.array([-300.0, 300.0]), axle_config(), None)
-    np.testing.assert_allclose(axle, [-300.0, 300.0], atol=AXLE_LSB_MPS2 / 2)
+    np.testing.assert_allclose(axle, [-300.0, 300.0], atol=AXLE_SIGNAL.lsb / 2)
     assert AXLE_SATURATION_MPS2 == 32767 * 2.0**-6
 
 
@@ -118,9 +118,9 @@ def test_default_configs_match_can_matrix():
     configs = default_sensor_configs(sigma_mps2=0.05)
     assert set(configs) == set(SensorName)
     for name in (SensorName.FRONT_AXLE, SensorName.REAR_AXLE):
-        assert configs[name].lsb_mps2 == 2.0**-6 == AXLE_LSB_MPS2
+        assert configs[name].lsb_mps2 == 2.0**-6 == AXLE_SIGNAL.lsb
     for name in (SensorName.BODY_FRONT, SensorName.BODY_REAR, SensorName.BODY_COM):
-        assert configs[name].lsb_mps2 == 2.0**-10 == BODY_LSB_MPS2
+        assert configs[name].lsb_mps2 == 2.0**-10 == BODY_SIGNAL.lsb
     assert all(c.sigma_mps2 == 0.05 for c in configs.values())
 
 

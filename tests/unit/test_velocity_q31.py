@@ -8,9 +8,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ecu.controller_float import AXLE_LSB_MPS2, BODY_LSB_MPS2, VelocityEstimatorFloat
+from ecu.controller_float import VelocityEstimatorFloat
 from ecu.fixed_point import INT32_MAX, INT32_MIN
-from ecu.velocity_q31 import (AXLE_FRAC_BITS, VelocityCoefficientsQ31, VelocityEstimatorQ31,
+from ecu.velocity_q31 import (ACC_AXLE, ACC_BODY, VelocityCoefficientsQ31, VelocityEstimatorQ31,
                               dc_block_coefficient_q31, input_gain_q31, leak_coefficient_q31)
 
 DT_S = 0.002
@@ -35,8 +35,8 @@ def test_coefficients_match_their_definitions() -> None:
     assert dc_block_coefficient_q31(0.0, DT_S) == 0
     assert abs(dc_block_coefficient_q31(0.05, DT_S) / 2**31 - (1 - math.exp(-2 * math.pi * 0.05 * DT_S))) < 1e-9
     # gain = dt * 2^(24 - f - 15): axle (Q9.6) 0.016, body (Q5.10) 0.001 at 2 ms
-    assert AXLE_FRAC_BITS == 6 and AXLE_LSB_MPS2 == 2.0**-AXLE_FRAC_BITS
-    assert abs(input_gain_q31(DT_S, AXLE_FRAC_BITS) / 2**31 - 0.016) < 1e-9
+    assert ACC_AXLE.frac_bits == 6 and ACC_AXLE.lsb == 2.0**-ACC_AXLE.frac_bits
+    assert abs(input_gain_q31(DT_S, ACC_AXLE.frac_bits) / 2**31 - 0.016) < 1e-9
     assert abs(input_gain_q31(DT_S, 10) / 2**31 - 0.001) < 1e-9
 
 
@@ -57,8 +57,8 @@ def test_sine_at_body_mode_matches_filter_response() -> None:
     """At 1 Hz the estimate is the true velocity through 1/(s+wc) * s/(s+wdc): ~0.98 gain, +14 deg."""
     n = 20_000
     f = 1.0
-    ax = np.stack([_sine_raw(f, 2.0, AXLE_LSB_MPS2, n)] * 2, axis=1)
-    bd = np.stack([_sine_raw(f, 1.0, BODY_LSB_MPS2, n)] * 2, axis=1)
+    ax = np.stack([_sine_raw(f, 2.0, ACC_AXLE.lsb, n)] * 2, axis=1)
+    bd = np.stack([_sine_raw(f, 1.0, ACC_BODY.lsb, n)] * 2, axis=1)
     v = _run_int(VelocityEstimatorQ31(_coeffs()), ax, bd) * VEL_LSB_MPS
     t = np.arange(n) * DT_S
     w = 2 * np.pi * f
@@ -84,7 +84,7 @@ def test_constant_offset_is_blocked_and_leak_alone_bounds_it() -> None:
     # leak alone: settles to dt/(1-a) * offset ~ offset / wc
     v = _run_int(VelocityEstimatorQ31(_coeffs(dc=0.0)), ax, bd)
     a = math.exp(-2 * math.pi * 0.2 * DT_S)
-    expect = off_raw * BODY_LSB_MPS2 * DT_S / (1 - a)
+    expect = off_raw * ACC_BODY.lsb * DT_S / (1 - a)
     # the rounded recursion rests within its dead band of 0.5/(1-a) LSB of the exact value
     assert abs(v[-1, 0] * VEL_LSB_MPS - expect) < VEL_LSB_MPS / (1 - a)
 
@@ -129,14 +129,14 @@ def test_integer_path_tracks_float_reference() -> None:
     n = 20_000
     t = np.arange(n) * DT_S
     ax = np.clip(np.round((rng.standard_normal((n, 2)) * 4 + 6 * np.sin(2 * np.pi * 11 * t)[:, None])
-                          / AXLE_LSB_MPS2), -32768, 32767).astype(np.int64)
+                          / ACC_AXLE.lsb), -32768, 32767).astype(np.int64)
     bd = np.clip(np.round((rng.standard_normal((n, 2)) * 0.4 + 0.2 + np.sin(2 * np.pi * t)[:, None])
-                          / BODY_LSB_MPS2), -32768, 32767).astype(np.int64)
+                          / ACC_BODY.lsb), -32768, 32767).astype(np.int64)
     vi = _run_int(VelocityEstimatorQ31(_coeffs()), ax, bd)
     ref = VelocityEstimatorFloat(corner_hz=0.2, dc_block_hz=0.05, cycle_s=DT_S)
     vf = np.array([[getattr(r, k) for k in ("vb_front", "vb_rear", "vw_front", "vw_rear", "vd_front", "vd_rear")]
-                   for r in (ref.step(ax[k, 0] * AXLE_LSB_MPS2, ax[k, 1] * AXLE_LSB_MPS2,
-                                      bd[k, 0] * BODY_LSB_MPS2, bd[k, 1] * BODY_LSB_MPS2) for k in range(n))])
+                   for r in (ref.step(ax[k, 0] * ACC_AXLE.lsb, ax[k, 1] * ACC_AXLE.lsb,
+                                      bd[k, 0] * ACC_BODY.lsb, bd[k, 1] * ACC_BODY.lsb) for k in range(n))])
     err_lsb = np.max(np.abs(vi * VEL_LSB_MPS - vf), axis=0) / VEL_LSB_MPS
     assert np.all(err_lsb[:2] <= VEL_B2B_MAX_LSB), err_lsb        # body front/rear
     assert np.all(err_lsb[2:] <= VEL_B2B_MAX_LSB_AXLE), err_lsb   # wheels and dampers

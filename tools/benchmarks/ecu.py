@@ -70,23 +70,24 @@ def _frames(n: int, speed_kmh: float, seed: int = 3):
     from dbc.codec import RawCodec
     from dbc.e2e import DATA_IDS, next_counter, protect
     from dbc.frame import Frame
+    from dbc.signals import signal_spec
 
-    from ecu.velocity_q31 import AXLE_FRAC_BITS, BODY_FRAC_BITS
+    from ecu.velocity_q31 import ACC_AXLE, ACC_BODY
 
     codec = RawCodec()
     rng = np.random.default_rng(seed)
     t = np.arange(n) * 0.002
     # raw integers: axle Q9.6, body Q5.10 (the DBC factors)
     ax = np.clip(np.round((rng.standard_normal((n, 2)) * 2 + 4 * np.sin(2 * math.pi * 11 * t)[:, None])
-                          * (1 << AXLE_FRAC_BITS)), -32767, 32767).astype(int)
+                          * (1 << ACC_AXLE.frac_bits)), -32767, 32767).astype(int)
     bd = np.clip(np.round((rng.standard_normal((n, 3)) * 0.2 + 0.5 * np.sin(2 * math.pi * 1.2 * t)[:, None])
-                          * (1 << BODY_FRAC_BITS)), -32767, 32767).astype(int)
+                          * (1 << ACC_BODY.frac_bits)), -32767, 32767).astype(int)
     ctr = {dbc.MSG_ACCEL_AXLE: 0, dbc.MSG_ACCEL_BODY: 0, dbc.MSG_VEHICLE_SPEED: 0}
-    speed_raw = int(round(speed_kmh / 3.6 * 256))
+    speed_raw = signal_spec(dbc.MSG_VEHICLE_SPEED, "VehicleSpeed").to_raw(speed_kmh / 3.6)
 
     def frame(name, values):
         c = codec[name]
-        buf = bytearray(c.encode_raw([values.get(s, 0) for s in c.signal_names]))
+        buf = bytearray(c.encode(**values))
         protect(DATA_IDS[name], buf, ctr[name])
         ctr[name] = next_counter(ctr[name])
         return Frame(c.frame_id, bytes(buf))

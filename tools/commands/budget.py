@@ -134,15 +134,15 @@ def control_cycle_ops(config, cycles: int = 400, seed: int = 1) -> dict[str, Any
     import numpy as np
 
     from ecu.controller import HybridControllerQ, SensorSampleQ
-    from ecu.velocity_q31 import AXLE_FRAC_BITS, BODY_FRAC_BITS
+    from ecu.velocity_q31 import ACC_AXLE, ACC_BODY
 
     rng = np.random.default_rng(seed)
     t = np.arange(cycles) * config.cycle_s
     # raw integers: axle Q9.6, body Q5.10 (the DBC factors)
     ax = np.round((rng.standard_normal((cycles, 2)) * 2 + 4 * np.sin(2 * math.pi * 11 * t)[:, None])
-                  * (1 << AXLE_FRAC_BITS))
+                  * (1 << ACC_AXLE.frac_bits))
     bd = np.round((rng.standard_normal((cycles, 2)) * 0.2 + 0.5 * np.sin(2 * math.pi * 1.2 * t)[:, None])
-                  * (1 << BODY_FRAC_BITS))
+                  * (1 << ACC_BODY.frac_bits))
     ctrl = HybridControllerQ(config)
     per_cycle = []
     for k in range(cycles):

@@ -159,13 +159,14 @@ def gen_out_of_range(rng: random.Random, last: dict[str, bytes], names: Iterable
         if not base:
             continue
         c = codec[n]
-        values = list(c.decode_raw(bytes(base)))
-        for i, sig in enumerate(c.signal_names):
+        values = c.decode_raw(bytes(base))
+        extremes = {}
+        for sig in values._fields:
             if sig.startswith("Acc"):
-                values[i] = rng.choice((32767, -32768, 32000, -32000))
+                extremes[sig] = rng.choice((32767, -32768, 32000, -32000))
             elif sig == "VehicleSpeed":
-                values[i] = rng.choice((0xFFFF, 0xF000))
-        payload = c.encode_raw(values)
+                extremes[sig] = rng.choice((0xFFFF, 0xF000))
+        payload = c.encode_raw(values._replace(**extremes))
         # counter + OOR_STEP (OKSOMELOST, tolerated): still fresh when it reaches the ECU up
         # to OOR_STEP - 1 plant frames late, so the ECU's range check sees it
         out.append(Frame(c.frame_id, _reprotect(n, payload, (base[1] & 0x0F) + OOR_STEP)))

@@ -116,7 +116,7 @@ class Injector:
             return False
         self.last[self._inputs[cid]] = data
         if cid == self._axle_id and len(data) == self._axle.length:
-            return self._advance(self._axle.decode_raw(data)[2])
+            return self._advance(self._axle.decode_raw(data).CycleCounter)
         return False
 
     # -- sending ---------------------------------------------------------------------------

@@ -111,12 +111,6 @@ class DecisionWriter:
         self._cmd = codec[dbc.MSG_DAMPER_CMD]
         self._status = codec[dbc.MSG_ECU_STATUS]
         self._counters = codec[dbc.MSG_FAULT_COUNTERS]
-        c, s, k = self._cmd, self._status, self._counters
-        self._ic = [c.index(n) for n in ("CycleEcho", "I_Front_mA", "I_Rear_mA", "CmdStatus")]
-        self._is = [s.index(n) for n in ("RoadLevel", "SensorUsed", "ClassifierError", "LogGdEstimate",
-                                         "Beta", "FaultBits")]
-        self._ik = [k.index(n) for n in ("CrcErrors", "CounterErrors", "LengthErrors", "Timeouts",
-                                         "UnknownIds", "OutOfRange")]
         if out is not None:
             out.write(",".join(DECISION_COLUMNS) + "\n")
 
@@ -127,17 +121,18 @@ class DecisionWriter:
         for f in frames:
             if f.can_id == self._counters.frame_id:
                 v = self._counters.decode_raw(f.data)
-                counters = ",".join(str(v[i]) for i in self._ik)
+                counters = (f"{v.CrcErrors},{v.CounterErrors},{v.LengthErrors},{v.Timeouts},"
+                            f"{v.UnknownIds},{v.OutOfRange}")
         for f in frames:
             if f.can_id == self._cmd.frame_id:
                 v = self._cmd.decode_raw(f.data)
-                echo, i_f, i_r, st = (v[i] for i in self._ic)
-                lines.append(f"{t_ns},cmd,{echo},{i_f},{i_r},{st},,,,,,,,,,,,,")
+                lines.append(f"{t_ns},cmd,{v.CycleEcho},{v.I_Front_mA},{v.I_Rear_mA},{v.CmdStatus},,,,,,,,,,,,,")
             elif f.can_id == self._status.frame_id:
                 v = self._status.decode_raw(f.data)
-                lvl, sensor, err, gd, beta, fb = (v[i] for i in self._is)
+                lvl = v.RoadLevel
                 cls = _CLASS_NAMES[lvl] if 0 <= lvl < 8 else "unknown"
-                lines.append(f"{t_ns},status,,,,,{lvl},{cls},{sensor},{err},{gd},{beta},{fb},{counters}")
+                lines.append(f"{t_ns},status,,,,,{lvl},{cls},{v.SensorUsed},{v.ClassifierError},"
+                             f"{v.LogGdEstimate},{v.Beta},{v.FaultBits},{counters}")
         return lines
 
     def write(self, t_ns: int, frames: list[Frame]) -> None:
