@@ -1,8 +1,11 @@
 """The CAN matrix (suspension.dbc), its loader, codec helpers, E2E protection and bus load.
 
 Everything outside this package reads the matrix through :func:`load_database` and the
-helpers in :mod:`dbc.codec` and :mod:`dbc.e2e`; nothing else hard-codes bit positions. The
-names and IDs below are the ones the DBC defines (a unit test holds them equal).
+helpers in :mod:`dbc.codec` (raw integers as named fields), :mod:`dbc.signals` (each
+signal's LSB, Q format and range, and the one quantiser), :mod:`dbc.e2e` and
+:mod:`dbc.intake` (each received frame checked and decoded once); nothing else hard-codes
+bit positions or scaling. The names and IDs below are the ones the DBC defines (a unit test
+holds them equal).
 """
 
 from __future__ import annotations

@@ -67,8 +67,6 @@ CAN_SIGNALS: dict[SensorName, tuple[str, str]] = {
 
 #: Axle sensors (unsprung masses).
 AXLE_SENSORS = (SensorName.FRONT_AXLE, SensorName.REAR_AXLE)
-#: Body sensors (sprung mass).
-BODY_SENSORS = (SensorName.BODY_FRONT, SensorName.BODY_REAR, SensorName.BODY_COM)
 
 
 def _finite(value: object, name: str) -> float:
