@@ -81,7 +81,7 @@ def _app(**cfg) -> tuple[EcuApp, FakeClassifier]:
 
 def _decode(frame: Frame) -> dict[str, int]:
     c = CODEC.by_id(frame.can_id)
-    return dict(zip(c.signal_names, c.decode_raw(frame.data)))
+    return c.decode_raw(frame.data)._asdict()
 
 
 def _cmds(frames):

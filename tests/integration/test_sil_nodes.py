@@ -76,20 +76,22 @@ class EchoEcu:
         out = []
         if not axle:
             return out
-        counter = AXLE.decode_raw(axle[-1].data)[2]
+        counter = AXLE.decode_raw(axle[-1].data).CycleCounter
         if self.silent_from is not None and counter >= self.silent_from:
             return out
         i_ma = current_ma_for(counter)
         # the command first on purpose: the node must reorder it behind the status
-        out.append(self._protect(MSG_DAMPER_CMD, CMD.encode_raw((0, 0, 0, counter, i_ma, i_ma))))
+        out.append(self._protect(MSG_DAMPER_CMD, CMD.encode(CmdStatus=0, CycleEcho=counter, I_Front_mA=i_ma,
+                                                            I_Rear_mA=i_ma)))
         if self.n % 50 == 0:
-            out.append(self._protect(MSG_ECU_STATUS, STATUS.encode_raw((0, 0, 2, 0, 64, -3600, 128, 0))))
+            out.append(self._protect(MSG_ECU_STATUS, STATUS.encode(
+                RoadLevel=2, SensorUsed=0, ClassifierError=64, LogGdEstimate=-3600, Beta=128, FaultBits=0)))
         self.n += 1
         return out
 
 
 def cmd_frame(echo: int, i_front_ma: int, i_rear_ma: int, counter: int) -> Frame:
-    payload = CMD.encode_raw((0, 0, 0, echo, i_front_ma, i_rear_ma))
+    payload = CMD.encode(CmdStatus=0, CycleEcho=echo, I_Front_mA=i_front_ma, I_Rear_mA=i_rear_ma)
     return Frame(FRAME_IDS[MSG_DAMPER_CMD], e2e.protected(e2e.DATA_IDS[MSG_DAMPER_CMD], payload, counter))
 
 
@@ -154,7 +156,7 @@ def test_lockstep_two_runs_identical_and_complete() -> None:
         if i == FRAME_IDS[MSG_ECU_STATUS]:
             assert ids[k + 1] == FRAME_IDS[MSG_DAMPER_CMD]
     # the plant's group of a cycle ends with AccelAxle, whose counter runs 0..n-1
-    axle = [AXLE.decode_raw(d)[2] for i, d in ps1 if i == AXLE.frame_id]
+    axle = [AXLE.decode_raw(d).CycleCounter for i, d in ps1 if i == AXLE.frame_id]
     assert axle == list(range(n))
     assert ps1[-1][0] == AXLE.frame_id
     # lockstep time of the ECU is the plant's simulated time
@@ -290,7 +292,7 @@ def test_sensor_frames_match_the_sensors_module() -> None:
         frames = app.begin_cycle()
         axle = AXLE.decode_raw(frames[-1].data)
         ref = raw_counts(measure(np.array([s.acc_y1_mps2]) + 0.05 * xi[k, 0], axle_config(0.0, 0.0), None), cfg)
-        assert axle[3] == int(ref[0])
+        assert axle.AccAxleFront == int(ref[0])
         app.integrate()
         app.end_cycle([])
 

@@ -88,7 +88,7 @@ def test_out_of_range_is_fresh_and_implausible() -> None:
     for f in fi.gen_out_of_range(random.Random(1), LAST):
         assert e2e.check_crc(f.can_id, f.data) and f.data[1] & 0xF == 4 + fi.OOR_STEP
         c = CODEC.by_id(f.can_id)
-        v = dict(zip(c.signal_names, c.decode_raw(f.data)))
+        v = c.decode_raw(f.data)._asdict()
         if c.name == dbc.MSG_ACCEL_AXLE:
             assert v["CycleCounter"] == 7
             assert abs(phys(c.name, "AccAxleFront", v["AccAxleFront"])) > cfg.acc_axle_limit_mps2
@@ -143,8 +143,8 @@ def _lockstep(kind: str, n_cycles: int = 700, start: int = 300, stop: int = 500,
         for f in to_plant:
             if f.can_id == dbc.FRAME_IDS[dbc.MSG_DAMPER_CMD]:
                 v = CODEC[dbc.MSG_DAMPER_CMD].decode_raw(f.data)
-                cmds.append((v[4], v[5]))
-                failsafe.append((k, v[2] & 1))
+                cmds.append((v.I_Front_mA, v.I_Rear_mA))
+                failsafe.append((k, v.CmdStatus & dbc.CMD_STATUS_FAILSAFE))
     return ecu, injected, cmds, failsafe
 
 
