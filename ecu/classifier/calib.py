@@ -35,7 +35,7 @@ def spectra_sums(acc_raw: np.ndarray, road_q_m: np.ndarray, cfg: ClassifierConfi
     rom = build_rom(cfg)
     h = rom.fir_q15[band.decimation]
     y = decimate_float(acc_raw, h, band.decimation)
-    p_acc = segment_psd(y, rom.hann_q15, band.rate_hz, band.bin_lo, band.bin_hi, scale=2.0 ** -cfg.acc_lsb_exp)
+    p_acc = segment_psd(y, rom.hann_q15, band.rate_hz, band.bin_lo, band.bin_hi, scale=cfg.acc_lsb_mps2)
     p_road = road_segment_psd(road_q_m, cfg, band.decimation, len(h), band.bin_lo, band.bin_hi)
     m = min(len(p_acc), len(p_road))
     if m <= skip_segments:

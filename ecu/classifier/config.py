@@ -17,19 +17,22 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from dbc import MSG_ACCEL_AXLE, MSG_ACCEL_BODY, MSG_VEHICLE_SPEED
+from dbc.signals import SignalSpec, signal_spec
 from dbc.validate import is_int, is_real, require
 from ecu.errors import ConfigError
 
 #: Sensor codes, as ECU_Status.SensorUsed: 0 front axle, 1 body (centre of mass).
 SENSOR_CODES = {"axle": 0, "body": 1}
-#: LSB of the raw acceleration integer as a power of two: axle 2^-6 (AccAxleFront, Q9.6,
-#: +-512 m/s^2), body 2^-10 m/s^2 (AccBodyCoM, Q5.10).
-SENSOR_LSB_EXP = {"axle": 6, "body": 10}
+#: The CAN signal each sensor classifies, with its LSB (a power of two), Q format and range
+#: from the DBC: axle AccAxleFront (Q9.6, +-512 m/s^2), body AccBodyCoM (Q5.10).
+SENSOR_SIGNALS: dict[str, SignalSpec] = {"axle": signal_spec(MSG_ACCEL_AXLE, "AccAxleFront"),
+                                         "body": signal_spec(MSG_ACCEL_BODY, "AccBodyCoM")}
 #: Upper end of the fit band by sensor [cycles/m] (docs/model.md#fit-band: ISO 2.83; the
 #: body sensor stops below the first wheelbase notch).
 SENSOR_FIT_MAX_CPM = {"axle": 2.83, "body": 0.35}
-#: Speed LSB: uq8_8, 2^-8 m/s.
-SPEED_LSB_EXP = 8
+#: The speed signal (VehicleSpeed, uq8_8 in the DBC: 2^-8 m/s).
+SPEED_SIGNAL: SignalSpec = signal_spec(MSG_VEHICLE_SPEED, "VehicleSpeed")
 #: Decimation factors the classifier may use from the 500 Hz cycle rate.
 DECIMATIONS = (2, 3, 4, 5, 6, 8, 10)
 KMH_PER_MPS = 3.6
@@ -195,13 +198,13 @@ class ClassifierConfig:
 
     @property
     def acc_lsb_exp(self) -> int:
-        """Raw acceleration LSB = 2**-acc_lsb_exp m/s^2."""
-        return SENSOR_LSB_EXP[self.sensor]
+        """Raw acceleration LSB = 2**-acc_lsb_exp m/s^2 (the DBC signal's fractional bits)."""
+        return SENSOR_SIGNALS[self.sensor].frac_bits
 
     @property
     def acc_lsb_mps2(self) -> float:
-        """Raw acceleration LSB [m/s^2] (axle 2^-6, body 2^-10)."""
-        return 2.0 ** -SENSOR_LSB_EXP[self.sensor]
+        """Raw acceleration LSB [m/s^2] (the DBC factor: axle 2^-6, body 2^-10)."""
+        return SENSOR_SIGNALS[self.sensor].lsb
 
     @property
     def confirm_margin_q6(self) -> int:
@@ -255,7 +258,7 @@ class Band:
 
 def kmh_to_raw(kmh: float) -> int:
     """km/h -> uq8_8 speed raw (rounded half up)."""
-    return int(math.floor(kmh / KMH_PER_MPS * (1 << SPEED_LSB_EXP) + 0.5))
+    return int(math.floor(kmh / KMH_PER_MPS * (1 << SPEED_SIGNAL.frac_bits) + 0.5))
 
 
 def band_plan(cfg: ClassifierConfig) -> tuple[Band, ...]:

@@ -18,7 +18,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ecu.classifier.config import SPEED_LSB_EXP, Band, ClassifierConfig, band_plan, spectrum_bins
+from ecu.classifier.config import SPEED_SIGNAL, Band, ClassifierConfig, band_plan, spectrum_bins
 from ecu.classifier.psd_float import FirDecimatorFloat, hann_float, hann_periodogram
 from ecu.classifier.rom import GD_A_N0_M3, N0_CPM, build_rom, welch_log10_bias
 from ecu.classifier.tables import TransferTables
@@ -120,7 +120,7 @@ class FloatKernels:
         self._bin0, self._bin1 = spectrum_bins(config)
         w = hann_float(self._rom.hann_q15)
         self._s2 = float(np.sum(w ** 2))
-        self._w_mps2 = w * 2.0 ** -config.acc_lsb_exp      # taper with the raw LSB folded in
+        self._w_mps2 = w * config.acc_lsb_mps2      # taper with the raw LSB folded in
         self._bins = np.arange(self._bin0, self._bin1 + 1)
         self._h = [tables.on_bins(config.sensor, b.index, self._bin0, self._bin1) for b in band_plan(config)]
         self._bias = [0.0] + [-welch_log10_bias(k) for k in range(1, config.k_max + 1)]
@@ -140,7 +140,7 @@ class FloatKernels:
         mean_psd = self._ring[slots, a:z].mean(axis=0)
         if not np.all(mean_psd > 0.0):
             return None
-        v = v_raw / float(1 << SPEED_LSB_EXP)
+        v = v_raw * SPEED_SIGNAL.lsb
         k = len(slots)
         return WindowF(band=band.index, a=a, z=z, log10_psd=np.log10(mean_psd) + self._bias[k],
                        x10=np.log10(self._bins[a:z] * band.rate_hz / self._n / v), speed_mps=v, n_segments=k)

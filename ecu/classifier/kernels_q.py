@@ -26,7 +26,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ecu.classifier.config import SPEED_LSB_EXP, Band, ClassifierConfig, band_plan, spectrum_bins
+from ecu.classifier.config import SPEED_SIGNAL, Band, ClassifierConfig, band_plan, spectrum_bins
 from ecu.classifier.fit_q import EstimateQ, FitQ, fit_iso_q
 from ecu.classifier.psd_q import FirDecimatorQ, log2_bins_q12, rfft_q31, segment_power_q, welch_log2_q16
 from ecu.classifier.rom import ISO_LOG_GD_Q10, build_rom
@@ -102,7 +102,7 @@ class IntegerKernels:
             return None
         k = len(slots)
         return WindowQ(band=band.index, a=a, z=z, log2_psd_q16=lpsd + self._rom.bias_q16[k],
-                       u_q12=self._u_q12[a:z], log2_speed_q16=log2_q16(v_raw) - (SPEED_LSB_EXP << 16),
+                       u_q12=self._u_q12[a:z], log2_speed_q16=log2_q16(v_raw) - (SPEED_SIGNAL.frac_bits << 16),
                        v_raw=v_raw, n_segments=k)
 
     def _road_log2_psd_q16(self, w: WindowQ, level: int) -> np.ndarray:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from ecu.classifier.config import SPEED_LSB_EXP, Band, ClassifierConfig
+from ecu.classifier.config import SPEED_SIGNAL, Band, ClassifierConfig
 from ecu.classifier.types import LEVEL_UNKNOWN
 
 if TYPE_CHECKING:
@@ -43,7 +43,7 @@ def segments_for_window(cfg: ClassifierConfig, band: Band, speed_raw: int) -> in
     """
     if speed_raw <= 0:
         return cfg.k_max
-    k = (1000 * cfg.window_m * (1 << SPEED_LSB_EXP)) // (cfg.fft_len * band.decimation * speed_raw) - 1
+    k = (1000 * cfg.window_m * (1 << SPEED_SIGNAL.frac_bits)) // (cfg.fft_len * band.decimation * speed_raw) - 1
     return max(cfg.k_min, min(cfg.k_max, k))
 
 
@@ -54,7 +54,7 @@ def fit_bins(cfg: ClassifierConfig, band: Band, speed_raw: int) -> tuple[int, in
     ceil(n_min * N * D * v / 500))``; high end: ``min(floor(n_max * N * D * v / 500),
     Nyquist fraction, band.bin_hi)``. n in milli-cycles/m, v in uq8_8.
     """
-    den = 500 * 1000 * (1 << SPEED_LSB_EXP)
+    den = 500 * 1000 * (1 << SPEED_SIGNAL.frac_bits)
     num = cfg.fft_len * band.decimation * speed_raw
     lo = -((-cfg.fit_n_min_mcpm * num) // den)  # ceil
     hi = (cfg.fit_n_max_mcpm * num) // den

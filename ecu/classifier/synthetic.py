@@ -15,7 +15,7 @@ import math
 import numpy as np
 from scipy.signal import bilinear, lfilter
 
-from ecu.classifier.config import SENSOR_LSB_EXP
+from ecu.classifier.config import SENSOR_SIGNALS
 
 ALPHA_PER_M = 0.111
 GD_A_N0_M3 = 16e-6
@@ -55,7 +55,7 @@ def synthetic_run(gd_n0_m3: float, speed_mps: float, seconds: float, seed: int, 
     ``lsb_exp``: raw LSB = 2^-lsb_exp m/s^2; default the axle signal's (Q9.6, 6).
     """
     if lsb_exp is None:
-        lsb_exp = SENSOR_LSB_EXP["axle"]
+        lsb_exp = SENSOR_SIGNALS["axle"].frac_bits
     rng = np.random.default_rng(seed)
     n = int(round(seconds * RATE_HZ))
     q = road_ar1(gd_n0_m3, speed_mps, n, rng)

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ecu.classifier.config import SPEED_LSB_EXP
+from ecu.classifier.config import SPEED_SIGNAL
 from ecu.classifier.fit_q import FitQ
 from ecu.classifier.types import WindowDetail
 
@@ -46,5 +46,5 @@ def window_detail_q(u_q12: np.ndarray, y_q16: np.ndarray, log2_speed_q16: int, l
     intercept = float(np.mean(log10_g) - slope * np.mean(x10))
     return WindowDetail(n_cpm=np.power(2.0, log2_n), log10_road_psd=log10_g, slope=slope, intercept=intercept,
                         table_level=int(table_level), costs=tuple(c / 64.0 for c in fit.costs_q6),
-                        log_gd=fit.log_gd_q10 / 1024.0, speed_mps=v_raw / float(1 << SPEED_LSB_EXP),
+                        log_gd=fit.log_gd_q10 / 1024.0, speed_mps=v_raw * SPEED_SIGNAL.lsb,
                         n_segments=int(n_segments))

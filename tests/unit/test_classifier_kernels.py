@@ -91,7 +91,7 @@ def test_segment_power_and_welch_against_scipy() -> None:
     lpsd_q16, ok = welch_log2_q16(np.array(mants), exps, ROM.psd_const_q16[band.index])
     assert ok
     # scipy reference on the float decimated signal in physical units
-    y = decimate_float(raw, ROM.fir_q15[d], d) * 2.0 ** -CFG.acc_lsb_exp
+    y = decimate_float(raw, ROM.fir_q15[d], d) * CFG.acc_lsb_mps2
     _f, pxx = welch(y[: (nseg - 1) * n // 2 + n], fs=band.rate_hz, window=hann_float(ROM.hann_q15),
                     nperseg=n, noverlap=n // 2, detrend=False, scaling="density")
     ref_db = 10 * np.log10(pxx[lo:hi + 1])

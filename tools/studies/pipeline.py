@@ -289,7 +289,7 @@ def sensor_raw(result, case: int, sensor: str, sigma_mps2: float, noise_key: tup
         raise ValueError(f"sensor must be one of {SENSORS}, got {sensor!r}")
     # The plant's CAN scaling and the ECU's reading of it must agree, or every estimate is
     # off by 20*log10 of the ratio (a factor 4 in LSB reads 1.2 decades low): refuse.
-    ecu_lsb = 2.0 ** -classifier_config(sensor).acc_lsb_exp
+    ecu_lsb = classifier_config(sensor).acc_lsb_mps2
     if cfg.lsb_mps2 != ecu_lsb:
         raise ValueError(f"{sensor} sensor scaling mismatch: the plant sends LSB {cfg.lsb_mps2:g} m/s^2, "
                          f"the ECU classifier reads LSB {ecu_lsb:g} m/s^2")
