@@ -27,7 +27,7 @@ the last call and returns the frames to send:
   new body frame since the previous cycle, so a reused frame is never fed twice as if it
   were new. A late axle frame whose cycle a catch-up cycle already covered is not fed
   again (the classifier's time base stays one sample per 2 ms plant cycle). The classifier holds its last valid sample over short gaps and
-  counts them (``ClassifierConfig.hold_max_cycles``, :mod:`ecu.classifier_gaps`); only a
+  counts them (``ClassifierConfig.hold_max_cycles``, :mod:`ecu.classifier.gaps`); only a
   longer outage restarts its window. Its confirmed level selects beta;
 - each cycle uses its own trigger frame's axle values (two axle frames in one call, as on a
   late host, are two cycles with their own data, not the newest frame twice);
@@ -70,7 +70,7 @@ _CONSUMED, _IGNORED, _ERROR, _UNKNOWN, _NOT_A_FRAME = (
 
 
 class ClassifierLike(Protocol):
-    """What the app needs from a road classifier (:class:`ecu.classifier_q.RoadClassifierQ`)."""
+    """What the app needs from a road classifier (:class:`ecu.classifier.classifiers.RoadClassifierQ`)."""
 
     def push_sample(self, acc_raw: int | None, speed_uq8_8: int | None) -> ClassifierOutput | None: ...
 
@@ -78,10 +78,10 @@ class ClassifierLike(Protocol):
 
 
 def build_classifier(config: EcuConfig, tables: Any) -> ClassifierLike:
-    """The integer classifier for ``tables`` (:class:`ecu.transfer_tables.TransferTables`).
+    """The integer classifier for ``tables`` (:class:`ecu.classifier.tables.TransferTables`).
 
-    "fused": a :class:`ecu.classifier_fused.FusedClassifier` of an axle and a body
-    :class:`ecu.classifier_q.RoadClassifierQ`. The classifier settings are the ones stored
+    "fused": a :class:`ecu.classifier.fused.FusedClassifier` of an axle and a body
+    :class:`ecu.classifier.classifiers.RoadClassifierQ`. The classifier settings are the ones stored
     with the tables for each sensor of ``config.classifier_sensor`` (a calibration is only valid for the front end it was made
     with); the classifier checks the match and raises
     :class:`ecu.errors.CalibrationError` otherwise.
@@ -96,7 +96,7 @@ def build_classifier(config: EcuConfig, tables: Any) -> ClassifierLike:
     from ecu.classifier.classifiers import RoadClassifierQ
 
     if tables is None:
-        raise ConfigError("EcuApp needs transfer tables (ecu.transfer_tables.load_transfer_tables()) "
+        raise ConfigError("EcuApp needs transfer tables (ecu.classifier.tables.load_transfer_tables()) "
                           "or a classifier")
     if config.classifier_sensor == "fused":
         from ecu.classifier.fused import FusedClassifier
@@ -144,7 +144,7 @@ class EcuApp:
     ----------
     config : EcuConfig
     tables : object
-        Transfer-function tables for the classifier (:mod:`ecu.transfer_tables`); unused when
+        Transfer-function tables for the classifier (:mod:`ecu.classifier.tables`); unused when
         ``classifier`` is given.
     classifier : ClassifierLike, optional
         A ready classifier (tests pass a double); default :func:`build_classifier`.
