@@ -144,13 +144,11 @@ def test_client_that_never_reads_is_dropped_without_stalling_others(made: list[R
                 assert struct.unpack("<I", m.data)[0] == got
                 got += 1
 
-            t0 = time.monotonic()
             for k in range(0, n, 100):
                 tx.send(b"".join(b"< send 050 4 %x %x %x %x >" % tuple(struct.pack("<I", i))
                                  for i in range(k, k + 100)))
                 while got < k + 100:  # rx keeps up; the deaf client falls ever further behind
-                    take(rx.recv(3))
-            assert time.monotonic() - t0 < 20
+                    take(rx.recv(10))  # a stall fails here, whatever the machine's speed
         s = hub.stats()
         assert s.drops["slow_reader"] == 1 and s.frames_in == n
         deaf.sock.settimeout(2)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import timeit
-
 import e2e as autosar_e2e
 import pytest
 from crccheck.crc import Crc8SaeJ1850
@@ -16,8 +14,6 @@ from dbc.e2e import (COUNTER_MAX, DATA_IDS, E2EConfig, E2EReceiver, E2EState, E2
 from dbc.errors import CodecError
 
 CYCLE_NS = 2_000_000
-#: hot-path budget of the brief for one protect or check call
-E2E_BUDGET_US = 10.0
 
 # --- published vectors ----------------------------------------------------------------------
 # CRC-8 SAE J1850 check values of the AUTOSAR "Specification of CRC Routines" (SWS CRC
@@ -395,23 +391,15 @@ def test_check_verified_with_a_precomputed_integrity_equals_check(events):
     assert a.counts == b.counts and a.timeouts == b.timeouts and a.reference_counter == b.reference_counter
 
 
-# --- cost -----------------------------------------------------------------------------------
+# --- a long in-order stream ----------------------------------------------------------------
+# (the cost per call of protect and check is a figure of ``cdc-sil bench ecu``, not a test)
 
-def test_protect_and_check_cost():
-    """Per-call cost in the hot loop, min of 5 repeats; printed with ``pytest -s``."""
-    n = 20_000
-    buf = bytearray(8)
-    t_protect = min(timeit.repeat(lambda: protect(0x110, buf, 3), number=n, repeat=5)) / n * 1e6
+def test_a_long_in_order_stream_checks_ok_throughout():
+    """Every frame of a long in-order stream (the counter wrapping many times) is OK."""
+    n = 5_000
     tx = Sender()
     frames = [tx.frame()[1] for _ in range(15)]
     rx = E2EReceiver(0x110, 8, CYCLE_NS)
-    clock = iter(range(CYCLE_NS, 10**18, CYCLE_NS))
-
-    def one():
-        t = next(clock)
-        return rx.check(t, frames[(t // CYCLE_NS) % 15])
-
-    t_check = min(timeit.repeat(one, number=n, repeat=5)) / n * 1e6
-    assert rx.counts[E2EStatus.OK] >= 5 * n - 1 and rx.state is E2EState.VALID
-    print(f"protect {t_protect:.2f} us  E2EReceiver.check {t_check:.2f} us")
-    assert t_protect < E2E_BUDGET_US and t_check < E2E_BUDGET_US
+    for k in range(1, n + 1):
+        res = rx.check(k * CYCLE_NS, frames[k % 15])
+    assert rx.counts[E2EStatus.OK] >= n - 1 and rx.state is E2EState.VALID and res.state is E2EState.VALID

@@ -7,6 +7,9 @@ Measures, on this machine:
   status frames every 100 ms), with the integer classifier in the loop;
 - the controller core alone (:class:`ecu.controller.HybridControllerQ.step`);
 - the classifier: the cycles that complete a hop (a window evaluation) and the others;
+- the frame path of every cycle: the raw codec (``encode_raw``, ``decode_raw``,
+  ``RawCodec.decode``, slowest message) and the E2E ``protect`` and ``E2EReceiver.check``
+  per call (wall clock, the best of 5 repeats of ``--calls`` calls: the floor, not the mean);
 
 and prints the operation counts of ``cdc-sil budget``. A control step must take well under
 the 2 ms cycle, a window well under its hop.
@@ -36,6 +39,8 @@ HELP = "CPU time per ECU control step and per classifier window, plus the budget
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cycles", type=int, default=6000, help="control cycles to time (default 6000 = 12 s)")
     parser.add_argument("--speed-kmh", type=float, default=50.0, help="vehicle speed of the frames (default 50)")
+    parser.add_argument("--calls", type=int, default=20_000,
+                        help="calls per repeat of the frame-path timings (default 20000)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -115,6 +120,45 @@ def _stats_us(xs) -> dict[str, float]:
             "p99_us": round(float(np.percentile(a, 99)), 1), "max_us": round(float(a.max()), 1)}
 
 
+def _frame_path_us(n: int = 20_000) -> dict[str, float]:
+    """Per-call cost [us] of the raw codec and E2E calls every cycle makes (best of 5 repeats)."""
+    import timeit
+
+    import dbc
+    from dbc.codec import RawCodec
+    from dbc.e2e import E2EReceiver, next_counter, protect, protected
+
+    def best_us(fn) -> float:
+        return min(timeit.repeat(fn, number=n, repeat=5)) / n * 1e6
+
+    fast = RawCodec()
+    worst = {"encode_raw": 0.0, "decode_raw": 0.0, "raw_codec_decode": 0.0}
+    for m in dbc.load_database().messages:
+        c = fast[m.name]
+        values = tuple(lim.raw_max for lim in c.limits)
+        data = c.encode_raw(values)
+        for key, fn in (("encode_raw", lambda: c.encode_raw(values)), ("decode_raw", lambda: c.decode_raw(data)),
+                        ("raw_codec_decode", lambda: fast.decode(c.frame_id, data))):
+            worst[key] = max(worst[key], best_us(fn))
+    buf = bytearray(8)
+    cycle_ns = 2_000_000
+    frames, ctr = [], 0
+    for _ in range(15):
+        frames.append(protected(0x110, bytes(8), ctr))
+        ctr = next_counter(ctr)
+    rx = E2EReceiver(0x110, 8, cycle_ns)
+    clock = iter(range(cycle_ns, 10**18, cycle_ns))
+
+    def check():
+        t = next(clock)
+        return rx.check(t, frames[(t // cycle_ns) % 15])
+
+    out = {k: round(v, 2) for k, v in worst.items()}
+    out["e2e_protect"] = round(best_us(lambda: protect(0x110, buf, 3)), 2)
+    out["e2e_check"] = round(best_us(check), 2)
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     from ecu.app import EcuApp, build_classifier
     from ecu.config import EcuConfig
@@ -124,6 +168,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.cycles < 100:
         raise UsageError(f"--cycles must be >= 100, got {args.cycles}")
+    if args.calls < 1:
+        raise UsageError(f"--calls must be >= 1, got {args.calls}")
     if not 0 < args.speed_kmh <= 250:
         raise UsageError(f"--speed-kmh must be in (0, 250], got {args.speed_kmh}")
     cfg = EcuConfig()
@@ -168,6 +214,7 @@ def run(args: argparse.Namespace) -> int:
         dt = clock() - t0
         (hop_t if out is not None and out.valid else other_t).append(dt)
     gc.enable()
+    frame_path = _frame_path_us(args.calls)
 
     b = compute_budget(cfg)
     cycle_us = cfg.cycle_ns / 1000
@@ -178,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
         "app_step_full_cycle": _stats_us(app_t[WARMUP:]), "controller_step": _stats_us(ctrl_t[WARMUP:]),
         "classifier_window": _stats_us(hop_t), "classifier_other_cycles": _stats_us(other_t),
         "cycle_us": cycle_us, "hop_us_at_50kmh": hop_cycles * cycle_us,
-        "app_internal_faults": internal, "app_step_wall_mean_us": round(app_wall_mean_us, 1),
+        "frame_path_us": frame_path, "app_internal_faults": internal, "app_step_wall_mean_us": round(app_wall_mean_us, 1),
         "ops": {"control_cycle_mean": b.control_ops["mean"], "control_cycle_max": b.control_ops["max"],
                 "app_per_cycle": b.app_ops_per_cycle, "classifier_per_hop": b.classifier_ops["per_hop"],
                 "classifier_per_window": b.classifier_ops["per_window_at_50kmh"]},
@@ -197,6 +244,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         print("classifier window: no window completed; raise --cycles")
     print(f"classifier other cycles:        mean {o['mean_us']} us, p99 {o['p99_us']} us")
+    fp = res["frame_path_us"]
+    print(f"frame path per call (best of 5): encode_raw {fp['encode_raw']} us, decode_raw {fp['decode_raw']} us, "
+          f"RawCodec.decode {fp['raw_codec_decode']} us (slowest message); E2E protect {fp['e2e_protect']} us, "
+          f"check {fp['e2e_check']} us")
     ops = res["ops"]
     print(f"ops (cdc-sil budget): control cycle mean {ops['control_cycle_mean']} / max {ops['control_cycle_max']}, "
           f"app {ops['app_per_cycle']}, classifier per hop {ops['classifier_per_hop']}, "
