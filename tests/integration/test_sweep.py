@@ -111,9 +111,8 @@ def test_bad_options_are_usage_errors():
 
 
 def test_dask_local_cluster_matches_serial(serial_results):
-    distributed = pytest.importorskip(
-        "distributed", reason="Dask distributed not installed (optional extra: pip install 'cdc-sil[dask]')")
     import cloudpickle
+    import distributed  # in the test extra: a hard dependency of the suite
 
     # the workers are fresh processes that cannot import this test module by name
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
@@ -127,7 +126,6 @@ def test_dask_local_cluster_matches_serial(serial_results):
 
 
 def test_unreachable_scheduler_is_a_sweep_error():
-    pytest.importorskip("distributed", reason="Dask distributed not installed")
     with pytest.raises(SweepError, match="cannot reach"):
         run_cases(failing_case, [1], SweepOptions(scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0,
                                                   progress=False))

@@ -176,11 +176,10 @@ def test_canmatrix_reads_it_without_a_warning(caplog):
 
 
 def test_canconvert_cli_converts_it_without_a_warning(tmp_path):
-    canconvert = Path(sys.executable).with_name("canconvert")
-    if not canconvert.exists():
-        pytest.skip("canconvert script not installed next to the interpreter")
+    # canmatrix is in the test extra; its canconvert script, run as a module so it does not
+    # matter where pip put the script
     out = tmp_path / "copy.dbc"
-    proc = subprocess.run([str(canconvert), dbc.default_dbc_path(), str(out)],
+    proc = subprocess.run([sys.executable, "-m", "canmatrix.cli.convert", dbc.default_dbc_path(), str(out)],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert "warn" not in (proc.stdout + proc.stderr).lower(), proc.stdout + proc.stderr

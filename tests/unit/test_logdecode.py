@@ -401,11 +401,10 @@ def test_measure_decode_throughput(db, dbc_path, tmp_path):
     assert r["ratio"] == pytest.approx(r["ours_frames_per_s"] / r["cantools_frames_per_s"])
 
 
-def test_project_dbc_if_present(tmp_path):
-    dbc_mod = pytest.importorskip("dbc")
-    if not hasattr(dbc_mod, "load_database"):
-        pytest.skip("dbc.load_database is not written yet")
-    db = dbc_mod.load_database()
+def test_project_dbc(tmp_path):
+    import dbc
+
+    db = dbc.load_database()
     frames = _frames(db, 400, seed=9)
     log = tmp_path / "project.log"
     _write_log(log, frames)

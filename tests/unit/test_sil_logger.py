@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
+import can
 import pytest
 
-can = pytest.importorskip("can")
-
-from dbc import FRAME_IDS, e2e  # noqa: E402
-from dbc.codec import RawCodec  # noqa: E402
-from tools.sil.logger import SimTimeStamper  # noqa: E402
+from dbc import FRAME_IDS, e2e
+from dbc.codec import RawCodec
+from tools.sil.logger import SimTimeStamper
 
 AX = RawCodec()["PLANT_AccelAxle"]
 
