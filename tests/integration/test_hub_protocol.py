@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 
 from tools.hub import Hub, HubLimits, protocol
 from tools.hub.rawclient import RawClient
+from waits import wait_until
 
 logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
 
@@ -124,8 +125,10 @@ def test_half_commands_split_across_writes_are_buffered(hub: Hub, clients: list[
     tx, rx = _raw(hub, clients), _raw(hub, clients)
     wire = b"< send 123 4 de ad be ef >< send 124 0 >"
     for i in range(len(wire)):
+        n_in = hub.stats().bytes_in
         tx.send(wire[i:i + 1])
-        time.sleep(0.0005)
+        # the hub has read this byte before the next is sent: every write is a read of its own
+        wait_until(lambda: hub.stats().bytes_in > n_in, f"the hub to read byte {i} of {wire!r}")
     lines = rx.read_elements(2, 3)
     assert [ln.split()[2] for ln in lines] == [b"123", b"124"]
     assert lines[0].split()[4] == b"DEADBEEF"
@@ -135,12 +138,12 @@ def test_half_commands_split_across_writes_are_buffered(hub: Hub, clients: list[
 def test_disconnect_mid_frame_is_counted_and_harms_nobody(hub: Hub, clients: list[RawClient]) -> None:
     tx, rx = _raw(hub, clients), _raw(hub, clients)
     quitter = _raw(hub, clients)
-    quitter.send(b"< send 123 8 01 02 03")
-    time.sleep(0.05)
+    half = b"< send 123 8 01 02 03"
+    n_in = hub.stats().bytes_in
+    quitter.send(half)
+    wait_until(lambda: hub.stats().bytes_in >= n_in + len(half), "the hub to read the half frame")
     quitter.close()
-    deadline = time.monotonic() + 3
-    while hub.stats().incomplete_at_close < 1 and time.monotonic() < deadline:
-        time.sleep(0.01)
+    wait_until(lambda: hub.stats().incomplete_at_close >= 1, "the hub to count the close mid-frame")
     assert hub.stats().incomplete_at_close == 1
     tx.send_frame(0x55, b"\x01")
     assert rx.read_element(2).split()[2] == b"055"

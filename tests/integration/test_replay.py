@@ -20,21 +20,20 @@ import threading
 import uuid
 from pathlib import Path
 
+import can
 import pytest
 
-can = pytest.importorskip("can")
-
-import dbc  # noqa: E402
-from dbc.frame import Frame  # noqa: E402
-from ecu.app import EcuApp  # noqa: E402
-from ecu.config import EcuConfig  # noqa: E402
-from ecu.node import EcuNode  # noqa: E402
-from plant.app import PlantApp  # noqa: E402
-from plant.node import PlantNode  # noqa: E402
-from plant.scenario import scenario_from_mapping, vehicle_params_for  # noqa: E402
-from tools.cli import main as cli_main  # noqa: E402
-from tools.logs.replay import ReplayError, replay_log  # noqa: E402
-from tools.sil.logger import LOG_CHANNEL, SimTimeStamper  # noqa: E402
+import dbc
+from dbc.frame import Frame
+from ecu.app import EcuApp
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
+from plant.app import PlantApp
+from plant.node import PlantNode
+from plant.scenario import scenario_from_mapping, vehicle_params_for
+from tools.cli import main as cli_main
+from tools.logs.replay import ReplayError, replay_log
+from tools.sil.logger import LOG_CHANNEL, SimTimeStamper
 
 AXLE_ID = dbc.FRAME_IDS[dbc.MSG_ACCEL_AXLE]
 BODY_ID = dbc.FRAME_IDS[dbc.MSG_ACCEL_BODY]
@@ -150,7 +149,7 @@ def node_log(tmp_path_factory):
     eth = threading.Thread(target=enode.run, daemon=True)
     eth.start()
     try:
-        pstats = PlantNode(pbus, PlantApp(sc, vehicle_params_for(sc)), lockstep_timeout_s=0.05).run()
+        pstats = PlantNode(pbus, PlantApp(sc, vehicle_params_for(sc))).run()  # default timeout: no miss under load
     finally:
         enode.stop.signum = signal.SIGTERM
         eth.join(5.0)

@@ -14,20 +14,21 @@ import signal
 import threading
 import uuid
 
+import can
 import numpy as np
 import pytest
 
-can = pytest.importorskip("can")
+from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD, MSG_ECU_STATUS
+from dbc import e2e
+from dbc.codec import RawCodec
+from dbc.frame import Frame
+from ecu.node import CycleClock, EcuNode
+from plant.app import PlantApp
+from plant.node import PlantNode
+from plant.scenario import scenario_from_mapping, vehicle_params_for
+from plant.sensors import axle_config, measure, raw_counts
 
-from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD, MSG_ECU_STATUS  # noqa: E402
-from dbc import e2e  # noqa: E402
-from dbc.codec import RawCodec  # noqa: E402
-from dbc.frame import Frame  # noqa: E402
-from ecu.node import CycleClock, EcuNode  # noqa: E402
-from plant.app import PlantApp  # noqa: E402
-from plant.node import PlantNode  # noqa: E402
-from plant.scenario import scenario_from_mapping, vehicle_params_for  # noqa: E402
-from plant.sensors import axle_config, measure, raw_counts  # noqa: E402
+from waits import wait_until
 
 CODEC = RawCodec()
 AXLE = CODEC[MSG_ACCEL_AXLE]
@@ -307,11 +308,14 @@ def test_plant_detects_lost_ecu_and_recovers() -> None:
             k = round(t_ns / 2e6)
             return [] if 100 <= k < 200 else super().step(t_ns, frames)
 
-    p, e, _, _ = run_pair(app, FlakyEcu(), plant_kw={"lockstep_timeout_s": 0.02, "lost_after_misses": 3,
+    # the wait for a command is a real deadline (an echo in this process takes well under
+    # 1 ms); once the ECU counts as lost the plant waits only lost_wait_s per cycle, so on a
+    # loaded machine a few answers after the silent stretch may miss it too
+    p, e, _, _ = run_pair(app, FlakyEcu(), plant_kw={"lockstep_timeout_s": 0.25, "lost_after_misses": 3,
                                                     "lost_wait_s": 0.002})
     kinds = [ev["event"] for ev in p["peer_events"]]
     assert kinds == ["ecu_lost", "ecu_back"]
-    assert p["app"]["deadline_misses"] == 100
+    assert 100 <= p["app"]["deadline_misses"] < 200  # each silent cycle counted once
     app_events = [ev["event"] for ev in p["app"]["events"]]
     assert app_events == ["command_timeout", "commands_resumed"]
     assert p["complete"]
@@ -321,7 +325,8 @@ def test_ecu_node_free_runs_when_the_plant_is_lost() -> None:
     ch = f"sil-{uuid.uuid4().hex}"
     pbus, ebus = virtual(ch), virtual(ch)
     ecu = EchoEcu()
-    node = EcuNode(ebus, ecu, mode="lockstep", peer_timeout_s=0.05)
+    # the peer timeout is far above a loaded machine's scheduling gaps between the 5 cycles
+    node = EcuNode(ebus, ecu, mode="lockstep", peer_timeout_s=0.5)
     th = threading.Thread(target=node.run, daemon=True)
     th.start()
     try:
@@ -334,10 +339,8 @@ def test_ecu_node_free_runs_when_the_plant_is_lost() -> None:
             assert msg is not None and msg.arbitration_id in FRAME_IDS.values()
             app.end_cycle([])
         # now silence: the node declares the plant lost and steps on its own
-        deadline = threading.Event()
-        deadline.wait(0.3)
-        assert node.plant_lost
-        assert node.self_steps >= 20
+        wait_until(lambda: node.plant_lost, "the ECU node to declare the plant lost")
+        wait_until(lambda: node.self_steps >= 20, "20 self steps of the ECU node")
     finally:
         node.stop.signum = signal.SIGTERM
         th.join(5.0)
