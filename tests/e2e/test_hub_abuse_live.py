@@ -73,10 +73,10 @@ class Abuser(threading.Thread):
                 wire = b"< send 7A1 2 %x %x >" % (self.half_frames & 0xFF, 0x5A)
                 cut = rng.randrange(1, len(wire))
                 half.sendall(wire[:cut])
-                time.sleep(0.002)
+                time.sleep(0.002)  # pacing: the halves usually reach the hub as two reads
                 half.sendall(wire[cut:])
                 self.half_frames += 1
-                time.sleep(0.01)
+                time.sleep(0.01)  # pacing of the abuse, not a wait for anything
         finally:
             for s in (deaf, half, garbage):
                 if s is not None:

@@ -15,7 +15,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import pytest
 
 from tools.hub import Hub
 from tools.hub.peers import launch
+from waits import process_state, tcp_peer_ports, tcp_queues, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 TOTAL_FRAMES = 100_000
@@ -95,6 +95,22 @@ def test_hub_process_refuses_non_loopback_bind() -> None:
     assert len(err.splitlines()) == 1 and "non-loopback" in err and "--allow-non-loopback" in err
 
 
+def _has_read_everything(hub: Hub, logger: subprocess.Popen, logger_port: int):
+    """A condition for :func:`wait_until`: the hub has nothing left for the logger, in its
+    queue or in the kernel's, and the logger sleeps in its receive (python-can parses what a
+    read brought before it waits again), twice in a row with no byte sent in between."""
+    last: list[object] = [None]
+
+    def idle() -> bool:
+        hub_side, logger_side = tcp_queues(hub.port, logger_port), tcp_queues(logger_port, hub.port)
+        now = (hub.stats().bytes_out, hub_side, logger_side, process_state(logger.pid))
+        quiet = hub_side == (0, 0) and logger_side is not None and logger_side[1] == 0 and now[3] == "S"
+        ok, last[0] = quiet and now == last[0], now if quiet else None
+        return ok
+
+    return idle
+
+
 def _dbc_frames(n: int, seed: int) -> tuple[Path, list[can.Message], object]:
     """``n`` frames of the project's matrix with seeded random payloads."""
     import dbc
@@ -122,13 +138,14 @@ def hub_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, list[
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=log_path.parent)
         try:
             assert hub.wait_for_clients(1, timeout_s=20), "can.logger did not join the hub"
+            (logger_port,) = tcp_peer_ports(hub.port)
             with can.Bus(interface="socketcand", host=hub.host, port=hub.port, channel="cdc0") as tx:
                 for f in frames:
                     tx.send(f)
-            deadline = time.monotonic() + 10
-            while hub.stats().frames_out < len(frames) and time.monotonic() < deadline:
-                time.sleep(0.01)
-            time.sleep(0.5)  # the logger drains its socket; it flushes the file on SIGINT only
+            wait_until(lambda: hub.stats().frames_out >= len(frames), f"the hub to forward {len(frames)} frames")
+            # can.logger writes its file on SIGINT, and what it has not read by then is lost
+            wait_until(_has_read_everything(hub, logger, logger_port),
+                       "can.logger to read everything the hub sent it", poll_s=0.02)
         finally:
             _stop(logger, signal.SIGINT)
         assert hub.stats().frames_out == len(frames)

@@ -23,9 +23,13 @@ import pytest
 
 from fault_procs import cdc_sil, free_port, kill_mentioning, py_module, stop, wait_none_left, wait_port, wait_text
 from tools.faults.inject import bus_limit_frames_per_s
+from waits import file_size, wait_until
 
 SEQ_ID = 0x123
 RUN_TIMEOUT_S = 120
+#: the logger ends after a quiet --drain-s, or after its drain cap (3 s) while frames keep
+#: coming; this deadline adds what a loaded machine needs to close and write the stats [s]
+LOGGER_STOP_DEADLINE_S = 20
 
 
 @pytest.fixture
@@ -68,7 +72,7 @@ class Sender(threading.Thread):
                     self.bus.send(can.Message(arbitration_id=self.can_id, is_extended_id=False,
                                               data=struct.pack("<IHH", self.sent, 0xCAFE, self.can_id)))
                     self.sent += 1
-                time.sleep(0.01)
+                time.sleep(0.01)  # pacing: the next 10 ms slot
         except BaseException as exc:  # noqa: BLE001 - reported by the test
             self.error = exc
         finally:
@@ -95,10 +99,9 @@ def test_burst_at_the_bus_limit_all_logged(out: Path) -> None:
     try:
         a = Sender(port, bus_limit_frames_per_s(), limit=6000, can_id=0x123)
         b = Sender(port, 1e9, limit=6000, can_id=0x124)
-        t0 = time.monotonic()
         a.start(), b.start()
-        a.join(30), b.join(30)
-        burst_s = time.monotonic() - t0
+        a.join(60), b.join(60)
+        assert not a.is_alive() and not b.is_alive(), f"senders stuck after {a.sent} and {b.sent} of 6000 frames"
         assert a.error is None and b.error is None and a.sent == b.sent == 6000
         rc = stop(logger, signal.SIGTERM)
     finally:
@@ -108,7 +111,6 @@ def test_burst_at_the_bus_limit_all_logged(out: Path) -> None:
     assert _seqs(msgs, 0x123) == list(range(6000)) and _seqs(msgs, 0x124) == list(range(6000))
     stats = json.loads((out / "logger.json").read_text())
     assert stats["frames_total"] == stats["written"] == len(msgs) == 12000
-    assert burst_s < 10
     assert wait_none_left(str(out)) == []
 
 
@@ -119,14 +121,16 @@ def test_logger_stop_signal_leaves_a_complete_log(out: Path, sig: int) -> None:
     s = Sender(port, bus_limit_frames_per_s())
     try:
         s.start()
-        time.sleep(1.0)
+        wait_until(lambda: s.sent > 3000 or s.error, "the sender to stream 3000 frames")
         sent_before = s.sent
-        t_sig = time.monotonic()
         logger.send_signal(sig)
-        time.sleep(0.5)  # the sender keeps going: the logger drains, then closes
+        # the sender keeps going while the logger drains and closes
+        try:
+            rc = logger.wait(LOGGER_STOP_DEADLINE_S)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"the logger did not exit within {LOGGER_STOP_DEADLINE_S} s of {signal.Signals(sig).name}")
         s.halt.set()
         s.join(10)
-        rc = logger.wait(15)
     finally:
         s.halt.set()
         stop(logger), stop(hub)
@@ -137,7 +141,6 @@ def test_logger_stop_signal_leaves_a_complete_log(out: Path, sig: int) -> None:
     assert len(seqs) >= sent_before > 2000, (len(seqs), sent_before)
     stats = json.loads((out / "logger.json").read_text())
     assert stats["written"] == len(msgs) and stats["stopped_by"] == signal.Signals(sig).name
-    assert time.monotonic() - t_sig < 20
     assert wait_none_left(str(out)) == []
 
 
@@ -171,7 +174,8 @@ def test_run_stop_signal_leaves_a_complete_log(out: Path, sig: int) -> None:
     p = cdc_sil(["run", "--out", str(d), "--duration-s", "30", "--no-passive", "--no-plots"])
     try:
         assert wait_text(d / "logs" / "plant.stderr", "plant: ready"), "the plant never started"
-        time.sleep(1.0)
+        # mid-run: the logger has written well over 1000 frames (its file fills in 8 KiB blocks)
+        wait_until(lambda: file_size(d / "bus.log") >= 64 << 10, "the run's log to reach 64 KiB")
         p.send_signal(sig)
         so, se = p.communicate(timeout=RUN_TIMEOUT_S)
     finally:

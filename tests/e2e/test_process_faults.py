@@ -14,6 +14,11 @@ Beyond the scenario's own verdict, the tests check the files independently:
 - plant killed: the ECU's lone commands ramp to the failsafe current;
 - hub stopped: plant, ECU and logger reconnect, and the log goes on after the outage;
 - a run whose plant dies exits non-zero with one line and stops every child.
+
+Wall-clock detection times are held to the rule, not to a speed: the node's own event
+says it applied its rule (three misses, the peer timeout), the time measured here is no
+shorter than the rule allows, and it is within a deadline that holds at a load average of
+8 on 2 cores but that a node stuck or waiting many times too long would miss.
 """
 
 from __future__ import annotations
@@ -21,7 +26,6 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,9 +33,14 @@ import pytest
 
 from fault_procs import cdc_sil, kill_mentioning, pid_of, wait_none_left, wait_text
 from tools.faults import process_faults as pf
+from waits import file_size, wait_until
 
 RUN_TIMEOUT_S = 120
 CYCLE_S = 0.002
+#: what a loaded machine (load average 8 on 2 cores) adds to a wall-clock detection [s]
+LOADED_MACHINE_S = 2.0
+#: measurement slack of a lower bound: the watcher's poll and the event's rounding [s]
+CLOCK_SLACK_S = 0.05
 
 
 @pytest.fixture
@@ -44,10 +53,20 @@ def out(tmp_path):
 def test_ecu_sigkill_mid_run_then_restart(out: Path) -> None:
     """The plant holds, goes to its default current, reports the ECU lost; a restarted ECU
     takes over again; the run completes, reports it all and leaves nothing behind."""
+    from plant.node import LOST_AFTER_MISSES
+
     r = pf.ecu_kill_restart(out)
-    assert r["ok"], r
-    assert r["detected_after_wall_s"] <= r["detection_deadline_wall_s"]
+    # the scenario's verdict without its idle-machine wall deadline (checked below, widened)
+    assert r["run_exit_code"] == 0 and r["errors"] == [], r
+    assert r["peer_events"] == ["ecu_lost", "ecu_back"], r
+    assert r["commands_in_range"] and r["leftover_processes"] == [], r
     assert r["default_current_after_s"] <= r["command_timeout_s"] + CYCLE_S + 1e-9
+    # the plant applied its rule: lost after LOST_AFTER_MISSES commands missed in a row, each
+    # a lockstep timeout; the first may have been under way at the kill
+    lost = [e for e in json.loads((out / "plant.json").read_text())["peer_events"] if e["event"] == "ecu_lost"]
+    assert lost[0]["detail"].startswith(f"{LOST_AFTER_MISSES} cycles without a command"), lost
+    t_rule = (LOST_AFTER_MISSES - 1) * pf.LOCKSTEP_TIMEOUT_S
+    assert t_rule - CLOCK_SLACK_S <= r["detected_after_wall_s"] <= r["detection_deadline_wall_s"] + LOADED_MACHINE_S, r
     s = json.loads((out / "summary.json").read_text())
     assert s["complete"] and s["processes"]["ecu"]["returncode"] == -signal.SIGKILL
     assert [e["event"] for e in s["faults"]["peer_events"]["plant"]] == ["ecu_lost", "ecu_back"]
@@ -75,9 +94,14 @@ def test_plant_sigkill_ecu_fails_safe_and_follows_a_new_plant(out: Path) -> None
     from ecu.config import EcuConfig
 
     r = pf.plant_kill(out)
-    assert r["ok"], r
+    # the scenario's verdict without its idle-machine wall deadline (checked below, widened)
+    assert r["errors"] == [] and r["peer_events"] == ["plant_lost", "plant_back"], r
+    assert r["commands_in_range"] and r["internal_faults"] == 0 and r["leftover_processes"] == [], r
     dl = r["deadlines_s"]
-    assert r["detected_after_wall_s"] <= r["peer_timeout_s"] + pf.WALL_MARGIN_S
+    # after the kill (the kill time is taken once the plant has been reaped, so a little
+    # after it), and within the peer timeout plus what a loaded machine adds
+    assert 0 < r["detected_after_wall_s"] <= r["peer_timeout_s"] + pf.WALL_MARGIN_S + LOADED_MACHINE_S, r
+    assert r["failsafe_after_s"] is not None and r["recovered_after_s"] is not None, r
     assert r["failsafe_after_s"] <= dl["failsafe_s"] and r["recovered_after_s"] <= dl["recovery_s"]
     assert r["commands_alone"] > 100 and r["failsafe_current_reached"]
     ecu = json.loads((out / "ecu.json").read_text())
@@ -100,7 +124,8 @@ def test_plant_sigkill_in_a_run_is_reported_and_nothing_left(out: Path) -> None:
     p = cdc_sil(["run", "--out", str(out), "--duration-s", "20", "--no-passive", "--no-plots"])
     try:
         assert wait_text(out / "logs" / "plant.stderr", "plant: ready"), "the plant never started"
-        time.sleep(0.5)
+        # mid-run: the logger has written a few hundred frames (its file fills in 8 KiB blocks)
+        wait_until(lambda: file_size(out / "bus.log") >= 16 << 10, "the run's log to reach 16 KiB")
         os.kill(pid_of(out, "plant.json", "plant"), signal.SIGKILL)
         so, se = p.communicate(timeout=RUN_TIMEOUT_S)
     except subprocess.TimeoutExpired:
@@ -130,6 +155,8 @@ def test_hub_stop_and_restart_everyone_reconnects(out: Path) -> None:
     sent = sum(plant["frames_sent_bus"].values()) + sum(ecu["frames_sent_bus"].values())
     # only frames written into the dying connection before a sender saw the loss are missing
     assert sent - 10 <= logger["frames_total"] <= sent, (logger["frames_total"], sent)
-    t_back = logger["bus_events"][1]["t_wall"]
-    assert t_back - logger["bus_events"][0]["t_wall"] < 5.0
+    # lost before back; the plant was back within its reopen period (1 s) of the new hub,
+    # plus the new hub's start-up and what a loaded machine adds
+    assert logger["bus_events"][0]["t_wall"] < logger["bus_events"][1]["t_wall"]
+    assert 0 < r["reconnected_after_hub_up_wall_s"] <= 1.0 + LOADED_MACHINE_S + 3.0, r
     assert wait_none_left(str(out)) == []

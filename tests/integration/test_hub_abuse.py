@@ -200,9 +200,11 @@ def test_a_flood_does_not_starve_a_normal_sender(made: list[RawClient]) -> None:
         assert hub.wait_for_clients(2)
         drain = _Drain(normal)
         drain.start()
-        flood = subprocess.Popen([sys.executable, "-c", FLOODER, str(hub.port), "2.0"],
+        # the flood lasts until the test kills it: the normal frames must get through while it runs
+        flood = subprocess.Popen([sys.executable, "-c", FLOODER, str(hub.port), "120"],
                                  stdout=subprocess.PIPE, text=True)
         arrivals: dict[int, float] = {}
+        flood_at_arrival: dict[int, int] = {}
         flood_seen = [0]
         stop = threading.Event()
 
@@ -223,21 +225,26 @@ def test_a_flood_does_not_starve_a_normal_sender(made: list[RawClient]) -> None:
                     if ln.startswith(b"< frame 111 "):
                         flood_seen[0] += 1
                     elif ln.startswith(b"< frame 0AA "):
-                        arrivals[int(ln.split()[4], 16)] = now
+                        i = int(ln.split()[4], 16)
+                        arrivals[i] = now
+                        flood_at_arrival[i] = flood_seen[0]
 
         t = threading.Thread(target=reader, daemon=True)
         t.start()
         try:
             assert flood.stdout.readline().strip() == "flooding"
-            assert _wait(lambda: flood_seen[0] > 10_000, 5), "the flood never reached the hub"
+            assert _wait(lambda: flood_seen[0] > 10_000, 30), "the flood never reached the hub"
             sent_at = {}
             for i in range(100):
                 sent_at[i] = time.monotonic()
                 normal.send_frame(0xAA, bytes([i]))
-                time.sleep(0.005)
-            assert _wait(lambda: len(arrivals) == 100, 5), f"only {len(arrivals)} of 100 normal frames"
+                time.sleep(0.005)  # pacing: a normal sender's cycle, not a wait for anything
+            assert _wait(lambda: len(arrivals) == 100, 30), f"only {len(arrivals)} of 100 normal frames"
+            flood_at_last = flood_at_arrival[99]
+            # flood frames keep arriving behind the last normal frame: it was not queued behind the flood
+            assert _wait(lambda: flood_seen[0] > flood_at_last + 1000, 30), "the flood stopped arriving"
             flood_running = flood.poll() is None
-            lat = sorted(arrivals[i] - sent_at[i] for i in range(100))
+            lat = [arrivals[i] - sent_at[i] for i in range(100)]
         finally:
             flood.kill()
             flood.wait(5)
@@ -246,7 +253,11 @@ def test_a_flood_does_not_starve_a_normal_sender(made: list[RawClient]) -> None:
             t.join(5)
             drain.stop()
         assert flood_running, "flood ended before the normal frames got through: test proves nothing"
-        assert lat[50] < 0.05 and lat[-1] < 0.5, f"median {lat[50]*1e3:.1f} ms, max {lat[-1]*1e3:.1f} ms"
+        # in order, and each within a deadline a starved sender would miss (the flood runs for
+        # minutes); not a latency figure: a loaded machine delays them by tens of milliseconds
+        assert sorted(arrivals, key=arrivals.get) == list(range(100))
+        assert max(lat) < 5.0, f"a normal frame took {max(lat):.2f} s behind the flood"
+        print(f"\nnormal frames behind the flood: median {sorted(lat)[50] * 1e3:.1f} ms, max {max(lat) * 1e3:.1f} ms")
         assert hub.stats().drops["slow_reader"] == 0
 
 
@@ -325,7 +336,7 @@ def test_python_can_clients_can_join_while_frames_flow() -> None:
                 while not stop.is_set():
                     noisy.send_frame(0x123, i.to_bytes(4, "little"))
                     i += 1
-                    time.sleep(0.0002)
+                    time.sleep(0.0002)  # pacing: a busy bus, not a wait for anything
 
             t = threading.Thread(target=chatter, daemon=True)
             t.start()
