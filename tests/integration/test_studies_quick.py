@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -42,6 +43,17 @@ def _rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
+LEVELS = "ABCDEFGH" + "?" * 8  # 15 (unknown) prints as "?"
+
+
+def _mode(levels: str) -> str:
+    """The most frequent level; a tie goes to C only if C is among the most frequent, else
+    to the lowest level (the study's honest mode)."""
+    counts = Counter(levels)
+    top = max(counts.values())
+    return "C" if counts["C"] == top else min((k for k, n in counts.items() if n == top), key=LEVELS.index)
+
+
 @pytest.mark.parametrize("fixture,paper,n", [("table5", TABLE5, 5), ("table6", TABLE6, 6)])
 def test_table_outputs_and_paper_columns(request, fixture, paper, n):
     out, md = request.getfixturevalue(fixture)
@@ -52,14 +64,31 @@ def test_table_outputs_and_paper_columns(request, fixture, paper, n):
     rows = _rows(out / f"table{n}.csv")
     assert len(rows) == 30  # 12 "+-X" cases x 2 signs + 6 cases at 0 %
     assert sorted({int(r["case"]) for r in rows}) == list(range(1, 19))
+    runs = _rows(out / f"table{n}_runs.csv")
     for r in rows:
         p = paper[int(r["case"]) - 1]
         assert (float(r["body_mass_pct"]), abs(float(r["tyre_pct"])), float(r["sigma_mps2"])) == \
             (p.body_mass_pct, p.tyre_pct, p.sigma_mps2)
         assert (r["paper_level"], float(r["paper_error"])) == (p.level, p.error)
-        assert r["mode_level"] in "ABCDEFGH?"
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["score"]["cases_total"] == 18 and summary["score"]["paper_cases_correct"] == 14
+        # the row summarises its runs: the per-seed levels, their mode (ties to C only if C
+        # is among the most frequent) and the count of correct ones
+        mine = sorted((w for w in runs if (w["body_mass_pct"], w["tyre_pct"], w["sigma_mps2"])
+                       == (r["body_mass_pct"], r["tyre_pct"], r["sigma_mps2"])), key=lambda w: int(w["seed"]))
+        levels = "".join(LEVELS[int(w["level"])] for w in mine)
+        assert len(mine) == int(r["n_seeds"]) > 0 and r["levels"] == levels, (r, levels)
+        assert r["mode_level"] == _mode(levels) and int(r["n_correct"]) == levels.count("C"), r
+    # the score is the rows': a "+-X" case is correct only if both signs are
+    by_case: dict[int, list[bool]] = {}
+    for r in rows:
+        by_case.setdefault(int(r["case"]), []).append(r["mode_level"] == "C")
+    correct = sorted(c for c, ok in by_case.items() if all(ok))
+    score = json.loads((out / "summary.json").read_text())["score"]
+    assert score["cases_total"] == 18 and score["cases_correct"] == len(correct)
+    assert score["failed_cases"] == sorted(set(by_case) - set(correct))
+    assert score["variants_correct"] == sum(r["mode_level"] == "C" for r in rows)
+    assert score["windows_correct"] == sum(int(r["n_correct"]) for r in rows)
+    assert score["paper_cases_correct"] == sum(p.level == "C" for p in paper)  # the paper's own column
+    assert f"**{len(correct)}/18**" in md
 
 
 def test_table5_recomputed_serially_is_identical(table5):
