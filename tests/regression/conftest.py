@@ -1,8 +1,8 @@
 """Regression suite options: goldens are regenerated only on an explicit request.
 
 ``pytest --update-goldens`` (or ``CDC_SIL_UPDATE_GOLDENS=1 pytest ...`` from
-anywhere) re-records the regression log and rewrites the golden files beside it; review the
-diff before committing it.
+anywhere) rewrites the golden files in ``data/`` from a fresh recording; review the diff
+before committing it.
 """
 
 from __future__ import annotations

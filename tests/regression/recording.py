@@ -1,19 +1,28 @@
 """The regression recording: a lockstep SIL run made in-process, written as a candump -L log.
 
-The plant app (:class:`plant.app.PlantApp`) and the ECU app (:class:`ecu.app.EcuApp`, driven by
-:class:`ecu.drive.LockstepDriver`, the node's rule) run in closed loop, cycle by cycle, as the
-lockstep nodes do over the bus; every frame the ECU receives and every frame it sends is
+The plant app (:class:`plant.app.PlantApp`) and the ECU app (:class:`ecu.app.EcuApp` with the
+shipped transfer tables and its default fused classifier, driven by
+:class:`ecu.drive.LockstepDriver`, the node's rule) run in closed loop, cycle by cycle, as
+the lockstep nodes do over the bus; every frame the ECU receives and every frame it sends is
 logged in bus order with the cycle's simulated time, as ``tools/sil/logger.py`` stamps a
-lockstep run. On the way to the ECU a few bus faults are injected, so the recording also pins
-the fault paths: corrupted CRCs (body and axle), a dropped stretch of speed frames (speed
-timeout), a wrong-length frame, an unknown ID, and 60 lost plant cycles (axle and body),
-during which the plant misses commands.
+lockstep run.
 
-The classifier runs on flat transfer tables (log10 H = 0 everywhere, stored as
-``data/flat_tables.json``): the packaged calibration is not there yet, and the recording pins
-the ECU's arithmetic for given inputs, not the classification quality.
+The road (120 km/h throughout) is 450 m of class C, long enough for the body classifier's
+360 m window to fill and for the fused classifier to confirm C from both sensors, then
+650 m of class E: the axle's 180 m window sees the change first and the fused classifier
+confirms E from the axle alone (the two estimates too far apart), then from both once the
+body window has caught up. After that a few bus faults are injected on the way to the ECU,
+so the recording also pins the fault paths: corrupted CRCs (body and axle), a dropped
+stretch of speed frames (speed timeout: both windows restart and the level is unknown), 60
+lost plant cycles (axle and body; the plant misses commands), a wrong-length frame and an
+unknown ID; the windows refill and E is confirmed again before the road ends.
 
-Regenerate only on purpose (``pytest tests/regression --update-goldens``).
+The recording is deterministic (fixed seed), so it is not stored: the test makes it again
+(a few seconds) and keeps its SHA-256 in the golden summary, which tells a change of the
+recording (plant, scenario, codec, fault injection) from a change of the ECU. Only the
+goldens are stored: the status decisions in full, the fused classifier's output of every
+hop, and the command decisions as one digest line per simulated second. Regenerate only on
+purpose (``pytest tests/regression --update-goldens``) and review the diff.
 """
 
 from __future__ import annotations
@@ -21,44 +30,34 @@ from __future__ import annotations
 from pathlib import Path
 
 DATA = Path(__file__).resolve().parent / "data"
-LOG_PATH = DATA / "sil_lockstep_12s.log"
-TABLES_PATH = DATA / "flat_tables.json"
-GOLDEN_DECISIONS = DATA / "sil_lockstep_12s.golden-decisions.csv"
-GOLDEN_SUMMARY = DATA / "sil_lockstep_12s.golden-summary.json"
+NAME = "fused_33s"
+GOLDEN_STATUS = DATA / f"{NAME}.golden-status.csv"
+GOLDEN_COMMANDS = DATA / f"{NAME}.golden-commands.csv"
+GOLDEN_OUTPUTS = DATA / f"{NAME}.golden-outputs.csv"
+GOLDEN_SUMMARY = DATA / f"{NAME}.golden-summary.json"
 CHANNEL = "cdc0"
 CYCLE_S = 0.002
+SPEED_KMH = 120.0
+#: where the road changes from C to E [m]
+CHANGE_M = 450.0
 
 SCENARIO = {
-    "seed": 11, "mode": "lockstep", "duration_s": 12.0,
-    "road": [{"level": "C", "length_m": 200.0, "v_kmh": 120.0},
-             {"level": "E", "length_m": 250.0, "v_kmh": 120.0}],
-    "speed": {"ramp_mps2": 2.0},
+    "seed": 11, "mode": "lockstep",
+    "road": [{"level": "C", "length_m": CHANGE_M}, {"level": "E", "length_m": 650.0}],
+    "speed": {"v_kmh": SPEED_KMH},
     "sensors": {"sigma_mps2": 0.05, "bias_mps2": 0.0},
     "plant": {"valve_tau_s": 0.012, "default_current_a": 0.95, "command_timeout_s": 0.1},
 }
-#: injected faults, by plant cycle
-#: (the first 7 s are clean so the classifier's 180 m window fills and it reports levels)
-CORRUPT_BODY_CYCLES = range(3600, 3604)
-CORRUPT_AXLE_CYCLES = (3800,)
-DROP_SPEED_CYCLES = range(4000, 4200)
-LOST_PLANT_CYCLES = range(4500, 4560)
-WRONG_LENGTH_CYCLE = 5000
-UNKNOWN_ID_CYCLE = 5200
+#: injected faults, by plant cycle: from 25.2 s (840 m), when both windows read the E road
+CORRUPT_BODY_CYCLES = range(12600, 12604)
+CORRUPT_AXLE_CYCLES = (12700,)
+DROP_SPEED_CYCLES = range(12800, 13000)
+LOST_PLANT_CYCLES = range(13100, 13160)
+WRONG_LENGTH_CYCLE = 13300
+UNKNOWN_ID_CYCLE = 13400
 UNKNOWN_ID = 0x7AB
-
-
-def flat_tables():
-    """Transfer tables with log10 H = 0 for every band and level of both sensors (the default
-    ECU classifier is the fused one, axle + body)."""
-    import numpy as np
-
-    from ecu.classifier.calib import assemble_tables
-    from ecu.classifier.config import band_plan, default_config
-
-    cfgs = {s: default_config(s) for s in ("axle", "body")}
-    h = {(s, b.index, lvl): np.zeros(b.bin_hi - b.bin_lo + 1)
-         for s, ccfg in cfgs.items() for b in band_plan(ccfg) for lvl in range(8)}
-    return assemble_tables(cfgs, h, {}, {})
+FIRST_FAULT_CYCLE = CORRUPT_BODY_CYCLES[0]
+LAST_FAULT_CYCLE = UNKNOWN_ID_CYCLE
 
 
 def _inject(k: int, frames: list):
@@ -84,23 +83,27 @@ def _inject(k: int, frames: list):
     return out
 
 
-def record(path: Path = LOG_PATH, tables_path: Path = TABLES_PATH) -> dict:
-    """Run the closed loop and write the log (and the flat tables file); returns counts."""
-    import can
-
+def ecu_app():
+    """The ECU app as shipped: default configuration (fused classifier), packaged tables."""
     from ecu.app import EcuApp
     from ecu.config import EcuConfig
+    from ecu.classifier.tables import load_transfer_tables
+
+    return EcuApp(EcuConfig(), load_transfer_tables())
+
+
+def record(path: Path) -> dict:
+    """Run the closed loop and write the log to ``path``; returns counts."""
+    import can
+
     from ecu.drive import LockstepDriver
-    from ecu.classifier.tables import save_transfer_tables
     from plant.app import PlantApp
     from plant.scenario import scenario_from_mapping, vehicle_params_for
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    tables = flat_tables()
-    save_transfer_tables(tables, tables_path)
     sc = scenario_from_mapping(SCENARIO)
     plant = PlantApp(sc, vehicle_params_for(sc))
-    driver = LockstepDriver(EcuApp(EcuConfig(), tables))
+    driver = LockstepDriver(ecu_app())
     writer = can.Logger(str(path))
     n_lines = 0
 
@@ -132,5 +135,7 @@ def record(path: Path = LOG_PATH, tables_path: Path = TABLES_PATH) -> dict:
             "deadline_misses": plant.counters.deadline_misses}
 
 
-if __name__ == "__main__":  # pragma: no cover - manual regeneration helper
-    print(record())
+if __name__ == "__main__":  # pragma: no cover - manual look at a recording
+    import sys
+
+    print(record(Path(sys.argv[1] if len(sys.argv) > 1 else "fused_33s.log")))
