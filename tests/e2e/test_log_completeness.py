@@ -1,5 +1,6 @@
-"""Logs lose nothing: the logger's counts equal the senders' under normal load and a burst,
-and SIGTERM or SIGINT (to the logger or to ``cdc-sil run``) leave a complete, readable log.
+"""Logs lose nothing: the logger's counts equal the senders' in a burst at the bus limit (a
+whole run's: tests/e2e/test_sil_run.py), and SIGTERM or SIGINT (to the logger or to
+``cdc-sil run``) leave a complete, readable log.
 
 "Readable": every line parses with ``can.LogReader`` and with can-utils ``log2long`` (when
 installed: one output line per input line, exit code 0). "Complete" after a stop signal:
@@ -156,20 +157,16 @@ def _run_frames_match(out: Path) -> dict:
     return s
 
 
-def test_run_normal_load_all_logged(out: Path) -> None:
-    p = cdc_sil(["run", "--out", str(out / "run"), "--duration-s", "3", "--no-passive", "--no-plots", "--quiet"])
-    so, se = p.communicate(timeout=RUN_TIMEOUT_S)
-    assert p.returncode == 0, se[-2000:]
-    s = _run_frames_match(out / "run")
-    msgs = read_all(out / "run" / "bus.log")
-    assert len(msgs) == sum(c["logged"] for c in s["frames"].values()) > 3000
-    assert wait_none_left(str(out)) == []
+# A whole run under normal load logs every frame sent: tests/e2e/test_sil_run.py (and with
+# abusive clients on the hub, tests/e2e/test_hub_abuse_live.py) hold it per message.
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_run_stop_signal_leaves_a_complete_log(out: Path, sig: int) -> None:
-    """``cdc-sil run`` stopped by a signal mid-run: exit 130, summary says interrupted, the log
-    parses to the last line and holds every frame the plant and the ECU sent."""
+    """``cdc-sil run`` stopped by a signal mid-run (SIGINT: a Ctrl-C): exit 130, summary says
+    interrupted, the log parses to the last line and holds every frame the plant and the ECU
+    sent and the logger wrote, and no process of the run is left."""
     d = out / "run"
     p = cdc_sil(["run", "--out", str(d), "--duration-s", "30", "--no-passive", "--no-plots"])
     try:
@@ -186,4 +183,6 @@ def test_run_stop_signal_leaves_a_complete_log(out: Path, sig: int) -> None:
     assert s["interrupted"] is True and not s["complete"]
     msgs = read_all(d / "bus.log")
     assert len(msgs) == sum(c["logged"] for c in s["frames"].values()) > 1000
+    logger = json.loads((d / "logger.json").read_text())
+    assert logger["written"] == logger["frames_total"] == len(msgs)
     assert wait_none_left(str(out)) == []

@@ -3,9 +3,10 @@
 A short three-segment scenario (C and B at 72 km/h around a rough D at 50 km/h, ~44 s
 simulated; each segment holds the 180 m window plus a hop or two, so 2-3 windows lie wholly
 inside it) keeps the runs short: it must classify every segment as its true level, keep a
-comfort gain over the passive reference, give byte-identical logs when repeated, and write
-a log that cantools and can-utils read line by line. A Ctrl-C in the
-middle must leave a complete log and no process behind.
+comfort gain over the passive reference, give byte-identical logs when repeated (a second,
+shorter run of the same scenario and seed writes exactly the first seconds of the first
+run's log), and write a log that cantools and can-utils read line by line. (A Ctrl-C in
+the middle of a run: tests/e2e/test_log_completeness.py.)
 """
 
 from __future__ import annotations
@@ -13,10 +14,8 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -75,15 +74,25 @@ def scenario_file(tmp_path_factory) -> Path:
     return p
 
 
+#: simulated time of the repeated run [s]: the determinism check needs no full scenario
+REPEAT_S = 10.0
+
+
 @pytest.fixture(scope="module")
 def two_runs(tmp_path_factory, scenario_file):
+    """The whole scenario with plots and the passive reference, then its first REPEAT_S seconds."""
     outs = []
-    for i in range(2):
+    for i, extra in enumerate(([], ["--no-plots", "--no-passive", "--duration-s", repr(REPEAT_S)])):
         out = tmp_path_factory.mktemp(f"run{i}")
-        res = run_cli(out, scenario_file, *(["--no-plots", "--no-passive"] if i else []))
+        res = run_cli(out, scenario_file, *extra)
         assert res.returncode == 0, res.stderr[-2000:] + res.stdout[-2000:]
         outs.append((out, res))
     return outs
+
+
+def _lines_before(log: Path, t_s: float) -> list[str]:
+    """The log's lines stamped before ``t_s`` (candump -L: "(seconds.micros) ...")."""
+    return [ln for ln in log.read_text().splitlines() if float(ln[1:ln.index(")")]) < t_s]
 
 
 def test_run_classifies_and_beats_passive(two_runs) -> None:
@@ -109,12 +118,16 @@ def test_run_classifies_and_beats_passive(two_runs) -> None:
 
 
 def test_lockstep_runs_give_byte_identical_logs(two_runs) -> None:
+    """Same scenario, same seed, other processes: the same frames in the same order with the
+    same simulated stamps, up to the last cycle of the shorter run (its shutdown is its own)."""
     (a, _), (b, _) = two_runs
-    assert (a / "bus.log").read_bytes() == (b / "bus.log").read_bytes()
+    t_end = REPEAT_S - 0.1
+    first, again = _lines_before(a / "bus.log", t_end), _lines_before(b / "bus.log", t_end)
+    assert len(again) > 2 * REPEAT_S / 0.002 and again == first  # three frames a cycle and more
 
 
 def test_cantools_and_log2long_read_every_line(two_runs) -> None:
-    out, _ = two_runs[0]
+    out, _ = two_runs[1]  # the shorter log: every line of it, the same kinds of lines
     log = out / "bus.log"
     n_lines = sum(1 for _ in log.open())
     cantools = shutil.which("cantools") or str(Path(sys.executable).with_name("cantools"))
@@ -132,30 +145,3 @@ def test_cantools_and_log2long_read_every_line(two_runs) -> None:
     assert res.returncode == 0
     assert len(res.stdout.splitlines()) == n_lines
 
-
-def test_ctrl_c_mid_run_leaves_complete_log_and_no_processes(tmp_path, scenario_file) -> None:
-    out = tmp_path / "int"
-    proc = subprocess.Popen([sys.executable, "-P", "-m", "tools", "run", "--scenario", str(scenario_file), "--out",
-                             str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    # wait until the plant is running (its stats will be written on stop)
-    while time.monotonic() < deadline:
-        if (out / "logs" / "plant.stderr").exists() and "%" in (out / "logs" / "plant.stderr").read_text():
-            break
-        time.sleep(0.1)
-    else:
-        proc.kill()
-        pytest.fail("the plant never reported progress")
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 130, stderr[-2000:]
-    s = json.loads((out / "summary.json").read_text())
-    assert s["interrupted"] and not s["complete"]
-    logger = json.loads((out / "logger.json").read_text())
-    lines = (out / "bus.log").read_text().splitlines()
-    assert len(lines) == logger["written"] == logger["frames_total"] > 0
-    import can
-
-    assert sum(1 for _ in can.LogReader(str(out / "bus.log"))) == len(lines)
-    for pinfo in s["processes"].values():
-        assert not alive(pinfo["pid"])

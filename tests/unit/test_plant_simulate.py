@@ -9,7 +9,7 @@ import pytest
 
 from plant.errors import ParameterError, SimulationError
 from plant.params import NOMINAL
-from plant.reference_control import HybridController, PassiveController
+from plant.reference_control import CombinedController, HybridController, PassiveController
 from plant.road import RoadSegment, axle_inputs, generate_road_profile, temporal_road_inputs
 from plant.simulate import HalfCarPlant, simulate_batch
 
@@ -112,9 +112,26 @@ def _refine(q):
     return out
 
 
-@pytest.mark.parametrize("ctrl", [PassiveController(), HybridController(1.0), HybridController(0.0)],
-                         ids=["passive", "skyhook", "groundhook"])
-def test_dt_convergence_class_c(ctrl):
+#: the controllers of the dt convergence test, one case each of one batch
+DT_CONVERGENCE_CTRLS = {"passive": PassiveController(), "skyhook": HybridController(1.0),
+                        "groundhook": HybridController(0.0)}
+
+
+@pytest.fixture(scope="module")
+def dt_pair():
+    """Class C at 1 ms and at 0.5 ms, each controller a case of one batch (a combined
+    controller gives each case exactly what it gives alone: test_plant_table4)."""
+    _, q1, q2 = temporal_road_inputs(RoadSegment(40.0, level=2), V_MPS, 1e-3, None, 11, NOMINAL.wheelbase_m)
+    n = len(DT_CONVERGENCE_CTRLS)
+    ctrl = CombinedController([(c, [k]) for k, c in enumerate(DT_CONVERGENCE_CTRLS.values())])
+    coarse = simulate_batch(NOMINAL, np.tile(q1, (n, 1)), np.tile(q2, (n, 1)), ctrl, dt_s=1e-3)
+    fine = simulate_batch(NOMINAL, np.tile(_refine(q1), (n, 1)), np.tile(_refine(q2), (n, 1)), ctrl, dt_s=5e-4,
+                          control_period_steps=2)
+    return coarse, fine
+
+
+@pytest.mark.parametrize("case", range(len(DT_CONVERGENCE_CTRLS)), ids=list(DT_CONVERGENCE_CTRLS))
+def test_dt_convergence_class_c(dt_pair, case):
     """Halving dt changes class-C RMS figures by < the stated tolerances (PHYSICS.md 1).
 
     What is held fixed is the system: the same continuous road input (piecewise linear on
@@ -122,13 +139,11 @@ def test_dt_convergence_class_c(ctrl):
     of the closed loop, so the 0.5 ms run holds each current for two steps); RMS over the
     common 1 ms samples. Measured: ~1e-6 on the accelerations, ~1e-5 on the deflections.
     """
-    _, q1, q2 = temporal_road_inputs(RoadSegment(40.0, level=2), V_MPS, 1e-3, None, 11, NOMINAL.wheelbase_m)
-    coarse = simulate_batch(NOMINAL, q1, q2, ctrl, dt_s=1e-3)
-    fine = simulate_batch(NOMINAL, _refine(q1), _refine(q2), ctrl, dt_s=5e-4, control_period_steps=2)
+    coarse, fine = dt_pair
     for name, tol in (("acc_y3_mps2", DT_CONVERGENCE_REL_TOL), ("acc_th_radps2", DT_CONVERGENCE_REL_TOL),
                       ("d1_m", DT_CONVERGENCE_DEFL_REL_TOL), ("d2_m", DT_CONVERGENCE_DEFL_REL_TOL)):
-        a = _rms(getattr(coarse, name)[0])
-        b = _rms(getattr(fine, name)[0][::2])
+        a = _rms(getattr(coarse, name)[case])
+        b = _rms(getattr(fine, name)[case][::2])
         assert abs(a - b) / b < tol, (name, abs(a - b) / b)
 
 
