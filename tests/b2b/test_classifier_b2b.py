@@ -36,6 +36,8 @@ from ecu.classifier.tables import load_transfer_tables
 from ecu.classifier.types import LEVEL_UNKNOWN, ClassifierOutputF
 from tools.calibration.build import BETA_BY_LEVEL, simulate_cases
 
+pytestmark = pytest.mark.slow  # every test here reads the one fixture: the plant on ~100 roads
+
 # --------------------------------------------------------------------------- kernel limits
 #: FIR decimator: integer output (8 extra fraction bits) against the float filter of the
 #: same taps [LSB of the integer output]: the one final rounding.

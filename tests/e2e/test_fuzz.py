@@ -17,6 +17,8 @@ import pytest
 from fault_procs import cdc_sil, kill_mentioning, wait_none_left
 from tools.faults.inject import KINDS
 
+pytestmark = pytest.mark.slow  # one fuzz run with injector and process faults
+
 RUN_TIMEOUT_S = 150
 
 
@@ -94,4 +96,5 @@ def test_burst_near_the_bus_limit(fuzz) -> None:
                  if e["kind"] == "burst")
     # a burst, not one frame per plant cycle (500 frames/s); the share of the bus limit the
     # injector reaches is the machine's (a loaded one gets well under 80 %), not a test's
-    assert burst["achieved_fps"] >= 0.25 * burst["burst_rate_fps"] > 2 * 500, burst
+    floor_fps = 0.25 * burst["burst_rate_fps"]
+    assert floor_fps > 500 and burst["achieved_fps"] >= floor_fps, burst

@@ -89,6 +89,7 @@ def out(tmp_path):
     kill_mentioning(str(tmp_path))
 
 
+@pytest.mark.slow
 def test_run_survives_garbage_half_frames_and_a_deaf_client(out: Path) -> None:
     d = out / "run"
     p = cdc_sil(["run", "--out", str(d), "--duration-s", "5", "--no-passive", "--no-plots", "--quiet"])

@@ -35,6 +35,8 @@ from fault_procs import cdc_sil, kill_mentioning, pid_of, wait_none_left, wait_t
 from tools.faults import process_faults as pf
 from waits import file_size, wait_until
 
+pytestmark = pytest.mark.slow  # real process sets with seconds of wall-clock outages
+
 RUN_TIMEOUT_S = 120
 CYCLE_S = 0.002
 #: what a loaded machine (load average 8 on 2 cores) adds to a wall-clock detection [s]

@@ -28,6 +28,8 @@ from plant.scenario import PlantSettings
 from plant.sensors import axle_config, body_config, measure, raw_counts
 from plant.simulate import HalfCarPlant
 
+pytestmark = pytest.mark.slow  # 25 closed-loop runs of 100 m in Python
+
 SPEED_MPS = 50.0 / 3.6
 ROAD_M = 100.0
 LEVEL_C = 2

@@ -30,6 +30,7 @@ import pytest
 
 import recording
 
+pytestmark = pytest.mark.slow  # the recording is made again: 33 s simulated, then replayed
 #: summary keys that do not depend on the machine (wall time and speed do)
 STABLE_KEYS = ("frames_read", "frames_to_ecu", "steps", "ecu_frames_logged", "ecu_frames_replayed",
                "matches", "mismatches", "first_mismatch", "skipped", "decisions", "sim_time_s")
