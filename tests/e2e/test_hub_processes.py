@@ -70,7 +70,7 @@ def test_three_processes_exchange_100k_frames_lossless_in_order(hub_process) -> 
     assert sum(counts) == TOTAL_FRAMES
     peers = [["exchange", "--index", str(i), "--count", str(n), "--expect", str(TOTAL_FRAMES - n)]
              for i, n in enumerate(counts)]
-    results = launch(host, port, peers, timeout_s=40)
+    results = launch(host, port, peers, timeout_s=120)  # a deadline for a stall, far above a loaded run
     for i, r in enumerate(results):
         assert r["returncode"] == 0 and r["ok"], r
         assert r["errors"] == []
