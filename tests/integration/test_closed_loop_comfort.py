@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import multiprocessing as mp
 
 import numpy as np
 import pytest
@@ -111,20 +112,31 @@ def run_ecu_closed_loop(cfg: EcuConfig, q1: np.ndarray, q2: np.ndarray, seed: in
 SENSOR_BIAS_MPS2 = 0.2
 
 
-@pytest.fixture(scope="module")
-def comfort_figures() -> dict[str, np.ndarray]:
-    passive, ref, ecu, ecu_bias, ecu_bias_no_block = [], [], [], [], []
+FIGURES = ("passive", "ref", "ecu", "ecu_bias", "ecu_bias_no_block")
+
+
+def _seed_figures(seed: int) -> tuple[float, ...]:
+    """Jacc of each of FIGURES on the road of one seed."""
     cfg = EcuConfig()
     no_block = dataclasses.replace(cfg, velocity_dc_block_hz=0.0)
-    for seed in SEEDS:
-        q1, q2 = _road(seed)
-        passive.append(_run_true_state_law(PassiveController(0.95).scalar_law(NOMINAL), q1, q2))
-        ref.append(_run_true_state_law(HybridController(1.0).scalar_law(NOMINAL), q1, q2))
-        ecu.append(run_ecu_closed_loop(cfg, q1, q2, seed))
-        ecu_bias.append(run_ecu_closed_loop(cfg, q1, q2, seed, bias_mps2=SENSOR_BIAS_MPS2))
-        ecu_bias_no_block.append(run_ecu_closed_loop(no_block, q1, q2, seed, bias_mps2=SENSOR_BIAS_MPS2))
-    return {"passive": np.array(passive), "ref": np.array(ref), "ecu": np.array(ecu),
-            "ecu_bias": np.array(ecu_bias), "ecu_bias_no_block": np.array(ecu_bias_no_block)}
+    q1, q2 = _road(seed)
+    return (_run_true_state_law(PassiveController(0.95).scalar_law(NOMINAL), q1, q2),
+            _run_true_state_law(HybridController(1.0).scalar_law(NOMINAL), q1, q2),
+            run_ecu_closed_loop(cfg, q1, q2, seed),
+            run_ecu_closed_loop(cfg, q1, q2, seed, bias_mps2=SENSOR_BIAS_MPS2),
+            run_ecu_closed_loop(no_block, q1, q2, seed, bias_mps2=SENSOR_BIAS_MPS2))
+
+
+@pytest.fixture(scope="module")
+def comfort_figures() -> dict[str, np.ndarray]:
+    # the seeds are independent: two processes (each seed's figures are the same either way)
+    try:
+        ctx = mp.get_context("fork")
+    except ValueError:  # pragma: no cover - no fork on this platform
+        ctx = mp.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        per_seed = pool.map(_seed_figures, list(SEEDS))
+    return {name: np.array([fig[k] for fig in per_seed]) for k, name in enumerate(FIGURES)}
 
 
 def test_reference_reproduces_table4_gain(comfort_figures) -> None:
