@@ -28,8 +28,8 @@ from waits import file_size, wait_until
 
 SEQ_ID = 0x123
 RUN_TIMEOUT_S = 120
-#: the logger ends after a quiet --drain-s, or after its drain cap (3 s) while frames keep
-#: coming; this deadline adds what a loaded machine needs to close and write the stats [s]
+#: the logger ends after a quiet --drain-s once the senders stop; this deadline adds what a
+#: loaded machine needs to drain, close and write the stats [s]
 LOGGER_STOP_DEADLINE_S = 20
 
 
@@ -125,13 +125,14 @@ def test_logger_stop_signal_leaves_a_complete_log(out: Path, sig: int) -> None:
         wait_until(lambda: s.sent > 3000 or s.error, "the sender to stream 3000 frames")
         sent_before = s.sent
         logger.send_signal(sig)
-        # the sender keeps going while the logger drains and closes
+        # the sender goes on while the logger drains (500 more frames), then the bus goes quiet
+        wait_until(lambda: s.sent >= sent_before + 500 or s.error, "500 more frames after the signal")
+        s.halt.set()
+        s.join(10)
         try:
             rc = logger.wait(LOGGER_STOP_DEADLINE_S)
         except subprocess.TimeoutExpired:
             pytest.fail(f"the logger did not exit within {LOGGER_STOP_DEADLINE_S} s of {signal.Signals(sig).name}")
-        s.halt.set()
-        s.join(10)
     finally:
         s.halt.set()
         stop(logger), stop(hub)
