@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Iterator
 import numpy as np
 
 from dbc.frame import Frame
-from tools.logs.blocks import CLASSIC, ERROR, EXTENDED_KEY_BIT, REMOTE, FrameBlock
+from tools.logs.blocks import CLASSIC, ERROR, EXTENDED_KEY_BIT, FD, REMOTE, FrameBlock, frame_key
 from tools.logs.candump import CAN_ERR_FLAG, iter_text_chunks, open_log, parse_chunk
 
 if TYPE_CHECKING:
@@ -152,3 +152,66 @@ def logreader_messages(path: Path, error: type[Exception] = LogReadError) -> Ite
                 yield msg
     except Exception as exc:
         raise error(f"{path}: cannot be read after {n} frames: {type(exc).__name__}: {exc}") from None
+
+
+def logreader_blocks(path: Path, chunk_frames: int = 200_000, *, error: type[Exception] = LogReadError
+                     ) -> Iterator[tuple[FrameBlock, int]]:
+    """Blocks from python-can's LogReader (asc, blf, trc, csv, mf4, ...): the slower path.
+
+    Yields ``(block, 0)`` pairs like :func:`tools.logs.candump.iter_blocks` (no byte count).
+    """
+    from tools.logs.decode.textfmt import write_fixed
+
+    def flush(ts, keys, dlcs, payloads, kinds):
+        us = np.rint(np.asarray(ts, dtype=np.float64) * 1e6).astype(np.int64)
+        digits = max(1, len(str(int(np.abs(us).max()) // 10**6))) if us.size else 1
+        text = np.zeros((us.size, 1 + digits + 7), dtype=np.uint8)
+        write_fixed(text, us, digits, 6, trim=False)
+        block = FrameBlock(
+            ts_text=np.ascontiguousarray(text[:, 1:]) if not (us < 0).any() else text,
+            key=np.asarray(keys, dtype=np.int64), dlc=np.asarray(dlcs, dtype=np.int16),
+            payload=np.frombuffer(b"".join(payloads), dtype="<u8").astype(np.uint64),
+            kind=np.asarray(kinds, dtype=np.uint8))
+        return block
+
+    ts, keys, dlcs, payloads, kinds = [], [], [], [], []
+    for msg in logreader_messages(path, error):
+        ts.append(msg.timestamp)
+        keys.append(frame_key(msg.arbitration_id, msg.is_extended_id))
+        data = bytes(msg.data)
+        dlcs.append(len(data) if not msg.is_remote_frame else msg.dlc)
+        payloads.append(data[:8].ljust(8, b"\0"))
+        kinds.append(REMOTE if msg.is_remote_frame else FD if msg.is_fd
+                     else ERROR if msg.is_error_frame else CLASSIC)
+        if len(keys) >= chunk_frames:
+            yield flush(ts, keys, dlcs, payloads, kinds), 0
+            ts, keys, dlcs, payloads, kinds = [], [], [], [], []
+    if keys:
+        yield flush(ts, keys, dlcs, payloads, kinds), 0
+
+
+def iter_log_blocks(path: str | Path, *, error: type[Exception] = LogReadError) -> Iterator[FrameBlock]:
+    """Blocks of frames of any log python-can or the candump reader knows, in log order.
+
+    A candump block is cut at its first malformed line, which raises ``error`` naming the
+    line (as :func:`read_log_frames` does); an empty file gives no blocks.
+    """
+    from tools.logs.candump import iter_blocks
+    from tools.logs.paths import check_log_path
+
+    path = check_log_path(path, error)
+    if path.stat().st_size == 0:
+        return
+    if not is_candump(path):
+        for block, _ in logreader_blocks(path, error=error):
+            yield block
+        return
+    try:
+        with open_log(path) as stream:
+            for block, _ in iter_blocks(stream):
+                if block.n_malformed:
+                    bad_no, bad_text = block.malformed[0]
+                    raise error(f"{path}:{bad_no}: not a candump -L frame line: {bad_text.strip()[:80]!r}")
+                yield block
+    except (OSError, EOFError) as exc:
+        raise error(f"{path}: cannot be read: {getattr(exc, 'strerror', None) or exc}") from None

@@ -24,7 +24,7 @@ from tools.logs.candump import (CHUNK_BYTES, iter_blocks, iter_text_chunks, open
 from tools.logs.decode.csvout import CsvEncoder
 from tools.logs.decode.signals import compile_database
 from tools.logs.paths import check_log_path
-from tools.logs.reader import LogReadError, is_candump, logreader_messages
+from tools.logs.reader import LogReadError, is_candump, logreader_blocks, logreader_messages
 
 _KIND_NAMES = {REMOTE: "remote frames", FD: "CAN FD frames", ERROR: "error frames"}
 
@@ -101,39 +101,6 @@ def _key_text(key: int) -> str:
     return f"0x{key:03X}"
 
 
-def _logreader_blocks(path: Path, chunk_frames: int = 200_000) -> Iterator[tuple[FrameBlock, int]]:
-    """Blocks from python-can's LogReader (asc, blf, trc, csv, mf4, ...): the slower path."""
-    from tools.logs.blocks import CLASSIC
-    from tools.logs.decode.textfmt import write_fixed
-
-    def flush(ts, keys, dlcs, payloads, kinds):
-        us = np.rint(np.asarray(ts, dtype=np.float64) * 1e6).astype(np.int64)
-        digits = max(1, len(str(int(np.abs(us).max()) // 10**6))) if us.size else 1
-        text = np.zeros((us.size, 1 + digits + 7), dtype=np.uint8)
-        write_fixed(text, us, digits, 6, trim=False)
-        block = FrameBlock(
-            ts_text=np.ascontiguousarray(text[:, 1:]) if not (us < 0).any() else text,
-            key=np.asarray(keys, dtype=np.int64), dlc=np.asarray(dlcs, dtype=np.int16),
-            payload=np.frombuffer(b"".join(payloads), dtype="<u8").astype(np.uint64),
-            kind=np.asarray(kinds, dtype=np.uint8))
-        return block
-
-    ts, keys, dlcs, payloads, kinds = [], [], [], [], []
-    for msg in logreader_messages(path, LogReadError):
-        ts.append(msg.timestamp)
-        keys.append(frame_key(msg.arbitration_id, msg.is_extended_id))
-        data = bytes(msg.data)
-        dlcs.append(len(data) if not msg.is_remote_frame else msg.dlc)
-        payloads.append(data[:8].ljust(8, b"\0"))
-        kinds.append(REMOTE if msg.is_remote_frame else FD if msg.is_fd
-                     else ERROR if msg.is_error_frame else CLASSIC)
-        if len(keys) >= chunk_frames:
-            yield flush(ts, keys, dlcs, payloads, kinds), 0
-            ts, keys, dlcs, payloads, kinds = [], [], [], [], []
-    if keys:
-        yield flush(ts, keys, dlcs, payloads, kinds), 0
-
-
 def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
                message: str | None = None, fill: bool = False, keep_raw: bool = False,
                strict: bool = False, chunk_bytes: int = CHUNK_BYTES, jobs: int = 1,
@@ -202,7 +169,7 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
                                  chunk_bytes, jobs, progress, total)
             else:
                 blocks = (iter_blocks(stream, chunk_bytes) if stream is not None
-                          else _logreader_blocks(path))
+                          else logreader_blocks(path))
                 _decode_sequential(path, blocks, sink, encoder, stats, plans, names, strict,
                                    progress, total)
         except (UnicodeDecodeError, EOFError, OSError) as exc:
