@@ -13,7 +13,7 @@ the last call and returns the frames to send:
   timeout, out of range, error frames);
 - each PLANT_AccelAxle frame with a correct CRC and a CycleCounter not answered yet starts
   a control cycle; a corrupt one (bad CRC) at most one per step, and only for a cycle
-  neither answered already nor carried by a CRC-correct frame of the same step (R12: at most
+  neither answered already nor carried by a CRC-correct frame of the same step (docs/design.md#cycle: at most
   one control cycle and one command per plant cycle, also under ``cdc-sil fuzz
   crc_storm``). The controller
   (:class:`ecu.controller.HybridControllerQ`) gets the cycle's accelerations if the axle
@@ -263,7 +263,7 @@ class EcuApp:
                              usable))
 
     def _cycles_to_run(self, triggers: list) -> list[tuple[int, tuple[int, ...] | None]]:
-        """At most one control cycle per plant cycle from this step's axle triggers (R12).
+        """At most one control cycle per plant cycle from this step's axle triggers (docs/design.md#cycle).
 
         ``triggers``: ``(counter, values or None, crc_ok, usable)`` per axle frame of the right
         length, in arrival order (``values`` only when the frame is usable and in range).

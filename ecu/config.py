@@ -2,7 +2,7 @@
 
 The ECU carries its own copy of the damper characteristic (``damper_*`` fields): a real
 control unit is flashed with the supplier's damper map and never sees the plant, so
-:mod:`ecu` must not import :mod:`plant`. The defaults equal PHYSICS.md section 2.
+:mod:`ecu` must not import :mod:`plant`. The defaults equal docs/model.md#force-map.
 
 TOML variants use keys equal to the field names (all top level); keys left out keep their
 default; unknown keys are rejected with a :class:`ecu.errors.ConfigError` naming them.
@@ -43,15 +43,15 @@ class EcuConfig:
     cycle_ns : int
         Control cycle [ns]; the PLANT_AccelAxle period (2 ms).
     velocity_corner_hz : float
-        Corner of the leaky (band-limited) velocity integrators [Hz], 0.01..2 (PHYSICS.md
-        section 5 suggests 0.1-0.3 Hz). Lower: less phase error at the body mode, more drift.
+        Corner of the leaky (band-limited) velocity integrators [Hz], 0.01..2 (docs/model.md
+        #velocity-estimation suggests 0.1-0.3 Hz). Lower: less phase error at the body mode, more drift.
     velocity_dc_block_hz : float
         Corner of the DC blocker ahead of each integrator [Hz]; 0 switches it off. It removes
         an accelerometer offset (mounting tilt, bias) that the leaky integrator alone would
         turn into a constant velocity offset of ``bias / (2*pi*velocity_corner_hz)``.
     damper_deadband_mps : float
         Damper speeds below this [m/s] command the soft end: no force is possible at V ~ 0
-        (PHYSICS.md section 2), and the inverse map is ill-conditioned there.
+        (docs/model.md#inverse-map), and the inverse map is ill-conditioned there.
     beta_by_level : tuple of 8 float
         Hybrid weight beta for levels A..H (paper 2.5.4: A-C 1, D-E 0.6; F 0.3 fits Table 3;
         G, H not stated, 0.3 chosen).
@@ -62,7 +62,7 @@ class EcuConfig:
         When the classifier falls back to "unknown" after a confirmed level, keep the last
         beta (True) or go to ``beta_unknown`` (False).
     c_sky_nspm, c_grd_nspm, c_min_nspm : int
-        Skyhook, groundhook and minimum damping [N s/m] (PHYSICS.md section 5), integers
+        Skyhook, groundhook and minimum damping [N s/m] (docs/model.md#hybrid-law), integers
         because the ECU multiplies them with Q7.24 velocities.
     current_min_ma, current_max_ma : int
         Commanded current range [mA]; low current = hard damper, ``current_max_ma`` is the
@@ -99,15 +99,16 @@ class EcuConfig:
         Sensor fed to the road classifier: "fused" (the default: both classifiers, axle
         180 m and body 360 m windows, their log10 Gd(n0) estimates averaged, so the axle's
         tyre-stiffness bias and the body's body-mass bias cancel in part; body only when the
-        axle window saturates; :mod:`ecu.classifier_fused`; ECU_Status.SensorUsed = 2),
-        "axle" (front axle accelerometer AccAxleFront alone: the paper's and PHYSICS.md's
-        lower-error sensor, 0.45 vs 1.36) or "body" (centre-of-mass body accelerometer
-        AccBodyCoM alone, the paper's P1). Fused is the default because it classifies more
+        axle window saturates; :mod:`ecu.classifier.fused`; ECU_Status.SensorUsed = 2),
+        "axle" (front axle accelerometer AccAxleFront alone: the paper's and the reconstruction's
+        lower-error sensor, 0.45 vs 1.36, docs/model.md#reference-figures) or "body"
+        (centre-of-mass body accelerometer AccBodyCoM alone, the paper's P1). Fused is the
+        default because it classifies more
         windows correctly than the axle alone (b2b nominal test set 98.6 vs 95.4 %; A-F,
         30-120 km/h, reasonable uncertainty 91.9 vs 88.0 %) within the RAM budget (28.0 of
         32 KiB with one shared FFT scratch). The app builds the classifier with this choice.
     damper_a0p_n ... damper_v0m_mps : float
-        The ECU's copy of the CDC damper characteristic (PHYSICS.md section 2).
+        The ECU's copy of the CDC damper characteristic (docs/model.md#force-map).
     """
 
     cycle_ns: int = 2_000_000

@@ -1,6 +1,6 @@
 """Hybrid skyhook/groundhook controller in integers, with beta schedule, limits and failsafe.
 
-Per corner i (front, rear), every control cycle (PHYSICS.md section 5):
+Per corner i (front, rear), every control cycle (docs/model.md#hybrid-law):
 
     skyhook:    F_sky = c_sky*y3_i'  if y3_i'*V_i >= 0  else c_min*V_i
     groundhook: F_grd = -c_grd*y_i'  if y_i'*V_i <= 0   else c_min*V_i
@@ -11,7 +11,7 @@ The velocities come from :class:`ecu.velocity_q31.VelocityEstimatorQ31`, the inv
 from :class:`ecu.damper_map.InverseDamperMapQ`, beta from the level table of
 :class:`ecu.config.EcuConfig`. The output is integer mA, the unit of ECU_DamperCmd.
 
-Failsafe (DESIGN.md "ECU"): a cycle without a valid sensor sample holds the last current
+Failsafe (docs/design.md#ecu): a cycle without a valid sensor sample holds the last current
 for ``failsafe_hold_ns`` after the last valid sample ("inputs degraded"); after that the
 currents ramp at ``failsafe_ramp_ma_per_cycle`` to ``failsafe_current_ma`` (medium-hard:
 low current = hard) and the failsafe bit is set, and the velocity estimator is reset.
@@ -58,7 +58,7 @@ def damping_force_q15_16(c_nspm: int, v_q7_24: int) -> int:
 
 def hybrid_force_q15_16(vb_q7_24: int, vw_q7_24: int, vd_q7_24: int, beta_q15: int,
                         c_sky_nspm: int, c_grd_nspm: int, c_min_nspm: int) -> int:
-    """Hybrid skyhook/groundhook force of one corner [Q15.16 N] (PHYSICS.md section 5).
+    """Hybrid skyhook/groundhook force of one corner [Q15.16 N] (docs/model.md#hybrid-law).
 
     The sign tests ``y3'*V >= 0`` and ``y'*V <= 0`` are done on signs (no product).
     Scaling and rounding: each branch force by :func:`damping_force_q15_16`; the blend

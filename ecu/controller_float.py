@@ -60,7 +60,7 @@ class VelocityEstimatorFloat:
 
 def hybrid_force_n(vb_mps: float, vw_mps: float, vd_mps: float, beta: float,
                    c_sky_nspm: float, c_grd_nspm: float, c_min_nspm: float) -> float:
-    """Hybrid skyhook/groundhook force [N] of one corner (PHYSICS.md section 5)."""
+    """Hybrid skyhook/groundhook force [N] of one corner (docs/model.md#hybrid-law)."""
     f_sky = c_sky_nspm * vb_mps if vb_mps * vd_mps >= 0.0 else c_min_nspm * vd_mps
     f_grd = -c_grd_nspm * vw_mps if vw_mps * vd_mps <= 0.0 else c_min_nspm * vd_mps
     return beta * f_sky + (1.0 - beta) * f_grd

@@ -1,6 +1,6 @@
 """Inverse CDC damper map in integers: desired force and damper velocity -> current in mA.
 
-The damper (PHYSICS.md section 2) makes ``F = A_s(i) * g_s(V)`` with the amplitude
+The damper (docs/model.md#inverse-map) makes ``F = A_s(i) * g_s(V)`` with the amplitude
 ``A_s(i) = a0s + a1s*i`` linear in the current and the shape ``g_s(V) = 1 - exp(-x)``,
 ``x = b0s*|V|/V0s``, ``s`` = rebound (V > 0) or compression (V < 0). The inverse is
 
@@ -141,7 +141,7 @@ class InverseDamperMapQ:
         current ``-a0s/a1s`` of the side, i.e. beyond what the soft-end request (F ~ 0, as
         at |V| ~ 0) asks for: an active force a semi-active damper cannot make. A request
         softer than the softest setting (between zero force and ``A(i_max)*g``) clips at
-        ``i_max`` by physics (PHYSICS.md section 2) and is not saturated; neither is the
+        ``i_max`` by physics (docs/model.md#force-map) and is not saturated; neither is the
         deadband/``g == 0`` soft end.
 
         Scaling and rounding: ``F/g = (F << 30)/g`` in int64 (< 2^61), rounded to nearest

@@ -2,7 +2,7 @@
 
 An ECU has accelerometers only; the hybrid law needs the body-corner velocities
 ``y3_i'``, the wheel velocities ``y_i'`` and the damper velocities ``V_i = y3_i' - y_i'``
-(PHYSICS.md section 5). Each channel runs, once per control cycle ``dt``,
+(docs/model.md#velocity-estimation). Each channel runs, once per control cycle ``dt``,
 
     DC blocker:      dc[k] = dc[k-1] + alpha*(x[k] - dc[k-1]);   h[k] = x[k] - dc[k]
     leaky integrator: v[k] = a*v[k-1] + dt*h[k]

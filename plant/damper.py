@@ -1,4 +1,4 @@
-"""CDC damper force map (paper Eq. 2, PHYSICS.md section 2) and its saturating inverse.
+"""CDC damper force map (paper Eq. 2, docs/model.md#damper) and its saturating inverse.
 
 Array functions broadcast with numpy; the ``*_scalar`` twins use plain floats and
 :mod:`math` for the single-case stepper, where numpy's per-call overhead would dominate.
@@ -108,7 +108,7 @@ def cdc_inverse_current_scalar_a(force_n: float, v_mps: float, damper: DamperPar
 def small_velocity_slope_nspm(current_a: float, damper: DamperParams) -> tuple[float, float]:
     """Damping slope dF/dV at V -> 0+ and V -> 0- [N s/m] for a current [A].
 
-    PHYSICS.md section 2: about 9.2 kN s/m at 0.3 A and 3.9 kN s/m at 1.6 A (rebound),
+    docs/model.md#force-map: about 9.2 kN s/m at 0.3 A and 3.9 kN s/m at 1.6 A (rebound),
     which is why a 300 N s/m soft request always saturates at ``i_max``.
     """
     d = damper

@@ -1,4 +1,4 @@
-"""The 4-DOF nonlinear half-car about static equilibrium (PHYSICS.md section 1, paper Eq. 1).
+"""The 4-DOF nonlinear half-car about static equilibrium (docs/model.md#half-car, paper Eq. 1).
 
 State vector order (last axis): ``[y3_m, th_rad, y1_m, y2_m, y3_mps, th_radps, y1_mps,
 y2_mps]`` with y positive up and th positive nose up (the front body point is

@@ -1,6 +1,6 @@
 """The plant node: :class:`plant.app.PlantApp` behind python-can, lockstep or realtime.
 
-Lockstep (DESIGN.md "Time and modes"): the plant is the time master. A cycle is
+Lockstep (docs/design.md#lockstep): the plant is the time master. A cycle is
 
     send frames(k)  ->  integrate(k) and build frames(k+1)  ->  wait for the command echoing k
                     ->  send frames(k+1)  ->  end_cycle(k) ...

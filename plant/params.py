@@ -1,4 +1,4 @@
-"""Vehicle and damper parameters (paper Table 1, PHYSICS.md sections 1-2) and their TOML loader.
+"""Vehicle and damper parameters (paper Table 1, docs/model.md#parameters) and their TOML loader.
 
 Every parameter set is a frozen, keyword-only dataclass validated on construction; an
 invalid value raises :class:`plant.errors.ParameterError` whose message names the field.
@@ -29,7 +29,7 @@ def _require(cond: bool, name: str, what: str, value: float, owner: str) -> None
 
 @dataclass(frozen=True, kw_only=True)
 class DamperParams:
-    """CDC damper map of PHYSICS.md section 2 (paper Eq. 2) and its current range.
+    """CDC damper map of docs/model.md#force-map (paper Eq. 2) and its current range.
 
     Rebound (V > 0): ``F = (a0p + a1p*i) * (1 - exp(-b0p*V/V0p))``; compression (V < 0):
     ``F = (a0m + a1m*i) * (1 - exp(+b0m*V/V0m))``. Force falls as the current rises, so
@@ -47,7 +47,7 @@ class DamperParams:
         The same for compression (a0m_n < 0).
     i_min_a, i_max_a : float
         Current range [A]. The paper gives none; default [0.3, 1.6] A, [0, 2] A is the
-        plausible alternative (PHYSICS.md section 6). Both ends must keep the damper
+        plausible alternative (docs/model.md#current-range). Both ends must keep the damper
         passive (rebound force >= 0, compression force <= 0) and lie within the CAN range
         0..2.5 A.
     """
@@ -93,7 +93,7 @@ class DamperParams:
 
 @dataclass(frozen=True, kw_only=True)
 class VehicleParams:
-    """Half-car of PHYSICS.md section 1 (paper Table 1).
+    """Half-car of docs/model.md#parameters (paper Table 1).
 
     Attributes
     ----------

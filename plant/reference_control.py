@@ -1,4 +1,4 @@
-"""Reference controllers with true states (PHYSICS.md section 5): the ECU's yardstick.
+"""Reference controllers with true states (docs/model.md#control): the ECU's yardstick.
 
 A controller maps states to damper currents in two ways:
 
@@ -38,7 +38,7 @@ class PassiveController:
     Parameters
     ----------
     current_a : float
-        Held current [A], default 0.95 A (mid-range; PHYSICS.md section 6). It is
+        Held current [A], default 0.95 A (mid-range; docs/model.md#comfort). It is
         clipped to each vehicle's current range.
     """
 
@@ -94,7 +94,7 @@ def hybrid_force_n(v_corner_mps: ArrayLike, v_wheel_mps: ArrayLike, beta: ArrayL
 
 class HybridController:
     """Hybrid skyhook/groundhook control with true states, forces -> currents by the
-    inverse CDC map, clipped to the current range (PHYSICS.md section 5).
+    inverse CDC map, clipped to the current range (docs/model.md#hybrid-law).
 
     Parameters
     ----------

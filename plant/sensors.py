@@ -1,6 +1,6 @@
 """Accelerometers of the half-car: the five sensing points and a measurement model.
 
-The sensing points (PHYSICS.md section 1, y positive up, small pitch angles):
+The sensing points (docs/model.md#sensors, y positive up, small pitch angles):
 
 ========== =========================== ==============================
 name       acceleration                 CAN signal (LSB, int16)

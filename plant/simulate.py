@@ -1,4 +1,4 @@
-"""Fixed-step RK4 integration of the half-car (PHYSICS.md section 1).
+"""Fixed-step RK4 integration of the half-car (docs/model.md#integration).
 
 Two paths with the same arithmetic:
 
@@ -38,7 +38,7 @@ from plant.params import NOMINAL, VehicleParams
 
 #: Default integrator step [s] (1 kHz).
 DT_S = 1e-3
-#: Largest accepted step [s]: the stiffest damper pole is ~35 Hz (PHYSICS.md section 1).
+#: Largest accepted step [s]: the stiffest damper pole is ~35 Hz (docs/model.md#integration).
 MAX_DT_S = 2e-3
 
 

@@ -1,6 +1,6 @@
 """Vehicle speed over time and the distance it covers, in m/s and m.
 
-The paper writes its road model with "v in km/h"; that is a unit slip (PHYSICS.md section 3):
+The paper writes its road model with "v in km/h"; that is a unit slip (docs/model.md#shaping-filter):
 every speed in cdc-sil is in m/s, and :func:`kmh_to_mps` converts scenario inputs. A speed
 profile maps simulated time to the front-axle position ``x(t) = integral_0^t v dt`` along the
 road (x = 0 at t = 0), which :func:`plant.road.axle_inputs` turns into road inputs.

@@ -1,4 +1,6 @@
-"""Suspension spring and tyre (PHYSICS.md section 1): forces about static equilibrium.
+"""Suspension spring and tyre: forces about static equilibrium.
+
+docs/model.md#spring and docs/model.md#tyre-and-lift-off give the equations.
 
 All functions broadcast with numpy. Displacements are measured from static equilibrium,
 so gravity appears only in the reported tyre load ``N_i``.

@@ -8,13 +8,14 @@ of any speed profile. Its exact discrete form on a grid of step ``ds`` is
     q[k+1] = phi*q[k] + rho*sqrt(1 - phi**2)*xi[k],   phi = exp(-alpha*ds),  xi ~ N(0, 1)
 
 which, at constant speed with ``ds = v*dt``, is term by term the temporal exact discrete form
-``phi = exp(-alpha*v*dt)`` of PHYSICS.md section 3. Its stationary variance is ``rho**2`` and
-its one-sided spatial PSD is :func:`psd_first_order_m3`.
+``phi = exp(-alpha*v*dt)`` of docs/model.md#shaping-filter. Its stationary variance is
+``rho**2`` and its one-sided spatial PSD is :func:`psd_first_order_m3`.
 
 The roughness comes from the ISO 8608 class, never from the paper's Table 2 as printed (its
-rho values are ten times too large, PHYSICS.md section 3): class ``K`` (A=0 .. H=7) has the
-geometric-mean ``Gd_K(n0) = 16e-6 * 4**K m^3`` at ``n0 = 0.1 cycles/m`` and ``rho`` is chosen
-so that the first-order PSD passes through ``Gd(n0)`` at ``n0`` (:func:`rho_m_from_gd`).
+rho values are ten times too large: docs/model.md#roughness-from-the-iso-class): class
+``K`` (A=0 .. H=7) has the geometric-mean ``Gd_K(n0) = 16e-6 * 4**K m^3`` at
+``n0 = 0.1 cycles/m`` and ``rho`` is chosen so that the first-order PSD passes through
+``Gd(n0)`` at ``n0`` (:func:`rho_m_from_gd`).
 
 The package holds one concept a module: ISO classes and roughness (``iso``), segments
 (``segments``), generated profiles (``profile``), the reference ``Gd(n0)`` estimate

@@ -49,7 +49,7 @@ def temporal_road_inputs(segments: Sequence[RoadSegment] | RoadSegment, v_mps: f
     """Front and rear road inputs sampled in time at constant speed, for studies.
 
     The road is generated in space with ``ds = v*dt``, so the samples are exactly the
-    temporal exact discrete process ``phi = exp(-alpha*v*dt)`` of PHYSICS.md section 3, and
+    temporal exact discrete process ``phi = exp(-alpha*v*dt)`` of docs/model.md#shaping-filter, and
     the rear input is the front one delayed by ``wheelbase/v`` (exactly whole samples when
     ``wheelbase/(v*dt)`` is an integer, linear interpolation of the same road otherwise).
 

@@ -138,7 +138,7 @@ class CurrentRange:
 
 @dataclass(frozen=True, kw_only=True)
 class PlantSettings:
-    """Actuator and failsafe of the plant (DESIGN.md "Failsafe").
+    """Actuator and failsafe of the plant (docs/design.md#plant).
 
     Attributes
     ----------

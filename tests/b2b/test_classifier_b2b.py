@@ -45,7 +45,7 @@ FIR_MAX_ERR_LSB = 0.5 + 1e-6
 #: One segment's power spectrum over the fit bins: SNR of the integer PSD against the float
 #: PSD [dB] (block floating point Q31 FFT, uint32 mantissas; measured 93-96 dB) ...
 SPECTRUM_MIN_SNR_DB = 80.0
-#: ... and the largest error of a bin [dB] (CAN-NOTES: 0.00-0.02 dB for a Q31 FFT with
+#: ... and the largest error of a bin [dB] (docs/design.md#fixed-point: 0.00-0.02 dB for a Q31 FFT with
 #: 64-bit accumulation; measured <= 0.001 dB).
 SPECTRUM_MAX_ERR_DB = 0.02
 #: Welch window (K segments, exponent alignment, log2 by table, bias correction) against

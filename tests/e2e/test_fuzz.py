@@ -1,7 +1,8 @@
 """``cdc-sil fuzz --quick`` end to end: real processes on an ephemeral hub, every check held.
 
 One run (about 20 s wall on two cores) is shared by the tests of this module. The figures
-asserted are the issue's: frames injected by kind, ECU crashes 0, out-of-range commands 0,
+asserted are the fuzz verdicts (docs/design.md#verdicts): frames injected by kind, ECU crashes
+0, out-of-range commands 0,
 each kind flagged on ECU_FaultCounters within its deadline, the CRC storm taking the ECU to
 failsafe within its deadline and back by itself within the stated recovery time, frames
 logged equal to frames sent, and no process left behind.

@@ -7,8 +7,8 @@ computes the currents, and they apply from the next cycle on (one cycle of trans
 through the plant's first-order valve lag. The yardsticks are the plant's passive damper
 (0.95 A) and the true-state reference HybridController (beta = 1, no delay, no lag).
 
-Comfort ``Jacc = rms(y3'') + rms(th'')`` (PHYSICS.md section 5) on class C at 50 km/h over
-100 m, 5 seeds (PHYSICS.md section 6); the gain over passive is ``1 - Jacc/Jacc_passive``.
+Comfort ``Jacc = rms(y3'') + rms(th'')`` (docs/model.md#comfort) on class C at 50 km/h over
+100 m, 5 seeds (docs/model.md#reference-figures); the gain over passive is ``1 - Jacc/Jacc_passive``.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ ROAD_M = 100.0
 LEVEL_C = 2
 SEEDS = range(5)
 PLANT_DT_S = 1e-3
-#: the paper's nominal accelerometer noise (PHYSICS.md section 6)
+#: the paper's nominal accelerometer noise (docs/model.md#sensors)
 SENSOR_SIGMA_MPS2 = 0.05
 #: the SIL plant's valve lag (plant.scenario.PlantSettings default, 12 ms)
 VALVE_TAU_S = PlantSettings().valve_tau_s
@@ -49,7 +49,7 @@ COMFORT_GAIN_BAND = 0.04
 #: ... and it may not beat the ideal reference by more than this (a better score would mean
 #: the harness, not the ECU, changed).
 COMFORT_GAIN_ABOVE_REF_MAX = 0.01
-#: lower bound of the reference's own gain: Table 4 / PHYSICS.md section 6 (1.07+1.22 ->
+#: lower bound of the reference's own gain: Table 4 / docs/model.md#reference-figures (1.07+1.22 ->
 #: 0.81+0.94, a 24 % gain): a harness check.
 REFERENCE_GAIN_MIN = 0.18
 

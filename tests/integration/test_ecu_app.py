@@ -352,7 +352,7 @@ def test_lockstep_with_the_plant_app_no_bus() -> None:
     assert r["comfort"]["jacc"] < 0.9 * passive.comfort()["jacc"]
 
 
-# ----------------------------------------------------------------------------- gaps (R8)
+# ----------------------------------------------- gaps (docs/model.md#gaps-and-faults)
 def test_lost_axle_frames_reach_the_classifier_as_missing_samples() -> None:
     """One classifier sample per plant cycle: lost frames (CycleCounter jump) become None."""
     app, fake = _app()
@@ -399,7 +399,8 @@ def test_a_reused_body_frame_is_a_missing_sample_for_the_body_classifier() -> No
 
 
 def test_realtime_like_dropouts_still_classify() -> None:
-    """R8 with the real classifier: 1 % of the axle frames lost, isolated -> windows complete."""
+    """Single gaps do not restart a window (docs/model.md#gaps-and-faults), with the real
+    classifier: 1 % of the axle frames lost, isolated -> windows complete."""
     import numpy as np
 
     from ecu.classifier.calib import assemble_tables
@@ -453,7 +454,8 @@ def _corrupt(frames: list[Frame], flip: int) -> list[Frame]:
 
 
 def test_crc_storm_runs_one_cycle_and_one_command_per_plant_cycle() -> None:
-    # R12: two corrupted copies of each axle frame, in the same step as the real frame
+    # At most one control cycle and one command per plant cycle (docs/design.md#cycle):
+    # two corrupted copies of each axle frame, in the same step as the real frame
     # (before and after it) and in a step of their own, must not run extra cycles
     app, _ = _app()
     plant = FakePlant()

@@ -1,4 +1,4 @@
-"""Hub abuse (issue 6 item 4): garbage, half frames, floods, clients that never read.
+"""Hub abuse (the hub's limits, docs/design.md#bus): garbage, half frames, floods, clients that never read.
 
 None of them may stall or starve the well-behaved clients; each is counted. Hubs bind
 127.0.0.1 ephemeral ports; every thread and process a test starts, it stops.

@@ -11,7 +11,7 @@ from dbc.busload import bus_load, format_table, worst_case_frame_bits
 from dbc.errors import DbcError
 from tools import cli
 
-#: DESIGN.md: worst-case load at 500 kbit/s at most this
+#: docs/can-matrix.md#bus-load: worst-case load at 500 kbit/s at most this
 MAX_LOAD_PERCENT = 50.0
 
 

@@ -19,7 +19,7 @@ from ecu.classifier.psd_q import DEC_FRAC_BITS, FirDecimatorQ, RfftQ31, log2_bin
 #: SNR of the Q31 real FFT (block floating point input) against numpy's double FFT [dB].
 RFFT_Q31_MIN_SNR_DB = 120.0
 #: Largest error of a Welch PSD bin of the integer path against scipy.signal.welch [dB]
-#: (CAN-NOTES: 0.00-0.02 dB for a BFP Q15 or a Q31 FFT with 64-bit accumulation).
+#: (docs/design.md#fixed-point: 0.00-0.02 dB for a BFP Q15 or a Q31 FFT with 64-bit accumulation).
 PSD_MAX_ERR_DB = 0.02
 #: Largest error of the FIR decimator output against the float filter [raw LSB].
 FIR_MAX_ERR_LSB = 0.51 / 2**DEC_FRAC_BITS + 1e-9

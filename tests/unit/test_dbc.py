@@ -1,4 +1,4 @@
-"""suspension.dbc and its loader: the matrix of COMMON.md, strict load, third-party readers."""
+"""suspension.dbc and its loader: the matrix (docs/can-matrix.md), strict load, third-party readers."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import dbc
 from dbc.codec import PhysicalCodec, signal_limits
 from dbc.errors import DatabaseLoadError
 
-# The contract colleagues code against (COMMON.md, refined in briefs/dbc_changes.md):
+# The contract colleagues code against (docs/can-matrix.md#messages, one section per message):
 # message -> (id, dlc, cycle_ms, sender, {signal: (start, length, signed, scale, unit)})
 E2E = {"E2E_CRC": (0, 8, False, 1, ""), "E2E_Counter": (8, 4, False, 1, "")}
 MATRIX = {

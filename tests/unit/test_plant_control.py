@@ -56,7 +56,7 @@ def test_skyhook_and_groundhook_branches():
 
 
 def test_soft_request_saturates_at_the_soft_end():
-    # c_min*V is below what the damper can do at any current (PHYSICS.md section 2).
+    # c_min*V is below what the damper can do at any current (docs/model.md#force-map).
     i1, _ = HybridController(1.0).currents_a(_state(0.2, 0.0, 0.5, 0.0), CP)
     assert i1[0] == 1.6
 

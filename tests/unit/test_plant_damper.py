@@ -74,7 +74,7 @@ def test_saturation_cases():
 
 
 def test_small_velocity_slopes_match_physics_sheet():
-    # PHYSICS.md section 2: 9.2 kN s/m at 0.3 A and 3.9 kN s/m at 1.6 A, so a 300 N s/m
+    # docs/model.md#force-map: 9.2 kN s/m at 0.3 A and 3.9 kN s/m at 1.6 A, so a 300 N s/m
     # soft request always saturates at i_max.
     assert small_velocity_slope_nspm(0.3, D)[0] == pytest.approx(9.2e3, rel=0.01)
     assert small_velocity_slope_nspm(1.6, D)[0] == pytest.approx(3.9e3, rel=0.01)

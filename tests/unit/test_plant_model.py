@@ -12,7 +12,7 @@ from plant.model import (CaseParams, derivatives, equilibrium_state, linear_mode
 from plant.params import NOMINAL
 from plant.suspension import lift_off, spring_force_n, tyre_dynamic_force_n, tyre_load_n
 
-#: PHYSICS.md section 1: undamped linear modes [Hz] (bounce, pitch, wheel hop x2).
+#: docs/model.md#linear-modes: undamped linear modes [Hz] (bounce, pitch, wheel hop x2).
 MODES_HZ = (1.006, 1.276, 11.150, 11.152)
 MODES_TOL_HZ = 1e-3
 

@@ -18,7 +18,7 @@ def test_nominal_is_paper_table_1():
     assert (p.kt_npm, p.ks_npm, p.delta_1pm2) == (190_000.0, 16_000.0, 0.1)
     assert (p.damper.i_min_a, p.damper.i_max_a) == (0.3, 1.6)
     assert p.m31_kg == pytest.approx(260.0) and p.m32_kg == pytest.approx(390.0)
-    # PHYSICS.md section 1: static tyre compression 1.56 cm front, 2.23 cm rear.
+    # docs/model.md#tyre-and-lift-off: static tyre compression 1.56 cm front, 2.23 cm rear.
     assert p.static_tyre_load_front_n / p.kt_npm == pytest.approx(0.0156, abs=5e-5)
     assert p.static_tyre_load_rear_n / p.kt_npm == pytest.approx(0.0223, abs=5e-5)
 

@@ -14,7 +14,7 @@ from plant.road import RoadSegment, axle_inputs, generate_road_profile, temporal
 from plant.simulate import HalfCarPlant, simulate_batch
 
 V_MPS = 50 / 3.6
-#: Scalar and batch paths agree to this [m, m/s, m/s^2, N/1e5] (the brief's 1e-9).
+#: Scalar and batch paths agree to this [m, m/s, m/s^2, N/1e5] (docs/model.md#integration).
 SCALAR_BATCH_TOL = 1e-9
 #: Halving dt (1 ms -> 0.5 ms) changes the class-C RMS accelerations by less than this, relative.
 DT_CONVERGENCE_REL_TOL = 1e-5
@@ -132,7 +132,7 @@ def dt_pair():
 
 @pytest.mark.parametrize("case", range(len(DT_CONVERGENCE_CTRLS)), ids=list(DT_CONVERGENCE_CTRLS))
 def test_dt_convergence_class_c(dt_pair, case):
-    """Halving dt changes class-C RMS figures by < the stated tolerances (PHYSICS.md 1).
+    """Halving dt changes class-C RMS figures by < the stated tolerances (docs/model.md#integration).
 
     What is held fixed is the system: the same continuous road input (piecewise linear on
     the 1 ms grid) and the same 1 ms control period (the controller's sample rate is part

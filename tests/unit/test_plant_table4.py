@@ -11,7 +11,8 @@ from plant.params import NOMINAL
 from plant.reference_control import CombinedController, HybridController, PassiveController
 from plant.simulate import simulate_batch
 
-#: Band around the PHYSICS.md section 6 means (rms th'' P/H 1.22/0.94, y3'' P/H 1.07/0.81,
+#: Band around the reconstruction's means, docs/model.md#reference-figures (rms th'' P/H
+#: 1.22/0.94, y3'' P/H 1.07/0.81,
 #: [0.3, 1.6] A, class C, 50 km/h, 100 m, 5 seeds): +-15 % relative.
 TABLE4_BAND_REL = 0.15
 #: The hybrid's improvement over passive on the 5-seed means: between these fractions

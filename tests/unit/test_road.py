@@ -29,7 +29,8 @@ from plant.road import (
 from plant.speed_profile import ConstantSpeed, PiecewiseLinearSpeed
 
 #: Welch estimate of log10 Gd(n0) (line fitted over FIT_BAND) vs the class value, decades.
-#: 20 seeds of a 10 km road give a spread of 0.014 decades; 0.05 is the brief's figure.
+#: 20 seeds of a 10 km road give a spread of 0.014 decades; 0.05 leaves room for other seeds
+#: (docs/model.md#roughness-from-the-iso-class).
 GD_N0_TOL_DECADES = 0.05
 #: Mean log10 ratio of the Welch PSD to the first-order model PSD over FIT_BAND, decades
 #: (spread over 20 seeds: 0.005).
@@ -42,7 +43,7 @@ WELCH_SEGMENT_M = 100.0
 VAR_REL_TOL = 0.05
 WHEELBASE_M = 2.4
 
-# The paper's Table 2 rho values (m), ten times too large (PHYSICS.md section 3).
+# The paper's Table 2 rho values (m), ten times too large (docs/model.md#roughness-from-the-iso-class).
 TABLE2_RHO_M = (0.0377, 0.0754, 0.151, 0.302, 0.603, 1.206, 2.413, 4.825)
 
 
@@ -81,7 +82,8 @@ def test_table2_over_ten_is_iso_within_three_percent():
 
 
 def test_class_c_first_order_psd_at_n0():
-    # PHYSICS.md section 6: Table 2's rho/10 gives 249e-6 at n0; the ISO rho gives 256e-6.
+    # Table 2's rho/10 gives 249e-6 at n0; the ISO rho gives 256e-6
+    # (docs/model.md#roughness-from-the-iso-class).
     assert psd_first_order_m3(N0_CYCLES_PER_M, TABLE2_RHO_M[2] / 10.0) == pytest.approx(249e-6, rel=0.005)
     rho_c = rho_m_from_gd(iso_gd_n0_m3(2))
     assert psd_first_order_m3(N0_CYCLES_PER_M, rho_c) == pytest.approx(256e-6, rel=1e-12)

@@ -28,7 +28,7 @@ from typing import Any
 HELP = "hub throughput (frames/s, lossless) and round-trip latency vs python-can's virtual bus"
 DESCRIPTION = __doc__
 
-#: issue 3's targets
+#: the bus targets (docs/design.md#targets)
 TARGET_FRAMES_PER_S = 30_000
 TARGET_MEDIAN_RTT_MS = 0.3
 

@@ -22,7 +22,7 @@ from pathlib import Path
 HELP = "plant speed: one case (scalar stepper, x real time) and the 36-case batch (wall s)"
 DESCRIPTION = __doc__
 
-#: issue 2's targets
+#: the plant targets (docs/design.md#targets)
 TARGET_SINGLE_RTF = 50.0
 TARGET_BATCH_WALL_S = 10.0
 SPEED_MPS = 50.0 / 3.6

@@ -1,6 +1,6 @@
 """``cdc-sil bench sil``: the SIL run's speed, and what this machine allows, in one table.
 
-Rows (issue 5's targets in brackets):
+Rows (the SIL targets of docs/design.md#targets in brackets):
 
 1. **lockstep across processes** [>= 6x]: a real ``cdc-sil run`` (hub, logger, ECU, plant as
    processes, the default scenario cut to ``--duration-s``); simulated / wall seconds of the

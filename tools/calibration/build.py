@@ -2,7 +2,7 @@
 
 Build-time tooling, never part of the ECU: it imports :mod:`plant` (so it lives in ``tools/``). For every speed band
 centre of the classifier configurations and every level A..H it simulates ``runs`` roads of
-that level's ISO geometric-mean Gd(n0) (PHYSICS.md section 3) with the plant's
+that level's ISO geometric-mean Gd(n0) (docs/model.md#roughness-from-the-iso-class) with the plant's
 :class:`plant.reference_control.HybridController` at the beta of the level table (A-C 1.0,
 D-E 0.6, F-H 0.3), measures the front-axle and the body centre-of-mass accelerometers with
 the nominal noise (quantised to their CAN LSBs), and estimates log10 H on the band's bin grid
@@ -26,7 +26,7 @@ from ecu.classifier.config import ClassifierConfig, band_plan, default_config
 from ecu.errors import CalibrationError
 from ecu.classifier.tables import N_LEVELS, TransferTables
 
-#: Hybrid weight per level used while calibrating (paper 2.5.4; F-H 0.3, PHYSICS.md section 5).
+#: Hybrid weight per level used while calibrating (paper 2.5.4; F-H 0.3, docs/model.md#beta-table).
 BETA_BY_LEVEL = (1.0, 1.0, 1.0, 0.6, 0.6, 0.3, 0.3, 0.3)
 SENSORS = ("axle", "body")
 
@@ -38,8 +38,8 @@ class CalibrationSettings:
     Attributes
     ----------
     runs : int
-        Simulated roads per (speed band, level) entry, >= 10 (PHYSICS.md: one raw ratio is
-        too noisy).
+        Simulated roads per (speed band, level) entry, >= 10 (one raw ratio is too noisy:
+        docs/model.md#calibration).
     road_m : float
         Length of each simulated road [m] (plus a lead-in the plant adds).
     noise_sigma_mps2 : float

@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     from tools.errors import UsageError
 
     if args.runs < 10:
-        raise UsageError(f"--runs must be >= 10 (PHYSICS.md: one raw ratio is too noisy), got {args.runs}")
+        raise UsageError(f"--runs must be >= 10 (one raw PSD ratio is too noisy), got {args.runs}")
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     out = Path(args.out) if args.out else Path(__file__).resolve().parents[2] / "ecu" / "data" / DEFAULT_FILE

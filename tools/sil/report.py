@@ -99,7 +99,7 @@ def passive_reference(scenario, params, current_a: float = 0.95):
 def build_summary(*, scenario, plant: dict | None, ecu: dict | None, logger: dict | None, app,
                   trace: dict[str, np.ndarray], passive_app, window_m: float, wall_time_s: float,
                   processes: dict[str, Any], interrupted: bool) -> dict[str, Any]:
-    """summary.json: DESIGN.md's keys plus the detail an engineer needs to trust them."""
+    """summary.json: the keys of docs/design.md#summaryjson plus the detail to trust them."""
     p_app = (plant or {}).get("app", {})
     # without the plant's stats (it died) the ECU's time is the best account of the run
     sim = float((plant or {}).get("sim_time_s", (ecu or {}).get("sim_time_s", 0.0)))

@@ -26,7 +26,7 @@ HELP = "accuracy benchmark: confusion matrix per level A-F, 30-120 km/h, uncerta
 DESCRIPTION = __doc__
 
 LETTERS = "ABCDEFGH"
-#: Issue 7's targets.
+#: The accuracy targets (docs/design.md#targets).
 TARGET_REASONABLE_ACCURACY = 0.95
 
 
@@ -352,7 +352,7 @@ def run(args: argparse.Namespace) -> int:
                   "level (anti-chatter rule) and the window's own decision; one value per seed.\n")
         md.append(_transitions_md(transitions))
         md.append("")
-    # targets of issue 7
+    # the accuracy targets (docs/design.md#targets)
     md.append("### Targets (issue 7)\n")
     checks = []
     axle_nom = [r for r in windows if r.sensor == "axle" and in_set(r, sets["nominal"])]

@@ -12,7 +12,7 @@ Uniform roads
     class. Each window also carries the Gd(n0) of the road actually driven under it (a
     Welch fit of the front-wheel input over the window's stretch), so a miss can be split
     into "the classifier read the road wrong" and "this stretch of road is not the class it
-    was drawn from" (a finite road scatters by 0.1-0.3 decades, PHYSICS.md section 4).
+    was drawn from" (a finite road scatters by 0.1-0.3 decades, docs/model.md#roughness-from-the-iso-class).
 Changing roads
     Two segments (class X then Y, class centres), nominal vehicle: the detection delay is
     the road driven after the boundary until the ECU's *confirmed* level (the anti-chatter

@@ -8,7 +8,7 @@
 
 Each table is one :func:`plant.simulate.simulate_batch` call (all cases vectorised
 together). The paper's figures are kept here as data so front-ends can print them side
-by side; PHYSICS.md section 6 gives the bands an independent reconstruction reached.
+by side; docs/model.md#reference-figures gives the bands an independent reconstruction reached.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ TABLE3_BETAS = (0.0, 0.3, 0.6, 0.8, 1.0)
 TABLE3_LEVELS = (0, 1, 2, 3, 4, 5)
 #: Seeds of the studies (the paper ran five simulations for Table 4).
 DEFAULT_SEEDS = (1, 2, 3, 4, 5)
-#: The "passive" reference current [A] (PHYSICS.md section 6).
+#: The "passive" reference current [A] (docs/model.md#comfort).
 PASSIVE_CURRENT_A = 0.95
 
 #: Paper Table 3: max deflection [cm] per level, for beta = 0, 0.3, 0.6, 0.8, 1.
@@ -52,10 +52,10 @@ PAPER_TABLE4 = (
     (1.02, 0.75, 1.14, 0.93),
     (1.07, 0.79, 1.17, 0.87),
 )
-#: PHYSICS.md section 6, independent reconstruction with [0.3, 1.6] A: max deflection
+#: docs/model.md#reference-figures, independent reconstruction with [0.3, 1.6] A: max deflection
 #: ranges [cm] over beta for C, D, E, F.
 RECONSTRUCTION_TABLE3_CM = {"C": (2.5, 3.6), "D": (5.4, 6.7), "E": (12.5, 15.0), "F": (34.0, 38.0)}
-#: PHYSICS.md section 6, independent reconstruction with [0.3, 1.6] A: Table 4 means
+#: docs/model.md#reference-figures, independent reconstruction with [0.3, 1.6] A: Table 4 means
 #: (th'' passive, th'' hybrid, y3'' passive, y3'' hybrid).
 RECONSTRUCTION_TABLE4 = (1.22, 0.94, 1.07, 0.81)
 #: The same with the wide current range [0, 2] A: rms th'' passive, hybrid (y3'' not given).

@@ -408,7 +408,7 @@ class FigureData:
 
 
 def _last_window_detail(sensor: str, spec: RobustnessSpec):
-    """The classifier's per-bin estimate of its last window, if the ECU offers one (request S1)."""
+    """The classifier's per-bin estimate of its last window, if it offers ``last_window``."""
     from tools.studies.pipeline import _classifier
 
     clf = _classifier(sensor, spec.window_of(sensor), spec.tables_mode, spec.tables_path, True)

@@ -129,7 +129,7 @@ def markdown_table3(res) -> str:
 
     mean_cm = res.mean_max_deflection_m * 100.0
     head = "| level | " + " | ".join(f"beta={b:g}: ours (paper)" for b in res.betas) + \
-        " | PHYSICS.md band | ours in band | wheel off road |"
+        " | reconstruction band | ours in band | wheel off road |"
     lines = [head, "|" + "---|" * (len(res.betas) + 4)]
     for li, level in enumerate(res.levels):
         name = level_name(level)

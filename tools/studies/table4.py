@@ -1,5 +1,5 @@
 """``cdc-sil study table4``: the paper's Table 4 (RMS of th'' and y3'', passive vs hybrid),
-beside the paper's numbers and the bands of PHYSICS.md section 6.
+beside the paper's numbers and the bands of docs/model.md#reference-figures.
 
 Passive = the CDC damper held at ``--passive-current-a`` (0.95 A); hybrid = skyhook/
 groundhook with ``--beta`` (1) and true states. Class C, 50 km/h, 100 m, five seeds, all
@@ -40,8 +40,9 @@ def markdown_table4(res) -> str:
     means = res.means()
     paper_means = [sum(r[j] for r in PAPER_TABLE4) / len(PAPER_TABLE4) for j in range(4)]
     lines.append("| mean | | " + " | ".join(f"**{m:.3f}** ({p:.3f})" for m, p in zip(means, paper_means)) + " |")
-    lines.append("| PHYSICS.md sec. 6 | [0.3,1.6] A | " + " | ".join(f"{r:g}" for r in RECONSTRUCTION_TABLE4) + " |")
-    lines.append("| PHYSICS.md sec. 6 | [0,2] A | " + " | ".join(f"{r:g}" for r in RECONSTRUCTION_TABLE4_WIDE_TH)
+    lines.append("| reconstruction | [0.3,1.6] A | " + " | ".join(f"{r:g}" for r in RECONSTRUCTION_TABLE4)
+                 + " |")
+    lines.append("| reconstruction | [0,2] A | " + " | ".join(f"{r:g}" for r in RECONSTRUCTION_TABLE4_WIDE_TH)
                  + " | - | - |")
     imp_th = 100.0 * (1.0 - means[1] / means[0])
     imp_y3 = 100.0 * (1.0 - means[3] / means[2])
