@@ -47,7 +47,7 @@ class FakeClassifier:
 
 
 class FakePlant:
-    """Encodes the plant's input frames with E2E protection, like plant/app.py would."""
+    """Encodes the plant's input frames with E2E protection, like plant/app/frames_out.py would."""
 
     def __init__(self) -> None:
         self.ctr = {n: 0 for n in (dbc.MSG_ACCEL_AXLE, dbc.MSG_ACCEL_BODY, dbc.MSG_VEHICLE_SPEED)}

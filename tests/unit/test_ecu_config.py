@@ -15,7 +15,7 @@ def test_defaults_are_the_documented_ones() -> None:
     assert c.cycle_ns == 2_000_000 and c.cycle_s == pytest.approx(0.002)
     assert c.beta_by_level == (1.0, 1.0, 1.0, 0.6, 0.6, 0.3, 0.3, 0.3)
     assert (c.current_min_ma, c.current_max_ma, c.failsafe_current_ma) == (300, 1600, 800)
-    assert c.classifier_sensor == "fused" and c.sensor_code == 2   # SensorUsed 2 (ecu.classifier_fused)
+    assert c.classifier_sensor == "fused" and c.sensor_code == 2   # SensorUsed 2 (ecu.classifier.fused)
 
 
 @pytest.mark.parametrize("field,value", [

@@ -2,7 +2,7 @@
 
 Loaders under test: the scenario (``plant.scenario.load_scenario``), the vehicle parameters
 (``plant.params.load_vehicle_params``), the ECU configuration (``ecu.config.load_ecu_config``)
-and the transfer-function tables (``ecu.transfer_tables.load_transfer_tables``). Inputs are
+and the transfer-function tables (``ecu.classifier.tables.load_transfer_tables``). Inputs are
 valid shipped files mutated by hypothesis: a value at a random path replaced by a value of
 another type or out of range, a key deleted, an unknown key added, the text cut short, bytes
 inserted or the file replaced by noise. Each load must either succeed (the mutation was

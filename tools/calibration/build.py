@@ -6,7 +6,7 @@ that level's ISO geometric-mean Gd(n0) (docs/model.md#roughness-from-the-iso-cla
 :class:`plant.reference_control.HybridController` at the beta of the level table (A-C 1.0,
 D-E 0.6, F-H 0.3), measures the front-axle and the body centre-of-mass accelerometers with
 the nominal noise (quantised to their CAN LSBs), and estimates log10 H on the band's bin grid
-with the classifier's own front end (:func:`ecu.classifier_calib.estimate_log10_h`: FIR,
+with the classifier's own front end (:func:`ecu.classifier.calib.estimate_log10_h`: FIR,
 decimation, Hann Welch segments; ratio of run-averaged spectra). One
 :func:`plant.simulate.simulate_batch` call per speed covers all levels and runs; speeds are
 spread over worker processes.
@@ -181,7 +181,7 @@ def calibrate(settings: CalibrationSettings | None = None, configs: dict[str, Cl
     ----------
     settings : CalibrationSettings, optional
     configs : dict sensor -> ClassifierConfig, optional
-        Default: :func:`ecu.classifier_config.default_config` of each sensor. All must share
+        Default: :func:`ecu.classifier.config.default_config` of each sensor. All must share
         the band centres.
     jobs : int
         Worker processes (speed bands are distributed over them).
