@@ -111,7 +111,7 @@ def test_accuracy_quick(tmp_path):
     for f in ("accuracy.md", "windows.csv", "transitions.csv", "summary.json", "log_gd_axle.png",
               "log_gd_body.png", "confusion_axle.png", "confusion_axle_nominal.csv", "delays.png"):
         assert (tmp_path / f).stat().st_size > 0, f
-    assert "### Targets (issue 7)" in md and "| true \\ estimated |" in md
+    assert "\n### Targets\n" in md and "| true \\ estimated |" in md
     assert "### The ECU's fused classifier beside the single sensors" in md
     assert "what-if" not in md.lower()
     for f in ("log_gd_fused.png", "confusion_fused.png", "confusion_fused_nominal.csv"):

@@ -353,7 +353,7 @@ def run(args: argparse.Namespace) -> int:
         md.append(_transitions_md(transitions))
         md.append("")
     # the accuracy targets (docs/design.md#targets)
-    md.append("### Targets (issue 7)\n")
+    md.append("### Targets\n")
     checks = []
     axle_nom = [r for r in windows if r.sensor == "axle" and in_set(r, sets["nominal"])]
     if axle_nom and spec.sigma_mps2 == 0.05:
