@@ -2,25 +2,27 @@
 
 One run (about 20 s wall on two cores) is shared by the tests of this module. The figures
 asserted are the fuzz verdicts (docs/design.md#verdicts): frames injected by kind, ECU crashes
-0, out-of-range commands 0,
-each kind flagged on ECU_FaultCounters within its deadline, the CRC storm taking the ECU to
-failsafe within its deadline and back by itself within the stated recovery time, frames
-logged equal to frames sent, and no process left behind.
+0, out-of-range commands 0, each kind flagged on ECU_FaultCounters within its deadline, the
+CRC storm taking the ECU to failsafe within its deadline and back by itself within the
+stated recovery time, frames logged equal to frames sent, and no process left behind.
 """
 
 from __future__ import annotations
 
 import json
 import subprocess
+from collections import Counter
 
 import pytest
 
 from fault_procs import cdc_sil, kill_mentioning, wait_none_left
-from tools.faults.inject import KINDS
+from tools.faults.inject import ECU_INPUTS, KINDS
 
 pytestmark = pytest.mark.slow  # one fuzz run with injector and process faults
 
 RUN_TIMEOUT_S = 150
+#: distinct wrong-length frames: 3 ECU inputs x the 8 DLCs 0..8 that are not their own
+WRONG_LENGTH_PAIRS = 3 * 8
 
 
 @pytest.fixture(scope="module")
@@ -63,8 +65,26 @@ def test_every_kind_injected_and_flagged(fuzz) -> None:
     # one count per frame where nothing else can interfere (counters far from saturation)
     for k in ("random_id", "wrong_length", "bad_crc", "error_frame"):
         assert by_kind[k]["counter_delta"] == by_kind[k]["frames"], by_kind[k]
-    # every wrong length 0..8 of the three inputs (8 per message), one frame per injection
-    assert by_kind["wrong_length"]["frames"] >= 24
+    # the wrong lengths, from the bus log: every frame of an ECU input with a DLC other than
+    # its own is an injected one, one frame per injection and each a new (input, DLC) pair
+    # until the rotation over the three inputs' 8 wrong DLCs comes round. A loaded injector
+    # skips late injections (by design), so how many went out is the machine's, not a test's.
+    wrong = _wrong_lengths_in_log(fuzz["out"] / "bus.log")
+    n = by_kind["wrong_length"]["frames"]
+    assert sum(wrong.values()) == n, (wrong, n)
+    assert len(wrong) == min(n, WRONG_LENGTH_PAIRS), wrong
+
+
+def _wrong_lengths_in_log(log) -> Counter:
+    """(CAN ID, DLC) -> frames in ``log`` of an ECU input message with a DLC not its own."""
+    import dbc
+    from tools.logs.reader import read_log_frames
+
+    db = dbc.load_database()
+    own = {db.get_message_by_name(n).frame_id: db.get_message_by_name(n).length for n in ECU_INPUTS}
+    return Counter((f.can_id, len(f.data)) for f in read_log_frames(log)
+                   if not f.is_extended_id and not f.is_error_frame and f.can_id in own
+                   and len(f.data) != own[f.can_id])
 
 
 def test_no_crash_no_out_of_range_command(fuzz) -> None:
