@@ -3,14 +3,17 @@
 One module fixture simulates, with the plant and the true-state hybrid controller at each
 level's beta, a test set of A-F roads (Gd(n0) drawn anywhere inside the class, so boundary
 cases occur) at 30-120 km/h, plus class-centre roads at 50 km/h, on the front-axle and the
-body centre-of-mass sensors (noise sigma 0.05 m/s^2). Speeds are spread over two processes.
+body centre-of-mass sensors (noise sigma 0.05 m/s^2), all in one plant batch; the
+classifier runs are spread over two processes.
 On that data it
 
 - holds each integer kernel to its float twin on the same input (FIR decimation, segment
   spectrum, Welch window, fit and costs, fusion), with the limits below;
 - runs the one pipeline end to end with each kernel set (``RoadClassifierQ`` and
-  ``RoadClassifierFloat``, single sensors and fused) and compares the decisions window by
-  window.
+  ``RoadClassifierFloat``, fused as the ECU runs them) and compares the decisions window by
+  window: the fused outputs, and those of the axle and body classifiers inside the fused
+  run (the same windows a single-sensor run gives: the body's deferred hop runs on the
+  state of the cycle it completed in, so only its output comes one cycle later).
 
 ``pytest -s`` prints the figures.
 """
@@ -34,7 +37,7 @@ from ecu.classifier.psd_q import DEC_FRAC_BITS
 from ecu.classifier.rules import fit_bins, segments_for_window, select_band
 from ecu.classifier.tables import load_transfer_tables
 from ecu.classifier.types import LEVEL_UNKNOWN, ClassifierOutputF
-from tools.calibration.build import BETA_BY_LEVEL, simulate_cases
+from tools.calibration.build import BETA_BY_LEVEL
 
 pytestmark = pytest.mark.slow  # every test here reads the one fixture: the plant on ~100 roads
 
@@ -185,11 +188,33 @@ def _fusion_errors(axle_outs: list, body_outs: list, stats: dict) -> None:
 
 
 # --------------------------------------------------------------------------- end to end
+class _KeepsOutputs:
+    """Mixin: a classifier that keeps every output it returns (since its last reset)."""
+
+    def reset(self) -> None:
+        super().reset()
+        self.outputs: list = []
+
+    def push_sample(self, *args, **kwargs):
+        out = super().push_sample(*args, **kwargs)
+        if out is not None:
+            self.outputs.append(out)
+        return out
+
+
+class _RecordingQ(_KeepsOutputs, RoadClassifierQ):
+    pass
+
+
+class _RecordingFloat(_KeepsOutputs, RoadClassifierFloat):
+    pass
+
+
 def _fused_pair(tables):
-    return (FusedClassifier(RoadClassifierQ(default_config("axle"), tables),
-                            RoadClassifierQ(default_config("body"), tables)),
-            FusedClassifier(RoadClassifierFloat(default_config("axle"), tables),
-                            RoadClassifierFloat(default_config("body"), tables)))
+    return (FusedClassifier(_RecordingQ(default_config("axle"), tables),
+                            _RecordingQ(default_config("body"), tables)),
+            FusedClassifier(_RecordingFloat(default_config("axle"), tables),
+                            _RecordingFloat(default_config("body"), tables)))
 
 
 def _run_fused(clf, axle, body, speed_raw) -> tuple[list, int, int]:
@@ -204,52 +229,90 @@ def _run_fused(clf, axle, body, speed_raw) -> tuple[list, int, int]:
     return out, both, deferred
 
 
-def _run_speed(kmh: int) -> dict:
-    """Simulate one speed; kernel comparisons, and the pipeline with each kernel set."""
-    t0 = time.perf_counter()
-    cases = _cases_for_speed(kmh)
-    runs = simulate_cases(kmh, [(gd, beta, seed) for _k, _l, gd, beta, seed in cases], ROAD_M, SIGMA_MPS2)
-    t_sim = time.perf_counter() - t0
+def _simulate_all(cases: list[tuple[int, float, float, int]]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Raw axle and body integers of every (speed, Gd, beta, seed) case, ROAD_M of road each.
+
+    As :func:`tools.calibration.build.simulate_cases` does for one speed (roads in space at
+    the case's speed, the true-state hybrid controller every 2 ms, the sensors' noise from
+    ``seed + 7`` and CAN quantisation), but all speeds in one plant batch: its cost is the
+    number of steps, nearly whatever the number of cases. Every case drives as long as the
+    slowest needs for ROAD_M; the faster ones are cut at their own ROAD_M.
+    """
+    from plant.params import NOMINAL
+    from plant.reference_control import HybridController
+    from plant.road import RoadSegment, temporal_road_inputs
+    from plant.sensors import axle_config, body_config, measure, raw_counts
+    from plant.simulate import simulate_batch
+
+    dt_s, steps = 1e-3, 2
+    duration_s = ROAD_M / (min(kmh for kmh, *_x in cases) / 3.6)
+    q1s, q2s = [], []
+    for kmh, gd, _beta, seed in cases:
+        v = kmh / 3.6
+        _t, q1, q2 = temporal_road_inputs(RoadSegment(length_m=v * duration_s + 1.0, gd_n0_m3=gd), v, dt_s,
+                                          duration_s, seed=seed, wheelbase_m=NOMINAL.wheelbase_m)
+        q1s.append(q1)
+        q2s.append(q2)
+    n = min(len(q) for q in q1s)
+    res = simulate_batch(NOMINAL, np.array([q[:n] for q in q1s]), np.array([q[:n] for q in q2s]),
+                         HybridController(beta=np.array([c[2] for c in cases], dtype=float)), dt_s=dt_s,
+                         control_period_steps=steps)
+    axle_cfg, body_cfg = axle_config(SIGMA_MPS2), body_config(SIGMA_MPS2)
+    out = []
+    for c, (kmh, _gd, _beta, seed) in enumerate(cases):
+        keep = int(ROAD_M / (kmh / 3.6) / dt_s) + 1
+        rng = np.random.default_rng(seed + 7)
+        a_axle = raw_counts(measure(res.acc_y1_mps2[c, :keep:steps], axle_cfg, rng), axle_cfg)
+        a_body = raw_counts(measure(res.acc_y3_mps2[c, :keep:steps], body_cfg, rng), body_cfg)
+        out.append((a_axle.astype(np.int64), a_body.astype(np.int64)))
+    return out
+
+
+def _classify_case(task: tuple) -> dict:
+    """Kernel comparisons, and the fused pipeline with each kernel set, on one simulated case."""
+    (kind, lvl, gd, _b, _s), kmh, first_of_speed, axle, body = task
     tables = load_transfer_tables()
     speed_raw = kmh_to_raw(kmh)
     stats: dict[str, list] = {s: [] for s in _KERNEL_STATS}
-    rows = []
-    t_q = 0.0
-    deferred = 0
-    for (kind, lvl, gd, _b, _s), (axle, body, _q) in zip(cases, runs):
-        outs_q = {}
-        for sensor, raw in (("axle", axle), ("body", body)):
-            cfg = default_config(sensor)
-            _kernel_errors(cfg, tables, raw, speed_raw, stats)
-            cq, cf = RoadClassifierQ(cfg, tables), RoadClassifierFloat(cfg, tables)
-            samples = [int(x) for x in raw]
-            t1 = time.perf_counter()
-            oq = [o for x in samples if (o := cq.push_sample(x, speed_raw)) is not None]
-            t_q += time.perf_counter() - t1
-            of = [o for x in samples if (o := cf.push_sample(x, speed_raw)) is not None]
-            rows.append((kind, sensor, kmh, lvl, float(np.log10(gd)), oq, of))
-            outs_q[sensor] = oq
-        _fusion_errors(outs_q["axle"], outs_q["body"], stats)
-        fq, ff = _fused_pair(tables)
-        ax_i, bd_i = [int(x) for x in axle], [int(x) for x in body]
-        oq, both_q, defer_q = _run_fused(fq, ax_i, bd_i, speed_raw)
-        of, both_f, defer_f = _run_fused(ff, ax_i, bd_i, speed_raw)
-        assert both_q == both_f == 0 and defer_q == defer_f
-        deferred += defer_q
-        rows.append((kind, "fused", kmh, lvl, float(np.log10(gd)), oq, of))
-    return {"rows": rows, "t_sim": t_sim, "t_q": t_q, "deferred": deferred, "kernels": stats}
+    for sensor, raw in (("axle", axle), ("body", body)):
+        _kernel_errors(default_config(sensor), tables, raw, speed_raw, stats)
+    fq, ff = _fused_pair(tables)
+    ax_i, bd_i = [int(x) for x in axle], [int(x) for x in body]
+    t1 = time.perf_counter()
+    oq, both_q, defer_q = _run_fused(fq, ax_i, bd_i, speed_raw)
+    t_q = time.perf_counter() - t1
+    of, both_f, defer_f = _run_fused(ff, ax_i, bd_i, speed_raw)
+    assert both_q == both_f == 0 and defer_q == defer_f
+    # the single sensors: the axle and body classifiers inside the fused runs
+    rows = [(kind, sensor, kmh, lvl, float(np.log10(gd)), getattr(fq, sensor).outputs, getattr(ff, sensor).outputs)
+            for sensor in ("axle", "body")]
+    _fusion_errors(fq.axle.outputs, fq.body.outputs, stats)
+    rows.append((kind, "fused", kmh, lvl, float(np.log10(gd)), oq, of))
+    alone = []
+    if first_of_speed:  # the body alone, as classifier_sensor="body" runs it, gives the same windows
+        solo = RoadClassifierQ(default_config("body"), tables)
+        alone.append((kmh, [o for x in bd_i if (o := solo.push_sample(x, speed_raw)) is not None], fq.body.outputs))
+    return {"rows": rows, "t_q": t_q, "deferred": defer_q, "kernels": stats, "alone": alone}
 
 
 @pytest.fixture(scope="module")
 def results():
+    cases = [(c, kmh, i == 0) for kmh in sorted(SPEEDS_KMH) for i, c in enumerate(_cases_for_speed(kmh))]
+    t0 = time.perf_counter()
+    raws = _simulate_all([(kmh, gd, beta, seed) for (_k, _l, gd, beta, seed), kmh, _f in cases])
+    t_sim = time.perf_counter() - t0
+    # longest runs first, so the two workers finish together
+    tasks = sorted(((c, kmh, first, a, b) for (c, kmh, first), (a, b) in zip(cases, raws)), key=lambda t: -len(t[3]))
+    del raws
     try:
         ctx = mp.get_context("fork")
     except ValueError:  # pragma: no cover - no fork on this platform
         ctx = mp.get_context("spawn")
     with ctx.Pool(2) as pool:
-        parts = pool.map(_run_speed, sorted(SPEEDS_KMH))
-    return {"rows": [r for p in parts for r in p["rows"]], "t_sim": sum(p["t_sim"] for p in parts),
+        parts = pool.map(_classify_case, tasks, chunksize=1)
+    return {"rows": [r for p in parts for r in p["rows"]], "t_sim": t_sim,
             "t_q": sum(p["t_q"] for p in parts), "deferred": sum(p["deferred"] for p in parts),
+            "alone": [a for p in parts for a in p["alone"]],
             "kernels": {s: [v for p in parts for v in p["kernels"][s]] for s in _KERNEL_STATS}}
 
 
@@ -322,6 +385,15 @@ def test_integer_and_float_agree_window_by_window(results) -> None:
     assert same_valid
     assert same_level >= LEVEL_AGREEMENT_MIN
     assert d_log.max() <= LOG_GD_MAX_DELTA_DEC
+
+
+def test_body_alone_gives_the_windows_of_the_fused_runs_body(results) -> None:
+    # the single-sensor rows are the classifiers inside the fused run: a deferred hop only
+    # comes out one cycle later, on the same state, so a body-only run has the same windows
+    for kmh, solo, inside in results["alone"]:
+        assert len(solo) == len(inside) > 0, kmh
+        assert all(a == b for a, b in zip(solo, inside)), kmh
+    assert sorted(k for k, *_x in results["alone"]) == sorted(SPEEDS_KMH)
 
 
 def test_nominal_classifier_errors_are_the_papers(results) -> None:
