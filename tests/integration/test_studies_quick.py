@@ -122,7 +122,7 @@ def test_accuracy_quick(tmp_path):
     assert {w["used"] for w in windows if w["sensor"] == "fused"} <= {"both", "axle", "body"}
     assert any(w["used"] == "both" for w in windows if w["sensor"] == "fused")
     assert {int(w["level"]) for w in windows} == set(range(6))
-    assert {float(w["speed_kmh"]) for w in windows} == {50.0, 120.0}
+    assert {float(w["speed_kmh"]) for w in windows} == {70.0, 120.0}
     summary = json.loads((tmp_path / "summary.json").read_text())
     acc = summary["sensors"]["axle"]["nominal"]["accuracy"]
     ok = sum(w["raw_level"] == w["level"] for w in windows

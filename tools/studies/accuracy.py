@@ -50,8 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--window-m", nargs=2, action="append", default=None, metavar=("SENSOR", "M"),
                         help="classifier window override, e.g. --window-m axle 360 (default: the ECU's)")
     parser.add_argument("--quick", action="store_true",
-                        help="CI-sized run: 50 and 120 km/h, nominal and one reasonable variant, 1 seed, "
-                             "two class changes at 120 km/h on the axle sensor and the fused classifier")
+                        help="CI-sized run: 70 and 120 km/h, nominal and one reasonable variant, 1 seed, "
+                             "1 hop past the first full window, two class changes at 120 km/h on the axle "
+                             "sensor and the fused classifier")
     add_sweep_arguments(parser)
 
 
@@ -77,9 +78,11 @@ def spec_from_args(args: argparse.Namespace):
     common = dict(root_seed=args.seed, window_m=windows, sigma_mps2=args.sigma, tables_mode=args.tables,
                   tables_path=str(args.tables_file) if args.tables_file else None)
     if args.quick:
-        return AccuracySpec(speeds_kmh=(50.0, 120.0), vehicles=((0.0, 0.0), (15.0, -20.0)), seeds=1,
+        # the cost is the plant's steps per batch (one batch per speed and one for the changing
+        # roads), not the number of cases: short runs at two speeds of different bands
+        return AccuracySpec(speeds_kmh=(70.0, 120.0), vehicles=((0.0, 0.0), (15.0, -20.0)), seeds=1, extra_hops=1,
                             transitions=((2, 4), (4, 2)), transition_speeds_kmh=(120.0,), transition_seeds=1,
-                            transition_tail_m=400.0, transition_sensors=("axle", "fused"), **common)
+                            transition_tail_m=300.0, transition_sensors=("axle", "fused"), **common)
     return AccuracySpec(speeds_kmh=speeds, vehicles=tuple(VEHICLE_SETS[args.vehicles]), seeds=args.seeds,
                         **common)
 
