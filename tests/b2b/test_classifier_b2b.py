@@ -95,6 +95,10 @@ ROUGH_CORRECT_MIN = 0.9
 LEVELS = range(6)
 SEEDS_PER_ENTRY = 2
 ROAD_M = 600.0
+#: ... but at most this long [s] (600 m at 50 km/h): the plant batch costs its number of
+#: steps, and the slowest speed would double them; 30 km/h drives 360 m (the body's 341 m
+#: window fills, the axle's 171 m one hops 9 times).
+DRIVE_MAX_S = ROAD_M / (50 / 3.6)
 SIGMA_MPS2 = 0.05
 _LOG10_2 = math.log10(2.0)
 _KERNEL_STATS = ("fir_lsb", "spectrum_snr_db", "spectrum_db", "welch_db", "slope", "log_gd_lsb", "cost_excess_lsb",
@@ -230,13 +234,13 @@ def _run_fused(clf, axle, body, speed_raw) -> tuple[list, int, int]:
 
 
 def _simulate_all(cases: list[tuple[int, float, float, int]]) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Raw axle and body integers of every (speed, Gd, beta, seed) case, ROAD_M of road each.
+    """Raw axle and body integers of every (speed, Gd, beta, seed) case, ROAD_M or DRIVE_MAX_S.
 
     As :func:`tools.calibration.build.simulate_cases` does for one speed (roads in space at
     the case's speed, the true-state hybrid controller every 2 ms, the sensors' noise from
     ``seed + 7`` and CAN quantisation), but all speeds in one plant batch: its cost is the
-    number of steps, nearly whatever the number of cases. Every case drives as long as the
-    slowest needs for ROAD_M; the faster ones are cut at their own ROAD_M.
+    number of steps, nearly whatever the number of cases. Every case drives DRIVE_MAX_S (or
+    as long as the slowest needs for ROAD_M, if less); the faster ones are cut at ROAD_M.
     """
     from plant.params import NOMINAL
     from plant.reference_control import HybridController
@@ -245,7 +249,7 @@ def _simulate_all(cases: list[tuple[int, float, float, int]]) -> list[tuple[np.n
     from plant.simulate import simulate_batch
 
     dt_s, steps = 1e-3, 2
-    duration_s = ROAD_M / (min(kmh for kmh, *_x in cases) / 3.6)
+    duration_s = min(DRIVE_MAX_S, ROAD_M / (min(kmh for kmh, *_x in cases) / 3.6))
     q1s, q2s = [], []
     for kmh, gd, _beta, seed in cases:
         v = kmh / 3.6
@@ -260,7 +264,7 @@ def _simulate_all(cases: list[tuple[int, float, float, int]]) -> list[tuple[np.n
     axle_cfg, body_cfg = axle_config(SIGMA_MPS2), body_config(SIGMA_MPS2)
     out = []
     for c, (kmh, _gd, _beta, seed) in enumerate(cases):
-        keep = int(ROAD_M / (kmh / 3.6) / dt_s) + 1
+        keep = int(min(ROAD_M / (kmh / 3.6), duration_s) / dt_s) + 1
         rng = np.random.default_rng(seed + 7)
         a_axle = raw_counts(measure(res.acc_y1_mps2[c, :keep:steps], axle_cfg, rng), axle_cfg)
         a_body = raw_counts(measure(res.acc_y3_mps2[c, :keep:steps], body_cfg, rng), body_cfg)
