@@ -24,7 +24,8 @@ class FrameBlock:
     Attributes
     ----------
     ts_text : ndarray of uint8, shape (n, width)
-        Timestamp text in seconds as the CSV prints it, padded with zero bytes.
+        Timestamp text in seconds as the CSV prints it, left-aligned; the bytes after a
+        row's text (``ts_len``) are zero and never part of it.
     key : ndarray of int64
         Frame key (:func:`frame_key`).
     dlc : ndarray of int16
@@ -33,6 +34,9 @@ class FrameBlock:
         First eight payload bytes, byte 0 least significant, zero-padded.
     kind : ndarray of uint8
         CLASSIC, REMOTE, FD or ERROR.
+    ts_len : ndarray of int64
+        Bytes of timestamp text in each row of ``ts_text`` (rows of one block may differ:
+        ``9.998000`` then ``10.000000``).
     malformed : list of (int, str)
         The first malformed lines of the chunk: 1-based line number and text.
     n_malformed : int
@@ -46,12 +50,24 @@ class FrameBlock:
     dlc: np.ndarray
     payload: np.ndarray
     kind: np.ndarray
+    ts_len: np.ndarray
     malformed: list[tuple[int, str]] = field(default_factory=list)
     n_malformed: int = 0
     first_malformed_row: int | None = None
 
     def __len__(self) -> int:
         return int(self.key.shape[0])
+
+    def timestamps_s(self) -> np.ndarray:
+        """Timestamps [s] as float64 (the text parsed; its zero padding ends each row's text)."""
+        width = self.ts_text.shape[1]
+        if len(self) == 0 or width == 0:
+            return np.zeros(len(self))
+        return np.ascontiguousarray(self.ts_text).view(f"S{width}").ravel().astype(np.float64)
+
+    def timestamps_us(self) -> np.ndarray:
+        """Timestamps in whole microseconds (int64), exact for the 6-digit text of candump -L."""
+        return np.rint(self.timestamps_s() * 1e6).astype(np.int64)
 
     def payload_bytes(self) -> np.ndarray:
         """Payloads as an (n, 8) uint8 matrix."""

@@ -195,7 +195,7 @@ def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
     ext = id_len > 3
     key = can_id | (ext.astype(np.int64) << 31)
     kind = np.where(ext & ((can_id & CAN_ERR_FLAG) != 0), ERROR, CLASSIC).astype(np.uint8)
-    ts_len = rp - 1
+    ts_len = (rp - 1).astype(np.int64)
     widths = ts_len[ok]
     ts_width = int(widths.max()) if widths.size else 17
     if widths.size and widths.min() == ts_width:  # the usual case: one timestamp width
@@ -230,11 +230,12 @@ def parse_chunk(buf: np.ndarray, first_line: int) -> tuple[FrameBlock, int]:
                 ts_text = ts_text.copy()
             ts_text[i, :] = 0
             ts_text[i, :len(ts)] = np.frombuffer(ts, dtype=np.uint8)
+            ts_len[i] = len(ts)
             key[i], dlc[i], payload[i], kind[i] = k, length, pl, knd
             keep[i] = True
     if not keep.all():
-        ts_text, key, dlc, payload, kind = (a[keep] for a in (ts_text, key, dlc, payload, kind))
-    block = FrameBlock(ts_text=ts_text, key=key, dlc=dlc, payload=payload, kind=kind,
+        ts_text, key, dlc, payload, kind, ts_len = (a[keep] for a in (ts_text, key, dlc, payload, kind, ts_len))
+    block = FrameBlock(ts_text=ts_text, key=key, dlc=dlc, payload=payload, kind=kind, ts_len=ts_len,
                        malformed=malformed, n_malformed=n_malformed,
                        first_malformed_row=first_malformed_row)
     return block, n

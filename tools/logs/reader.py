@@ -160,19 +160,13 @@ def logreader_blocks(path: Path, chunk_frames: int = 200_000, *, error: type[Exc
 
     Yields ``(block, 0)`` pairs like :func:`tools.logs.candump.iter_blocks` (no byte count).
     """
-    from tools.logs.decode.textfmt import write_fixed
-
     def flush(ts, keys, dlcs, payloads, kinds):
-        us = np.rint(np.asarray(ts, dtype=np.float64) * 1e6).astype(np.int64)
-        digits = max(1, len(str(int(np.abs(us).max()) // 10**6))) if us.size else 1
-        text = np.zeros((us.size, 1 + digits + 7), dtype=np.uint8)
-        write_fixed(text, us, digits, 6, trim=False)
-        block = FrameBlock(
-            ts_text=np.ascontiguousarray(text[:, 1:]) if not (us < 0).any() else text,
+        text, lengths = timestamp_texts(ts)
+        return FrameBlock(
+            ts_text=text, ts_len=lengths,
             key=np.asarray(keys, dtype=np.int64), dlc=np.asarray(dlcs, dtype=np.int16),
             payload=np.frombuffer(b"".join(payloads), dtype="<u8").astype(np.uint64),
             kind=np.asarray(kinds, dtype=np.uint8))
-        return block
 
     ts, keys, dlcs, payloads, kinds = [], [], [], [], []
     for msg in logreader_messages(path, error):
@@ -188,6 +182,20 @@ def logreader_blocks(path: Path, chunk_frames: int = 200_000, *, error: type[Exc
             ts, keys, dlcs, payloads, kinds = [], [], [], [], []
     if keys:
         yield flush(ts, keys, dlcs, payloads, kinds), 0
+
+
+def timestamp_texts(ts_s) -> tuple[np.ndarray, np.ndarray]:
+    """Timestamps [s] as candump prints them (``SECONDS.MICROS``, rounded to the microsecond).
+
+    Returns the text left-aligned in a zero-padded uint8 matrix and each row's length, as
+    :class:`tools.logs.blocks.FrameBlock` holds it.
+    """
+    # the float's correctly rounded decimal (as python-can's own writers print it), not
+    # rint(t * 1e6): that product rounds first and moves ...x.5 us stamps of a BLF
+    texts = [f"{t:.6f}" for t in np.asarray(ts_s, dtype=np.float64).tolist()]
+    width = max(map(len, texts), default=1)
+    text = np.frombuffer(b"".join(t.encode().ljust(width, b"\0") for t in texts), dtype=np.uint8)
+    return text.reshape(len(texts), width).copy(), np.fromiter(map(len, texts), dtype=np.int64, count=len(texts))
 
 
 def iter_log_blocks(path: str | Path, *, error: type[Exception] = LogReadError) -> Iterator[FrameBlock]:

@@ -186,12 +186,6 @@ class BusLog:
         return out
 
 
-def _timestamps(block: FrameBlock) -> np.ndarray:
-    width = block.ts_text.shape[1]
-    text = np.ascontiguousarray(block.ts_text).view(f"S{width}").ravel()
-    return text.astype(np.float64)
-
-
 def read_bus_log(path: str | Path, db=None, *, error: type[Exception] = LogReadError) -> BusLog:
     """Read and decode a whole log (any format python-can or the candump reader knows).
 
@@ -222,7 +216,7 @@ def read_bus_log(path: str | Path, db=None, *, error: type[Exception] = LogReadE
         kinds["fd"] += int(np.count_nonzero(block.kind == FD))
         kinds["error"] += int(np.count_nonzero(block.kind == ERROR))
         classic = block.kind == CLASSIC
-        t_s = _timestamps(block)
+        t_s = block.timestamps_s()
         keys = block.key
         known = np.isin(keys, np.fromiter(plans, dtype=np.int64)) & classic
         other = classic & ~known

@@ -310,6 +310,8 @@ class CsvEncoder:
             return b"", counts
         ts = block.ts_text
         tw = ts.shape[1]
+        # a row's timestamp text ends at its own length, not at the block's widest
+        ts_len = block.ts_len if n_rows == n else block.ts_len[out_sel]
         raw_idx = np.flatnonzero(raw_sel)
         raw_cells = self._raw_cells(block, raw_idx) if raw_idx.size else None
         cells_of = [self._message_cells(m, block.payload[idx]) if idx.size else None
@@ -336,18 +338,28 @@ class CsvEncoder:
         _rows_as_items(grid[:, :tw])[:] = _rows_as_items(ts if n_rows == n
                                                          else ts[np.flatnonzero(out_sel)])
         grid[:, tw:] = COMMA
+        short = ts_len < tw
+        if short.any():  # the zero padding after a shorter text is never output
+            rows = np.flatnonzero(short)
+            pad = np.arange(tw)[None, :] >= ts_len[rows, None]
+            sub = grid[rows, :tw]
+            sub[pad] = COMMA
+            grid[rows, :tw] = sub
         lengths = np.empty(n_rows, dtype=np.int64)
         if self.fill:
-            self._fill_rows(flat, width, tw, lengths, msg_frames, cells_of, row_of, n_rows,
+            self._fill_rows(flat, width, ts_len, lengths, msg_frames, cells_of, row_of, n_rows,
                             raw_idx, raw_cells)
         else:
-            self._sparse_rows(flat, width, tw, lengths, msg_frames, cells_of, row_of,
+            self._sparse_rows(flat, width, ts_len, lengths, msg_frames, cells_of, row_of,
                               raw_idx, raw_cells)
         return self._concatenate_rows(grid, lengths), counts
 
-    def _sparse_rows(self, flat, width, tw, lengths, msg_frames, cells_of, row_of, raw_idx,
+    def _sparse_rows(self, flat, width, ts_len, lengths, msg_frames, cells_of, row_of, raw_idx,
                      raw_cells) -> None:
-        """Rows holding their own message's cells and empty cells (commas) elsewhere."""
+        """Rows holding their own message's cells and empty cells (commas) elsewhere.
+
+        ``ts_len`` is each row's timestamp length: its cells start right after it.
+        """
         sig_cols = self._n_signal_cols
         tail = 2 if self.keep_raw else 0
         pre = 0
@@ -355,7 +367,7 @@ class CsvEncoder:
             k = len(self.plans[m].signals)
             if idx.size:
                 base = row_of[idx] * width
-                cursor = np.full(idx.size, tw + pre, dtype=np.int64)
+                cursor = ts_len[row_of[idx]] + pre
                 for c in cells_of[m]:
                     _scatter(flat, base + cursor, c.items)
                     cursor += c.length
@@ -365,18 +377,18 @@ class CsvEncoder:
             pre += k
         if raw_idx.size:
             base = row_of[raw_idx] * width
-            cursor = np.full(raw_idx.size, tw + sig_cols, dtype=np.int64)
+            cursor = ts_len[row_of[raw_idx]] + sig_cols
             for c in raw_cells:
                 _scatter(flat, base + cursor, c.items)
                 cursor += c.length
             flat[base + cursor] = NEWLINE
             lengths[row_of[raw_idx]] = cursor + 1
 
-    def _fill_rows(self, flat, width, tw, lengths, msg_frames, cells_of, row_of, n_rows,
+    def _fill_rows(self, flat, width, ts_len, lengths, msg_frames, cells_of, row_of, n_rows,
                    raw_idx, raw_cells) -> None:
         """Rows holding every signal's last value (the carry from earlier chunks first)."""
         base = np.arange(n_rows, dtype=np.int64) * width
-        cursor = np.full(n_rows, tw, dtype=np.int64)
+        cursor = ts_len.astype(np.int64, copy=True)
         all_rows = np.arange(n_rows)
         for m, idx in enumerate(msg_frames):
             frame_rows = row_of[idx]
