@@ -48,3 +48,12 @@ def test_an_empty_log_is_valid_input_for_decode_and_replay(suffix, tmp_path, cap
     assert "replay: 0 frames (0 ECU steps" in capsys.readouterr().err
     rows = dec.read_text().splitlines()
     assert len(rows) == 1 and rows[0].startswith("t_ns,")  # the header only
+
+
+def test_decode_takes_standard_input_and_fifos_replay_does_not(tmp_path) -> None:
+    os.mkfifo(tmp_path / "fifo.log")
+    assert log_path_problem("-", streams=True) is None
+    assert log_path_problem(tmp_path / "fifo.log", streams=True) is None
+    assert "a pipe or '-'" in log_path_problem(os.devnull, streams=True)
+    assert "not a regular file (a FIFO)" in log_path_problem(tmp_path / "fifo.log")
+    assert "does not exist" in log_path_problem("-")

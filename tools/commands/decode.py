@@ -15,6 +15,11 @@ Frames with IDs not in the DBC, frames whose length is not the DBC's, remote/FD/
 frames and malformed lines are counted and reported on stderr (--raw keeps the first two
 kinds as rows with `raw_id` and `raw_data`). `.log`/`.log.gz` files (candump -L, with or
 without the trailing R/T) use a vectorised reader; other suffixes python-can's LogReader.
+LOG '-' (standard input) or a pipe is read as candump -L text as it arrives, the CSV written
+as it is decoded (to stdout by default):
+
+    candump -L can0 | cdc-sil decode - > can0.csv
+
 Exit code: 0 on success, 2 when the log or the DBC cannot be read (or, with --strict, on
 the first malformed line).
 """
@@ -22,11 +27,14 @@ the first malformed line).
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
-    parser.add_argument("log", metavar="LOG", help="the log to decode")
+    parser.add_argument("log", metavar="LOG",
+                        help="the log to decode; '-' or a pipe: candump -L text from standard input "
+                             "(candump -L can0 | cdc-sil decode -)")
     parser.add_argument("--dbc", metavar="PATH",
                         help="DBC file (default: the project's dbc/suspension.dbc)")
     parser.add_argument("--out", "-o", metavar="FILE.csv",
-                        help="CSV output, '-' for stdout (default: LOG with suffix .csv)")
+                        help="CSV output, '-' for stdout (default: LOG with suffix .csv; stdout "
+                             "when LOG is '-')")
     parser.add_argument("--message", "-m", metavar="NAME",
                         help="decode only this message (rows of its frames only)")
     parser.add_argument("--fill", action="store_true",
@@ -57,19 +65,20 @@ def run(args: argparse.Namespace) -> int:
 
     from tools.errors import CliError, UsageError
     from tools.logs.decode import LogReadError, decode_log, stderr_progress
-    from tools.logs.paths import check_log_path
+    from tools.logs.paths import STDIN, check_log_path, is_stream
 
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
-    log = check_log_path(args.log, CliError)
+    log = check_log_path(args.log, CliError, streams=True)
+    live = is_stream(args.log)
     db = _load_db(args.dbc)
-    if args.out == "-":
+    if args.out == "-" or (args.out is None and args.log == STDIN):
         out = sys.stdout.buffer
     else:
         out = Path(args.out) if args.out else log.with_suffix(".csv")
-        if out.resolve() == log.resolve():
+        if args.log != STDIN and out.resolve() == log.resolve():
             raise CliError(f"{out}: the output would overwrite the log")
-    big = log.stat().st_size >= 32 * 1024 * 1024
+    big = not live and log.stat().st_size >= 32 * 1024 * 1024
     progress = stderr_progress() if big and not args.quiet else None
     try:
         stats = decode_log(log, out, db, message=args.message, fill=args.fill,

@@ -275,16 +275,30 @@ def open_log(path: Path) -> BinaryIO:
     return open(path, "rb")
 
 
-def iter_text_chunks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES
+def open_stream(stream: BinaryIO) -> BinaryIO:
+    """A binary stream (standard input, a FIFO) of candump text, gunzipped if it is gzip."""
+    import io
+
+    if not hasattr(stream, "peek"):
+        stream = io.BufferedReader(stream)
+    if stream.peek(2)[:2] == b"\x1f\x8b":
+        return gzip.GzipFile(fileobj=stream, mode="rb")
+    return stream
+
+
+def iter_text_chunks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES, *, live: bool = False
                      ) -> Iterator[tuple[bytes, int, int]]:
     """Chunks of whole lines: ``(text, first line number, input bytes consumed)``.
 
-    ``text`` ends with a newline (one is added to a last line without it).
+    ``text`` ends with a newline (one is added to a last line without it). With ``live``
+    (a pipe: ``candump -L can0 | ...``) a chunk is whatever has arrived, up to
+    ``chunk_bytes``, so lines flow on as they come instead of waiting for a full chunk.
     """
     leftover = b""
     line_no = 1
+    read = getattr(stream, "read1", stream.read) if live else stream.read
     while True:
-        data = stream.read(chunk_bytes)
+        data = read(chunk_bytes)
         eof = not data
         text = leftover + data
         if eof:
@@ -307,10 +321,10 @@ def iter_text_chunks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES
             return
 
 
-def iter_blocks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES
+def iter_blocks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES, *, live: bool = False
                 ) -> Iterator[tuple[FrameBlock, int]]:
     """Parsed blocks of whole lines and the number of input bytes consumed by each."""
-    chunks = iter_text_chunks(stream, chunk_bytes)
+    chunks = iter_text_chunks(stream, chunk_bytes, live=live)
     item = next(chunks, None)
     while item is not None:
         text, first_line, nbytes = item

@@ -20,10 +20,10 @@ import numpy as np
 
 from tools.logs.blocks import ERROR, EXTENDED_KEY_BIT, FD, REMOTE, FrameBlock, frame_key
 from tools.logs.candump import (CHUNK_BYTES, iter_blocks, iter_text_chunks, open_log,
-                                parse_chunk)
+                                open_stream, parse_chunk)
 from tools.logs.decode.csvout import CsvEncoder
 from tools.logs.decode.signals import compile_database
-from tools.logs.paths import check_log_path
+from tools.logs.paths import STDIN, check_log_path, is_stream
 from tools.logs.reader import LogReadError, is_candump, logreader_blocks, logreader_messages
 
 _KIND_NAMES = {REMOTE: "remote frames", FD: "CAN FD frames", ERROR: "error frames"}
@@ -112,6 +112,8 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
     log_path : path
         ``.log`` / ``.log.gz`` (candump -L, python-can): vectorised reader; any other suffix
         python-can's ``can.LogReader`` knows (``.asc``, ``.blf``, ``.trc``, ...): its reader.
+        ``-`` (standard input), a FIFO or a socket: candump -L text (gzip too), read as it
+        arrives and written on as it is decoded.
     out : path or binary file
         CSV destination (written as it goes).
     db : cantools.database.can.Database
@@ -144,7 +146,8 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
         ``message`` is not in the DBC.
     """
     t0 = time.perf_counter()
-    path = check_log_path(log_path, LogReadError)
+    path = check_log_path(log_path, LogReadError, streams=True)
+    live = is_stream(log_path)
     plans = compile_database(db, message)
     if not db.messages:
         raise ValueError("the DBC has no messages")
@@ -153,32 +156,41 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
     encoder = CsvEncoder(plans, all_keys, [m.length for m in db.messages], fill=fill,
                          keep_raw=keep_raw)
     stats = DecodeStats(decoded={p.name: 0 for p in plans})
-    total = path.stat().st_size
+    total = 0 if live else path.stat().st_size
+    text_log = live or is_candump(path)
+    if live:
+        path = Path("<stdin>") if str(log_path) == STDIN else path
 
     own = not hasattr(out, "write")
     sink = open(out, "wb") if own else out
     try:
         sink.write(encoder.header())
-        parallel = jobs > 1 and not fill and is_candump(path)
-        stream = open_log(path) if is_candump(path) and total else None
+        if live:
+            sink.flush()
+        parallel = jobs > 1 and not fill and text_log
+        stream = None
+        if live:
+            stream = open_stream(sys.stdin.buffer if str(log_path) == STDIN else open(log_path, "rb"))
+        elif text_log and total:
+            stream = open_log(path)
         try:
-            if not total:
+            if not total and not live:
                 pass  # an empty file is an empty log in any format (python-can's BLF reader fails on it)
             elif parallel:
                 _decode_parallel(path, stream, sink, encoder, stats, plans, names, strict,
-                                 chunk_bytes, jobs, progress, total)
+                                 chunk_bytes, jobs, progress, total, live)
             else:
-                blocks = (iter_blocks(stream, chunk_bytes) if stream is not None
+                blocks = (iter_blocks(stream, chunk_bytes, live=live) if stream is not None
                           else logreader_blocks(path))
                 _decode_sequential(path, blocks, sink, encoder, stats, plans, names, strict,
-                                   progress, total)
+                                   progress, total, live)
         except (UnicodeDecodeError, EOFError, OSError) as exc:
             # gzip reports a corrupt file as OSError/EOFError: that is the log's fault
             if isinstance(exc, OSError) and not str(exc).startswith(("Not a gzipped", "CRC")):
                 raise
             raise LogReadError(f"{path}: cannot be read: {exc}") from exc
         finally:
-            if stream is not None:
+            if stream is not None and str(log_path) != STDIN:
                 stream.close()
     finally:
         if own:
@@ -190,9 +202,9 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
 
 
 def _decode_sequential(path, blocks, sink, encoder, stats, plans, names, strict, progress,
-                       total) -> None:
+                       total, live=False) -> None:
     """One process; CSV writes overlap the next chunk's computation in a thread."""
-    writer = _BackgroundWriter(sink)
+    writer = _BackgroundWriter(sink, flush=live)
     done = 0
     try:
         for block, nbytes in blocks:
@@ -219,8 +231,9 @@ def _decode_sequential(path, blocks, sink, encoder, stats, plans, names, strict,
 class _BackgroundWriter:
     """Writes byte chunks to a binary file in a thread; errors surface on put/close."""
 
-    def __init__(self, sink: BinaryIO, depth: int = 2) -> None:
+    def __init__(self, sink: BinaryIO, depth: int = 2, flush: bool = False) -> None:
         self._sink = sink
+        self._flush = flush  # live input: each chunk reaches the reader at once
         self._q: queue.Queue = queue.Queue(maxsize=depth)
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="csv-writer", daemon=True)
@@ -234,6 +247,8 @@ class _BackgroundWriter:
             if self._error is None:
                 try:
                     self._sink.write(item)
+                    if self._flush:
+                        self._sink.flush()
                 except BaseException as exc:  # re-raised in the caller's thread
                     self._error = exc
 
@@ -270,7 +285,7 @@ def _worker_chunk(text: bytes, first_line: int):
 
 
 def _decode_parallel(path, stream, sink, encoder, stats, plans, names, strict, chunk_bytes,
-                     jobs, progress, total) -> None:
+                     jobs, progress, total, live=False) -> None:
     """Chunks parsed and formatted by ``jobs`` processes; results written in log order."""
     import collections
     import multiprocessing
@@ -293,13 +308,15 @@ def _decode_parallel(path, stream, sink, encoder, stats, plans, names, strict, c
                     raise LogReadError(f"{path}:{line_no}: malformed line {text[:80]!r}")
                 if csv:
                     sink.write(csv)
+                    if live:
+                        sink.flush()
                 _merge(stats, counts, n_malformed, malformed, plans, names)
                 _check_is_log(path, stats)
                 done += nbytes
                 if progress is not None:
                     progress(done, total, stats.frames)
 
-            for text, first_line, nbytes in iter_text_chunks(stream, chunk_bytes):
+            for text, first_line, nbytes in iter_text_chunks(stream, chunk_bytes, live=live):
                 pending.append((pool.submit(_worker_chunk, text, first_line), nbytes))
                 if len(pending) > 2 * jobs:  # bounded memory: a few chunks in flight
                     drain_one()
