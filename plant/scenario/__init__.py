@@ -16,6 +16,8 @@ TOML layout (units in every key)::
     mode = "lockstep"               # or "realtime"
     duration_s = 60.0               # optional: derived from the road length and the speed
     vehicle_params = "car.toml"     # optional, relative to the scenario file (plant.params)
+    log_epoch_s = 1767225600        # optional: lockstep log time of t = 0 [s since 1970 UTC]
+                                    # (default 2026-01-01T00:00:00Z, DEFAULT_LOG_EPOCH_S)
 
     [[road]]                        # one table per segment, driven in order
     level = "B"                     # ISO class letter A..H ...
@@ -50,7 +52,7 @@ TOML layout (units in every key)::
     command_timeout_s = 0.1
 """
 
-from plant.scenario.definition import MAX_DURATION_S, MODES, Scenario
+from plant.scenario.definition import DEFAULT_LOG_EPOCH_S, MAX_DURATION_S, MODES, Scenario
 from plant.scenario.loader import (KMH_PER_MPS, load_default_scenario, load_scenario, scenario_from_mapping,
                                    with_overrides)
 from plant.scenario.parts import (LEVEL_LETTERS, SENSOR_CHANNELS, ChannelNoise, CurrentRange, PlantSettings,
@@ -58,7 +60,7 @@ from plant.scenario.parts import (LEVEL_LETTERS, SENSOR_CHANNELS, ChannelNoise, 
 from plant.scenario.speed import check_points, segment_speed_points
 from plant.scenario.vehicle import vehicle_params_for
 
-__all__ = ["KMH_PER_MPS", "LEVEL_LETTERS", "MAX_DURATION_S", "MODES", "SENSOR_CHANNELS", "ChannelNoise",
+__all__ = ["DEFAULT_LOG_EPOCH_S", "KMH_PER_MPS", "LEVEL_LETTERS", "MAX_DURATION_S", "MODES", "SENSOR_CHANNELS", "ChannelNoise",
            "CurrentRange", "PlantSettings", "RoadSegmentSpec", "Scenario", "SensorNoiseSpec", "UncertaintySpec",
            "check_points", "load_default_scenario", "load_scenario", "scenario_from_mapping",
            "segment_speed_points", "vehicle_params_for", "with_overrides"]

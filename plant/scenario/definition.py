@@ -16,6 +16,12 @@ from plant.speed_profile import PiecewiseLinearSpeed
 MODES = ("lockstep", "realtime")
 #: Longest scenario accepted [s]: a bound on the plant's per-cycle records (1 h at 500 Hz).
 MAX_DURATION_S = 3600.0
+#: Wall-clock date [s since 1970-01-01 UTC] that a lockstep log's simulated t = 0 is stamped
+#: at: 2026-01-01T00:00:00Z. Fixed, so the same seed gives the same bytes; a real date, so
+#: log viewers (log2asc, asammdf, Wireshark) show 2026 rather than 1970 or negative times.
+DEFAULT_LOG_EPOCH_S = 1_767_225_600
+#: candump -L writes seconds in a 10-digit field
+MAX_LOG_EPOCH_S = 9_999_999_999
 
 
 
@@ -45,6 +51,9 @@ class Scenario:
     current_range : CurrentRange or None
         Damper current range, None for the vehicle file's range.
     plant : PlantSettings
+    log_epoch_s : int or float
+        Where simulated t = 0 lies on the calendar in a lockstep log [s since 1970-01-01
+        UTC], a whole number of microseconds; default :data:`DEFAULT_LOG_EPOCH_S`.
     """
 
     name: str = "scenario"
@@ -58,6 +67,7 @@ class Scenario:
     vehicle_params_path: str | None = None
     current_range: CurrentRange | None = None
     plant: PlantSettings = field(default_factory=PlantSettings)
+    log_epoch_s: float = DEFAULT_LOG_EPOCH_S
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
@@ -75,6 +85,12 @@ class Scenario:
         if dur > MAX_DURATION_S:
             raise ParameterError(f"duration_s must be <= {MAX_DURATION_S:g}, got {dur!r}")
         object.__setattr__(self, "duration_s", dur)
+        ep = self.log_epoch_s
+        if isinstance(ep, bool) or not isinstance(ep, (int, float)) or not math.isfinite(ep) \
+                or not 0 <= ep <= MAX_LOG_EPOCH_S:
+            raise ParameterError(f"log_epoch_s must be a number of seconds in [0, {MAX_LOG_EPOCH_S}], got {ep!r}")
+        if abs(ep * 1e6 - round(ep * 1e6)) > 1e-3:
+            raise ParameterError(f"log_epoch_s must be a whole number of microseconds, got {ep!r}")
         need_m = self.distance_m_at(dur)
         if need_m > self.road_length_m + 1e-9:
             raise ParameterError(f"duration_s={dur:g} drives {need_m:.1f} m but the road is only "

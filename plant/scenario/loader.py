@@ -19,7 +19,7 @@ from plant.speed_profile import PiecewiseLinearSpeed
 KMH_PER_MPS = 3.6
 
 _TOP_KEYS = ("name", "seed", "mode", "duration_s", "vehicle_params", "road", "speed", "sensors",
-             "uncertainty", "controller", "plant")
+             "uncertainty", "controller", "plant", "log_epoch_s")
 _SEGMENT_KEYS = ("level", "gd_n0_m3", "length_m", "v_kmh", "v_mps")
 _SPEED_KEYS = ("v_kmh", "v_mps", "profile_kmh", "profile_mps", "ramp_mps2")
 _NOISE_KEYS = ("sigma_mps2", "bias_mps2")
@@ -162,7 +162,7 @@ def _from_mapping(data: Mapping[str, Any], base_dir: str | Path | None) -> Scena
         # a whole number of 2 ms control cycles, never past the road's end
         duration = math.floor(t_end * 500.0) / 500.0
     kw: dict[str, Any] = {"road": road, "speed_points": points, "duration_s": duration}
-    for k in ("name", "seed", "mode"):
+    for k in ("name", "seed", "mode", "log_epoch_s"):
         if k in data:
             kw[k] = data[k]
     if "sensors" in data:

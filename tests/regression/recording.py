@@ -4,8 +4,8 @@ The plant app (:class:`plant.app.PlantApp`) and the ECU app (:class:`ecu.app.Ecu
 shipped transfer tables and its default fused classifier, driven by
 :class:`ecu.drive.LockstepDriver`, the node's rule) run in closed loop, cycle by cycle, as
 the lockstep nodes do over the bus; every frame the ECU receives and every frame it sends is
-logged in bus order with the cycle's simulated time, as ``tools/sil/logger.py`` stamps a
-lockstep run.
+logged in bus order with the cycle's simulated time from the scenario's log epoch, in the
+exact candump -L format, as ``tools/sil/logger.py`` stamps and writes a lockstep run.
 
 The road (120 km/h throughout) is 450 m of class C, long enough for the body classifier's
 360 m window to fill and for the fused classifier to confirm C from both sensors, then
@@ -99,12 +99,13 @@ def record(path: Path) -> dict:
     from ecu.drive import LockstepDriver
     from plant.app import PlantApp
     from plant.scenario import scenario_from_mapping, vehicle_params_for
+    from tools.logs.writers import CandumpWriter
 
     path.parent.mkdir(parents=True, exist_ok=True)
     sc = scenario_from_mapping(SCENARIO)
     plant = PlantApp(sc, vehicle_params_for(sc))
     driver = LockstepDriver(ecu_app())
-    writer = can.Logger(str(path))
+    writer = CandumpWriter(path, channel=CHANNEL)
     n_lines = 0
 
     def log(t_s: float, frames) -> None:
@@ -117,7 +118,7 @@ def record(path: Path) -> dict:
     try:
         while not plant.done:
             k = plant.cycle
-            t_s = round(k * CYCLE_S, 6)
+            t_s = sc.log_epoch_s + round(k * CYCLE_S, 6)
             sent = plant.begin_cycle()
             plant.integrate()
             to_ecu = _inject(k, sent)

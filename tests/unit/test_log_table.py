@@ -108,3 +108,24 @@ def test_an_unreadable_line_is_one_error(tmp_path):
     empty = tmp_path / "empty.log"
     empty.write_text("")
     assert read_bus_log(empty).n_frames == 0
+
+
+def test_times_relative_to_the_epoch_are_exact(tmp_path):
+    """A lockstep log stamped from 2026: t_rel_s is the simulated time to the microsecond."""
+    from plant.scenario import DEFAULT_LOG_EPOCH_S
+    from tools.logs.writers import CandumpWriter
+
+    c = RawCodec()["PLANT_VehicleSpeed"]
+    path = tmp_path / "lockstep.log"
+    w = CandumpWriter(path)
+    for k in range(7000):  # 14 s: the text of the simulated seconds would grow at 10 s
+        w(can.Message(timestamp=DEFAULT_LOG_EPOCH_S + round(k * 0.002, 6), arbitration_id=c.frame_id,
+                      data=protected(c.frame_id, c.encode(VehicleSpeed=100), k % 15), is_extended_id=False))
+    w.stop()
+    log = read_bus_log(path)
+    rows = log["PLANT_VehicleSpeed"]
+    assert log.epoch_s == DEFAULT_LOG_EPOCH_S
+    assert (np.rint(rows.t_rel_s * 1e6).astype(np.int64) == np.arange(7000) * 2000).all()
+    assert rows.t_rel_s[-1] == 13.998  # exactly the float of the text, not t_s - epoch's rounding
+    late = read_bus_log(path, epoch_s=DEFAULT_LOG_EPOCH_S - 1.0)
+    assert late["PLANT_VehicleSpeed"].t_rel_s[0] == 1.0

@@ -134,3 +134,20 @@ def test_fuzzed_mappings_either_load_or_raise_parameter_error(data) -> None:
         assert str(exc) and "\n" not in str(exc)
     else:
         assert isinstance(sc, Scenario) and math.isfinite(sc.duration_s)
+
+
+@pytest.mark.parametrize("value", [-1, 1e10, "2026-01-01", True, float("nan"), 1.0000001])
+def test_log_epoch_must_be_a_calendar_second_count(value) -> None:
+    with pytest.raises(ParameterError, match="log_epoch_s"):
+        scenario_from_mapping(_with(log_epoch_s=value))
+
+
+def test_log_epoch_defaults_to_2026_and_is_kept() -> None:
+    import datetime
+
+    from plant.scenario import DEFAULT_LOG_EPOCH_S
+
+    assert scenario_from_mapping(BASE).log_epoch_s == DEFAULT_LOG_EPOCH_S
+    assert datetime.datetime.fromtimestamp(DEFAULT_LOG_EPOCH_S, datetime.timezone.utc).isoformat() \
+        == "2026-01-01T00:00:00+00:00"
+    assert scenario_from_mapping(_with(log_epoch_s=1_700_000_000.25)).log_epoch_s == 1_700_000_000.25

@@ -7,8 +7,9 @@ then the hub. Every child runs in its own process group with a parent-death sign
 finalizer kills any group still alive, so no process outlives the run, also on Ctrl-C (the
 log is then flushed and complete up to the stop) or when this process is killed.
 
-Outputs in ``--out`` (default ``sil-run``): ``bus.log`` (candump -L; in lockstep stamped with
-simulated time, byte-identical for the same seed and scenario), ``summary.json``,
+Outputs in ``--out`` (default ``sil-run``): ``bus.log`` (candump -L, or ``--log FILE`` in the
+format of its suffix; in lockstep stamped with simulated time from the scenario's
+``log_epoch_s``, byte-identical for the same seed and scenario), ``summary.json``,
 ``levels.png``, ``psd_last_window.png``, ``response.png``, ``currents.png``, the processes'
 stats (``plant.json``, ``ecu.json``, ``logger.json``, ``hub.json``), ``trace.npz`` and their
 stderr in ``logs/``. A short report goes to stdout, progress to stderr.
@@ -53,6 +54,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "costs far less than one across CPUs); N: that CPU; split: plant apart from hub and "
                              "ECU; none: no pinning")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    parser.add_argument("--log", metavar="FILE",
+                        help="the bus log, format by suffix: .log (candump -L), .log.gz, .asc, .blf (python-can), "
+                             ".mf4 (asammdf: pip install 'cdc-sil[mf4]') (default: OUT/bus.log)")
+    parser.add_argument("--log-direction", action="store_true",
+                        help="candump lines end with python-can's ' R' (not candump -L: Wireshark refuses it)")
     add_bus_arguments(parser)
 
 
@@ -102,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
     user_bus = None if own_hub else bus_argv(args)  # and bad bus options too
     _check_inputs(args, sc)  # vehicle file, ECU config and tables: one line now, not a dead child later
     out = Path(args.out)
+    log_file = _log_file(args, out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
                   "hub.port", "trace.npz"):
@@ -128,8 +135,10 @@ def run(args: argparse.Namespace) -> int:
             else:
                 bus = user_bus
             lockstep = sc.mode == "lockstep"
-            logger = sil.start_logger(log_file=out / "bus.log", stats_file=out / "logger.json", nice=10,
-                                      lockstep=lockstep, bus=bus, relay=True, cpus=plan.get("logger"))
+            logger = sil.start_logger(log_file=log_file, stats_file=out / "logger.json", nice=10,
+                                      lockstep=lockstep, bus=bus, relay=True, cpus=plan.get("logger"),
+                                      options=["--epoch-s", repr(sc.log_epoch_s)]
+                                      + (["--direction"] if args.log_direction else []))
             # lockstep: the ECU is stopped on the plant's "finished" line; a plant-loss timeout
             # well above that stop's delay keeps wall-clock (unreplayable) steps out of bus.log
             ecu = sil.start_ecu(mode=sc.mode, stats_file=out / "ecu.json",
@@ -217,7 +226,7 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
                                        app=truth_app, status=plant.get("app", {}).get("ecu_status"))
     (out / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     print(report_text(summary))
-    print(f"  files: {out / 'bus.log'}, {out / 'summary.json'}"
+    print(f"  files: {_log_file(args, out)}, {out / 'summary.json'}"
           + (f", {len(summary.get('plots', []))} plots" if summary.get("plots") else ""))
     if plant is None:
         print(f"cdc-sil run: the plant died ({sup.describe('plant')}); partial summary written",
@@ -226,6 +235,22 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     if interrupted:
         return 130
     return 0 if summary["complete"] else 1
+
+
+def _log_file(args, out):
+    """The run's bus log: ``--log`` (relative to the working directory) or ``OUT/bus.log``;
+    a name without a known format suffix is refused here, before any process starts."""
+    from pathlib import Path
+
+    from tools.errors import UsageError
+    from tools.logs.writers import check_log_name
+
+    path = Path(args.log) if getattr(args, "log", None) else Path(out) / "bus.log"
+    try:
+        check_log_name(path)
+    except ValueError as exc:
+        raise UsageError(f"--log {exc}") from None
+    return path
 
 
 def _progress_printer(quiet: bool):

@@ -12,12 +12,19 @@ The E2E CRC (profile 11, data ID mode BOTH, see ``docs/can-matrix.md#e2e``) is r
 here, vectorised, from the payload bytes; :func:`dbc.e2e.check_crc` is the reference a unit
 test holds it to.
 
+Time: ``t_s`` is the timestamp as logged (a lockstep run's log is stamped from the scenario's
+``log_epoch_s``, 2026-01-01 by default, so that tools show a real date); ``t_rel_s`` is the
+time since the log's epoch (``epoch_s``: given, else the first frame's timestamp), computed
+exactly from the microseconds. In a lockstep log it is the simulated time: use it wherever
+sim time is meant.
+
 Usage::
 
     log = read_bus_log("out/run/bus.log")
     status = log["ECU_Status"]
     level = status.raw("RoadLevel")[status.valid]
     distance_m = log.distance_m(status.t_s)
+    sim_s = status.t_rel_s          # simulated seconds in a lockstep log
 """
 
 from __future__ import annotations
@@ -87,6 +94,8 @@ class MessageRows:
         Position of each frame among all frames of the log (0-based).
     t_s : ndarray of float64
         Timestamps [s] as logged.
+    t_rel_s : ndarray of float64
+        Seconds since the log's epoch (:attr:`BusLog.epoch_s`): simulated time in lockstep.
     dlc_ok : ndarray of bool
         The frame's length is the DBC's.
     crc_ok : ndarray of bool
@@ -97,6 +106,7 @@ class MessageRows:
     frame_id: int
     row: np.ndarray
     t_s: np.ndarray
+    t_rel_s: np.ndarray
     dlc_ok: np.ndarray
     crc_ok: np.ndarray
     _raw: dict[str, np.ndarray] = field(repr=False)
@@ -145,6 +155,9 @@ class BusLog:
         ID) the matrix does not define, with their counts.
     kinds : dict of str to int
         Remote, CAN FD and error frames, counted and not decoded.
+    epoch_s : float
+        The time ``t_rel_s`` counts from [s as logged]: the one asked for, else the first
+        frame's timestamp (0.0 for an empty log).
     """
 
     path: Path
@@ -152,6 +165,7 @@ class BusLog:
     messages: dict[str, MessageRows]
     unknown_ids: dict[int, int]
     kinds: dict[str, int]
+    epoch_s: float = 0.0
 
     def __getitem__(self, name: str) -> MessageRows:
         try:
@@ -186,7 +200,8 @@ class BusLog:
         return out
 
 
-def read_bus_log(path: str | Path, db=None, *, error: type[Exception] = LogReadError) -> BusLog:
+def read_bus_log(path: str | Path, db=None, *, epoch_s: float | None = None,
+                 error: type[Exception] = LogReadError) -> BusLog:
     """Read and decode a whole log (any format python-can or the candump reader knows).
 
     Parameters
@@ -194,6 +209,9 @@ def read_bus_log(path: str | Path, db=None, *, error: type[Exception] = LogReadE
     path : str or Path
     db : cantools Database, optional
         The matrix (default: the packaged ``suspension.dbc``).
+    epoch_s : float, optional
+        What ``t_rel_s`` counts from [s as logged]: a lockstep run's ``log_epoch_s``;
+        default the first frame's timestamp (a run's log starts at its cycle 0).
     error : exception class
         Raised with a one-line message naming the file when it cannot be read.
     """
@@ -206,6 +224,7 @@ def read_bus_log(path: str | Path, db=None, *, error: type[Exception] = LogReadE
     unknown: dict[int, int] = {}
     kinds = {"remote": 0, "fd": 0, "error": 0}
     n_total = 0
+    epoch_us = None if epoch_s is None else round(epoch_s * 1e6)
     for block in iter_log_blocks(path, error=error):
         n = len(block)
         if n == 0:
@@ -217,6 +236,10 @@ def read_bus_log(path: str | Path, db=None, *, error: type[Exception] = LogReadE
         kinds["error"] += int(np.count_nonzero(block.kind == ERROR))
         classic = block.kind == CLASSIC
         t_s = block.timestamps_s()
+        t_us = block.timestamps_us()
+        if epoch_us is None:
+            epoch_us = int(t_us[0])
+        t_rel = (t_us - epoch_us) / 1e6  # exact to the microsecond, unlike t_s - epoch_s
         keys = block.key
         known = np.isin(keys, np.fromiter(plans, dtype=np.int64)) & classic
         other = classic & ~known
@@ -226,7 +249,7 @@ def read_bus_log(path: str | Path, db=None, *, error: type[Exception] = LogReadE
                 unknown[k] = unknown.get(k, 0) + cnt
         for key in np.unique(keys[known]).tolist():
             sel = known & (keys == key)
-            parts[key].append((rows[sel], t_s[sel], block.dlc[sel], block.payload[sel]))
+            parts[key].append((rows[sel], t_s[sel], block.dlc[sel], block.payload[sel], t_rel[sel]))
     messages: dict[str, MessageRows] = {}
     for key, plan in plans.items():
         chunks = parts[key]
@@ -234,6 +257,7 @@ def read_bus_log(path: str | Path, db=None, *, error: type[Exception] = LogReadE
         t_s = np.concatenate([c[1] for c in chunks]) if chunks else np.zeros(0)
         dlc = np.concatenate([c[2] for c in chunks]) if chunks else np.zeros(0, np.int16)
         payload = np.concatenate([c[3] for c in chunks]) if chunks else np.zeros(0, np.uint64)
+        t_rel = np.concatenate([c[4] for c in chunks]) if chunks else np.zeros(0)
         length = lengths[key]
         dlc_ok = dlc == length
         raw = {s.name: extract_raw(payload, None, s) for s in plan.signals} if not any(
@@ -247,6 +271,7 @@ def read_bus_log(path: str | Path, db=None, *, error: type[Exception] = LogReadE
         else:
             crc_ok = np.ones(row.shape, dtype=bool)
         messages[plan.name] = MessageRows(
-            name=plan.name, frame_id=key & ~EXTENDED_KEY_BIT, row=row, t_s=t_s, dlc_ok=dlc_ok,
+            name=plan.name, frame_id=key & ~EXTENDED_KEY_BIT, row=row, t_s=t_s, t_rel_s=t_rel, dlc_ok=dlc_ok,
             crc_ok=crc_ok & dlc_ok, _raw=raw, _scale={s.name: (s.scale, s.offset) for s in plan.signals})
-    return BusLog(path=Path(path), n_frames=n_total, messages=messages, unknown_ids=unknown, kinds=kinds)
+    return BusLog(path=Path(path), n_frames=n_total, messages=messages, unknown_ids=unknown, kinds=kinds,
+                  epoch_s=(epoch_us or 0) / 1e6)

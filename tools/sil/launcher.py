@@ -91,10 +91,11 @@ class SilLauncher(Supervisor):
     def start_logger(self, name: str = "logger", *, log_file: Path, bus: Sequence[str],
                      stats_file: Path | None = None, lockstep: bool = False, nice: int | None = None,
                      relay: bool = False, cpus: Iterable[int] | None = None,
-                     wait_s: float | None = None) -> Child:
-        """The bus logger (``python -m tools.sil.logger``, :mod:`tools.sil.logger`)."""
+                     wait_s: float | None = None, options: Sequence[str] = ()) -> Child:
+        """The bus logger (``python -m tools.sil.logger``, :mod:`tools.sil.logger`); ``options``:
+        more of its options (``--epoch-s``, ``--direction``)."""
         cmd = python_module("tools.sil.logger", "--out", str(log_file)) + _opt("--stats-file", stats_file) \
-            + _opt("--nice", nice) + (["--lockstep"] if lockstep else []) + list(bus)
+            + _opt("--nice", nice) + (["--lockstep"] if lockstep else []) + list(options) + list(bus)
         return self._node(name, "logger", cmd, relay, cpus, wait_s)
 
     def start_ecu(self, name: str = "ecu", *, bus: Sequence[str], mode: str = "lockstep",

@@ -2,10 +2,13 @@
 
 ``python -m tools.sil.logger --out bus.log [bus options] [--lockstep]``
 
-The file format follows the suffix through python-can's ``can.Logger`` (``.log`` candump -L,
-``.asc``, ``.blf`` ...). In realtime mode frames keep the timestamps the bus gave them (the
-hub's). In lockstep mode each frame is stamped with the *simulated* time of the plant cycle
-it belongs to, so two runs with the same seed write byte-identical files:
+The file format follows the suffix (:func:`tools.logs.writers.open_log_writer`): ``.log``
+candump -L exactly as can-utils writes it (``--direction`` adds python-can's `` R``), ``.log.gz``,
+python-can's ``.asc`` and ``.blf``, ``.mf4`` through asammdf. In realtime mode frames keep the
+timestamps the bus gave them (the hub's). In lockstep mode each frame is stamped with the
+*simulated* time of the plant cycle it belongs to, counted from ``--epoch-s`` (the scenario's
+``log_epoch_s``, default 2026-01-01T00:00:00Z), so two runs with the same seed write
+byte-identical files and log viewers show a real date:
 
 - a PLANT_AccelAxle with a correct E2E CRC closes the plant's group of a cycle (the plant
   sends it last); its cycle counter, unwrapped by :class:`ecu.drive.CycleClock` (the ECU's
@@ -95,8 +98,17 @@ class SimTimeStamper:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from dbc.link.options import add_bus_arguments
 
-    parser.add_argument("--out", required=True, metavar="FILE", help="log file (.log candump -L, .asc, .blf ...)")
+    from plant.scenario import DEFAULT_LOG_EPOCH_S
+
+    parser.add_argument("--out", required=True, metavar="FILE",
+                        help="log file, format by suffix: .log (candump -L), .log.gz, .asc, .blf, .mf4")
     parser.add_argument("--lockstep", action="store_true", help="stamp frames with the simulated time of their cycle")
+    parser.add_argument("--epoch-s", type=float, default=DEFAULT_LOG_EPOCH_S, metavar="S",
+                        help="lockstep: the log time of simulated t = 0 [s since 1970 UTC] "
+                             f"(default {DEFAULT_LOG_EPOCH_S}, 2026-01-01T00:00:00Z)")
+    parser.add_argument("--direction", action="store_true",
+                        help="candump lines end with python-can's direction flag ' R' (not candump -L: "
+                             "Wireshark refuses it)")
     parser.add_argument("--stats-file", metavar="FILE", help="write frame counts as JSON here")
     parser.add_argument("--drain-s", type=float, default=DRAIN_S, metavar="S",
                         help=f"after a stop signal, read on until the bus is quiet this long (default {DRAIN_S})")
@@ -129,7 +141,11 @@ def run(args: argparse.Namespace) -> int:
     stop = StopFlag().install()
     # a receive-only client: BusLink notices a closed hub connection and reconnects
     link = BusLink(open_bus(args), reopen=lambda: open_bus(args), on_event=announcer("logger"))
-    writer = can.Logger(args.out)
+    from tools.logs.writers import open_log_writer
+
+    epoch_s = float(args.epoch_s) if args.lockstep else 0.0
+    writer = open_log_writer(args.out, channel=LOG_CHANNEL, direction=args.direction,
+                             start_s=epoch_s if args.lockstep else None)
     stamper = SimTimeStamper() if args.lockstep else None
     counts: dict[int, int] = {}
     written = 0
@@ -143,6 +159,8 @@ def run(args: argparse.Namespace) -> int:
         nonlocal written
         for m in msgs:
             m.channel = LOG_CHANNEL
+            if epoch_s:
+                m.timestamp += epoch_s  # simulated time on the calendar (the stamper counts from 0)
             writer(m)
             written += 1
 
