@@ -91,8 +91,11 @@ def two_runs(tmp_path_factory, scenario_file):
 
 
 def _lines_before(log: Path, t_s: float) -> list[str]:
-    """The log's lines stamped before ``t_s`` (candump -L: "(seconds.micros) ...")."""
-    return [ln for ln in log.read_text().splitlines() if float(ln[1:ln.index(")")]) < t_s]
+    """The log's lines stamped before simulated ``t_s`` (candump -L: "(seconds.micros) ...",
+    counted from the scenario's log epoch, the 2026 default here)."""
+    from plant.scenario import DEFAULT_LOG_EPOCH_S
+
+    return [ln for ln in log.read_text().splitlines() if float(ln[1:ln.index(")")]) - DEFAULT_LOG_EPOCH_S < t_s]
 
 
 def test_run_classifies_and_beats_passive(two_runs) -> None:
