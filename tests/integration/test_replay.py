@@ -254,9 +254,13 @@ def test_cli_exit_codes(node_log, tables_file, tmp_path, capsys) -> None:
     blf = _convert(path, tmp_path / "bus.blf")
     truncated = tmp_path / "truncated.blf"
     truncated.write_bytes(blf.read_bytes()[:-3000])
-    assert cli_main(["replay", str(truncated), *tables, "--out", str(out)]) == 2
+    # cut: replayed to its last whole frame, said so with the count; --strict makes it an error
+    assert cli_main(["replay", str(truncated), *tables, "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: the file ended early (the BLF header announces" in err and " frames read" in err
+    assert cli_main(["replay", str(truncated), *tables, "--out", str(out), "--strict"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "truncated" in err[0]
+    assert len(err) == 1 and "ended early" in err[0] and "frames read" in err[0]
     garbage = tmp_path / "garbage.asc"
     garbage.write_text("date Sat Dec 13 08:00:00 am 2026\nbase hex timestamps absolute\nnot a frame\n")
     assert cli_main(["replay", str(garbage), *tables, "--out", str(out)]) == 2

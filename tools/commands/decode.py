@@ -20,8 +20,11 @@ as it is decoded (to stdout by default):
 
     candump -L can0 | cdc-sil decode - > can0.csv
 
+A log that ended early (cut mid-line, a .gz or .blf cut short, an .asc without its End
+TriggerBlock, a .blf its writer never closed) is decoded up to its last whole frame, with a
+warning that says so and how many frames were read.
 Exit code: 0 on success, 2 when the log or the DBC cannot be read (or, with --strict, on
-the first malformed line).
+the first malformed line or a log that ended early).
 """
 
 
@@ -44,7 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="keep unknown-ID and wrong-length frames as rows with raw_id "
                              "and raw_data columns")
     parser.add_argument("--strict", action="store_true",
-                        help="stop with an error at the first malformed line")
+                        help="stop with an error at the first malformed line, and fail on a log that ended "
+                             "early (default: a warning saying how many frames were read)")
     parser.add_argument("--jobs", "-j", type=int, default=1, metavar="N",
                         help="worker processes for .log files (default 1; 2 helps on an "
                              "otherwise idle multi-core machine; --fill always uses 1)")

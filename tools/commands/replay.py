@@ -16,10 +16,17 @@ per ECU_Status (road level, classifier_error_q6, log_gd_q10, beta_q7, fault_bits
 fault counters of the same step), raw DBC integers.
 
 --compare (the default when the log holds ECU frames) checks that the ECU frames produced
-are byte-identical, in order, to those in the log, and reports the first difference.
+are byte-identical, in order, to those in the log, and reports the first difference. It
+compares the interval the plant covered (from the first to the last plant frame of the log,
+and the ECU's answers to it) and says so: ECU frames logged before the plant's first frame or
+after its last (a recording made by hand: the ECU starting before the plant, or going on to
+failsafe on wall-clock time after the plant stopped) are counted, not compared.
 Steps a live node took on wall-clock time (plant lost, realtime mode) are not in a log and
-show up as differences. Exit code: 0 on success, 1 when the comparison fails, 2 when the
-log, config or tables cannot be read (a malformed line is named by its line number).
+show up as differences. A log that ended early (cut mid-line, a .gz or .blf cut short, an
+.asc without its End TriggerBlock) is replayed to its last whole frame with a warning saying
+how many frames were read (--strict: an error). Exit code: 0 on success, 1 when the
+comparison fails, 2 when the log, config or tables cannot be read (a malformed line is named
+by its line number; with --strict, a log that ended early).
 """
 
 
@@ -34,6 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", metavar="ECU.toml", help="ECU configuration TOML (keys = EcuConfig fields)")
     parser.add_argument("--tables", metavar="FILE", help="transfer-function table file (default: packaged)")
     parser.add_argument("--summary-json", metavar="FILE", help="also write the counts as JSON here")
+    parser.add_argument("--strict", action="store_true",
+                        help="fail (exit 2) on a log that ended early (default: replay it to its last whole "
+                             "frame and say so)")
     parser.add_argument("--quiet", "-q", action="store_true", help="no summary on stderr (errors still)")
 
 
@@ -78,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
         else:
             out = stack.enter_context(open(out_path, "w", encoding="utf-8", newline="\n"))
         try:
-            res = replay_log(args.log, app, decisions=out, compare=args.compare is not False)
+            res = replay_log(args.log, app, decisions=out, compare=args.compare is not False,
+                             strict=args.strict)
         except ReplayError as exc:
             raise CliError(str(exc)) from None
     compared = args.compare is not False and (explicit or res.ecu_frames_logged > 0)
@@ -92,13 +103,19 @@ def run(args: argparse.Namespace) -> int:
         print(f"replay: {res.frames_read} frames ({res.steps} ECU steps, {res.sim_time_s:.3f} s simulated) "
               f"in {res.wall_s:.3f} s: {res.frames_per_s:,.0f} frames/s; {res.decisions} decision rows "
               f"-> {out_path}{skipped}", file=sys.stderr)
+    if res.ended_early:  # said even with --quiet: half a log is not a whole one
+        print(f"replay: warning: the file ended early ({'; '.join(res.ended_early)}): {res.frames_read} frames "
+              "read (--strict makes this an error)", file=sys.stderr)
     if not compared:
         return 0
     ok = res.identical
     if not args.quiet or not ok:
         verdict = "identical" if ok else "MISMATCH"
-        print(f"replay: compare {verdict}: {res.matches} of {res.ecu_frames_logged} logged ECU frames "
+        compared_n = res.ecu_frames_logged - res.ecu_frames_outside
+        print(f"replay: compare {verdict}: {res.matches} of {compared_n} logged ECU frames "
               f"reproduced ({res.ecu_frames_replayed} replayed, {res.mismatches} differ)", file=sys.stderr)
+    if not args.quiet or not ok or res.ecu_frames_outside or res.replayed_after_cut:
+        print(f"replay: {res.interval_text()}", file=sys.stderr)
         if res.first_mismatch is not None:
             print(f"replay: {res.first_mismatch.describe()}", file=sys.stderr)
     return 0 if ok else 1

@@ -49,6 +49,10 @@ _LINE_RE = re.compile(
 _HEX_RE = re.compile(rb"^(?:[0-9A-Fa-f]{2})*$")
 
 
+class TruncatedLogError(ValueError):
+    """A log that ends early: cut mid-line, a gzip stream without its end, a short BLF."""
+
+
 def _first_at_or_after(positions: np.ndarray, points: np.ndarray, limit: np.ndarray):
     """Position of the first element of ``positions`` >= each point, and whether it is < limit."""
     if positions.size == 0:
@@ -286,26 +290,51 @@ def open_stream(stream: BinaryIO) -> BinaryIO:
     return stream
 
 
-def iter_text_chunks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES, *, live: bool = False
-                     ) -> Iterator[tuple[bytes, int, int]]:
+def iter_text_chunks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES, *, live: bool = False,
+                     ended_early: list[str] | None = None) -> Iterator[tuple[bytes, int, int]]:
     """Chunks of whole lines: ``(text, first line number, input bytes consumed)``.
 
-    ``text`` ends with a newline (one is added to a last line without it). With ``live``
-    (a pipe: ``candump -L can0 | ...``) a chunk is whatever has arrived, up to
-    ``chunk_bytes``, so lines flow on as they come instead of waiting for a full chunk.
+    ``text`` ends with a newline. With ``live`` (a pipe: ``candump -L can0 | ...``) a chunk
+    is whatever has arrived, up to ``chunk_bytes``, so lines flow on as they come instead of
+    waiting for a full chunk.
+
+    A log that ends early (a writer killed or out of disk) is noticed: a last line without
+    its newline is cut (it may even parse, as a shorter frame) and is not yielded, and a gzip
+    stream that stops before its end marker ends the text where it stops. With
+    ``ended_early`` the reason is appended there and reading ends normally; without it
+    :class:`TruncatedLogError` is raised after the last whole line.
     """
     leftover = b""
     line_no = 1
-    read = getattr(stream, "read1", stream.read) if live else stream.read
+    read = _reader(stream, live)
+    reasons: list[str] = []
     while True:
-        data = read(chunk_bytes)
+        try:
+            data = read(chunk_bytes)
+        except EOFError:  # gzip: "Compressed file ended before the end-of-stream marker"
+            reasons.append("the gzip stream stops before its end")
+            data = b""
         eof = not data
         text = leftover + data
         if eof:
+            if text and not text.endswith(b"\n"):
+                nl = text.rfind(b"\n") + 1
+                tail = text[nl:]
+                whole = tail.rstrip().endswith((b" R", b" T")) and _parse_line_slow(tail) is not None
+                if whole or not (tail[:1] == b"(" and tail.isascii()):
+                    # a direction flag after the data: the line is whole, only its newline is
+                    # missing; and what does not start like a frame line is judged as a line
+                    text += b"\n"
+                else:
+                    text = text[:nl]
+                    reasons.append(f"its last line is cut: {tail[:40].decode('ascii', 'replace')!r}")
+            if reasons:
+                if ended_early is None:
+                    whole = line_no - 1 + text.count(b"\n")
+                    raise TruncatedLogError(f"ended early ({'; '.join(reasons)}) after line {whole}")
+                ended_early.extend(reasons)
             if not text:
                 return
-            if not text.endswith(b"\n"):
-                text += b"\n"
             cut = len(text)
         else:
             cut = text.rfind(b"\n") + 1
@@ -321,10 +350,41 @@ def iter_text_chunks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES, *, live: 
             return
 
 
-def iter_blocks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES, *, live: bool = False
-                ) -> Iterator[tuple[FrameBlock, int]]:
-    """Parsed blocks of whole lines and the number of input bytes consumed by each."""
-    chunks = iter_text_chunks(stream, chunk_bytes, live=live)
+def _reader(stream: BinaryIO, live: bool):
+    """``read(n)`` for :func:`iter_text_chunks`: what has arrived (live), or ``n`` bytes; for
+    gzip, the text before a cut-off end first, then EOFError (``GzipFile.read`` would drop it)."""
+    if live:
+        return getattr(stream, "read1", stream.read)
+    if not isinstance(stream, gzip.GzipFile):
+        return stream.read
+    ended = [False]
+
+    def read(n: int) -> bytes:
+        if ended[0]:
+            raise EOFError("the gzip stream ended before its end marker")
+        parts, size = [], 0
+        while size < n:
+            try:
+                d = stream.read1(n - size)
+            except EOFError:
+                ended[0] = True
+                if parts:
+                    break
+                raise
+            if not d:
+                break
+            parts.append(d)
+            size += len(d)
+        return b"".join(parts)
+
+    return read
+
+
+def iter_blocks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES, *, live: bool = False,
+                ended_early: list[str] | None = None) -> Iterator[tuple[FrameBlock, int]]:
+    """Parsed blocks of whole lines and the number of input bytes consumed by each
+    (``ended_early``: as :func:`iter_text_chunks`)."""
+    chunks = iter_text_chunks(stream, chunk_bytes, live=live, ended_early=ended_early)
     item = next(chunks, None)
     while item is not None:
         text, first_line, nbytes = item

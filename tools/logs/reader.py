@@ -44,7 +44,8 @@ def is_candump(path: Path) -> bool:
 
 
 def read_log_frames(path: str | Path, skipped: dict[str, int] | None = None, *,
-                    error: type[Exception] = LogReadError) -> Iterator[Frame]:
+                    error: type[Exception] = LogReadError,
+                    ended_early: list[str] | None = None) -> Iterator[Frame]:
     """Frames of a log in log order; ``error`` (a message naming the file) on any unreadable part.
 
     Parameters
@@ -55,6 +56,11 @@ def read_log_frames(path: str | Path, skipped: dict[str, int] | None = None, *,
         Receives the counts of frames left out, by kind (``"fd"``).
     error : exception class
         Raised with a one-line message (e.g. :class:`tools.logs.replay.ReplayError`).
+    ended_early : list, optional
+        A log that ends early (cut mid-line, a gzip stream or a BLF cut short, an ASC without
+        its end, a BLF its writer never closed) yields every whole frame; then, with this
+        list, the reasons are appended to it; without it, ``error`` is raised saying so and
+        how many frames were read (a verdict must not take half a log for a whole one).
     """
     from tools.logs.paths import check_log_path
 
@@ -62,16 +68,43 @@ def read_log_frames(path: str | Path, skipped: dict[str, int] | None = None, *,
     skipped = {} if skipped is None else skipped
     if path.stat().st_size == 0:
         return iter(())  # an empty log is valid input: no frames (as cdc-sil decode reads it)
-    if is_candump(path):
-        return _candump_frames(path, skipped, error)
-    return _logreader_frames(path, skipped, error)
+    frames = _candump_frames(path, skipped, error) if is_candump(path) else _logreader_frames(path, skipped, error)
+    return _ended_early(path, frames, error, ended_early)
+
+
+def _ended_early(path: Path, frames: Iterator, error: type[Exception], ended_early: list[str] | None) -> Iterator:
+    """Pass ``frames`` on; at the end, report an early end (see :func:`read_log_frames`)."""
+    n = 0
+    try:
+        for item in frames:
+            n += 1
+            yield item
+    except _EarlyEnd as end:
+        if ended_early is not None:
+            ended_early.extend(end.reasons)
+            return
+        raise error(early_end_message(path, n, end.reasons)) from None
+
+
+def early_end_message(path: Path, n_frames: int, reasons: list[str]) -> str:
+    """One line: the file, that it ended early and why, and how many frames were read."""
+    return f"{path}: the file ended early ({'; '.join(reasons)}): {n_frames} frames read"
+
+
+class _EarlyEnd(Exception):
+    """Raised by a frame generator after its last whole frame when the log ended early."""
+
+    def __init__(self, reasons: list[str]) -> None:
+        super().__init__("; ".join(reasons))
+        self.reasons = reasons
 
 
 def _candump_frames(path: Path, skipped: dict[str, int], error: type[Exception]) -> Iterator[Frame]:
     line_no = 0
+    notes: list[str] = []
     try:
         with open_log(path) as stream:
-            chunks = iter_text_chunks(stream)
+            chunks = iter_text_chunks(stream, ended_early=notes)
             item = next(chunks, None)
             while item is not None:
                 text, first_line, _nbytes = item
@@ -86,9 +119,11 @@ def _candump_frames(path: Path, skipped: dict[str, int], error: type[Exception])
                     item = chunks.send(n_lines)
                 except StopIteration:
                     item = None
-    except (OSError, EOFError) as exc:  # unreadable, or a truncated .gz
+    except OSError as exc:  # unreadable, or a corrupt .gz
         raise error(f"{path}: cannot be read after line {line_no}: "
                     f"{getattr(exc, 'strerror', None) or exc}") from None
+    if notes:
+        raise _EarlyEnd(notes)
 
 
 def block_frames(block: FrameBlock, skipped: dict[str, int], stop: int | None = None) -> Iterator[Frame]:
@@ -114,7 +149,8 @@ def block_frames(block: FrameBlock, skipped: dict[str, int], stop: int | None = 
 
 def _logreader_frames(path: Path, skipped: dict[str, int], error: type[Exception]) -> Iterator[Frame]:
     n = 0
-    for msg in logreader_messages(path, error):
+    notes: list[str] = []
+    for msg in logreader_messages(path, error, ended_early=notes):
         n += 1
         if msg.is_fd:
             skipped["fd"] = skipped.get("fd", 0) + 1
@@ -122,14 +158,50 @@ def _logreader_frames(path: Path, skipped: dict[str, int], error: type[Exception
         data = b"" if msg.is_remote_frame else bytes(msg.data)
         yield Frame(msg.arbitration_id, data, bool(msg.is_extended_id), bool(msg.is_error_frame))
     if n == 0:
-        raise error(f"{path}: no frames (empty or unreadable log)")
+        raise error(f"{path}: no frames (empty or unreadable log" + (f"; {'; '.join(notes)})" if notes else ")"))
+    if notes:
+        raise _EarlyEnd(notes)
 
 
-def logreader_messages(path: Path, error: type[Exception] = LogReadError) -> Iterator["can.Message"]:
+#: python-can's BLF header size: a file whose header still announces this was never closed
+_BLF_HEADER_BYTES = 144
+
+
+def _blf_problem(reader, path: Path) -> str | None:
+    """Why a BLF ends early, from its header (size and frame count the writer closed it with)."""
+    announced = getattr(reader, "file_size", None)
+    if not isinstance(announced, int):
+        return None
+    size = path.stat().st_size
+    if announced > size:
+        return f"the BLF header announces {announced} bytes and {reader.object_count} objects, the file has {size} bytes"
+    if announced <= _BLF_HEADER_BYTES < size and not getattr(reader, "object_count", 0):
+        return "the BLF was never closed by its writer (its header announces no objects)"
+    return None
+
+
+def _asc_ends_properly(path: Path) -> bool:
+    """True when an ASC file ends with ``End TriggerBlock`` (what every ASC writer closes with)."""
+    with open(path, "rb") as fh:
+        fh.seek(max(path.stat().st_size - 256, 0))
+        tail = fh.read().rstrip().lower()
+    return tail.endswith(b"end triggerblock")
+
+
+def _ends_with_newline(path: Path) -> bool:
+    with open(path, "rb") as fh:
+        fh.seek(max(path.stat().st_size - 1, 0))
+        return fh.read(1) in (b"\n", b"")
+
+
+def logreader_messages(path: Path, error: type[Exception] = LogReadError, *,
+                       ended_early: list[str] | None = None) -> Iterator["can.Message"]:
     """python-can's ``can.LogReader`` over ``path``, its many failure modes as one ``error``.
 
-    A cut BLF is refused: python-can reads it up to its last whole container without a word,
-    but the header holds the size the writer closed the file with.
+    An early end is noticed where python-can reads on without a word: a BLF shorter than its
+    header announces (or never closed), an ASC without its ``End TriggerBlock`` (a parse
+    error on its last line then ends it instead of failing). With ``ended_early`` the
+    reason is appended once the frames are read; without it ``error`` is raised then.
     """
     import can
 
@@ -139,23 +211,51 @@ def logreader_messages(path: Path, error: type[Exception] = LogReadError) -> Ite
         raise error(f"{path}: {exc}") from None
     except Exception as exc:  # python-can readers raise a variety of errors on bad files
         raise error(f"{path}: cannot be read: {type(exc).__name__}: {exc}") from None
-    announced = getattr(reader, "file_size", None)
-    if isinstance(announced, int) and announced > 0 and path.stat().st_size < announced:
-        reader.stop()
-        raise error(f"{path}: truncated: the BLF header announces {announced} bytes, "
-                    f"the file has {path.stat().st_size}")
+    notes: list[str] = []
+    blf = _blf_problem(reader, path)
+    asc = path.suffix.lower() == ".asc"
+    # an ASC cut mid-line may still parse, as a shorter frame: its last frame waits until the
+    # file is known to end on a whole line
+    held = None
     n = 0
     try:
         with reader:
             for msg in reader:
+                if asc:
+                    msg, held = held, msg
+                    if msg is None:
+                        continue
                 n += 1
                 yield msg
     except Exception as exc:
-        raise error(f"{path}: cannot be read after {n} frames: {type(exc).__name__}: {exc}") from None
+        rest = ""
+        if asc:
+            try:
+                rest = reader.file.read()
+            except (OSError, ValueError):
+                rest = "?"
+        if not (asc and not rest.strip() and not _asc_ends_properly(path)):
+            raise error(f"{path}: cannot be read after {n} frames: {type(exc).__name__}: {exc}") from None
+        notes.append(f"its last line is cut: {type(exc).__name__}: {exc}")
+    if held is not None:
+        if not notes and not _ends_with_newline(path):
+            notes.append("its last line is cut")
+        else:
+            n += 1
+            yield held
+    if blf:
+        announced = getattr(reader, "object_count", 0)
+        notes.append(blf + (f"; {n} of {announced} frames" if announced else ""))
+    if asc and not _asc_ends_properly(path) and not notes:
+        notes.append("no End TriggerBlock at its end")
+    if notes:
+        if ended_early is None:
+            raise error(early_end_message(path, n, notes))
+        ended_early.extend(notes)
 
 
-def logreader_blocks(path: Path, chunk_frames: int = 200_000, *, error: type[Exception] = LogReadError
-                     ) -> Iterator[tuple[FrameBlock, int]]:
+def logreader_blocks(path: Path, chunk_frames: int = 200_000, *, error: type[Exception] = LogReadError,
+                     ended_early: list[str] | None = None) -> Iterator[tuple[FrameBlock, int]]:
     """Blocks from python-can's LogReader (asc, blf, trc, csv, mf4, ...): the slower path.
 
     Yields ``(block, 0)`` pairs like :func:`tools.logs.candump.iter_blocks` (no byte count).
@@ -169,7 +269,7 @@ def logreader_blocks(path: Path, chunk_frames: int = 200_000, *, error: type[Exc
             kind=np.asarray(kinds, dtype=np.uint8))
 
     ts, keys, dlcs, payloads, kinds = [], [], [], [], []
-    for msg in logreader_messages(path, error):
+    for msg in logreader_messages(path, error, ended_early=ended_early):
         ts.append(msg.timestamp)
         keys.append(frame_key(msg.arbitration_id, msg.is_extended_id))
         data = bytes(msg.data)
@@ -198,28 +298,51 @@ def timestamp_texts(ts_s) -> tuple[np.ndarray, np.ndarray]:
     return text.reshape(len(texts), width).copy(), np.fromiter(map(len, texts), dtype=np.int64, count=len(texts))
 
 
-def iter_log_blocks(path: str | Path, *, error: type[Exception] = LogReadError) -> Iterator[FrameBlock]:
+def iter_log_blocks(path: str | Path, *, error: type[Exception] = LogReadError,
+                    ended_early: list[str] | None = None) -> Iterator[FrameBlock]:
     """Blocks of frames of any log python-can or the candump reader knows, in log order.
 
     A candump block is cut at its first malformed line, which raises ``error`` naming the
-    line (as :func:`read_log_frames` does); an empty file gives no blocks.
+    line (as :func:`read_log_frames` does); an empty file gives no blocks; a log that ended
+    early as :func:`read_log_frames` says (``ended_early``).
     """
-    from tools.logs.candump import iter_blocks
     from tools.logs.paths import check_log_path
 
     path = check_log_path(path, error)
     if path.stat().st_size == 0:
         return
-    if not is_candump(path):
-        for block, _ in logreader_blocks(path, error=error):
-            yield block
-        return
+    yield from _ended_early_blocks(path, _log_blocks(path, error), error, ended_early)
+
+
+def _ended_early_blocks(path, blocks, error, ended_early):
+    n = 0
     try:
-        with open_log(path) as stream:
-            for block, _ in iter_blocks(stream):
-                if block.n_malformed:
-                    bad_no, bad_text = block.malformed[0]
-                    raise error(f"{path}:{bad_no}: not a candump -L frame line: {bad_text.strip()[:80]!r}")
-                yield block
-    except (OSError, EOFError) as exc:
-        raise error(f"{path}: cannot be read: {getattr(exc, 'strerror', None) or exc}") from None
+        for block in blocks:
+            n += len(block)
+            yield block
+    except _EarlyEnd as end:
+        if ended_early is not None:
+            ended_early.extend(end.reasons)
+            return
+        raise error(early_end_message(path, n, end.reasons)) from None
+
+
+def _log_blocks(path: Path, error: type[Exception]) -> Iterator[FrameBlock]:
+    from tools.logs.candump import iter_blocks
+
+    notes: list[str] = []
+    if not is_candump(path):
+        for block, _ in logreader_blocks(path, error=error, ended_early=notes):
+            yield block
+    else:
+        try:
+            with open_log(path) as stream:
+                for block, _ in iter_blocks(stream, ended_early=notes):
+                    if block.n_malformed:
+                        bad_no, bad_text = block.malformed[0]
+                        raise error(f"{path}:{bad_no}: not a candump -L frame line: {bad_text.strip()[:80]!r}")
+                    yield block
+        except OSError as exc:
+            raise error(f"{path}: cannot be read: {getattr(exc, 'strerror', None) or exc}") from None
+    if notes:
+        raise _EarlyEnd(notes)

@@ -13,6 +13,15 @@ PLANT_AccelAxle, time from its cycle counter) and
 
 The ECU's own frames in the log are never fed back to the app: the node does not receive its
 own frames (the hub has no echo; the app also ignores those IDs).
+
+The comparison covers the interval the plant covered: from the log's first plant frame (an
+ID the DBC lists with sender PLANT) to its last, and the ECU's answers to it. A recording
+made by hand (hub, plant and ECU started one by one) holds ECU frames outside it: the
+ECU's start-up frames before the plant came, and the failsafe frames it sends on wall-clock
+time once the plant has stopped. Those are counted (``ecu_frames_outside``), not compared:
+no log can reproduce steps the ECU took without a plant frame. Likewise, when the log ended
+early, the replay's answer to its last plant frame may have no logged counterpart: counted
+as ``replayed_after_cut``.
 """
 
 from __future__ import annotations
@@ -78,15 +87,49 @@ class ReplayResult:
     decisions: int = 0
     wall_s: float = 0.0
     sim_time_s: float = 0.0
+    ended_early: list[str] = field(default_factory=list)
+    #: log positions (1-based) of the first and last plant frame, None without any
+    plant_first_frame: int | None = None
+    plant_last_frame: int | None = None
+    #: app time of the first and last step [s]
+    first_step_s: float | None = None
+    last_step_s: float | None = None
+    #: logged ECU frames before the first and after the last plant frame (not compared)
+    ecu_outside_before: int = 0
+    ecu_outside_after: int = 0
+    #: replayed ECU frames after the end of a log that ended early (not compared)
+    replayed_after_cut: int = 0
 
     @property
     def frames_per_s(self) -> float:
         return self.frames_read / self.wall_s if self.wall_s > 0 else float("inf")
 
     @property
+    def ecu_frames_outside(self) -> int:
+        return self.ecu_outside_before + self.ecu_outside_after
+
+    @property
     def identical(self) -> bool:
-        """Every logged ECU frame was reproduced, in order, and nothing more."""
-        return self.mismatches == 0 and self.ecu_frames_logged == self.ecu_frames_replayed == self.matches
+        """Every logged ECU frame of the plant's interval was reproduced, in order, and nothing more."""
+        return (self.mismatches == 0
+                and self.ecu_frames_logged - self.ecu_frames_outside == self.matches
+                and self.ecu_frames_replayed - self.replayed_after_cut == self.matches)
+
+    def interval_text(self) -> str:
+        """What was compared, one line."""
+        if self.plant_first_frame is None:
+            return "no plant frame in the log: nothing the ECU answered to compare"
+        steps = (f", ECU steps at t = {self.first_step_s:.3f}..{self.last_step_s:.3f} s"
+                 if self.first_step_s is not None else "")
+        text = (f"compared the interval the plant covered (log frames {self.plant_first_frame}.."
+                f"{self.plant_last_frame}{steps})")
+        if self.ecu_frames_outside:
+            text += (f"; {self.ecu_frames_outside} logged ECU frames outside it not compared "
+                     f"({self.ecu_outside_before} before its first plant frame, {self.ecu_outside_after} after "
+                     "its last: the ECU's own start-up and wall-clock steps)")
+        if self.replayed_after_cut:
+            text += f"; {self.replayed_after_cut} replayed ECU frames after the log's early end not compared"
+        return text
 
     def summary(self) -> dict:
         return {"frames_read": self.frames_read, "frames_to_ecu": self.frames_to_ecu, "steps": self.steps,
@@ -94,6 +137,11 @@ class ReplayResult:
                 "matches": self.matches, "mismatches": self.mismatches,
                 "first_mismatch": self.first_mismatch.describe() if self.first_mismatch else None,
                 "skipped": dict(self.skipped), "decisions": self.decisions, "sim_time_s": self.sim_time_s,
+                "ended_early": list(self.ended_early),
+                "plant_interval": {"first_frame": self.plant_first_frame, "last_frame": self.plant_last_frame,
+                                   "first_step_s": self.first_step_s, "last_step_s": self.last_step_s},
+                "ecu_frames_outside": {"before": self.ecu_outside_before, "after": self.ecu_outside_after},
+                "replayed_after_cut": self.replayed_after_cut,
                 "wall_s": round(self.wall_s, 4), "frames_per_s": round(self.frames_per_s)}
 
 
@@ -145,14 +193,23 @@ class DecisionWriter:
 # ---------------------------------------------------------------------------------- replay
 def ecu_sent_ids(db=None) -> frozenset[int]:
     """11-bit IDs the DBC lists with sender ECU (the frames a replay reproduces)."""
+    return _sent_ids("ECU", db)
+
+
+def plant_sent_ids(db=None) -> frozenset[int]:
+    """11-bit IDs the DBC lists with sender PLANT (the frames that bound the compared interval)."""
+    return _sent_ids("PLANT", db)
+
+
+def _sent_ids(node: str, db) -> frozenset[int]:
     import dbc
 
     db = dbc.load_database() if db is None else db
-    return frozenset(m.frame_id for m in db.messages if "ECU" in m.senders and not m.is_extended_frame)
+    return frozenset(m.frame_id for m in db.messages if node in m.senders and not m.is_extended_frame)
 
 
 def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compare: bool = True,
-               cycle_ns: int | None = None, db=None,
+               cycle_ns: int | None = None, db=None, strict: bool = False,
                progress: Callable[[int], None] | None = None) -> ReplayResult:
     """Run ``app`` (an :class:`ecu.app.EcuApp`) over the log at ``path``.
 
@@ -170,6 +227,10 @@ def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compa
         Control cycle of the cycle clock [ns]; default ``app.config.cycle_ns`` or 2 ms.
     progress : callable(frames_read), optional
         Called every :data:`PROGRESS_EVERY` frames.
+    strict : bool
+        A log that ended early (see :func:`tools.logs.reader.read_log_frames`) raises
+        :class:`ReplayError` after its last whole frame; by default the replay goes to that
+        frame and ``result.ended_early`` says why.
 
     Raises
     ------
@@ -184,6 +245,7 @@ def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compa
     driver = LockstepDriver(app, cycle_ns=cycle_ns, db=db)
     writer = DecisionWriter(decisions, db)
     ecu_ids = ecu_sent_ids(db)
+    plant_ids = plant_sent_ids(db)
     logged: deque[tuple[int, Frame]] = deque()
     replayed: deque[tuple[int, Frame]] = deque()
 
@@ -200,18 +262,29 @@ def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compa
     t0 = time.perf_counter()
     push = driver.push
     n = 0
-    for f in read_log_frames(path, res.skipped, error=ReplayError):
+    for f in read_log_frames(path, res.skipped, error=ReplayError,
+                             ended_early=None if strict else res.ended_early):
         n += 1
-        if not f.is_extended_id and f.can_id in ecu_ids and not f.is_error_frame:
+        std = not f.is_extended_id and not f.is_error_frame
+        if std and f.can_id in ecu_ids:
             res.ecu_frames_logged += 1
-            if compare:
+            if res.plant_first_frame is None:
+                res.ecu_outside_before += 1  # the ECU before any plant: nothing it answered
+            elif compare:
                 logged.append((n, f))
                 settle()
             continue
+        if std and f.can_id in plant_ids:
+            if res.plant_first_frame is None:
+                res.plant_first_frame = n
+            res.plant_last_frame = n
         res.frames_to_ecu += 1
         out = push(f)
         if out is not None:
             t = driver.last_t_ns
+            if res.first_step_s is None:
+                res.first_step_s = t * 1e-9
+            res.last_step_s = t * 1e-9
             res.ecu_frames_replayed += len(out)
             writer.write(t, out)
             if compare:
@@ -224,6 +297,15 @@ def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compa
     res.decisions = writer.rows
     res.sim_time_s = max(driver.last_t_ns, 0) * 1e-9
     if compare:
+        # logged ECU frames after the plant's last frame that the replay did not answer with
+        # are the ECU's own wall-clock steps: outside the interval the plant covered
+        last = res.plant_last_frame or 0
+        while logged and logged[-1][0] > last and not replayed:
+            logged.pop()
+            res.ecu_outside_after += 1
+        if res.ended_early and not logged:
+            res.replayed_after_cut = len(replayed)  # the log's end cut off what answered its last frames
+            replayed.clear()
         # what is left over on one side has no counterpart on the other
         leftovers = len(logged) + len(replayed)
         if leftovers and res.first_mismatch is None:

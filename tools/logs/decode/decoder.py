@@ -24,7 +24,7 @@ from tools.logs.candump import (CHUNK_BYTES, iter_blocks, iter_text_chunks, open
 from tools.logs.decode.csvout import CsvEncoder
 from tools.logs.decode.signals import compile_database
 from tools.logs.paths import STDIN, check_log_path, is_stream
-from tools.logs.reader import LogReadError, is_candump, logreader_blocks, logreader_messages
+from tools.logs.reader import LogReadError, early_end_message, is_candump, logreader_blocks
 
 _KIND_NAMES = {REMOTE: "remote frames", FD: "CAN FD frames", ERROR: "error frames"}
 
@@ -53,6 +53,9 @@ class DecodeStats:
         Lines that are not frames (blank lines excepted).
     malformed_examples : list of (int, str)
         The first few malformed lines: 1-based line number and text.
+    ended_early : list of str
+        Why the log ended early (cut mid-line, a gzip stream or BLF cut short, an ASC
+        without its end, a BLF never closed); empty for a whole log.
     elapsed_s : float
         Wall time of the decode, seconds.
     """
@@ -66,6 +69,7 @@ class DecodeStats:
     non_classic: dict[str, int] = field(default_factory=dict)
     malformed_lines: int = 0
     malformed_examples: list[tuple[int, str]] = field(default_factory=list)
+    ended_early: list[str] = field(default_factory=list)
     elapsed_s: float = 0.0
 
     @property
@@ -92,6 +96,9 @@ class DecodeStats:
         if self.malformed_lines:
             ex = "; ".join(f"line {n}: {t[:60]!r}" for n, t in self.malformed_examples)
             lines.append(f"{self.malformed_lines} malformed lines skipped ({ex})")
+        if self.ended_early:
+            lines.append(f"warning: the file ended early ({'; '.join(self.ended_early)}): "
+                         f"{self.frames} frames read (--strict makes this an error)")
         return lines
 
 
@@ -126,8 +133,9 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
     keep_raw : bool
         Also write unknown-ID and wrong-length frames, with ``raw_id`` and ``raw_data``.
     strict : bool
-        A malformed line raises :class:`LogReadError` naming its line number (default: it is
-        counted and reported).
+        A malformed line raises :class:`LogReadError` naming its line number, and so does a
+        log that ended early, after its last whole frame (default: both are counted and
+        reported, ``stats.ended_early``).
     jobs : int
         Worker processes parsing and formatting chunks of a ``.log`` in parallel (the CSV
         is written in log order all the same); ``fill`` and other formats always use one.
@@ -180,8 +188,8 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
                 _decode_parallel(path, stream, sink, encoder, stats, plans, names, strict,
                                  chunk_bytes, jobs, progress, total, live)
             else:
-                blocks = (iter_blocks(stream, chunk_bytes, live=live) if stream is not None
-                          else logreader_blocks(path))
+                blocks = (iter_blocks(stream, chunk_bytes, live=live, ended_early=stats.ended_early)
+                          if stream is not None else logreader_blocks(path, ended_early=stats.ended_early))
                 _decode_sequential(path, blocks, sink, encoder, stats, plans, names, strict,
                                    progress, total, live)
         except (UnicodeDecodeError, EOFError, OSError) as exc:
@@ -198,6 +206,8 @@ def decode_log(log_path: str | Path, out: str | Path | BinaryIO, db, *,
         else:
             sink.flush()
     stats.elapsed_s = time.perf_counter() - t0
+    if strict and stats.ended_early:
+        raise LogReadError(early_end_message(path, stats.frames, stats.ended_early))
     return stats
 
 
@@ -316,7 +326,8 @@ def _decode_parallel(path, stream, sink, encoder, stats, plans, names, strict, c
                 if progress is not None:
                     progress(done, total, stats.frames)
 
-            for text, first_line, nbytes in iter_text_chunks(stream, chunk_bytes, live=live):
+            for text, first_line, nbytes in iter_text_chunks(stream, chunk_bytes, live=live,
+                                                             ended_early=stats.ended_early):
                 pending.append((pool.submit(_worker_chunk, text, first_line), nbytes))
                 if len(pending) > 2 * jobs:  # bounded memory: a few chunks in flight
                     drain_one()
