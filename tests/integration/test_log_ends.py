@@ -201,3 +201,23 @@ def test_replay_of_a_hand_run_compares_the_plants_interval(loop, tmp_path, capsy
     bad = _hand_run(loop, tmp_path / "bad" if (tmp_path / "bad").mkdir() is None else None, tamper=True)
     assert cli_main(["replay", str(bad), "--out", str(tmp_path / "d.csv")]) == 1
     assert "MISMATCH" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("suffix", [".log", ".blf"])
+def test_replay_shows_progress_on_long_logs(recordings, suffix, tmp_path, capsys, monkeypatch) -> None:
+    import re
+
+    from tools.logs import replay
+
+    monkeypatch.setattr(replay, "PROGRESS_EVERY", 200)  # a long log, scaled down
+    log = recordings[suffix]
+    dec = tmp_path / "d.csv"
+    assert cli_main(["replay", str(log), "--out", str(dec), "--progress", "always"]) == 0
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if re.match(r"replay: +[0-9.]+% ", ln)]
+    pct = [float(ln.split("%")[0].split()[-1]) for ln in lines]
+    # a line per 10 % off a terminal (python-can's BLF reader takes a small file in one read)
+    assert len(pct) >= (5 if suffix == ".log" else 1) and pct == sorted(pct) and pct[-1] == 100.0, lines
+    assert lines[-1].endswith(" frames, 3.0 s simulated"), lines[-1]
+    for argv in (["--progress", "never"], []):  # auto: a small log off a terminal shows none
+        assert cli_main(["replay", str(log), "--out", str(dec), *argv]) == 0
+        assert "% " not in capsys.readouterr().err

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 
 HELP = "run the ECU logic over a recorded CAN log (.log, .asc, .blf), write its decisions, compare"
+#: with --progress auto, off a terminal, logs at least this large show progress [bytes]
+PROGRESS_MIN_BYTES = 32 << 20
 DESCRIPTION = """\
 Replay a recorded CAN log through the ECU app, as fast as possible, exactly as the lockstep
 ECU node drives it: one app step per valid PLANT_AccelAxle (right length, correct E2E CRC)
@@ -44,7 +46,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strict", action="store_true",
                         help="fail (exit 2) on a log that ended early (default: replay it to its last whole "
                              "frame and say so)")
-    parser.add_argument("--quiet", "-q", action="store_true", help="no summary on stderr (errors still)")
+    parser.add_argument("--progress", choices=("auto", "always", "never"), default="auto",
+                        help="progress on stderr, as cdc-sil run shows it: auto (default) on a terminal or "
+                             f"for logs of {PROGRESS_MIN_BYTES >> 20} MiB and more, always, never")
+    parser.add_argument("--quiet", "-q", action="store_true", help="no summary or progress on stderr (errors still)")
+
+
+def _progress(args, log: str):
+    """The progress callback for ``replay_log`` (``dbc.link.progress.ProgressLine``), or None."""
+    import os
+    import sys
+
+    from dbc.link.progress import ProgressLine
+
+    if args.quiet or args.progress == "never":
+        return None, lambda: None
+    if args.progress == "auto" and not sys.stderr.isatty() and os.path.getsize(log) < PROGRESS_MIN_BYTES:
+        return None, lambda: None
+    line = ProgressLine(mode="auto")
+
+    def show(frames: int, fraction: float | None, sim_s: float) -> None:
+        pct = f"{100 * fraction:5.1f}% " if fraction is not None else ""
+        count = f"{frames / 1e6:.2f} M" if frames >= 1_000_000 else f"{frames:,}"
+        line.update(f"replay: {pct}{count} frames, {sim_s:.1f} s simulated", fraction)
+
+    return show, line.end_line
 
 
 def build_app(config_path: str | None, tables_path: str | None):
@@ -87,11 +113,14 @@ def run(args: argparse.Namespace) -> int:
             out = sys.stdout
         else:
             out = stack.enter_context(open(out_path, "w", encoding="utf-8", newline="\n"))
+        progress, end_progress = _progress(args, args.log)
         try:
             res = replay_log(args.log, app, decisions=out, compare=args.compare is not False,
-                             strict=args.strict)
+                             strict=args.strict, progress=progress)
         except ReplayError as exc:
             raise CliError(str(exc)) from None
+        finally:
+            end_progress()
     compared = args.compare is not False and (explicit or res.ecu_frames_logged > 0)
     if args.summary_json:
         doc = res.summary()

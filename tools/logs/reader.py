@@ -45,7 +45,8 @@ def is_candump(path: Path) -> bool:
 
 def read_log_frames(path: str | Path, skipped: dict[str, int] | None = None, *,
                     error: type[Exception] = LogReadError,
-                    ended_early: list[str] | None = None) -> Iterator[Frame]:
+                    ended_early: list[str] | None = None,
+                    position: list[int] | None = None) -> Iterator[Frame]:
     """Frames of a log in log order; ``error`` (a message naming the file) on any unreadable part.
 
     Parameters
@@ -61,14 +62,19 @@ def read_log_frames(path: str | Path, skipped: dict[str, int] | None = None, *,
         its end, a BLF its writer never closed) yields every whole frame; then, with this
         list, the reasons are appended to it; without it, ``error`` is raised saying so and
         how many frames were read (a verdict must not take half a log for a whole one).
+    position : list, optional
+        ``position[0]`` follows the bytes of the file read so far (for progress: compare
+        with the file's size); updated per chunk or every few thousand frames.
     """
     from tools.logs.paths import check_log_path
 
     path = check_log_path(path, error)
     skipped = {} if skipped is None else skipped
+    position = [0] if position is None else position
     if path.stat().st_size == 0:
         return iter(())  # an empty log is valid input: no frames (as cdc-sil decode reads it)
-    frames = _candump_frames(path, skipped, error) if is_candump(path) else _logreader_frames(path, skipped, error)
+    frames = (_candump_frames(path, skipped, error, position) if is_candump(path)
+              else _logreader_frames(path, skipped, error, position))
     return _ended_early(path, frames, error, ended_early)
 
 
@@ -99,7 +105,17 @@ class _EarlyEnd(Exception):
         self.reasons = reasons
 
 
-def _candump_frames(path: Path, skipped: dict[str, int], error: type[Exception]) -> Iterator[Frame]:
+def _file_position(f) -> int:
+    """Bytes of the file under ``f`` read so far (a gzip or text stream: its raw file's)."""
+    raw = getattr(f, "fileobj", None) or getattr(f, "buffer", None) or f
+    try:
+        return raw.tell()
+    except (OSError, ValueError, AttributeError):
+        return 0
+
+
+def _candump_frames(path: Path, skipped: dict[str, int], error: type[Exception],
+                    position: list[int]) -> Iterator[Frame]:
     line_no = 0
     notes: list[str] = []
     try:
@@ -108,6 +124,7 @@ def _candump_frames(path: Path, skipped: dict[str, int], error: type[Exception])
             item = next(chunks, None)
             while item is not None:
                 text, first_line, _nbytes = item
+                position[0] = _file_position(stream)
                 block, n_lines = parse_chunk(np.frombuffer(text, dtype=np.uint8), first_line)
                 # the frames before the first malformed line are the log's, as far as it goes
                 yield from block_frames(block, skipped, stop=block.first_malformed_row)
@@ -147,10 +164,11 @@ def block_frames(block: FrameBlock, skipped: dict[str, int], stop: int | None = 
             skipped["fd"] = skipped.get("fd", 0) + 1
 
 
-def _logreader_frames(path: Path, skipped: dict[str, int], error: type[Exception]) -> Iterator[Frame]:
+def _logreader_frames(path: Path, skipped: dict[str, int], error: type[Exception],
+                      position: list[int]) -> Iterator[Frame]:
     n = 0
     notes: list[str] = []
-    for msg in logreader_messages(path, error, ended_early=notes):
+    for msg in logreader_messages(path, error, ended_early=notes, position=position):
         n += 1
         if msg.is_fd:
             skipped["fd"] = skipped.get("fd", 0) + 1
@@ -195,7 +213,8 @@ def _ends_with_newline(path: Path) -> bool:
 
 
 def logreader_messages(path: Path, error: type[Exception] = LogReadError, *,
-                       ended_early: list[str] | None = None) -> Iterator["can.Message"]:
+                       ended_early: list[str] | None = None,
+                       position: list[int] | None = None) -> Iterator["can.Message"]:
     """python-can's ``can.LogReader`` over ``path``, its many failure modes as one ``error``.
 
     An early end is noticed where python-can reads on without a word: a BLF shorter than its
@@ -226,6 +245,8 @@ def logreader_messages(path: Path, error: type[Exception] = LogReadError, *,
                     if msg is None:
                         continue
                 n += 1
+                if position is not None and n % 4096 == 0:
+                    position[0] = _file_position(getattr(reader, "file", None))
                 yield msg
     except Exception as exc:
         rest = ""

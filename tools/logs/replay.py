@@ -44,7 +44,7 @@ DECISION_COLUMNS = (
 )
 _CLASS_NAMES = "ABCDEFGH"
 #: log frames read per progress callback
-PROGRESS_EVERY = 200_000
+PROGRESS_EVERY = 50_000
 
 
 class ReplayError(LogReadError):
@@ -210,7 +210,7 @@ def _sent_ids(node: str, db) -> frozenset[int]:
 
 def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compare: bool = True,
                cycle_ns: int | None = None, db=None, strict: bool = False,
-               progress: Callable[[int], None] | None = None) -> ReplayResult:
+               progress: Callable[[int, float | None, float], None] | None = None) -> ReplayResult:
     """Run ``app`` (an :class:`ecu.app.EcuApp`) over the log at ``path``.
 
     Parameters
@@ -225,8 +225,9 @@ def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compa
         Compare the produced ECU frames with the logged ones.
     cycle_ns : int, optional
         Control cycle of the cycle clock [ns]; default ``app.config.cycle_ns`` or 2 ms.
-    progress : callable(frames_read), optional
-        Called every :data:`PROGRESS_EVERY` frames.
+    progress : callable(frames_read, fraction, sim_s), optional
+        Called every :data:`PROGRESS_EVERY` frames and once at the end: frames read, the
+        share of the file read (None when unknown) and the app's time [s].
     strict : bool
         A log that ended early (see :func:`tools.logs.reader.read_log_frames`) raises
         :class:`ReplayError` after its last whole frame; by default the replay goes to that
@@ -262,8 +263,14 @@ def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compa
     t0 = time.perf_counter()
     push = driver.push
     n = 0
+    where = [0]
+    size = Path(path).stat().st_size if progress is not None else 0
+
+    def report() -> None:
+        progress(n, min(where[0] / size, 1.0) if size and where[0] else None, max(driver.last_t_ns, 0) * 1e-9)
+
     for f in read_log_frames(path, res.skipped, error=ReplayError,
-                             ended_early=None if strict else res.ended_early):
+                             ended_early=None if strict else res.ended_early, position=where):
         n += 1
         std = not f.is_extended_id and not f.is_error_frame
         if std and f.can_id in ecu_ids:
@@ -291,7 +298,10 @@ def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compa
                 replayed.extend((t, g) for g in out)
                 settle()
         if progress is not None and n % PROGRESS_EVERY == 0:
-            progress(n)
+            report()
+    if progress is not None:
+        where[0] = size
+        report()
     res.frames_read = n
     res.steps = driver.steps
     res.decisions = writer.rows
