@@ -146,6 +146,65 @@ def test_logger_stop_signal_leaves_a_complete_log(out: Path, sig: int) -> None:
     assert wait_none_left(str(out)) == []
 
 
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_logger_stops_under_traffic_that_never_ends(out: Path, sig: int) -> None:
+    """A sender that never stops: the logger stops reading a bounded time after the signal
+    (its drain cap fires under traffic, not only in a quiet moment), writes every frame it
+    received and exits 0; the log is the sender's sequence without a gap up to where it ends."""
+    port, hub, logger = _hub_and_logger(out)
+    s = Sender(port, bus_limit_frames_per_s())
+    try:
+        s.start()
+        wait_until(lambda: s.sent > 3000 or s.error, "the sender to stream 3000 frames")
+        sent_before = s.sent
+        logger.send_signal(sig)
+        try:
+            rc = logger.wait(LOGGER_STOP_DEADLINE_S)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"the logger did not stop within {LOGGER_STOP_DEADLINE_S} s of {signal.Signals(sig).name} "
+                        "under steady traffic")
+        assert s.is_alive() and s.error is None  # the traffic went on to the end
+    finally:
+        s.halt.set()
+        s.join(10)
+        stop(logger), stop(hub)
+    assert rc == 0
+    msgs = read_all(out / "bus.log")
+    seqs = _seqs(msgs)
+    assert seqs == list(range(len(seqs))), "a gap or reordering in the log"
+    assert len(seqs) >= sent_before
+    stats = json.loads((out / "logger.json").read_text())
+    assert stats["drain_ended_by"] == "cap", stats
+    assert stats["frames_total"] == stats["written"] == len(msgs), "a frame received was not written"
+    assert wait_none_left(str(out)) == []
+
+
+def test_logger_counts_stay_bounded_over_many_ids(out: Path) -> None:
+    """6000 distinct 29-bit IDs: counted one by one up to the bound, the rest together; every
+    frame is still written and counted."""
+    from tools.sil.logger import MAX_COUNTED_IDS
+
+    n = MAX_COUNTED_IDS + 1904
+    port, hub, logger = _hub_and_logger(out)
+    bus = can.Bus(interface="socketcand", channel="cdc0", host="127.0.0.1", port=port, ignore_config=True)
+    try:
+        for k in range(n):
+            bus.send(can.Message(arbitration_id=0x1000000 + k, is_extended_id=True, data=b"\x01"))
+            if k % 20 == 19:
+                time.sleep(0.01)  # pacing below the bus limit: an honest sender, not a flood
+        # the logger writes what it gathered whenever the bus pauses (every 0.5 s at most)
+        wait_until(lambda: file_size(out / "bus.log") and sum(1 for _ in open(out / "bus.log")) >= n,
+                   f"{n} frames in the log")
+        rc = stop(logger, signal.SIGTERM)
+    finally:
+        bus.shutdown()
+        stop(logger), stop(hub)
+    assert rc == 0
+    stats = json.loads((out / "logger.json").read_text())
+    assert len(stats["frames"]) == MAX_COUNTED_IDS and stats["frames_other_ids"] == n - MAX_COUNTED_IDS
+    assert stats["frames_total"] == stats["written"] == n == len(read_all(out / "bus.log"))
+
+
 def _run_frames_match(out: Path) -> dict:
     """summary.json's per-message counts: logged equals sent by the plant and the ECU."""
     s = json.loads((out / "summary.json").read_text())

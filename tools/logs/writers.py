@@ -237,6 +237,14 @@ class _PythonCanWriter:
         end = "the log ends on its last whole line" if self._text else "the file is cut"
         return LogWriteError(f"{self.path}: {_why(exc)} after {self.frames_written} frames; {end}", exc.errno)
 
+    def flush(self) -> None:
+        """Hand what python-can's text writer buffers to the file (binary formats keep their blocks)."""
+        if self._text and not self._failed:
+            try:
+                self._w.file.flush()
+            except OSError as exc:
+                raise self._fail(exc) from None
+
     def stop(self) -> None:
         if self._failed:
             return

@@ -21,9 +21,12 @@ byte-identical files and log viewers show a real date:
   are written at once with the time of the last axle frame.
 
 Stopping: SIGINT or SIGTERM. The logger then keeps reading until the bus has been quiet for
-``--drain-s`` (frames still in flight are not lost), writes what is buffered, closes the file
-(python-can flushes on close) and writes its counts to ``--stats-file``. It also ends by
-itself after ``--idle-exit-s`` of silence once it has seen frames.
+``--drain-s`` (frames still in flight are not lost), but never longer than ``--max-drain-s``
+after the signal, checked at every frame, so a sender that never stops cannot keep it
+reading until a supervisor kills it; then it writes every frame it has received (the count
+of frames received equals the count written, ``drain_ended_by`` says why it stopped reading),
+closes the file and writes its counts to ``--stats-file``. It also ends by itself after
+``--idle-exit-s`` of silence once it has seen frames.
 """
 
 from __future__ import annotations
@@ -39,6 +42,15 @@ DRAIN_S = 0.3
 BATCH_S = 0.01
 #: the drain ends after this long even if the bus never goes quiet [s]
 MAX_DRAIN_S = 3.0
+#: distinct IDs counted one by one; frames of further IDs (a sweep over 29-bit IDs) are
+#: counted together, so the counts stay bounded whatever the bus carries
+MAX_COUNTED_IDS = 4096
+#: the file gets what is gathered at least this often when the bus pauses [s] (tail -f shows
+#: the run as it goes; a killed logger loses at most this much)
+FLUSH_S = 0.5
+#: lockstep frames waiting for their cycle's axle frame beyond this are written at once
+#: (stamped one cycle after the last): a bus without axle frames cannot grow the buffer
+MAX_PENDING_FRAMES = 20_000
 
 
 class SimTimeStamper:
@@ -61,6 +73,11 @@ class SimTimeStamper:
         self._axle_data_id = e2e.DATA_IDS[MSG_ACCEL_AXLE]
         self._ecu_ids = {FRAME_IDS[n] for n in (MSG_DAMPER_CMD, MSG_ECU_STATUS, MSG_FAULT_COUNTERS)}
         self._buffer: list = []
+
+    @property
+    def pending(self) -> int:
+        """Frames waiting for their cycle's axle frame."""
+        return len(self._buffer)
 
     @property
     def t_s(self) -> float:
@@ -112,6 +129,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stats-file", metavar="FILE", help="write frame counts as JSON here")
     parser.add_argument("--drain-s", type=float, default=DRAIN_S, metavar="S",
                         help=f"after a stop signal, read on until the bus is quiet this long (default {DRAIN_S})")
+    parser.add_argument("--max-drain-s", type=float, default=MAX_DRAIN_S, metavar="S",
+                        help=f"after a stop signal, stop reading this long after it whatever the traffic, then "
+                             f"write and close (default {MAX_DRAIN_S})")
     parser.add_argument("--idle-exit-s", type=float, metavar="S",
                         help="end by itself after this long without frames (once frames were seen)")
     parser.add_argument("--batch-s", type=float, default=BATCH_S, metavar="S",
@@ -164,13 +184,20 @@ def run(args: argparse.Namespace) -> int:
             writer(m)
             written += 1
 
+    drain_end = None
+    other_ids = 0
+    last_flush = time.monotonic()
     try:
-        drain_until = None
-        drain_cap = 0.0
+        drain_until = None  # after a stop: end once the bus is quiet until then ...
+        drain_cap = None    # ... or at this time, measured from the stop, under any traffic
         while True:
-            timeout = 0.05
-            if drain_until is not None:
-                timeout = max(drain_until - time.monotonic(), 0.0)
+            now = time.monotonic()
+            if stop and drain_cap is None:
+                drain_until, drain_cap = now + args.drain_s, now + args.max_drain_s
+            if drain_cap is not None and now >= drain_cap:
+                drain_end = "cap"  # a sender that never stops: what was received is written below
+                break
+            timeout = 0.05 if drain_until is None else max(min(drain_until, drain_cap) - now, 0.0)
             try:
                 msg = link.recv(0.0)
                 if msg is None:
@@ -182,23 +209,34 @@ def run(args: argparse.Namespace) -> int:
             except can.CanError:
                 msg = None
                 if drain_until is not None:
+                    drain_end = "bus closed"
                     break
                 time.sleep(0.01)
             now = time.monotonic()
             if msg is not None:
                 seen = True
                 last_rx = now
-                counts[msg.arbitration_id] = counts.get(msg.arbitration_id, 0) + 1
+                cid = msg.arbitration_id
+                if cid in counts or len(counts) < MAX_COUNTED_IDS:
+                    counts[cid] = counts.get(cid, 0) + 1
+                else:
+                    other_ids += 1
                 write(stamper.push(msg) if stamper is not None else [msg])
+                if stamper is not None and stamper.pending > MAX_PENDING_FRAMES:
+                    write(stamper.flush())
                 if drain_until is not None:
-                    drain_until = min(now + args.drain_s, drain_cap)
+                    drain_until = now + args.drain_s
                 continue
             if drain_until is not None and now >= drain_until:
+                drain_end = "quiet"
                 break
-            if stop and drain_until is None:
-                drain_until = now + args.drain_s
-                drain_cap = now + MAX_DRAIN_S
+            if now - last_flush >= FLUSH_S:
+                last_flush = now
+                flush = getattr(writer, "flush", None)
+                if flush is not None:
+                    flush()
             if args.idle_exit_s is not None and seen and now - last_rx >= args.idle_exit_s:
+                drain_end = "idle"
                 break
     finally:
         if stamper is not None:
@@ -206,11 +244,12 @@ def run(args: argparse.Namespace) -> int:
         writer.stop()
         link.shutdown()
         stop.restore()
-    stats = {"node": "logger", "frames": named_counts(counts), "frames_total": sum(counts.values()),
+    stats = {"node": "logger", "frames": named_counts(counts), "frames_total": sum(counts.values()) + other_ids,
+             "frames_other_ids": other_ids,
              "bus_events": link.events,
              "written": written, "file": args.out, "lockstep": bool(args.lockstep),
              "wall_time_s": round(time.monotonic() - t_start, 3), "cpu_time_s": round(time.process_time() - cpu0, 3),
-             "stopped_by": stop.name}
+             "stopped_by": stop.name, "drain_ended_by": drain_end}
     emit_stats(stats, args.stats_file)
     return 0
 
