@@ -180,8 +180,8 @@ class CandumpWriter:
 
     def _error(self, exc: OSError) -> LogWriteError:
         self._failed = _why(exc)
-        return LogWriteError(f"{self.path}: {self._failed} after {self.frames_written} frames; "
-                             "the log ends on its last whole line", exc.errno)
+        end = "the gzip stream is cut" if self._gzip is not None else "the log ends on its last whole line"
+        return LogWriteError(f"{self.path}: {self._failed} after {self.frames_written} frames; {end}", exc.errno)
 
     def stop(self) -> None:
         """Write what is gathered and close the file (also after a failed write)."""
@@ -196,8 +196,15 @@ class CandumpWriter:
             gz, self._gzip = self._gzip, None
             try:
                 gz.close()
+            except OSError:
+                if self._failed is None:
+                    raise
             finally:
-                self._raw.close()
+                try:
+                    self._raw.close()
+                except OSError:
+                    if self._failed is None:
+                        raise
         elif self._fd >= 0:
             fd, self._fd = self._fd, -1
             os.close(fd)
@@ -234,6 +241,8 @@ class _PythonCanWriter:
             pass
         if self._text:
             trim_to_last_line(self.path)
+        handed = self.frames_written
+        self.frames_written = _frames_in(self.path, handed)  # python-can buffered some of them
         end = "the log ends on its last whole line" if self._text else "the file is cut"
         return LogWriteError(f"{self.path}: {_why(exc)} after {self.frames_written} frames; {end}", exc.errno)
 
@@ -252,6 +261,29 @@ class _PythonCanWriter:
             self._w.stop()
         except OSError as exc:
             raise self._fail(exc) from None
+
+
+#: a file cut by a failed write is read back to count its frames up to this size [bytes]
+_COUNT_BACK_BYTES = 64 << 20
+
+
+def _frames_in(path: Path, handed: int) -> int:
+    """Frames python-can reads back from a cut file (``handed`` when too large to read back)."""
+    import can
+
+    try:
+        if path.stat().st_size > _COUNT_BACK_BYTES:
+            return handed
+        n = 0
+        with can.LogReader(str(path)) as reader:
+            try:
+                for _ in reader:
+                    n += 1
+            except Exception:  # a cut end: what came before it counts
+                pass
+        return n
+    except Exception:
+        return handed
 
 
 def _asc_writer(path: Path, start_s: float | None):

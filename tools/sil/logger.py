@@ -161,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
     stop = StopFlag().install()
     # a receive-only client: BusLink notices a closed hub connection and reconnects
     link = BusLink(open_bus(args), reopen=lambda: open_bus(args), on_event=announcer("logger"))
-    from tools.logs.writers import open_log_writer
+    from tools.logs.writers import LogWriteError, open_log_writer
 
     epoch_s = float(args.epoch_s) if args.lockstep else 0.0
     writer = open_log_writer(args.out, channel=LOG_CHANNEL, direction=args.direction,
@@ -186,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
 
     drain_end = None
     other_ids = 0
+    failed = None
     last_flush = time.monotonic()
     try:
         drain_until = None  # after a stop: end once the bus is quiet until then ...
@@ -238,19 +239,36 @@ def run(args: argparse.Namespace) -> int:
             if args.idle_exit_s is not None and seen and now - last_rx >= args.idle_exit_s:
                 drain_end = "idle"
                 break
+    except LogWriteError as exc:  # disk full, file-size limit: the writer cut the file back to a whole line
+        failed = exc
+        drain_end = "write error"
     finally:
-        if stamper is not None:
-            write(stamper.flush())
-        writer.stop()
-        link.shutdown()
-        stop.restore()
+        try:
+            if stamper is not None and failed is None:
+                write(stamper.flush())
+            if failed is None:
+                writer.stop()
+        except LogWriteError as exc:
+            failed = exc
+        finally:
+            if failed is not None:
+                writer.stop()  # after a failed write: closes without writing more
+            link.shutdown()
+            stop.restore()
+    written = getattr(writer, "frames_written", written)  # what the file holds, not what was handed over
     stats = {"node": "logger", "frames": named_counts(counts), "frames_total": sum(counts.values()) + other_ids,
              "frames_other_ids": other_ids,
              "bus_events": link.events,
              "written": written, "file": args.out, "lockstep": bool(args.lockstep),
              "wall_time_s": round(time.monotonic() - t_start, 3), "cpu_time_s": round(time.process_time() - cpu0, 3),
-             "stopped_by": stop.name, "drain_ended_by": drain_end}
-    emit_stats(stats, args.stats_file)
+             "stopped_by": stop.name, "drain_ended_by": drain_end,
+             "error": str(failed) if failed is not None else None}
+    try:
+        emit_stats(stats, args.stats_file)
+    except OSError as exc:  # the stats share the log's full disk
+        print(f"logger: cannot write its stats to {args.stats_file}: {exc.strerror or exc}", file=sys.stderr)
+    if failed is not None:
+        raise failed  # one line "logger: error: ..." and a non-zero exit (the entry-point policy)
     return 0
 
 
