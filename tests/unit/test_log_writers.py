@@ -123,3 +123,41 @@ def test_gzip_log_reads_back(tmp_path) -> None:
     log = _lockstep(tmp_path / "bus.log.gz")
     assert len(list(read_log_frames(log))) == 2000
     assert isinstance(open_log_writer(tmp_path / "x.log"), CandumpWriter)
+
+
+def test_mf4_blocks_hold_every_frame_python_cans_writer_holds(tmp_path) -> None:
+    """Data frames appended in blocks (one part-filled at the end), remote, error and FD frames
+    among them: python-can reads back what its own frame-by-frame MF4 writer gives."""
+    pytest.importorskip("asammdf", reason="asammdf is not installed (pip install 'cdc-sil[mf4]')")
+    from tools.logs.writers import _mf4_writer
+
+    msgs = []
+    for i in range(40):
+        t = T0 + i * 0.002
+        msgs.append(_m(t, 0x110 + i % 3, bytes([i, 255 - i, i % 7])))
+        if i % 9 == 4:
+            msgs.append(_m(t, 0x18FF1234, bytes(range(8)), is_extended_id=True, is_rx=False))
+        if i % 11 == 5:
+            msgs.append(_m(t, 0x120, b"", is_remote_frame=True, dlc=8))
+        if i % 13 == 6:
+            msgs.append(can.Message(timestamp=t, is_error_frame=True))
+        if i % 17 == 7:
+            msgs.append(_m(t, 0x111, bytes(range(12)), is_fd=True, bitrate_switch=True))
+
+    def read(path):
+        return sorted((round((m.timestamp - T0) * 1e6), m.arbitration_id, m.is_extended_id, m.is_remote_frame,
+                       m.is_error_frame, m.is_fd, m.bitrate_switch, m.dlc, bytes(m.data), m.is_rx)
+                      for m in can.LogReader(str(path)))
+
+    ours, theirs = tmp_path / "blocks.mf4", tmp_path / "python-can.mf4"
+    w = _mf4_writer(ours, T0, block=7)
+    ref = can.io.MF4Writer(str(theirs))
+    ref._mdf.header.start_time = w._mdf.header.start_time
+    ref.last_timestamp = ref._start_time = float(T0)
+    for m in msgs:
+        w.on_message_received(m)
+        ref.on_message_received(m)
+    w.stop()
+    ref.stop()
+    got = read(ours)
+    assert len(got) == len(msgs) and got == read(theirs)

@@ -303,12 +303,79 @@ def _asc_writer(path: Path, start_s: float | None):
     return AscWriter(str(path))
 
 
-def _mf4_writer(path: Path, start_s: float | None):
+#: data frames gathered before one append to an MF4 file
+MF4_BLOCK_FRAMES = 65536
+
+
+def _mf4_writer(path: Path, start_s: float | None, block: int = MF4_BLOCK_FRAMES):
     from datetime import datetime, timezone
 
-    import can
+    import numpy as np
+    from can.io import mf4
+    from can.util import channel2int, len2dlc
 
-    w = can.io.MF4Writer(str(path))
+    class Mf4Writer(mf4.MF4Writer):
+        """python-can's MF4 writer with data frames appended in blocks.
+
+        python-can extends the file one frame at a time (a data block and its records per
+        frame, about 0.24 ms of CPU each here: 40 % of a core at this bus's 1600 frames/s, on
+        a machine the nodes share). Data frames are gathered in blocks of ``block`` frames
+        and appended at once, the same records python-can writes (remote and error frames,
+        rare, go python-can's way, one by one).
+        """
+
+        def __init__(self, file, block: int) -> None:
+            super().__init__(file)
+            self._block = block
+            self._new_block()
+
+        def _new_block(self) -> None:
+            self._rows = np.zeros(self._block, dtype=mf4.STD_DTYPE)
+            self._times = np.zeros(self._block, dtype="<f8")
+            self._n = 0
+
+        def on_message_received(self, msg) -> None:
+            if msg.is_remote_frame or msg.is_error_frame:
+                super().on_message_received(msg)
+                return
+            t = msg.timestamp
+            if t is None:
+                t = self.last_timestamp
+            else:
+                self.last_timestamp = max(self.last_timestamp, t)
+            i = self._n
+            row = self._rows[i]
+            channel = channel2int(msg.channel)
+            if channel is not None:
+                row["CAN_DataFrame.BusChannel"] = channel
+            row["CAN_DataFrame.ID"] = msg.arbitration_id
+            row["CAN_DataFrame.IDE"] = int(msg.is_extended_id)
+            row["CAN_DataFrame.Dir"] = 0 if msg.is_rx else 1
+            data = bytes(msg.data)
+            row["CAN_DataFrame.DataLength"] = len(data)
+            self._rows["CAN_DataFrame.DataBytes"][i, :len(data)] = np.frombuffer(data, dtype=np.uint8)
+            if msg.is_fd:
+                row["CAN_DataFrame.DLC"] = len2dlc(msg.dlc)
+                row["CAN_DataFrame.ESI"] = int(msg.error_state_indicator)
+                row["CAN_DataFrame.BRS"] = int(msg.bitrate_switch)
+                row["CAN_DataFrame.EDL"] = 1
+            else:
+                row["CAN_DataFrame.DLC"] = msg.dlc
+            self._times[i] = t - self._start_time
+            self._n = i + 1
+            if self._n == self._block:
+                self._append_block()
+
+        def _append_block(self) -> None:
+            if self._n:
+                self._mdf.extend(0, [(self._times[:self._n], None), (self._rows[:self._n], None)])
+            self._new_block()
+
+        def stop(self) -> None:
+            self._append_block()
+            super().stop()
+
+    w = Mf4Writer(str(path), block)
     if start_s is not None:
         # python-can starts the measurement at the writer's creation (wall clock): a lockstep
         # log stamped from the epoch would show negative times; start it at the epoch

@@ -262,7 +262,8 @@ def run(args: argparse.Namespace) -> int:
              "written": written, "file": args.out, "lockstep": bool(args.lockstep),
              "wall_time_s": round(time.monotonic() - t_start, 3), "cpu_time_s": round(time.process_time() - cpu0, 3),
              "stopped_by": stop.name, "drain_ended_by": drain_end,
-             "error": str(failed) if failed is not None else None}
+             "error": str(failed) if failed is not None else None,
+             "max_rss_kib": _max_rss_kib()}
     try:
         emit_stats(stats, args.stats_file)
     except OSError as exc:  # the stats share the log's full disk
@@ -270,6 +271,16 @@ def run(args: argparse.Namespace) -> int:
     if failed is not None:
         raise failed  # one line "logger: error: ..." and a non-zero exit (the entry-point policy)
     return 0
+
+
+def _max_rss_kib() -> int | None:
+    """Peak resident memory of this process [KiB] (the logger streams: it stays flat over a run)."""
+    try:
+        import resource
+
+        return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+    except (ImportError, OSError):
+        return None
 
 
 def main(argv=None) -> int:
