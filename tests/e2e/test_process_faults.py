@@ -98,6 +98,8 @@ def test_plant_sigkill_ecu_fails_safe_and_follows_a_new_plant(out: Path) -> None
     r = pf.plant_kill(out)
     # the scenario's verdict without its idle-machine wall deadline (checked below, widened)
     assert r["errors"] == [] and r["peer_events"] == ["plant_lost", "plant_back"], r
+    # the second plant's planned end may be seen as a loss before the ECU is stopped
+    assert r["peer_events_after_second_plant"] in ([], ["plant_lost"]), r
     assert r["commands_in_range"] and r["internal_faults"] == 0 and r["leftover_processes"] == [], r
     dl = r["deadlines_s"]
     # after the kill (the kill time is taken once the plant has been reaped, so a little

@@ -239,10 +239,18 @@ def plant_kill(out: Path, *, peer_timeout_s: float = 0.5, kill_after_s: float = 
             t_ecu = t_kill = None
     ecu_stats = _json(out / "ecu.json")
     ev = ecu_stats.get("peer_events", [])
+    back = next((k for k, e in enumerate(ev) if e["event"] == "plant_back"), None)
+    if back is not None:
+        # the second plant ends by design; on a loaded machine the ECU's peer timeout may run
+        # out before the ECU is stopped: that loss is true, but it is not the fault under test
+        after_back = [e["event"] for e in ev[back + 1:]]
+        ev = ev[:back + 1]
+    else:
+        after_back = []
     res: dict = {"fault": "plant SIGKILL, new plant", "survivor": "ECU", "errors": err,
                  "peer_events": [e["event"] for e in ev], "peer_timeout_s": peer_timeout_s,
                  "internal_faults": ecu_stats.get("app_faults", {}).get("internal"), "out": str(out),
-                 "deadlines_s": dl}
+                 "deadlines_s": dl, "peer_events_after_second_plant": after_back}
     if ev and t_ecu and t_kill:
         res["detected_after_wall_s"] = round(ev[0]["wall_s"] - (t_kill - t_ecu), 3)
     if (out / "bus.log").exists():
