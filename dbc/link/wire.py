@@ -28,8 +28,14 @@ import can
 HI: Final = b"< hi >"
 OK: Final = b"< ok >"
 RAWMODE: Final = b"< rawmode >"
+ERROR: Final = b"< error "
 #: an element longer than this without its ``>`` is garbage (a classic ``frame`` is ~45 bytes)
 MAX_ELEMENT_BYTES: Final = 4096
+#: notices (server texts, bad elements) kept between two reports of the bus; more are counted only
+MAX_NOTICES: Final = 16
+#: longest ``SECONDS.MICROS`` stamp taken (socketcand's ``%ld.%06ld`` is at most 26 characters)
+_STAMP_MAX: Final = 26
+_HEX_DIGITS: Final = b"0123456789abcdefABCDEF"
 
 MAX_STD_ID: Final = 0x7FF
 MAX_EXT_ID: Final = 0x1FFFFFFF
@@ -40,6 +46,21 @@ _heads: dict[int, bytes] = {}
 
 class WireError(can.CanOperationError, ValueError):
     """A message that socketcand raw mode cannot carry (remote, CAN FD, ID out of range)."""
+
+
+#: what the SIL hub's refusal says when the client should simply connect again (its handshake
+#: slot went to a newer connection): ``< error ... try again >``
+TRY_AGAIN: Final = b"try again"
+#: a hub token: letters and digits (``secrets.token_hex`` writes 32 of them)
+_TOKEN_CHARS: Final = frozenset("0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ")
+
+
+def auth_command(token: str) -> bytes:
+    """``< auth TOKEN >``: the SIL hub's extension that gives the run's own clients their
+    reserved slots; sent before anything else (socketcand has no such command)."""
+    if not 16 <= len(token) <= 128 or not set(token) <= _TOKEN_CHARS:
+        raise ValueError("a hub token is 16 to 128 letters and digits")
+    return b"< auth " + token.encode("ascii") + b" >"
 
 
 def open_command(channel: str) -> bytes:
@@ -93,7 +114,16 @@ class FrameParser:
     :meth:`feed` takes whatever one TCP read returned; complete ``frame`` (and error-frame)
     elements land in :attr:`messages` in order, the rest of a split element waits for the
     next read. Other elements (``< error >`` text from the server, anything unexpected) land
-    in :attr:`notices` for the bus to log; unparseable ones are counted in :attr:`bad_elements`.
+    in :attr:`notices` for the bus to log.
+
+    The server is not trusted: a ``frame`` element is taken only if it is exactly what
+    socketcand writes (ID of 3 hex digits up to 7FF or 8 up to 1FFFFFFF, a ``SECONDS.MICROS``
+    stamp, 0..8 data bytes as hex pairs). Anything else (a malformed or oversized frame, text
+    outside ``< >``, a stray ``>``, an element longer than :data:`MAX_ELEMENT_BYTES`) is
+    counted in :attr:`bad_elements` and skipped, and parsing goes on at the next element: a
+    hostile server can waste its own bytes, not close the connection or grow the buffers
+    (the unparsed rest is at most :data:`MAX_ELEMENT_BYTES`, :attr:`notices` at most
+    :data:`MAX_NOTICES` between two reports).
 
     Parameters
     ----------
@@ -107,53 +137,100 @@ class FrameParser:
         self.notices: list[bytes] = []
         self.bad_elements = 0
         self._rest = b""
+        self._skipping = False  # inside an oversized element: discard up to its '>'
         self._ids: dict[bytes, tuple[int, bool]] = {}
+
+    def _bad(self, text: bytes) -> None:
+        self.bad_elements += 1
+        if len(self.notices) < MAX_NOTICES:
+            self.notices.append(text[:64])
 
     def feed(self, chunk: bytes) -> None:
         """Parse one read's bytes (see the class doc)."""
-        parts = (self._rest + chunk if self._rest else chunk).split(b">")
+        data = self._rest + chunk if self._rest else chunk
+        if self._skipping:  # the rest of an oversized element (already counted) up to its end
+            end, start = data.find(b">"), data.find(b"<")
+            if 0 <= start and (end < 0 or start < end):
+                data = data[start:]  # a new element begins before the old one ended
+            elif end < 0:
+                self._rest = b""
+                return
+            else:
+                data = data[end + 1:]
+            self._skipping = False
+        parts = data.split(b">")
         rest = parts.pop()
         if len(rest) > MAX_ELEMENT_BYTES:
-            self.bad_elements += 1
-            self.notices.append(rest[:64])
+            self._bad(rest)
             rest = b""
+            self._skipping = True
         self._rest = rest
         append = self.messages.append
         channel = self.channel
         ids = self._ids
+        # the hub stamps every frame of one of its reads alike: check and convert a stamp once
+        last_stamp, last_t = b"", 0.0
         for part in parts:
-            start = part.find(b"<")
-            fields = part[start + 1:].split() if start >= 0 else None
+            # the last '<' starts the element: text before it is garbage (or the head of an
+            # element the server never closed), and must not swallow the frame behind it
+            start = part.rfind(b"<")
+            if start < 0:
+                self._bad(part)
+                continue
+            if start and part[:start].strip():
+                self._bad(part[:start])
+            fields = part[start + 1:].split()
             if not fields:
-                self.bad_elements += 1
-                self.notices.append(part[:64])
+                self._bad(part)
                 continue
             kind = fields[0]
-            if kind == b"frame" and 3 <= len(fields) <= 4:
+            if kind == b"frame":
+                n = len(fields)
+                if n != 3 and n != 4:
+                    self._bad(part[start:])
+                    continue
                 ident = fields[1]
                 known = ids.get(ident)
-                try:
+                if known is None:
+                    known = _parse_id(ident)
                     if known is None:
-                        known = _parse_id(ident)
-                        if len(ids) < _HEADS_MAX:
-                            ids[ident] = known
-                    data = binascii.a2b_hex(fields[3]) if len(fields) == 4 else b""
-                    stamp = float(fields[2])
-                except (ValueError, binascii.Error):
-                    self.bad_elements += 1
-                    self.notices.append(part[:64])
-                    continue
+                        self._bad(part[start:])
+                        continue
+                    if len(ids) < _HEADS_MAX:
+                        ids[ident] = known
+                stamp = fields[2]
+                if stamp != last_stamp:
+                    if len(stamp) > _STAMP_MAX or not stamp.replace(b".", b"", 1).isdigit():
+                        self._bad(part[start:])
+                        continue
+                    last_stamp, last_t = stamp, float(stamp)
+                if n == 4:
+                    hexdata = fields[3]
+                    if len(hexdata) > 16:
+                        self._bad(part[start:])
+                        continue
+                    try:
+                        payload = binascii.a2b_hex(hexdata)
+                    except (ValueError, binascii.Error):
+                        self._bad(part[start:])
+                        continue
+                else:
+                    payload = b""
                 # positional: (timestamp, arbitration_id, is_extended_id, is_remote_frame,
                 # is_error_frame, channel, dlc, data); keywords cost a third of the frame here
-                append(can.Message(stamp, known[0], known[1], False, False, channel, None, data))
+                append(can.Message(last_t, known[0], known[1], False, False, channel, None, payload))
             elif kind == b"error":
                 msg = _error_frame(fields, channel)
-                if msg is None:
-                    self.notices.append(part[start:] + b">")
-                else:
+                if msg is not None:
                     append(msg)
-            else:
-                self.notices.append(part[start:] + b">")
+                elif len(self.notices) < MAX_NOTICES:
+                    self.notices.append(part[start:start + 64] + b">")
+            elif len(self.notices) < MAX_NOTICES:
+                self.notices.append(part[start:start + 64] + b">")
+
+    def buffered(self) -> int:
+        """Bytes kept for the next :meth:`feed` or :meth:`next_element`."""
+        return len(self._rest)
 
     def next_element(self) -> bytes | None:
         """The next complete element of the buffered bytes (the handshake's), or None."""
@@ -175,23 +252,28 @@ class FrameParser:
             self.feed(rest)
 
 
-def _parse_id(token: bytes) -> tuple[int, bool]:
-    """``(arbitration_id, is_extended_id)`` of a frame's ID token (8 hex digits: extended)."""
-    if not token.isalnum():  # int() would also take '0x', '_' and signs
-        raise ValueError(f"bad CAN ID {token[:16]!r}")
-    return int(token, 16), len(token) != 3
+def _parse_id(token: bytes) -> tuple[int, bool] | None:
+    """``(arbitration_id, is_extended_id)`` of a frame's ID token, None if socketcand would not
+    write it: 3 hex digits up to 7FF (standard) or 8 up to 1FFFFFFF (extended)."""
+    n = len(token)
+    if (n != 3 and n != 8) or token.strip(_HEX_DIGITS):  # int() would also take '0x', '_', signs
+        return None
+    value = int(token, 16)
+    if value > (MAX_STD_ID if n == 3 else MAX_EXT_ID):
+        return None
+    return value, n == 8
 
 
 def _error_frame(fields: list[bytes], channel: str) -> can.Message | None:
-    """``< error ID SECONDS.MICROS ... >`` as an error frame; None for a server's error text."""
+    """``< error CLASS SECONDS.MICROS ... >`` (class as 8 hex digits, as socketcand writes it)
+    as an error frame; None for anything else (a server's error text)."""
     if len(fields) < 3:
         return None
-    try:
-        class_id = int(fields[1], 16) if fields[1].isalnum() else None
-        stamp = float(fields[2])
-    except ValueError:
+    token, stamp = fields[1], fields[2]
+    if len(token) != 8 or token.strip(_HEX_DIGITS):
         return None
-    if class_id is None:
+    if len(stamp) > _STAMP_MAX or not stamp.replace(b".", b"", 1).isdigit():
         return None
-    return can.Message(timestamp=stamp, arbitration_id=class_id & MAX_EXT_ID, is_extended_id=True,
+    class_id = int(token, 16)
+    return can.Message(timestamp=float(stamp), arbitration_id=class_id & MAX_EXT_ID, is_extended_id=True,
                        is_error_frame=True, channel=channel, is_rx=True)

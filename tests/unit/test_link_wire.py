@@ -64,6 +64,54 @@ def test_parser_counts_bad_elements_and_keeps_going() -> None:
     assert p.bad_elements == 4 and len(p.notices) == 4
 
 
+#: frame elements a hostile server may send that socketcand never writes: each is one bad element
+MALFORMED_FRAMES = [
+    b"< frame 100 1.000000 " + b"AA" * 9 + b" >",          # 9 data bytes on classic CAN
+    b"< frame 100 1.000000 " + b"AB" * 3000 + b" >",       # a 6 kB payload, complete
+    b"< frame 800 1.000000 00 >",                           # standard ID above 7FF
+    b"< frame FFF 1.000000 00 >",
+    b"< frame 20000000 1.000000 00 >",                      # extended ID above 1FFFFFFF
+    b"< frame 1234 1.000000 00 >",                          # neither 3 nor 8 digits
+    b"< frame " + b"F" * 40 + b" 1.000000 00 >",
+    b"< frame 0x1 1.000000 00 >", b"< frame -12 1.000000 00 >", b"< frame 1_0 1.000000 00 >",
+    b"< frame 100 nan 00 >", b"< frame 100 inf 00 >", b"< frame 100 1e999 00 >",
+    b"< frame 100 -1.000000 00 >", b"< frame 100 1_000.0 00 >", b"< frame 100 " + b"9" * 400 + b" 00 >",
+    b"< frame 100 1.000000 0 >", b"< frame 100 1.000000 zz >",   # odd, not hex
+    b"< frame 100 1.000000 00 11 >", b"< frame >", b"< frame 100 >",
+    b">", b"  >", b"text outside >",
+]
+
+
+@pytest.mark.parametrize("bad", MALFORMED_FRAMES, ids=lambda b: b[:30].decode("ascii", "replace"))
+def test_a_malformed_frame_is_counted_and_skipped(bad: bytes) -> None:
+    p = wire.FrameParser("cdc0")
+    p.feed(b"< frame 110 1.000000 01 >" + bad + b"< frame 111 2.000000 02 >")
+    assert [(m.arbitration_id, bytes(m.data)) for m in p.messages] == [(0x110, b"\x01"), (0x111, b"\x02")]
+    assert p.bad_elements == 1 and p.buffered() == 0
+
+
+def test_an_element_the_server_never_closed_does_not_swallow_the_next_frame() -> None:
+    p = wire.FrameParser("cdc0")
+    p.feed(b"< frame 110 1.0 01 < frame 111 2.000000 02 >")
+    assert [m.arbitration_id for m in p.messages] == [0x111] and p.bad_elements == 1
+
+
+def test_an_oversized_element_split_over_reads_counts_once_and_the_buffer_stays_bounded() -> None:
+    p = wire.FrameParser("cdc0")
+    p.feed(b"< frame 100 1.000000 ")
+    for _ in range(100):  # 6.4 MB without '>'
+        p.feed(b"A" * 65536)
+        assert p.buffered() <= wire.MAX_ELEMENT_BYTES
+    p.feed(b"AA >< frame 111 2.000000 02 >")
+    assert [m.arbitration_id for m in p.messages] == [0x111] and p.bad_elements == 1
+
+
+def test_notices_are_bounded_between_reports() -> None:
+    p = wire.FrameParser("cdc0")
+    p.feed(b"< echo >" * 1000 + b">" * 1000)
+    assert len(p.notices) == wire.MAX_NOTICES and p.bad_elements == 1000
+
+
 def test_parser_tells_error_frames_from_error_texts() -> None:
     p = wire.FrameParser("cdc0")
     p.feed(b"< error 20000004 7.250000 >< error bad DLC b'9' (classic CAN: 0..8) >< echo >")
