@@ -130,12 +130,13 @@ class SocketcandRawBus(can.BusABC):
         self.notices = 0
         self.bad_elements = 0
         self._log = RateLimitedLog(log)
-        self._auth = _auth_command(token, token_file)
         self._closed_by_server = False
         self._shut = False
         deadline = time.monotonic() + float(connect_timeout_s)
         delay_s = 0.01
         while True:
+            # read each time: a restarted hub may have written a new token
+            self._auth = _auth_command(token, token_file)
             self._parser = wire.FrameParser(channel)
             self._sock = _connect(host, port, max(deadline - time.monotonic(), 0.0))
             self._rlist = [self._sock]

@@ -277,12 +277,14 @@ def test_connect_and_reset_storm(made: list[RawClient]) -> None:
 
 
 def test_silent_clients_and_full_hub(made: list[RawClient]) -> None:
-    with Hub("127.0.0.1", 0, limits=HubLimits(max_clients=4, rawmode_grace_s=0)) as hub:
+    with Hub("127.0.0.1", 0, limits=HubLimits(max_clients=2, rawmode_grace_s=0)) as hub:
         silent = [RawClient(hub.host, hub.port) for _ in range(2)]  # connect, never say a word
         made.extend(silent)
-        tx, rx = _join(hub, made), _join(hub, made)
+        tx, rx = _join(hub, made), _join(hub, made)  # silent connections take no raw-mode slot
         extra = RawClient(hub.host, hub.port)
         made.append(extra)
+        assert extra.read_element(3) == b"< hi >"
+        extra.send(b"< open cdc0 >")
         assert extra.read_all_until_closed(3) == b"< error hub full >"
         tx.send_frame(0x70, b"\x07")
         assert _frame_fields(rx.read_element(2)) == (b"070", b"07")

@@ -23,6 +23,10 @@ from typing import Final
 #: classic ``send`` at most 43: anything longer without ``>`` is garbage.
 MAX_COMMAND_BYTES: Final = 256
 
+#: the words of a refusal after which the client should simply connect again (its handshake
+#: slot went to a newer connection); the nodes' client (``dbc.link.wire.TRY_AGAIN``) knows them
+TRY_AGAIN: Final = "try again"
+
 HI: Final = b"< hi >"
 OK: Final = b"< ok >"
 ECHO: Final = b"< echo >"

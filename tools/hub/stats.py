@@ -1,4 +1,4 @@
-"""What the hub counts: clients, frames in and out, bad input and drops by reason."""
+"""What the hub counts: clients, frames in and out, bad input by kind, throttling, drops by reason."""
 
 from __future__ import annotations
 
@@ -6,7 +6,11 @@ import dataclasses
 from dataclasses import dataclass, field
 
 #: why the hub closed a client itself (a client closing its own connection is not a drop)
-DROP_REASONS = ("slow_reader", "garbage", "socket_error", "internal_error", "hub_full")
+DROP_REASONS = ("slow_reader", "garbage", "flood", "hub_full", "handshake_timeout", "pending_evicted",
+                "bad_token", "socket_error", "internal_error")
+#: the kinds of bad input (every one gets ``< error ... >`` and counts toward max_bad_commands)
+BAD_KINDS = ("stray_close", "outside_brackets", "oversized", "malformed_send", "malformed_command",
+             "unknown_command", "wrong_state", "unsupported", "command_rate")
 
 
 @dataclass
@@ -14,12 +18,17 @@ class HubStats:
     """Counters of one hub since it started; ``snapshot()`` gives a consistent copy.
 
     ``frames_out`` counts deliveries queued to receivers (a frame fanned out to three clients
-    counts three times); ``frames_in`` counts valid ``send`` commands.
+    counts three times); ``frames_in`` counts valid ``send`` commands. ``clients_reserved``
+    counts connections that presented the hub's token, ``auth_failed`` wrong tokens.
+    ``throttles`` counts the times a client over its share of a shared bus was held back,
+    ``throttled_s`` how long in all.
     """
 
     clients_accepted: int = 0
     clients_connected: int = 0
     clients_closed: int = 0
+    clients_reserved: int = 0
+    auth_failed: int = 0
     frames_in: int = 0
     frames_out: int = 0
     bytes_in: int = 0
@@ -27,19 +36,27 @@ class HubStats:
     bad_commands: int = 0
     incomplete_at_close: int = 0
     peak_clients: int = 0
+    peak_pending: int = 0
     peak_out_bytes: int = 0
+    throttles: int = 0
+    throttled_s: float = 0.0
+    bad_kinds: dict[str, int] = field(default_factory=lambda: dict.fromkeys(BAD_KINDS, 0))
     drops: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DROP_REASONS, 0))
 
     def snapshot(self) -> "HubStats":
-        return dataclasses.replace(self, drops=dict(self.drops))
+        return dataclasses.replace(self, drops=dict(self.drops), bad_kinds=dict(self.bad_kinds))
 
     def as_dict(self) -> dict[str, object]:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        d["throttled_s"] = round(self.throttled_s, 6)
+        return d
 
     def summary(self) -> str:
         """One line for the log or stderr at shutdown."""
         drops = ", ".join(f"{k} {v}" for k, v in self.drops.items() if v) or "none"
-        return (f"clients {self.clients_accepted} (peak {self.peak_clients}), frames in "
-                f"{self.frames_in}, frames out {self.frames_out}, bad commands "
-                f"{self.bad_commands}, incomplete at close {self.incomplete_at_close}, "
-                f"drops: {drops}")
+        bad = ", ".join(f"{k} {v}" for k, v in self.bad_kinds.items() if v)
+        return (f"clients {self.clients_accepted} (peak {self.peak_clients}, reserved "
+                f"{self.clients_reserved}), frames in {self.frames_in}, frames out "
+                f"{self.frames_out}, bad commands {self.bad_commands}{f' ({bad})' if bad else ''}, "
+                f"incomplete at close {self.incomplete_at_close}, throttled {self.throttles} times "
+                f"({self.throttled_s:.3f} s), drops: {drops}")
