@@ -16,9 +16,22 @@ DESCRIPTION = (
     "nodes). The first line on stdout is 'listening on HOST:PORT' (flushed), so a parent "
     "started with --port 0 learns the ephemeral port; --port-file writes the port too. "
     "SIGINT or SIGTERM stop it cleanly and print its counters to stderr. It binds loopback "
-    "only unless --allow-non-loopback is given: it has no authentication.")
-
-
+    "only unless --allow-non-loopback is given: it has no authentication. "
+    "Under abuse: a connection must reach raw mode within --handshake-timeout-s, at most "
+    "--max-pending connections wait in their handshake (a newer one closes the oldest, which "
+    "is told to try again) and at most --max-clients are in raw mode; --reserved-clients more "
+    "slots are kept for clients that present the hub's token (from --token-file, created with "
+    "a new random token if missing; clients pass --bus-kwargs token_file=FILE to the cdcsil "
+    "interface). cdc-sil run does this for its own hub and children, with a new token per run, "
+    "so silent or idle connections never lock its nodes out. A client whose queued output "
+    "(frames and replies) passes --max-out-bytes is dropped; every bad element (garbage, a "
+    "stray '>', an unknown or malformed command, an oversized one, commands beyond "
+    "--max-commands-per-s) is answered with '< error ... >' and counted, and at "
+    "--max-bad-commands the client is dropped. While other clients send on its channel, a "
+    "client over --client-frames-per-s is throttled (not read until its share has refilled: "
+    "nothing is lost), and a throttled sender that leaves an honest receiver far behind is "
+    "dropped as a flooder. The counters (hub.json with --stats-file) name every drop and bad "
+    "input by kind.")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from tools.hub.server import DEFAULT_HOST, DEFAULT_PORT, HubLimits
 
@@ -35,14 +48,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "on a clean stop")
     parser.add_argument("--stats-file", type=Path, metavar="FILE",
                         help="write the hub's counters as JSON to FILE on stop")
+    parser.add_argument("--token-file", type=Path, metavar="FILE",
+                        help="the token that gives a client a reserved slot (created with a new "
+                             "random token, mode 0600, if FILE does not exist)")
     parser.add_argument("--max-clients", type=int, default=d.max_clients,
-                        help=f"connections served at once (default {d.max_clients})")
+                        help=f"raw-mode clients served at once besides the reserved ones (default {d.max_clients})")
+    parser.add_argument("--reserved-clients", type=int, default=d.reserved_clients,
+                        help=f"more raw-mode slots for clients with the token (default {d.reserved_clients})")
+    parser.add_argument("--max-pending", type=int, default=d.max_pending,
+                        help=f"connections in their handshake at once; a newer one closes the oldest "
+                             f"(default {d.max_pending})")
+    parser.add_argument("--handshake-timeout-s", type=float, default=d.handshake_timeout_s, metavar="S",
+                        help=f"time from connect to raw mode before a connection is closed "
+                             f"(default {d.handshake_timeout_s:g})")
     parser.add_argument("--max-out-bytes", type=int, default=d.max_out_bytes,
-                        help="output queued for one client before it is dropped as a slow "
-                             f"reader (default {d.max_out_bytes})")
+                        help="output (frames and replies) queued for one client before it is dropped "
+                             f"as a slow reader (default {d.max_out_bytes})")
     parser.add_argument("--max-bad-commands", type=int, default=d.max_bad_commands,
-                        help="bad commands before a client is dropped "
+                        help="bad elements before a client is dropped "
                              f"(default {d.max_bad_commands})")
+    parser.add_argument("--max-commands-per-s", type=float, default=d.max_commands_per_s, metavar="N",
+                        help="commands other than send (echo, open ...) per client and second; more "
+                             f"count as bad (default {d.max_commands_per_s:g})")
+    parser.add_argument("--client-frames-per-s", type=float, default=d.client_frames_per_s, metavar="N",
+                        help="a client's share of a shared channel in frames per second, beyond which "
+                             f"it is throttled; 0: no limit (default {d.client_frames_per_s:g})")
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="log connections (-v) and protocol details (-vv) to stderr")
 
@@ -53,6 +83,31 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)  # a parent polling the file never reads half of it
 
 
+def _token(path: Path) -> str:
+    """The token in ``path``, or a new one written there (mode 0600, never through a link)."""
+    import secrets
+
+    from tools.errors import CliError
+    from tools.hub.server import valid_token
+
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600)
+    except FileExistsError:
+        try:
+            token = path.read_text(encoding="ascii").strip()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise CliError(f"--token-file {path}: cannot read it: {exc}") from None
+        if not valid_token(token):
+            raise CliError(f"--token-file {path}: not a token (16 to 128 letters and digits)")
+        return token
+    except OSError as exc:
+        raise CliError(f"--token-file {path}: cannot create it: {exc.strerror or exc}") from None
+    token = secrets.token_hex(16)
+    with os.fdopen(fd, "w", encoding="ascii") as fh:
+        fh.write(token + "\n")
+    return token
+
+
 def run(args: argparse.Namespace) -> int:
     import logging
 
@@ -61,10 +116,15 @@ def run(args: argparse.Namespace) -> int:
 
     level = logging.WARNING if args.verbose == 0 else logging.INFO if args.verbose == 1 else logging.DEBUG
     logging.basicConfig(level=level, format="cdc-sil bus: %(message)s", stream=sys.stderr)
-    limits = HubLimits(max_clients=args.max_clients, max_out_bytes=args.max_out_bytes,
-                       max_bad_commands=args.max_bad_commands)
+    limits = HubLimits(max_clients=args.max_clients, reserved_clients=args.reserved_clients,
+                       max_pending=args.max_pending, handshake_timeout_s=args.handshake_timeout_s,
+                       max_out_bytes=args.max_out_bytes, max_bad_commands=args.max_bad_commands,
+                       max_commands_per_s=args.max_commands_per_s,
+                       client_frames_per_s=args.client_frames_per_s)
+    token = None if args.token_file is None else _token(args.token_file)
     try:
-        hub = Hub(args.host, args.port, allow_non_loopback=args.allow_non_loopback, limits=limits)
+        hub = Hub(args.host, args.port, allow_non_loopback=args.allow_non_loopback, limits=limits,
+                  token=token)
     except NonLoopbackRefusedError:
         # the API's message explains Hub(allow_non_loopback=True); a CLI user needs the flag only
         raise CliError(f"refusing non-loopback --host {args.host} (the hub has no authentication): "

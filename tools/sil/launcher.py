@@ -9,12 +9,18 @@ directory must not shadow modules in the children (a stray ``e2e.py`` would repl
 autosar-e2e); the project root goes on ``PYTHONPATH`` instead (source checkouts).
 
 Bus options of the clients are a list of command-line arguments (:func:`hub_bus` for a hub
-started here, or the user's own, ``-i socketcan -c vcan0`` ...), passed on unchanged.
+started here, or the user's own, ``-i socketcan -c vcan0`` ...), passed on unchanged, except
+that a client of a hub this launcher started gets that hub's per-run token file
+(``--bus-kwargs token_file=...``): the hub keeps reserved slots for its holders.
 """
 
 from __future__ import annotations
 
+import atexit
+import secrets
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -47,6 +53,19 @@ def _opt(flag: str, value) -> list[str]:
     return [flag, repr(value) if isinstance(value, float) else str(value)]
 
 
+def _new_token_file() -> Path | None:
+    """A new random hub token in a private directory (0700, removed at exit), or None if the
+    path would not survive python-can's ``--bus-kwargs`` (it takes no spaces)."""
+    folder = Path(tempfile.mkdtemp(prefix="cdcsil-hub-"))
+    atexit.register(shutil.rmtree, folder, True)
+    path = folder / "token"
+    if any(ch.isspace() for ch in str(path)):
+        return None
+    path.write_text(secrets.token_hex(16) + "\n", encoding="ascii")
+    path.chmod(0o600)
+    return path
+
+
 class SilLauncher(Supervisor):
     """A :class:`~tools.sil.processes.Supervisor` that starts the SIL's own processes.
 
@@ -58,6 +77,8 @@ class SilLauncher(Supervisor):
     def __init__(self, log_dir: Path, progress=None) -> None:
         super().__init__(log_dir, progress=progress)
         self._hub_ports: dict[int, int] = {}  # id(child) -> the fixed port it was started on
+        self._hub_tokens: dict[int, Path] = {}  # id(child) -> its token file
+        self._port_tokens: dict[int, Path] = {}  # port of a hub started here -> its token file
 
     def start_hub(self, name: str = "hub", *, port: int = 0, port_file: Path | None = None,
                   stats_file: Path | None = None, cpus: Iterable[int] | None = None,
@@ -66,11 +87,16 @@ class SilLauncher(Supervisor):
 
         Without a port file, :meth:`wait_hub` probes ``port`` instead.
         """
+        token_file = _new_token_file()
         cmd = python_module("tools.hub", "--port", str(port)) + _opt("--port-file", port_file) \
-            + _opt("--stats-file", stats_file)
+            + _opt("--stats-file", stats_file) + _opt("--token-file", token_file)
         c = self.start(name, cmd, ready_file=port_file, cpus=cpus)
         if port:
             self._hub_ports[id(c)] = port
+            if token_file is not None:
+                self._port_tokens[port] = token_file
+        if token_file is not None:
+            self._hub_tokens[id(c)] = token_file
         if wait_s is not None:
             self.wait_hub(c, wait_s)
         return c
@@ -79,7 +105,10 @@ class SilLauncher(Supervisor):
         """Wait until the hub ``c`` listens; its port."""
         if c.ready_file is not None:
             self.wait_ready(c, timeout_s)
-            return read_hub_port(c.ready_file)
+            port = read_hub_port(c.ready_file)
+            if id(c) in self._hub_tokens:
+                self._port_tokens[port] = self._hub_tokens[id(c)]
+            return port
         port = self._hub_ports.get(id(c))
         if port is None:
             raise CliError(f"{c.name}: a hub on an ephemeral port needs a port file to be read from")
@@ -95,7 +124,7 @@ class SilLauncher(Supervisor):
         """The bus logger (``python -m tools.sil.logger``, :mod:`tools.sil.logger`); ``options``:
         more of its options (``--epoch-s``, ``--direction``)."""
         cmd = python_module("tools.sil.logger", "--out", str(log_file)) + _opt("--stats-file", stats_file) \
-            + _opt("--nice", nice) + (["--lockstep"] if lockstep else []) + list(options) + list(bus)
+            + _opt("--nice", nice) + (["--lockstep"] if lockstep else []) + list(options) + self._bus(bus)
         return self._node(name, "logger", cmd, relay, cpus, wait_s)
 
     def start_ecu(self, name: str = "ecu", *, bus: Sequence[str], mode: str = "lockstep",
@@ -106,7 +135,7 @@ class SilLauncher(Supervisor):
         """The ECU node (``python -m ecu``, the options of ``cdc-sil ecu``)."""
         cmd = python_module("ecu", "--mode", mode) + _opt("--stats-file", stats_file) \
             + _opt("--peer-timeout-s", peer_timeout_s) + _opt("--config", config) + _opt("--tables", tables) \
-            + _opt("--rt-priority", rt_priority) + list(bus)
+            + _opt("--rt-priority", rt_priority) + self._bus(bus)
         return self._node(name, "ecu", cmd, relay, cpus, wait_s)
 
     def start_plant(self, name: str = "plant", *, bus: Sequence[str], seed: int | None = None,
@@ -120,7 +149,7 @@ class SilLauncher(Supervisor):
             + _opt("--duration-s", duration_s) + _opt("--progress", progress) \
             + _opt("--stats-file", stats_file) + _opt("--trace-file", trace_file) \
             + _opt("--scenario", scenario) + _opt("--lockstep-timeout-s", lockstep_timeout_s) \
-            + _opt("--rt-priority", rt_priority) + list(bus)
+            + _opt("--rt-priority", rt_priority) + self._bus(bus)
         return self._node(name, "plant", cmd, relay, cpus, wait_s)
 
     def start_injector(self, name: str = "injector", *, bus: Sequence[str], schedule: Path, seed: int,
@@ -128,8 +157,18 @@ class SilLauncher(Supervisor):
                        wait_s: float | None = None) -> Child:
         """The fault injector (``python -m tools.faults.injector``)."""
         cmd = python_module("tools.faults.injector", "--schedule", str(schedule), "--seed", str(seed)) \
-            + _opt("--stats-file", stats_file) + list(bus)
+            + _opt("--stats-file", stats_file) + self._bus(bus)
         return self._node(name, "injector", cmd, relay, None, wait_s)
+
+    def _bus(self, bus: Sequence[str]) -> list[str]:
+        """``bus``, plus the token file when it is :func:`hub_bus` of a hub started here."""
+        bus = list(bus)
+        if len(bus) == 2 and bus[0] == "--hub":
+            host, _, port = bus[1].rpartition(":")
+            token_file = self._port_tokens.get(int(port)) if host == HUB_HOST and port.isdigit() else None
+            if token_file is not None:
+                bus += ["--bus-kwargs", f"token_file={token_file}"]
+        return bus
 
     def _node(self, name: str, role: str, cmd: list[str], relay: bool, cpus, wait_s: float | None) -> Child:
         c = self.start(name, cmd, ready_text=f"{role}: ready", relay_prefix=f"{role}: " if relay else None,
