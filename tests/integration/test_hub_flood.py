@@ -111,11 +111,29 @@ def _honest(client: RawClient, n: int, period_s: float = 0.001) -> None:
         time.sleep(period_s)
 
 
-def test_a_flooder_is_throttled_to_its_share_and_honest_frames_arrive_in_order(made) -> None:
+@pytest.fixture
+def readers() -> Iterator[list[Reader]]:
+    """Readers started by a test; stopped after it."""
+    made: list[Reader] = []
+    yield made
+    for r in made:
+        r.stop()
+
+
+def _node(hub: Hub, made: list[RawClient], readers: list[Reader]) -> RawClient:
+    """An honest node's connection: it sends (the test does) and reads what it is sent, as a node does."""
+    c = _join(hub, made)
+    r = Reader(c)
+    r.start()
+    readers.append(r)
+    return c
+
+
+def test_a_flooder_is_throttled_to_its_share_and_honest_frames_arrive_in_order(made, readers) -> None:
     rate = 5000.0
     limits = HubLimits(client_frames_per_s=rate, client_burst_frames=1000, rawmode_grace_s=0)
     with Hub("127.0.0.1", 0, limits=limits) as hub:
-        honest, flood_c, rx = _join(hub, made), _join(hub, made), _join(hub, made)
+        honest, flood_c, rx = _node(hub, made, readers), _join(hub, made), _join(hub, made)
         reader = Reader(rx)
         reader.start()
         flooder = Flooder(flood_c)
@@ -157,14 +175,14 @@ def test_a_sender_alone_on_its_channel_is_not_throttled(made) -> None:
         assert hub.stats().throttles == 0
 
 
-def test_a_flooder_that_leaves_an_honest_receiver_behind_is_dropped_not_the_receiver(made) -> None:
-    """A receiver that stops reading for a moment while a throttled flooder and an honest
-    sender both fill its queue: at flood_backlog_bytes the flooder is dropped, the receiver
-    stays and gets every honest frame once it reads again."""
+def test_a_receiver_behind_a_flood_holds_the_flooder_back_and_keeps_its_slot(made, readers) -> None:
+    """A receiver that stops reading for a moment while a flooder and an honest sender both fill
+    its queue: at flood_backlog_bytes the flooder (over its share) is held back, the honest
+    sender is not; the receiver stays and gets every honest frame once it reads again."""
     limits = HubLimits(client_frames_per_s=20_000.0, client_burst_frames=200, flood_backlog_bytes=32 << 10,
-                       max_out_bytes=4 << 20, sndbuf_bytes=4096, rawmode_grace_s=0)
+                       max_out_bytes=4 << 20, sndbuf_bytes=4096, flood_drop_s=0, rawmode_grace_s=0)
     with Hub("127.0.0.1", 0, limits=limits) as hub:
-        honest, flood_c = _join(hub, made), _join(hub, made)
+        honest, flood_c = _node(hub, made, readers), _join(hub, made)
         slow = _join(hub, made, rcvbuf=4096)
         fast = _join(hub, made)
         pause = threading.Event()
@@ -175,17 +193,12 @@ def test_a_flooder_that_leaves_an_honest_receiver_behind_is_dropped_not_the_rece
         flooder = Flooder(flood_c)
         flooder.start()
         try:
-            done = threading.Event()
-
-            def send_honest() -> None:
-                _honest(honest, 400)
-                done.set()
-
-            h = threading.Thread(target=send_honest, daemon=True)
+            h = threading.Thread(target=_honest, args=(honest, 400), daemon=True)
             h.start()
             deadline = time.monotonic() + 60
-            while hub.stats().drops["flood"] == 0 and time.monotonic() < deadline:
-                done.wait(0.01)
+            while hub.stats().backpressure_holds == 0 and time.monotonic() < deadline:
+                pause.wait(0.01)  # polls the hub's counter
+            assert fast_reader.wait_honest(100, 60)  # the honest sender goes on while the flooder waits
             pause.clear()  # the slow receiver reads again
             h.join(60)
             assert fast_reader.wait_honest(400, 60) and slow_reader.wait_honest(400, 60)
@@ -194,8 +207,66 @@ def test_a_flooder_that_leaves_an_honest_receiver_behind_is_dropped_not_the_rece
             slow_reader.stop()
             fast_reader.stop()
         st = hub.stats()
-        assert st.drops["flood"] == 1 and st.drops["slow_reader"] == 0, st.drops
+        assert st.backpressure_holds >= 1 and st.drops["slow_reader"] == 0 and st.drops["flood"] == 0, st
         assert slow_reader.honest == list(range(400)) and fast_reader.honest == list(range(400))
+
+
+def test_a_flood_that_starts_before_anyone_sends_does_not_drop_the_receivers(made, readers) -> None:
+    """Alone on the bus the flooder is not throttled, but the receivers that join (a logger,
+    the nodes) hold it back to their pace instead of being dropped as slow readers."""
+    limits = HubLimits(flood_backlog_bytes=64 << 10, max_out_bytes=512 << 10, sndbuf_bytes=4096,
+                       rawmode_grace_s=0)
+    with Hub("127.0.0.1", 0, limits=limits) as hub:
+        flooder = Flooder(_join(hub, made))
+        flooder.start()
+        try:
+            pause = threading.Event()
+            pause.set()
+            late = Reader(_join(hub, made, rcvbuf=4096), paused=pause)  # joins the flood, reads late
+            late.start()
+            deadline = time.monotonic() + 60
+            while hub.stats().backpressure_holds == 0 and time.monotonic() < deadline:
+                pause.wait(0.01)
+            pause.clear()
+            honest = _node(hub, made, readers)
+            _honest(honest, 200)
+            assert late.wait_honest(200, 60)
+        finally:
+            flooder.stop()
+            late.stop()
+        st = hub.stats()
+        assert st.backpressure_holds >= 1 and st.drops["slow_reader"] == 0, st
+        assert late.honest == list(range(200))
+
+
+def test_a_flooder_of_a_shared_bus_is_dropped_after_flood_drop_s(made, readers) -> None:
+    limits = HubLimits(client_frames_per_s=5000.0, client_burst_frames=500, flood_drop_s=0.5, rawmode_grace_s=0)
+    with Hub("127.0.0.1", 0, limits=limits) as hub:
+        honest, flood_c, rx = _node(hub, made, readers), _join(hub, made), _join(hub, made)
+        reader = Reader(rx)
+        reader.start()
+        flooder = Flooder(flood_c)
+        flooder.start()
+        try:
+            i = 0
+            deadline = time.monotonic() + 60
+            while hub.stats().drops["flood"] == 0 and time.monotonic() < deadline:
+                honest.send_frame(0xAA, struct.pack("<H", i))
+                i += 1
+                time.sleep(0.001)  # pacing of the honest node
+            for _ in range(50):
+                honest.send_frame(0xAA, struct.pack("<H", i))
+                i += 1
+            assert reader.wait_honest(i, 60)
+        finally:
+            flooder.stop()
+            reader.stop()
+        assert hub.stats().drops["flood"] == 1 and reader.honest == list(range(i))
+        with pytest.raises(ConnectionError):  # the flooder was closed by the hub
+            flood_c.sock.settimeout(5)
+            while True:
+                if not flood_c.sock.recv(1 << 16):
+                    raise ConnectionError("closed by the hub")
 
 
 def test_a_deaf_receiver_of_honest_traffic_is_still_the_one_dropped(made) -> None:
@@ -218,3 +289,28 @@ def test_a_deaf_receiver_of_honest_traffic_is_still_the_one_dropped(made) -> Non
         st = hub.stats()
         assert st.drops["slow_reader"] == 1 and st.drops["flood"] == 0 and st.throttles == 0
         assert reader.honest == list(range(n))
+
+
+def test_a_channel_with_token_clients_is_shared_from_the_moment_they_join(made) -> None:
+    """A SIL run's logger joins (with the token) and only listens: a flooder without the token
+    is held to its share at once, before any node has sent a frame."""
+    from dbc.link.bus import SocketcandRawBus
+
+    token = "feedfacefeedfacefeedfacefeedface"
+    limits = HubLimits(client_frames_per_s=5000.0, client_burst_frames=500, flood_drop_s=0, rawmode_grace_s=0)
+    with Hub("127.0.0.1", 0, limits=limits, token=token) as hub:
+        with SocketcandRawBus("cdc0", hub.host, hub.port, token=token) as logger:
+            flooder = Flooder(_join(hub, made))
+            flooder.start()
+            try:
+                got, t0 = 0, time.monotonic()
+                while got < 20_000:
+                    m = logger.recv(10)
+                    assert m is not None
+                    got += 1
+                elapsed = time.monotonic() - t0
+            finally:
+                flooder.stop()
+        st = hub.stats()
+        assert st.throttles > 0 and st.clients_reserved == 1
+        assert got <= limits.client_frames_per_s * elapsed + limits.client_burst_frames + 2000, (got, elapsed)

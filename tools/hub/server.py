@@ -30,13 +30,19 @@ Nothing blocks on a client and every queue is bounded (:class:`HubLimits`):
   counts; at ``max_bad_commands`` the client is dropped ("garbage"). A stream of garbage
   costs one ``split`` of one read and at most ``max_bad_commands`` parsed pieces;
 - **floods**: each client has a token bucket of ``client_frames_per_s`` elements per second
-  (``client_burst_frames`` deep). While another client is sending on its channel (the bus
-  is shared), a client that empties its bucket is not read until the bucket has refilled
-  (throttled: TCP holds its data, nothing is lost, the others keep their share); a client
-  alone on its channel is not limited (a benchmark or a replay into a logger gets what the
-  receivers take). When a receiver falls ``flood_backlog_bytes`` behind and most of that
-  backlog is a throttled sender's while an unthrottled sender's frames wait behind it, the
-  throttled sender is dropped ("flood"), not the receiver.
+  (``client_burst_frames`` deep); a client that empties it is *over its share*. While
+  another client is sending on its channel (the bus is shared), such a client is not read
+  until its bucket has refilled (throttled: TCP holds its data, nothing is lost, the others
+  keep their share); after ``flood_drop_s`` of that it is dropped ("flood"). A channel where
+  clients with the token are (a SIL run's nodes) counts as shared for every client without
+  it, from the moment the first node joins. A client alone on a channel without token
+  clients is not throttled (a benchmark or a replay into a logger gets what the receivers
+  take), but a receiver that falls ``flood_backlog_bytes`` behind holds back every
+  sender over its share that fills its queue, until it has caught up by half (back-pressure:
+  the flood goes at the pace of its slowest reader, no receiver is dropped for it). A sender
+  within its share (every node of a SIL run) is never held back, so a receiver that does not
+  read cannot stall the bus: it is dropped at ``max_out_bytes``, or after
+  :data:`HOLD_MAX_S` of holding senders back without catching up ("slow_reader").
 
 Frames keep their order: per sender, and across senders every receiver sees the hub's one
 total order. Frames a client sent before it closed or was dropped are fanned out.
@@ -75,8 +81,11 @@ DEFAULT_PORT: Final = 29536
 #: most bytes joined for one ``send`` to a client (a slow reader's whole queue is not copied
 #: on every write; the socket takes less than this at once anyway)
 FLUSH_BYTES: Final = 256 << 10
-#: a sender throttled this recently still counts as over its share (for the flood rule) [s]
+#: a sender over its share this recently still counts as over it (for back-pressure, and a
+#: throttle this long after the last one starts a new flood streak) [s]
 OVER_SHARE_MEMORY_S: Final = 1.0
+#: a receiver that holds senders back this long without catching up is dropped [s]
+HOLD_MAX_S: Final = 5.0
 #: accepting pauses this long when the process runs out of descriptors [s]
 ACCEPT_PAUSE_S: Final = 0.1
 
@@ -123,9 +132,12 @@ class HubLimits:
     share_window_s
         The bus counts as shared for a client while another client of its channel sent a
         frame within this time.
+    flood_drop_s
+        A client throttled on a shared bus for this long without a break of
+        ``OVER_SHARE_MEMORY_S`` is dropped as a flooder; 0: never.
     flood_backlog_bytes
-        A receiver's backlog from which the flood rule looks for a sender to drop (see the
-        module doc); at most ``max_out_bytes``.
+        A receiver this far behind holds back the senders over their share that fill its
+        queue (see the module doc); at most ``max_out_bytes``.
     read_budget_bytes
         Bytes read from one client per loop iteration (the flood-fairness share).
     rawmode_grace_s
@@ -151,6 +163,7 @@ class HubLimits:
     client_frames_per_s: float = 20_000.0
     client_burst_frames: int = 4000
     share_window_s: float = 0.05
+    flood_drop_s: float = 5.0
     flood_backlog_bytes: int = 256 << 10
     read_budget_bytes: int = 32768
     rawmode_grace_s: float = 0.05
@@ -177,7 +190,7 @@ class HubLimits:
                                  f"got {self.flood_backlog_bytes}")
         for name, low, high in (("rawmode_grace_s", 0.0, 5.0), ("handshake_timeout_s", 0.01, 3600.0),
                                 ("max_commands_per_s", 0.01, 1e9), ("client_frames_per_s", 0.0, 1e9),
-                                ("share_window_s", 0.0, 60.0)):
+                                ("share_window_s", 0.0, 60.0), ("flood_drop_s", 0.0, 3600.0)):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not low <= value <= high:
                 raise HubConfigError(f"{name} must be in [{low:g}, {high:g}], got {value!r}")
@@ -187,7 +200,8 @@ class _Client:
     __slots__ = ("sock", "peer", "state", "channel", "inbuf", "out", "out_bytes", "blocked",
                  "bad", "grace_until", "closed", "frames_in", "accepted_t", "reserved", "slot",
                  "tokens", "tokens_t", "cmd_tokens", "cmd_t", "paused_until", "over_share_t",
-                 "last_frame_t", "skipping", "backlog_by", "events")
+                 "over_rate_t", "flood_since", "last_frame_t", "skipping", "backlog_by", "held_by",
+                 "holding", "hold_since", "events")
 
     def __init__(self, sock: socket.socket, peer: str, now: float, burst: float, cmd_burst: float) -> None:
         self.sock = sock
@@ -211,9 +225,14 @@ class _Client:
         self.cmd_t = now
         self.paused_until = 0.0  # > 0 while throttled: not read
         self.over_share_t = _NEVER  # last time it was throttled on a shared bus
+        self.over_rate_t = _NEVER   # last time it was over its share (shared bus or not)
+        self.flood_since = 0.0      # start of its current streak of throttles
         self.last_frame_t = _NEVER
         self.skipping = False  # inside an oversized element: discard up to its '>'
         self.backlog_by: dict[_Client, int] = {}  # bytes queued to it per sender, while backlogged
+        self.held_by: set[_Client] = set()   # receivers that hold it back: not read while any
+        self.holding: set[_Client] = set()   # senders it holds back
+        self.hold_since = 0.0                # when it started holding senders back
         self.events = 0        # selector interest registered
 
 
@@ -294,9 +313,11 @@ class Hub:
         self._n_pending_general = 0              # ... of them without the token
         self._n_general = 0                      # raw-mode clients in the general slots
         self._n_reserved = 0                     # ... in the reserved slots
+        self._reserved_on: dict[bytes, int] = {}  # raw-mode token clients per channel
         self._dirty: set[_Client] = set()
         self._grace: set[_Client] = set()
         self._paused: set[_Client] = set()
+        self._holders: set[_Client] = set()
         self._accept_paused_until = 0.0
         self._last_us = 0
         self._stats = HubStats()
@@ -432,6 +453,8 @@ class Hub:
             due.append(next(iter(self._pending)).accepted_t + self.limits.handshake_timeout_s)
         if self._paused:
             due.append(min(c.paused_until for c in self._paused))
+        if self._holders:
+            due.append(min(c.hold_since for c in self._holders) + HOLD_MAX_S)
         if self._accept_paused_until:
             due.append(self._accept_paused_until)
         return max(0.0, min(due) - now) if due else None
@@ -461,13 +484,13 @@ class Hub:
                     if mask & _R:
                         readers.append(obj)
             for client in readers:
-                if not client.closed and not client.paused_until:
+                if not client.closed and not client.paused_until and not client.held_by:
                     try:
                         self._read(client, budget)
                     except Exception:  # a bug must cost one client, not the bus
                         log.exception("SIL hub: internal error on client %s", client.peer)
                         self._drop(client, "internal_error")
-            if self._grace or self._pending or self._paused or self._accept_paused_until:
+            if self._grace or self._pending or self._paused or self._holders or self._accept_paused_until:
                 self._timers(time.monotonic())
             if self._dirty:
                 self._flush_all()
@@ -487,6 +510,11 @@ class Hub:
                 c.paused_until = 0.0
                 if not c.closed:
                     self._set_interest(c)
+        if self._holders:
+            for r in [r for r in self._holders if r.hold_since + HOLD_MAX_S <= now]:
+                log.warning("SIL hub: dropping %s: it held back %d sender(s) for %g s without catching up",
+                            r.peer, len(r.holding), HOLD_MAX_S)
+                self._drop(r, "slow_reader")
         if self._accept_paused_until and self._accept_paused_until <= now and self._sel is not None:
             self._accept_paused_until = 0.0
             try:
@@ -651,21 +679,35 @@ class Hub:
         c.tokens_t = now
         if tokens >= 0:
             c.tokens = tokens
-        elif self._shared(c, now):
-            c.tokens = tokens
-            pause_s = -tokens / self._rate
-            c.paused_until = now + pause_s
-            c.over_share_t = now
-            self._paused.add(c)
-            self._set_interest(c)
-            st = self._stats
-            st.throttles += 1
-            st.throttled_s += pause_s
-        else:
+            return
+        c.over_rate_t = now
+        if not self._shared(c, now):
             c.tokens = 0.0  # alone on its channel: nobody to share with, no debt
+            return
+        c.tokens = tokens
+        if now - c.over_share_t > OVER_SHARE_MEMORY_S:
+            c.flood_since = now
+        c.over_share_t = now
+        drop_s = self.limits.flood_drop_s
+        if drop_s and now - c.flood_since >= drop_s:
+            log.warning("SIL hub: dropping %s: over its share of a shared channel for %.1f s",
+                        c.peer, now - c.flood_since)
+            self._drop(c, "flood")
+            return
+        pause_s = -tokens / self._rate
+        c.paused_until = now + pause_s
+        self._paused.add(c)
+        self._set_interest(c)
+        st = self._stats
+        st.throttles += 1
+        st.throttled_s += pause_s
 
     def _shared(self, c: _Client, now: float) -> bool:
-        """True while another client of ``c``'s channel sent a frame within ``share_window_s``."""
+        """True while another client of ``c``'s channel sent a frame within ``share_window_s``,
+        and always for a client without the token on a channel where token clients are (the
+        nodes of a SIL run are protected from the moment they join, before they send)."""
+        if not c.reserved and self._reserved_on.get(c.channel):
+            return True
         horizon = now - self.limits.share_window_s
         for m in self._channels.get(c.channel, ()):
             if m is not c and m.last_frame_t > horizon:
@@ -707,25 +749,37 @@ class Hub:
                     self._behind(r, now)
 
     def _behind(self, r: _Client, now: float) -> None:
-        """``r`` is ``flood_backlog_bytes`` behind: drop the flooder that put it there, if any;
-        drop ``r`` itself once it is ``max_out_bytes`` behind."""
+        """``r`` is ``flood_backlog_bytes`` behind: hold back every sender over its share that
+        fills its queue (back-pressure, see the module doc); drop ``r`` once it is
+        ``max_out_bytes`` behind all the same."""
         by = r.backlog_by
         for s in [s for s in by if s.closed]:
             del by[s]
-        if by:
-            top = max(by, key=by.__getitem__)
-            flooding = now - top.over_share_t < OVER_SHARE_MEMORY_S
-            if flooding and 2 * by[top] >= sum(by.values()) and any(
-                    s is not top and now - s.over_share_t >= OVER_SHARE_MEMORY_S for s in by):
-                log.warning("SIL hub: dropping %s: it floods (throttled, %d of the %d bytes that %s "
-                            "is behind)", top.peer, by[top], r.out_bytes, r.peer)
-                del by[top]
-                self._drop(top, "flood")
-                return
+        for s in by:
+            if (s.held_by or now - s.over_rate_t < OVER_SHARE_MEMORY_S) and r not in s.held_by:
+                s.held_by.add(r)
+                r.holding.add(s)
+                if not r.hold_since:
+                    r.hold_since = now
+                    self._holders.add(r)
+                self._stats.backpressure_holds += 1
+                self._set_interest(s)
         if r.out_bytes > self.limits.max_out_bytes:
             log.warning("SIL hub: dropping %s: %d bytes queued, it does not read (limit %d)",
                         r.peer, r.out_bytes, self.limits.max_out_bytes)
             self._drop(r, "slow_reader")
+
+    def _release(self, r: _Client) -> None:
+        """``r`` caught up (or is gone): the senders it held back are read again."""
+        now = time.monotonic()
+        for s in r.holding:
+            s.held_by.discard(r)
+            if not s.held_by and not s.closed:
+                s.over_rate_t = now  # still a flooder until its bucket says otherwise
+                self._set_interest(s)
+        r.holding.clear()
+        r.hold_since = 0.0
+        self._holders.discard(r)
 
     def _command(self, c: _Client, piece: bytes, tokens: list[bytes]) -> None:
         """Everything but the raw-mode ``send`` fast path."""
@@ -836,6 +890,8 @@ class Hub:
         if self.limits.rawmode_grace_s > 0:
             c.grace_until = time.monotonic() + self.limits.rawmode_grace_s
             self._grace.add(c)
+        if c.reserved:
+            self._reserved_on[c.channel] = self._reserved_on.get(c.channel, 0) + 1
         with self._cond:
             self._channels.setdefault(c.channel, []).append(c)
             self._cond.notify_all()
@@ -929,6 +985,8 @@ class Hub:
             out[:k] = [data[sent:]]
             if c.out_bytes > st.peak_out_bytes:
                 st.peak_out_bytes = c.out_bytes
+            if c.holding and c.out_bytes <= self.limits.flood_backlog_bytes >> 1:
+                self._release(c)
             c.blocked = True
             self._set_interest(c)
             return
@@ -937,6 +995,8 @@ class Hub:
         c.out_bytes = 0
         if c.backlog_by:
             c.backlog_by.clear()
+        if c.holding:
+            self._release(c)
         c.blocked = False
         self._set_interest(c)
 
@@ -944,7 +1004,7 @@ class Hub:
         """Register what the loop waits for on ``c``: reading unless throttled, writing while blocked."""
         sel = self._sel
         assert sel is not None
-        events = (0 if c.paused_until else _R) | (_W if c.blocked else 0)
+        events = (0 if c.paused_until or c.held_by else _R) | (_W if c.blocked else 0)
         if events == c.events:
             return
         try:
@@ -988,6 +1048,14 @@ class Hub:
         self._grace.discard(c)
         self._dirty.discard(c)
         self._paused.discard(c)
+        if c.holding:
+            self._release(c)
+        for r in c.held_by:
+            r.holding.discard(c)
+            if not r.holding:
+                r.hold_since = 0.0
+                self._holders.discard(r)
+        c.held_by = set()
         if self._sel is not None and c.events:
             try:
                 self._sel.unregister(c.sock)
@@ -995,6 +1063,8 @@ class Hub:
                 pass
             c.events = 0
         if c.state == _RAW:
+            if c.reserved:
+                self._reserved_on[c.channel] -= 1
             with self._cond:
                 members = self._channels.get(c.channel)
                 if members is not None and c in members:

@@ -21,7 +21,8 @@ class HubStats:
     counts three times); ``frames_in`` counts valid ``send`` commands. ``clients_reserved``
     counts connections that presented the hub's token, ``auth_failed`` wrong tokens.
     ``throttles`` counts the times a client over its share of a shared bus was held back,
-    ``throttled_s`` how long in all.
+    ``throttled_s`` how long in all; ``backpressure_holds`` the times a receiver that fell
+    behind held back a sender over its share.
     """
 
     clients_accepted: int = 0
@@ -40,6 +41,7 @@ class HubStats:
     peak_out_bytes: int = 0
     throttles: int = 0
     throttled_s: float = 0.0
+    backpressure_holds: int = 0
     bad_kinds: dict[str, int] = field(default_factory=lambda: dict.fromkeys(BAD_KINDS, 0))
     drops: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DROP_REASONS, 0))
 
@@ -59,4 +61,4 @@ class HubStats:
                 f"{self.clients_reserved}), frames in {self.frames_in}, frames out "
                 f"{self.frames_out}, bad commands {self.bad_commands}{f' ({bad})' if bad else ''}, "
                 f"incomplete at close {self.incomplete_at_close}, throttled {self.throttles} times "
-                f"({self.throttled_s:.3f} s), drops: {drops}")
+                f"({self.throttled_s:.3f} s), held back {self.backpressure_holds} times, drops: {drops}")
