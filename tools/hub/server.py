@@ -922,15 +922,18 @@ class Hub:
             self._refuse(c, f"{c.bad} bad commands: closing", "garbage")
 
     def _refuse(self, c: _Client, message: str, reason: str) -> None:
-        """Tell ``c`` why in one ``< error >`` (if its socket takes it now) and drop it."""
+        """Tell ``c`` why in one ``< error >`` (if its socket takes it now) and drop it.
+
+        Everything is counted before the line goes out, so whoever reads the error (a test,
+        an operator) finds the counters already telling the same story.
+        """
         if c.closed:
             return
         line = protocol.error_line(message)
         c.out.append(line)
         c.out_bytes += len(line)
-        if not c.blocked and not c.grace_until:
-            self._flush(c)
-        self._drop(c, reason)
+        self._stats.drops[reason] = self._stats.drops.get(reason, 0) + 1
+        self._remove(c, last_words=not c.blocked and not c.grace_until)
 
     def _queue(self, c: _Client, data: bytes) -> None:
         """A reply to ``c`` (greeting, ok, echo, error): bounded like its frames."""
@@ -1032,7 +1035,9 @@ class Hub:
         self._stats.drops[reason] = self._stats.drops.get(reason, 0) + 1
         self._remove(c)
 
-    def _remove(self, c: _Client) -> None:
+    def _remove(self, c: _Client, last_words: bool = False) -> None:
+        """Forget ``c`` and close it; with ``last_words``, first hand its socket what it takes
+        of its queued output (best effort: it is being dropped)."""
         if c.closed:
             return
         c.closed = True
@@ -1072,6 +1077,11 @@ class Hub:
                     if not members:
                         del self._channels[c.channel]
                 self._cond.notify_all()
+        if last_words and c.out:
+            try:
+                self._stats.bytes_out += c.sock.send(b"".join(c.out)[:FLUSH_BYTES])
+            except OSError:
+                pass
         try:
             c.sock.close()
         except OSError:
