@@ -104,9 +104,10 @@ class Reader(threading.Thread):
         self.join(10)
 
 
-def _honest(client: RawClient, n: int, period_s: float = 0.001) -> None:
-    """A node's traffic: one frame every ``period_s`` (pacing, not a wait for anything)."""
-    for i in range(n):
+def _honest(client: RawClient, n: int, period_s: float = 0.001, first: int = 0) -> None:
+    """A node's traffic: frames ``first`` .. ``n - 1``, one every ``period_s`` (pacing, not a
+    wait for anything)."""
+    for i in range(first, n):
         client.send_frame(0xAA, struct.pack("<H", i))
         time.sleep(period_s)
 
@@ -131,16 +132,22 @@ def _node(hub: Hub, made: list[RawClient], readers: list[Reader]) -> RawClient:
 
 def test_a_flooder_is_throttled_to_its_share_and_honest_frames_arrive_in_order(made, readers) -> None:
     rate = 5000.0
-    limits = HubLimits(client_frames_per_s=rate, client_burst_frames=1000, rawmode_grace_s=0)
+    # the bus counts as shared for the whole test however long a loaded machine stalls the
+    # honest sender between two frames (a gap longer than the window would let the flooder
+    # have the bus alone, unthrottled, and break the bound below)
+    limits = HubLimits(client_frames_per_s=rate, client_burst_frames=1000, share_window_s=60.0,
+                       rawmode_grace_s=0)
     with Hub("127.0.0.1", 0, limits=limits) as hub:
         honest, flood_c, rx = _node(hub, made, readers), _join(hub, made), _join(hub, made)
         reader = Reader(rx)
         reader.start()
+        _honest(honest, 1)  # the bus is shared before the flood starts
+        assert reader.wait_honest(1, 60)
         flooder = Flooder(flood_c)
         t0 = time.monotonic()
         flooder.start()
         try:
-            _honest(honest, 1000)
+            _honest(honest, 1000, first=1)
             assert reader.wait_honest(1000, 60), f"{len(reader.honest)} of 1000 honest frames"
             elapsed = time.monotonic() - t0
             flood_seen = reader.flood
@@ -301,9 +308,9 @@ def test_a_channel_with_token_clients_is_shared_from_the_moment_they_join(made) 
     with Hub("127.0.0.1", 0, limits=limits, token=token) as hub:
         with SocketcandRawBus("cdc0", hub.host, hub.port, token=token) as logger:
             flooder = Flooder(_join(hub, made))
+            got, t0 = 0, time.monotonic()  # before the flood starts: the bound below holds from here
             flooder.start()
             try:
-                got, t0 = 0, time.monotonic()
                 while got < 20_000:
                     m = logger.recv(10)
                     assert m is not None
