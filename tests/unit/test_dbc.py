@@ -179,8 +179,11 @@ def test_canconvert_cli_converts_it_without_a_warning(tmp_path):
     # canmatrix is in the test extra; its canconvert script, run as a module so it does not
     # matter where pip put the script
     out = tmp_path / "copy.dbc"
-    proc = subprocess.run([sys.executable, "-m", "canmatrix.cli.convert", dbc.default_dbc_path(), str(out)],
-                          capture_output=True, text=True, timeout=60)
+    # canmatrix 1.2 declares --symExportEncoding twice, which click >= 8.2 warns about when it
+    # builds the parser: a warning about canmatrix's command line, not about our DBC
+    cli_own = "ignore:The parameter --symExportEncoding is used more than once:UserWarning"
+    proc = subprocess.run([sys.executable, "-W", cli_own, "-m", "canmatrix.cli.convert", dbc.default_dbc_path(),
+                           str(out)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert "warn" not in (proc.stdout + proc.stderr).lower(), proc.stdout + proc.stderr
     assert out.stat().st_size > 0
