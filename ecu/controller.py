@@ -14,7 +14,10 @@ from :class:`ecu.damper_map.InverseDamperMapQ`, beta from the level table of
 Failsafe (docs/design.md#ecu): a cycle without a valid sensor sample holds the last current
 for ``failsafe_hold_ns`` after the last valid sample ("inputs degraded"); after that the
 currents ramp at ``failsafe_ramp_ma_per_cycle`` to ``failsafe_current_ma`` (medium-hard:
-low current = hard) and the failsafe bit is set, and the velocity estimator is reset.
+low current = hard) and the failsafe bit is set, and the velocity estimator restarts (its
+stale velocities from zero, its learned sensor offsets kept:
+:meth:`ecu.velocity_q31.VelocityEstimatorQ31.restart`), so the law it returns to has
+settled estimates within about a second instead of locking the dampers hard.
 The controller recovers by itself after ``recover_cycles`` consecutive valid samples, then
 slews from the failsafe current back to the control law.
 
@@ -266,8 +269,9 @@ class HybridControllerQ:
                 out = list(self._prev_ma)
             else:
                 if self._mode != ControlMode.FAILSAFE:
-                    # The integrators are stale after an outage: restart them from rest.
-                    self.estimator.reset()
+                    # The integrators are stale after an outage: restart them from rest; the
+                    # learned sensor offsets stay valid.
+                    self.estimator.restart()
                 self._mode = ControlMode.FAILSAFE
                 out = self._ramp_to_failsafe()
         self._prev_ma = out

@@ -31,7 +31,11 @@ class CornerVelocitiesFloat:
 
 
 class VelocityEstimatorFloat:
-    """Float twin of :class:`ecu.velocity_q31.VelocityEstimatorQ31` (inputs in m/s^2)."""
+    """Float twin of :class:`ecu.velocity_q31.VelocityEstimatorQ31` (inputs in m/s^2).
+
+    The same start and restart: DC blockers and velocities from zero; :meth:`restart` zeroes
+    the velocities and keeps the DC blockers.
+    """
 
     def __init__(self, *, corner_hz: float, dc_block_hz: float, cycle_s: float) -> None:
         self.a = math.exp(-2.0 * math.pi * corner_hz * cycle_s)
@@ -40,16 +44,15 @@ class VelocityEstimatorFloat:
         self.reset()
 
     def reset(self) -> None:
-        self._v = np.zeros(4)
         self._dc = np.zeros(4)
-        self._seeded = False
+        self.restart()
+
+    def restart(self) -> None:
+        self._v = np.zeros(4)
 
     def step(self, acc_axle_front_mps2: float, acc_axle_rear_mps2: float,
              acc_body_front_mps2: float, acc_body_rear_mps2: float) -> CornerVelocitiesFloat:
         x = np.array([acc_body_front_mps2, acc_body_rear_mps2, acc_axle_front_mps2, acc_axle_rear_mps2])
-        if not self._seeded and self.alpha:
-            self._dc = x.copy()
-        self._seeded = True
         if self.alpha:
             self._dc = self._dc + self.alpha * (x - self._dc)
         self._v = self.a * self._v + self.dt * (x - self._dc)

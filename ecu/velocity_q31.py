@@ -13,6 +13,23 @@ the drift of a pure integrator; the blocker removes an accelerometer offset that
 alone would turn into a constant velocity error of ``offset/(2*pi*f_c)``. Near the body
 mode (1 Hz) the pair leads the true velocity by ~14 degrees at the defaults (0.2/0.05 Hz).
 
+Start and restart. The ECU may start, and restarts after every failsafe, while the car is
+moving. Everything starts at zero: the DC blockers at the offset a calibrated sensor has
+(zero), the integrators at the mean velocity (zero). Seeding the blockers with the first
+sample instead, as for a sensor at rest, takes one instantaneous acceleration on a moving
+car (10-20 m/s^2 on a rough road, mostly wheel hop) for an offset, and the integrators turn
+that into velocity errors of several m/s that decay over seconds: measured in closed loop,
+the commands then sat at the hard end for 2-7 s after every start and recovery. From zero,
+an offset ``b`` costs at most ``~0.5*b`` m/s (0.1 m/s for 0.2 m/s^2, peak after ~1.5 s)
+while the blockers learn it, and a velocity ``v0`` at the restart decays with the leak's
+time constant (0.8 s at 0.2 Hz). A restart after an outage (:meth:`VelocityEstimatorQ31.restart`)
+zeroes the stale velocities but keeps the DC blockers: the offsets they have learned belong
+to the sensors and do not change during an outage (with a 0.2 m/s^2 offset, restarting the
+blockers too doubled the body-velocity error for seconds after a recovery). A start-up
+schedule of faster leak corners was tried and not kept: it shortened the wheels' restart
+error but distorted the body velocities (a 1.6 Hz leak halves and advances the 1 Hz body
+mode), with no gain in comfort or in the time at the hard end.
+
 Number formats (all state is int32, all products are formed in int64, as in C):
 
 - accelerations in: the CAN raw integers, in the formats the DBC gives them
@@ -147,8 +164,8 @@ class CornerVelocitiesQ7_24:
 class VelocityEstimatorQ31:
     """Four leaky integrators (body front/rear, wheel front/rear) with DC blockers.
 
-    The DC blockers start from the first sample after :meth:`reset` (so a constant offset
-    does not produce a start-up transient); the integrators start from zero.
+    After :meth:`reset` the DC blockers and the integrators start from zero; :meth:`restart`
+    zeroes the integrators only (the module docstring says why).
 
     Parameters
     ----------
@@ -163,10 +180,13 @@ class VelocityEstimatorQ31:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the state: velocities 0, DC blockers re-seeded by the next sample."""
-        self._v = [0, 0, 0, 0]
+        """Power-on state: velocities and DC blockers 0."""
         self._dc = [0, 0, 0, 0]
-        self._seeded = False
+        self.restart()
+
+    def restart(self) -> None:
+        """After an outage: velocities 0 (they are stale), the learned DC-blocker offsets kept."""
+        self._v = [0, 0, 0, 0]
 
     def step(self, acc_axle_front_q9_6: int, acc_axle_rear_q9_6: int,
              acc_body_front_q5_10: int, acc_body_rear_q5_10: int) -> CornerVelocitiesQ7_24:
@@ -182,9 +202,6 @@ class VelocityEstimatorQ31:
         c = self.coeffs
         xs = (acc_body_front_q5_10, acc_body_rear_q5_10, acc_axle_front_q9_6, acc_axle_rear_q9_6)
         gains = (c.gain_body_q31, c.gain_body_q31, c.gain_axle_q31, c.gain_axle_q31)
-        if not self._seeded and c.alpha_q31:
-            self._dc = [x << DC_EXTRA_BITS for x in xs]
-        self._seeded = True
         v = self._v
         dc = self._dc
         for k in range(4):
@@ -194,5 +211,5 @@ class VelocityEstimatorQ31:
                                      vd_front=sat_int32(v[0] - v[2]), vd_rear=sat_int32(v[1] - v[3]))
 
     def memory_bytes(self) -> dict[str, int]:
-        """Bytes a C port needs: RAM = int32 state + seeded flag, ROM = four int32 coefficients."""
-        return {"ram": 4 * self.STATE_WORDS + 1, "rom": 4 * 4}
+        """Bytes a C port needs: RAM = int32 state, ROM = four int32 coefficients."""
+        return {"ram": 4 * self.STATE_WORDS, "rom": 4 * 4}

@@ -44,7 +44,7 @@ TRANSPORT_DELAY_CYCLES = 1
 #: The ECU's comfort gain over passive must be within this many gain points (absolute, 1 =
 #: 100 %) below the true-state reference's gain. The ECU pays for estimated instead of true
 #: velocities (leaky-integrator phase lead at the body mode), 2 ms sampling, a cycle of
-#: transport delay, the valve lag and the slew limit. Measured: reference 0.223, ECU 0.205.
+#: transport delay, the valve lag and the slew limit. Measured: reference 0.223, ECU 0.209.
 COMFORT_GAIN_BAND = 0.04
 #: ... and it may not beat the ideal reference by more than this (a better score would mean
 #: the harness, not the ECU, changed).
@@ -159,7 +159,7 @@ def test_ecu_keeps_the_comfort_gain_within_band(comfort_figures) -> None:
 def test_dc_blocker_keeps_the_gain_with_a_sensor_offset(comfort_figures) -> None:
     """With 0.2 m/s^2 offsets the default ECU stays in the band; without its DC blockers the
     leaky integrators turn the offset into velocity errors and the gain falls out of it
-    (measured 0.206 vs 0.161)."""
+    (measured 0.202 vs 0.161)."""
     f = comfort_figures
     gain_ref = 1.0 - f["ref"].mean() / f["passive"].mean()
     gain_bias = 1.0 - f["ecu_bias"].mean() / f["passive"].mean()

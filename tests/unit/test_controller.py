@@ -108,6 +108,23 @@ def test_failsafe_hold_ramp_fault_and_recovery() -> None:
     assert outs[19].i_front_ma == c.failsafe_current_ma + c.slew_ma_per_cycle
 
 
+def test_failsafe_restarts_the_velocities_and_keeps_the_learned_offsets() -> None:
+    """Entering FAILSAFE zeroes the stale velocity integrators once; the DC blockers keep the
+    sensor offsets learned before the outage, so the recovery has no offset transient."""
+    c = dataclasses.replace(CFG, failsafe_hold_ns=10 * CYCLE, recover_cycles=20)
+    ctrl = HybridControllerQ(c)
+    offset = SensorSampleQ(13, 13, 200, 200)  # ~0.2 m/s^2 on every channel
+    _drive(ctrl, [offset] * 30_000)  # 60 s: the blockers have learned the offset
+    dc = list(ctrl.estimator._dc)
+    assert all(d != 0 for d in dc) and any(v != 0 for v in ctrl.estimator._v)
+    _drive(ctrl, [None] * 20, t0=30_000 * CYCLE)
+    assert ctrl.mode == ControlMode.FAILSAFE
+    assert ctrl.estimator._v == [0, 0, 0, 0] and ctrl.estimator._dc == dc
+    outs = _drive(ctrl, [offset] * 500, t0=30_020 * CYCLE)
+    worst = max(abs(x) for o in outs for x in (o.velocities.vb_front, o.velocities.vw_rear))
+    assert worst * 2.0 ** -24 < 1e-3  # m/s: no offset transient after the recovery
+
+
 def test_single_lost_sample_only_holds() -> None:
     ctrl = HybridControllerQ(CFG)
     _drive(ctrl, [ZERO] * 10)

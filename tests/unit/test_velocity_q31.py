@@ -73,20 +73,66 @@ def test_sine_at_body_mode_matches_filter_response() -> None:
     assert np.max(np.abs(v[:, 4] - (v[:, 0] - v[:, 2]))) < 1e-12
 
 
-def test_constant_offset_is_blocked_and_leak_alone_bounds_it() -> None:
+def _offset_transient_mps(offset_mps2: float, t_s: np.ndarray, corner=0.2, dc=0.05) -> np.ndarray:
+    """Continuous-time velocity error of a constant offset switched on at t = 0 with every
+    state at zero: ``b * tl*td/(td - tl) * (exp(-t/td) - exp(-t/tl))``."""
+    tl, td = 1 / (2 * math.pi * corner), 1 / (2 * math.pi * dc)
+    return offset_mps2 * tl * td / (td - tl) * (np.exp(-t_s / td) - np.exp(-t_s / tl))
+
+
+def test_constant_offset_is_learned_from_zero_and_leak_alone_bounds_it() -> None:
     n = 20_000
     off_raw = 100  # 0.1 m/s^2 on the body sensor
     bd = np.full((n, 2), off_raw, dtype=np.int64)
     ax = np.zeros((n, 2), dtype=np.int64)
-    # blocker seeded by the first sample: no transient at all
-    v = _run_int(VelocityEstimatorQ31(_coeffs()), ax, bd)
-    assert np.max(np.abs(v[:, 0])) * VEL_LSB_MPS < 1e-5
+    # blocker from zero: the offset shows as the two-pole transient while the blocker learns it
+    v = _run_int(VelocityEstimatorQ31(_coeffs()), ax, bd)[:, 0] * VEL_LSB_MPS
+    t = (np.arange(n) + 1) * DT_S
+    expect = _offset_transient_mps(off_raw * ACC_BODY.lsb, t)
+    assert np.max(np.abs(v - expect)) < 0.01 * np.max(expect)  # forward-Euler sampling, ~0.6 %
+    assert 0.45 * 0.1 < np.max(v) < 0.5 * 0.1  # at most ~0.5 m/s per m/s^2 of offset
+    assert abs(v[-1]) < 1e-4  # learned after 40 s (12 blocker time constants)
     # leak alone: settles to dt/(1-a) * offset ~ offset / wc
     v = _run_int(VelocityEstimatorQ31(_coeffs(dc=0.0)), ax, bd)
     a = math.exp(-2 * math.pi * 0.2 * DT_S)
     expect = off_raw * ACC_BODY.lsb * DT_S / (1 - a)
     # the rounded recursion rests within its dead band of 0.5/(1-a) LSB of the exact value
     assert abs(v[-1, 0] * VEL_LSB_MPS - expect) < VEL_LSB_MPS / (1 - a)
+
+
+def test_start_on_a_moving_car_has_no_seed_transient() -> None:
+    """Power-on at the peak of an 11 Hz, 15 m/s^2 wheel-hop acceleration (a rough road): the
+    first sample is no offset, and the estimate follows the true velocity from the start.
+    (Seeding the blockers with that first sample gave a velocity error of ~10 m/s.)"""
+    n = 5_000
+    t = np.arange(n) * DT_S
+    w = 2 * np.pi * 11.0
+    acc = 15.0 * np.cos(w * t)
+    ax = np.stack([np.round(acc / ACC_AXLE.lsb).astype(np.int64)] * 2, axis=1)
+    bd = np.zeros((n, 2), dtype=np.int64)
+    v = _run_int(VelocityEstimatorQ31(_coeffs()), ax, bd)[:, 2] * VEL_LSB_MPS
+    true_v = 15.0 / w * np.sin(w * (t + DT_S))  # v[k] integrates the samples up to k
+    # the leak's own error at 11 Hz is ~wc/w = 2 % of the 0.22 m/s amplitude, plus sampling
+    assert np.max(np.abs(v - true_v)) < 0.03, np.max(np.abs(v - true_v))
+
+
+def test_restart_keeps_the_learned_offset_and_zeroes_the_velocities() -> None:
+    off_raw = 200  # about 0.2 m/s^2 on the body sensors (and 0.2 m/s^2 on the axle sensors below)
+    n = 30_000    # 60 s: the blockers have learned the offset
+    bd = np.full((n, 2), off_raw, dtype=np.int64)
+    ax = np.full((n, 2), round(0.2 / ACC_AXLE.lsb), dtype=np.int64)
+    est = VelocityEstimatorQ31(_coeffs())
+    _run_int(est, ax, bd)
+    dc_before = list(est._dc)
+    est.restart()
+    assert est._v == [0, 0, 0, 0] and est._dc == dc_before
+    after = _run_int(est, ax[:5000], bd[:5000]) * VEL_LSB_MPS
+    assert np.max(np.abs(after)) < 1e-3  # no offset transient after a restart
+    # a full reset forgets the offsets: the 0.5 m/s per m/s^2 transient again
+    est.reset()
+    assert est._dc == [0, 0, 0, 0]
+    again = _run_int(est, ax[:5000], bd[:5000]) * VEL_LSB_MPS
+    assert np.max(np.abs(again[:, 0])) > 0.08
 
 
 def test_zero_in_zero_out_and_reset() -> None:
@@ -124,6 +170,10 @@ def test_full_scale_input_saturates_without_wrap() -> None:
     assert v.vd_front < 0 < v.vd_rear
 
 
+#: cycles at which the b2b run restarts both estimators
+RESTART_AT = (7_000, 15_000)
+
+
 def test_integer_path_tracks_float_reference() -> None:
     rng = np.random.default_rng(7)
     n = 20_000
@@ -132,11 +182,19 @@ def test_integer_path_tracks_float_reference() -> None:
                           / ACC_AXLE.lsb), -32768, 32767).astype(np.int64)
     bd = np.clip(np.round((rng.standard_normal((n, 2)) * 0.4 + 0.2 + np.sin(2 * np.pi * t)[:, None])
                           / ACC_BODY.lsb), -32768, 32767).astype(np.int64)
-    vi = _run_int(VelocityEstimatorQ31(_coeffs()), ax, bd)
+    est = VelocityEstimatorQ31(_coeffs())
     ref = VelocityEstimatorFloat(corner_hz=0.2, dc_block_hz=0.05, cycle_s=DT_S)
-    vf = np.array([[getattr(r, k) for k in ("vb_front", "vb_rear", "vw_front", "vw_rear", "vd_front", "vd_rear")]
-                   for r in (ref.step(ax[k, 0] * ACC_AXLE.lsb, ax[k, 1] * ACC_AXLE.lsb,
-                                      bd[k, 0] * ACC_BODY.lsb, bd[k, 1] * ACC_BODY.lsb) for k in range(n))])
+    names = ("vb_front", "vb_rear", "vw_front", "vw_rear", "vd_front", "vd_rear")
+    vi, vf = [], []
+    for k in range(n):
+        if k in RESTART_AT:  # both restart the same way (an outage in the integer controller)
+            est.restart()
+            ref.restart()
+        r = est.step(int(ax[k, 0]), int(ax[k, 1]), int(bd[k, 0]), int(bd[k, 1]))
+        vi.append([getattr(r, name) for name in names])
+        r = ref.step(ax[k, 0] * ACC_AXLE.lsb, ax[k, 1] * ACC_AXLE.lsb, bd[k, 0] * ACC_BODY.lsb, bd[k, 1] * ACC_BODY.lsb)
+        vf.append([getattr(r, name) for name in names])
+    vi, vf = np.array(vi, dtype=np.int64), np.array(vf)
     err_lsb = np.max(np.abs(vi * VEL_LSB_MPS - vf), axis=0) / VEL_LSB_MPS
     assert np.all(err_lsb[:2] <= VEL_B2B_MAX_LSB), err_lsb        # body front/rear
     assert np.all(err_lsb[2:] <= VEL_B2B_MAX_LSB_AXLE), err_lsb   # wheels and dampers
