@@ -312,7 +312,8 @@ class PlantApp:
         return self._road.level_at(x_m)
 
     def trace(self) -> dict:
-        """Per-cycle records of the cycles run (float32): t, x, v, y3'', th'', d1, d2, currents."""
+        """Per-cycle records of the cycles run (float32): t, x, v, y3'', th'', d1, d2, currents,
+        and the true velocity states y3', th', y1', y2' (:attr:`CycleRecords.FIELDS`)."""
         return self._records.arrays(self._k, self.cycle_ns)
 
     def results(self) -> dict:

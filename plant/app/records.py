@@ -39,8 +39,11 @@ class CycleRecords:
         Road segments.
     """
 
+    #: The true velocity states (:data:`plant.model.STATE_NAMES` 4..7) are in the trace so a
+    #: test or a plot can hold the ECU's velocity estimates against them.
     FIELDS = ("x_m", "v_mps", "acc_y3_mps2", "acc_th_radps2", "d1_m", "d2_m",
-              "i_front_a", "i_rear_a", "target_front_a", "target_rear_a")
+              "i_front_a", "i_rear_a", "target_front_a", "target_rear_a",
+              "y3_mps", "th_radps", "y1_mps", "y2_mps")
 
     def __init__(self, n_cycles: int, n_segments: int) -> None:
         self._a = np.zeros((len(self.FIELDS), max(n_cycles, 1)), dtype=np.float32)
@@ -52,8 +55,10 @@ class CycleRecords:
     def record(self, k: int, seg: int, x_m: float, v_mps: float, s, i_front_a: float, i_rear_a: float,
                target_front_a: float, target_rear_a: float) -> None:
         """Cycle ``k``'s state ``s`` (a HalfCarSample) at position ``x_m`` on segment ``seg``."""
+        x = s.state
         for row, v in zip(self._rows, (x_m, v_mps, s.acc_y3_mps2, s.acc_th_radps2, s.d1_m, s.d2_m,
-                                       i_front_a, i_rear_a, target_front_a, target_rear_a)):
+                                       i_front_a, i_rear_a, target_front_a, target_rear_a,
+                                       x[4], x[5], x[6], x[7])):
             row[k] = v
         a3, ath, d1, d2 = s.acc_y3_mps2, s.acc_th_radps2, s.d1_m, s.d2_m
         sums = self._acc_sums
