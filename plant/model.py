@@ -7,7 +7,7 @@ per-case arrays (:class:`CaseParams`), so one call evaluates many vehicles at on
 
 Equations of motion::
 
-    d_i  = y3_i - y_i,  V_i = y3_i' - y_i',  F_i = Fs(d_i) + Fd(i_i, V_i)
+    d_i  = y3_i - y_i,  V_i = y3_i' - y_i',  F_i = Fs(d_i) + Fd(i_i, V_i) + Fstop(d_i)
     m3*y3''  = -F_1 - F_2
     I3*th''  = -L1*F_1 + L2*F_2
     m_i*y_i'' = F_i + T_i,   T_i = N_i - N_static,i  (tyre force about static, -Kt*(y_i - q_i))
@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 from plant.damper import cdc_force_n
 from plant.errors import ParameterError
 from plant.params import DamperParams, VehicleParams
-from plant.suspension import spring_force_n, tyre_dynamic_force_n
+from plant.suspension import on_stop, spring_force_n, stop_ramp_m, tyre_dynamic_force_n
 
 STATE_NAMES = ("y3_m", "th_rad", "y1_m", "y2_m", "y3_mps", "th_radps", "y1_mps", "y2_mps")
 N_STATES = len(STATE_NAMES)
@@ -75,6 +75,14 @@ class CaseParams:
     static_load_rear_n: np.ndarray
     damper: DamperArrays
     any_unilateral: bool
+    bump_travel_m: np.ndarray
+    rebound_travel_m: np.ndarray
+    stop_stiffness_npm: np.ndarray
+    stop_onset_m: np.ndarray
+    any_stops: bool
+    #: the shortest bump and rebound travel of the batch [m] (inf: no such stop in any case)
+    min_bump_travel_m: float
+    min_rebound_travel_m: float
 
     @classmethod
     def from_params(cls, params: VehicleParams | Sequence[VehicleParams], n_cases: int | None = None) -> "CaseParams":
@@ -111,6 +119,11 @@ class CaseParams:
             i3_kgm2=col("i3_kgm2"), kt_npm=col("kt_npm"), ks_npm=col("ks_npm"), delta_1pm2=col("delta_1pm2"),
             unilateral_tyre=uni, static_load_front_n=col("static_tyre_load_front_n"),
             static_load_rear_n=col("static_tyre_load_rear_n"), damper=damper, any_unilateral=bool(uni.any()),
+            bump_travel_m=col("bump_travel_m"), rebound_travel_m=col("rebound_travel_m"),
+            stop_stiffness_npm=col("stop_stiffness_npm"), stop_onset_m=col("stop_onset_m"),
+            any_stops=any(p.has_stops for p in plist),
+            min_bump_travel_m=min(p.bump_travel_m for p in plist),
+            min_rebound_travel_m=min(p.rebound_travel_m for p in plist),
         )
 
 
@@ -121,8 +134,11 @@ def take_cases(cp: CaseParams, idx: Sequence[int] | np.ndarray) -> CaseParams:
               if isinstance(getattr(cp, f.name), np.ndarray)}
     damper = DamperArrays(**{f.name: getattr(cp.damper, f.name)[ix] for f in dataclasses.fields(DamperArrays)})
     uni = arrays["unilateral_tyre"]
-    return dataclasses.replace(cp, n_cases=int(ix.size), params=tuple(cp.params[k] for k in ix.tolist()),
-                               damper=damper, any_unilateral=bool(uni.any()), **arrays)
+    params = tuple(cp.params[k] for k in ix.tolist())
+    return dataclasses.replace(cp, n_cases=int(ix.size), params=params, damper=damper,
+                               any_unilateral=bool(uni.any()), any_stops=any(p.has_stops for p in params),
+                               min_bump_travel_m=min(p.bump_travel_m for p in params),
+                               min_rebound_travel_m=min(p.rebound_travel_m for p in params), **arrays)
 
 
 def equilibrium_state(q1_m: ArrayLike, q2_m: ArrayLike, cp: CaseParams) -> np.ndarray:
@@ -151,6 +167,15 @@ def _tyre_force(y, q, kt, static_n, cp: CaseParams):
     return -kt * (y - q)
 
 
+def _stop_force(d: np.ndarray, cp: CaseParams) -> np.ndarray | None:
+    """:func:`plant.suspension.stop_force_n` of ``d``, or None when no case is on a stop (the
+    usual case: adding nothing keeps the stop-free arithmetic and costs two reductions)."""
+    if d.max() <= cp.min_rebound_travel_m and d.min() >= -cp.min_bump_travel_m:
+        return None
+    return cp.stop_stiffness_npm * (stop_ramp_m(d - cp.rebound_travel_m, cp.stop_onset_m)
+                                    - stop_ramp_m(-cp.bump_travel_m - d, cp.stop_onset_m))
+
+
 def derivatives(x: np.ndarray, q1_m: np.ndarray, q2_m: np.ndarray, i1_a: np.ndarray, i2_a: np.ndarray,
                 cp: CaseParams) -> np.ndarray:
     """Time derivative of the state, shape ``(n_cases, 8)``; accelerations in columns 4..7.
@@ -167,8 +192,17 @@ def derivatives(x: np.ndarray, q1_m: np.ndarray, q2_m: np.ndarray, i1_a: np.ndar
     """
     y3, th, y1, y2, v3, w, v1, v2 = x.T
     l1, l2 = cp.l1_m, cp.l2_m
-    f1 = spring_force_n(y3 + l1 * th - y1, cp.ks_npm, cp.delta_1pm2) + cdc_force_n(i1_a, v3 + l1 * w - v1, cp.damper)
-    f2 = spring_force_n(y3 - l2 * th - y2, cp.ks_npm, cp.delta_1pm2) + cdc_force_n(i2_a, v3 - l2 * w - v2, cp.damper)
+    d1 = y3 + l1 * th - y1
+    d2 = y3 - l2 * th - y2
+    f1 = spring_force_n(d1, cp.ks_npm, cp.delta_1pm2) + cdc_force_n(i1_a, v3 + l1 * w - v1, cp.damper)
+    f2 = spring_force_n(d2, cp.ks_npm, cp.delta_1pm2) + cdc_force_n(i2_a, v3 - l2 * w - v2, cp.damper)
+    # a batch without stops skips them (and so keeps the stop-free model's arithmetic)
+    if cp.any_stops:
+        fs1, fs2 = _stop_force(d1, cp), _stop_force(d2, cp)
+        if fs1 is not None:
+            f1 = f1 + fs1
+        if fs2 is not None:
+            f2 = f2 + fs2
     out = np.empty_like(x)
     out[:, 0] = v3
     out[:, 1] = w
@@ -198,6 +232,10 @@ class Outputs(NamedTuple):
     tyre_load_rear_n: np.ndarray
     lift_off_front: np.ndarray
     lift_off_rear: np.ndarray
+    stop_force_front_n: np.ndarray
+    stop_force_rear_n: np.ndarray
+    on_stop_front: np.ndarray
+    on_stop_rear: np.ndarray
 
 
 def outputs(x: np.ndarray, q1_m: np.ndarray, q2_m: np.ndarray, i1_a: np.ndarray, i2_a: np.ndarray,
@@ -207,6 +245,8 @@ def outputs(x: np.ndarray, q1_m: np.ndarray, q2_m: np.ndarray, i1_a: np.ndarray,
     The body-corner accelerations are ``y3'' + L1*th''`` (front) and ``y3'' - L2*th''``
     (rear). A bilateral tyre reports a negative load when it would lift off; a
     unilateral tyre reports ``max(0, N)``; ``lift_off_*`` is true in both cases.
+    ``on_stop_*`` is true beyond the free travel, and ``stop_force_*_n`` is the stop's force
+    (part of the suspension force, 0 within the travel).
 
     ``x`` may carry extra leading axes (e.g. ``(n_times, n_cases, 8)``, with the road and
     currents ``(n_times, n_cases)``): the per-case parameters broadcast over them.
@@ -219,6 +259,15 @@ def outputs(x: np.ndarray, q1_m: np.ndarray, q2_m: np.ndarray, i1_a: np.ndarray,
     fd2 = cdc_force_n(i2_a, v3 - l2 * w - v2, cp.damper)
     f1 = spring_force_n(d1, cp.ks_npm, cp.delta_1pm2) + fd1
     f2 = spring_force_n(d2, cp.ks_npm, cp.delta_1pm2) + fd2
+    fs1 = fs2 = None
+    if cp.any_stops:
+        fs1, fs2 = _stop_force(d1, cp), _stop_force(d2, cp)
+        if fs1 is not None:
+            f1 = f1 + fs1
+        if fs2 is not None:
+            f2 = f2 + fs2
+    fs1 = np.zeros_like(d1) if fs1 is None else fs1
+    fs2 = np.zeros_like(d2) if fs2 is None else fs2
     t1 = _tyre_force(y1, q1_m, cp.kt_npm, cp.static_load_front_n, cp)
     t2 = _tyre_force(y2, q2_m, cp.kt_npm, cp.static_load_rear_n, cp)
     a3 = -(f1 + f2) / cp.m3_kg
@@ -232,6 +281,9 @@ def outputs(x: np.ndarray, q1_m: np.ndarray, q2_m: np.ndarray, i1_a: np.ndarray,
         d1_m=d1, d2_m=d2, damper_force_front_n=fd1, damper_force_rear_n=fd2,
         tyre_load_front_n=cp.static_load_front_n + t1, tyre_load_rear_n=cp.static_load_rear_n + t2,
         lift_off_front=n1_raw < 0.0, lift_off_rear=n2_raw < 0.0,
+        stop_force_front_n=fs1, stop_force_rear_n=fs2,
+        on_stop_front=on_stop(d1, cp.bump_travel_m, cp.rebound_travel_m),
+        on_stop_rear=on_stop(d2, cp.bump_travel_m, cp.rebound_travel_m),
     )
 
 

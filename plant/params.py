@@ -10,6 +10,8 @@ Keys left out keep their nominal value, so a variant file lists only what it cha
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -25,6 +27,18 @@ CAN_MAX_CURRENT_A = 2.5
 
 def _require(cond: bool, name: str, what: str, value: float, owner: str) -> None:
     require(cond, name, what, value, ParameterError, where=f" in {owner}")
+
+
+#: The stop travels: the only fields that may be infinite (no stop).
+TRAVEL_FIELDS = ("bump_travel_m", "rebound_travel_m")
+
+
+def _travel(name: str, value: Any, owner: str) -> float:
+    """A free travel [m]: a real number > 0, ``inf`` for no stop."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or math.isnan(float(value)) \
+            or not float(value) > 0.0:
+        raise ParameterError(f"{name} must be > 0 m (inf for no stop), got {value!r} in {owner}")
+    return float(value)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -119,6 +133,19 @@ class VehicleParams:
     g_mps2 : float
         Gravity [m/s^2]; only used for static tyre loads (the motion is about static
         equilibrium).
+    bump_travel_m, rebound_travel_m : float
+        Free travel [m] from the static position before the bump stop (compression,
+        ``d < -bump_travel_m``) and the rebound stop (extension, ``d > rebound_travel_m``)
+        engage; > 0, ``inf`` for no stop (the paper's model, variant ``no_stops``). Default
+        9 cm each: a passenger car has roughly 7-10 cm of each (docs/model.md, "Bump and
+        rebound stops"); 9 cm also lies beyond what class D reaches at 50 km/h (at most
+        8.0 cm over 20 seeds), so the paper's tables move only where a car would hit its stops.
+    stop_stiffness_npm : float
+        Rate of a fully engaged stop [N/m], > 0 (default 500 kN/m, ~30x the spring).
+    stop_onset_m : float
+        Penetration [m] over which the stop's rate rises linearly from 0 to
+        ``stop_stiffness_npm``, > 0 (default 2 cm): the stop force is continuously
+        differentiable, as an elastomer jounce bumper's is (:func:`plant.suspension.stop_force_n`).
     """
 
     m3_kg: float = 650.0
@@ -133,11 +160,20 @@ class VehicleParams:
     damper: DamperParams = field(default_factory=DamperParams)
     unilateral_tyre: bool = False
     g_mps2: float = 9.81
+    bump_travel_m: float = 0.09
+    rebound_travel_m: float = 0.09
+    stop_stiffness_npm: float = 500_000.0
+    stop_onset_m: float = 0.02
 
     def __post_init__(self) -> None:
         own = "VehicleParams"
-        coerce_reals(self, (f.name for f in dataclasses.fields(self) if f.name not in ("damper", "unilateral_tyre")),
+        coerce_reals(self, (f.name for f in dataclasses.fields(self)
+                            if f.name not in ("damper", "unilateral_tyre") + TRAVEL_FIELDS),
                      ParameterError, where=f" in {own}")
+        for name in TRAVEL_FIELDS:
+            object.__setattr__(self, name, _travel(name, getattr(self, name), own))
+        for name in ("stop_stiffness_npm", "stop_onset_m"):
+            _require(getattr(self, name) > 0.0, name, "> 0", getattr(self, name), own)
         for name in ("m3_kg", "m1_kg", "m2_kg", "l1_m", "l2_m", "i3_kgm2", "kt_npm", "ks_npm", "g_mps2"):
             _require(getattr(self, name) > 0.0, name, "> 0", getattr(self, name), own)
         _require(self.delta_1pm2 >= 0.0, "delta_1pm2", ">= 0 (a softening spring has no stable rest)",
@@ -148,6 +184,25 @@ class VehicleParams:
             raise ParameterError(f"unilateral_tyre must be a bool, got {self.unilateral_tyre!r} in {own}")
 
     # -- derived quantities ---------------------------------------------------------
+    @property
+    def has_stops(self) -> bool:
+        """True if either stop is at a finite travel."""
+        return math.isfinite(self.bump_travel_m) or math.isfinite(self.rebound_travel_m)
+
+    def without_stops(self) -> "VehicleParams":
+        """Return a copy with both stops removed (travel = inf): the paper's stop-free model."""
+        return dataclasses.replace(self, bump_travel_m=math.inf, rebound_travel_m=math.inf)
+
+    def describe_stops(self) -> str:
+        """One phrase for reports: ``"stops at 9 cm bump / 9 cm rebound"`` or ``"no stops"``."""
+        if not self.has_stops:
+            return "no stops"
+
+        def cm(x: float) -> str:
+            return f"{100.0 * x:g} cm" if math.isfinite(x) else "none"
+
+        return f"stops at {cm(self.bump_travel_m)} bump / {cm(self.rebound_travel_m)} rebound"
+
     @property
     def wheelbase_m(self) -> float:
         """Axle distance L1 + L2 [m]."""
@@ -195,8 +250,11 @@ class VehicleParams:
         return dataclasses.replace(self, damper=self.damper.with_current_range(i_min_a, i_max_a))
 
 
-#: Paper Table 1 with the default current range [0.3, 1.6] A.
+#: Paper Table 1 with the default current range [0.3, 1.6] A and the default stops.
 NOMINAL = VehicleParams()
+#: The paper's model: NOMINAL without stops (variant ``no_stops``); the classifier's
+#: transfer functions are calibrated on it.
+NO_STOPS = NOMINAL.without_stops()
 
 _DATA = resources.files("plant").joinpath("data")
 _DAMPER_FIELDS = {f.name: f for f in dataclasses.fields(DamperParams)}
@@ -291,7 +349,7 @@ def builtin_variant_names() -> list[str]:
 
 
 def load_builtin_variant(name: str) -> VehicleParams:
-    """Load a shipped variant by name, e.g. ``"nominal"``, ``"wide_current"``, ``"unilateral_tyre"``."""
+    """Load a shipped variant by name, e.g. ``"nominal"``, ``"no_stops"``, ``"wide_current"``."""
     names = builtin_variant_names()
     if name not in names:
         raise ParameterError(f"unknown vehicle variant {name!r} (known: {', '.join(names)})")

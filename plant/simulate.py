@@ -86,6 +86,10 @@ class BatchResult:
         Tyre loads [N] (negative for a bilateral tyre that would lift off).
     lift_off_front, lift_off_rear : numpy.ndarray of bool
         Wheel off the road.
+    stop_force_front_n, stop_force_rear_n : numpy.ndarray
+        Force of the bump or rebound stop [N] (spring sign convention; 0 within the travel).
+    on_stop_front, on_stop_rear : numpy.ndarray of bool
+        Suspension beyond its free travel (on a stop).
     params : tuple of VehicleParams
         One per case.
     dt_s : float
@@ -109,6 +113,10 @@ class BatchResult:
     tyre_load_rear_n: np.ndarray
     lift_off_front: np.ndarray
     lift_off_rear: np.ndarray
+    stop_force_front_n: np.ndarray
+    stop_force_rear_n: np.ndarray
+    on_stop_front: np.ndarray
+    on_stop_rear: np.ndarray
     params: tuple[VehicleParams, ...]
     dt_s: float
 
@@ -123,7 +131,8 @@ class BatchResult:
 
 _OUTPUT_FIELDS = ("acc_y3_mps2", "acc_th_radps2", "acc_y1_mps2", "acc_y2_mps2", "acc_body_front_mps2",
                   "acc_body_rear_mps2", "d1_m", "d2_m", "tyre_load_front_n", "tyre_load_rear_n",
-                  "lift_off_front", "lift_off_rear")
+                  "lift_off_front", "lift_off_rear", "stop_force_front_n", "stop_force_rear_n", "on_stop_front",
+                  "on_stop_rear")
 
 
 def _road_array(name: str, q: ArrayLike, n_cases: int | None) -> np.ndarray:
@@ -260,6 +269,8 @@ class PlantSample(NamedTuple):
     tyre_load_rear_n: float
     lift_off_front: bool
     lift_off_rear: bool
+    on_stop_front: bool = False
+    on_stop_rear: bool = False
 
 
 class HalfCarPlant:
@@ -295,12 +306,30 @@ class HalfCarPlant:
         n1s, n2s = p.static_tyre_load_front_n, p.static_tyre_load_rear_n
         uni = p.unilateral_tyre
         force = make_force_scalar(p.damper)
+        stops = p.has_stops
+        bump, rebound, k_stop = p.bump_travel_m, p.rebound_travel_m, p.stop_stiffness_npm
+        onset, two_onset, half_onset = p.stop_onset_m, 2.0 * p.stop_onset_m, 0.5 * p.stop_onset_m
+
+        def stop(d):
+            # plant.suspension.stop_force_n with the same arithmetic, for one deflection
+            if d > rebound:
+                e = d - rebound
+                return k_stop * (e * e / two_onset if e < onset else e - half_onset)
+            if d < -bump:
+                e = -bump - d
+                return -(k_stop * (e * e / two_onset if e < onset else e - half_onset))
+            return 0.0
+
+        self._stop = stop
 
         def rhs(y3, th, y1, y2, v3, w, v1, v2, q1, q2, i1, i2):
             d1 = y3 + l1 * th - y1
             d2 = y3 - l2 * th - y2
             f1 = ks * d1 * (1.0 + delta * d1 * d1) + force(i1, v3 + l1 * w - v1)
             f2 = ks * d2 * (1.0 + delta * d2 * d2) + force(i2, v3 - l2 * w - v2)
+            if stops:
+                f1 = f1 + stop(d1)
+                f2 = f2 + stop(d2)
             t1 = -kt * (y1 - q1)
             t2 = -kt * (y2 - q2)
             if uni:
@@ -382,8 +411,10 @@ class HalfCarPlant:
         lift1, lift2 = n1 < 0.0, n2 < 0.0
         if p.unilateral_tyre:
             n1, n2 = max(n1, 0.0), max(n2, 0.0)
+        d1, d2 = y3 + p.l1_m * th - y1, y3 - p.l2_m * th - y2
+        bump, rebound = p.bump_travel_m, p.rebound_travel_m
         return PlantSample(self._k * self.dt_s, x, a3, ath, a1, a2, a3 + p.l1_m * ath, a3 - p.l2_m * ath,
-                           y3 + p.l1_m * th - y1, y3 - p.l2_m * th - y2, n1, n2, lift1, lift2)
+                           d1, d2, n1, n2, lift1, lift2, d1 > rebound or d1 < -bump, d2 > rebound or d2 < -bump)
 
     def accelerations(self, i_front_a: float | None = None, i_rear_a: float | None = None
                       ) -> tuple[float, float, float, float]:

@@ -1,6 +1,7 @@
-"""Suspension spring and tyre: forces about static equilibrium.
+"""Suspension spring, bump and rebound stops, and tyre: forces about static equilibrium.
 
-docs/model.md#spring and docs/model.md#tyre-and-lift-off give the equations.
+docs/model.md#spring, docs/model.md#bump-and-rebound-stops and docs/model.md#tyre-and-lift-off
+give the equations.
 
 All functions broadcast with numpy. Displacements are measured from static equilibrium,
 so gravity appears only in the reported tyre load ``N_i``.
@@ -31,6 +32,47 @@ def spring_force_n(d_m: ArrayLike, ks_npm: ArrayLike, delta_1pm2: ArrayLike) -> 
     """
     d = np.asarray(d_m, dtype=float)
     return ks_npm * d * (1.0 + delta_1pm2 * d * d)
+
+
+def stop_ramp_m(p_m: ArrayLike, onset_m: ArrayLike) -> np.ndarray:
+    """The stop's force per unit rate [m] at a penetration ``p`` (0 where ``p <= 0``).
+
+    ``p^2/(2*s)`` for ``0 < p < s``, ``p - s/2`` beyond (``s = onset_m``): zero with zero
+    slope at contact, the full rate from ``p = s`` on, continuously differentiable throughout.
+    """
+    p = np.maximum(np.asarray(p_m, dtype=float), 0.0)
+    return np.where(p < onset_m, p * p / (2.0 * onset_m), p - 0.5 * onset_m)
+
+
+def stop_force_n(d_m: ArrayLike, bump_travel_m: ArrayLike, rebound_travel_m: ArrayLike,
+                 stiffness_npm: ArrayLike, onset_m: ArrayLike) -> np.ndarray:
+    """Bump and rebound stop force [N], in the spring's sign convention (> 0 pulls the body down).
+
+    Zero within the free travel ``-bump_travel_m <= d <= rebound_travel_m``; beyond it a
+    stiff, smooth spring: ``k * ramp(d - rebound_travel_m)`` in rebound and
+    ``-k * ramp(-bump_travel_m - d)`` in bump, with :func:`stop_ramp_m`. An infinite travel is
+    no stop. Within the free travel the force is exactly 0.0, so a run that never reaches a
+    stop gives the same numbers as the stop-free model.
+
+    Parameters
+    ----------
+    d_m : array_like
+        Suspension deflection from static [m] (> 0 = extension).
+    bump_travel_m, rebound_travel_m : array_like
+        Free travel in compression and extension [m], > 0 (``inf``: no stop).
+    stiffness_npm : array_like
+        Rate of the fully engaged stop [N/m].
+    onset_m : array_like
+        Penetration over which the rate rises from 0 to ``stiffness_npm`` [m].
+    """
+    d = np.asarray(d_m, dtype=float)
+    return stiffness_npm * (stop_ramp_m(d - rebound_travel_m, onset_m) - stop_ramp_m(-bump_travel_m - d, onset_m))
+
+
+def on_stop(d_m: ArrayLike, bump_travel_m: ArrayLike, rebound_travel_m: ArrayLike) -> np.ndarray:
+    """True where the suspension is beyond its free travel (on the bump or the rebound stop)."""
+    d = np.asarray(d_m, dtype=float)
+    return (d > rebound_travel_m) | (d < -np.asarray(bump_travel_m, dtype=float))
 
 
 def tyre_load_n(y_m: ArrayLike, q_m: ArrayLike, kt_npm: ArrayLike, static_load_n: ArrayLike,

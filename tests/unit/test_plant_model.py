@@ -1,16 +1,17 @@
-"""The 4-DOF equations: modal oracle, equilibrium, tyre model and lift-off."""
+"""The 4-DOF equations: modal oracle, equilibrium, stops, tyre model and lift-off."""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
 
 from plant.model import (CaseParams, derivatives, equilibrium_state, linear_modes_hz, linear_stiffness_matrix,
                          mass_matrix, outputs)
-from plant.params import NOMINAL
-from plant.suspension import lift_off, spring_force_n, tyre_dynamic_force_n, tyre_load_n
+from plant.params import NO_STOPS, NOMINAL
+from plant.suspension import lift_off, on_stop, spring_force_n, stop_force_n, tyre_dynamic_force_n, tyre_load_n
 
 #: docs/model.md#linear-modes: undamped linear modes [Hz] (bounce, pitch, wheel hop x2).
 MODES_HZ = (1.006, 1.276, 11.150, 11.152)
@@ -119,3 +120,61 @@ def test_unilateral_tyre_changes_only_flying_wheels():
     assert a_uni[6] > a_bi[6]  # the road no longer pulls the wheel down
     o = outputs(x, *args, cp_uni)
     assert o.lift_off_front[0] and not o.lift_off_rear[0] and o.tyre_load_front_n[0] == 0.0
+
+
+def _stop(d, p=NOMINAL):
+    return stop_force_n(d, p.bump_travel_m, p.rebound_travel_m, p.stop_stiffness_npm, p.stop_onset_m)
+
+
+def test_stop_force_is_zero_within_the_travel_and_restoring_beyond():
+    p = NOMINAL
+    inside = np.linspace(-p.bump_travel_m, p.rebound_travel_m, 1001)
+    assert np.all(_stop(inside) == 0.0) and not on_stop(inside, p.bump_travel_m, p.rebound_travel_m).any()
+    k, s, t = p.stop_stiffness_npm, p.stop_onset_m, p.rebound_travel_m
+    # rebound (extension): pulls the body down like the spring; bump (compression): pushes it up
+    assert _stop(t + 0.5 * s) == pytest.approx(k * (0.5 * s) ** 2 / (2 * s))
+    assert _stop(t + 3 * s) == pytest.approx(k * (3 * s - 0.5 * s))
+    assert _stop(-p.bump_travel_m - 3 * s) == pytest.approx(-k * (3 * s - 0.5 * s))
+    beyond = np.array([-0.2, -0.1, 0.1, 0.2])
+    assert np.all(np.sign(_stop(beyond)) == np.sign(beyond))
+    assert on_stop(beyond, p.bump_travel_m, p.rebound_travel_m).all()
+    # without stops (travel inf): never a force, never a contact, no inf or nan
+    huge = np.array([-5.0, 5.0])
+    assert np.all(_stop(huge, NO_STOPS) == 0.0) and not on_stop(huge, math.inf, math.inf).any()
+
+
+def test_stop_force_is_continuously_differentiable():
+    """Force and rate continuous at the contact (0, 0) and at the end of the onset (k*s/2, k)."""
+    p = NOMINAL
+    k, s = p.stop_stiffness_npm, p.stop_onset_m
+    for edge, sign in ((p.rebound_travel_m, 1.0), (-p.bump_travel_m, -1.0)):
+        for at in (edge, edge + sign * s):
+            h = 1e-7
+            lo, mid, hi = _stop(np.array([at - h, at, at + h]))
+            assert abs(hi - lo) < 1e-5 * k * s  # continuous
+            rate_lo, rate_hi = (mid - lo) / h, (hi - mid) / h
+            assert abs(rate_hi - rate_lo) < 1e-3 * k  # the slope too: no kink
+        # the rate rises linearly through the onset to the full stiffness
+        d = edge + sign * np.array([0.25, 0.5, 0.75, 1.0, 2.0]) * s
+        rate = np.gradient(_stop(d), d)
+        assert np.all(np.diff(rate) >= -1e-6 * k) and rate[-1] == pytest.approx(k, rel=1e-6)
+
+
+def test_equations_carry_the_stop_force_and_outputs_flag_the_contact():
+    cp, cp_free = CaseParams.from_params(NOMINAL), CaseParams.from_params(NO_STOPS)
+    assert cp.any_stops and not cp_free.any_stops
+    x = equilibrium_state(0.0, 0.0, cp)
+    x[0, 2] = 0.12  # front wheel 12 cm up: 3 cm into the bump stop
+    args = (np.zeros(1), np.zeros(1), np.ones(1), np.ones(1))
+    a, a_free = derivatives(x, *args, cp)[0], derivatives(x, *args, cp_free)[0]
+    f_stop = _stop(np.array([-0.12]))[0]
+    assert f_stop < 0  # compression: the stop pushes the body up and the wheel down
+    assert a[4] - a_free[4] == pytest.approx(-f_stop / NOMINAL.m3_kg)
+    assert a[6] - a_free[6] == pytest.approx(f_stop / NOMINAL.m1_kg)
+    assert a[7] == a_free[7]  # the rear corner is within its travel
+    o = outputs(x, *args, cp)
+    assert o.on_stop_front[0] and not o.on_stop_rear[0]
+    assert o.stop_force_front_n[0] == f_stop and o.stop_force_rear_n[0] == 0.0
+    # within the travel the equations are those of the stop-free model, to the bit
+    x[0, 2] = 0.05
+    np.testing.assert_array_equal(derivatives(x, *args, cp), derivatives(x, *args, cp_free))

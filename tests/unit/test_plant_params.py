@@ -8,8 +8,8 @@ import math
 import pytest
 
 from plant.errors import ParameterError
-from plant.params import (NOMINAL, DamperParams, VehicleParams, builtin_variant_names, load_builtin_variant,
-                          load_vehicle_params, vehicle_params_from_mapping)
+from plant.params import (NO_STOPS, NOMINAL, DamperParams, VehicleParams, builtin_variant_names,
+                          load_builtin_variant, load_vehicle_params, vehicle_params_from_mapping)
 
 
 def test_nominal_is_paper_table_1():
@@ -24,13 +24,49 @@ def test_nominal_is_paper_table_1():
 
 
 def test_shipped_variants_load_and_differ_as_named():
-    assert {"nominal", "wide_current", "unilateral_tyre"} <= set(builtin_variant_names())
+    assert {"nominal", "no_stops", "wide_current", "unilateral_tyre"} <= set(builtin_variant_names())
     assert load_builtin_variant("nominal") == NOMINAL
     wide = load_builtin_variant("wide_current")
     assert (wide.damper.i_min_a, wide.damper.i_max_a) == (0.0, 2.0)
     assert dataclasses.replace(wide, damper=NOMINAL.damper) == NOMINAL
     uni = load_builtin_variant("unilateral_tyre")
     assert uni.unilateral_tyre and dataclasses.replace(uni, unilateral_tyre=False) == NOMINAL
+
+
+def test_default_stops_and_the_stop_free_variant():
+    # 9 cm of free travel each way, a stiff stop (30x the spring) with a 2 cm smooth onset
+    assert (NOMINAL.bump_travel_m, NOMINAL.rebound_travel_m) == (0.09, 0.09)
+    assert NOMINAL.stop_stiffness_npm == 500_000.0 and NOMINAL.stop_onset_m == 0.02
+    assert NOMINAL.has_stops and NOMINAL.describe_stops() == "stops at 9 cm bump / 9 cm rebound"
+    free = load_builtin_variant("no_stops")
+    assert free == NO_STOPS == NOMINAL.without_stops()
+    assert math.isinf(free.bump_travel_m) and math.isinf(free.rebound_travel_m)
+    assert not free.has_stops and free.describe_stops() == "no stops"
+    assert dataclasses.replace(free, bump_travel_m=0.09, rebound_travel_m=0.09) == NOMINAL
+    one = dataclasses.replace(NOMINAL, rebound_travel_m=math.inf)
+    assert one.has_stops and one.describe_stops() == "stops at 9 cm bump / none rebound"
+
+
+@pytest.mark.parametrize("field", ["bump_travel_m", "rebound_travel_m"])
+@pytest.mark.parametrize("bad", [math.nan, -math.inf, -0.01, 0.0, "0.09", True, None])
+def test_travel_validation_names_the_field(field, bad):
+    with pytest.raises(ParameterError, match=f"{field} must be > 0 m \\(inf for no stop\\)"):
+        VehicleParams(**{field: bad})
+
+
+@pytest.mark.parametrize("field", ["stop_stiffness_npm", "stop_onset_m"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -1.0, 0.0, "1", True])
+def test_stop_rate_and_onset_validation_names_the_field(field, bad):
+    with pytest.raises(ParameterError, match=field):
+        VehicleParams(**{field: bad})
+
+
+def test_toml_travel_inf_is_no_stop(tmp_path):
+    p = load_vehicle_params(_write(tmp_path, "bump_travel_m = inf\nrebound_travel_m = 0.1\n"))
+    assert math.isinf(p.bump_travel_m) and p.rebound_travel_m == 0.1 and p.has_stops
+    with pytest.raises(ParameterError, match="rebound_travel_m") as info:
+        load_vehicle_params(_write(tmp_path, "rebound_travel_m = -inf\n"))
+    assert "v.toml" in str(info.value)
 
 
 @pytest.mark.parametrize("field", ["m3_kg", "m1_kg", "m2_kg", "l1_m", "l2_m", "i3_kgm2", "kt_npm", "ks_npm", "g_mps2"])

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from plant.errors import ParameterError, SimulationError
-from plant.params import NOMINAL
+from plant.params import NO_STOPS, NOMINAL
 from plant.reference_control import CombinedController, HybridController, PassiveController
 from plant.road import RoadSegment, axle_inputs, generate_road_profile, temporal_road_inputs
 from plant.simulate import HalfCarPlant, simulate_batch
@@ -63,6 +63,62 @@ def test_scalar_and_batch_paths_agree(ctrl, level):
     np.testing.assert_array_equal([s.lift_off_rear for s in samples], r.lift_off_rear[0])
     if level == 4:
         assert r.lift_off_front.any()  # the test covers the unilateral branch
+
+
+@pytest.mark.parametrize("unilateral", [False, True], ids=["bilateral", "unilateral"])
+def test_scalar_and_batch_paths_agree_on_the_stops(unilateral):
+    """Class F at 50 km/h reaches both stops: the scalar stepper's stop force is the batch's."""
+    params = dataclasses.replace(NOMINAL, unilateral_tyre=unilateral)
+    q1, q2 = _road(level=5, seed=1, length_m=25.0, params=params)
+    ctrl = HybridController(0.3)
+    r = simulate_batch(params, q1, q2, ctrl)
+    samples, _ = _run_scalar(params, ctrl, q1, q2)
+    assert r.on_stop_front.any() and r.on_stop_rear.any()
+    d = np.concatenate([r.d1_m[0], r.d2_m[0]])
+    assert d.max() > params.rebound_travel_m and d.min() < -params.bump_travel_m  # both stops
+    np.testing.assert_allclose(np.array([s.state for s in samples]), r.states[0], rtol=0, atol=SCALAR_BATCH_TOL)
+    for name in ("acc_y3_mps2", "acc_th_radps2", "acc_y1_mps2", "acc_y2_mps2", "d1_m", "d2_m"):
+        np.testing.assert_allclose([getattr(s, name) for s in samples], getattr(r, name)[0],
+                                   rtol=0, atol=SCALAR_BATCH_TOL, err_msg=name)
+    np.testing.assert_array_equal([s.on_stop_front for s in samples], r.on_stop_front[0])
+    np.testing.assert_array_equal([s.on_stop_rear for s in samples], r.on_stop_rear[0])
+
+
+def test_stops_change_nothing_until_they_are_reached():
+    """Class C never reaches 9 cm: with and without stops the runs are identical to the bit;
+    class F reaches them, and the stops bound the deflection the stop-free model lets grow."""
+    q1c, q2c = _road(level=2, seed=5, length_m=30.0)
+    for ctrl in (PassiveController(), HybridController(1.0)):
+        a = simulate_batch(NOMINAL, q1c, q2c, ctrl)
+        b = simulate_batch(NO_STOPS, q1c, q2c, ctrl)
+        assert not a.on_stop_front.any() and not a.on_stop_rear.any()
+        np.testing.assert_array_equal(a.states, b.states)
+        sa, _ = _run_scalar(NOMINAL, ctrl, q1c, q2c)
+        sb, _ = _run_scalar(NO_STOPS, ctrl, q1c, q2c)
+        assert [s.state for s in sa] == [s.state for s in sb]
+    q1f, q2f = _road(level=5, seed=3, length_m=25.0)
+    with_stops = simulate_batch(NOMINAL, q1f, q2f, HybridController(0.3))
+    free = simulate_batch(NO_STOPS, q1f, q2f, HybridController(0.3))
+    d_stops = np.abs(np.concatenate([with_stops.d1_m, with_stops.d2_m], axis=1)).max()
+    d_free = np.abs(np.concatenate([free.d1_m, free.d2_m], axis=1)).max()
+    assert d_free > 0.2 and d_stops < 0.75 * d_free
+    assert not free.on_stop_front.any() and np.all(free.stop_force_front_n == 0.0)
+
+
+def test_dt_convergence_on_the_stops():
+    """The stop is smooth (C1), so RK4 converges through the contacts: halving dt on class F
+    moves the largest deflection and the RMS accelerations by < 1e-3 (measured ~1e-5..1e-4)."""
+    _, q1, q2 = temporal_road_inputs(RoadSegment(30.0, level=5), V_MPS, 1e-3, None, 3, NOMINAL.wheelbase_m)
+    ctrl = HybridController(0.3)
+    coarse = simulate_batch(NOMINAL, q1, q2, ctrl, dt_s=1e-3)
+    fine = simulate_batch(NOMINAL, _refine(q1), _refine(q2), ctrl, dt_s=5e-4, control_period_steps=2)
+    assert coarse.on_stop_front.any()
+    for name in ("acc_y3_mps2", "acc_th_radps2", "acc_y1_mps2"):
+        a, b = _rms(getattr(coarse, name)[0]), _rms(getattr(fine, name)[0][::2])
+        assert abs(a - b) / b < 1e-3, (name, abs(a - b) / b)
+    for name in ("d1_m", "d2_m"):
+        a, b = np.abs(getattr(coarse, name)[0]).max(), np.abs(getattr(fine, name)[0][::2]).max()
+        assert abs(a - b) / b < 1e-3, (name, abs(a - b) / b)
 
 
 def test_batch_cases_are_independent_and_per_case_beta_matches_scalar():

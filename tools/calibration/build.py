@@ -105,7 +105,9 @@ def simulate_cases(speed_kmh: float, cases: list[tuple[float, float, int]], road
         Raw CAN integers of the front axle (LSB 2^-6, Q9.6) and body centre-of-mass (LSB
         2^-10, Q5.10) accelerometers and the front road input, sampled every 2 ms (int64, int64, float).
     """
-    from plant.params import NOMINAL
+    # the stop-free model: the transfer functions are those of the paper's vehicle, whose
+    # suspension never meets a stop (docs/model.md, "Bump and rebound stops")
+    from plant.params import NO_STOPS as NOMINAL
     from plant.reference_control import HybridController
     from plant.road import RoadSegment, temporal_road_inputs
     from plant.sensors import axle_config, body_config, measure, raw_counts
@@ -215,7 +217,9 @@ def calibrate(settings: CalibrationSettings | None = None, configs: dict[str, Cl
             if progress:
                 progress(f"band {t[0]} ({configs[settings.sensors[0]].band_centres_kmh[t[0]]} km/h) done "
                          f"[{i + 1}/{n_bands}]")
-    model = dataclasses.asdict(NOMINAL)
+    # the stop-free model the runs used; an infinite travel (no stop) is written as null
+    model = {k: (None if isinstance(v, float) and math.isinf(v) else v)
+             for k, v in dataclasses.asdict(NOMINAL.without_stops()).items()}
     # the raw LSBs matter to the tables through the clipping at the int16 rails (class F)
     calib = settings.as_dict() | {"method": "ratio of run-averaged Hann Welch spectra, sensor / front road input",
                                   "controller": "plant.reference_control.HybridController (true states)",
