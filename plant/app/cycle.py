@@ -13,7 +13,7 @@ from plant.app.commands import CommandInput
 from plant.app.frames_out import FrameBuilder
 from plant.app.inputs import CycleInputs
 from plant.app.rates import CHUNK_CYCLES, CYCLE_NS, SPEED_EVERY_CYCLES, STEP_NS, TRUTH_EVERY_CYCLES
-from plant.app.records import Counters, CycleRecords
+from plant.app.records import Counters, CycleRecords, ModelRange
 from plant.app.road_truth import RoadTruth
 from plant.app.sensor_channels import SENSOR_ORDER, SensorChannels
 from plant.app.valve import ValveLag
@@ -115,6 +115,7 @@ class PlantApp:
         self.counters = Counters()
         self.events: list[dict] = []
         self._records = CycleRecords(self.n_cycles, len(self._road.segments))
+        self.model_range = ModelRange(self.params)
         inputs = self._inputs
         inputs.reset()
         self._profile = inputs.profile
@@ -292,8 +293,7 @@ class PlantApp:
         x = inputs.x_m[rel]
         self._records.record(k, self._road.segment_index(x), x, inputs.v_mps[rel], s, self._i_front,
                              self._i_rear, self._target_front, self._target_rear)
-        if s.lift_off_front or s.lift_off_rear:
-            self.counters.lift_off_cycles += 1
+        self.model_range.record(s)
 
     def comfort(self) -> dict[str, float]:
         """Jacc = rms(th'') + rms(y3''), Jhand = rms(d1) + rms(d2) over the cycles run (docs/model.md)."""
@@ -333,7 +333,9 @@ class PlantApp:
             "out_of_range_commands": c.out_of_range_commands,
             "ecu_failsafe_cycles": c.ecu_failsafe_cycles,
             "command_timeout_cycles": c.timeout_cycles,
-            "lift_off_cycles": c.lift_off_cycles,
+            "lift_off_cycles": self.model_range.lift_off_cycles,
+            # time on the stops, largest deflections, lift-off share (docs/model.md)
+            "model_range": self.model_range.results(self.cycle_ns * 1e-9),
             "faults": {"e2e": dict(sorted(c.e2e.items())), "unknown_ids": c.unknown_ids,
                        "error_frames": c.error_frames},
             "events": list(self.events),

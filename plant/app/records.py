@@ -1,6 +1,9 @@
-"""What the plant app keeps of a run: counters, the per-cycle trace and the comfort sums."""
+"""What the plant app keeps of a run: counters, the per-cycle trace, the comfort sums and how
+far the run went towards the model's limits (stops, deflection, lift-off)."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -20,7 +23,6 @@ class Counters:
         self.out_of_range_commands = 0
         self.ecu_failsafe_cycles = 0
         self.timeout_cycles = 0
-        self.lift_off_cycles = 0
         self.unknown_ids = 0
         self.error_frames = 0
 
@@ -100,3 +102,73 @@ class CycleRecords:
         for name, row in zip(self.FIELDS, self._rows):
             out[name] = row[:n].copy()
         return out
+
+
+class ModelRange:
+    """Where a run took the car: time on the stops, the largest deflections, tyre lift-off.
+
+    Sampled once per control cycle, like the trace. The classifier's transfer functions are
+    calibrated on the stop-free model with the tyre on the road (docs/model.md, "Bump and
+    rebound stops"), so any of these is a sign that the run left the range the ECU was
+    calibrated for.
+
+    Parameters
+    ----------
+    params : VehicleParams
+        The plant's vehicle (its travels and tyre model are reported with the figures).
+    """
+
+    def __init__(self, params) -> None:
+        self.params = params
+        self.reset()
+
+    def reset(self) -> None:
+        self.cycles = 0
+        self.stop_cycles = 0         # either corner beyond its travel
+        self.bump_stop_cycles = 0    # either corner beyond its bump travel
+        self.rebound_stop_cycles = 0
+        self.lift_off_cycles = 0     # either wheel off the road
+        self.max_compression_m = 0.0  # largest -d of either corner
+        self.max_extension_m = 0.0    # largest +d
+
+    def record(self, s) -> None:
+        """One cycle's sample ``s`` (a :class:`plant.simulate.PlantSample`)."""
+        self.cycles += 1
+        d_lo, d_hi = (s.d1_m, s.d2_m) if s.d1_m <= s.d2_m else (s.d2_m, s.d1_m)
+        if -d_lo > self.max_compression_m:
+            self.max_compression_m = -d_lo
+        if d_hi > self.max_extension_m:
+            self.max_extension_m = d_hi
+        if s.on_stop_front or s.on_stop_rear:
+            self.stop_cycles += 1
+            if d_lo < -self.params.bump_travel_m:
+                self.bump_stop_cycles += 1
+            if d_hi > self.params.rebound_travel_m:
+                self.rebound_stop_cycles += 1
+        if s.lift_off_front or s.lift_off_rear:
+            self.lift_off_cycles += 1
+
+    def results(self, cycle_s: float) -> dict:
+        """The figures as JSON values (an infinite travel, no stop, is ``None``)."""
+        p = self.params
+        n = max(self.cycles, 1)
+
+        def travel(x: float) -> float | None:
+            return None if math.isinf(x) else x
+
+        return {
+            "vehicle_stops": p.describe_stops(),
+            "bump_travel_m": travel(p.bump_travel_m),
+            "rebound_travel_m": travel(p.rebound_travel_m),
+            "unilateral_tyre": p.unilateral_tyre,
+            "cycles": self.cycles,
+            "time_at_stops_s": round(self.stop_cycles * cycle_s, 6),
+            "time_at_stops_share": self.stop_cycles / n,
+            "time_at_bump_stop_s": round(self.bump_stop_cycles * cycle_s, 6),
+            "time_at_rebound_stop_s": round(self.rebound_stop_cycles * cycle_s, 6),
+            "max_compression_m": self.max_compression_m,
+            "max_extension_m": self.max_extension_m,
+            "max_deflection_m": max(self.max_compression_m, self.max_extension_m),
+            "lift_off_cycles": self.lift_off_cycles,
+            "lift_off_share": self.lift_off_cycles / n,
+        }
