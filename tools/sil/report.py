@@ -189,7 +189,81 @@ def build_summary(*, scenario, plant: dict | None, ecu: dict | None, logger: dic
     if (plant or {}).get("jitter_us") is not None:
         summary["jitter_us"] = plant["jitter_us"]
         summary["realtime_deadline_misses"] = plant.get("realtime_deadline_misses")
+    summary["model_range"] = model_range_summary(p_app)
     return summary
+
+
+# -- the model's valid range: stops, deflection, lift-off -----------------------------------
+
+#: The travel a passenger car has before its stops [m] (the nominal vehicle's default): a
+#: vehicle without stops that deflects further has left what a car can do.
+CAR_TRAVEL_M = 0.09
+#: Why a run outside the range matters to the ECU (docs/model.md, "Bump and rebound stops").
+_CALIBRATION_NOTE = "the classifier's transfer functions are calibrated without stop contact"
+
+
+def _pct(share: float) -> str:
+    """A share as a percentage; small non-zero shares keep two significant digits."""
+    v = 100.0 * share
+    return f"{v:.1f} %" if v == 0.0 or v >= 0.1 else f"{v:.2g} %"
+
+
+def model_range_summary(p_app: dict) -> dict | None:
+    """summary.json's ``model_range``: the plant's figures and one warning per figure out of range.
+
+    ``p_app`` is the plant app's results (``plant.json["app"]``); None if the plant wrote none.
+    """
+    mr = p_app.get("model_range")
+    if not mr:
+        return None
+    out = dict(mr)
+    out["warnings"] = model_range_warnings(mr)
+    return out
+
+
+def model_range_warnings(mr: dict) -> list[str]:
+    """One line per figure that says the run left the model's valid range (empty: none did)."""
+    out = []
+    if mr.get("time_at_stops_s", 0.0) > 0.0:
+        out.append(f"the suspension was on its stops for {mr['time_at_stops_s']:.2f} s "
+                   f"({_pct(mr['time_at_stops_share'])} of the run; bump "
+                   f"{mr['time_at_bump_stop_s']:.2f} s, rebound {mr['time_at_rebound_stop_s']:.2f} s): "
+                   f"outside the model's valid range, {_CALIBRATION_NOTE}")
+    comp, ext = mr.get("max_compression_m", 0.0), mr.get("max_extension_m", 0.0)
+    bump, rebound = mr.get("bump_travel_m"), mr.get("rebound_travel_m")
+    beyond = [(d, t, side) for d, t, side in ((comp, bump, "bump"), (ext, rebound, "rebound"))
+              if d > (t if t is not None else CAR_TRAVEL_M)]
+    if beyond:
+        d, t, side = max(beyond)
+        if t is not None:
+            out.append(f"largest deflection {100.0 * d:.1f} cm, {100.0 * (d - t):.1f} cm beyond the "
+                       f"{100.0 * t:g} cm {side} travel: the stop, not the suspension, carried the load "
+                       f"there ({_CALIBRATION_NOTE})")
+        else:
+            out.append(f"largest deflection {100.0 * d:.1f} cm ({side}), beyond the {100.0 * CAR_TRAVEL_M:g} cm a "
+                       f"passenger car has before its stops and this vehicle has none: the run describes the "
+                       f"stop-free model, not a car")
+    if mr.get("lift_off_cycles", 0) > 0:
+        how = ("flew (unilateral tyre): the classifier's transfer functions are calibrated with the tyre on "
+               "the road" if mr.get("unilateral_tyre") else
+               "was pulled back by the bilateral tyre (a negative tyre load, which a real tyre cannot carry)")
+        out.append(f"a wheel left the road in {_pct(mr['lift_off_share'])} of the cycles and {how}: "
+                   f"outside the model's valid range")
+    return out
+
+
+def model_range_lines(summary: dict) -> list[str]:
+    """The report's lines on the model's range: one of figures, then one per warning."""
+    mr = summary.get("model_range")
+    if not mr:
+        return []
+    tyre = "unilateral" if mr.get("unilateral_tyre") else "bilateral"
+    lines = [f"  model range (vehicle: {mr['vehicle_stops']}, {tyre} tyre): time at stops "
+             f"{mr['time_at_stops_s']:.2f} s ({_pct(mr['time_at_stops_share'])}), largest deflection "
+             f"{100.0 * mr['max_compression_m']:.1f} cm bump / {100.0 * mr['max_extension_m']:.1f} cm rebound, "
+             f"tyre lift-off {_pct(mr['lift_off_share'])} of cycles"]
+    lines += [f"  WARNING: {w}" for w in mr.get("warnings", [])]
+    return lines
 
 
 def write_plots(out_dir: Path, *, scenario, summary: dict, trace: dict, passive_trace: dict | None,
@@ -326,6 +400,7 @@ def report_text(summary: dict) -> str:
     lines.append(f"  faults: ECU {ecu_f or 'none'}; plant E2E "
                  f"{ {k: v for k, v in f['plant_e2e'].items() if k not in ('ok',)} or 'clean'}; "
                  f"command timeouts {f['plant_command_timeouts']}; peer events {ev or 'none'}")
+    lines.extend(model_range_lines(s))
     tl = cycle_time_line(s)
     if tl:
         lines.append("  " + tl)
