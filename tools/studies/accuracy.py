@@ -236,6 +236,8 @@ def run(args: argparse.Namespace) -> int:
     from tools.studies.pipeline import describe_tables
     from tools.studies.sweep import options_from_args
 
+    from plant.params import NOMINAL
+
     spec = spec_from_args(args)
     opts = options_from_args(args)
     t0 = time.perf_counter()
@@ -246,7 +248,8 @@ def run(args: argparse.Namespace) -> int:
     t = describe_tables(spec.tables_mode, spec.tables_path)
     md = ["## Accuracy benchmark: the ECU's fixed-point classifier past the paper\n",
           f"Levels {', '.join(LETTERS[k] for k in spec.levels)}; speeds {', '.join(f'{v:g}' for v in spec.speeds_kmh)} "
-          f"km/h; {len(spec.vehicles)} plant variant(s) (body mass/inertia %, tyre %: "
+          f"km/h; {len(spec.vehicles)} plant variant(s) of the nominal vehicle ({NOMINAL.describe_stops()}; "
+          f"body mass/inertia %, tyre %: "
           f"{', '.join(f'{m:+g}/{k:+g}' for m, k in spec.vehicles)}); {spec.seeds} road(s) per level with Gd(n0) "
           f"drawn log-uniformly inside the class, stratified (road s in the s-th of {spec.seeds} slices of the "
           f"class; the same roads for every variant and speed); sigma "

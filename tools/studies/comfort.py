@@ -9,6 +9,10 @@
 Each table is one :func:`plant.simulate.simulate_batch` call (all cases vectorised
 together). The paper's figures are kept here as data so front-ends can print them side
 by side; docs/model.md#reference-figures gives the bands an independent reconstruction reached.
+
+The vehicle has bump and rebound stops by default (:data:`plant.params.NOMINAL`); the paper's
+model has none (:data:`plant.params.NO_STOPS`, variant ``no_stops``). Where no run reaches a
+stop the two give the same numbers to the bit; every result keeps the vehicle it ran.
 """
 
 from __future__ import annotations
@@ -52,7 +56,7 @@ PAPER_TABLE4 = (
     (1.02, 0.75, 1.14, 0.93),
     (1.07, 0.79, 1.17, 0.87),
 )
-#: docs/model.md#reference-figures, independent reconstruction with [0.3, 1.6] A: max deflection
+#: docs/model.md#reference-figures, independent reconstruction with [0.3, 1.6] A (no stops): max deflection
 #: ranges [cm] over beta for C, D, E, F.
 RECONSTRUCTION_TABLE3_CM = {"C": (2.5, 3.6), "D": (5.4, 6.7), "E": (12.5, 15.0), "F": (34.0, 38.0)}
 #: docs/model.md#reference-figures, independent reconstruction with [0.3, 1.6] A: Table 4 means
@@ -77,6 +81,7 @@ class CaseMetrics:
     rms_d2_m: np.ndarray
     max_abs_deflection_m: np.ndarray
     lift_off_fraction: np.ndarray
+    stop_fraction: np.ndarray
 
     @property
     def jacc(self) -> np.ndarray:
@@ -93,9 +98,10 @@ def case_metrics(result: BatchResult) -> CaseMetrics:
     """Comfort/handling figures of every case of a batch, over all samples."""
     d = np.maximum(np.abs(result.d1_m).max(axis=1), np.abs(result.d2_m).max(axis=1))
     lift = (result.lift_off_front | result.lift_off_rear).mean(axis=1)
+    stops = (result.on_stop_front | result.on_stop_rear).mean(axis=1)
     return CaseMetrics(rms_y3_mps2=rms(result.acc_y3_mps2), rms_th_radps2=rms(result.acc_th_radps2),
                        rms_d1_m=rms(result.d1_m), rms_d2_m=rms(result.d2_m), max_abs_deflection_m=d,
-                       lift_off_fraction=lift)
+                       lift_off_fraction=lift, stop_fraction=stops)
 
 
 def study_roads(levels: Sequence[int], seeds: Sequence[int], params: VehicleParams, speed_mps: float,
@@ -126,6 +132,10 @@ class Table3Result:
         Figure 8 axes.
     lift_off_fraction : numpy.ndarray
         Share of samples with a wheel off the road.
+    stop_fraction : numpy.ndarray
+        Share of samples with a corner on its bump or rebound stop.
+    params : VehicleParams
+        The vehicle (with or without stops: ``params.describe_stops()``).
     """
 
     levels: tuple[int, ...]
@@ -135,6 +145,7 @@ class Table3Result:
     jacc: np.ndarray
     jhand_m: np.ndarray
     lift_off_fraction: np.ndarray
+    stop_fraction: np.ndarray
     params: VehicleParams
 
     @property
@@ -161,7 +172,7 @@ def run_table3(*, params: VehicleParams = NOMINAL, levels: Sequence[int] = TABLE
     return Table3Result(levels=levels, betas=betas, seeds=seeds,
                         max_deflection_m=m.max_abs_deflection_m.reshape(shape), jacc=m.jacc.reshape(shape),
                         jhand_m=m.jhand_m.reshape(shape), lift_off_fraction=m.lift_off_fraction.reshape(shape),
-                        params=params)
+                        stop_fraction=m.stop_fraction.reshape(shape), params=params)
 
 
 @dataclass(frozen=True)
@@ -177,6 +188,8 @@ class Table4Result:
     beta: float
     level: int
     params: VehicleParams
+    #: per case (passive seeds, then hybrid seeds): share of samples with a corner on a stop
+    stop_fraction: np.ndarray | None = None
 
     def means(self) -> tuple[float, float, float, float]:
         """Means over seeds in the paper's column order (th'' P, th'' H, y3'' P, y3'' H)."""
@@ -200,7 +213,7 @@ def run_table4(*, params: VehicleParams = NOMINAL, seeds: Sequence[int] = DEFAUL
     return Table4Result(seeds=seeds, rms_th_passive_radps2=m.rms_th_radps2[:ns],
                         rms_th_hybrid_radps2=m.rms_th_radps2[ns:], rms_y3_passive_mps2=m.rms_y3_mps2[:ns],
                         rms_y3_hybrid_mps2=m.rms_y3_mps2[ns:], passive_current_a=float(passive_current_a),
-                        beta=float(beta), level=int(level), params=params)
+                        beta=float(beta), level=int(level), params=params, stop_fraction=m.stop_fraction)
 
 
 def level_name(level: int) -> str:

@@ -87,8 +87,11 @@ def setup_text(spec, sensor: str, engine: str) -> str:
               f"{t['calibration_beta_by_level']}, sigma {t['calibration_noise_sigma_mps2']})"
               if spec.tables_mode == "ecu" else
               "one H for every level (the nominal vehicle's level-C row, as the paper)")
+    from plant.params import NOMINAL
+
     return (f"Accelerometer: {where}, CAN-quantised. Road class C (ISO geometric mean Gd(n0) = 256e-6 m^3), "
-            f"{spec.speed_kmh:g} km/h, plant with the true-state hybrid controller beta {spec.beta:g} every 2 ms. "
+            f"{spec.speed_kmh:g} km/h, plant: the nominal vehicle ({NOMINAL.describe_stops()}) scaled per "
+            f"case, with the true-state hybrid controller beta {spec.beta:g} every 2 ms. "
             f"Classifier: {clf}, {tables}. "
             f"Road: {spec.settle_m:g} m run-in, then {spec.road_m():.0f} m scored (the paper: 100 m); the "
             f"score is the classifier's first full window, {geo.k_target} Welch segments = {geo.span_m:.0f} m of "

@@ -29,7 +29,8 @@ def add_common_arguments(parser: argparse.ArgumentParser, default_out: str) -> N
     parser.add_argument("--length-m", type=float, default=100.0, help="road length in m (default 100)")
     parser.add_argument("--speed-kmh", type=float, default=50.0, help="speed in km/h (default 50)")
     parser.add_argument("--vehicle", default="nominal", metavar="NAME|FILE.toml",
-                        help="vehicle parameters: a shipped variant (nominal, wide_current, unilateral_tyre) "
+                        help="vehicle parameters: a shipped variant (nominal: with bump and rebound stops; "
+                             "no_stops: the paper's stop-free model; wide_current, unilateral_tyre) "
                              "or a TOML file (default nominal)")
     parser.add_argument("--current-range-a", type=float, nargs=2, metavar=("MIN", "MAX"),
                         help="override the damper current range in A, e.g. 0 2")
@@ -44,6 +45,13 @@ def vehicle_from_args(args: argparse.Namespace):
     if args.current_range_a is not None:
         params = params.with_current_range(*args.current_range_a)
     return params
+
+
+def vehicle_text(args: argparse.Namespace, params) -> str:
+    """What a study prints about its vehicle: variant, stops, current range, tyre."""
+    return (f"vehicle {args.vehicle} ({params.describe_stops()}, current range "
+            f"[{params.damper.i_min_a:g}, {params.damper.i_max_a:g}] A, "
+            f"{'unilateral' if params.unilateral_tyre else 'bilateral'} tyre)")
 
 
 def check_common(args: argparse.Namespace) -> None:
@@ -129,8 +137,8 @@ def markdown_table3(res) -> str:
 
     mean_cm = res.mean_max_deflection_m * 100.0
     head = "| level | " + " | ".join(f"beta={b:g}: ours (paper)" for b in res.betas) + \
-        " | reconstruction band | ours in band | wheel off road |"
-    lines = [head, "|" + "---|" * (len(res.betas) + 4)]
+        " | reconstruction band (no stops) | ours in band | wheel off road | on a stop |"
+    lines = [head, "|" + "---|" * (len(res.betas) + 5)]
     for li, level in enumerate(res.levels):
         name = level_name(level)
         paper = PAPER_TABLE3_CM.get(name)
@@ -147,7 +155,8 @@ def markdown_table3(res) -> str:
             band_txt = f"{band[0]:g}-{band[1]:g}"
             inside = band_verdict(mean_cm[li], res.max_deflection_m[li] * 100.0, band)
         lift = 100.0 * res.lift_off_fraction[li].mean()
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {band_txt} | {inside} | {lift:.1f} % |")
+        stop = 100.0 * res.stop_fraction[li].mean()
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {band_txt} | {inside} | {lift:.1f} % | {stop:.1f} % |")
     return "\n".join(lines)
 
 
@@ -217,8 +226,7 @@ def run(args: argparse.Namespace) -> int:
 
     print(f"## Table 3: max suspension deflection [cm], ours (paper)\n")
     print(f"{args.speed_kmh:g} km/h, {args.length_m:g} m, seeds {seeds[0]}..{seeds[-1]} (mean of per-seed "
-          f"maxima), current range [{params.damper.i_min_a:g}, {params.damper.i_max_a:g}] A, "
-          f"{'unilateral' if params.unilateral_tyre else 'bilateral'} tyre.\n")
+          f"maxima), {vehicle_text(args, params)}.\n")
     print(markdown_table3(res))
     print("\n## Figure 8 data: Jacc and Jhand per level and beta (mean over seeds)\n")
     print(markdown_figure8(res))
@@ -231,12 +239,14 @@ def run(args: argparse.Namespace) -> int:
             paper = PAPER_TABLE3_CM[name][bi] if name in PAPER_TABLE3_CM and len(res.betas) == 5 else ""
             d = res.max_deflection_m[li, bi] * 100.0
             rows3.append([name, beta, f"{d.mean():.4f}", f"{d.min():.4f}", f"{d.max():.4f}", paper,
-                          f"{res.lift_off_fraction[li, bi].mean():.5f}"])
+                          f"{res.lift_off_fraction[li, bi].mean():.5f}", f"{res.stop_fraction[li, bi].mean():.5f}",
+                          params.describe_stops()])
             for si, seed in enumerate(res.seeds):
                 rows8.append([name, beta, seed, f"{res.jacc[li, bi, si]:.6f}", f"{res.jhand_m[li, bi, si]:.6f}",
                               f"{res.max_deflection_m[li, bi, si]:.6f}"])
     write_csv(args.out / "table3.csv", ["level", "beta", "max_deflection_cm_mean", "max_deflection_cm_min",
-                                        "max_deflection_cm_max", "paper_cm", "lift_off_fraction"], rows3)
+                                        "max_deflection_cm_max", "paper_cm", "lift_off_fraction", "stop_fraction",
+                                        "vehicle_stops"], rows3)
     write_csv(args.out / "figure8.csv", ["level", "beta", "seed", "jacc", "jhand_m", "max_deflection_m"], rows8)
     plot_figure8(res, args.out / "figure8.png")
     print(f"\nwrote {args.out / 'table3.csv'}, {args.out / 'figure8.csv'}, {args.out / 'figure8.png'}",

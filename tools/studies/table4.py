@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tools.studies.table3 import StderrProgress, add_common_arguments, check_common, vehicle_from_args, write_csv
+from tools.studies.table3 import (StderrProgress, add_common_arguments, check_common, vehicle_from_args,
+                                  vehicle_text, write_csv)
 
 HELP = "Table 4 (rms th'' and y3'', passive vs hybrid, class C) beside the paper"
 DESCRIPTION = __doc__
@@ -101,15 +102,18 @@ def run(args: argparse.Namespace) -> int:
                      progress=progress)
     progress.done()
     print("## Table 4: RMS of th'' and y3'', passive vs hybrid, ours (paper)\n")
-    print(f"level {level}, {args.speed_kmh:g} km/h, {args.length_m:g} m, current range "
-          f"[{params.damper.i_min_a:g}, {params.damper.i_max_a:g}] A.\n")
+    stops = res.stop_fraction
+    on_stops = "" if stops is None or not stops.any() else \
+        f" A corner was on a stop in {100.0 * stops.mean():.1f} % of the samples."
+    print(f"level {level}, {args.speed_kmh:g} km/h, {args.length_m:g} m, {vehicle_text(args, params)}."
+          f"{on_stops}\n")
     print(markdown_table4(res))
     args.out.mkdir(parents=True, exist_ok=True)
     rows = [[seed, f"{res.rms_th_passive_radps2[k]:.6f}", f"{res.rms_th_hybrid_radps2[k]:.6f}",
-             f"{res.rms_y3_passive_mps2[k]:.6f}", f"{res.rms_y3_hybrid_mps2[k]:.6f}"]
+             f"{res.rms_y3_passive_mps2[k]:.6f}", f"{res.rms_y3_hybrid_mps2[k]:.6f}", params.describe_stops()]
             for k, seed in enumerate(res.seeds)]
     write_csv(args.out / "table4.csv", ["seed", "rms_th_passive_radps2", "rms_th_hybrid_radps2",
-                                        "rms_y3_passive_mps2", "rms_y3_hybrid_mps2"], rows)
+                                        "rms_y3_passive_mps2", "rms_y3_hybrid_mps2", "vehicle_stops"], rows)
     plot_table4(res, args.out / "table4.png")
     print(f"\nwrote {args.out / 'table4.csv'}, {args.out / 'table4.png'}", file=sys.stderr)
     return 0
