@@ -17,6 +17,11 @@ stretch of speed frames (speed timeout: both windows restart and the level is un
 lost plant cycles (axle and body; the plant misses commands), a wrong-length frame and an
 unknown ID; the windows refill and E is confirmed again before the road ends.
 
+The plant is the stop-free vehicle (``no_stops``, the model the transfer tables are calibrated
+on): at 120 km/h the E road would put the default car on its bump and rebound stops, where the
+classifier is out of its calibration (it reads D for a while), and the recording pins the
+classifier and the fault paths, not the stops.
+
 The recording is deterministic (fixed seed), so it is not stored: the test makes it again
 (a few seconds) and keeps its SHA-256 in the golden summary, which tells a change of the
 recording (plant, scenario, codec, fault injection) from a change of the ECU. Only the
@@ -98,12 +103,13 @@ def record(path: Path) -> dict:
 
     from ecu.drive import LockstepDriver
     from plant.app import PlantApp
+    from plant.params import NO_STOPS
     from plant.scenario import scenario_from_mapping, vehicle_params_for
     from tools.logs.writers import CandumpWriter
 
     path.parent.mkdir(parents=True, exist_ok=True)
     sc = scenario_from_mapping(SCENARIO)
-    plant = PlantApp(sc, vehicle_params_for(sc))
+    plant = PlantApp(sc, vehicle_params_for(sc, base=NO_STOPS))
     driver = LockstepDriver(ecu_app())
     writer = CandumpWriter(path, channel=CHANNEL)
     n_lines = 0
