@@ -137,9 +137,9 @@ class VehicleParams:
         Free travel [m] from the static position before the bump stop (compression,
         ``d < -bump_travel_m``) and the rebound stop (extension, ``d > rebound_travel_m``)
         engage; > 0, ``inf`` for no stop (the paper's model, variant ``no_stops``). Default
-        9 cm each: a passenger car has roughly 7-10 cm of each (docs/model.md, "Bump and
-        rebound stops"); 9 cm also lies beyond what class D reaches at 50 km/h (at most
-        8.0 cm over 20 seeds), so the paper's tables move only where a car would hit its stops.
+        9 cm each: a passenger car has roughly 7-10 cm of each
+        (docs/model.md#bump-and-rebound-stops); 9 cm also lies beyond what class D reaches at
+        50 km/h (at most 8.0 cm over 20 seeds), so the paper's tables move only where a car would hit its stops.
     stop_stiffness_npm : float
         Rate of a fully engaged stop [N/m], > 0 (default 500 kN/m, ~30x the spring).
     stop_onset_m : float

@@ -108,9 +108,9 @@ class ModelRange:
     """Where a run took the car: time on the stops, the largest deflections, tyre lift-off.
 
     Sampled once per control cycle, like the trace. The classifier's transfer functions are
-    calibrated on the stop-free model with the tyre on the road (docs/model.md, "Bump and
-    rebound stops"), so any of these is a sign that the run left the range the ECU was
-    calibrated for.
+    calibrated on the stop-free model with the tyre on the road
+    (docs/model.md#bump-and-rebound-stops), so any of these is a sign that the run left the
+    range the ECU was calibrated for.
 
     Parameters
     ----------

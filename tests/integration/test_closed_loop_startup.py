@@ -8,7 +8,7 @@ are the plant trace's states, and a sensor outage is made by dropping the PLANT_
 and PLANT_AccelBody frames on their way to the ECU. The ECU's velocity estimates are not on
 the bus: they are read from its control output (the quantity under test).
 
-What is held (docs/model.md, "Velocity estimation"):
+What is held (docs/model.md#velocity-estimation):
 
 - after the first second, and from one second after a failsafe recovery, the estimated
   body-corner and damper velocities follow the plant's true ones (correlation and rms error,

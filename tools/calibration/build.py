@@ -106,7 +106,7 @@ def simulate_cases(speed_kmh: float, cases: list[tuple[float, float, int]], road
         2^-10, Q5.10) accelerometers and the front road input, sampled every 2 ms (int64, int64, float).
     """
     # the stop-free model: the transfer functions are those of the paper's vehicle, whose
-    # suspension never meets a stop (docs/model.md, "Bump and rebound stops")
+    # suspension never meets a stop (docs/model.md#bump-and-rebound-stops)
     from plant.params import NO_STOPS as NOMINAL
     from plant.reference_control import HybridController
     from plant.road import RoadSegment, temporal_road_inputs

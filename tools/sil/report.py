@@ -198,7 +198,7 @@ def build_summary(*, scenario, plant: dict | None, ecu: dict | None, logger: dic
 #: The travel a passenger car has before its stops [m] (the nominal vehicle's default): a
 #: vehicle without stops that deflects further has left what a car can do.
 CAR_TRAVEL_M = 0.09
-#: Why a run outside the range matters to the ECU (docs/model.md, "Bump and rebound stops").
+#: Why a run outside the range matters to the ECU (docs/model.md#bump-and-rebound-stops).
 _CALIBRATION_NOTE = "the classifier's transfer functions are calibrated without stop contact"
 
 
