@@ -65,3 +65,13 @@ def test_studies_name_their_vehicle(tmp_path, capsys):
     assert "vehicle nominal (stops at 9 cm bump / 9 cm rebound," in capsys.readouterr().out
     rows = list(csv.DictReader((tmp_path / "table4.csv").open()))
     assert rows[0]["vehicle_stops"] == "stops at 9 cm bump / 9 cm rebound"
+
+
+def test_table3_does_not_score_rows_on_stops_against_the_stop_free_band(table3_pair):
+    from tools.studies.table3 import markdown_table3
+
+    stops, free = table3_pair
+    rows = {line.split("|")[1].strip(): line for line in markdown_table3(stops).splitlines()[2:]}
+    assert "not comparable (on stops)" in rows["E"] and "not comparable (on stops)" in rows["F"]
+    assert "not comparable" not in rows["C"] and "not comparable" not in rows["D"]
+    assert "not comparable" not in markdown_table3(free)

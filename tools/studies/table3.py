@@ -153,7 +153,11 @@ def markdown_table3(res) -> str:
             band_txt, inside = "-", "-"
         else:
             band_txt = f"{band[0]:g}-{band[1]:g}"
-            inside = band_verdict(mean_cm[li], res.max_deflection_m[li] * 100.0, band)
+            if res.stop_fraction[li].any():
+                # the band was reached without stops: a row that met them is not comparable
+                inside = "not comparable (on stops)"
+            else:
+                inside = band_verdict(mean_cm[li], res.max_deflection_m[li] * 100.0, band)
         lift = 100.0 * res.lift_off_fraction[li].mean()
         stop = 100.0 * res.stop_fraction[li].mean()
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {band_txt} | {inside} | {lift:.1f} % | {stop:.1f} % |")
