@@ -1,0 +1,129 @@
+"""The ECU's diagnostic port: ISO-TP channels + UDS server + fault monitors, frames in and out.
+
+:class:`EcuDiagnostics` is what the ECU app holds. Per step the app makes three calls,
+after its control cycle and command are computed (diagnostics never delay them):
+
+- :meth:`EcuDiagnostics.receive` with the step's frames on the diagnostic IDs,
+- :meth:`EcuDiagnostics.feed` with the step's fault observation and live values,
+- :meth:`EcuDiagnostics.transmit`, which answers complete requests and returns the frames
+  to send (flow control and response segments, at most a few per step).
+
+Physical requests may be segmented; functional requests (one ID for every ECU) are single
+frames only, as ISO 15765-2 allows. Responses go out on the physical response ID.
+:meth:`EcuDiagnostics.take_actions` gives the resets the app must carry out.
+"""
+
+from __future__ import annotations
+
+from dbc.frame import Frame
+from ecu.diag.dids import LiveData
+from ecu.diag.dtc import Snapshot, MonitorResult
+from ecu.diag.monitors import AppObservation, FaultMonitors
+from ecu.diag.server import Action, UdsServer
+from ecu.diag.transport import IsoTpChannel, IsoTpConfig
+
+
+class EcuDiagnostics:
+    """Diagnostic port of the ECU.
+
+    Parameters
+    ----------
+    server : UdsServer
+    request_id, response_id, functional_id : int
+        11-bit CAN IDs (the DBC's diagnostic messages, :data:`dbc.DIAG_IDS`).
+    isotp : IsoTpConfig, optional
+    """
+
+    def __init__(self, server: UdsServer, request_id: int, response_id: int, functional_id: int,
+                 isotp: IsoTpConfig | None = None) -> None:
+        self.server = server
+        self.request_id, self.response_id, self.functional_id = request_id, response_id, functional_id
+        self.ids = frozenset({request_id, functional_id})
+        self.physical = IsoTpChannel(isotp)
+        self.functional = IsoTpChannel(isotp)
+        self.monitors = FaultMonitors()
+        self._pending: list[tuple[bytes, bool]] = []  # requests waiting for the TX side
+        self._calibration_reported = False
+
+    def receive(self, t_ns: int, frames: list[Frame]) -> None:
+        """Frames of this step with a diagnostic request ID (others are ignored)."""
+        for f in frames:
+            if f.is_extended_id or f.is_error_frame:
+                continue
+            if f.can_id == self.request_id:
+                self.physical.on_frame(t_ns, bytes(f.data))
+            elif f.can_id == self.functional_id:
+                data = bytes(f.data)
+                if len(data) == 8 and data[0] >> 4 == 0:  # single frames only
+                    self.functional.on_frame(t_ns, data)
+                else:
+                    self.functional.errors += 1
+            else:
+                continue
+            for ch, functional in ((self.physical, False), (self.functional, True)):
+                msg = ch.pop()
+                if msg is not None and len(self._pending) < 2:
+                    self._pending.append((msg, functional))
+
+    def feed(self, t_ns: int, obs: AppObservation, live: LiveData) -> None:
+        """The app's fault observation and live values after this step's control cycle."""
+        server = self.server
+        server.live = live
+        snap = Snapshot(live.speed_uq8_8, live.level, live.i_front_ma, live.i_rear_ma)
+        dtcs = server.dtcs
+        for kind, result in self.monitors.results(obs):
+            dtcs.report(t_ns, kind, result, snap)
+        if not self._calibration_reported:  # one result per operation cycle, at power-on
+            dtcs.report(t_ns, "calibration", MonitorResult.FAILED if server.calibration_fault else MonitorResult.PASSED,
+                        snap)
+            self._calibration_reported = True
+
+    def transmit(self, t_ns: int) -> list[Frame]:
+        """Answer complete requests; the frames to send now."""
+        server = self.server
+        server.tick(t_ns)
+        if self._pending and not self.physical.tx_busy:
+            payload, functional = self._pending.pop(0)
+            response = server.handle(t_ns, payload, functional=functional)
+            if response is not None:
+                self.physical.send(response)
+        rid = self.response_id
+        out = [Frame(rid, p) for p in self.physical.poll(t_ns)]
+        self.functional.poll(t_ns)  # expire its timers (it never sends)
+        return out
+
+    def take_actions(self) -> list[Action]:
+        """Actions the responses sent so far ask of the ECU (once each), when nothing is in flight."""
+        if self.physical.tx_busy or not self.server.actions:
+            return []
+        actions, self.server.actions = self.server.actions, []
+        return actions
+
+    def after_reset(self) -> None:
+        """The app was reset (ECUReset): new operation cycle, transport and monitors cleared."""
+        self.server.reset()
+        self.physical.reset()
+        self.functional.reset()
+        self.monitors.reset()
+        self._pending.clear()
+        self._calibration_reported = False
+
+    @staticmethod
+    def memory_bytes(isotp: IsoTpConfig | None = None) -> dict[str, int]:
+        """RAM/ROM of the diagnostic server in a C port (``cdc-sil budget`` rows).
+
+        RAM: two ISO-TP channels, a response buffer of the longest response (DTCs with
+        status, 2 + 4 x 9 = 38 bytes; rounded up to 64), the fault memory, the calibration
+        copy (18 + CRC 4), the live values (26), session/security state (seed uint32,
+        attempt count, state, 2 int64 timers = 24) and the last counts of the monitors
+        (4 x uint32). ROM: the fault memory's DTC table, the DID table (11 x (id uint16,
+        size uint8, handler index uint8) = 44), the service table (9 x 4 = 36), the
+        identification strings (32) and the default calibration (18).
+        """
+        from ecu.diag.dtc import DtcManager
+
+        ram_tp = 2 * IsoTpChannel.memory_bytes(isotp)
+        dtc = DtcManager.memory_bytes()
+        ram = ram_tp + 64 + dtc["ram"] + 22 + 26 + 24 + 16
+        rom = dtc["rom"] + 44 + 36 + 32 + 18
+        return {"ram": ram, "rom": rom}

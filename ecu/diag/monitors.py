@@ -1,0 +1,75 @@
+"""Monitors: the ECU app's fault state of one step -> one test result per DTC kind.
+
+The app already detects every fault (counts by kind, receiver deadlines, the failsafe);
+a monitor only says, per step, whether the test behind a DTC failed, passed or did not
+run:
+
+- ``timeout_axle/body/speed``: FAILED while the message's deadline is exceeded; PASSED
+  once the message is received in time; not tested before its first frame;
+- ``crc``, ``counter``, ``implausible``, ``masquerade``: FAILED in a step whose count of that
+  kind went up, PASSED in a step with no new fault while some input arrives in time;
+- ``failsafe``: FAILED while the controller's failsafe is active, PASSED otherwise (once
+  the controller ran);
+- ``calibration`` is the server's own (the stored calibration's checksum, at power-on).
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, NamedTuple
+
+from ecu.diag.dtc import MonitorResult
+
+_COUNTED = (("crc", "crc"), ("counter", "counter"), ("implausible", "out_of_range"), ("masquerade", "masquerade"))
+
+
+class AppObservation(NamedTuple):
+    """What the app knows after a step.
+
+    Attributes
+    ----------
+    faults : Mapping[str, int]
+        The app's fault counts by kind (``ecu.app.FAULT_KINDS``; a missing kind counts 0).
+    timed_out : tuple of 3 bool
+        Deadline exceeded: axle, body, speed message.
+    seen : tuple of 3 bool
+        The message was ever received (its test has run).
+    failsafe : bool or None
+        The controller's failsafe is active (None: the controller has not run yet).
+    """
+
+    faults: Mapping[str, int]
+    timed_out: tuple[bool, bool, bool]
+    seen: tuple[bool, bool, bool]
+    failsafe: bool | None
+
+
+class FaultMonitors:
+    """Turns successive :class:`AppObservation` into test results (keeps the last counts)."""
+
+    def __init__(self) -> None:
+        self._last: dict[str, int] = {}
+
+    def reset(self) -> None:
+        self._last = {}
+
+    def results(self, obs: AppObservation) -> list[tuple[str, MonitorResult]]:
+        out: list[tuple[str, MonitorResult]] = []
+        any_fresh = False
+        for kind, timed_out, seen in zip(("timeout_axle", "timeout_body", "timeout_speed"), obs.timed_out, obs.seen):
+            if timed_out:
+                out.append((kind, MonitorResult.FAILED))
+            elif seen:
+                any_fresh = True
+                out.append((kind, MonitorResult.PASSED))
+        faults = obs.faults
+        last = self._last
+        for kind, count_kind in _COUNTED:
+            n = int(faults.get(count_kind, 0))
+            if n > last.get(count_kind, 0):
+                out.append((kind, MonitorResult.FAILED))
+            elif any_fresh:
+                out.append((kind, MonitorResult.PASSED))
+            last[count_kind] = n
+        if obs.failsafe is not None:
+            out.append(("failsafe", MonitorResult.FAILED if obs.failsafe else MonitorResult.PASSED))
+        return out
