@@ -29,6 +29,7 @@ __all__ = [
     "CMD_STATUS_CURRENT_LIMITED",
     "FAULT_AXLE_INVALID", "FAULT_BODY_INVALID", "FAULT_SPEED_INVALID", "FAULT_FAILSAFE",
     "FAULT_CLASSIFIER_NOT_READY", "FAULT_SPEED_OUT_OF_BAND", "FAULT_BAD_FRAMES",
+    "MSG_DIAG_REQ_PHYS", "MSG_DIAG_REQ_FUNC", "MSG_DIAG_RESP", "DIAG_IDS",
 ]
 
 #: file name of the matrix inside the package (installed as package data)
@@ -58,6 +59,19 @@ FRAME_IDS: dict[str, int] = {
 
 #: messages carrying E2E_CRC (byte 0) and E2E_Counter (byte 1 low nibble): all of them
 E2E_PROTECTED: frozenset[str] = frozenset(FRAME_IDS)
+
+# Diagnostic messages (UDS over ISO-TP, no E2E, sent only while a tester is attached). They
+# are not in FRAME_IDS, which lists the E2E-protected application messages.
+MSG_DIAG_REQ_PHYS = "TESTER_DiagReqPhys"
+MSG_DIAG_REQ_FUNC = "TESTER_DiagReqFunc"
+MSG_DIAG_RESP = "ECU_DiagResp"
+#: diagnostic message name -> 11-bit ID (the lowest priorities of the matrix: diagnostics
+#: never win arbitration against a control frame)
+DIAG_IDS: dict[str, int] = {
+    MSG_DIAG_REQ_FUNC: 0x7DF,
+    MSG_DIAG_REQ_PHYS: 0x7E0,
+    MSG_DIAG_RESP: 0x7E8,
+}
 
 #: RoadLevel / TrueLevel value for "no level" (A..H are 0..7)
 ROAD_LEVEL_UNKNOWN = 15

@@ -16,6 +16,11 @@ included): 135 bits for 8 bytes, 95 bits for 4 bytes, 55 bits for 0 bytes.
 The load of a periodic message is ``bits(n) / cycle``; the bus load is the sum over all
 messages divided by the bit rate. Sporadic messages (no ``GenMsgCycleTime``) have no defined
 worst case and are rejected rather than silently left out.
+
+Messages sent only while a tester is attached (``GenMsgSendType`` "IfActive": the
+diagnostic request and response IDs) carry as ``GenMsgCycleTime`` the least gap between
+two of their frames (the STmin the ECU grants and its own pacing): their worst case is one
+frame per gap. They count only in the load "with a tester attached" (``tester=True``).
 """
 
 from __future__ import annotations
@@ -27,7 +32,10 @@ from dbc.errors import DbcError
 if TYPE_CHECKING:
     import cantools.database
 
-__all__ = ["worst_case_frame_bits", "MessageLoad", "BusLoad", "bus_load", "format_table"]
+__all__ = ["worst_case_frame_bits", "MessageLoad", "BusLoad", "bus_load", "format_table", "is_tester_message"]
+
+#: GenMsgSendType of the messages sent only while a tester is attached
+SEND_TYPE_IF_ACTIVE = "IfActive"
 
 
 def worst_case_frame_bits(dlc: int) -> int:
@@ -66,7 +74,19 @@ class BusLoad(NamedTuple):
     percent: float
 
 
-def bus_load(db: "cantools.database.can.Database", bitrate_bps: int) -> BusLoad:
+def is_tester_message(msg: "cantools.database.can.Message") -> bool:
+    """True for a message sent only while a tester is attached (``GenMsgSendType`` IfActive)."""
+    attrs = getattr(msg.dbc, "attributes", None) or {}
+    send_type = attrs.get("GenMsgSendType")
+    if send_type is None:
+        return False
+    choices = getattr(send_type.definition, "choices", None) or []
+    value = send_type.value
+    name = choices[value] if isinstance(value, int) and 0 <= value < len(choices) else value
+    return name == SEND_TYPE_IF_ACTIVE
+
+
+def bus_load(db: "cantools.database.can.Database", bitrate_bps: int, *, tester: bool = False) -> BusLoad:
     """Worst-case load of every message of ``db`` at ``bitrate_bps``.
 
     Parameters
@@ -75,6 +95,8 @@ def bus_load(db: "cantools.database.can.Database", bitrate_bps: int) -> BusLoad:
         Every message must be periodic (``GenMsgCycleTime`` > 0) with an 11-bit ID.
     bitrate_bps : int
         Nominal bit rate, bit/s (> 0).
+    tester : bool
+        Count the messages of an attached tester too (see the module doc).
 
     Raises
     ------
@@ -86,6 +108,8 @@ def bus_load(db: "cantools.database.can.Database", bitrate_bps: int) -> BusLoad:
         raise DbcError(f"bitrate must be > 0 bit/s, got {bitrate_bps}")
     rows = []
     for msg in sorted(db.messages, key=lambda m: m.frame_id):
+        if not tester and is_tester_message(msg):
+            continue
         if msg.is_extended_frame:
             raise DbcError(f"{msg.name}: extended (29-bit) IDs are not covered by this load model")
         if not msg.cycle_time or msg.cycle_time <= 0:

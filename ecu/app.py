@@ -43,18 +43,24 @@ and the step returns what it has (tests hold that count at zero for any input).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, Callable, Protocol, Sequence
 
 import dbc
 from dbc.codec import RawCodec, RawFrameCodec
-from dbc.e2e import DATA_IDS, E2EConfig, E2EStatus, next_counter, protect, receiver_for
+from dbc.e2e import DATA_IDS, E2EConfig, E2EState, E2EStatus, next_counter, protect, receiver_for
 from dbc.frame import Frame
 from dbc.intake import FrameIntake, Received, RxKind
 from dbc.signals import signal_spec
 from ecu.classifier.types import FAULT_FILLING, FAULT_SPEED_RANGE, ClassifierOutput
 from ecu.config import LEVEL_UNKNOWN, EcuConfig
 from ecu.controller import ControlMode, ControlOutputQ, HybridControllerQ, SensorSampleQ
+from ecu.diag.calibration import Calibration
+from ecu.diag.diagnostics import EcuDiagnostics, build_diagnostics
+from ecu.diag.dids import LiveData
+from ecu.diag.monitors import AppObservation
+from ecu.diag.server import Action
 from ecu.errors import ConfigError
 
 #: Fault kinds counted by the app (keys of :attr:`EcuApp.faults`).
@@ -127,6 +133,17 @@ def classifier_config_for(tables: Any, sensor: str):
     return ClassifierConfig(**kw)
 
 
+def default_diagnostics(config: EcuConfig, classifier: Any, db: Any = None) -> EcuDiagnostics:
+    """A diagnostic port with a blank fault memory and the calibration of ``config`` and ``classifier``."""
+    from ecu.classifier.config import ClassifierConfig
+
+    margin = getattr(getattr(classifier, "config", None), "confirm_margin", None)
+    if margin is None:  # the fused classifier: the axle's settings confirm (docs/design.md)
+        margin = getattr(getattr(getattr(classifier, "config", None), "axle", None), "confirm_margin",
+                         ClassifierConfig.confirm_margin)
+    return build_diagnostics(Calibration.from_physical(config.beta_by_level, margin), db=db)
+
+
 @dataclass
 class _Rx:
     """Latest usable values of one input message and when they arrived."""
@@ -150,10 +167,13 @@ class EcuApp:
         A ready classifier (tests pass a double); default :func:`build_classifier`.
     db : cantools Database, optional
         The CAN matrix; default :func:`dbc.load_database`.
+    diag : EcuDiagnostics, optional
+        The diagnostic port (:mod:`ecu.diag`); default one with a blank fault memory and the
+        calibration of ``config`` (the node passes one built from its NVM image).
     """
 
     def __init__(self, config: EcuConfig, tables: Any = None, *, classifier: ClassifierLike | None = None,
-                 db: Any = None) -> None:
+                 db: Any = None, diag: EcuDiagnostics | None = None) -> None:
         if not isinstance(config, EcuConfig):
             raise ConfigError(f"config must be an EcuConfig, got {type(config).__name__}")
         self.config = config
@@ -185,6 +205,7 @@ class EcuApp:
         self._speed_lim = signal_spec(dbc.MSG_VEHICLE_SPEED, "VehicleSpeed", db).raw_within(config.speed_max_mps)
         # beta is Q1.15 in the controller; the status frame carries it with the DBC's LSB
         self._beta_shift = 15 - signal_spec(dbc.MSG_ECU_STATUS, "Beta", db).frac_bits
+        self.diag = diag if diag is not None else default_diagnostics(config, self.classifier, db)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -519,9 +540,54 @@ class EcuApp:
                 self._next_status_ns += cfg.status_period_ns
                 if self._next_status_ns <= t_ns:  # a long gap: no burst of stale statuses
                     self._next_status_ns = t_ns + cfg.status_period_ns
+            out.extend(self._diag_step(t_ns, received))  # after the command: never delays it
         except Exception:  # noqa: BLE001 - last line of defence, counted (see module doc)
             self.faults["internal"] += 1
         return out
+
+    # ------------------------------------------------------------------ diagnostics
+    def _diag_step(self, t_ns: int, received: Sequence[Received]) -> list[Frame]:
+        """The diagnostic port's step: hand over its frames, feed the faults, collect its frames."""
+        diag = self.diag
+        ids = diag.ids
+        diag.receive(t_ns, [rx.frame for rx in received if rx.can_id in ids])
+        diag.feed(t_ns, self.diag_observation(), self.live_data())
+        out = diag.transmit(t_ns)
+        for action in diag.take_actions():
+            if action is Action.CLASSIFIER_RESET:
+                if hasattr(self.classifier, "reset"):
+                    self.classifier.reset()
+                self.level = LEVEL_UNKNOWN
+                self.last_classifier = None
+            else:  # hard or soft ECU reset: power-on state with the stored calibration
+                beta = diag.server.calibration.beta_by_level()
+                if beta != self.config.beta_by_level:
+                    self.config = dataclasses.replace(self.config, beta_by_level=beta)
+                    self.controller = HybridControllerQ(self.config)
+                self.reset()
+                diag.after_reset()
+        return out
+
+    def diag_observation(self) -> AppObservation:
+        """The fault state the diagnostic monitors judge (:class:`ecu.diag.monitors.AppObservation`)."""
+        rxs = (self._rx[self._axle_id], self._rx[self._body_id], self._rx[self._speed_id])
+        o = self.last_output
+        return AppObservation(self.faults, tuple(r.timed_out for r in rxs),
+                              tuple(r.state is not E2EState.NODATA for r in rxs),
+                              None if o is None else o.failsafe_active)
+
+    def live_data(self) -> LiveData:
+        """The live values the diagnostic server reads (raw integers, :mod:`ecu.diag.dids`)."""
+        o, co = self.last_output, self.last_classifier
+        sp = self._latest[self._speed_id]
+        speed = sp.values.VehicleSpeed if sp.values is not None and sp.in_range \
+            and not self._rx[self._speed_id].timed_out else 0xFFFF
+        return LiveData(
+            level=self.level if 0 <= self.level <= 7 else LEVEL_UNKNOWN,
+            log_gd_q10=co.log_gd_q10 if co is not None else -32768,
+            beta_q15=o.beta_q15 if o is not None else self.controller.schedule.beta_q15(LEVEL_UNKNOWN)[0],
+            i_front_ma=o.i_front_ma if o is not None else 0, i_rear_ma=o.i_rear_ma if o is not None else 0,
+            speed_uq8_8=speed, fault_counts=tuple(self.faults[k] for k in FAULT_KINDS))
 
     @classmethod
     def memory_bytes(cls) -> dict[str, int]:

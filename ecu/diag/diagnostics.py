@@ -16,10 +16,11 @@ frames only, as ISO 15765-2 allows. Responses go out on the physical response ID
 from __future__ import annotations
 
 from dbc.frame import Frame
+from ecu.diag.calibration import Calibration
 from ecu.diag.dids import LiveData
 from ecu.diag.dtc import Snapshot, MonitorResult
 from ecu.diag.monitors import AppObservation, FaultMonitors
-from ecu.diag.server import Action, UdsServer
+from ecu.diag.server import Action, ServerConfig, UdsServer
 from ecu.diag.transport import IsoTpChannel, IsoTpConfig
 
 
@@ -127,3 +128,32 @@ class EcuDiagnostics:
         ram = ram_tp + 64 + dtc["ram"] + 22 + 26 + 24 + 16
         rom = dtc["rom"] + 44 + 36 + 32 + 18
         return {"ram": ram, "rom": rom}
+
+
+def build_diagnostics(calibration: Calibration, *, nvm: bytes | None = None,
+                      server_config: ServerConfig | None = None, db=None,
+                      isotp: IsoTpConfig | None = None) -> EcuDiagnostics:
+    """The ECU's diagnostic port on the DBC's diagnostic IDs (:data:`dbc.DIAG_IDS`).
+
+    Parameters
+    ----------
+    calibration : Calibration
+        The calibration of the configuration (used unless the NVM image holds a valid one).
+    nvm : bytes, optional
+        The stored NVM image (the node reads the file).
+    server_config : ServerConfig, optional
+    db : cantools Database, optional
+        A matrix whose diagnostic message IDs are used (default the packaged one's).
+    """
+    import dbc
+
+    ids = dict(dbc.DIAG_IDS)
+    if db is not None:
+        for name in ids:
+            try:
+                ids[name] = db.get_message_by_name(name).frame_id
+            except KeyError:
+                pass
+    server = UdsServer(server_config or ServerConfig(), calibration, nvm)
+    return EcuDiagnostics(server, ids[dbc.MSG_DIAG_REQ_PHYS], ids[dbc.MSG_DIAG_RESP], ids[dbc.MSG_DIAG_REQ_FUNC],
+                          isotp)

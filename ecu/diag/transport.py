@@ -11,7 +11,7 @@ in each direction at a time, and the timers of the standard taken from ``t_ns``:
   than N_Cr after the previous frame aborts the reception (counted);
 - send: up to 7 bytes go as one SF; longer ones as an FF, then CFs once the receiver's FC
   arrives (WAIT restarts the N_Bs timer, OVERFLOW or no FC within N_Bs aborts), paced by the
-  receiver's STmin and block size. A call sends at most :attr:`IsoTpConfig.max_frames_per_poll`
+  receiver's STmin (or our own :attr:`IsoTpConfig.tx_gap_ns`, the longer) and block size. A call sends at most :attr:`IsoTpConfig.max_frames_per_poll`
   frames so a diagnostic response never bursts the bus inside one control cycle.
 
 Frames that make no sense (wrong length, unexpected CF or FC, bad sequence number) are
@@ -42,7 +42,11 @@ class IsoTpConfig:
     block_size : int
         Consecutive frames the sender may send before waiting for the next FC (0 = all), 0..255.
     stmin_ms : int
-        Minimum separation of the peer's consecutive frames we ask for [ms], 0..127.
+        Minimum separation of the peer's consecutive frames we ask for [ms], 0..127 (10:
+        with :attr:`tx_gap_ns` it bounds the diagnostic bus load, docs/can-matrix.md).
+    tx_gap_ns : int
+        Minimum separation of our own consecutive frames [ns], also when the receiver
+        allows less (ISO 15765-2 lets a sender be slower than STmin).
     n_bs_ns : int
         Longest wait for a flow control frame after an FF or a block [ns] (ISO default 1 s).
     n_cr_ns : int
@@ -54,7 +58,8 @@ class IsoTpConfig:
     """
 
     block_size: int = 8
-    stmin_ms: int = 0
+    stmin_ms: int = 10
+    tx_gap_ns: int = 10 * _MS
     n_bs_ns: int = 1000 * _MS
     n_cr_ns: int = 1000 * _MS
     max_frames_per_poll: int = 4
@@ -70,6 +75,8 @@ class IsoTpConfig:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
                 raise DiagError(f"{name} must be a positive int [ns], got {v!r}")
+        if not isinstance(self.tx_gap_ns, int) or isinstance(self.tx_gap_ns, bool) or self.tx_gap_ns < 0:
+            raise DiagError(f"tx_gap_ns must be a non-negative int [ns], got {self.tx_gap_ns!r}")
 
 
 def _pad(data: bytes) -> bytes:
@@ -207,7 +214,7 @@ class IsoTpChannel:
         if flag == _FC_CTS:
             self._tx_state = "send"
             self._tx_left_in_block = data[1] or -1
-            self._tx_stmin_ns = stmin_ns(data[2])
+            self._tx_stmin_ns = max(stmin_ns(data[2]), self.config.tx_gap_ns)
             self._tx_next_ns = t_ns
         elif flag == _FC_WAIT:
             self._tx_deadline_ns = t_ns + self.config.n_bs_ns

@@ -53,7 +53,8 @@ def test_matrix_load_at_500_kbit():
     db = dbc.load_database()
     load = bus_load(db, 500_000)
     assert {r.name for r in load.messages} == set(dbc.FRAME_IDS)
-    expected = sum(worst_case_frame_bits(m.length) * 1000 / m.cycle_time for m in db.messages)
+    expected = sum(worst_case_frame_bits(m.length) * 1000 / m.cycle_time for m in db.messages
+                   if m.name in dbc.FRAME_IDS)
     assert load.bits_per_s == pytest.approx(expected)
     assert load.percent == pytest.approx(100 * expected / 500_000)
     assert sum(r.percent for r in load.messages) == pytest.approx(load.percent)
@@ -63,6 +64,15 @@ def test_matrix_load_at_500_kbit():
     assert bus_load(db, 250_000).percent == pytest.approx(2 * load.percent)
     table = format_table(load)
     assert "ECU_DamperCmd" in table and f"{load.percent:.2f} %" in table
+
+
+def test_matrix_load_with_a_tester_stays_within_the_budget():
+    db = dbc.load_database()
+    base, with_tester = bus_load(db, 500_000), bus_load(db, 500_000, tester=True)
+    assert {r.name for r in with_tester.messages} == set(dbc.FRAME_IDS) | set(dbc.DIAG_IDS)
+    # request and response: one 8-byte frame per 10 ms each; functional request one per 100 ms
+    assert with_tester.bits_per_s - base.bits_per_s == pytest.approx(2 * 135 * 100 + 135 * 10)
+    assert with_tester.percent <= MAX_LOAD_PERCENT
 
 
 def test_sporadic_messages_and_bad_bitrates_are_rejected(tmp_path):
@@ -79,6 +89,7 @@ def test_cli_passes_at_500k_and_fails_over_the_limit(capsys):
     assert cli.main(["busload"]) == 0
     out = capsys.readouterr().out
     assert "OK: within the limit of 50 %" in out and "PLANT_AccelBody" in out
+    assert "with a diagnostic tester attached:" in out and "ECU_DiagResp" in out
     assert cli.main(["busload", "--bitrate", "250000"]) == 1
     assert "FAIL" in capsys.readouterr().out
     assert cli.main(["busload", "--max-percent", "40"]) == 1

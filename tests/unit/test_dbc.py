@@ -44,6 +44,11 @@ MATRIX = {
 RECEIVERS = {"ECU_DamperCmd": ["PLANT"], "PLANT_AccelAxle": ["ECU"], "PLANT_AccelBody": ["ECU"],
              "PLANT_VehicleSpeed": ["ECU"], "ECU_Status": ["PLANT", "LOGGER"],
              "ECU_FaultCounters": ["LOGGER"], "PLANT_Truth": ["LOGGER"]}
+# diagnostic messages (ISO-TP frames, no E2E): message -> (id, sender, receiver, cycle_ms = the
+# least frame gap the load budget assumes, DiagRequest/DiagResponse attribute)
+DIAG = {"TESTER_DiagReqFunc": (0x7DF, "TESTER", "ECU", 100, "DiagRequest"),
+        "TESTER_DiagReqPhys": (0x7E0, "TESTER", "ECU", 10, "DiagRequest"),
+        "ECU_DiagResp": (0x7E8, "ECU", "TESTER", 10, "DiagResponse")}
 LEVELS = {0: "A", 1: "B", 2: "C", 3: "D", 4: "E", 5: "F", 6: "G", 7: "H", 15: "unknown"}
 
 
@@ -64,8 +69,8 @@ def test_loads_strict_from_package_data_and_is_cached(db):
 
 
 def test_matrix_matches_the_contract(db):
-    assert {m.name for m in db.messages} == set(MATRIX)
-    assert sorted(n.name for n in db.nodes) == ["ECU", "LOGGER", "PLANT"]
+    assert {m.name for m in db.messages} == set(MATRIX) | set(DIAG)
+    assert sorted(n.name for n in db.nodes) == ["ECU", "LOGGER", "PLANT", "TESTER"]
     assert db.dbc.attributes["Baudrate"].value == dbc.BITRATE_BPS == 500_000
     assert dbc.FRAME_IDS == {name: spec[0] for name, spec in MATRIX.items()}
     for name, (frame_id, dlc, cycle_ms, sender, sigs) in MATRIX.items():
@@ -94,9 +99,23 @@ def test_acceleration_signals_span_their_full_int16_range(db):
         assert f"2^{round(math.log2(lsb))} m/s^2" in s.comment, sig
 
 
-def test_every_frame_is_e2e_protected(db):
+def test_diagnostic_messages(db):
+    assert dbc.DIAG_IDS == {name: spec[0] for name, spec in DIAG.items()}
+    assert min(dbc.DIAG_IDS.values()) > max(dbc.FRAME_IDS.values())  # lowest priority on the bus
+    for name, (frame_id, sender, receiver, cycle_ms, attr) in DIAG.items():
+        msg = db.get_message_by_name(name)
+        assert (msg.frame_id, msg.length, msg.senders, msg.cycle_time) == (frame_id, 8, [sender], cycle_ms)
+        assert msg.dbc.attributes[attr].value == 1 and msg.dbc.attributes["GenMsgSendType"].value == 2
+        assert msg.comment and "ISO 15765-2" in msg.comment, name
+        # an ISO-TP frame byte by byte (PCI first), no E2E
+        assert [(sg.start, sg.length, sg.is_signed, sg.receivers) for sg in msg.signals] == [
+            (8 * k, 8, False, [receiver]) for k in range(8)]
+        assert all(sg.comment for sg in msg.signals)
+
+
+def test_every_application_frame_is_e2e_protected(db):
     assert dbc.E2E_PROTECTED == frozenset(MATRIX)
-    for msg in db.messages:
+    for msg in (db.get_message_by_name(n) for n in MATRIX):
         crc, counter = msg.get_signal_by_name("E2E_CRC"), msg.get_signal_by_name("E2E_Counter")
         assert (crc.start, crc.length, counter.start, counter.length) == (0, 8, 8, 4)
         assert (counter.minimum, counter.maximum) == (0, 14)  # 15 is invalid in profile 11
@@ -168,10 +187,13 @@ def test_canmatrix_reads_it_without_a_warning(caplog):
     noisy = [r for r in caplog.records if r.levelno >= logging.WARNING]
     assert not noisy, [r.getMessage() for r in noisy]
     matrix = dbs[""]
-    assert {f.name: f.arbitration_id.id for f in matrix.frames} == dbc.FRAME_IDS
+    assert {f.name: f.arbitration_id.id for f in matrix.frames} == dbc.FRAME_IDS | dbc.DIAG_IDS
     for f in matrix.frames:
-        assert f.cycle_time == MATRIX[f.name][2]
         assert not f.arbitration_id.extended
+        if f.name in DIAG:
+            assert f.cycle_time == DIAG[f.name][3]
+            continue
+        assert f.cycle_time == MATRIX[f.name][2]
         assert {s.name for s in f.signals} == set(MATRIX[f.name][4])
 
 

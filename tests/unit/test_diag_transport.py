@@ -32,7 +32,7 @@ class Peer:
         return out
 
 
-def exchange(ecu: IsoTpChannel, peer: Peer, t_ns: int, steps: int = 200, step_ns: int = 2 * MS) -> int:
+def exchange(ecu: IsoTpChannel, peer: Peer, t_ns: int, steps: int = 2000, step_ns: int = 2 * MS) -> int:
     """Run both sides until both are idle; returns the time reached."""
     for _ in range(steps):
         for data in peer.process():
@@ -60,7 +60,7 @@ def test_receives_requests_of_any_length_from_can_isotp(n):
 @pytest.mark.parametrize("n", [1, 7, 8, 38, 300])
 @pytest.mark.parametrize("bs,stmin", [(0, 0), (2, 0), (8, 3)])
 def test_sends_responses_that_can_isotp_reassembles_with_its_flow_control(n, bs, stmin):
-    ecu, peer = IsoTpChannel(), Peer(blocksize=bs, stmin=stmin)
+    ecu, peer = IsoTpChannel(IsoTpConfig(tx_gap_ns=0)), Peer(blocksize=bs, stmin=stmin)
     payload = bytes((7 * k) & 0xFF for k in range(n))
     assert ecu.send(payload)
     exchange(ecu, peer, 0)
@@ -69,7 +69,7 @@ def test_sends_responses_that_can_isotp_reassembles_with_its_flow_control(n, bs,
 
 
 def test_consecutive_frames_respect_the_receivers_stmin_and_block_size():
-    ecu = IsoTpChannel(IsoTpConfig(max_frames_per_poll=64))
+    ecu = IsoTpChannel(IsoTpConfig(max_frames_per_poll=64, tx_gap_ns=0))
     ecu.send(bytes(50))  # FF + 7 CFs
     assert ecu.poll(0)[0][0] >> 4 == 1
     ecu.on_frame(0, bytes([0x30, 3, 5]) + bytes(5))  # CTS, block of 3, 5 ms apart
@@ -82,6 +82,24 @@ def test_consecutive_frames_respect_the_receivers_stmin_and_block_size():
             ecu.on_frame(t, bytes([0x30, 0, 0]) + bytes(5))
     assert len(sent_at) == 7
     assert all(b - a >= 5 * MS for a, b in zip(sent_at[:3], sent_at[1:3]))
+
+
+def test_own_gap_paces_consecutive_frames_when_the_receiver_allows_less():
+    ecu, peer = IsoTpChannel(IsoTpConfig(tx_gap_ns=10 * MS)), Peer(blocksize=0, stmin=0)
+    ecu.send(bytes(range(60)))
+    times = []
+    t = 0
+    while ecu.tx_busy or peer.inbox:
+        for data in peer.process():
+            ecu.on_frame(t, data)
+        for data in ecu.poll(t):
+            times.append(t)
+            peer.inbox.append(isotp.CanMessage(arbitration_id=RESP, data=data))
+        t += MS
+    peer.process()
+    assert peer.tl.recv() == bytes(range(60))
+    cf_times = times[1:]
+    assert len(cf_times) == 8 and all(b - a >= 10 * MS for a, b in zip(cf_times, cf_times[1:]))
 
 
 def test_missing_flow_control_aborts_after_n_bs():
@@ -107,7 +125,7 @@ def test_flow_control_wait_restarts_n_bs_and_overflow_aborts():
 def test_missing_consecutive_frame_aborts_after_n_cr():
     ecu = IsoTpChannel(IsoTpConfig(n_cr_ns=50 * MS))
     ecu.on_frame(0, bytes([0x10, 20]) + bytes(6))
-    assert ecu.poll(0)[0][:3] == bytes([0x30, 8, 0])  # FC CTS
+    assert ecu.poll(0)[0][:3] == bytes([0x30, 8, 10])  # FC CTS, block 8, STmin 10 ms
     ecu.on_frame(10 * MS, bytes([0x21]) + bytes(7))
     ecu.poll(60 * MS + 1)
     assert not ecu.rx_busy and ecu.errors == 1

@@ -321,7 +321,7 @@ def test_receiver_argument_errors(kwargs, match):
 
 def test_receiver_for_takes_dlc_and_cycle_from_the_dbc():
     db = dbc.load_database()
-    for msg in db.messages:
+    for msg in (db.get_message_by_name(n) for n in dbc.FRAME_IDS):
         rx = receiver_for(msg.name)
         assert (rx.data_id, rx.length, rx.cycle_ns, rx.timeout_ns) == (
             msg.frame_id, msg.length, msg.cycle_time * 1_000_000, 10 * msg.cycle_time * 1_000_000)
