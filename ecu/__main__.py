@@ -3,12 +3,21 @@
 It steps the ECU app once per plant cycle (on PLANT_AccelAxle) and runs until SIGINT/SIGTERM,
 ``--idle-exit-s`` of silence after the plant was seen, or ``--max-cycles``. The final stats go
 to ``--stats-file`` (JSON) or as one JSON line on stdout.
+
+``--nvm FILE`` is the ECU's non-volatile memory (fault memory, a calibration written by a
+tester, failed SecurityAccess attempts; :mod:`ecu.diag.nvm`): read at start, written
+atomically when it changed (at most once a second) and at stop, so the fault memory
+survives a restart. A calibration written by a tester overrides the configuration's beta
+table and confirmation margin.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import time
+from pathlib import Path
 
 HELP = "the ECU node alone on any bus (lockstep or realtime)"
 DESCRIPTION = ("Run the suspension ECU on a CAN bus: sensor frames in, damper commands, status and fault "
@@ -28,17 +37,94 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--idle-exit-s", type=float, metavar="S",
                         help="exit after this long without any frame once the plant was seen")
     parser.add_argument("--max-cycles", type=int, metavar="N", help="exit after N steps")
+    parser.add_argument("--nvm", metavar="FILE",
+                        help="non-volatile memory image (DTCs, written calibration): read at start, "
+                             "written on change and at stop (default: none, memory lost at exit)")
     add_node_arguments(parser, quiet_help="no messages on stderr")
 
 
-def build_app(args: argparse.Namespace):
-    """The ECU app from ``--config`` and ``--tables`` (defaults: packaged)."""
-    from ecu.app import EcuApp
-    from ecu.config import EcuConfig, load_ecu_config
+class NvmFile:
+    """The NVM image's file: read once, written atomically (temporary file, fsync, rename)."""
+
+    #: least wall time between two writes while running [s]
+    MIN_INTERVAL_S = 1.0
+
+    def __init__(self, path: str) -> None:
+        self.path = Path(path)
+        self.writes = 0
+        self._last_write = 0.0
+
+    def load(self) -> bytes | None:
+        """The stored image, None when there is none yet."""
+        from ecu.errors import EcuError
+
+        try:
+            return self.path.read_bytes()
+        except FileNotFoundError:
+            return None
+        except OSError as exc:
+            raise EcuError(f"cannot read --nvm {str(self.path)!r}: {exc.strerror or exc}") from None
+
+    def save(self, data: bytes) -> None:
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, self.path)  # a reader (or a crash) never sees half an image
+        self.writes += 1
+        self._last_write = time.monotonic()
+
+    def save_if_changed(self, server, *, force: bool = False) -> None:
+        """Write the server's image if it changed (rate-limited unless ``force``)."""
+        if not force and time.monotonic() - self._last_write < self.MIN_INTERVAL_S:
+            return
+        if server.take_nvm_change() or force:
+            self.save(server.nvm_image())
+
+
+def _classifier(config, tables, confirm_margin: float | None):
+    """The app's classifier; with ``confirm_margin`` (a written calibration) in its settings."""
+    import dataclasses
+
+    from ecu.app import build_classifier, classifier_config_for
+    from ecu.classifier.classifiers import RoadClassifierQ
+
+    if confirm_margin is None:
+        return build_classifier(config, tables)
+
+    def one(sensor: str):
+        cfg = dataclasses.replace(classifier_config_for(tables, sensor), confirm_margin=confirm_margin)
+        return RoadClassifierQ(cfg, tables)
+
+    if config.classifier_sensor == "fused":
+        from ecu.classifier.fused import FusedClassifier
+
+        return FusedClassifier(one("axle"), one("body"))
+    return one(config.classifier_sensor)
+
+
+def build_app(args: argparse.Namespace, nvm: bytes | None = None):
+    """The ECU app from ``--config``, ``--tables`` (defaults: packaged) and an NVM image."""
+    import dataclasses
+
+    from ecu.app import EcuApp, default_diagnostics
     from ecu.classifier.tables import load_transfer_tables
+    from ecu.config import EcuConfig, load_ecu_config
+    from ecu.diag.diagnostics import build_diagnostics
 
     config = load_ecu_config(args.config) if args.config else EcuConfig()
-    return EcuApp(config, load_transfer_tables(args.tables))
+    tables = load_transfer_tables(args.tables)
+    classifier = _classifier(config, tables, None)
+    defaults = default_diagnostics(config, classifier).server.calibration
+    diag = build_diagnostics(defaults, nvm=nvm)
+    server = diag.server
+    if server.calibration_written:  # a tester's calibration wins over the configuration's
+        cal = server.calibration
+        config = dataclasses.replace(config, beta_by_level=cal.beta_by_level())
+        if cal.confirm_margin_q6 != defaults.confirm_margin_q6:
+            classifier = _classifier(config, tables, cal.confirm_margin)
+    return EcuApp(config, classifier=classifier, diag=diag)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,12 +138,26 @@ def run(args: argparse.Namespace) -> int:
             raise OptionError(f"--{name.replace('_', '-')} must be > 0, got {v}")
     if args.max_cycles is not None and args.max_cycles < 1:
         raise OptionError(f"--max-cycles must be >= 1, got {args.max_cycles}")
-    app = build_app(args)
+    nvm = NvmFile(args.nvm) if args.nvm else None
+    app = build_app(args, nvm.load() if nvm is not None else None)
+    server = app.diag.server
+    if not args.quiet:
+        from dbc.link.command import say
+
+        for note in server.nvm_notes if nvm is not None else ():
+            say(f"ecu: {note}")
+        if server.calibration_written:
+            say(f"ecu: calibration written by a tester in use (checksum 0x{server.calibration.checksum():08X})")
+    after_step = (lambda: nvm.save_if_changed(server)) if nvm is not None else None
 
     def make_node(bus, **link) -> EcuNode:
         return EcuNode(bus, app, mode=args.mode, cycle_ns=app.config.cycle_ns,
                        peer_timeout_s=args.peer_timeout_s, max_cycles=args.max_cycles,
-                       idle_exit_s=args.idle_exit_s, **link)
+                       idle_exit_s=args.idle_exit_s, after_step=after_step, **link)
+
+    def outputs(stats: dict) -> None:
+        if nvm is not None:
+            nvm.save_if_changed(server, force=True)
 
     def summary(stats: dict) -> list[str]:
         st = stats["timing_us"]["app_step"]
@@ -65,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
                 f"p99 {st.get('p99_us')} us; peer events {[e['event'] for e in stats['peer_events']]}"]
 
     return run_node(args, "ecu", make_node, ready=None if args.quiet else f"ready ({args.mode})",
-                    summary=summary)[1]
+                    summary=summary, outputs=outputs)[1]
 
 
 if __name__ == "__main__":

@@ -66,6 +66,8 @@ class EcuNode(NodeBase):
     idle_exit_s : float, optional
         Stop when no frame at all arrived for this long after the plant was seen (the end of
         a run); None runs until stopped.
+    after_step : callable, optional
+        Called after every step whose frames were sent (the ECU's NVM writer).
     """
 
     name = "ecu"
@@ -75,7 +77,8 @@ class EcuNode(NodeBase):
                  max_cycles: int | None = None, idle_exit_s: float | None = None,
                  progress: Callable[[dict], None] | None = None, db=None,
                  reopen: Callable[[], object] | None = None,
-                 on_event: Callable[[dict], None] | None = None) -> None:
+                 on_event: Callable[[dict], None] | None = None,
+                 after_step: Callable[[], None] | None = None) -> None:
         super().__init__(bus, mode=mode, stop=stop, reopen=reopen, on_event=on_event,
                          resume_grace_s=RESUME_GRACE_S)
         self.app = app
@@ -86,6 +89,8 @@ class EcuNode(NodeBase):
         self.max_cycles = max_cycles
         self.idle_exit_s = idle_exit_s
         self.progress = progress
+        #: called after each step's frames went out (the NVM writer: never before the command)
+        self.after_step = after_step
         # the stepping rule (pending frames, trigger, cycle clock, increasing t_ns, send order)
         # is ecu.drive's LockstepDriver, the one cdc-sil replay runs: the two cannot drift
         self.driver = LockstepDriver(app, cycle_ns=self.cycle_ns, db=db)
@@ -134,6 +139,8 @@ class EcuNode(NodeBase):
         self.t_send.add_s(tc - tb)
         if t_trigger is not None:
             self.t_react.add_s(tc - t_trigger)
+        if self.after_step is not None:
+            self.after_step()
 
     # -- run (NodeBase.run times it) --------------------------------------------------------
     def _loop(self) -> None:

@@ -30,6 +30,7 @@ SUBCOMMANDS: dict[str, str] = {
     "budget": "budget",
     "bench": "bench",
     "fuzz": "fuzz",
+    "diag": "diag",
 }
 
 

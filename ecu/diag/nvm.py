@@ -8,6 +8,7 @@ Layout (big-endian), version 1::
     per DTC: code uint24, status uint8, occurrences uint8,
              snapshot valid uint8, speed uint16, level uint8, i_front uint16, i_rear uint16
     failed security attempts uint8
+    calibration written by a tester uint8 (0: the block is unused, the configuration's applies)
     calibration (ecu.diag.calibration, 18 bytes), its CRC-32 uint32
     CRC-32 of everything before   uint32
 
@@ -39,7 +40,7 @@ class NvmContent:
 
     records: list[DtcRecord]
     failed_attempts: int = 0
-    calibration: Calibration | None = None  #: None: absent or its checksum is wrong
+    calibration: Calibration | None = None  #: None: none written, or its checksum is wrong
     image_ok: bool = True  #: False: no image, or a corrupt one (blank memory)
     calibration_ok: bool = True  #: False: a calibration was stored but its checksum is wrong
     notes: list[str] = field(default_factory=list)
@@ -47,11 +48,11 @@ class NvmContent:
 
 def image_size(n_dtcs: int) -> int:
     """Bytes of an image of ``n_dtcs`` DTCs."""
-    return _HEAD.size + n_dtcs * _DTC.size + 1 + CAL_BYTES + 4 + 4
+    return _HEAD.size + n_dtcs * _DTC.size + 2 + CAL_BYTES + 4 + 4
 
 
 def encode_image(specs: tuple[DtcSpec, ...], records: list[DtcRecord], failed_attempts: int,
-                 calibration: Calibration) -> bytes:
+                 calibration: Calibration, calibration_written: bool = True) -> bytes:
     """The image bytes of this state."""
     if len(records) != len(specs):
         raise DiagError(f"records must hold {len(specs)} DTCs, got {len(records)}")
@@ -61,6 +62,7 @@ def encode_image(specs: tuple[DtcSpec, ...], records: list[DtcRecord], failed_at
         out += _DTC.pack(s.code.to_bytes(3, "big"), r.status & 0xFF, min(255, r.occurrences),
                          snap is not None, *(snap if snap is not None else (0, 0, 0, 0)))
     out.append(min(255, failed_attempts))
+    out.append(1 if calibration_written else 0)
     cal = calibration.to_bytes()
     out += cal + struct.pack(">I", zlib.crc32(cal))
     out += struct.pack(">I", zlib.crc32(bytes(out)))
@@ -72,7 +74,7 @@ def decode_image(specs: tuple[DtcSpec, ...], data: bytes | None) -> NvmContent:
     blank = [DtcRecord() for _ in specs]
     if not data:
         return NvmContent(blank, image_ok=False, calibration_ok=True, notes=["no NVM image: blank fault memory"])
-    if len(data) < _HEAD.size + 4 + 1 + CAL_BYTES + 4 or zlib.crc32(data[:-4]) != struct.unpack(">I", data[-4:])[0]:
+    if len(data) < _HEAD.size + 4 + 2 + CAL_BYTES + 4 or zlib.crc32(data[:-4]) != struct.unpack(">I", data[-4:])[0]:
         return NvmContent(blank, image_ok=False, calibration_ok=False,
                           notes=["NVM image corrupt (length or CRC): blank fault memory, default calibration"])
     magic, version, n = _HEAD.unpack_from(data, 0)
@@ -88,8 +90,8 @@ def decode_image(specs: tuple[DtcSpec, ...], data: bytes | None) -> NvmContent:
         k = by_code.get(int.from_bytes(code_b, "big"))
         if k is not None:
             records[k] = DtcRecord(status, occ, Snapshot(speed, level, i_f, i_r) if valid else None)
-    attempts = data[pos]
-    pos += 1
+    attempts, written = data[pos], data[pos + 1]
+    pos += 2
     cal_b = data[pos:pos + CAL_BYTES]
     (cal_crc,) = struct.unpack_from(">I", data, pos + CAL_BYTES)
     cal = None
@@ -98,7 +100,8 @@ def decode_image(specs: tuple[DtcSpec, ...], data: bytes | None) -> NvmContent:
             cal = Calibration.from_bytes(cal_b)
         except DiagError:
             cal = None
-    content = NvmContent(records, attempts, cal, image_ok=True, calibration_ok=cal is not None)
-    if cal is None:
+    ok = cal is not None
+    content = NvmContent(records, attempts, cal if written else None, image_ok=True, calibration_ok=ok)
+    if not ok:
         content.notes.append("NVM calibration checksum wrong: default calibration")
     return content

@@ -124,6 +124,8 @@ class UdsServer:
         #: the stored calibration failed its checksum: defaults are in use (calibration DTC)
         self.calibration_fault = not content.calibration_ok
         self.calibration = content.calibration or default_calibration
+        #: the calibration in use was written by a tester (it overrides the configuration's)
+        self.calibration_written = content.calibration is not None
         self.security = SecurityAccess(config.security, failed_attempts=content.failed_attempts)
         self.session = Session.DEFAULT
         self.live = D.LiveData()
@@ -138,7 +140,8 @@ class UdsServer:
     # ---------------------------------------------------------------- NVM
     def nvm_image(self) -> bytes:
         """The image of the current state (the node writes it when :attr:`nvm_changed`)."""
-        return encode_image(self.dtcs.specs, self.dtcs.records, self.security.failed_attempts, self.calibration)
+        return encode_image(self.dtcs.specs, self.dtcs.records, self.security.failed_attempts, self.calibration,
+                            self.calibration_written)
 
     def take_nvm_change(self) -> bool:
         """True once after the stored state changed (fault memory, calibration, attempts)."""
@@ -281,8 +284,9 @@ class UdsServer:
                 cal = Calibration(self.calibration.beta_q15, words[0])
         except DiagError:
             raise _Nrc(NRC.RequestOutOfRange) from None
-        if cal != self.calibration:
+        if cal != self.calibration or not self.calibration_written:
             self.calibration = cal
+            self.calibration_written = True
             self.nvm_changed = True
         return raw[1:3]
 

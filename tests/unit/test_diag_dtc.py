@@ -153,11 +153,17 @@ def test_a_wrong_calibration_checksum_keeps_the_fault_memory_but_not_the_calibra
     m = DtcManager()
     m.report(0, "failsafe", F, LIVE)
     img = bytearray(encode_image(m.specs, m.records, 0, CAL))
-    img[-10] ^= 0xFF  # a byte of the calibration CRC
+    img[-6] ^= 0xFF  # a byte of the calibration CRC
     img[-4:] = struct.pack(">I", zlib.crc32(bytes(img[:-4])))
     c = decode_image(m.specs, bytes(img))
     assert c.image_ok and not c.calibration_ok and c.calibration is None
     assert c.records == m.records
+
+
+def test_an_unwritten_calibration_is_not_loaded():
+    m = DtcManager()
+    c = decode_image(m.specs, encode_image(m.specs, m.records, 0, CAL, calibration_written=False))
+    assert c.image_ok and c.calibration_ok and c.calibration is None
 
 
 def test_calibration_range_and_checksum():

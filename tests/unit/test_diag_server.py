@@ -199,9 +199,11 @@ def test_corrupt_calibration_uses_defaults_and_reports_it():
     unlock(s)
     ask(s, "2E02020200")
     img = bytearray(s.nvm_image())
-    img[-10] ^= 1
+    img[-6] ^= 1
     import struct
     import zlib
     img[-4:] = struct.pack(">I", zlib.crc32(bytes(img[:-4])))
     s2 = UdsServer(ServerConfig(), CAL, bytes(img))
-    assert s2.calibration_fault and s2.calibration == CAL
+    assert s2.calibration_fault and s2.calibration == CAL and not s2.calibration_written
+    s3 = UdsServer(ServerConfig(), CAL, s.nvm_image())
+    assert s3.calibration_written and s3.calibration.confirm_margin_q6 == 0x200

@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     log_file = _log_file(args, out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
-                  "hub.port", "trace.npz"):
+                  "hub.port", "trace.npz", "ecu.nvm"):  # each run starts with a blank ECU memory
         (out / stale).unlink(missing_ok=True)
     progress, plant_progress_mode, end_progress = _progress_printer(args.quiet)
     plan = _cpu_plan(args.cpu) or {}
@@ -141,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
                                       + (["--direction"] if args.log_direction else []))
             # lockstep: the ECU is stopped on the plant's "finished" line; a plant-loss timeout
             # well above that stop's delay keeps wall-clock (unreplayable) steps out of bus.log
-            ecu = sil.start_ecu(mode=sc.mode, stats_file=out / "ecu.json",
+            ecu = sil.start_ecu(mode=sc.mode, stats_file=out / "ecu.json", nvm_file=out / "ecu.nvm",
                                 peer_timeout_s=LOCKSTEP_ECU_PEER_TIMEOUT_S if lockstep else None,
                                 config=args.ecu_config, tables=args.tables, rt_priority=args.rt_priority,
                                 bus=bus, relay=True, cpus=plan.get("ecu"))

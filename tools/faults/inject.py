@@ -55,8 +55,8 @@ EXPECTED_COUNTER = {
     "out_of_range": "OutOfRange", "error_frame": "UnknownIds", "crc_storm": "CrcErrors",
     "burst": "UnknownIds",
 }
-#: ID of the burst frames: outside the matrix, low priority
-BURST_ID = 0x7E0
+#: ID of the burst frames: outside the matrix (diagnostic IDs included), low priority
+BURST_ID = 0x7F0
 #: ID python-can's socketcand client gives an error frame it sends as a data frame
 ERROR_FRAME_ID = 0x000
 #: alive-counter step of skipped_counter (the ECU tolerates max_counter_jump = 3)
@@ -71,7 +71,7 @@ def bus_limit_frames_per_s(bitrate_bps: int = dbc.BITRATE_BPS, dlc: int = 8) -> 
 
 
 def _matrix_ids() -> frozenset[int]:
-    return frozenset(dbc.FRAME_IDS.values())
+    return frozenset(dbc.FRAME_IDS.values()) | frozenset(dbc.DIAG_IDS.values())
 
 
 @functools.lru_cache(maxsize=1)

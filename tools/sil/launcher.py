@@ -131,11 +131,11 @@ class SilLauncher(Supervisor):
                   stats_file: Path | None = None, peer_timeout_s: float | None = None,
                   config: str | None = None, tables: str | None = None, rt_priority: int | None = None,
                   relay: bool = False, cpus: Iterable[int] | None = None,
-                  wait_s: float | None = None) -> Child:
+                  wait_s: float | None = None, nvm_file: Path | None = None) -> Child:
         """The ECU node (``python -m ecu``, the options of ``cdc-sil ecu``)."""
         cmd = python_module("ecu", "--mode", mode) + _opt("--stats-file", stats_file) \
             + _opt("--peer-timeout-s", peer_timeout_s) + _opt("--config", config) + _opt("--tables", tables) \
-            + _opt("--rt-priority", rt_priority) + self._bus(bus)
+            + _opt("--rt-priority", rt_priority) + _opt("--nvm", nvm_file) + self._bus(bus)
         return self._node(name, "ecu", cmd, relay, cpus, wait_s)
 
     def start_plant(self, name: str = "plant", *, bus: Sequence[str], seed: int | None = None,
