@@ -551,7 +551,7 @@ class EcuApp:
         diag = self.diag
         ids = diag.ids
         diag.receive(t_ns, [rx.frame for rx in received if rx.can_id in ids])
-        diag.feed(t_ns, self.diag_observation(), self.live_data())
+        diag.feed(t_ns, self.diag_observation(), self.live_data)
         out = diag.transmit(t_ns)
         for action in diag.take_actions():
             if action is Action.CLASSIFIER_RESET:
@@ -570,10 +570,12 @@ class EcuApp:
 
     def diag_observation(self) -> AppObservation:
         """The fault state the diagnostic monitors judge (:class:`ecu.diag.monitors.AppObservation`)."""
-        rxs = (self._rx[self._axle_id], self._rx[self._body_id], self._rx[self._speed_id])
+        rx = self._rx
+        a, b, c = rx[self._axle_id], rx[self._body_id], rx[self._speed_id]
         o = self.last_output
-        return AppObservation(self.faults, tuple(r.timed_out for r in rxs),
-                              tuple(r.state is not E2EState.NODATA for r in rxs),
+        nodata = E2EState.NODATA
+        return AppObservation(self.faults, (a.timed_out, b.timed_out, c.timed_out),
+                              (a.state is not nodata, b.state is not nodata, c.state is not nodata),
                               None if o is None else o.failsafe_active)
 
     def live_data(self) -> LiveData:

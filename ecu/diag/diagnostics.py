@@ -15,6 +15,8 @@ frames only, as ISO 15765-2 allows. Responses go out on the physical response ID
 
 from __future__ import annotations
 
+from typing import Callable
+
 from dbc.frame import Frame
 from ecu.diag.calibration import Calibration
 from ecu.diag.dids import LiveData
@@ -22,6 +24,26 @@ from ecu.diag.dtc import Snapshot, MonitorResult
 from ecu.diag.monitors import AppObservation, FaultMonitors
 from ecu.diag.server import Action, ServerConfig, UdsServer
 from ecu.diag.transport import IsoTpChannel, IsoTpConfig
+
+
+def functional_config(isotp: IsoTpConfig | None = None) -> IsoTpConfig:
+    """The functional channel's settings: ``isotp`` with a single frame's receive buffer."""
+    import dataclasses
+
+    return dataclasses.replace(isotp or IsoTpConfig(), rx_buffer_bytes=7)
+
+
+class _Snap:
+    """The snapshot of the live values, made when the fault memory asks for it."""
+
+    __slots__ = ("live",)
+
+    def __init__(self, live: Callable[[], LiveData]) -> None:
+        self.live = live
+
+    def __call__(self) -> Snapshot:
+        v = self.live()
+        return Snapshot(v.speed_uq8_8, v.level, v.i_front_ma, v.i_rear_ma)
 
 
 class EcuDiagnostics:
@@ -41,7 +63,8 @@ class EcuDiagnostics:
         self.request_id, self.response_id, self.functional_id = request_id, response_id, functional_id
         self.ids = frozenset({request_id, functional_id})
         self.physical = IsoTpChannel(isotp)
-        self.functional = IsoTpChannel(isotp)
+        # functional requests are single frames: a 7-byte buffer
+        self.functional = IsoTpChannel(functional_config(isotp))
         self.monitors = FaultMonitors()
         self._pending: list[tuple[bytes, bool]] = []  # requests waiting for the TX side
         self._calibration_reported = False
@@ -66,17 +89,20 @@ class EcuDiagnostics:
                 if msg is not None and len(self._pending) < 2:
                     self._pending.append((msg, functional))
 
-    def feed(self, t_ns: int, obs: AppObservation, live: LiveData) -> None:
-        """The app's fault observation and live values after this step's control cycle."""
+    def feed(self, t_ns: int, obs: AppObservation, live: Callable[[], LiveData]) -> None:
+        """The app's fault observation after this step's control cycle, and where its live values are.
+
+        ``live`` is called only when a value is needed (a DID read, a snapshot), not every step.
+        """
         server = self.server
-        server.live = live
-        snap = Snapshot(live.speed_uq8_8, live.level, live.i_front_ma, live.i_rear_ma)
+        server.live_source = live
+        snap = _Snap(live)
         dtcs = server.dtcs
         for kind, result in self.monitors.results(obs):
             dtcs.report(t_ns, kind, result, snap)
         if not self._calibration_reported:  # one result per operation cycle, at power-on
-            dtcs.report(t_ns, "calibration", MonitorResult.FAILED if server.calibration_fault else MonitorResult.PASSED,
-                        snap)
+            dtcs.report(t_ns, "calibration",
+                        MonitorResult.FAILED if server.calibration_fault else MonitorResult.PASSED, snap)
             self._calibration_reported = True
 
     def transmit(self, t_ns: int) -> list[Frame]:
@@ -113,7 +139,7 @@ class EcuDiagnostics:
     def memory_bytes(isotp: IsoTpConfig | None = None) -> dict[str, int]:
         """RAM/ROM of the diagnostic server in a C port (``cdc-sil budget`` rows).
 
-        RAM: two ISO-TP channels, a response buffer of the longest response (DTCs with
+        RAM: two ISO-TP channels (physical, functional), a response buffer of the longest response (DTCs with
         status, 2 + 4 x 9 = 38 bytes; rounded up to 64), the fault memory, the calibration
         copy (18 + CRC 4), the live values (26), session/security state (seed uint32,
         attempt count, state, 2 int64 timers = 24) and the last counts of the monitors
@@ -123,7 +149,7 @@ class EcuDiagnostics:
         """
         from ecu.diag.dtc import DtcManager
 
-        ram_tp = 2 * IsoTpChannel.memory_bytes(isotp)
+        ram_tp = IsoTpChannel.memory_bytes(isotp) + IsoTpChannel.memory_bytes(functional_config(isotp))
         dtc = DtcManager.memory_bytes()
         ram = ram_tp + 64 + dtc["ram"] + 22 + 26 + 24 + 16
         rom = dtc["rom"] + 44 + 36 + 32 + 18

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 from ecu.diag.errors import DiagError
 
@@ -50,6 +50,8 @@ STATUS_AVAILABILITY_MASK = 0x7F
 STATUS_AFTER_CLEAR = NOT_COMPLETED_SINCE_CLEAR | NOT_COMPLETED_THIS_CYCLE
 #: the only snapshot record number this ECU stores
 SNAPSHOT_RECORD = 0x01
+#: bits a passed result clears (none set, the debounce at its floor: a pass changes nothing)
+_PASS_CLEARS = TEST_FAILED | NOT_COMPLETED_SINCE_CLEAR | NOT_COMPLETED_THIS_CYCLE
 
 
 class MonitorResult(enum.IntEnum):
@@ -57,6 +59,9 @@ class MonitorResult(enum.IntEnum):
 
     PASSED = 0
     FAILED = 1
+
+
+_PASSED = MonitorResult.PASSED
 
 
 class Snapshot(NamedTuple):
@@ -189,14 +194,20 @@ class DtcManager:
             r.status = status
             self.changed = True
 
-    def report(self, t_ns: int, kind: str, result: MonitorResult, live: Snapshot) -> None:
-        """One monitor result at ``t_ns`` [ns]; ``live`` is stored as the snapshot on first failure."""
+    def report(self, t_ns: int, kind: str, result: MonitorResult, live: "Snapshot | Callable[[], Snapshot]") -> None:
+        """One monitor result at ``t_ns`` [ns].
+
+        ``live`` (a :class:`Snapshot`, or a callable giving one, called only when needed) is
+        stored as the snapshot on the first failure since the last clear.
+        """
         k = self._by_kind.get(kind)
         if k is None:
             raise DiagError(f"kind must be one of {DTC_KINDS}, got {kind!r}")
         spec = self.specs[k]
         r = self.records[k]
         st = r.status
+        if result is _PASSED and self._debounce[k] == -spec.pass_at and not st & _PASS_CLEARS:
+            return  # passed again: nothing changes (the common case, kept cheap)
         self._tested_this_cycle[k] = True
         if result is MonitorResult.FAILED:
             # jump up: a failure after passes starts from 0, not from the negative count
@@ -204,7 +215,7 @@ class DtcManager:
             if d >= spec.fail_at:
                 if not st & TEST_FAILED:  # a new failure
                     if not st & FAILED_SINCE_CLEAR and r.snapshot is None:
-                        r.snapshot = live
+                        r.snapshot = live() if callable(live) else live
                     r.occurrences = min(255, r.occurrences + 1)
                     self._failed_since_ns[k] = t_ns
                     self.changed = True

@@ -19,6 +19,7 @@ from typing import Mapping, NamedTuple
 
 from ecu.diag.dtc import MonitorResult
 
+_TIMEOUT_KINDS = ("timeout_axle", "timeout_body", "timeout_speed")
 _COUNTED = (("crc", "crc"), ("counter", "counter"), ("implausible", "out_of_range"), ("masquerade", "masquerade"))
 
 
@@ -55,21 +56,24 @@ class FaultMonitors:
     def results(self, obs: AppObservation) -> list[tuple[str, MonitorResult]]:
         out: list[tuple[str, MonitorResult]] = []
         any_fresh = False
-        for kind, timed_out, seen in zip(("timeout_axle", "timeout_body", "timeout_speed"), obs.timed_out, obs.seen):
+        failed, passed = MonitorResult.FAILED, MonitorResult.PASSED
+        for kind, timed_out, seen in zip(_TIMEOUT_KINDS, obs.timed_out, obs.seen):
             if timed_out:
-                out.append((kind, MonitorResult.FAILED))
+                out.append((kind, failed))
             elif seen:
                 any_fresh = True
-                out.append((kind, MonitorResult.PASSED))
+                out.append((kind, passed))
         faults = obs.faults
         last = self._last
         for kind, count_kind in _COUNTED:
-            n = int(faults.get(count_kind, 0))
-            if n > last.get(count_kind, 0):
-                out.append((kind, MonitorResult.FAILED))
+            n = faults.get(count_kind, 0)
+            prev = last.get(count_kind, 0)
+            if n > prev:
+                out.append((kind, failed))
             elif any_fresh:
-                out.append((kind, MonitorResult.PASSED))
-            last[count_kind] = n
+                out.append((kind, passed))
+            if n != prev:
+                last[count_kind] = n
         if obs.failsafe is not None:
-            out.append(("failsafe", MonitorResult.FAILED if obs.failsafe else MonitorResult.PASSED))
+            out.append(("failsafe", failed if obs.failsafe else passed))
         return out

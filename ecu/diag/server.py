@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
+from typing import Callable
 
 from udsoncan import Request, Response, services
 
@@ -128,7 +129,8 @@ class UdsServer:
         self.calibration_written = content.calibration is not None
         self.security = SecurityAccess(config.security, failed_attempts=content.failed_attempts)
         self.session = Session.DEFAULT
-        self.live = D.LiveData()
+        #: where the live values come from (the app's :meth:`ecu.app.EcuApp.live_data`), read on demand
+        self.live_source: Callable[[], D.LiveData] = D.LiveData
         self.self_test: int | None = None
         self.actions: list[Action] = []
         self.nvm_changed = not content.image_ok  # write a first image at once
@@ -136,6 +138,15 @@ class UdsServer:
         self._attempts_saved = self.security.failed_attempts
         self.requests = 0
         self.negative = 0
+
+    @property
+    def live(self) -> D.LiveData:
+        """The live values now."""
+        return self.live_source()
+
+    @live.setter
+    def live(self, value: D.LiveData) -> None:
+        self.live_source = lambda: value
 
     # ---------------------------------------------------------------- NVM
     def nvm_image(self) -> bytes:
@@ -263,7 +274,7 @@ class UdsServer:
             return b"".join(D.u16(b) for b in cal.beta_q15)
         if did == D.DID_CONFIRM_MARGIN:
             return D.u16(cal.confirm_margin_q6)
-        return D.live_value(did, self.live)
+        return D.live_value(did, self.live_source())
 
     def _write_did(self, t_ns: int, req: Request, raw: bytes) -> bytes:
         if len(raw) < 4:

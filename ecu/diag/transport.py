@@ -2,7 +2,7 @@
 
 One :class:`IsoTpChannel` per address pair (the physical request/response IDs); classic
 CAN, 8-byte frames padded with :data:`PADDING_BYTE`, normal (11-bit) addressing. It is the
-model a C port would match: a fixed receive buffer of :data:`MAX_PAYLOAD` bytes, one message
+model a C port would match: a fixed receive buffer (:attr:`IsoTpConfig.rx_buffer_bytes`), one message
 in each direction at a time, and the timers of the standard taken from ``t_ns``:
 
 - receive: a single frame (SF) completes at once; a first frame (FF) is answered with a flow
@@ -54,7 +54,8 @@ class IsoTpConfig:
     max_frames_per_poll : int
         Most frames :meth:`IsoTpChannel.poll` returns in one call.
     rx_buffer_bytes : int
-        Longest message received; a longer FF is answered with FC OVERFLOW.
+        Longest message received; a longer FF is answered with FC OVERFLOW (64: the longest
+        request this ECU serves, a WriteDataByIdentifier of the beta table, is 19 bytes).
     """
 
     block_size: int = 8
@@ -63,7 +64,7 @@ class IsoTpConfig:
     n_bs_ns: int = 1000 * _MS
     n_cr_ns: int = 1000 * _MS
     max_frames_per_poll: int = 4
-    rx_buffer_bytes: int = 1024
+    rx_buffer_bytes: int = 64
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("block_size", 0, 255), ("stmin_ms", 0, 127), ("max_frames_per_poll", 1, 64),

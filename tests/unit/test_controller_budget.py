@@ -41,8 +41,9 @@ def test_control_path_is_integer_only_and_counted() -> None:
 def test_budget_within_targets() -> None:
     b = compute_budget()
     names = [c.name for c in b.components]
-    assert names == ["velocity_estimator", "damper_map", "controller_logic", "app_io", "classifier_axle",
-                     "classifier_body", "classifier_fusion"]   # the default classifier is fused
+    assert names == ["velocity_estimator", "damper_map", "controller_logic", "app_io", "diag_isotp", "diag_dtc",
+                     "diag_server", "classifier_axle", "classifier_body",
+                     "classifier_fusion"]   # the default classifier is fused
     assert b.ram <= RAM_TARGET_BYTES and b.rom <= ROM_TARGET_BYTES
     assert b.components[1].rom >= 4 * 385
     assert b.classifier_ops["per_window_at_50kmh"] > b.classifier_ops["per_hop"] > 0

@@ -207,3 +207,13 @@ def test_corrupt_calibration_uses_defaults_and_reports_it():
     assert s2.calibration_fault and s2.calibration == CAL and not s2.calibration_written
     s3 = UdsServer(ServerConfig(), CAL, s.nvm_image())
     assert s3.calibration_written and s3.calibration.confirm_margin_q6 == 0x200
+
+
+def test_budget_has_the_diagnostic_rows_and_the_ecu_still_fits():
+    from tools.commands.budget import RAM_TARGET_BYTES, ROM_TARGET_BYTES, compute_budget
+
+    b = compute_budget()
+    rows = {c.name: c for c in b.components}
+    assert {"diag_isotp", "diag_dtc", "diag_server"} <= set(rows)
+    assert rows["diag_dtc"].ram == 22 * 9 and rows["diag_isotp"].ram > 64
+    assert b.ram <= RAM_TARGET_BYTES and b.rom <= ROM_TARGET_BYTES

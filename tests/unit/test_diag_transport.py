@@ -49,7 +49,7 @@ def exchange(ecu: IsoTpChannel, peer: Peer, t_ns: int, steps: int = 2000, step_n
 
 @pytest.mark.parametrize("n", [1, 7, 8, 20, 62, 300])
 def test_receives_requests_of_any_length_from_can_isotp(n):
-    ecu, peer = IsoTpChannel(IsoTpConfig(block_size=4, stmin_ms=0)), Peer()
+    ecu, peer = IsoTpChannel(IsoTpConfig(block_size=4, stmin_ms=0, rx_buffer_bytes=1024)), Peer()
     payload = bytes(range(256)) * 2
     peer.tl.send(payload[:n])
     exchange(ecu, peer, 0)

@@ -5,6 +5,10 @@ Measures, on this machine:
 - the app's :meth:`ecu.app.EcuApp.step` with a full cycle of frames (PLANT_AccelAxle,
   PLANT_AccelBody, and PLANT_VehicleSpeed every 10th cycle), returning the command (and the
   status frames every 100 ms), with the integer classifier in the loop;
+- the same with a diagnostic tester polling: can-isotp's protocol logic sends a
+  ReadDataByIdentifier of five live DIDs (a segmented response) every ``--poll-ms`` and
+  answers the ECU's first frames with flow control; the row shows what the diagnostic port
+  adds to a step (the command is computed before it, see ``ecu.app``);
 - the controller core alone (:class:`ecu.controller.HybridControllerQ.step`);
 - the classifier: the cycles that complete a hop (a window evaluation) and the others;
 - the frame path of every cycle: the raw codec (``encode_raw``, ``decode_raw``,
@@ -41,6 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed-kmh", type=float, default=50.0, help="vehicle speed of the frames (default 50)")
     parser.add_argument("--calls", type=int, default=20_000,
                         help="calls per repeat of the frame-path timings (default 20000)")
+    parser.add_argument("--poll-ms", type=float, default=20.0,
+                        help="tester polling period of the diagnostic row (default 20 ms)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -110,6 +116,44 @@ def _frames(n: int, speed_kmh: float, seed: int = 3):
     return out, ax, bd, speed_raw
 
 
+def _tester_times(cfg, tables, frames, poll_cycles: int, clock) -> tuple[list[float], int]:
+    """CPU time per app step with a can-isotp tester polling; and the responses it received."""
+    import isotp
+
+    import dbc
+    from dbc.frame import Frame
+    from ecu.app import EcuApp
+
+    req, resp = dbc.DIAG_IDS[dbc.MSG_DIAG_REQ_PHYS], dbc.DIAG_IDS[dbc.MSG_DIAG_RESP]
+    inbox: list = []
+    outbox: list[Frame] = []
+    tl = isotp.TransportLayerLogic(
+        rxfn=lambda timeout: inbox.pop(0) if inbox else None,
+        txfn=lambda m: outbox.append(Frame(m.arbitration_id, bytes(m.data))),
+        address=isotp.Address(isotp.AddressingMode.Normal_11bits, txid=req, rxid=resp),
+        params={"tx_padding": 0xCC, "tx_data_min_length": 8, "blocking_send": False})
+    app = EcuApp(cfg, tables)
+    times, answers = [], 0
+    request = bytes.fromhex("22" "0101" "0102" "0103" "0104" "0105")
+    for k, fr in enumerate(frames):
+        if k % poll_cycles == 0 and not tl.transmitting():
+            tl.send(request)
+        tl.process()
+        step_in = fr + outbox
+        outbox.clear()
+        t0 = clock()
+        out = app.step(k * cfg.cycle_ns, step_in)
+        times.append(clock() - t0)
+        for f in out:
+            if f.can_id == resp:
+                inbox.append(isotp.CanMessage(arbitration_id=resp, data=f.data))
+        tl.process()
+        while tl.available():
+            tl.recv()
+            answers += 1
+    return times, answers
+
+
 def _stats_us(xs) -> dict[str, float]:
     import numpy as np
 
@@ -172,6 +216,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--calls must be >= 1, got {args.calls}")
     if not 0 < args.speed_kmh <= 250:
         raise UsageError(f"--speed-kmh must be in (0, 250], got {args.speed_kmh}")
+    if not args.poll_ms >= 2:
+        raise UsageError(f"--poll-ms must be >= 2 (one control cycle), got {args.poll_ms}")
     cfg = EcuConfig()
     tables, tables_desc = _tables(cfg)
     frames, ax, bd, speed_raw = _frames(args.cycles, args.speed_kmh)
@@ -191,6 +237,10 @@ def run(args: argparse.Namespace) -> int:
         app_t.append(clock() - t0)
     internal = app.faults["internal"]
     app_wall_mean_us = (time.perf_counter() - wall0) / args.cycles * 1e6
+
+    # 1b. the same with a diagnostic tester polling
+    poll_cycles = max(1, int(round(args.poll_ms * 1e6 / cfg.cycle_ns)))
+    tester_t, answers = _tester_times(cfg, tables, frames, poll_cycles, clock)
 
     # 2. the controller core
     ctrl = HybridControllerQ(cfg)
@@ -223,6 +273,8 @@ def run(args: argparse.Namespace) -> int:
         "cycles": args.cycles, "speed_kmh": args.speed_kmh, "tables": tables_desc,
         # the first calls pay for lazy imports and first-use setup: warm-up, not counted
         "app_step_full_cycle": _stats_us(app_t[WARMUP:]), "controller_step": _stats_us(ctrl_t[WARMUP:]),
+        "app_step_tester_polling": _stats_us(tester_t[WARMUP:]), "tester_poll_ms": args.poll_ms,
+        "tester_responses": answers,
         "classifier_window": _stats_us(hop_t), "classifier_other_cycles": _stats_us(other_t),
         "cycle_us": cycle_us, "hop_us_at_50kmh": hop_cycles * cycle_us,
         "frame_path_us": frame_path, "app_internal_faults": internal, "app_step_wall_mean_us": round(app_wall_mean_us, 1),
@@ -237,6 +289,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"app step, full cycle of frames: mean {a['mean_us']} us, p50 {a['p50_us']} us, p99 {a['p99_us']} us, max {a['max_us']} us "
           f"CPU ({a['mean_us'] / cycle_us * 100:.1f} % of the {cycle_us:.0f} us cycle; wall mean "
           f"{res['app_step_wall_mean_us']} us)")
+    d = res["app_step_tester_polling"]
+    print(f"app step, tester polling:       mean {d['mean_us']} us, p50 {d['p50_us']} us, p99 {d['p99_us']} us, "
+          f"max {d['max_us']} us CPU (ReadDataByIdentifier of 5 DIDs every {args.poll_ms:g} ms, "
+          f"{answers} responses)")
     print(f"controller step alone:          mean {c['mean_us']} us, p50 {c['p50_us']} us, p99 {c['p99_us']} us, max {c['max_us']} us")
     if w.get("n"):
         print(f"classifier window (hop call):   mean {w['mean_us']} us, max {w['max_us']} us over {w['n']} windows "

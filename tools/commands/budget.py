@@ -243,6 +243,7 @@ def compute_budget(config=None, classifier_config=None, tables=None) -> Budget:
         Component("controller_logic", whole["ram"] - est["ram"] - dmap["ram"], whole["rom"] - est["rom"] - dmap["rom"],
                   "law, beta table, limits, failsafe state"),
         Component("app_io", *EcuApp.memory_bytes().values(), "3 E2E receivers, latest frames, fault counters"),
+        *diag_components(),
     ]
     if isinstance(ccfg, FusionConfig):
         ccomps, cops, notes = _fused_figures(ccfg, tables)
@@ -252,6 +253,24 @@ def compute_budget(config=None, classifier_config=None, tables=None) -> Budget:
         comps.append(ccomp)
     return Budget(components=comps, control_ops=control_cycle_ops(config), app_ops_per_cycle=app_ops_per_cycle(),
                   classifier_ops=cops, notes=notes)
+
+
+def diag_components() -> list[Component]:
+    """The diagnostic server's rows: ISO-TP channels, fault memory, the rest of the server."""
+    from ecu.diag.diagnostics import EcuDiagnostics, functional_config
+    from ecu.diag.dtc import DTCS, DtcManager
+    from ecu.diag.transport import IsoTpChannel, IsoTpConfig
+
+    whole = EcuDiagnostics.memory_bytes()
+    tp = IsoTpChannel.memory_bytes() + IsoTpChannel.memory_bytes(functional_config())
+    dtc = DtcManager.memory_bytes()
+    return [
+        Component("diag_isotp", tp, 0, f"ISO-TP physical ({IsoTpConfig().rx_buffer_bytes} B receive buffer) "
+                  "and functional (single frames) channels"),
+        Component("diag_dtc", dtc["ram"], dtc["rom"], f"{len(DTCS)} DTCs: status, debounce, snapshot; DTC table"),
+        Component("diag_server", whole["ram"] - tp - dtc["ram"], whole["rom"] - dtc["rom"],
+                  "UDS response buffer, session/security, calibration copy, live data; DID/service tables"),
+    ]
 
 
 def format_budget(b: Budget) -> str:
