@@ -200,3 +200,18 @@ def test_garbage_on_the_diagnostic_ids_never_raises(data):
     b.step([Frame(REQ, data), Frame(FUNC, data), Frame(REQ, data, is_extended_id=True)])
     b.run(5)
     assert b.app.faults["internal"] == 0
+
+
+def test_cdc_sil_diag_without_an_ecu_is_one_line_and_exit_1(capsys):
+    from tools import cli
+    from tools.hub import Hub
+
+    with Hub("127.0.0.1", 0) as hub:
+        rc = cli.main(["diag", "--hub", f"127.0.0.1:{hub.port}", "--timeout-s", "0.3", "read", "speed"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 1 and err == "cdc-sil diag: no response from the ECU within 0.3 s"
+    # refused before any bus is opened (the hub port is closed by now)
+    assert cli.main(["diag", "--hub", f"127.0.0.1:{hub.port}", "read", "0x1234", "speed"]) == 2
+    assert "read DID 0x1234 alone" in capsys.readouterr().err
+    assert cli.main(["diag", "--hub", f"127.0.0.1:{hub.port}", "write", "beta-table", "2,0,0,0,0,0,0,0"]) == 2
+    assert "expected 8 betas in [0, 1]" in capsys.readouterr().err

@@ -6,7 +6,7 @@ Measures, on this machine:
   PLANT_AccelBody, and PLANT_VehicleSpeed every 10th cycle), returning the command (and the
   status frames every 100 ms), with the integer classifier in the loop;
 - the same with a diagnostic tester polling: can-isotp's protocol logic sends a
-  ReadDataByIdentifier of five live DIDs (a segmented response) every ``--poll-ms`` and
+  ReadDataByIdentifier of three live DIDs (a segmented response) every ``--poll-ms`` and
   answers the ECU's first frames with flow control; the row shows what the diagnostic port
   adds to a step (the command is computed before it, see ``ecu.app``);
 - the controller core alone (:class:`ecu.controller.HybridControllerQ.step`);
@@ -134,7 +134,8 @@ def _tester_times(cfg, tables, frames, poll_cycles: int, clock) -> tuple[list[fl
         params={"tx_padding": 0xCC, "tx_data_min_length": 8, "blocking_send": False})
     app = EcuApp(cfg, tables)
     times, answers = [], 0
-    request = bytes.fromhex("22" "0101" "0102" "0103" "0104" "0105")
+    # a single frame (the tester's own STmin pacing runs on wall time, the ECU's on t_ns)
+    request = bytes.fromhex("22" "0101" "0104" "0105")
     for k, fr in enumerate(frames):
         if k % poll_cycles == 0 and not tl.transmitting():
             tl.send(request)
@@ -291,7 +292,7 @@ def run(args: argparse.Namespace) -> int:
           f"{res['app_step_wall_mean_us']} us)")
     d = res["app_step_tester_polling"]
     print(f"app step, tester polling:       mean {d['mean_us']} us, p50 {d['p50_us']} us, p99 {d['p99_us']} us, "
-          f"max {d['max_us']} us CPU (ReadDataByIdentifier of 5 DIDs every {args.poll_ms:g} ms, "
+          f"max {d['max_us']} us CPU (ReadDataByIdentifier of 3 DIDs every {args.poll_ms:g} ms, "
           f"{answers} responses)")
     print(f"controller step alone:          mean {c['mean_us']} us, p50 {c['p50_us']} us, p99 {c['p99_us']} us, max {c['max_us']} us")
     if w.get("n"):

@@ -109,6 +109,19 @@ def _write_value(name: str, text: str):
     return int(round(nums[0] * 64))
 
 
+def _check_before_bus(args: argparse.Namespace) -> None:
+    """Refuse what the tester cannot send, before the bus is opened."""
+    from tools.diag.tester import DID_NAMES
+    from tools.errors import UsageError
+
+    if args.action == "read":
+        unknown = [d for d in args.dids if d not in DID_NAMES.values()]
+        if unknown and len(args.dids) > 1:
+            raise UsageError(f"read DID 0x{unknown[0]:04X} alone: its length is not known here")
+    elif args.action == "write":
+        _write_value(args.did, args.value)
+
+
 def _unlock(client) -> None:
     client.change_session(3)
     client.unlock_security_access(1)
@@ -138,13 +151,9 @@ def do_action(client, args: argparse.Namespace, out=sys.stdout) -> int:
         client.clear_dtc(args.dtc)
         print("cleared " + ("all DTCs" if args.dtc == 0xFFFFFF else f"DTC {args.dtc:06X}"), file=out)
     elif a == "read":
-        unknown = [d for d in args.dids if d not in DID_NAMES.values()]
-        if unknown and len(args.dids) > 1:
-            from tools.errors import UsageError
-
-            raise UsageError(f"read DID 0x{unknown[0]:04X} alone: its length is not known here")
-        for did in unknown:
-            add_raw_did(client, did)
+        for did in args.dids:
+            if did not in DID_NAMES.values():
+                add_raw_did(client, did)
         values = client.read_data_by_identifier(args.dids).service_data.values
         names = {d: n for n, d in DID_NAMES.items()}
         for did in args.dids:
@@ -192,6 +201,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.timeout_s > 0:
         raise UsageError(f"--timeout-s must be > 0, got {args.timeout_s}")
+    _check_before_bus(args)
     quiet_socketcand_logger()
     logging.getLogger("UdsClient").setLevel(logging.CRITICAL)  # its errors become our one line
     logging.getLogger("isotp").setLevel(logging.CRITICAL)
