@@ -7,7 +7,8 @@ run:
 - ``timeout_axle/body/speed``: FAILED while the message's deadline is exceeded; PASSED
   once the message is received in time; not tested before its first frame;
 - ``crc``, ``counter``, ``implausible``, ``masquerade``: FAILED in a step whose count of that
-  kind went up, PASSED in a step with no new fault while some input arrives in time;
+  kind went up, PASSED in a step with no new fault while some input arrives in time; not
+  tested while the app has no count of that kind (``masquerade`` until the app detects it);
 - ``failsafe``: FAILED while the controller's failsafe is active, PASSED otherwise (once
   the controller ran);
 - ``calibration`` is the server's own (the stored calibration's checksum, at power-on).
@@ -29,7 +30,7 @@ class AppObservation(NamedTuple):
     Attributes
     ----------
     faults : Mapping[str, int]
-        The app's fault counts by kind (``ecu.app.FAULT_KINDS``; a missing kind counts 0).
+        The app's fault counts by kind (``ecu.app.FAULT_KINDS``; a kind it lacks is not tested).
     timed_out : tuple of 3 bool
         Deadline exceeded: axle, body, speed message.
     seen : tuple of 3 bool
@@ -66,7 +67,9 @@ class FaultMonitors:
         faults = obs.faults
         last = self._last
         for kind, count_kind in _COUNTED:
-            n = faults.get(count_kind, 0)
+            n = faults.get(count_kind)
+            if n is None:  # the app has no such count (no detector): not tested
+                continue
             prev = last.get(count_kind, 0)
             if n > prev:
                 out.append((kind, failed))

@@ -215,3 +215,15 @@ def test_cdc_sil_diag_without_an_ecu_is_one_line_and_exit_1(capsys):
     assert "read DID 0x1234 alone" in capsys.readouterr().err
     assert cli.main(["diag", "--hub", f"127.0.0.1:{hub.port}", "write", "beta-table", "2,0,0,0,0,0,0,0"]) == 2
     assert "expected 8 betas in [0, 1]" in capsys.readouterr().err
+
+
+def test_masquerade_dtc_is_not_tested_until_the_app_counts_that_kind():
+    b = Bench()
+    b.run(50)
+    assert "masquerade" not in b.app.faults or status_of(b, 0xC40081) != D.STATUS_AFTER_CLEAR
+    if "masquerade" not in b.app.faults:
+        assert status_of(b, 0xC40081) == D.STATUS_AFTER_CLEAR  # never tested: no detector
+        assert status_of(b, 0xC40083) == 0  # the CRC test ran and passed
+    b.app.faults["masquerade"] = 1  # the feed point: a count of that kind going up
+    b.run(1)
+    assert status_of(b, 0xC40081) & D.TEST_FAILED
