@@ -222,3 +222,33 @@ def test_cdc_sil_diag_in_realtime(procs, tmp_path):
         assert diag("reset").returncode == 0
         assert diag("write", "beta-table", "2,0,0,0,0,0,0,0").returncode == 2  # refused before the bus
         assert diag("read", "nope").returncode == 2
+
+
+def test_a_lockstep_run_with_a_tester_replays_byte_for_byte(procs, tmp_path):
+    out = tmp_path / "run"
+    with Hub("127.0.0.1", 0) as hub:
+        run = subprocess.Popen([sys.executable, "-P", "-m", "tools.cli", "run", "--hub", f"127.0.0.1:{hub.port}",
+                                "--duration-s", "6", "--no-passive", "--no-plots", "--quiet", "--out", str(out)],
+                               cwd=str(ROOT), env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        procs.append(run)
+        bus = open_tester_bus(hub.port)
+        answered = 0
+        try:
+            wait_commands(bus)
+            with open_client(bus, timeout_s=3) as c:
+                while run.poll() is None and answered < 200:
+                    try:
+                        c.read_data_by_identifier([0xF195, 0x0101, 0x0105])  # a segmented response
+                        c.get_dtc_by_status_mask(0xFF)
+                    except ux.TimeoutException:  # the run ended under the request
+                        break
+                    answered += 2
+        finally:
+            bus.shutdown()
+        assert run.wait(240) == 0, run.stderr.read()
+    assert answered >= 20
+    log = (out / "bus.log").read_text()
+    assert log.count(" 7E8#") >= answered
+    r = subprocess.run([sys.executable, "-P", "-m", "tools.cli", "replay", str(out / "bus.log")], cwd=str(ROOT),
+                       env=env(), capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0 and "compare identical" in r.stderr, r.stderr

@@ -17,8 +17,8 @@ byte-identical files and log viewers show a real date:
   old sequence is taken back), times the cycle is the group's time. Frames that arrive before
   it (speed, truth, body of the same cycle, or anything else) wait in a buffer and are
   written, in arrival order, with that time;
-- the ECU's frames (command, status, fault counters) follow the axle frame they answer and
-  are written at once with the time of the last axle frame.
+- the ECU's frames (command, status, fault counters, diagnostic responses) follow the axle
+  frame they answer and are written at once with the time of the last axle frame.
 
 Stopping: SIGINT or SIGTERM. The logger then keeps reading until the bus has been quiet for
 ``--drain-s`` (frames still in flight are not lost), but never longer than ``--max-drain-s``
@@ -71,7 +71,11 @@ class SimTimeStamper:
 
         self._check_crc = e2e.check_crc
         self._axle_data_id = e2e.DATA_IDS[MSG_ACCEL_AXLE]
-        self._ecu_ids = {FRAME_IDS[n] for n in (MSG_DAMPER_CMD, MSG_ECU_STATUS, MSG_FAULT_COUNTERS)}
+        from dbc import DIAG_IDS, MSG_DIAG_RESP
+
+        # the ECU's diagnostic responses are ECU frames too: written at once, in the step's order
+        self._ecu_ids = {FRAME_IDS[n] for n in (MSG_DAMPER_CMD, MSG_ECU_STATUS, MSG_FAULT_COUNTERS)} \
+            | {DIAG_IDS[MSG_DIAG_RESP]}
         self._buffer: list = []
 
     @property
