@@ -148,3 +148,19 @@ def test_cantools_and_log2long_read_every_line(two_runs) -> None:
     assert res.returncode == 0
     assert len(res.stdout.splitlines()) == n_lines
 
+
+
+def test_tracking_is_the_verdict_on_the_runs_own_bus_log(two_runs) -> None:
+    """summary.json's tracking section is what tools.verdicts.tracking reads from bus.log (the
+    ECU's status frames against the plant's truth frames), and the report prints it."""
+    from tools.logs.table import read_bus_log
+    from tools.verdicts.tracking import track_bus_log
+
+    out, res = two_runs[0]
+    tr = json.loads((out / "summary.json").read_text())["tracking"]
+    expected = track_bus_log(read_bus_log(out / "bus.log")).as_dict()
+    assert tr["source"] == "bus_log"
+    assert {k: tr[k] for k in expected} == expected
+    assert [(c["from"], c["to"]) for c in tr["changes"]] == [("C", "D"), ("D", "B")]
+    assert all(c["delay_m"] != "never" for c in tr["changes"])
+    assert "road level (from bus.log): right over" in res.stdout

@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import math
 
-import can
 import numpy as np
 import pytest
+from buslogs import drive, status, write_log
 
 import dbc
-from dbc.codec import RawCodec
-from dbc.e2e import protected
 from tools.logs.table import read_bus_log
 from tools.verdicts.tracking import (
     LEVEL_UNKNOWN,
@@ -105,48 +103,13 @@ def test_steps_on_grid_holds_values_and_fills_before():
 
 
 # --------------------------------------------------------------------------- from a bus log
-def _log(path, rows):
-    """Write truth/status/speed frames (t, name, values) as a candump log."""
-    codec = RawCodec()
-    counters: dict[str, int] = {}
-    with can.Logger(str(path)) as w:
-        for t, name, values, corrupt in rows:
-            c = codec[name]
-            k = counters.get(name, 0)
-            counters[name] = (k + 1) % 15
-            data = bytearray(protected(c.frame_id, c.encode(**values), k))
-            if corrupt:
-                data[0] ^= 0xFF
-            w(can.Message(timestamp=t, arbitration_id=c.frame_id, data=bytes(data), is_extended_id=False,
-                          channel="cdc0"))
-
-
-def _status(level, faults=0, err=100, lg=-3000):
-    return dict(RoadLevel=level, SensorUsed=0, ClassifierError=err, LogGdEstimate=lg, Beta=128, FaultBits=faults)
-
-
-def _truth(level, x_m):
-    return dict(TrueLevel=level, TrueLogGd=-3000, Distance=int(round(x_m * 16)))
-
-
 def test_a_bus_log_is_scored_from_the_status_against_the_truth_frames(tmp_path):
-    rows = []
     # 10 m/s for 60 s: C for the first 300 m, then E; the ECU shows C until 350 m, then E
-    for k in range(600):
-        t = 0.1 * k
-        x = 10.0 * t
-        rows.append((t, dbc.MSG_TRUTH, _truth(2 if x < 300 else 4, x), False))
-        lv = U if x < 50 else (2 if x < 350 else 4)
-        fs = dbc.FAULT_FAILSAFE if 400 <= x < 450 else 0
-        rows.append((t + 0.001, dbc.MSG_ECU_STATUS, _status(lv, fs), False))
-        if k % 2 == 0:
-            rows.append((t + 0.002, dbc.MSG_VEHICLE_SPEED, dict(VehicleSpeed=10 * 256), False))
+    rows = drive(lambda x: 2 if x < 300 else 4, lambda x: U if x < 50 else (2 if x < 350 else 4),
+                 failsafe_by_x=lambda x: 400 <= x < 450)
     # a forged status with a bad CRC claiming E early is left out and counted
-    rows.append((5.0005, dbc.MSG_ECU_STATUS, _status(4), True))
-    rows.sort(key=lambda r: r[0])
-    path = tmp_path / "bus.log"
-    _log(path, rows)
-    log = read_bus_log(path)
+    rows.append((5.0005, dbc.MSG_ECU_STATUS, status(4), True))
+    log = read_bus_log(write_log(tmp_path / "bus.log", rows))
     t = track_bus_log(log)
     assert t.distance_m == pytest.approx(599.0, abs=0.05)   # first to last truth frame
     assert [(c.from_level, c.to_level) for c in t.changes] == [(2, 4)]
@@ -160,19 +123,11 @@ def test_a_bus_log_is_scored_from_the_status_against_the_truth_frames(tmp_path):
 
 
 def test_settled_windows_score_only_windows_on_one_level(tmp_path):
-    rows = []
-    for k in range(400):
-        t = 0.1 * k
-        x = 10.0 * t
-        rows.append((t, dbc.MSG_TRUTH, _truth(1 if x < 200 else 3, x), False))
-        # a new estimate every 10 m (the error changes), level B then D from 260 m
-        lv = 1 if x < 260 else 3
-        rows.append((t + 0.001, dbc.MSG_ECU_STATUS, _status(lv, err=100 + k // 10), False))
-    path = tmp_path / "bus.log"
-    _log(path, rows)
-    sw = settled_windows(read_bus_log(path), window_m=100.0)
-    # estimates every 10 m from 0 to 390 m: windows ending before 100 m have no whole window,
-    # those ending in (200, 300) straddle the change; the rest are settled
+    # a new estimate every 10 m (the error changes), B then D from 200 m; the ECU shows D from 260 m
+    rows = drive(lambda x: 1 if x < 200 else 3, lambda x: 1 if x < 260 else 3, duration_s=40.0)
+    sw = settled_windows(read_bus_log(write_log(tmp_path / "bus.log", rows)), window_m=100.0)
+    # estimates at 0, 10, ..., 390 m: windows ending before 100 m have no whole window, those
+    # ending in [200, 300) straddle the change; the rest are settled
     assert sw.windows == 40
     assert sw.settled == 10 + 10                 # 100..190 m and 300..390 m
     assert sw.correct == 20                      # the ECU showed D from 260 m

@@ -10,10 +10,15 @@ axle's position at that time, ``window_m`` long. Its true level is the level of 
 under the whole window, or none when it spans two levels (such windows are listed but not
 scored). ``classification_accuracy`` is the share of scored windows whose confirmed level
 (RoadLevel) equals the truth; "unknown" counts as wrong.
+
+Level tracking (``tracking`` in summary.json, the report's road-level lines and
+``levels.png``) is read from the bus log the logger wrote, not from the stats: the ECU's
+status frames against the plant's truth frames, by distance (:mod:`tools.verdicts.tracking`).
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from pathlib import Path
@@ -181,6 +186,7 @@ def build_summary(*, scenario, plant: dict | None, ecu: dict | None, logger: dic
         "timing_us": {"plant": (plant or {}).get("timing_us"), "ecu": (ecu or {}).get("timing_us")},
         "processes": processes,
     }
+    summary["tracking"] = tracking_summary(logger)
     cycles = p_app.get("cycles") or 0
     if cycles:
         cpu = {"plant": (plant or {}).get("cpu_time_s"), "ecu": (ecu or {}).get("cpu_time_s"),
@@ -277,34 +283,17 @@ def write_plots(out_dir: Path, *, scenario, summary: dict, trace: dict, passive_
     files = []
     t = trace.get("t_s", np.zeros(0))
     x = trace.get("x_m", np.zeros(0))
-    # 1. level timeline
-    fig, ax = plt.subplots(figsize=(9, 3.2))
-    if len(t):
-        true_lv = np.array([app.level_at(float(xx)) for xx in x[::25]])
-        ax.step(t[::25], true_lv, where="post", color="k", lw=1.5, label="true (under the front axle)")
-    st = summary["windows"]
-    status = status or []
-    if status:
-        ts = [s[0] for s in status]
-        lv = [s[1] if s[1] != UNKNOWN else np.nan for s in status]
-        ax.step(ts, lv, where="post", color="tab:red", lw=1.2, label="ECU confirmed level")
-    if st:
-        ok = [w for w in st if w["true_level"] is not None]
-        ax.plot([w["t_s"] for w in ok],
-                [LEVEL_LETTERS.index(w["estimated_level"]) if w["estimated_level"] in LEVEL_LETTERS else np.nan
-                 for w in ok], "o", ms=3, color="tab:red", alpha=0.6, label="scored windows")
-    ax.set_yticks(range(8), list(LEVEL_LETTERS))
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("ISO 8608 level")
-    acc = summary.get("classification_accuracy")
-    ax.set_title(f"road level: accuracy {acc if acc is None else f'{100 * acc:.0f} %'} "
-                 f"over {summary['windows_scored']} windows")
-    ax.legend(loc="upper left", fontsize=7)
-    ax.grid(alpha=0.3)
-    files.append(_save(fig, out_dir / "levels.png"))
+    # 1. level timeline: from the bus log when it can be read, else from the stats
+    bus_log = (summary.get("tracking") or {}).get("bus_log")
+    level_plot = plot_level_tracking(out_dir / "levels.png", bus_log) if bus_log else None
+    if level_plot is not None:
+        files.append(level_plot)
+    else:
+        files.append(_plot_levels_from_stats(out_dir / "levels.png", plt, t, x, app, summary, status))
     # 2. PSD of the road under the last window, the ECU's estimate and the ISO lines
     from plant.road import N0_CYCLES_PER_M, iso_gd_n0_m3
 
+    st = summary["windows"]
     fig, ax = plt.subplots(figsize=(6, 4.5))
     n = np.logspace(np.log10(0.011), np.log10(2.83), 100)
     for k in range(8):
@@ -378,10 +367,7 @@ def report_text(summary: dict) -> str:
     lines.append(f"cdc-sil run: {s['scenario']} (seed {s['seed']}, {s['mode']}) {state}: "
                  f"{s['sim_time_s']:.1f} s simulated in {s.get('plant_wall_time_s') or 0:.1f} s "
                  f"({rtf}x real time), deadline misses {s['deadline_misses']}")
-    acc = s.get("classification_accuracy")
-    lines.append(f"  road level: {('n/a' if acc is None else f'{100 * acc:.1f} %')} of "
-                 f"{s['windows_scored']} scored windows correct ({len(s['windows'])} windows, "
-                 f"{s['window_m']:.0f} m each)")
+    lines.extend(tracking_report_lines(s))
     c = s.get("comfort", {})
     if "jacc" in c:
         pas = c.get("passive")
@@ -448,3 +434,160 @@ def load_run_files(out_dir: Path) -> tuple[dict | None, dict | None, dict | None
     except (OSError, ValueError):
         pass
     return plant, ecu, logger, trace
+
+
+# --------------------------------------------------------------------------- level tracking
+@functools.lru_cache(maxsize=2)
+def _bus_log_cached(path: str, mtime_ns: int, size: int):
+    from tools.logs.table import read_bus_log
+
+    return read_bus_log(path)
+
+
+def _bus_log(path: str | Path):
+    p = Path(path)
+    st = p.stat()
+    return _bus_log_cached(str(p), st.st_mtime_ns, st.st_size)
+
+
+def tracking_summary(logger: dict | None) -> dict:
+    """summary.json's ``tracking``: the road-level verdict computed from the run's bus log.
+
+    The ECU's ECU_Status frames against the plant's PLANT_Truth frames, by distance
+    (:mod:`tools.verdicts.tracking`): share of the distance on the right confirmed level,
+    the delay of each change, false switches, unknown and failsafe shares, and the
+    settled-window accuracy (windows whose whole road was one level). The log is the file
+    the logger wrote (``logger.json``'s ``file``); without it the section says why.
+    """
+    from tools.logs.reader import LogReadError
+    from tools.verdicts.tracking import bus_track, settled_windows
+
+    path = (logger or {}).get("file")
+    if not path:
+        return {"source": None, "error": "no bus log (the logger wrote no stats file)"}
+    try:
+        log = _bus_log(path)
+    except (OSError, LogReadError) as exc:
+        return {"source": None, "bus_log": None, "error": f"bus log unreadable: {exc}"}
+    bt = bus_track(log)
+    if bt.distance_m.size == 0:
+        return {"source": "bus_log", "bus_log": str(path), "error": "no valid PLANT_Truth frames in the bus log"}
+    out = {"source": "bus_log", "bus_log": str(path), "frames_left_out": bt.skipped}
+    out.update(bt.tracking().as_dict())
+    out["settled_windows"] = settled_windows(log).as_dict()
+    return out
+
+
+def tracking_report_lines(summary: dict) -> list[str]:
+    """The report's road-level lines (from summary['tracking']; nothing it did not read)."""
+    tr = summary.get("tracking") or {}
+    if tr.get("error") or "correct_share" not in tr:
+        return [f"  road level: not scored ({tr.get('error', 'no tracking section')})"]
+
+    def pct(x) -> str:
+        return "n/a" if x is None else f"{100 * x:.1f} %"
+
+    ch = tr.get("changes", [])
+    delays = ", ".join(f"{c['from']}->{c['to']} {c['delay_m'] if c['delay_m'] == 'never' else f'%.0f m' % c['delay_m']}"
+                       for c in ch) or "none"
+    med = tr.get("median_change_delay_m")
+    med_s = "-" if med is None else (med if isinstance(med, str) else f"{med:.0f} m")
+    fpk = tr.get("false_switches_per_km")
+    lines = [f"  road level (from bus.log): right over {pct(tr['correct_share'])} of {tr['distance_m']:.0f} m; "
+             f"unknown {pct(tr['unknown_share'])}, failsafe {pct(tr['failsafe_share'])}",
+             f"  level changes: {delays} (median {med_s}); false switches {tr['false_switches']} "
+             f"({'n/a' if fpk is None else f'{fpk:.1f}'}/km)"]
+    sw = tr.get("settled_windows") or {}
+    if sw.get("windows"):
+        lines.append(f"  settled windows (whole {sw['window_m']:.0f} m window on one level): "
+                     f"{pct(sw['accuracy'])} of {sw['settled']} correct ({sw['windows']} estimates)")
+    left = {k: v for k, v in (tr.get("frames_left_out") or {}).items() if v}
+    if left:
+        lines.append(f"  frames left out of the scoring (wrong length or CRC): {left}")
+    return lines
+
+
+def plot_level_tracking(path: Path, bus_log: str | Path) -> str | None:
+    """levels.png from the bus log: true and confirmed level by distance, the unknown and
+    failsafe spans shaded, the speed on a second axis. None when the log cannot be read."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tools.logs.reader import LogReadError
+    from tools.verdicts.tracking import bus_track
+
+    try:
+        bt = bus_track(_bus_log(bus_log))
+    except (OSError, LogReadError):
+        return None
+    if bt.distance_m.size == 0:
+        return None
+    tr = bt.tracking()
+    d = bt.distance_m
+    fig, ax = plt.subplots(figsize=(10, 3.6))
+    true = np.where(bt.true_level <= 7, bt.true_level, np.nan).astype(float)
+    est = np.where(bt.estimated_level <= 7, bt.estimated_level, np.nan).astype(float)
+    ax.step(d, true, where="post", color="k", lw=1.6, label="true level (PLANT_Truth)")
+    ax.step(d, est, where="post", color="tab:red", lw=1.2, label="ECU confirmed level (ECU_Status)")
+    for mask, colour, label in ((bt.estimated_level > 7, "0.6", "level unknown"),
+                                (bt.failsafe, "tab:orange", "failsafe")):
+        for k, (a, b) in enumerate(_spans(d, mask, bt.end_m)):
+            ax.axvspan(a, b, color=colour, alpha=0.25, lw=0, label=label if k == 0 else None)
+    for c in tr.changes:
+        if c.detected:
+            ax.annotate("", xy=(c.at_m + c.delay_m, c.to_level), xytext=(c.at_m, c.to_level),
+                        arrowprops=dict(arrowstyle="->", color="tab:blue", lw=0.8))
+            ax.text(c.at_m + 0.5 * c.delay_m, c.to_level + 0.15, f"{c.delay_m:.0f} m", fontsize=7,
+                    color="tab:blue", ha="center")
+    ax.set_yticks(range(8), list(LEVEL_LETTERS))
+    ax.set_ylim(-0.5, 7.5)
+    ax.set_xlabel("distance [m] (PLANT_Truth.Distance)")
+    ax.set_ylabel("ISO 8608 level")
+    med = tr.median_delay_m
+    ax.set_title(f"road level: right over {100 * tr.correct_share:.1f} % of {tr.distance_m:.0f} m; median change "
+                 f"delay {'-' if math.isnan(med) else ('never' if math.isinf(med) else f'{med:.0f} m')}; "
+                 f"{tr.false_switches_per_km:.1f} false switches/km", fontsize=9)
+    sp = ax.twinx()
+    sp.plot(d, bt.speed_mps * 3.6, color="tab:green", lw=0.8, alpha=0.7, label="speed")
+    sp.set_ylabel("speed [km/h]", color="tab:green")
+    sp.set_ylim(0, max(10.0, float(np.nanmax(bt.speed_mps * 3.6)) * 1.15) if np.any(np.isfinite(bt.speed_mps)) else 10)
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = sp.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper left", fontsize=7, ncol=3)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
+
+
+def _spans(d: np.ndarray, mask: np.ndarray, end_m: float) -> list[tuple[float, float]]:
+    """(start, end) distances of the runs where ``mask`` holds (each sample holds to the next)."""
+    out = []
+    idx = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    ends = np.append(d[1:], max(end_m, float(d[-1])))
+    for a, b in zip(idx[::2], idx[1::2]):
+        out.append((float(d[a]), float(ends[b - 1])))
+    return out
+
+
+def _plot_levels_from_stats(path: Path, plt, t, x, app, summary: dict, status: list | None) -> str:
+    """The level timeline from the nodes' stats (when the bus log cannot be read)."""
+    fig, ax = plt.subplots(figsize=(9, 3.2))
+    if len(t):
+        true_lv = np.array([app.level_at(float(xx)) for xx in x[::25]])
+        ax.step(t[::25], true_lv, where="post", color="k", lw=1.5, label="true (under the front axle)")
+    status = status or []
+    if status:
+        ts = [s[0] for s in status]
+        lv = [s[1] if s[1] != UNKNOWN else np.nan for s in status]
+        ax.step(ts, lv, where="post", color="tab:red", lw=1.2, label="ECU confirmed level (plant's copy)")
+    ax.set_yticks(range(8), list(LEVEL_LETTERS))
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("ISO 8608 level")
+    ax.set_title("road level (bus log unreadable: from the plant's stats)")
+    ax.legend(loc="upper left", fontsize=7)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
