@@ -24,6 +24,7 @@ import numpy as np
 from ecu.classifier.calib import assemble_tables, estimate_log10_h
 from ecu.classifier.config import ClassifierConfig, band_plan, default_config
 from ecu.errors import CalibrationError
+from tools.studies.seeds import CALIBRATION_BASE_SEED
 from ecu.classifier.tables import N_LEVELS, TransferTables
 
 #: Hybrid weight per level used while calibrating (paper 2.5.4; F-H 0.3, docs/model.md#beta-table).
@@ -57,7 +58,7 @@ class CalibrationSettings:
     runs: int = 10
     road_m: float = 400.0
     noise_sigma_mps2: float = 0.05
-    seed: int = 20240143
+    seed: int = CALIBRATION_BASE_SEED
     dt_s: float = 1e-3
     skip_segments: int = 1
     beta_by_level: tuple[float, ...] = BETA_BY_LEVEL
