@@ -11,8 +11,8 @@ import argparse
 
 from tools.commands._named import add_named_subparsers, run_named
 
-HELP = "reproduce the paper's tables and figures: table3, table4, table5, table6, accuracy"
-NAMES = ("table3", "table4", "table5", "table6", "accuracy")
+HELP = "reproduce the paper's tables and figures: table3, table4, table5, table6, accuracy, tracking"
+NAMES = ("table3", "table4", "table5", "table6", "accuracy", "tracking")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
