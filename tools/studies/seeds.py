@@ -7,8 +7,8 @@ Three uses, three disjoint sets:
   :func:`tools.calibration.build.build_tables`): numpy seeds ``base + 10000 b + 100 l + r``
   for band ``b``, level ``l`` and run ``r`` (the road), ``+ 7`` for the sensor noise, with
   ``base`` = :data:`CALIBRATION_BASE_SEED`; :func:`calibration_seeds` lists them.
-- **tuning** (the classifier's confirmation margin and persistence, the change detector's
-  drift and threshold, anything chosen by looking at a figure): the study root seeds
+- **tuning** (the classifier's confirmation margin and hops, any detector threshold,
+  anything chosen by looking at a figure): the study root seeds
   :data:`TUNING_ROOT_SEEDS`; a study refuses to score on them (:func:`check_scoring_root`).
 - **scoring** (every study and bench figure): any other root seed; the defaults are
   :data:`SCORING_ROOT_SEEDS`. Study roads and noise are drawn from
