@@ -33,6 +33,7 @@ import pytest
 
 from fault_procs import cdc_sil, kill_mentioning, pid_of, wait_none_left, wait_text
 from tools.faults import process_faults as pf
+from tools.sil.report import EXIT_PROCESS_FAILED
 from waits import file_size, wait_until
 
 pytestmark = pytest.mark.slow  # real process sets with seconds of wall-clock outages
@@ -59,7 +60,8 @@ def test_ecu_sigkill_mid_run_then_restart(out: Path) -> None:
 
     r = pf.ecu_kill_restart(out)
     # the scenario's verdict without its idle-machine wall deadline (checked below, widened)
-    assert r["run_exit_code"] == 0 and r["errors"] == [], r
+    # the run's own ECU died: exit 3, whatever the restarted one did
+    assert r["run_exit_code"] == EXIT_PROCESS_FAILED and r["errors"] == [], r
     assert r["peer_events"] == ["ecu_lost", "ecu_back"], r
     assert r["commands_in_range"] and r["leftover_processes"] == [], r
     assert r["default_current_after_s"] <= r["command_timeout_s"] + CYCLE_S + 1e-9

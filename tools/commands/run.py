@@ -24,14 +24,33 @@ import sys
 LOCKSTEP_ECU_PEER_TIMEOUT_S = 3.0
 
 HELP = "run a scenario: hub, plant, ECU and logger as processes; bus.log, summary.json, plots, report"
-DESCRIPTION = ("Run a SIL scenario (the built-in one by default) with the plant, the ECU and a logger as "
-               "separate processes on the SIL hub (started here unless bus options are given). Writes "
-               "OUT/bus.log, OUT/summary.json, plots and prints a short report.")
+DESCRIPTION = """\
+Run a SIL scenario (the built-in one by default) with the plant, the ECU and a logger as
+separate processes on the SIL hub (started here unless bus options are given). Writes
+OUT/bus.log, OUT/summary.json, plots and prints a short report.
+
+The run is judged from its bus log: every frame the nodes say they sent must be in it,
+every plant cycle (PLANT_AccelAxle) must be answered by an ECU_DamperCmd echoing it in
+time (lockstep: before the plant's next cycle; realtime: within one cycle). The report
+prints these counts beside the nodes' own ("unknown" where a stats file is missing). Every
+child is watched: a dead hub or logger ends the run at once.
+
+Exit codes (the first that applies, in this order):
+  130  interrupted (Ctrl-C, SIGTERM)
+  3    a process of the run died, did not stop cleanly, or the plant did not reach the
+       scenario's end
+  2    bad input (one line on stderr)
+  1    the run completed but its log shows a loss: frames lost, plant cycles without their
+       command in time (deadline misses), an ECU that made no steps, or a count that cannot
+       be checked (a node's stats file missing)
+  0    the run completed and its log shows nothing lost
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from dbc.link.options import add_bus_arguments
 
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the built-in scenario)")
     parser.add_argument("--out", metavar="DIR", default="sil-run", help="output directory (default: sil-run)")
     parser.add_argument("--mode", choices=("lockstep", "realtime"), help="override the scenario's mode")
@@ -99,7 +118,10 @@ def run(args: argparse.Namespace) -> int:
     from tools.commands.plant_node import load_scenario_from_args
     from tools.errors import UsageError
     from dbc.link.options import needs_own_hub
+    from tools.errors import EXIT_ERROR
     from tools.sil.launcher import SilLauncher, hub_bus
+    from tools.sil.processes import ChildFailedError
+    from tools.sil.report import EXIT_PROCESS_FAILED
 
     if not args.startup_timeout_s > 0:
         raise UsageError(f"--startup-timeout-s must be > 0, got {args.startup_timeout_s}")
@@ -120,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     sil = SilLauncher(out / "logs", progress=progress)
     interrupted = False
+    failed_start = None
     with sil:
         try:
             if own_hub:
@@ -153,16 +176,36 @@ def run(args: argparse.Namespace) -> int:
                                     lockstep_timeout_s=args.lockstep_timeout_s, rt_priority=args.rt_priority,
                                     bus=bus, relay=True, cpus=plan.get("plant"), wait_s=args.startup_timeout_s)
             # the plant says "finished" after its last cycle, before writing its files: stop
-            # the ECU then, before it would take the silence for a lost plant
-            interrupted = sil.wait_for(plant, marker="plant: finished", others=(ecu, logger))
-            sil.stop(ecu, timeout_s=10.0)
-            sil.wait_exit(plant, timeout_s=60.0)
-            sil.stop(logger, timeout_s=15.0)
+            # the ECU then, before it would take the silence for a lost plant. Every child is
+            # watched meanwhile: a dead hub (every node is on it) or logger (nothing is
+            # recorded any more) ends the run at once
+            fatal = [logger] + ([hub] if own_hub else [])
+            why = sil.wait_for(plant, marker="plant: finished", fatal=fatal)
+            if why.startswith("died:"):
+                gone = why.split(":", 1)[1]
+                print(f"cdc-sil run: the {gone} died during the run: stopping the run"
+                      + (" (every node was on it)" if gone == "hub" else " (nothing is logged any more)"),
+                      file=sys.stderr, flush=True)
+                for c in (plant, ecu, logger):
+                    sil.stop(c, timeout_s=10.0)
+            elif why == "interrupted":
+                interrupted = True
+            else:
+                sil.stop(ecu, timeout_s=10.0)
+                sil.wait_exit(plant, timeout_s=60.0)
+                sil.stop(logger, timeout_s=15.0)
         except KeyboardInterrupt:
             interrupted = True
+        except ChildFailedError as exc:
+            if exc.returncode == EXIT_ERROR:  # the child refused its input: bad input, one line
+                raise
+            failed_start = exc
         finally:
             interrupted = sil.stop_all() or interrupted
             end_progress()
+    if failed_start is not None and not interrupted:
+        print(f"cdc-sil run: {failed_start}; see {out / 'logs'}", file=sys.stderr)
+        return EXIT_PROCESS_FAILED
     wall = time.perf_counter() - t0
     return _finish(args, sc, out, sil, wall, interrupted)
 
@@ -197,8 +240,9 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     from plant.app import PlantApp
     from plant.scenario import vehicle_params_for
     from tools.errors import CliError
-    from tools.sil.report import (build_summary, load_run_files, passive_reference, report_text,
+    from tools.sil.report import (build_summary, load_run_files, passive_reference, report_text, run_result,
                                   write_plots)
+    from tools.verdicts.integrity import check_run
 
     plant, ecu, logger, trace = load_run_files(out)
     plant_ran = any(c.name == "plant" for c in sup.children)
@@ -211,7 +255,8 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     params = vehicle_params_for(sc)
     truth_app = PlantApp(sc, params, emit_frames=False)  # road truth for the windows (no run)
     passive = None
-    if not args.no_passive and not interrupted and plant is not None:
+    # a failed run (a process died) is judged failed whatever the comfort: no passive run
+    if not args.no_passive and not interrupted and plant is not None and not sup.events:
         if not args.quiet:
             print("run: passive reference (dampers at 0.95 A) ...", file=sys.stderr, flush=True)
         passive = passive_reference(sc, params)
@@ -220,6 +265,9 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
                             passive_app=passive, window_m=window_m, wall_time_s=wall,
                             processes=sup.report(), interrupted=interrupted)
     summary["faults"]["process_events"] = sup.events
+    # the verdict comes from the bus log, the nodes' counters beside it
+    summary["integrity"] = check_run(out / "bus.log", mode=summary["mode"], plant=plant, ecu=ecu, logger=logger)
+    summary["result"] = run_result(summary)
     if not args.no_plots and trace:
         summary["plots"] = write_plots(out, scenario=sc, summary=summary, trace=trace,
                                        passive_trace=passive.trace() if passive is not None else None,
@@ -228,13 +276,13 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     print(report_text(summary))
     print(f"  files: {_log_file(args, out)}, {out / 'summary.json'}"
           + (f", {len(summary.get('plots', []))} plots" if summary.get("plots") else ""))
+    result = summary["result"]
+    for reason in result["reasons"]:
+        print(f"cdc-sil run: {reason}", file=sys.stderr)
     if plant is None:
         print(f"cdc-sil run: the plant died ({sup.describe('plant')}); partial summary written",
               file=sys.stderr)
-        return 1
-    if interrupted:
-        return 130
-    return 0 if summary["complete"] else 1
+    return result["exit_code"]
 
 
 def _log_file(args, out):

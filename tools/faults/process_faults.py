@@ -30,6 +30,8 @@ import threading
 import time
 from pathlib import Path
 
+from tools.sil.report import EXIT_CHECK_FAILED, EXIT_PROCESS_FAILED
+
 CYCLE_S = 0.002
 #: _KEEP_THREAD: a child started from a helper thread gets the supervisor's parent-death
 #: signal when that *thread* ends (PR_SET_PDEATHSIG follows the forking thread on Linux), so
@@ -192,7 +194,8 @@ def ecu_kill_restart(out: Path, *, duration_s: float = 9.0, kill_after_s: float 
         res["commands_in_range"] = all(300 <= e[3] <= 1600 and 300 <= e[4] <= 1600 for e in seq if e[0] == "cmd")
     res["leftover_processes"] = [p for p, _ in procs_mentioning(str(out))]
     res["detection_deadline_wall_s"] = plant_detection_deadline_s()
-    res["ok"] = bool(rc == 0 and not err and res["peer_events"] == ["ecu_lost", "ecu_back"]
+    # the run's own ECU died: the run must say so (exit 3), whatever the restarted one did
+    res["ok"] = bool(rc == EXIT_PROCESS_FAILED and not err and res["peer_events"] == ["ecu_lost", "ecu_back"]
                      and res.get("detected_after_wall_s", 1e9) <= res["detection_deadline_wall_s"]
                      and res.get("default_current_after_s", 1e9) <= settings.command_timeout_s + CYCLE_S + 1e-9
                      and res.get("commands_in_range") and not res["leftover_processes"])
@@ -340,7 +343,9 @@ def hub_stop(out: Path, *, duration_s: float = 8.0, stop_after_s: float = 0.8, d
     res["leftover_processes"] = [p for p, _ in procs_mentioning(str(out))]
     # frames a sender wrote into the dying connection before it saw the loss are gone with
     # the hub; a handful, not a lost stream
-    res["ok"] = bool(rc == 0 and not err and res["complete"] and res["bus_events"] == ["bus_lost", "bus_back"]
+    # frames were dropped and cycles missed while the hub was down: the run must say so (exit 1)
+    res["ok"] = bool(rc == EXIT_CHECK_FAILED and not err and res["complete"]
+                     and res["bus_events"] == ["bus_lost", "bus_back"]
                      and res["peer_events"] == ["ecu_lost", "ecu_back"]
                      and res["plant_events"] == ["command_timeout", "commands_resumed"]
                      and res["logger_bus_events"] == ["bus_lost", "bus_back"]

@@ -73,6 +73,15 @@ def idlest_cpu(sample_s: float = 0.2) -> int | None:
     return max(allowed, key=lambda c: (b.get(c, 0) - a.get(c, 0), c))
 
 
+class ChildFailedError(CliError):
+    """A child exited (or another died) before it was ready; :attr:`returncode` is the exit
+    code of the one that exited (2: it refused its input)."""
+
+    def __init__(self, message: str, returncode: int | None) -> None:
+        super().__init__(message)
+        self.returncode = returncode
+
+
 class Child:
     """One child process and what its stderr said."""
 
@@ -86,6 +95,10 @@ class Child:
         self.ready_file: Path | None = None
         self.cpu_s: float | None = None
         self.ready_text: str | None = None
+        #: the supervisor asked it to stop (an exit after that is expected, not a death)
+        self.stopping = False
+        #: it exited on its own while the run went on (recorded once, see Supervisor.check_children)
+        self.died = False
         self._relay = relay_prefix
         self._progress = progress
         self._log = open(log_path, "w", encoding="utf-8", errors="replace")
@@ -202,34 +215,61 @@ class Supervisor:
         return c
 
     def wait_ready(self, c: Child, timeout_s: float) -> None:
+        """Wait until ``c`` is ready; :class:`ChildFailedError` if it exits first, another child
+        dies meanwhile (a dead hub: ``c`` would wait for it in vain) or it takes too long."""
         deadline = time.monotonic() + timeout_s
         while not c.is_ready():
             if self.interrupted:
                 raise KeyboardInterrupt
+            for d in self.check_children():
+                if d is not c:
+                    raise ChildFailedError(f"{d.name} exited with code {d.popen.returncode} while {c.name} "
+                                           f"was starting: {d.last_lines()}", d.popen.returncode)
             if not c.alive:
-                raise CliError(f"{c.name} exited with code {c.popen.returncode} before it was ready: "
-                               f"{c.last_lines()}")
+                raise ChildFailedError(f"{c.name} exited with code {c.popen.returncode} before it was ready: "
+                                       f"{c.last_lines()}", c.popen.returncode)
             if time.monotonic() > deadline:
-                raise CliError(f"{c.name} was not ready within {timeout_s:g} s: {c.last_lines()}")
+                raise ChildFailedError(f"{c.name} was not ready within {timeout_s:g} s: {c.last_lines()}", None)
             time.sleep(0.02)
 
-    def wait_for(self, c: Child, *, marker: str, others: Iterable[Child] = ()) -> bool:
-        """Wait until ``c`` prints ``marker`` or exits; True if interrupted (then ``c`` got SIGINT)."""
-        others = list(others)
-        reported: set[str] = set()
+    def check_children(self) -> list[Child]:
+        """Children that exited on their own since the last call (each reported once).
+
+        A child the supervisor is stopping is not a death. Every caller that waits polls
+        this, so no child dies unnoticed, the hub included.
+        """
+        died = []
+        for c in self.children:
+            if not c.died and not c.stopping and not c.alive:
+                c.died = True
+                self._died(c)
+                died.append(c)
+        return died
+
+    def wait_for(self, c: Child, *, marker: str, fatal: Iterable[Child] = ()) -> str:
+        """Wait until ``c`` prints ``marker`` or exits, watching every other child meanwhile.
+
+        Returns why it returned: ``"marker"``, ``"exited"`` (``c`` ended without it: a death,
+        recorded), ``"interrupted"`` (a stop signal came; ``c`` then got SIGINT) or
+        ``"died:NAME"`` when a child of ``fatal`` died (the caller ends the run; it is
+        recorded like every death).
+        """
+        fatal_names = {f.name for f in fatal}
         ev = c.markers.get(marker)
-        while c.alive and not (ev is not None and ev.is_set()):
+        while True:
+            if ev is not None and ev.is_set():
+                return "marker"
             if self.interrupted:
                 c.signal_group(signal.SIGINT)
-                return True
-            for o in others:
-                if not o.alive and o.name not in reported:
-                    reported.add(o.name)
-                    self._died(o)
+                return "interrupted"
+            for d in self.check_children():
+                if d is c:
+                    return "exited"
+                if d.name in fatal_names:
+                    return f"died:{d.name}"
+            if not c.alive and not c.stopping:  # reported above; ended without the marker
+                return "exited"
             time.sleep(0.02)
-        if not c.alive and not (ev is not None and ev.is_set()):
-            self._died(c)
-        return self.interrupted
 
     def _died(self, c: Child) -> None:
         ev = {"process": c.name, "event": "exited", "returncode": c.popen.returncode,
@@ -239,6 +279,9 @@ class Supervisor:
             self.progress(f"run: {c.name} exited with code {c.popen.returncode} during the run: {c.last_lines()}")
 
     def wait_exit(self, c: Child, timeout_s: float) -> None:
+        """Wait for ``c`` to end by itself (its exit is expected now: it said it is done, or it
+        runs to its own end); stop it after ``timeout_s``."""
+        c.stopping = True
         deadline = time.monotonic() + timeout_s
         while c.alive and time.monotonic() < deadline:
             if self.interrupted:
@@ -249,6 +292,9 @@ class Supervisor:
 
     def stop(self, c: Child, timeout_s: float = 5.0) -> None:
         """SIGTERM to the child's group, then SIGKILL after ``timeout_s``."""
+        if not c.died and not c.stopping and not c.alive:
+            self.check_children()  # it died before we came to stop it: record that
+        c.stopping = True
         if c.alive:
             c.sample_cpu()
             c.signal_group(signal.SIGTERM)
@@ -262,6 +308,7 @@ class Supervisor:
 
     def stop_all(self) -> bool:
         """Stop every child still alive (newest first); True if a stop signal was received."""
+        self.check_children()
         for c in reversed(self.children):
             if c.alive:
                 self.stop(c, timeout_s=5.0)
@@ -270,8 +317,9 @@ class Supervisor:
         return self.interrupted
 
     def report(self) -> dict[str, dict]:
-        return {c.name: {"pid": c.popen.pid, "returncode": c.popen.returncode, "cpu_s": c.cpu_s}
-                for c in self.children}
+        """Per child: pid, return code, CPU seconds, and whether it died on its own."""
+        return {c.name: {"pid": c.popen.pid, "returncode": c.popen.returncode, "cpu_s": c.cpu_s,
+                         "died": c.died} for c in self.children}
 
     def describe(self, name: str) -> str:
         for c in self.children:

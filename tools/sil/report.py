@@ -1,8 +1,17 @@
-"""Summary, plots and the short report of a ``cdc-sil run`` (from the nodes' stats files).
+"""Summary, plots and the short report of a ``cdc-sil run``, and the run's result (its exit code).
 
 Inputs are what the processes wrote into the run directory: ``plant.json`` (the plant node's
 stats, with the ECU_Status frames it received), ``ecu.json``, ``logger.json`` and
-``trace.npz`` (per-cycle records). Nothing here touches the bus.
+``trace.npz`` (per-cycle records), and the run's integrity checked from ``bus.log``
+(:mod:`tools.verdicts.integrity`). Nothing here touches the bus.
+
+The result (:func:`run_result`, the exit code of ``cdc-sil run``): :data:`EXIT_OK` when the
+run completed and its bus log shows nothing lost; :data:`EXIT_CHECK_FAILED` when the log
+shows frames lost, plant cycles without their command in time, an ECU that made no steps,
+or a count that cannot be checked (a stats file missing); :data:`EXIT_PROCESS_FAILED` when
+a process of the run died, did not stop cleanly, or the plant did not reach the scenario's
+end; :data:`EXIT_INTERRUPTED` for a run stopped by a signal. The first that applies in the
+order interrupted, process, check wins; every reason is listed.
 
 Classification windows: the ECU reports a new classifier result whenever ClassifierError or
 LogGdEstimate changes on ECU_Status; each such report is a window ending at the front
@@ -20,6 +29,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+#: exit codes of ``cdc-sil run`` (module doc); 2 is bad input, as for every command
+EXIT_OK = 0
+EXIT_CHECK_FAILED = 1
+EXIT_PROCESS_FAILED = 3
+EXIT_INTERRUPTED = 130
+#: exit codes of a child that stopped as told: done (0), SIGTERM or SIGINT handled (128 + signal)
+CLEAN_EXIT_CODES = (0, 128 + 15, 128 + 2)
 
 LEVEL_LETTERS = "ABCDEFGH"
 UNKNOWN = 15
@@ -409,11 +426,7 @@ def report_text(summary: dict) -> str:
         wall = 1e6 * (s.get("plant_wall_time_s") or 0.0) / max(s.get("sim_time_s") or 1.0, 1e-9) * 0.002
         lines.append("  CPU per cycle [us]: " + ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
                      + f" (sum {sum(cpu.values()):.0f}; wall per cycle {wall:.0f})")
-    fr = s["frames"]
-    lost = {n: v for n, v in fr.items() if "logged" in v and v.get("logged") != v.get("sent_by_plant",
-                                                                                      v.get("sent_by_ecu"))}
-    lines.append(f"  frames logged: {sum(v.get('logged', 0) for v in fr.values())}"
-                 f"{'; differ from sent: ' + str(lost) if lost else ' (all sent frames logged)'}")
+    lines += integrity_lines(s)
     return "\n".join(lines)
 
 
@@ -448,3 +461,71 @@ def load_run_files(out_dir: Path) -> tuple[dict | None, dict | None, dict | None
     except (OSError, ValueError):
         pass
     return plant, ecu, logger, trace
+
+
+def run_result(summary: dict) -> dict[str, Any]:
+    """The run's result: exit code, state and every reason (see the module doc).
+
+    Reads ``complete``, ``interrupted``, ``processes``, ``faults.process_events`` and
+    ``integrity`` (:func:`tools.verdicts.integrity.check_run`) of the summary.
+    """
+    process: list[str] = []
+    died = set()
+    for ev in (summary.get("faults") or {}).get("process_events") or []:
+        died.add(ev["process"])
+        process.append(f"the {ev['process']} exited with code {ev['returncode']} during the run "
+                       f"({ev.get('last_output') or 'no output'})")
+    for name, info in (summary.get("processes") or {}).items():
+        rc = info.get("returncode")
+        if name not in died and rc is not None and rc not in CLEAN_EXIT_CODES and not summary.get("interrupted"):
+            process.append(f"the {name} did not stop cleanly (exit code {rc})")
+    if not summary.get("complete") and not summary.get("interrupted"):
+        process.append(f"the plant did not reach the scenario's end ({summary.get('sim_time_s', 0):.3f} s "
+                       "simulated)")
+    integrity = summary.get("integrity") or {}
+    checks = list(integrity.get("failures") or [])
+    if summary.get("interrupted"):
+        code, state = EXIT_INTERRUPTED, "INTERRUPTED"
+    elif process:
+        code, state = EXIT_PROCESS_FAILED, "FAILED"
+    elif checks:
+        code, state = EXIT_CHECK_FAILED, "FAILED"
+    else:
+        code, state = EXIT_OK, "OK"
+    return {"exit_code": code, "state": state, "reasons": process + checks}
+
+
+def integrity_lines(summary: dict) -> list[str]:
+    """The report's lines on what the bus log shows (lost frames, commands per cycle) and the result.
+
+    Every count is one that was read: a missing stats file makes its counts "unknown".
+    """
+    out: list[str] = []
+    integ = summary.get("integrity")
+    if integ:
+        log = integ["log"]
+        if not log["readable"]:
+            out.append(f"  bus log: unreadable ({log['error']})")
+        else:
+            fr, cm, nodes = integ["frames"], integ["commands"], integ["nodes"]
+            sent = sum(r["sent"] for r in fr["by_message"].values() if r["sent"] is not None)
+            if fr["missing_total"] is None:
+                lost = (f"lost unknown ({', '.join(f'{n}.json' for n in nodes['stats_files_missing'])} "
+                        f"missing; {fr['missing_known']} of the {sent} frames known to be sent)")
+            else:
+                lost = f"lost {fr['missing_total']} of {sent} sent"
+            out.append(f"  from bus.log: {log['frames']} frames, {lost}, {fr['extra_total']} from other senders; "
+                       f"{cm['plant_cycles']} plant cycles: {cm['answered_in_time']} answered in time, "
+                       f"{cm['missing']} missing, {cm['late']} late")
+
+            def known(v) -> str:
+                return "unknown" if v is None else str(v)
+
+            out.append(f"  the nodes' own counts: plant deadline misses {known(nodes['plant_deadline_misses'])}, "
+                       f"ECU steps {known(nodes['ecu_steps'])}, logger received {known(nodes['logger_received'])}"
+                       f" and wrote {known(nodes['logger_written'])}")
+    res = summary.get("result")
+    if res:
+        out.append(f"  result: {res['state']} (exit {res['exit_code']})"
+                   + ("".join(f"\n    - {r}" for r in res["reasons"])))
+    return out

@@ -1,0 +1,234 @@
+"""Run integrity from the bus log: frames lost, plant cycles without their command, a silent ECU.
+
+A run tells the truth only when its log holds what happened. :func:`check_run` makes three
+checks on the decoded bus log (:func:`tools.logs.table.read_bus_log`), each with the nodes'
+own counters reported beside it, never instead of it:
+
+- **frames**: per message, the frames its sender (the DBC's sender node) says it put on the
+  bus (``frames_sent_bus`` of that node's stats file) against the frames with that ID in the
+  log. Frames sent and not logged are *lost*; frames logged and not sent came from another
+  sender (a restarted node, a fault injector, a masquerade) and are *extra*. A node whose
+  stats file is missing has sent an *unknown* number of frames: the loss is unknown (None),
+  never 0. Frames a node failed to send (its bus refused them or was lost) are counted too.
+- **commands**: every plant cycle in the log (a PLANT_AccelAxle with the right length and
+  E2E CRC; its CycleCounter unwrapped with the ECU's own rule, :class:`ecu.drive.CycleClock`)
+  must be answered by a valid ECU_DamperCmd whose CycleEcho is that cycle's counter, in time:
+  in lockstep before the plant's next cycle (the plant starts it only after the command or
+  its wall-clock timeout), in realtime within one cycle of the axle frame by the log's
+  timestamps. A cycle with no command is *missing*, one answered only later *late*; both
+  are deadline misses. The plant's own miss counter is reported beside.
+- **ECU alive**: the plant ran cycles and the ECU answered at least one.
+
+:func:`check_run` returns a JSON-ready dict whose ``failures`` are one-line statements of
+what went wrong (empty: the run kept its integrity).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+#: a command's CycleEcho at most this many cycles behind the newest plant cycle still
+#: answers a cycle of this run (older: it answers nothing here); realtime plants take
+#: commands up to 50 cycles old
+MAX_ECHO_AGE_CYCLES = 50
+#: the log's timestamp resolution (candump -L: microseconds) as slack on the realtime deadline [s]
+STAMP_SLACK_S = 1e-6
+#: nodes by the DBC's sender names, as their stats files name them
+NODE_OF_SENDER = {"PLANT": "plant", "ECU": "ecu"}
+
+
+def _stat(stats: Mapping[str, Any] | None, *keys: str) -> Any:
+    """``stats[k0][k1]...`` or None where a level is missing (a missing file is None)."""
+    cur: Any = stats
+    for k in keys:
+        if not isinstance(cur, Mapping) or k not in cur:
+            return None
+        cur = cur[k]
+    return cur
+
+
+def frames_check(log, stats: Mapping[str, Mapping[str, Any] | None], db=None) -> dict[str, Any]:
+    """Frames sent by each node against frames in the log, per message (see the module doc).
+
+    Parameters
+    ----------
+    log : tools.logs.table.BusLog
+    stats : mapping
+        ``{"plant": plant.json, "ecu": ecu.json}`` as dicts, None for a missing file.
+    db : cantools Database, optional
+        The matrix (senders of each message); default the packaged one.
+    """
+    import dbc as _dbc
+
+    db = _dbc.load_database() if db is None else db
+    by_message: dict[str, dict[str, Any]] = {}
+    for msg in db.messages:
+        sender = msg.senders[0] if msg.senders else None
+        node = NODE_OF_SENDER.get(sender or "")
+        in_log = len(log.messages[msg.name]) if msg.name in log.messages else 0
+        sent = None
+        if node is not None:
+            sent_map = _stat(stats.get(node), "frames_sent_bus")
+            if isinstance(sent_map, Mapping):
+                sent = int(sent_map.get(msg.name, 0))
+        row = {"sender": node, "sent": sent, "in_log": in_log,
+               "missing": None if sent is None else max(sent - in_log, 0),
+               "extra": None if sent is None else max(in_log - sent, 0)}
+        by_message[msg.name] = row
+    unknown = sorted(n for n, r in by_message.items() if r["sent"] is None)
+    missing = {n: r["missing"] for n, r in by_message.items() if r["missing"]}
+    send_errors = {node: _stat(stats.get(node), "send_errors") for node in ("plant", "ecu")}
+    return {"by_message": by_message,
+            "missing_total": None if unknown else sum(missing.values()),
+            "missing_known": sum(missing.values()),
+            "missing_by_message": missing,
+            "extra_total": sum(r["extra"] or 0 for r in by_message.values()),
+            "unknown": unknown,
+            "unknown_ids_in_log": sum(log.unknown_ids.values()),
+            "send_errors": send_errors}
+
+
+def _plant_cycles(counters: np.ndarray, cycle_ns: int) -> np.ndarray:
+    """Cycle numbers of the valid axle frames, in log order, by the ECU's unwrapping rule."""
+    from ecu.drive import CycleClock
+
+    clock = CycleClock(cycle_ns)
+    return np.fromiter((clock.t_ns(int(c)) // cycle_ns for c in counters), dtype=np.int64,
+                       count=len(counters))
+
+
+def commands_check(log, *, mode: str, cycle_s: float = 0.002) -> dict[str, Any]:
+    """Plant cycles against the commands that answered them (see the module doc).
+
+    Parameters
+    ----------
+    log : tools.logs.table.BusLog
+    mode : str
+        ``"lockstep"`` (in time = before the plant's next cycle in the log) or
+        ``"realtime"`` (in time = within ``cycle_s`` of the axle frame's timestamp).
+    cycle_s : float
+        The control cycle [s].
+    """
+    import dbc as _dbc
+
+    axle = log[_dbc.MSG_ACCEL_AXLE]
+    cmd = log[_dbc.MSG_DAMPER_CMD]
+    ok_a = axle.valid
+    a_rows = axle.row[ok_a]
+    a_counter = axle.raw("CycleCounter")[ok_a]
+    a_t = axle.t_s[ok_a]
+    cycles = _plant_cycles(a_counter, round(cycle_s * 1e9))
+    first_t: dict[int, float] = {}
+    for k, t in zip(cycles.tolist(), a_t.tolist()):
+        first_t.setdefault(k, t)
+    ok_c = cmd.valid
+    c_rows = cmd.row[ok_c]
+    echo = cmd.raw("CycleEcho")[ok_c]
+    c_t = cmd.t_s[ok_c]
+    before = np.searchsorted(a_rows, c_rows) - 1  # the newest plant cycle before each command
+    in_time: set[int] = set()
+    answered: set[int] = set()
+    unmatched = 0
+    realtime = mode == "realtime"
+    for i, e, t in zip(before.tolist(), echo.tolist(), c_t.tolist()):
+        if i < 0:
+            unmatched += 1
+            continue
+        age = (int(a_counter[i]) - e) & 0xFFFF
+        target = int(cycles[i]) - age
+        if age > MAX_ECHO_AGE_CYCLES or target not in first_t:
+            unmatched += 1
+            continue
+        answered.add(target)
+        if realtime:
+            if t - first_t[target] <= cycle_s + STAMP_SLACK_S:
+                in_time.add(target)
+        elif age == 0:
+            in_time.add(target)
+    plant_cycles = len(first_t)
+    missing = sorted(set(first_t) - answered)
+    late = len(answered - in_time)
+    return {"mode": mode, "plant_cycles": plant_cycles, "axle_frames_invalid": int(np.count_nonzero(~ok_a)),
+            "commands": int(ok_c.sum()), "commands_invalid": int(np.count_nonzero(~ok_c)),
+            "answered_in_time": len(in_time), "late": late, "missing": len(missing),
+            "deadline_misses": late + len(missing),
+            "first_missing_t_s": None if not missing else round(first_t[missing[0]], 6),
+            "unmatched_commands": unmatched}
+
+
+def check_run(log_path: str | Path, *, mode: str, plant: Mapping[str, Any] | None,
+              ecu: Mapping[str, Any] | None, logger: Mapping[str, Any] | None = None,
+              cycle_s: float = 0.002, db=None) -> dict[str, Any]:
+    """Every integrity check of a run from its bus log, the nodes' counters beside them.
+
+    Parameters
+    ----------
+    log_path : str or Path
+        The run's bus log (any format :func:`tools.logs.table.read_bus_log` reads).
+    mode : str
+        ``"lockstep"`` or ``"realtime"``.
+    plant, ecu, logger : dict or None
+        The nodes' stats files as read (None: the file is missing or unreadable).
+    cycle_s : float
+        The control cycle [s].
+
+    Returns
+    -------
+    dict
+        ``log``, ``frames`` (:func:`frames_check`), ``commands`` (:func:`commands_check`),
+        ``nodes`` (their own counters), ``failures`` (one line each) and ``ok``.
+    """
+    from tools.logs.reader import LogReadError
+    from tools.logs.table import read_bus_log
+
+    nodes = {"plant_deadline_misses": _stat(plant, "app", "deadline_misses"),
+             "plant_realtime_deadline_misses": _stat(plant, "realtime_deadline_misses"),
+             "ecu_steps": _stat(ecu, "steps"),
+             "ecu_self_steps": _stat(ecu, "self_steps"),
+             "logger_received": _stat(logger, "frames_total"),
+             "logger_written": _stat(logger, "written"),
+             "stats_files_missing": [n for n, s in (("plant", plant), ("ecu", ecu), ("logger", logger))
+                                     if s is None]}
+    out: dict[str, Any] = {"log": {"path": str(log_path), "readable": False, "frames": None, "error": None},
+                           "frames": None, "commands": None, "nodes": nodes}
+    try:
+        log = read_bus_log(log_path)
+    except (LogReadError, OSError) as exc:
+        out["log"]["error"] = " ".join(str(exc).split()) or type(exc).__name__
+        out["failures"] = [f"the bus log cannot be read ({out['log']['error']}): nothing of the run can be checked"]
+        out["ok"] = False
+        return out
+    out["log"].update(readable=True, frames=log.n_frames)
+    out["frames"] = frames_check(log, {"plant": plant, "ecu": ecu}, db)
+    out["commands"] = commands_check(log, mode=mode, cycle_s=cycle_s)
+    out["failures"] = failures(out)
+    out["ok"] = not out["failures"]
+    return out
+
+
+def failures(report: Mapping[str, Any]) -> list[str]:
+    """One line per integrity failure of a :func:`check_run` report (empty: none)."""
+    out: list[str] = []
+    fr, cm = report["frames"], report["commands"]
+    if fr["missing_by_message"]:
+        detail = ", ".join(f"{n} {k}" for n, k in fr["missing_by_message"].items())
+        out.append(f"{fr['missing_known']} frames lost: sent by the nodes, not in the log ({detail})")
+    for node in sorted({fr["by_message"][n]["sender"] for n in fr["unknown"] if fr["by_message"][n]["sender"]}):
+        out.append(f"frames sent by the {node}: unknown ({node}.json missing), so their loss cannot be checked")
+    for node, n in fr["send_errors"].items():
+        if n:
+            out.append(f"{n} frames the {node} could not send (its bus refused them or was lost)")
+    if cm["plant_cycles"] == 0:
+        out.append("no plant cycle in the log (no valid PLANT_AccelAxle)")
+    elif cm["commands"] == 0:
+        out.append(f"the ECU made no steps: no ECU_DamperCmd in the log for {cm['plant_cycles']} plant cycles")
+    elif cm["deadline_misses"]:
+        out.append(f"{cm['deadline_misses']} of {cm['plant_cycles']} plant cycles without their command in time "
+                   f"({cm['missing']} missing, {cm['late']} late; first at t={cm['first_missing_t_s']} s)"
+                   if cm["missing"] else
+                   f"{cm['deadline_misses']} of {cm['plant_cycles']} plant cycles answered late "
+                   f"(after the plant's next cycle began)")
+    return out
