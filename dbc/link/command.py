@@ -76,7 +76,7 @@ def run_node(args: argparse.Namespace, name: str, make_node: Callable[..., "Node
     """
     from dbc.link.errors import OptionError
     from dbc.link.events import announcer
-    from dbc.link.options import open_bus
+    from dbc.link.options import open_bus, reopener
     from dbc.link.realtime import set_realtime_priority
     from dbc.link.stats import emit_stats
     from dbc.link.stop import StopFlag
@@ -91,7 +91,7 @@ def run_node(args: argparse.Namespace, name: str, make_node: Callable[..., "Node
         bus = open_bus(args)
         if ready is not None:
             say(f"{name}: {ready}")
-        node = make_node(bus, stop=stop, reopen=lambda: open_bus(args),
+        node = make_node(bus, stop=stop, reopen=reopener(args),
                          on_event=on_event if on_event is not None else announcer(name))
         stats = node.run()
         if finished is not None:

@@ -23,7 +23,7 @@ import argparse
 import logging
 import socket
 import time
-from typing import TYPE_CHECKING, Any, Final
+from typing import TYPE_CHECKING, Any, Callable, Final
 
 from dbc.link.bus import DEFAULT_CHANNEL, DEFAULT_HOST, DEFAULT_PORT
 from dbc.link.errors import BusOpenError, OptionError
@@ -35,9 +35,14 @@ DEFAULT_HUB_HOST: Final = DEFAULT_HOST
 DEFAULT_HUB_PORT: Final = DEFAULT_PORT
 __all__ = ["DEFAULT_CHANNEL", "DEFAULT_HUB_HOST", "DEFAULT_HUB_PORT", "HUB_CONNECT_TIMEOUT_S",
            "HUB_INTERFACES", "add_bus_arguments", "parse_hub_address", "given_bus_options",
-           "configured_interface", "needs_own_hub", "open_bus", "quiet_socketcand_logger", "wait_for_hub"]
+           "configured_interface", "needs_own_hub", "open_bus", "quiet_socketcand_logger", "reopener",
+           "wait_for_hub", "RECONNECT_TIMEOUT_S"]
 #: how long open_bus waits for a hub that is still starting [s]
 HUB_CONNECT_TIMEOUT_S: Final = 5.0
+#: how long a reconnect tries before it gives up until the link's next attempt [s]: short,
+#: so a node whose hub is gone keeps polling its stop flag and its peers (the link retries
+#: every second anyway)
+RECONNECT_TIMEOUT_S: Final = 0.2
 #: interfaces that speak socketcand raw mode: ``--hub`` may name one, they get the hub's defaults
 HUB_INTERFACES: Final = ("cdcsil", "socketcand")
 
@@ -110,12 +115,14 @@ def needs_own_hub(args: argparse.Namespace) -> bool:
     return configured_interface() is None
 
 
-def open_bus(args: argparse.Namespace, **kwargs: Any) -> "can.BusABC":
+def open_bus(args: argparse.Namespace, *, connect_timeout_s: float = HUB_CONNECT_TIMEOUT_S,
+             **kwargs: Any) -> "can.BusABC":
     """Open the bus the options select (see the module doc).
 
     ``kwargs`` go to the bus constructor (e.g. ``receive_own_messages``), under anything the
-    user gave. Raises :class:`~dbc.link.errors.BusOpenError` with the reason if it fails,
-    :class:`~dbc.link.errors.OptionError` for contradicting options.
+    user gave. ``connect_timeout_s`` is how long a hub (or socketcand server) that refuses
+    connections is retried. Raises :class:`~dbc.link.errors.BusOpenError` with the reason if
+    it fails, :class:`~dbc.link.errors.OptionError` for contradicting options.
     """
     quiet_socketcand_logger()
     opts = given_bus_options(args)
@@ -124,11 +131,11 @@ def open_bus(args: argparse.Namespace, **kwargs: Any) -> "can.BusABC":
         interface = opts.get("interface", "cdcsil")
         if interface not in HUB_INTERFACES:
             raise OptionError(f"--hub and -i {interface} contradict each other")
-        return _open_hub(interface, hub[0], hub[1], opts, kwargs)
+        return _open_hub(interface, hub[0], hub[1], opts, kwargs, connect_timeout_s)
     if "interface" not in opts:
         interface = configured_interface()
         if interface is None:
-            return _open_hub("cdcsil", DEFAULT_HUB_HOST, DEFAULT_HUB_PORT, opts, kwargs)
+            return _open_hub("cdcsil", DEFAULT_HUB_HOST, DEFAULT_HUB_PORT, opts, kwargs, connect_timeout_s)
     else:
         interface = opts["interface"]
     if interface in HUB_INTERFACES:
@@ -158,8 +165,14 @@ def _python_can_bus(args: argparse.Namespace, kwargs: dict[str, Any]) -> "can.Bu
         raise BusOpenError(f"cannot open the CAN bus: {type(cause).__name__}: {cause}") from exc
 
 
+def reopener(args: argparse.Namespace) -> "Callable[[], can.BusABC]":
+    """``reopen`` for a :class:`~dbc.link.link.BusLink`: :func:`open_bus` with the options,
+    a refused connection retried only :data:`RECONNECT_TIMEOUT_S` (the link retries later)."""
+    return lambda: open_bus(args, connect_timeout_s=RECONNECT_TIMEOUT_S)
+
+
 def _open_hub(interface: str, host: str, port: int, opts: dict[str, Any],
-              kwargs: dict[str, Any]) -> "can.BusABC":
+              kwargs: dict[str, Any], connect_timeout_s: float = HUB_CONNECT_TIMEOUT_S) -> "can.BusABC":
     import can
 
     from dbc.link.bus import NoServerError, SocketcandRawBus
@@ -174,11 +187,11 @@ def _open_hub(interface: str, host: str, port: int, opts: dict[str, Any],
     channel = opts.get("channel", DEFAULT_CHANNEL)
     try:
         if interface == "cdcsil":
-            config.setdefault("connect_timeout_s", HUB_CONNECT_TIMEOUT_S)
+            config.setdefault("connect_timeout_s", connect_timeout_s)
             return SocketcandRawBus(channel, host, port, **config)
         # python-can's client retries a refused connect in a busy loop with a warning per
         # attempt: wait for the hub with the project's client first (a probe, closed at once)
-        SocketcandRawBus(channel, host, port, connect_timeout_s=HUB_CONNECT_TIMEOUT_S).shutdown()
+        SocketcandRawBus(channel, host, port, connect_timeout_s=connect_timeout_s).shutdown()
         # ignore_config: the user's can.conf must not turn the hub connection into another bus
         return can.Bus(interface="socketcand", channel=channel, host=host, port=port,
                        ignore_config=True, **{"tcp_tune": True, **config})

@@ -151,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
 
     from dbc.link.events import announcer
     from dbc.link.link import BusLink
-    from dbc.link.options import open_bus
+    from dbc.link.options import open_bus, reopener
     from dbc.link.stats import emit_stats, named_counts
     from dbc.link.stop import StopFlag
 
@@ -164,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
             pass
     stop = StopFlag().install()
     # a receive-only client: BusLink notices a closed hub connection and reconnects
-    link = BusLink(open_bus(args), reopen=lambda: open_bus(args), on_event=announcer("logger"))
+    link = BusLink(open_bus(args), reopen=reopener(args), on_event=announcer("logger"))
     from tools.logs.writers import LogWriteError, open_log_writer
 
     epoch_s = float(args.epoch_s) if args.lockstep else 0.0
