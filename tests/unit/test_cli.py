@@ -30,3 +30,14 @@ def test_console_script_module_runs() -> None:
                          timeout=60)
     assert out.returncode == 0
     assert "cdc-sil" in out.stdout
+
+
+def test_run_help_states_the_exit_code_rule(capsys: pytest.CaptureFixture[str]) -> None:
+    from tools.sil.report import EXIT_CHECK_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_PROCESS_FAILED
+
+    with pytest.raises(SystemExit):
+        cli.main(["run", "--help"])
+    text = capsys.readouterr().out
+    rule = text[text.index("Exit codes"):]
+    for code in (EXIT_INTERRUPTED, EXIT_PROCESS_FAILED, 2, EXIT_CHECK_FAILED, EXIT_OK):
+        assert f"\n  {code:<4} " in rule, code

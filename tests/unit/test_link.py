@@ -187,3 +187,55 @@ def test_stop_flag_set_and_exit_code() -> None:
     assert not stop and stop.exit_code == 0 and stop.name is None
     stop.set()
     assert stop and stop.name == "SIGTERM" and stop.exit_code == 128 + 15
+
+
+def _hub_args(port: int):
+    import argparse
+
+    from dbc.link.options import add_bus_arguments
+
+    parser = argparse.ArgumentParser()
+    add_bus_arguments(parser)
+    return parser.parse_args(["--hub", f"127.0.0.1:{port}"])
+
+
+def test_a_reconnect_gives_up_quickly_the_first_open_waits_for_a_starting_hub(monkeypatch) -> None:
+    """The link's reopen must not block its node loop for seconds (it retries every second
+    anyway); the first open may wait for a hub that is still starting."""
+    from dbc.link import bus as link_bus
+    from dbc.link.errors import BusOpenError
+    from dbc.link.options import HUB_CONNECT_TIMEOUT_S, RECONNECT_TIMEOUT_S, open_bus, reopener
+
+    tried = []
+
+    def refused(host, port, timeout_s):
+        tried.append(timeout_s)
+        raise link_bus.NoServerError(f"no socketcand server at {host}:{port}", "Connection refused")
+
+    monkeypatch.setattr(link_bus, "_connect", refused)
+    args = _hub_args(9)
+    with pytest.raises(BusOpenError, match="no SIL hub at 127.0.0.1:9"):
+        reopener(args)()
+    with pytest.raises(BusOpenError):
+        open_bus(args)
+    assert tried == [RECONNECT_TIMEOUT_S, HUB_CONNECT_TIMEOUT_S] and RECONNECT_TIMEOUT_S < 1.0
+
+
+def test_a_link_with_a_dead_hub_stays_lost_and_counts_each_failed_reopen() -> None:
+    """A real closed port: every reopen fails at once (connection refused), the link counts it."""
+    import socket
+
+    from dbc.link.options import reopener
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    t = [0.0]
+    link = BusLink(FakeBus(recv_exc=ConnectionResetError("closed")), reopen=reopener(_hub_args(port)),
+                   dead_after=1, retry_s=1.0, clock=lambda: t[0])
+    link.recv(0.0)
+    assert link.lost
+    for k in range(3):
+        t[0] += 1.0
+        assert link.recv(0.0) is None
+    assert link.lost and link.faults["reopen"] == 3 and "no SIL hub" in link.last_error
