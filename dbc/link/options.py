@@ -15,6 +15,12 @@ opens what they select:
 3. Nothing: the SIL hub at 127.0.0.1:29536, channel ``cdc0`` (or ``-c``), through ``cdcsil``.
 
 ``needs_own_hub(args)`` says whether case 3 applies (``cdc-sil run`` then starts a hub).
+
+Bit rate: the CAN matrix fixes it (the DBC's ``Baudrate``, :data:`dbc.BITRATE_BPS`). An
+interface that sets its controller's bit rate (slcan, pcan, kvaser, vector, gs_usb ...) gets
+it when neither ``-b``/``--timing`` nor a python-can config gives one, so an adapter is never
+opened without a valid bit rate; a bit rate that differs from the DBC's is refused (every node
+on such a bus hears nothing or error frames) unless ``--force-bitrate`` is given.
 """
 
 from __future__ import annotations
@@ -34,7 +40,7 @@ if TYPE_CHECKING:
 DEFAULT_HUB_HOST: Final = DEFAULT_HOST
 DEFAULT_HUB_PORT: Final = DEFAULT_PORT
 __all__ = ["DEFAULT_CHANNEL", "DEFAULT_HUB_HOST", "DEFAULT_HUB_PORT", "HUB_CONNECT_TIMEOUT_S",
-           "HUB_INTERFACES", "add_bus_arguments", "parse_hub_address", "given_bus_options",
+           "HUB_INTERFACES", "NO_BITRATE_INTERFACES", "add_bus_arguments", "check_bitrate", "given_bitrate", "parse_hub_address", "given_bus_options",
            "configured_interface", "needs_own_hub", "open_bus", "quiet_socketcand_logger", "reopener",
            "wait_for_hub", "RECONNECT_TIMEOUT_S"]
 #: how long open_bus waits for a hub that is still starting [s]
@@ -45,6 +51,9 @@ HUB_CONNECT_TIMEOUT_S: Final = 5.0
 RECONNECT_TIMEOUT_S: Final = 0.2
 #: interfaces that speak socketcand raw mode: ``--hub`` may name one, they get the hub's defaults
 HUB_INTERFACES: Final = ("cdcsil", "socketcand")
+#: interfaces whose bit rate is not the client's to set (the kernel's ``ip link``, a server, a
+#: software bus): they get no default bit rate; every other one gets the DBC's
+NO_BITRATE_INTERFACES: Final = ("cdcsil", "socketcand", "socketcan", "virtual", "udp_multicast", "serial")
 
 log = logging.getLogger(__name__)
 
@@ -65,11 +74,76 @@ def add_bus_arguments(parser: argparse.ArgumentParser, *, filter_arg: bool = Fal
     can.cli.add_bus_arguments(parser, filter_arg=filter_arg)
     group = next(g for g in parser._action_groups if g.title == "bus arguments")
     group.add_argument(
+        "--force-bitrate", action="store_true", default=False,
+        help=f"use -b/--timing (or the python-can config's bitrate) even where it differs from the CAN "
+             f"matrix's {_dbc_bitrate()} bit/s (the DBC's Baudrate, the default of interfaces that set one)")
+    group.add_argument(
         "--hub", metavar="HOST:PORT", default=None, type=parse_hub_address,
         help="connect to a SIL hub (or socketcand daemon) at HOST:PORT with the project's cdcsil "
              "interface (-i socketcand: python-can's socketcand client). Without --hub and "
              "without an interface from -i, python-can config files or CAN_INTERFACE, the bus is "
              f"the SIL hub at {DEFAULT_HUB_HOST}:{DEFAULT_HUB_PORT}, channel {DEFAULT_CHANNEL}.")
+
+
+def _dbc_bitrate() -> int:
+    """The CAN matrix's bit rate (the DBC's ``Baudrate``; a unit test holds the two equal)."""
+    from dbc import BITRATE_BPS
+
+    return BITRATE_BPS
+
+
+def _configured(key: str) -> Any:
+    """``key`` from python-can's config sources (``can.rc``, ``CAN_*``, config files), or None."""
+    import can
+    import can.util
+
+    for source in (can.rc, can.util.load_environment_config(), can.util.load_file_config()):
+        if source.get(key) not in (None, ""):
+            return source[key]
+    return None
+
+
+def given_bitrate(args: argparse.Namespace) -> tuple[int | None, str]:
+    """The bit rate the user selected and where it came from (``(None, "")``: none).
+
+    In python-can's order: ``--timing``, ``-b``, ``--bus-kwargs bitrate=``, then the config.
+    """
+    timing = getattr(args, "timing", None)
+    if timing is not None:
+        rate = getattr(timing, "nom_bitrate", None) or getattr(timing, "bitrate", None)
+        return (int(rate), "--timing") if rate else (None, "")
+    if getattr(args, "bitrate", None) is not None:
+        return int(args.bitrate), "-b"
+    kw = getattr(args, "bus_kwargs", None) or {}
+    if kw.get("bitrate") is not None:
+        return int(kw["bitrate"]), "--bus-kwargs bitrate"
+    conf = _configured("bitrate")
+    if conf is not None:
+        try:
+            return int(conf), "the python-can config"
+        except (TypeError, ValueError):
+            raise OptionError(f"the python-can config's bitrate must be an integer, got {conf!r}") from None
+    return None, ""
+
+
+def check_bitrate(args: argparse.Namespace, interface: str | None) -> int | None:
+    """The bit rate to give ``interface``: the user's (checked against the DBC's) or the DBC's.
+
+    Returns None when the interface sets no bit rate itself and none was given. Raises
+    :class:`~dbc.link.errors.OptionError` for a bit rate that differs from the DBC's without
+    ``--force-bitrate``.
+    """
+    want = _dbc_bitrate()
+    rate, source = given_bitrate(args)
+    if rate is not None:
+        if rate != want and not getattr(args, "force_bitrate", False):
+            raise OptionError(f"{source} {rate} differs from the CAN matrix's {want} bit/s (the DBC's Baudrate): "
+                              f"no node on that bus would be heard; give {want}, or --force-bitrate for a bus "
+                              f"that really runs at {rate}")
+        return rate
+    if interface in NO_BITRATE_INTERFACES:
+        return None
+    return want
 
 
 def parse_hub_address(text: str) -> tuple[str, int]:
@@ -92,14 +166,8 @@ def configured_interface() -> str | None:
     Reads the same sources in the same order as ``can.util.load_config`` but without its
     validation (which raises when no interface is configured at all).
     """
-    import can
-    import can.util
-
-    for source in (can.rc, can.util.load_environment_config(), can.util.load_file_config()):
-        value = source.get("interface") or source.get("bustype")
-        if value:
-            return str(value)
-    return None
+    value = _configured("interface") or _configured("bustype")
+    return str(value) if value else None
 
 
 def needs_own_hub(args: argparse.Namespace) -> bool:
@@ -131,13 +199,18 @@ def open_bus(args: argparse.Namespace, *, connect_timeout_s: float = HUB_CONNECT
         interface = opts.get("interface", "cdcsil")
         if interface not in HUB_INTERFACES:
             raise OptionError(f"--hub and -i {interface} contradict each other")
+        check_bitrate(args, interface)
         return _open_hub(interface, hub[0], hub[1], opts, kwargs, connect_timeout_s)
     if "interface" not in opts:
         interface = configured_interface()
         if interface is None:
+            check_bitrate(args, "cdcsil")
             return _open_hub("cdcsil", DEFAULT_HUB_HOST, DEFAULT_HUB_PORT, opts, kwargs, connect_timeout_s)
     else:
         interface = opts["interface"]
+    rate = check_bitrate(args, interface)
+    if rate is not None and given_bitrate(args)[0] is None:
+        kwargs["bitrate"] = rate  # the DBC's, for an adapter that would otherwise get none
     if interface in HUB_INTERFACES:
         _default_hub_address(opts, kwargs)
     return _python_can_bus(args, kwargs)

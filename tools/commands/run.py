@@ -108,6 +108,8 @@ def bus_argv(args: argparse.Namespace) -> list[str]:
         raise UsageError("--timing cannot be passed on to the run's processes; use a python-can config file")
     if opts.get("bus_kwargs"):
         out += ["--bus-kwargs", *[f"{k}={v}" for k, v in opts["bus_kwargs"].items()]]
+    if getattr(args, "force_bitrate", False):
+        out += ["--force-bitrate"]
     return out
 
 
