@@ -231,11 +231,19 @@ def _default_hub_address(opts: dict[str, Any], kwargs: dict[str, Any]) -> None:
 def _python_can_bus(args: argparse.Namespace, kwargs: dict[str, Any]) -> "can.BusABC":
     import can.cli
 
+    from dbc.link.drivers import missing_driver, quiet_driver_warnings
+
     try:
-        return can.cli.create_bus_from_namespace(args, **kwargs)
+        with quiet_driver_warnings():  # a missing driver's import-time chatter: our one line instead
+            return can.cli.create_bus_from_namespace(args, **kwargs)
     except argparse.ArgumentError as exc:
         cause = exc.__cause__ or exc
-        raise BusOpenError(f"cannot open the CAN bus: {type(cause).__name__}: {cause}") from exc
+        interface = getattr(args, "interface", None) or configured_interface() or "?"
+        line = missing_driver(interface, cause)
+        if line is not None:
+            raise BusOpenError(line) from exc
+        text = " ".join(str(cause).split())
+        raise BusOpenError(f"cannot open the CAN bus: {type(cause).__name__}: {text}") from exc
 
 
 def reopener(args: argparse.Namespace) -> "Callable[[], can.BusABC]":

@@ -79,3 +79,51 @@ def test_a_config_file_bitrate_is_checked_and_never_overridden(monkeypatch, open
     monkeypatch.setattr(can.util, "load_file_config", lambda *a, **k: {"bitrate": "250000"})
     with pytest.raises(OptionError, match="the python-can config 250000 differs"):
         options.open_bus(parse("-i", "kvaser"))
+
+
+# -- a missing driver: one line naming it ---------------------------------------------------
+def test_missing_driver_names_what_to_install():
+    import errno
+
+    import can
+
+    from dbc.link.drivers import missing_driver
+
+    line = missing_driver("kvaser", NameError("name 'canGetNumberOfChannels' is not defined"))
+    assert line.startswith("-i kvaser needs Kvaser's CANlib") and "NameError" in line and "\n" not in line
+    assert "PCAN-Basic" in missing_driver("pcan", OSError("pcanbasic library not found."))
+    assert "pyserial" in missing_driver("slcan", can.CanInterfaceNotImplementedError("The serial module is not installed"))
+    assert "AF_CAN" in missing_driver("socketcan", OSError(errno.EAFNOSUPPORT, "Address family not supported"))
+    assert "its driver" in missing_driver("some_plugin", ImportError("No module named 'vendorlib'"))
+    # a driver that is there but fails for another reason is not a missing driver
+    assert missing_driver("socketcan", OSError(errno.ENODEV, "No such device")) is None
+    assert missing_driver("pcan", can.CanInitializationError("channel PCAN_USBBUS1 not available")) is None
+
+
+def test_kvaser_without_canlib_is_one_line_not_a_name_error(capsys, no_can_config):
+    import can.interfaces.kvaser.canlib as canlib
+
+    from tools import cli
+
+    if hasattr(canlib, "canGetNumberOfChannels"):
+        pytest.skip("Kvaser's CANlib is installed here")
+    assert cli.main(["ecu", "-i", "kvaser", "-c", "0", "--max-cycles", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("cdc-sil ecu: error: -i kvaser needs Kvaser's CANlib"), err
+
+
+def test_quiet_driver_warnings_holds_records_back_and_replays_them_on_success(caplog):
+    import logging
+
+    from dbc.link.drivers import quiet_driver_warnings
+
+    with caplog.at_level(logging.WARNING):
+        with pytest.raises(RuntimeError):
+            with quiet_driver_warnings():
+                logging.getLogger("can.vendor").warning("library unavailable")
+                raise RuntimeError("open failed")
+        assert "library unavailable" not in caplog.text  # the one-line error replaces it
+        with quiet_driver_warnings() as held:
+            logging.getLogger("can.vendor").warning("uptime not available")
+            assert len(held) == 1
+        assert "uptime not available" in caplog.text
