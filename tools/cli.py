@@ -53,6 +53,19 @@ def _selected(argv: Sequence[str]) -> str | None:
     return None
 
 
+def version_line() -> str:
+    """``cdc-sil VERSION`` (the installed distribution's), with python-can's and cantools' versions."""
+    from importlib import metadata
+
+    def ver(dist: str) -> str:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    return f"cdc-sil {ver('cdc-sil')} (python-can {ver('python-can')}, cantools {ver('cantools')})"
+
+
 def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
     """The parser; with ``selected`` only that subcommand's module is imported (fast start-up),
     without it every module is imported for the listing."""
@@ -62,6 +75,7 @@ def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
         "suspension ECU (half-car plant, fixed-point ECU, SIL hub).",
     )
     add_debug_argument(parser)
+    parser.add_argument("--version", action="version", version=version_line())
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     mods = {selected: _load(selected)} if selected is not None else _available()
     for name, mod in mods.items():

@@ -41,3 +41,12 @@ def test_run_help_states_the_exit_code_rule(capsys: pytest.CaptureFixture[str]) 
     rule = text[text.index("Exit codes"):]
     for code in (EXIT_INTERRUPTED, EXIT_PROCESS_FAILED, 2, EXIT_CHECK_FAILED, EXIT_OK):
         assert f"\n  {code:<4} " in rule, code
+
+
+def test_version(capsys: pytest.CaptureFixture[str]) -> None:
+    from importlib import metadata
+
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.startswith(f"cdc-sil {metadata.version('cdc-sil')} (python-can ")
