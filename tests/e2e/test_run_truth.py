@@ -102,3 +102,38 @@ def test_a_killed_ecu_is_reported_and_its_missing_commands_counted(out: Path) ->
     assert any("plant cycles without their command in time" in ln for ln in reasons), reasons
     assert s["integrity"]["nodes"]["ecu_steps"] is None  # ecu.json never written
     assert wait_none_left(str(out)) == []
+
+
+def test_the_printed_hub_address_lets_python_can_attach_during_the_run(out: Path, tmp_path: Path) -> None:
+    """``cdc-sil run`` prints how to attach to its hub; that exact ``python -m can.logger``
+    command logs the run's frames while it goes (can.logger writes its file on SIGINT)."""
+    import shlex
+    import sys
+
+    from fault_procs import ROOT, env, stop
+
+    p = cdc_sil(["run", "--out", str(out), "--no-passive", "--no-plots", "--duration-s", "20"])
+    live = tmp_path / "live.log"
+    logger = None
+    try:
+        line = ""
+        while "attach with:" not in line:
+            line = p.stderr.readline()
+            assert line, "the run ended without printing its hub's address"
+        cmd = shlex.split(line.split("attach with: ", 1)[1].split(" (or ", 1)[0])
+        assert cmd[:3] == ["python", "-m", "can.logger"] and cmd[-2:] == ["-f", "live.log"]
+        logger = subprocess.Popen([sys.executable, *cmd[1:-1], str(live)], cwd=str(ROOT), env=env(),
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        wait_until(lambda: file_size(out / "bus.log") >= 64 << 10, "the run's own log to reach 64 KiB")
+        stop(logger, signal.SIGINT)
+        so, se = p.communicate(timeout=RUN_TIMEOUT_S)
+    finally:
+        if logger is not None:
+            stop(logger)
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 0, se[-2000:]
+    lines = live.read_text().splitlines()
+    assert len(lines) > 100 and any(" 110#" in ln for ln in lines) and any(" 100#" in ln for ln in lines)
+    assert wait_none_left(str(out)) == []

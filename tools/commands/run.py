@@ -121,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     from tools.errors import UsageError
     from dbc.link.options import needs_own_hub
     from tools.errors import EXIT_ERROR
-    from tools.sil.launcher import SilLauncher, hub_bus
+    from tools.sil.launcher import HUB_HOST, SilLauncher, hub_bus
     from tools.sil.processes import ChildFailedError
     from tools.sil.report import EXIT_PROCESS_FAILED
 
@@ -150,6 +150,8 @@ def run(args: argparse.Namespace) -> int:
             if own_hub:
                 hub = sil.start_hub(port_file=out / "hub.port", stats_file=out / "hub.json", cpus=plan.get("hub"))
                 port = sil.wait_hub(hub, args.startup_timeout_s)
+                if not args.quiet:
+                    print(attach_line(HUB_HOST, port), file=sys.stderr, flush=True)
                 if args.rt_priority is not None:  # the hub is on the round trip too
                     from dbc.link.realtime import set_realtime_priority
 
@@ -210,6 +212,17 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_PROCESS_FAILED
     wall = time.perf_counter() - t0
     return _finish(args, sc, out, sil, wall, interrupted)
+
+
+def attach_line(host: str, port: int) -> str:
+    """The line that tells how to watch the run's hub with python-can's and cantools' tools."""
+    from dbc import default_dbc_path
+    from dbc.link.options import DEFAULT_CHANNEL
+
+    # the project's python-can interface (registered with python-can; -i socketcand works too, noisily)
+    opts = f"-i cdcsil -c {DEFAULT_CHANNEL} --bus-kwargs host={host} port={port}"
+    return (f"run: hub on {host}:{port}, channel {DEFAULT_CHANNEL}; attach with: python -m can.logger {opts} "
+            f"-f live.log (or python -m can.viewer {opts}, or cantools monitor {default_dbc_path()} {opts})")
 
 
 def run_captured(argv: list[str], report_file=None) -> tuple[int, str]:
