@@ -86,8 +86,30 @@ def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+#: options whose value is a string of bus options (``--ecu-bus "-i slcan -c /dev/ttyACM0"``)
+OPTION_STRING_FLAGS = ("--plant-bus", "--ecu-bus", "--logger-bus", "--bridge-bus")
+
+
+def join_option_strings(argv: Sequence[str]) -> list[str]:
+    """``--ecu-bus "-i slcan ..."`` -> ``--ecu-bus=-i slcan ...``: argparse takes a value that
+    starts with a known option (``-i``) for that option and says "expected one argument"."""
+    out: list[str] = []
+    it = iter(argv)
+    for tok in it:
+        if tok == "--":
+            out.append(tok)
+            out.extend(it)
+            break
+        if tok in OPTION_STRING_FLAGS:
+            value = next(it, None)
+            out.append(tok if value is None else f"{tok}={value}")
+            continue
+        out.append(tok)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = join_option_strings(sys.argv[1:] if argv is None else argv)
     parser = build_parser(_selected(argv))
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):

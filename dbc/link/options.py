@@ -40,7 +40,8 @@ if TYPE_CHECKING:
 DEFAULT_HUB_HOST: Final = DEFAULT_HOST
 DEFAULT_HUB_PORT: Final = DEFAULT_PORT
 __all__ = ["DEFAULT_CHANNEL", "DEFAULT_HUB_HOST", "DEFAULT_HUB_PORT", "HUB_CONNECT_TIMEOUT_S",
-           "HUB_INTERFACES", "NO_BITRATE_INTERFACES", "add_bus_arguments", "check_bitrate", "given_bitrate", "parse_hub_address", "given_bus_options",
+           "HUB_INTERFACES", "NO_BITRATE_INTERFACES", "add_bus_arguments", "check_bitrate", "configured_value",
+           "given_bitrate", "parse_hub_address", "given_bus_options",
            "configured_interface", "needs_own_hub", "open_bus", "quiet_socketcand_logger", "reopener",
            "wait_for_hub", "RECONNECT_TIMEOUT_S"]
 #: how long open_bus waits for a hub that is still starting [s]
@@ -92,7 +93,7 @@ def _dbc_bitrate() -> int:
     return BITRATE_BPS
 
 
-def _configured(key: str) -> Any:
+def configured_value(key: str) -> Any:
     """``key`` from python-can's config sources (``can.rc``, ``CAN_*``, config files), or None."""
     import can
     import can.util
@@ -117,7 +118,7 @@ def given_bitrate(args: argparse.Namespace) -> tuple[int | None, str]:
     kw = getattr(args, "bus_kwargs", None) or {}
     if kw.get("bitrate") is not None:
         return int(kw["bitrate"]), "--bus-kwargs bitrate"
-    conf = _configured("bitrate")
+    conf = configured_value("bitrate")
     if conf is not None:
         try:
             return int(conf), "the python-can config"
@@ -166,7 +167,7 @@ def configured_interface() -> str | None:
     Reads the same sources in the same order as ``can.util.load_config`` but without its
     validation (which raises when no interface is configured at all).
     """
-    value = _configured("interface") or _configured("bustype")
+    value = configured_value("interface") or configured_value("bustype")
     return str(value) if value else None
 
 

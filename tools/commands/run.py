@@ -22,6 +22,8 @@ import sys
 
 #: the run's lockstep ECU takes the plant for lost after this much silence [s]
 LOCKSTEP_ECU_PEER_TIMEOUT_S = 3.0
+#: the emulated slcan adapter's port in the run's folder (a symlink to its pty)
+SLCAN_LINK = "slcan-tty"
 
 HELP = "run a scenario: hub, plant, ECU and logger as processes; bus.log, summary.json, plots, report"
 DESCRIPTION = """\
@@ -78,6 +80,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              ".mf4 (asammdf: pip install 'cdc-sil[mf4]') (default: OUT/bus.log)")
     parser.add_argument("--log-direction", action="store_true",
                         help="candump lines end with python-can's ' R' (not candump -L: Wireshark refuses it)")
+    from tools.sil import buses
+
+    buses.add_arguments(parser)
     add_bus_arguments(parser)
 
 
@@ -121,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
     from tools.errors import UsageError
     from dbc.link.options import needs_own_hub
     from tools.errors import EXIT_ERROR
+    from tools.sil.buses import plan_buses
     from tools.sil.launcher import HUB_HOST, SilLauncher, hub_bus
     from tools.sil.processes import ChildFailedError
     from tools.sil.report import EXIT_PROCESS_FAILED
@@ -130,12 +136,14 @@ def run(args: argparse.Namespace) -> int:
     sc = load_scenario_from_args(args)  # a bad scenario fails here, before any process starts
     own_hub = needs_own_hub(args)
     user_bus = None if own_hub else bus_argv(args)  # and bad bus options too
+    buses = plan_buses(args, user_bus)  # one process per adapter, and a way between hub and adapter
     _check_inputs(args, sc)  # vehicle file, ECU config and tables: one line now, not a dead child later
     out = Path(args.out)
     log_file = _log_file(args, out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
-                  "hub.port", "trace.npz", "ecu.nvm"):  # each run starts with a blank ECU memory
+                  "hub.port", "trace.npz", "ecu.nvm",  # each run starts with a blank ECU memory
+                  "slcan.json", "slcan.port", SLCAN_LINK, "bridge.json"):
         (out / stale).unlink(missing_ok=True)
     progress, plant_progress_mode, end_progress = _progress_printer(args.quiet)
     plan = _cpu_plan(args.cpu) or {}
@@ -161,9 +169,15 @@ def run(args: argparse.Namespace) -> int:
                 bus = hub_bus(port)
             else:
                 bus = user_bus
+            links = _start_links(sil, buses, bus, out, args.startup_timeout_s)  # emulator, bridge
+            ecu_bus = buses.bus_of("ecu", bus)
+            if buses.slcan_emulator:
+                # python-can's own slcan interface on the emulated port; the bit rate is the DBC's
+                ecu_bus = ["-i", "slcan", "-c", str(out / SLCAN_LINK), "--bus-kwargs", "sleep_after_open=0"]
             lockstep = sc.mode == "lockstep"
             logger = sil.start_logger(log_file=log_file, stats_file=out / "logger.json", nice=10,
-                                      lockstep=lockstep, bus=bus, relay=True, cpus=plan.get("logger"),
+                                      lockstep=lockstep, bus=buses.bus_of("logger", bus), relay=True,
+                                      cpus=plan.get("logger"),
                                       options=["--epoch-s", repr(sc.log_epoch_s)]
                                       + (["--direction"] if args.log_direction else []))
             # lockstep: the ECU is stopped on the plant's "finished" line; a plant-loss timeout
@@ -171,26 +185,28 @@ def run(args: argparse.Namespace) -> int:
             ecu = sil.start_ecu(mode=sc.mode, stats_file=out / "ecu.json", nvm_file=out / "ecu.nvm",
                                 peer_timeout_s=LOCKSTEP_ECU_PEER_TIMEOUT_S if lockstep else None,
                                 config=args.ecu_config, tables=args.tables, rt_priority=args.rt_priority,
-                                bus=bus, relay=True, cpus=plan.get("ecu"))
+                                bus=ecu_bus, relay=True, cpus=plan.get("ecu"))
             sil.wait_ready(logger, args.startup_timeout_s)
             sil.wait_ready(ecu, args.startup_timeout_s)
             plant = sil.start_plant(seed=sc.seed, mode=sc.mode, duration_s=sc.duration_s,
                                     progress=plant_progress_mode, stats_file=out / "plant.json",
                                     trace_file=out / "trace.npz", scenario=args.scenario,
                                     lockstep_timeout_s=args.lockstep_timeout_s, rt_priority=args.rt_priority,
-                                    bus=bus, relay=True, cpus=plan.get("plant"), wait_s=args.startup_timeout_s)
+                                    bus=buses.bus_of("plant", bus), relay=True, cpus=plan.get("plant"),
+                                    wait_s=args.startup_timeout_s)
             # the plant says "finished" after its last cycle, before writing its files: stop
             # the ECU then, before it would take the silence for a lost plant. Every child is
             # watched meanwhile: a dead hub (every node is on it) or logger (nothing is
             # recorded any more) ends the run at once
-            fatal = [logger] + ([hub] if own_hub else [])
+            fatal = [logger] + ([hub] if own_hub else []) + links
             why = sil.wait_for(plant, marker="plant: finished", fatal=fatal)
             if why.startswith("died:"):
                 gone = why.split(":", 1)[1]
-                print(f"cdc-sil run: the {gone} died during the run: stopping the run"
-                      + (" (every node was on it)" if gone == "hub" else " (nothing is logged any more)"),
+                why_fatal = {"hub": "every node was on it", "logger": "nothing is logged any more"}.get(
+                    gone, "it carried the frames between the hub and an adapter")
+                print(f"cdc-sil run: the {gone} died during the run: stopping the run ({why_fatal})",
                       file=sys.stderr, flush=True)
-                for c in (plant, ecu, logger):
+                for c in (plant, ecu, logger, *links):
                     sil.stop(c, timeout_s=10.0)
             elif why == "interrupted":
                 interrupted = True
@@ -212,6 +228,20 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_PROCESS_FAILED
     wall = time.perf_counter() - t0
     return _finish(args, sc, out, sil, wall, interrupted)
+
+
+def _start_links(sil, buses, bus: list[str], out, timeout_s: float) -> list:
+    """The processes that carry frames between the run's bus and an adapter: the slcan
+    emulator (``--ecu-slcan-emulator``) and the bridge (``--bridge-bus``), started and ready."""
+    links = []
+    if buses.slcan_emulator:
+        links.append(sil.start_slcan_emulator(bus=bus, ready_file=out / "slcan.port", link=out / SLCAN_LINK,
+                                              stats_file=out / "slcan.json", uart_baud=buses.uart_baud,
+                                              wait_s=timeout_s))
+    if buses.bridge is not None:
+        links.append(sil.start_bridge(bus=bus, to=buses.bridge, stats_file=out / "bridge.json", relay=True,
+                                      wait_s=timeout_s))
+    return links
 
 
 def attach_line(host: str, port: int) -> str:

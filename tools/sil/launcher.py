@@ -170,6 +170,28 @@ class SilLauncher(Supervisor):
                 bus += ["--bus-kwargs", f"token_file={token_file}"]
         return bus
 
+    def start_slcan_emulator(self, name: str = "slcan", *, bus: Sequence[str], ready_file: Path,
+                             link: Path | None = None, stats_file: Path | None = None,
+                             uart_baud: int | None = None, wait_s: float | None = None) -> Child:
+        """An emulated slcan adapter on a pty bridged to ``bus`` (:mod:`tools.adapters.slcan_pty`);
+        ready once it wrote the port's path (``link``, or the pty) to ``ready_file``."""
+        cmd = python_module("tools.adapters.slcan_pty", "--ready-file", str(ready_file)) + _opt("--link", link) \
+            + _opt("--stats-file", stats_file) + _opt("--uart-baud", uart_baud) + self._bus(bus)
+        c = self.start(name, cmd, ready_file=ready_file)
+        if wait_s is not None:
+            self.wait_ready(c, wait_s)
+        return c
+
+    def start_bridge(self, name: str = "bridge", *, bus: Sequence[str], to: Sequence[str],
+                     stats_file: Path | None = None, relay: bool = False, wait_s: float | None = None) -> Child:
+        """A bridge forwarding frames between ``bus`` and ``to`` (:mod:`tools.adapters.bridge`)."""
+        import shlex
+
+        # --to=VALUE: the value starts with "-i", which argparse would take for an option
+        cmd = python_module("tools.adapters.bridge", f"--to={shlex.join(to)}") + _opt("--stats-file", stats_file) \
+            + self._bus(bus)
+        return self._node(name, "bridge", cmd, relay, None, wait_s)
+
     def _node(self, name: str, role: str, cmd: list[str], relay: bool, cpus, wait_s: float | None) -> Child:
         c = self.start(name, cmd, ready_text=f"{role}: ready", relay_prefix=f"{role}: " if relay else None,
                        cpus=cpus)
