@@ -20,6 +20,7 @@ from typing import Iterator
 #: brings the Python part where an extra exists)
 DRIVERS: dict[str, str] = {
     "slcan": "pyserial (pip install 'cdc-sil[serial]')",
+    "cdcsil_slcan": "pyserial (pip install 'cdc-sil[serial]')",
     "serial": "pyserial (pip install 'cdc-sil[serial]')",
     "robotell": "pyserial (pip install 'cdc-sil[serial]')",
     "seeedstudio": "pyserial (pip install 'cdc-sil[serial]')",

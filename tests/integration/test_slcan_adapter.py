@@ -2,8 +2,8 @@
 
 The emulated slcan adapter (tools.adapters.slcan_pty) runs in a thread of the test on a
 pseudo-terminal, its CAN side a client of an in-process SIL hub; the host side is
-python-can's own ``slcan`` interface opened through the project's bus options, as a node
-opens it. Checked: the bit rate command the adapter received (the DBC's 500 kbit/s by
+python-can's own ``slcan`` interface, and the project's block-reading ``cdcsil_slcan``, opened
+through the project's bus options as a node opens it. Checked: the bit rate command the adapter received (the DBC's 500 kbit/s by
 default: ``S6``), frames both ways, a wrong bit rate that hears nothing, a UART-limited
 port that overruns, and unplug/replug recovered by the node's BusLink. Loopback only;
 every wait is on an event with a deadline; everything started is stopped.
@@ -51,12 +51,21 @@ def peer(hub):
     bus.shutdown()
 
 
-def slcan_args(device, *extra: str) -> argparse.Namespace:
-    return bus_args("-i", "slcan", "-c", str(device.link_path), "--bus-kwargs", "sleep_after_open=0", *extra)
+#: python-can's own slcan (a byte per read) and the project's block-reading one, on one protocol
+SLCAN_INTERFACES = ("slcan", "cdcsil_slcan")
 
 
-def test_python_can_slcan_gets_the_dbc_bitrate_and_frames_flow_both_ways(hub, device, peer):
-    host = open_bus(slcan_args(device))  # no -b: the DBC's bit rate
+@pytest.fixture(params=SLCAN_INTERFACES)
+def interface(request) -> str:
+    return request.param
+
+
+def slcan_args(device, interface: str, *extra: str) -> argparse.Namespace:
+    return bus_args("-i", interface, "-c", str(device.link_path), "--bus-kwargs", "sleep_after_open=0", *extra)
+
+
+def test_python_can_slcan_gets_the_dbc_bitrate_and_frames_flow_both_ways(hub, device, peer, interface):
+    host = open_bus(slcan_args(device, interface))  # no -b: the DBC's bit rate
     try:
         assert "S6" in device.device.commands and device.device.is_open
         assert hub.wait_for_clients(2)
@@ -71,8 +80,8 @@ def test_python_can_slcan_gets_the_dbc_bitrate_and_frames_flow_both_ways(hub, de
     assert device.stats()["to_wire"] == {"ECU_DamperCmd": 1}
 
 
-def test_a_wrong_bitrate_hears_nothing(hub, device, peer):
-    host = open_bus(slcan_args(device, "-b", "250000", "--force-bitrate"))
+def test_a_wrong_bitrate_hears_nothing(hub, device, peer, interface):
+    host = open_bus(slcan_args(device, interface, "-b", "250000", "--force-bitrate"))
     try:
         assert "S5" in device.device.commands
         assert hub.wait_for_clients(2)
@@ -83,10 +92,10 @@ def test_a_wrong_bitrate_hears_nothing(hub, device, peer):
         host.shutdown()
 
 
-def test_a_uart_limited_port_overruns_what_it_cannot_carry(hub, tmp_path, peer):
+def test_a_uart_limited_port_overruns_what_it_cannot_carry(hub, tmp_path, peer, interface):
     dev = SlcanPty(lambda: SocketcandRawBus("cdc0", "127.0.0.1", hub.port), uart_baud=115_200,
                    rx_buffer_frames=32).start()
-    host = open_bus(bus_args("-i", "slcan", "-c", dev.path, "--bus-kwargs", "sleep_after_open=0"))
+    host = open_bus(bus_args("-i", interface, "-c", dev.path, "--bus-kwargs", "sleep_after_open=0"))
     try:
         assert hub.wait_for_clients(2)
         n = 300  # 300 frames of 22 characters: ~0.6 s of a 115 200-baud line, sent at once
@@ -109,8 +118,8 @@ def test_a_uart_limited_port_overruns_what_it_cannot_carry(hub, tmp_path, peer):
         dev.stop()
 
 
-def test_unplug_and_replug_is_recovered_by_the_nodes_link(hub, device, peer):
-    args = slcan_args(device)
+def test_unplug_and_replug_is_recovered_by_the_nodes_link(hub, device, peer, interface):
+    args = slcan_args(device, interface)
     events = []
     link = BusLink(open_bus(args), reopen=reopener(args), retry_s=0.2, on_event=events.append)
     try:

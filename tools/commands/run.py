@@ -173,7 +173,8 @@ def run(args: argparse.Namespace) -> int:
             ecu_bus = buses.bus_of("ecu", bus)
             if buses.slcan_emulator:
                 # python-can's own slcan interface on the emulated port; the bit rate is the DBC's
-                ecu_bus = ["-i", "slcan", "-c", str(out / SLCAN_LINK), "--bus-kwargs", "sleep_after_open=0"]
+                ecu_bus = ["-i", buses.slcan_emulator, "-c", str(out / SLCAN_LINK), "--bus-kwargs",
+                           "sleep_after_open=0"]
             lockstep = sc.mode == "lockstep"
             logger = sil.start_logger(log_file=log_file, stats_file=out / "logger.json", nice=10,
                                       lockstep=lockstep, bus=buses.bus_of("logger", bus), relay=True,

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 
 #: interfaces several processes can open at once and hear each other on
 SHARED_INTERFACES = ("socketcan", "socketcand", "cdcsil", "udp_multicast")
+#: python-can interfaces that can drive the emulated slcan adapter
+SLCAN_INTERFACES = ("slcan", "cdcsil_slcan")
 #: the run's processes that join a bus, in the order they are named in messages
 NODES = ("plant", "ecu", "logger")
 
@@ -44,8 +46,9 @@ class BusPlan:
         ``plant``/``ecu``/``logger`` -> that process's own bus options, or None (the common bus).
     bridge : list of str or None
         The other side of a bridge to the common bus.
-    slcan_emulator : bool
-        The ECU goes on an emulated slcan adapter bridged to the common bus.
+    slcan_emulator : str or None
+        The python-can interface of the ECU on an emulated slcan adapter bridged to the
+        common bus (None: no emulator).
     uart_baud : int or None
         The emulated adapter's UART limit.
     """
@@ -54,7 +57,7 @@ class BusPlan:
     common: list[str] | None
     nodes: dict[str, list[str] | None] = field(default_factory=dict)
     bridge: list[str] | None = None
-    slcan_emulator: bool = False
+    slcan_emulator: str | None = None
     uart_baud: int | None = None
 
     def bus_of(self, node: str, common: list[str]) -> list[str]:
@@ -73,9 +76,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--bridge-bus", metavar="'BUS OPTIONS'",
                    help="start a bridge forwarding frames both ways between the run's hub and this bus "
                         "(a second adapter on the CAN wire of a process given its own adapter)")
-    g.add_argument("--ecu-slcan-emulator", action="store_true",
-                   help="put the ECU on an emulated slcan adapter (a pseudo-terminal whose CAN side is the "
-                        "run's bus) through python-can's slcan interface: the adapter path without hardware")
+    g.add_argument("--ecu-slcan-emulator", nargs="?", const="slcan", choices=SLCAN_INTERFACES, metavar="INTERFACE",
+                   help="put the ECU on an emulated slcan adapter (a pseudo-terminal whose CAN side is the run's "
+                        "bus): the adapter path without hardware, through python-can's slcan interface (default) "
+                        "or cdcsil_slcan (the same protocol read in blocks: fast enough for realtime)")
     g.add_argument("--slcan-uart-baud", type=int, metavar="BAUD",
                    help="with --ecu-slcan-emulator: the emulated port carries BAUD/10 characters/s each way, "
                         "as a UART adapter (default: unlimited, as a USB adapter)")
@@ -128,7 +132,7 @@ def plan_buses(args: argparse.Namespace, common: list[str] | None) -> BusPlan:
     from tools.adapters.bridge import parse_bus_string
     from tools.errors import UsageError
 
-    plan = BusPlan(own_hub=common is None, common=common, slcan_emulator=bool(args.ecu_slcan_emulator),
+    plan = BusPlan(own_hub=common is None, common=common, slcan_emulator=args.ecu_slcan_emulator,
                    uart_baud=args.slcan_uart_baud)
     if plan.uart_baud is not None and (not plan.slcan_emulator or plan.uart_baud <= 0):
         raise UsageError("--slcan-uart-baud needs --ecu-slcan-emulator and a baud rate > 0")
