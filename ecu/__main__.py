@@ -1,8 +1,9 @@
 """``python -m ecu`` and ``cdc-sil ecu``: the ECU node alone on any bus, lockstep or realtime.
 
 It steps the ECU app once per plant cycle (on PLANT_AccelAxle) and runs until SIGINT/SIGTERM,
-``--idle-exit-s`` of silence after the plant was seen, or ``--max-cycles``. The final stats go
-to ``--stats-file`` (JSON) or as one JSON line on stdout.
+``--exit-when-plant-gone S`` without a plant cycle, ``--idle-exit-s`` of silence after the
+plant was seen, or ``--max-cycles`` (see :data:`LIFETIME`). The final stats go to
+``--stats-file`` (JSON) or as one JSON line on stdout.
 
 ``--nvm FILE`` is the ECU's non-volatile memory (fault memory, a calibration written by a
 tester, failed SecurityAccess attempts; :mod:`ecu.diag.nvm`): read at start, written
@@ -20,8 +21,16 @@ import time
 from pathlib import Path
 
 HELP = "the ECU node alone on any bus (lockstep or realtime)"
+#: the ECU's lifetime, as --help states it
+LIFETIME = ("Lifetime: the ECU runs until SIGINT/SIGTERM (Ctrl-C). When the plant stops sending, the ECU "
+            "counts it lost after --peer-timeout-s, steps on by itself into its failsafe and keeps sending "
+            "its (failsafe) commands, as an ECU on a vehicle bus outlives any one sender; a recording of a "
+            "hand-started run therefore ends with failsafe frames. To end it with the plant, give "
+            "--exit-when-plant-gone S (exit S seconds after the last plant cycle, whatever else the bus "
+            "carries) or --idle-exit-s S (exit after S seconds without any frame); --max-cycles N ends it "
+            "after N steps. It exits 0 in every one of these cases.")
 DESCRIPTION = ("Run the suspension ECU on a CAN bus: sensor frames in, damper commands, status and fault "
-               "counters out. Without bus options it joins the SIL hub at 127.0.0.1:29536.")
+               "counters out. Without bus options it joins the SIL hub at 127.0.0.1:29536.\n\n" + LIFETIME)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,6 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default 1.0 lockstep, 0.05 realtime)")
     parser.add_argument("--idle-exit-s", type=float, metavar="S",
                         help="exit after this long without any frame once the plant was seen")
+    parser.add_argument("--exit-when-plant-gone", type=float, metavar="S", dest="plant_gone_exit_s",
+                        help="exit S seconds after the last plant cycle (PLANT_AccelAxle) once the plant was "
+                             "seen (default: run until stopped)")
     parser.add_argument("--max-cycles", type=int, metavar="N", help="exit after N steps")
     parser.add_argument("--nvm", metavar="FILE",
                         help="non-volatile memory image (DTCs, written calibration): read at start, "
@@ -132,10 +144,11 @@ def run(args: argparse.Namespace) -> int:
     from dbc.link.errors import OptionError
     from ecu.node import EcuNode
 
-    for name in ("peer_timeout_s", "idle_exit_s"):
+    for name, flag in (("peer_timeout_s", "--peer-timeout-s"), ("idle_exit_s", "--idle-exit-s"),
+                       ("plant_gone_exit_s", "--exit-when-plant-gone")):
         v = getattr(args, name)
-        if v is not None and not v > 0:
-            raise OptionError(f"--{name.replace('_', '-')} must be > 0, got {v}")
+        if v is not None and not 0 < v < float("inf"):
+            raise OptionError(f"{flag} must be > 0 and finite, got {v}")
     if args.max_cycles is not None and args.max_cycles < 1:
         raise OptionError(f"--max-cycles must be >= 1, got {args.max_cycles}")
     nvm = NvmFile(args.nvm) if args.nvm else None
@@ -153,7 +166,8 @@ def run(args: argparse.Namespace) -> int:
     def make_node(bus, **link) -> EcuNode:
         return EcuNode(bus, app, mode=args.mode, cycle_ns=app.config.cycle_ns,
                        peer_timeout_s=args.peer_timeout_s, max_cycles=args.max_cycles,
-                       idle_exit_s=args.idle_exit_s, after_step=after_step, **link)
+                       idle_exit_s=args.idle_exit_s, plant_gone_exit_s=args.plant_gone_exit_s,
+                       after_step=after_step, **link)
 
     def outputs(stats: dict) -> None:
         if nvm is not None:

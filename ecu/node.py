@@ -20,7 +20,12 @@ commands keep coming; when the plant returns, the node follows it again. A frame
 not pass the E2E CRC, or has the wrong length, never triggers a step (it is still handed to
 the app, which counts it).
 
-SIGINT/SIGTERM stop the loop cleanly (bus shut down, stats written by the caller).
+Lifetime: the node runs until SIGINT/SIGTERM; a plant that stops (or dies) is first lost,
+then stepped through failsafe, and its commands keep coming, because an ECU on a vehicle bus
+outlives any one sender. Three options end it on its own: ``max_cycles`` steps,
+``idle_exit_s`` without any frame, ``plant_gone_exit_s`` without a plant cycle (whatever
+else the bus carries). SIGINT/SIGTERM stop the loop cleanly (bus shut down, stats written
+by the caller).
 """
 
 from __future__ import annotations
@@ -68,6 +73,10 @@ class EcuNode(NodeBase):
         a run); None runs until stopped.
     after_step : callable, optional
         Called after every step whose frames were sent (the ECU's NVM writer).
+    plant_gone_exit_s : float, optional
+        Stop when no plant cycle (PLANT_AccelAxle) arrived for this long after one was seen,
+        whatever else the bus carries; until then a lost plant is stepped through failsafe
+        as usual. None runs until stopped.
     """
 
     name = "ecu"
@@ -75,7 +84,7 @@ class EcuNode(NodeBase):
     def __init__(self, bus, app: EcuAppLike, *, mode: str = "lockstep", cycle_ns: int = CYCLE_NS,
                  stop: StopFlag | None = None, peer_timeout_s: float | None = None,
                  max_cycles: int | None = None, idle_exit_s: float | None = None,
-                 progress: Callable[[dict], None] | None = None, db=None,
+                 plant_gone_exit_s: float | None = None, progress: Callable[[dict], None] | None = None, db=None,
                  reopen: Callable[[], object] | None = None,
                  on_event: Callable[[dict], None] | None = None,
                  after_step: Callable[[], None] | None = None) -> None:
@@ -88,6 +97,9 @@ class EcuNode(NodeBase):
         self.peer_timeout_s = float(peer_timeout_s)
         self.max_cycles = max_cycles
         self.idle_exit_s = idle_exit_s
+        self.plant_gone_exit_s = plant_gone_exit_s
+        #: why the loop ended on its own ("max_cycles", "idle", "plant_gone"), None if stopped
+        self.exit_reason: str | None = None
         self.progress = progress
         #: called after each step's frames went out (the NVM writer: never before the command)
         self.after_step = after_step
@@ -154,10 +166,17 @@ class EcuNode(NodeBase):
         next_progress = perf() + 1.0
         cycle_s = self.cycle_ns * 1e-9
         lockstep = self.mode == "lockstep"
+        gone_s = self.plant_gone_exit_s
         while not stop:
             if self.max_cycles is not None and self.steps >= self.max_cycles:
+                self.exit_reason = "max_cycles"
                 return
             now = perf()
+            if gone_s is not None and self.plant_seen and now - last_plant >= gone_s:
+                # checked before receiving: other senders on the bus must not keep it alive
+                self.exit_reason = "plant_gone"
+                self._event("plant_gone", f"no PLANT_AccelAxle for {gone_s:g} s: the ECU stops")
+                return
             if self.plant_lost or (not lockstep and self.plant_seen):
                 # free-running: step at least once per cycle of wall time
                 timeout = max(next_self_step - now, 0.0) if self.plant_lost else \
@@ -184,11 +203,15 @@ class EcuNode(NodeBase):
                     if trigger:
                         self._step(lambda: driver.step_at(self._now_ns(), pending), now)
                         pending = []
-                continue
-            # nothing arrived within the timeout
+                if trigger or not self.plant_seen:
+                    continue
+                # no plant cycle, other frames (a tester, a flooder): they must not hold back
+                # the time checks below (plant lost, self steps into failsafe, late cycles)
+            # no plant cycle arrived within the timeout
             if not self.plant_seen:
                 continue
             if self.idle_exit_s is not None and now - last_any >= self.idle_exit_s:
+                self.exit_reason = "idle"
                 return
             if not self.plant_lost and now - last_plant >= self.peer_timeout_s:
                 self.plant_lost = True
@@ -222,6 +245,7 @@ class EcuNode(NodeBase):
             "self_steps": self.self_steps,
             "sim_time_s": round(max(self._last_t_ns, 0) * 1e-9, 6),
             "plant_restarts_seen": self.clock.restarts,
+            "exit_reason": self.exit_reason,
             "timing_us": {"app_step": self.t_step.summary(), "send": self.t_send.summary(),
                           "trigger_to_command_sent": self.t_react.summary()},
         }

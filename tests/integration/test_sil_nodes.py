@@ -353,6 +353,41 @@ def test_ecu_node_free_runs_when_the_plant_is_lost() -> None:
     assert times == sorted(times) and len(set(times)) == len(times)
 
 
+def test_ecu_node_exits_when_the_plant_is_gone_whatever_else_the_bus_carries() -> None:
+    """--exit-when-plant-gone: failsafe first (plant lost), then the node ends by itself, though
+    another sender (a tester) keeps the bus busy."""
+    ch = f"sil-{uuid.uuid4().hex}"
+    pbus, ebus = virtual(ch), virtual(ch)
+    # the gone limit is far above a loaded machine's scheduling gaps between the 5 cycles
+    node = EcuNode(ebus, EchoEcu(), mode="lockstep", peer_timeout_s=0.5, plant_gone_exit_s=3.0)
+    th = threading.Thread(target=node.run, daemon=True)
+    th.start()
+    try:
+        app = make_app(duration_s=0.02)
+        for _ in range(5):
+            for f in app.begin_cycle():
+                pbus.send(can.Message(arbitration_id=f.can_id, data=f.data, is_extended_id=False))
+            app.integrate()
+            assert pbus.recv(1.0) is not None
+            app.end_cycle([])
+        tester = can.Message(arbitration_id=0x7DF, data=bytes([2, 0x3E, 0, 0, 0, 0, 0, 0]), is_extended_id=False)
+
+        def ended() -> bool:
+            pbus.send(tester)  # a frame every poll: never idle, but no plant cycle
+            return not th.is_alive()
+
+        wait_until(ended, "the ECU node to stop once the plant was gone")
+    finally:
+        node.stop.signum = signal.SIGTERM
+        th.join(5.0)
+        pbus.shutdown()
+        ebus.shutdown()
+    st = node.stats()
+    assert st["exit_reason"] == "plant_gone"
+    assert [e["event"] for e in st["peer_events"]] == ["plant_lost", "plant_gone"]
+    assert node.self_steps > 0  # it went through failsafe before it stopped
+
+
 def test_cycle_clock_unwraps_and_never_runs_back() -> None:
     c = CycleClock(2_000_000)
     ts = [c.t_ns(k & 0xFFFF) for k in range(65530, 65540)]
