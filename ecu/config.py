@@ -270,6 +270,8 @@ def load_ecu_config(path: str | Path) -> EcuConfig:
             raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
         except UnicodeDecodeError as exc:  # tomllib decodes the bytes itself: not UTF-8 text
             raise ConfigError(f"{path}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        except RecursionError:  # tomllib parses nested arrays and tables recursively
+            raise ConfigError(f"{path}: not valid TOML: nested too deeply") from None
     try:
         return ecu_config_from_mapping(data)
     except ConfigError as exc:

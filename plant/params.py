@@ -337,6 +337,8 @@ def read_toml(path: str | Path) -> dict:
             raise ParameterError(f"{p}: invalid TOML: {exc}") from None
         except UnicodeDecodeError as exc:  # tomllib decodes the bytes itself: not UTF-8 text
             raise ParameterError(f"{p}: invalid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        except RecursionError:  # tomllib parses nested arrays and tables recursively
+            raise ParameterError(f"{p}: invalid TOML: nested too deeply") from None
 
 
 def builtin_variant_names() -> list[str]:

@@ -255,6 +255,8 @@ def loads_transfer_tables(text: str) -> TransferTables:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise CalibrationError(f"transfer table file is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    except RecursionError:  # json parses nested arrays and objects recursively
+        raise CalibrationError("transfer table file is not valid JSON (nested too deeply)") from None
     return tables_from_json_dict(doc)
 
 

@@ -52,7 +52,8 @@ TOML layout (units in every key)::
     command_timeout_s = 0.1
 """
 
-from plant.scenario.definition import DEFAULT_LOG_EPOCH_S, MAX_DURATION_S, MODES, Scenario
+from plant.scenario.definition import (DEFAULT_LOG_EPOCH_S, MAX_DURATION_S, MAX_ROAD_LENGTH_M, MAX_ROAD_SEGMENTS,
+                                       MODES, Scenario)
 from plant.scenario.loader import (KMH_PER_MPS, load_default_scenario, load_scenario, scenario_from_mapping,
                                    with_overrides)
 from plant.scenario.parts import (LEVEL_LETTERS, SENSOR_CHANNELS, ChannelNoise, CurrentRange, PlantSettings,
@@ -60,7 +61,8 @@ from plant.scenario.parts import (LEVEL_LETTERS, SENSOR_CHANNELS, ChannelNoise, 
 from plant.scenario.speed import check_points, segment_speed_points
 from plant.scenario.vehicle import vehicle_params_for
 
-__all__ = ["DEFAULT_LOG_EPOCH_S", "KMH_PER_MPS", "LEVEL_LETTERS", "MAX_DURATION_S", "MODES", "SENSOR_CHANNELS", "ChannelNoise",
+__all__ = ["DEFAULT_LOG_EPOCH_S", "KMH_PER_MPS", "LEVEL_LETTERS", "MAX_DURATION_S", "MAX_ROAD_LENGTH_M",
+           "MAX_ROAD_SEGMENTS", "MODES", "SENSOR_CHANNELS", "ChannelNoise",
            "CurrentRange", "PlantSettings", "RoadSegmentSpec", "Scenario", "SensorNoiseSpec", "UncertaintySpec",
            "check_points", "load_default_scenario", "load_scenario", "scenario_from_mapping",
            "segment_speed_points", "vehicle_params_for", "with_overrides"]

@@ -22,6 +22,12 @@ MAX_DURATION_S = 3600.0
 DEFAULT_LOG_EPOCH_S = 1_767_225_600
 #: candump -L writes seconds in a 10-digit field
 MAX_LOG_EPOCH_S = 9_999_999_999
+#: Longest road accepted [m]. The plant generates the whole road on a 1 cm grid before it
+#: drives (8 bytes a point, a few times that while generating: ~9 MB per km at the peak), so
+#: this bounds its memory to about 0.5 GB; 1 h at 50 km/h.
+MAX_ROAD_LENGTH_M = 50_000.0
+#: Most road segments accepted (a segment is a few hundred bytes; a table row in reports).
+MAX_ROAD_SEGMENTS = 10_000
 
 
 
@@ -79,7 +85,12 @@ class Scenario:
         road = tuple(self.road)
         if not road or not all(isinstance(s, RoadSegmentSpec) for s in road):
             raise ParameterError("road must be a non-empty sequence of segments")
+        if len(road) > MAX_ROAD_SEGMENTS:
+            raise ParameterError(f"road has {len(road)} segments, more than the {MAX_ROAD_SEGMENTS} accepted")
         object.__setattr__(self, "road", road)
+        if self.road_length_m > MAX_ROAD_LENGTH_M:
+            raise ParameterError(f"road is {self.road_length_m:.6g} m long, more than the {MAX_ROAD_LENGTH_M:g} m "
+                                 "accepted (the whole road is generated before the drive)")
         object.__setattr__(self, "speed_points", check_points("speed_points", self.speed_points))
         dur = positive("duration_s", self.duration_s, ParameterError)
         if dur > MAX_DURATION_S:

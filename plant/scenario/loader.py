@@ -10,7 +10,7 @@ from typing import Any, Mapping
 
 from dbc.validate import non_negative, positive, reject_unknown, table
 from plant.errors import ParameterError
-from plant.scenario.definition import Scenario
+from plant.scenario.definition import MAX_ROAD_SEGMENTS, Scenario
 from plant.scenario.parts import (SENSOR_CHANNELS, ChannelNoise, CurrentRange, PlantSettings, RoadSegmentSpec,
                                   SensorNoiseSpec, UncertaintySpec)
 from plant.scenario.speed import check_points, segment_speed_points
@@ -146,6 +146,8 @@ def _from_mapping(data: Mapping[str, Any], base_dir: str | Path | None) -> Scena
     raw_road = data["road"]
     if not isinstance(raw_road, list) or not raw_road:
         raise ParameterError("road must be a non-empty array of tables ([[road]])")
+    if len(raw_road) > MAX_ROAD_SEGMENTS:  # before parsing each one
+        raise ParameterError(f"road has {len(raw_road)} segments, more than the {MAX_ROAD_SEGMENTS} accepted")
     road = tuple(_parse_segment(i, s) for i, s in enumerate(raw_road))
     speed_tab = table("speed", data.get("speed", {}), ParameterError)
     points = _parse_speed(speed_tab, road)
