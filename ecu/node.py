@@ -34,6 +34,7 @@ import logging
 import time
 from typing import Callable
 
+from dbc import load_database
 from dbc.frame import Frame
 from dbc.link.node import NodeBase
 from dbc.link.stop import StopFlag
@@ -115,6 +116,8 @@ class EcuNode(NodeBase):
         self.app_stats_errors = 0
         self.plant_seen = False
         self.plant_lost = False
+        #: IDs the CAN matrix gives the plant as sender
+        self._plant_ids = frozenset(m.frame_id for m in load_database().messages if "PLANT" in m.senders)
         self._t0_ns = time.monotonic_ns()
 
     @property
@@ -203,10 +206,12 @@ class EcuNode(NodeBase):
                     if trigger:
                         self._step(lambda: driver.step_at(self._now_ns(), pending), now)
                         pending = []
-                if trigger or not self.plant_seen:
+                if trigger or not self.plant_seen or f.can_id in self._plant_ids:
                     continue
-                # no plant cycle, other frames (a tester, a flooder): they must not hold back
-                # the time checks below (plant lost, self steps into failsafe, late cycles)
+                # a frame of another sender (a tester, a flooder): it must not hold back the
+                # time checks below (plant lost, self steps into failsafe, late cycles). The
+                # plant's own frames do: in lockstep its next cycle group may come right
+                # after it waited a full timeout for a command, and is no loss.
             # no plant cycle arrived within the timeout
             if not self.plant_seen:
                 continue
