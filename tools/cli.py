@@ -69,10 +69,13 @@ def version_line() -> str:
 def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
     """The parser; with ``selected`` only that subcommand's module is imported (fast start-up),
     without it every module is imported for the listing."""
+    from tools.outputs import OUTPUT_RULE
+
     parser = argparse.ArgumentParser(
         prog="cdc-sil",
         description="CAN-bus software-in-the-loop emulator for a road-adaptive semi-active "
         "suspension ECU (half-car plant, fixed-point ECU, SIL hub).",
+        epilog=OUTPUT_RULE,
     )
     add_debug_argument(parser)
     parser.add_argument("--version", action="version", version=version_line())

@@ -26,8 +26,12 @@ def emit_stats(stats: dict, path: str | None, stream: IO[str] | None = None) -> 
     or as one line on ``stream`` (default stdout)."""
     text = json.dumps(stats, sort_keys=True)
     if path:
+        from dbc.link.outfile import open_output
+
         tmp = f"{path}.tmp{os.getpid()}"
-        with open(tmp, "w", encoding="utf-8") as fh:
+        # a new file (never through a link planted at its name); the rename replaces a link
+        # at ``path`` itself, never what it points to
+        with open_output(tmp, "w", replace=False) as fh:
             fh.write(text + "\n")
         os.replace(tmp, path)
     else:

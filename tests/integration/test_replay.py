@@ -224,6 +224,9 @@ def test_cli_exit_codes(node_log, tables_file, tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert "frames/s" in err and "compare identical" in err
     assert out.read_text().startswith("t_ns,frame,cycle_echo")
+    # the decisions file exists now: not overwritten without --force, before any work
+    assert cli_main(["replay", str(path), *tables, "--out", str(out)]) == 2
+    assert "exists: give another file, or --force" in capsys.readouterr().err
     # stdout output
     assert cli_main(["replay", str(path), *tables, "--out", "-", "-q"]) == 0
     assert capsys.readouterr().out == out.read_text()
@@ -234,34 +237,34 @@ def test_cli_exit_codes(node_log, tables_file, tmp_path, capsys) -> None:
     lines[k] = head + "#" + data[:6] + ("0" if data[6] != "0" else "1") + data[7:]
     tampered = tmp_path / "tampered.log"
     tampered.write_text("".join(lines))
-    assert cli_main(["replay", str(tampered), *tables, "--out", str(out)]) == 1
+    assert cli_main(["replay", str(tampered), *tables, "--out", str(out), "--force"]) == 1
     err = capsys.readouterr().err
     assert "MISMATCH" in err and f"log frame {k + 1}" in err and "first difference" in err
-    assert cli_main(["replay", str(tampered), *tables, "--out", str(out), "--no-compare", "-q"]) == 0
+    assert cli_main(["replay", str(tampered), *tables, "--out", str(out), "--force", "--no-compare", "-q"]) == 0
     # a log without ECU frames: nothing to compare, decisions still written
     plant_only = tmp_path / "plant_only.log"
     plant_only.write_text("".join(s for s in lines if not any(f" {i}#" in s for i in ("100", "300", "301"))))
-    assert cli_main(["replay", str(plant_only), *tables, "--out", str(out), "-q"]) == 0
+    assert cli_main(["replay", str(plant_only), *tables, "--out", str(out), "--force", "-q"]) == 0
     assert out.read_text() == _replay(path, tables_file)[1]
-    assert cli_main(["replay", str(plant_only), *tables, "--out", str(out), "--compare", "-q"]) == 1
+    assert cli_main(["replay", str(plant_only), *tables, "--out", str(out), "--force", "--compare", "-q"]) == 1
     capsys.readouterr()
     # unreadable inputs: one line, exit 2
     for argv in (["replay", str(tmp_path / "missing.log"), *tables],
                  ["replay", str(path), "--tables", str(tmp_path / "missing.json")]):
-        assert cli_main(argv + ["--out", str(out)]) == 2
+        assert cli_main(argv + ["--out", str(out), "--force"]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "error" in err[0]
     blf = _convert(path, tmp_path / "bus.blf")
     truncated = tmp_path / "truncated.blf"
     truncated.write_bytes(blf.read_bytes()[:-3000])
     # cut: replayed to its last whole frame, said so with the count; --strict makes it an error
-    assert cli_main(["replay", str(truncated), *tables, "--out", str(out)]) == 0
+    assert cli_main(["replay", str(truncated), *tables, "--out", str(out), "--force"]) == 0
     err = capsys.readouterr().err
     assert "warning: the file ended early (the BLF header announces" in err and " frames read" in err
-    assert cli_main(["replay", str(truncated), *tables, "--out", str(out), "--strict"]) == 2
+    assert cli_main(["replay", str(truncated), *tables, "--out", str(out), "--force", "--strict"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "ended early" in err[0] and "frames read" in err[0]
     garbage = tmp_path / "garbage.asc"
     garbage.write_text("date Sat Dec 13 08:00:00 am 2026\nbase hex timestamps absolute\nnot a frame\n")
-    assert cli_main(["replay", str(garbage), *tables, "--out", str(out)]) == 2
+    assert cli_main(["replay", str(garbage), *tables, "--out", str(out), "--force"]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1

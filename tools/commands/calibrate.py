@@ -22,10 +22,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=10, metavar="N",
                         help="simulated roads per (speed band, level) entry, >= 10 (default 10)")
     parser.add_argument("--jobs", type=int, default=2, metavar="N",
-                        help="worker processes (default 2)")
+                        help="worker processes (default 2; at most the CPU count unless --force)")
     parser.add_argument("--road-m", type=float, default=400.0, metavar="M",
                         help="length of each simulated road in m (default 400)")
     parser.add_argument("--seed", type=int, default=20240143, help="base seed (default 20240143)")
+    from tools.outputs import add_force_argument
+
+    add_force_argument(parser, "overwrite an existing output file (the packaged tables too), and allow --jobs "
+                               "above the CPU count")
     parser.add_argument("--sigma", type=float, default=0.05, metavar="MPS2",
                         help="accelerometer noise of the runs in m/s^2 (default 0.05)")
 
@@ -34,14 +38,16 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from tools.calibration.build import CalibrationSettings, calibrate
-    from ecu.classifier.tables import DEFAULT_FILE, load_transfer_tables, save_transfer_tables
+    from dbc.link.outfile import write_output_text
+    from ecu.classifier.tables import DEFAULT_FILE, dumps_transfer_tables, load_transfer_tables
     from tools.errors import UsageError
+    from tools.outputs import check_jobs, check_output_file
 
     if args.runs < 10:
         raise UsageError(f"--runs must be >= 10 (one raw PSD ratio is too noisy), got {args.runs}")
-    if args.jobs < 1:
-        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    check_jobs(args.jobs, args.force)
     out = Path(args.out) if args.out else Path(__file__).resolve().parents[2] / "ecu" / "data" / DEFAULT_FILE
+    check_output_file(out, args.force)  # before hours of work, not after
     settings = CalibrationSettings(runs=args.runs, road_m=args.road_m, seed=args.seed,
                                    noise_sigma_mps2=args.sigma)
     t0 = time.monotonic()
@@ -51,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
 
     tables = calibrate(settings, jobs=args.jobs, progress=progress)
     out.parent.mkdir(parents=True, exist_ok=True)
-    save_transfer_tables(tables, out)
+    write_output_text(out, dumps_transfer_tables(tables))
     load_transfer_tables(out)  # the file we wrote must load
     print(f"wrote {out} ({out.stat().st_size} bytes, {time.monotonic() - t0:.0f} s)")
     return 0

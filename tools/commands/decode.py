@@ -54,6 +54,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "otherwise idle multi-core machine; --fill always uses 1)")
     parser.add_argument("--quiet", "-q", action="store_true",
                         help="no progress and no summary line on stderr (problems still)")
+    from tools.outputs import add_force_argument
+
+    add_force_argument(parser, "overwrite an existing output file, and allow --jobs above the CPU count")
 
 
 def _load_db(path: str | None):
@@ -67,12 +70,13 @@ def run(args: argparse.Namespace) -> int:
     import sys
     from pathlib import Path
 
-    from tools.errors import CliError, UsageError
+    from dbc.link.outfile import open_output
+    from tools.errors import CliError
+    from tools.outputs import check_jobs, check_output_file
     from tools.logs.decode import LogReadError, decode_log, stderr_progress
     from tools.logs.paths import STDIN, check_log_path, is_stream
 
-    if args.jobs < 1:
-        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    check_jobs(args.jobs, args.force)  # never more processes than CPUs, unless --force
     log = check_log_path(args.log, CliError, streams=True)
     live = is_stream(args.log)
     db = _load_db(args.dbc)
@@ -82,14 +86,20 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else log.with_suffix(".csv")
         if args.log != STDIN and out.resolve() == log.resolve():
             raise CliError(f"{out}: the output would overwrite the log")
+        check_output_file(out, args.force)
     big = not live and log.stat().st_size >= 32 * 1024 * 1024
     progress = stderr_progress() if big and not args.quiet else None
+    # opened here, never through a link (the check above is no guard against one planted since)
+    sink = out if out is sys.stdout.buffer else open_output(out, "wb")
     try:
-        stats = decode_log(log, out, db, message=args.message, fill=args.fill,
+        stats = decode_log(log, sink, db, message=args.message, fill=args.fill,
                            keep_raw=args.raw, strict=args.strict, jobs=args.jobs,
                            progress=progress)
     except LogReadError as exc:
         raise CliError(str(exc)) from exc
+    finally:
+        if sink is not sys.stdout.buffer:
+            sink.close()
     lines = stats.report_lines()
     first, problems = lines[0], lines[1:]
     if not args.quiet:

@@ -37,7 +37,11 @@ DESCRIPTION = HELP + (". Writes OUT/fuzz.json and OUT/fuzz.md beside the run's f
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", metavar="DIR", default="out/fuzz", help="output directory (default out/fuzz)")
+    from tools.outputs import add_force_argument, default_out
+
+    parser.add_argument("--out", metavar="DIR", default=str(default_out("fuzz")),
+                        help=f"output directory (default {default_out('fuzz')}); refused if not empty, unless --force")
+    add_force_argument(parser)
     parser.add_argument("--quick", action="store_true", help="shorter episodes and burst (CI)")
     parser.add_argument("--seed", type=int, default=1, help="seed of the run and of the injector (default 1)")
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the built-in one, cut short)")
@@ -52,7 +56,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _run_argv(args, out, port: int, duration_s: float) -> list[str]:
     from tools.sil.launcher import hub_bus
 
-    argv = ["--out", str(out), "--seed", str(args.seed), "--duration-s", repr(duration_s),
+    # --force: the run writes into this command's own folder, which the output rule already checked
+    argv = ["--out", str(out), "--force", "--seed", str(args.seed), "--duration-s", repr(duration_s),
             "--no-passive", "--no-plots", *hub_bus(port),
             "--startup-timeout-s", repr(args.startup_timeout_s)]
     if args.scenario:
@@ -66,21 +71,20 @@ def run(args: argparse.Namespace) -> int:
     import json
     import signal
     import time
-    from pathlib import Path
 
     from tools.commands.run import run_captured
     from tools.faults.inject import default_schedule, schedule_end_s
+    from dbc.link.outfile import write_output_text
+    from tools.outputs import prepare_output_folder
     from tools.sil.launcher import SilLauncher, hub_bus
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output_folder(args.out, args.force)  # a non-empty folder only with --force
     for stale in ("fuzz.json", "fuzz.md", "injector.json", "fuzz-hub.port", "fuzz-hub.json", "run_report.txt"):
         (out / stale).unlink(missing_ok=True)
     episodes = default_schedule(quick=args.quick)
     # the burst's simulated length depends on the machine; leave time for it and a recovery
     duration_s = round(schedule_end_s(episodes) + (3.5 if args.quick else 5.0), 3)
-    (out / "schedule.json").write_text(json.dumps([e.to_dict() for e in episodes], indent=1) + "\n",
-                                       encoding="utf-8")
+    write_output_text(out / "schedule.json", json.dumps([e.to_dict() for e in episodes], indent=1) + "\n")
     progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     t0 = time.perf_counter()
     sil = SilLauncher(out / "logs", progress=progress)
@@ -113,9 +117,9 @@ def run(args: argparse.Namespace) -> int:
         for r in process:
             report["checks"][f"process_{r['scenario']}"] = bool(r["ok"])
         report["ok"] = all(report["checks"].values())
-    (out / "fuzz.json").write_text(json.dumps(report, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    write_output_text(out / "fuzz.json", json.dumps(report, indent=1, sort_keys=True) + "\n")
     text = report_markdown(report)
-    (out / "fuzz.md").write_text(text, encoding="utf-8")
+    write_output_text(out / "fuzz.md", text)
     print(text, end="")
     return 0 if report["ok"] else 1
 

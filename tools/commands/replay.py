@@ -50,6 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="progress on stderr, as cdc-sil run shows it: auto (default) on a terminal or "
                              f"for logs of {PROGRESS_MIN_BYTES >> 20} MiB and more, always, never")
     parser.add_argument("--quiet", "-q", action="store_true", help="no summary or progress on stderr (errors still)")
+    from tools.outputs import add_force_argument
+
+    add_force_argument(parser, "overwrite existing output files (--out, --summary-json)")
 
 
 def _progress(args, log: str):
@@ -98,21 +101,25 @@ def run(args: argparse.Namespace) -> int:
     import contextlib
     import json
     import sys
-    from pathlib import Path
 
+    from dbc.link.outfile import open_output, write_output_text
     from tools.errors import CliError
     from tools.logs.paths import check_log_path
     from tools.logs.replay import ReplayError, replay_log
+    from tools.outputs import check_output_file
 
     check_log_path(args.log, CliError)
     app = build_app(args.config, args.tables)
     out_path = args.out if args.out is not None else _default_out(args.log)
+    for p in (out_path, args.summary_json):
+        if p is not None and p != "-":
+            check_output_file(p, args.force)  # before the work, not after it
     explicit = args.compare is True
     with contextlib.ExitStack() as stack:
         if out_path == "-":
             out = sys.stdout
         else:
-            out = stack.enter_context(open(out_path, "w", encoding="utf-8", newline="\n"))
+            out = stack.enter_context(open_output(out_path, "w", newline="\n"))
         progress, end_progress = _progress(args, args.log)
         try:
             res = replay_log(args.log, app, decisions=out, compare=args.compare is not False,
@@ -126,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
         doc = res.summary()
         doc["compared"] = compared
         doc["identical"] = res.identical if compared else None
-        Path(args.summary_json).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        write_output_text(args.summary_json, json.dumps(doc, indent=2) + "\n")
     if not args.quiet:
         skipped = "".join(f", {v} {k} frames skipped" for k, v in res.skipped.items())
         print(f"replay: {res.frames_read} frames ({res.steps} ECU steps, {res.sim_time_s:.3f} s simulated) "

@@ -7,9 +7,10 @@ then the hub. Every child runs in its own process group with a parent-death sign
 finalizer kills any group still alive, so no process outlives the run, also on Ctrl-C (the
 log is then flushed and complete up to the stop) or when this process is killed.
 
-Outputs in ``--out`` (default ``sil-run``): ``bus.log`` (candump -L, or ``--log FILE`` in the
-format of its suffix; in lockstep stamped with simulated time from the scenario's
-``log_epoch_s``, byte-identical for the same seed and scenario), ``summary.json``,
+Outputs in ``--out`` (default ``out/run``; a folder that is not empty only with ``--force``):
+``bus.log`` (candump -L, or ``--log FILE`` in the format of its suffix; in lockstep stamped
+with simulated time from the scenario's ``log_epoch_s``, byte-identical for the same seed and
+scenario), ``summary.json``,
 ``levels.png``, ``psd_last_window.png``, ``response.png``, ``currents.png``, the processes'
 stats (``plant.json``, ``ecu.json``, ``logger.json``, ``hub.json``), ``trace.npz`` and their
 stderr in ``logs/``. A short report goes to stdout, progress to stderr.
@@ -54,7 +55,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the built-in scenario)")
-    parser.add_argument("--out", metavar="DIR", default="sil-run", help="output directory (default: sil-run)")
+    from tools.outputs import add_force_argument, default_out
+
+    parser.add_argument("--out", metavar="DIR", default=str(default_out("run")),
+                        help=f"output directory (default: {default_out('run')}); refused if not empty, unless --force")
+    add_force_argument(parser)
     parser.add_argument("--mode", choices=("lockstep", "realtime"), help="override the scenario's mode")
     parser.add_argument("--seed", type=int, help="override the scenario's seed")
     parser.add_argument("--duration-s", type=float, metavar="S", help="override the scenario's duration")
@@ -120,7 +125,6 @@ def bus_argv(args: argparse.Namespace) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     import time
-    from pathlib import Path
 
     from tools.commands.plant_node import load_scenario_from_args
     from tools.errors import UsageError
@@ -129,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
     from tools.sil.buses import plan_buses
     from tools.sil.launcher import HUB_HOST, SilLauncher, hub_bus
     from tools.sil.processes import ChildFailedError
+    from tools.outputs import check_output_file, prepare_output_folder
     from tools.sil.report import EXIT_PROCESS_FAILED
 
     if not args.startup_timeout_s > 0:
@@ -138,9 +143,10 @@ def run(args: argparse.Namespace) -> int:
     user_bus = None if own_hub else bus_argv(args)  # and bad bus options too
     buses = plan_buses(args, user_bus)  # one process per adapter, and a way between hub and adapter
     _check_inputs(args, sc)  # vehicle file, ECU config and tables: one line now, not a dead child later
-    out = Path(args.out)
-    log_file = _log_file(args, out)
-    out.mkdir(parents=True, exist_ok=True)
+    log_file = _log_file(args, args.out)
+    out = prepare_output_folder(args.out, args.force)  # a non-empty folder only with --force
+    if args.log:  # a --log outside OUT follows the file rule
+        check_output_file(log_file, args.force)
     for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
                   "hub.port", "trace.npz", "ecu.nvm",  # each run starts with a blank ECU memory
                   "slcan.json", "slcan.port", SLCAN_LINK, "bridge.json"):
@@ -265,7 +271,8 @@ def run_captured(argv: list[str], report_file=None) -> tuple[int, str]:
     """
     import contextlib
     import io
-    from pathlib import Path
+
+    from dbc.link.outfile import write_output_text
 
     parser = argparse.ArgumentParser(prog="cdc-sil run")
     add_arguments(parser)
@@ -276,7 +283,7 @@ def run_captured(argv: list[str], report_file=None) -> tuple[int, str]:
             rc = run(args)
     finally:
         if report_file is not None:
-            Path(report_file).write_text(buf.getvalue(), encoding="utf-8")
+            write_output_text(report_file, buf.getvalue())
     return rc, buf.getvalue()
 
 
@@ -288,6 +295,7 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     from tools.errors import CliError
     from tools.sil.report import (build_summary, load_run_files, passive_reference, report_text, run_result,
                                   write_plots)
+    from dbc.link.outfile import write_output_text
     from tools.verdicts.integrity import check_run
 
     plant, ecu, logger, trace = load_run_files(out)
@@ -318,7 +326,7 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
         summary["plots"] = write_plots(out, scenario=sc, summary=summary, trace=trace,
                                        passive_trace=passive.trace() if passive is not None else None,
                                        app=truth_app, status=plant.get("app", {}).get("ecu_status"))
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    write_output_text(out / "summary.json", json.dumps(summary, indent=1, sort_keys=True) + "\n")
     print(report_text(summary))
     print(f"  files: {_log_file(args, out)}, {out / 'summary.json'}"
           + (f", {len(summary.get('plots', []))} plots" if summary.get("plots") else ""))

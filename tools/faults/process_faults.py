@@ -124,7 +124,8 @@ def _run_quietly(out: Path, hub: list[str], duration_s: float) -> tuple[int, str
     """``cdc-sil run`` of these scenarios in this process (short plant timeout, no extras)."""
     from tools.commands.run import run_captured
 
-    return run_captured(["--out", str(out), "--duration-s", repr(duration_s), "--no-passive", "--no-plots",
+    # --force: each run's folder is under the fuzz folder, which the output rule already checked
+    return run_captured(["--out", str(out), "--force", "--duration-s", repr(duration_s), "--no-passive", "--no-plots",
                          "--quiet", "--lockstep-timeout-s", repr(LOCKSTEP_TIMEOUT_S), *hub])
 
 

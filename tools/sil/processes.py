@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 from typing import Callable, Iterable
 
+from dbc.link.outfile import open_output, output_dir
 from tools.errors import CliError
 
 _PR_SET_PDEATHSIG = 1
@@ -101,7 +102,7 @@ class Child:
         self.died = False
         self._relay = relay_prefix
         self._progress = progress
-        self._log = open(log_path, "w", encoding="utf-8", errors="replace")
+        self._log = open_output(log_path, "w", errors="replace")
         env = dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")
         root = str(Path(__file__).resolve().parents[2])
@@ -166,7 +167,7 @@ class Supervisor:
 
     def __init__(self, log_dir: Path, progress: Callable[[str], None] | None = None) -> None:
         self.log_dir = Path(log_dir)
-        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.log_dir = output_dir(log_dir)  # never a link to elsewhere
         self.progress = progress
         self.children: list[Child] = []
         self.events: list[dict] = []  # children that died on their own during the run

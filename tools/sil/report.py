@@ -381,8 +381,11 @@ def write_plots(out_dir: Path, *, scenario, summary: dict, trace: dict, passive_
 
 
 def _save(fig, path: Path) -> str:
+    from dbc.link.outfile import open_output
+
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with open_output(path, "wb") as fh:
+        fig.savefig(fh, dpi=110, format=path.suffix.lstrip(".") or "png")
     return path.name
 
 

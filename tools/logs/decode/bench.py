@@ -105,7 +105,7 @@ def measure_decode_throughput(log_path: str | Path, dbc_path: str | Path,
         ours_s, ours_cpu_s = time.perf_counter() - t0, time.process_time() - c0
         t0, c0 = time.perf_counter(), _children_cpu_s()
         subprocess.run([sys.executable, "-m", "tools.cli", "decode", str(log_path),
-                        "--dbc", str(dbc_path), "--out", str(csv_path), "--quiet"],
+                        "--dbc", str(dbc_path), "--out", str(csv_path), "--quiet", "--force"],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         cli_s, cli_cpu_s = time.perf_counter() - t0, _children_cpu_s() - c0
     t0, c0 = time.perf_counter(), _children_cpu_s()
