@@ -78,8 +78,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _write_atomic(path: Path, text: str) -> None:
+    from dbc.link.outfile import write_output_text
+
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
+    write_output_text(tmp, text, replace=False)  # never through a link planted at the name
     os.replace(tmp, path)  # a parent polling the file never reads half of it
 
 
