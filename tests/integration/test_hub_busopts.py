@@ -163,7 +163,8 @@ def test_missing_hub_is_a_one_line_error(monkeypatch: pytest.MonkeyPatch) -> Non
 
 
 def test_python_can_failure_becomes_a_bus_open_error() -> None:
-    with pytest.raises(BusOpenError, match="cannot open the CAN bus"):
+    # without AF_CAN (containers) the one line names what is missing instead
+    with pytest.raises(BusOpenError, match="cannot open the CAN bus|needs Linux SocketCAN"):
         busopts.open_bus(_args("-i", "socketcan", "-c", "nosuchcan9"))
 
 

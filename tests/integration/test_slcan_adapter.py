@@ -67,7 +67,8 @@ def slcan_args(device, interface: str, *extra: str) -> argparse.Namespace:
 def test_python_can_slcan_gets_the_dbc_bitrate_and_frames_flow_both_ways(hub, device, peer, interface):
     host = open_bus(slcan_args(device, interface))  # no -b: the DBC's bit rate
     try:
-        assert "S6" in device.device.commands and device.device.is_open
+        # the adapter takes the set-up commands in its own thread: wait for it to act on them
+        wait_until(lambda: "S6" in device.device.commands and device.device.is_open, "the adapter to open at S6")
         assert hub.wait_for_clients(2)
         host.send(can.Message(arbitration_id=0x100, data=b"\x01\x02\x03", is_extended_id=False))
         got = peer.recv(10.0)
@@ -83,7 +84,7 @@ def test_python_can_slcan_gets_the_dbc_bitrate_and_frames_flow_both_ways(hub, de
 def test_a_wrong_bitrate_hears_nothing(hub, device, peer, interface):
     host = open_bus(slcan_args(device, interface, "-b", "250000", "--force-bitrate"))
     try:
-        assert "S5" in device.device.commands
+        wait_until(lambda: "S5" in device.device.commands and device.device.is_open, "the adapter to open at S5")
         assert hub.wait_for_clients(2)
         peer.send(can.Message(arbitration_id=0x110, data=bytes(8), is_extended_id=False))
         wait_until(lambda: device.device.counters["bit_errors"] >= 1, "the adapter to meet the 500 kbit/s frame")
@@ -139,9 +140,10 @@ def test_unplug_and_replug_is_recovered_by_the_nodes_link(hub, device, peer, int
 
         wait_until(back, "the node's link to reopen the replugged adapter")
         assert [e["event"] for e in events] == ["bus_lost", "bus_back"]
-        assert device.plugs == 2 and device.device.commands.count("S6") == 2  # opened afresh
         peer.send(can.Message(arbitration_id=0x111, data=bytes(8), is_extended_id=False))
         got = wait_until(lambda: link.recv(0.05), "a frame through the replugged adapter")
         assert got.arbitration_id == 0x111
+        # a frame reached the host, so the adapter had taken its set-up commands before it
+        assert device.plugs == 2 and device.device.commands.count("S6") == 2  # opened afresh
     finally:
         link.shutdown()
