@@ -218,7 +218,9 @@ def test_a_reconnect_gives_up_quickly_the_first_open_waits_for_a_starting_hub(mo
         reopener(args)()
     with pytest.raises(BusOpenError):
         open_bus(args)
-    assert tried == [RECONNECT_TIMEOUT_S, HUB_CONNECT_TIMEOUT_S] and RECONNECT_TIMEOUT_S < 1.0
+    # each connect gets what is left of its budget (a hair under it)
+    assert tried == pytest.approx([RECONNECT_TIMEOUT_S, HUB_CONNECT_TIMEOUT_S], abs=0.05)
+    assert RECONNECT_TIMEOUT_S < 1.0
 
 
 def test_a_link_with_a_dead_hub_stays_lost_and_counts_each_failed_reopen() -> None:
