@@ -320,7 +320,8 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
                             processes=sup.report(), interrupted=interrupted)
     summary["faults"]["process_events"] = sup.events
     # the verdict comes from the bus log, the nodes' counters beside it
-    summary["integrity"] = check_run(out / "bus.log", mode=summary["mode"], plant=plant, ecu=ecu, logger=logger)
+    summary["integrity"] = check_run(_log_file(args, out), mode=summary["mode"], plant=plant, ecu=ecu,
+                                     logger=logger)
     summary["result"] = run_result(summary)
     if not args.no_plots and trace:
         summary["plots"] = write_plots(out, scenario=sc, summary=summary, trace=trace,
