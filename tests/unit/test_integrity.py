@@ -108,7 +108,9 @@ def test_a_missing_stats_file_makes_the_loss_unknown_not_zero(tmp_path):
     r = check_run(write_log(tmp_path / "bus.log", frames), mode="lockstep", plant=plant, ecu=None, logger=None)
     fr = r["frames"]
     assert fr["missing_total"] is None and fr["by_message"][dbc.MSG_DAMPER_CMD]["sent"] is None
-    assert set(fr["unknown"]) == {dbc.MSG_DAMPER_CMD, dbc.MSG_ECU_STATUS, dbc.MSG_FAULT_COUNTERS}
+    # every message the ECU sends (by the DBC), its diagnostic responses too
+    assert set(fr["unknown"]) == {m.name for m in dbc.load_database().messages if m.senders == ["ECU"]}
+    assert {dbc.MSG_DAMPER_CMD, dbc.MSG_ECU_STATUS, dbc.MSG_FAULT_COUNTERS} <= set(fr["unknown"])
     assert fr["by_message"][dbc.MSG_ACCEL_AXLE]["missing"] == 0  # what is known is still reported
     assert any("sent by the ecu: unknown" in f for f in r["failures"])
     text = "\n".join(integrity_lines({"integrity": r}))

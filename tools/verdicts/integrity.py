@@ -65,10 +65,15 @@ def frames_check(log, stats: Mapping[str, Mapping[str, Any] | None], db=None) ->
 
     db = _dbc.load_database() if db is None else db
     by_message: dict[str, dict[str, Any]] = {}
+    outside: dict[str, int] = {}
     for msg in db.messages:
         sender = msg.senders[0] if msg.senders else None
         node = NODE_OF_SENDER.get(sender or "")
         in_log = len(log.messages[msg.name]) if msg.name in log.messages else 0
+        if node is None:  # a message no node of the run sends (a tester's): nothing to lose
+            if in_log:
+                outside[msg.name] = in_log
+            continue
         sent = None
         if node is not None:
             sent_map = _stat(stats.get(node), "frames_sent_bus")
@@ -85,7 +90,8 @@ def frames_check(log, stats: Mapping[str, Mapping[str, Any] | None], db=None) ->
             "missing_total": None if unknown else sum(missing.values()),
             "missing_known": sum(missing.values()),
             "missing_by_message": missing,
-            "extra_total": sum(r["extra"] or 0 for r in by_message.values()),
+            "extra_total": sum(r["extra"] or 0 for r in by_message.values()) + sum(outside.values()),
+            "outside_senders_in_log": outside,
             "unknown": unknown,
             "unknown_ids_in_log": sum(log.unknown_ids.values()),
             "send_errors": send_errors}
