@@ -53,15 +53,32 @@ def _selected(argv: Sequence[str]) -> str | None:
     return None
 
 
+def version_line() -> str:
+    """``cdc-sil VERSION`` (the installed distribution's), with python-can's and cantools' versions."""
+    from importlib import metadata
+
+    def ver(dist: str) -> str:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    return f"cdc-sil {ver('cdc-sil')} (python-can {ver('python-can')}, cantools {ver('cantools')})"
+
+
 def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
     """The parser; with ``selected`` only that subcommand's module is imported (fast start-up),
     without it every module is imported for the listing."""
+    from tools.outputs import OUTPUT_RULE
+
     parser = argparse.ArgumentParser(
         prog="cdc-sil",
         description="CAN-bus software-in-the-loop emulator for a road-adaptive semi-active "
         "suspension ECU (half-car plant, fixed-point ECU, SIL hub).",
+        epilog=OUTPUT_RULE,
     )
     add_debug_argument(parser)
+    parser.add_argument("--version", action="version", version=version_line())
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     mods = {selected: _load(selected)} if selected is not None else _available()
     for name, mod in mods.items():
@@ -72,8 +89,30 @@ def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+#: options whose value is a string of bus options (``--ecu-bus "-i slcan -c /dev/ttyACM0"``)
+OPTION_STRING_FLAGS = ("--plant-bus", "--ecu-bus", "--logger-bus", "--bridge-bus")
+
+
+def join_option_strings(argv: Sequence[str]) -> list[str]:
+    """``--ecu-bus "-i slcan ..."`` -> ``--ecu-bus=-i slcan ...``: argparse takes a value that
+    starts with a known option (``-i``) for that option and says "expected one argument"."""
+    out: list[str] = []
+    it = iter(argv)
+    for tok in it:
+        if tok == "--":
+            out.append(tok)
+            out.extend(it)
+            break
+        if tok in OPTION_STRING_FLAGS:
+            value = next(it, None)
+            out.append(tok if value is None else f"{tok}={value}")
+            continue
+        out.append(tok)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = join_option_strings(sys.argv[1:] if argv is None else argv)
     parser = build_parser(_selected(argv))
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):

@@ -7,9 +7,10 @@ then the hub. Every child runs in its own process group with a parent-death sign
 finalizer kills any group still alive, so no process outlives the run, also on Ctrl-C (the
 log is then flushed and complete up to the stop) or when this process is killed.
 
-Outputs in ``--out`` (default ``sil-run``): ``bus.log`` (candump -L, or ``--log FILE`` in the
-format of its suffix; in lockstep stamped with simulated time from the scenario's
-``log_epoch_s``, byte-identical for the same seed and scenario), ``summary.json``,
+Outputs in ``--out`` (default ``out/run``; a folder that is not empty only with ``--force``):
+``bus.log`` (candump -L, or ``--log FILE`` in the format of its suffix; in lockstep stamped
+with simulated time from the scenario's ``log_epoch_s``, byte-identical for the same seed and
+scenario), ``summary.json``,
 ``levels.png``, ``psd_last_window.png``, ``response.png``, ``currents.png``, the processes'
 stats (``plant.json``, ``ecu.json``, ``logger.json``, ``hub.json``), ``trace.npz`` and their
 stderr in ``logs/``. A short report goes to stdout, progress to stderr.
@@ -22,18 +23,43 @@ import sys
 
 #: the run's lockstep ECU takes the plant for lost after this much silence [s]
 LOCKSTEP_ECU_PEER_TIMEOUT_S = 3.0
+#: the emulated slcan adapter's port in the run's folder (a symlink to its pty)
+SLCAN_LINK = "slcan-tty"
 
 HELP = "run a scenario: hub, plant, ECU and logger as processes; bus.log, summary.json, plots, report"
-DESCRIPTION = ("Run a SIL scenario (the built-in one by default) with the plant, the ECU and a logger as "
-               "separate processes on the SIL hub (started here unless bus options are given). Writes "
-               "OUT/bus.log, OUT/summary.json, plots and prints a short report.")
+DESCRIPTION = """\
+Run a SIL scenario (the built-in one by default) with the plant, the ECU and a logger as
+separate processes on the SIL hub (started here unless bus options are given). Writes
+OUT/bus.log, OUT/summary.json, plots and prints a short report.
+
+The run is judged from its bus log: every frame the nodes say they sent must be in it,
+every plant cycle (PLANT_AccelAxle) must be answered by an ECU_DamperCmd echoing it in
+time (lockstep: before the plant's next cycle; realtime: within one cycle). The report
+prints these counts beside the nodes' own ("unknown" where a stats file is missing). Every
+child is watched: a dead hub or logger ends the run at once.
+
+Exit codes (the first that applies, in this order):
+  130  interrupted (Ctrl-C, SIGTERM)
+  3    a process of the run died, did not stop cleanly, or the plant did not reach the
+       scenario's end
+  2    bad input (one line on stderr)
+  1    the run completed but its log shows a loss: frames lost, plant cycles without their
+       command in time (deadline misses), an ECU that made no steps, or a count that cannot
+       be checked (a node's stats file missing)
+  0    the run completed and its log shows nothing lost
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from dbc.link.options import add_bus_arguments
 
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the built-in scenario)")
-    parser.add_argument("--out", metavar="DIR", default="sil-run", help="output directory (default: sil-run)")
+    from tools.outputs import add_force_argument, default_out
+
+    parser.add_argument("--out", metavar="DIR", default=str(default_out("run")),
+                        help=f"output directory (default: {default_out('run')}); refused if not empty, unless --force")
+    add_force_argument(parser)
     parser.add_argument("--mode", choices=("lockstep", "realtime"), help="override the scenario's mode")
     parser.add_argument("--seed", type=int, help="override the scenario's seed")
     parser.add_argument("--duration-s", type=float, metavar="S", help="override the scenario's duration")
@@ -59,6 +85,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              ".mf4 (asammdf: pip install 'cdc-sil[mf4]') (default: OUT/bus.log)")
     parser.add_argument("--log-direction", action="store_true",
                         help="candump lines end with python-can's ' R' (not candump -L: Wireshark refuses it)")
+    from tools.sil import buses
+
+    buses.add_arguments(parser)
     add_bus_arguments(parser)
 
 
@@ -89,29 +118,38 @@ def bus_argv(args: argparse.Namespace) -> list[str]:
         raise UsageError("--timing cannot be passed on to the run's processes; use a python-can config file")
     if opts.get("bus_kwargs"):
         out += ["--bus-kwargs", *[f"{k}={v}" for k, v in opts["bus_kwargs"].items()]]
+    if getattr(args, "force_bitrate", False):
+        out += ["--force-bitrate"]
     return out
 
 
 def run(args: argparse.Namespace) -> int:
     import time
-    from pathlib import Path
 
     from tools.commands.plant_node import load_scenario_from_args
     from tools.errors import UsageError
     from dbc.link.options import needs_own_hub
-    from tools.sil.launcher import SilLauncher, hub_bus
+    from tools.errors import EXIT_ERROR
+    from tools.sil.buses import plan_buses
+    from tools.sil.launcher import HUB_HOST, SilLauncher, hub_bus
+    from tools.sil.processes import ChildFailedError
+    from tools.outputs import check_output_file, prepare_output_folder
+    from tools.sil.report import EXIT_PROCESS_FAILED
 
     if not args.startup_timeout_s > 0:
         raise UsageError(f"--startup-timeout-s must be > 0, got {args.startup_timeout_s}")
     sc = load_scenario_from_args(args)  # a bad scenario fails here, before any process starts
     own_hub = needs_own_hub(args)
     user_bus = None if own_hub else bus_argv(args)  # and bad bus options too
+    buses = plan_buses(args, user_bus)  # one process per adapter, and a way between hub and adapter
     _check_inputs(args, sc)  # vehicle file, ECU config and tables: one line now, not a dead child later
-    out = Path(args.out)
-    log_file = _log_file(args, out)
-    out.mkdir(parents=True, exist_ok=True)
+    log_file = _log_file(args, args.out)
+    out = prepare_output_folder(args.out, args.force)  # a non-empty folder only with --force
+    if args.log:  # a --log outside OUT follows the file rule
+        check_output_file(log_file, args.force)
     for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
-                  "hub.port", "trace.npz", "ecu.nvm"):  # each run starts with a blank ECU memory
+                  "hub.port", "trace.npz", "ecu.nvm",  # each run starts with a blank ECU memory
+                  "slcan.json", "slcan.port", SLCAN_LINK, "bridge.json"):
         (out / stale).unlink(missing_ok=True)
     progress, plant_progress_mode, end_progress = _progress_printer(args.quiet)
     plan = _cpu_plan(args.cpu) or {}
@@ -120,11 +158,14 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     sil = SilLauncher(out / "logs", progress=progress)
     interrupted = False
+    failed_start = None
     with sil:
         try:
             if own_hub:
                 hub = sil.start_hub(port_file=out / "hub.port", stats_file=out / "hub.json", cpus=plan.get("hub"))
                 port = sil.wait_hub(hub, args.startup_timeout_s)
+                if not args.quiet:
+                    print(attach_line(HUB_HOST, port), file=sys.stderr, flush=True)
                 if args.rt_priority is not None:  # the hub is on the round trip too
                     from dbc.link.realtime import set_realtime_priority
 
@@ -134,9 +175,16 @@ def run(args: argparse.Namespace) -> int:
                 bus = hub_bus(port)
             else:
                 bus = user_bus
+            links = _start_links(sil, buses, bus, out, args.startup_timeout_s)  # emulator, bridge
+            ecu_bus = buses.bus_of("ecu", bus)
+            if buses.slcan_emulator:
+                # python-can's own slcan interface on the emulated port; the bit rate is the DBC's
+                ecu_bus = ["-i", buses.slcan_emulator, "-c", str(out / SLCAN_LINK), "--bus-kwargs",
+                           "sleep_after_open=0"]
             lockstep = sc.mode == "lockstep"
             logger = sil.start_logger(log_file=log_file, stats_file=out / "logger.json", nice=10,
-                                      lockstep=lockstep, bus=bus, relay=True, cpus=plan.get("logger"),
+                                      lockstep=lockstep, bus=buses.bus_of("logger", bus), relay=True,
+                                      cpus=plan.get("logger"),
                                       options=["--epoch-s", repr(sc.log_epoch_s)]
                                       + (["--direction"] if args.log_direction else []))
             # lockstep: the ECU is stopped on the plant's "finished" line; a plant-loss timeout
@@ -144,27 +192,74 @@ def run(args: argparse.Namespace) -> int:
             ecu = sil.start_ecu(mode=sc.mode, stats_file=out / "ecu.json", nvm_file=out / "ecu.nvm",
                                 peer_timeout_s=LOCKSTEP_ECU_PEER_TIMEOUT_S if lockstep else None,
                                 config=args.ecu_config, tables=args.tables, rt_priority=args.rt_priority,
-                                bus=bus, relay=True, cpus=plan.get("ecu"))
+                                bus=ecu_bus, relay=True, cpus=plan.get("ecu"))
             sil.wait_ready(logger, args.startup_timeout_s)
             sil.wait_ready(ecu, args.startup_timeout_s)
             plant = sil.start_plant(seed=sc.seed, mode=sc.mode, duration_s=sc.duration_s,
                                     progress=plant_progress_mode, stats_file=out / "plant.json",
                                     trace_file=out / "trace.npz", scenario=args.scenario,
                                     lockstep_timeout_s=args.lockstep_timeout_s, rt_priority=args.rt_priority,
-                                    bus=bus, relay=True, cpus=plan.get("plant"), wait_s=args.startup_timeout_s)
+                                    bus=buses.bus_of("plant", bus), relay=True, cpus=plan.get("plant"),
+                                    wait_s=args.startup_timeout_s)
             # the plant says "finished" after its last cycle, before writing its files: stop
-            # the ECU then, before it would take the silence for a lost plant
-            interrupted = sil.wait_for(plant, marker="plant: finished", others=(ecu, logger))
-            sil.stop(ecu, timeout_s=10.0)
-            sil.wait_exit(plant, timeout_s=60.0)
-            sil.stop(logger, timeout_s=15.0)
+            # the ECU then, before it would take the silence for a lost plant. Every child is
+            # watched meanwhile: a dead hub (every node is on it) or logger (nothing is
+            # recorded any more) ends the run at once
+            fatal = [logger] + ([hub] if own_hub else []) + links
+            why = sil.wait_for(plant, marker="plant: finished", fatal=fatal)
+            if why.startswith("died:"):
+                gone = why.split(":", 1)[1]
+                why_fatal = {"hub": "every node was on it", "logger": "nothing is logged any more"}.get(
+                    gone, "it carried the frames between the hub and an adapter")
+                print(f"cdc-sil run: the {gone} died during the run: stopping the run ({why_fatal})",
+                      file=sys.stderr, flush=True)
+                for c in (plant, ecu, logger, *links):
+                    sil.stop(c, timeout_s=10.0)
+            elif why == "interrupted":
+                interrupted = True
+            else:
+                sil.stop(ecu, timeout_s=10.0)
+                sil.wait_exit(plant, timeout_s=60.0)
+                sil.stop(logger, timeout_s=15.0)
         except KeyboardInterrupt:
             interrupted = True
+        except ChildFailedError as exc:
+            if exc.returncode == EXIT_ERROR:  # the child refused its input: bad input, one line
+                raise
+            failed_start = exc
         finally:
             interrupted = sil.stop_all() or interrupted
             end_progress()
+    if failed_start is not None and not interrupted:
+        print(f"cdc-sil run: {failed_start}; see {out / 'logs'}", file=sys.stderr)
+        return EXIT_PROCESS_FAILED
     wall = time.perf_counter() - t0
     return _finish(args, sc, out, sil, wall, interrupted)
+
+
+def _start_links(sil, buses, bus: list[str], out, timeout_s: float) -> list:
+    """The processes that carry frames between the run's bus and an adapter: the slcan
+    emulator (``--ecu-slcan-emulator``) and the bridge (``--bridge-bus``), started and ready."""
+    links = []
+    if buses.slcan_emulator:
+        links.append(sil.start_slcan_emulator(bus=bus, ready_file=out / "slcan.port", link=out / SLCAN_LINK,
+                                              stats_file=out / "slcan.json", uart_baud=buses.uart_baud,
+                                              wait_s=timeout_s))
+    if buses.bridge is not None:
+        links.append(sil.start_bridge(bus=bus, to=buses.bridge, stats_file=out / "bridge.json", relay=True,
+                                      wait_s=timeout_s))
+    return links
+
+
+def attach_line(host: str, port: int) -> str:
+    """The line that tells how to watch the run's hub with python-can's and cantools' tools."""
+    from dbc import default_dbc_path
+    from dbc.link.options import DEFAULT_CHANNEL
+
+    # the project's python-can interface (registered with python-can; -i socketcand works too, noisily)
+    opts = f"-i cdcsil -c {DEFAULT_CHANNEL} --bus-kwargs host={host} port={port}"
+    return (f"run: hub on {host}:{port}, channel {DEFAULT_CHANNEL}; attach with: python -m can.logger {opts} "
+            f"-f live.log (or python -m can.viewer {opts}, or cantools monitor {default_dbc_path()} {opts})")
 
 
 def run_captured(argv: list[str], report_file=None) -> tuple[int, str]:
@@ -176,7 +271,8 @@ def run_captured(argv: list[str], report_file=None) -> tuple[int, str]:
     """
     import contextlib
     import io
-    from pathlib import Path
+
+    from dbc.link.outfile import write_output_text
 
     parser = argparse.ArgumentParser(prog="cdc-sil run")
     add_arguments(parser)
@@ -187,7 +283,7 @@ def run_captured(argv: list[str], report_file=None) -> tuple[int, str]:
             rc = run(args)
     finally:
         if report_file is not None:
-            Path(report_file).write_text(buf.getvalue(), encoding="utf-8")
+            write_output_text(report_file, buf.getvalue())
     return rc, buf.getvalue()
 
 
@@ -197,8 +293,10 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     from plant.app import PlantApp
     from plant.scenario import vehicle_params_for
     from tools.errors import CliError
-    from tools.sil.report import (build_summary, load_run_files, passive_reference, report_text,
+    from tools.sil.report import (build_summary, load_run_files, passive_reference, report_text, run_result,
                                   write_plots)
+    from dbc.link.outfile import write_output_text
+    from tools.verdicts.integrity import check_run
 
     plant, ecu, logger, trace = load_run_files(out)
     plant_ran = any(c.name == "plant" for c in sup.children)
@@ -211,7 +309,8 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     params = vehicle_params_for(sc)
     truth_app = PlantApp(sc, params, emit_frames=False)  # road truth for the windows (no run)
     passive = None
-    if not args.no_passive and not interrupted and plant is not None:
+    # a failed run (a process died) is judged failed whatever the comfort: no passive run
+    if not args.no_passive and not interrupted and plant is not None and not sup.events:
         if not args.quiet:
             print("run: passive reference (dampers at 0.95 A) ...", file=sys.stderr, flush=True)
         passive = passive_reference(sc, params)
@@ -220,21 +319,25 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
                             passive_app=passive, window_m=window_m, wall_time_s=wall,
                             processes=sup.report(), interrupted=interrupted)
     summary["faults"]["process_events"] = sup.events
+    # the verdict comes from the bus log, the nodes' counters beside it
+    summary["integrity"] = check_run(_log_file(args, out), mode=summary["mode"], plant=plant, ecu=ecu,
+                                     logger=logger)
+    summary["result"] = run_result(summary)
     if not args.no_plots and trace:
         summary["plots"] = write_plots(out, scenario=sc, summary=summary, trace=trace,
                                        passive_trace=passive.trace() if passive is not None else None,
                                        app=truth_app, status=plant.get("app", {}).get("ecu_status"))
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    write_output_text(out / "summary.json", json.dumps(summary, indent=1, sort_keys=True) + "\n")
     print(report_text(summary))
     print(f"  files: {_log_file(args, out)}, {out / 'summary.json'}"
           + (f", {len(summary.get('plots', []))} plots" if summary.get("plots") else ""))
+    result = summary["result"]
+    for reason in result["reasons"]:
+        print(f"cdc-sil run: {reason}", file=sys.stderr)
     if plant is None:
         print(f"cdc-sil run: the plant died ({sup.describe('plant')}); partial summary written",
               file=sys.stderr)
-        return 1
-    if interrupted:
-        return 130
-    return 0 if summary["complete"] else 1
+    return result["exit_code"]
 
 
 def _log_file(args, out):
