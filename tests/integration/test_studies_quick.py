@@ -21,7 +21,10 @@ PAPER_COLUMNS = ("| case | body mass/inertia | tyre stiffness | sigma (m/s^2) | 
 
 
 def _study(name: str, out: Path, *extra: str) -> str:
-    rc = cli.main(["study", name, "--quick", "--jobs", "2", "--quiet", "--out", str(out), *extra])
+    from tools.outputs import usable_cpus
+
+    jobs = str(min(2, usable_cpus()))  # the output rule allows at most one job per usable CPU
+    rc = cli.main(["study", name, "--quick", "--jobs", jobs, "--quiet", "--out", str(out), *extra])
     assert rc == 0
     return (out / ("accuracy.md" if name == "accuracy" else f"{name}.md")).read_text()
 

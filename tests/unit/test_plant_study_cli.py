@@ -31,14 +31,39 @@ def test_table3_cli(tmp_path, capsys):
 
 
 def test_bad_input_is_one_line_error(tmp_path, capsys):
-    assert main(["study", "table4", "--out", str(tmp_path), "--seeds", "0"]) == 2
+    out = tmp_path / "out"
+    assert main(["study", "table4", "--out", str(out), "--seeds", "0"]) == 2
     assert "--seeds" in capsys.readouterr().err
     bad = tmp_path / "v.toml"
     bad.write_text("m4_kg = 1\n")
-    assert main(["study", "table4", "--out", str(tmp_path), "--vehicle", str(bad)]) == 2
+    assert main(["study", "table4", "--out", str(out), "--vehicle", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "m4_kg" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
-    assert main(["study", "table4", "--out", str(tmp_path), "--level", "Z"]) == 2
+    assert main(["study", "table4", "--out", str(out), "--level", "Z"]) == 2
+
+
+def test_a_study_keeps_the_output_rule(tmp_path, capsys):
+    """A study refuses a non-empty --out folder and more jobs than CPUs unless --force."""
+    from tools.outputs import usable_cpus
+
+    args = ["study", "table4", "--out", str(tmp_path), "--seeds", "1", "--length-m", "8"]
+    assert main(args) == 0
+    first = (tmp_path / "table4.csv").read_bytes()
+    capsys.readouterr()
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "is not empty" in err and "--force" in err and len(err.strip().splitlines()) == 1
+    assert (tmp_path / "table4.csv").read_bytes() == first
+    assert main([*args, "--force"]) == 0
+    capsys.readouterr()
+    fresh = str(tmp_path / "jobs")
+    assert main(["study", "table5", "--out", fresh, "--jobs", str(usable_cpus() + 1)]) == 2
+    assert "--jobs" in capsys.readouterr().err
+    link = tmp_path / "link"
+    link.symlink_to(tmp_path / "elsewhere", target_is_directory=True)
+    (tmp_path / "elsewhere").mkdir()
+    assert main(["study", "table4", "--out", str(link), "--seeds", "1", "--length-m", "8"]) == 2
+    assert not any((tmp_path / "elsewhere").iterdir())
 
 
 def test_band_verdict_accounts_for_the_sampling_error_of_a_5_seed_mean() -> None:

@@ -61,9 +61,9 @@ def test_studies_name_their_vehicle(tmp_path, capsys):
     assert "vehicle no_stops (no stops," in out and "on a stop |" in out
     rows = list(csv.DictReader((tmp_path / "table3.csv").open()))
     assert {r["vehicle_stops"] for r in rows} == {"no stops"}
-    assert main(["study", "table4", "--out", str(tmp_path), "--seeds", "1", "--length-m", "8"]) == 0
+    assert main(["study", "table4", "--out", str(tmp_path / "t4"), "--seeds", "1", "--length-m", "8"]) == 0
     assert "vehicle nominal (stops at 9 cm bump / 9 cm rebound," in capsys.readouterr().out
-    rows = list(csv.DictReader((tmp_path / "table4.csv").open()))
+    rows = list(csv.DictReader((tmp_path / "t4" / "table4.csv").open()))
     assert rows[0]["vehicle_stops"] == "stops at 9 cm bump / 9 cm rebound"
 
 

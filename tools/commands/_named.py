@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 from types import ModuleType
-from typing import Iterable
+from typing import Callable, Iterable
 
 
 def load(package: str, name: str) -> ModuleType:
@@ -18,13 +18,18 @@ def load(package: str, name: str) -> ModuleType:
 
 
 def add_named_subparsers(parser: argparse.ArgumentParser, package: str, names: Iterable[str],
-                         dest: str) -> None:
-    """One sub-parser per module; the chosen module's ``run`` lands in ``args._named_run``."""
+                         dest: str, extra: Callable[[argparse.ArgumentParser], None] | None = None) -> None:
+    """One sub-parser per module; the chosen module's ``run`` lands in ``args._named_run``.
+
+    ``extra``, when given, adds the arguments every sub-command shares (after the module's own).
+    """
     sub = parser.add_subparsers(dest=dest, metavar="NAME", required=True)
     for name in names:
         mod = load(package, name)
         p = sub.add_parser(name, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP))
         mod.add_arguments(p)
+        if extra is not None:
+            extra(p)
         p.set_defaults(_named_run=mod.run)
 
 
