@@ -242,7 +242,10 @@ def _simulate_all(cases: list[tuple[int, float, float, int]]) -> list[tuple[np.n
     number of steps, nearly whatever the number of cases. Every case drives DRIVE_MAX_S (or
     as long as the slowest needs for ROAD_M, if less); the faster ones are cut at ROAD_M.
     """
-    from plant.params import NOMINAL
+    # the vehicle the transfer tables are calibrated on (tools.calibration.build): the paper's
+    # stop-free model; the default vehicle's stops are a range the classifier does not model,
+    # and the accuracy study and the run report say so where a drive meets them
+    from plant.params import NO_STOPS as NOMINAL
     from plant.reference_control import HybridController
     from plant.road import RoadSegment, temporal_road_inputs
     from plant.sensors import axle_config, body_config, measure, raw_counts

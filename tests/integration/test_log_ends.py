@@ -113,7 +113,7 @@ def test_a_cut_log_decodes_to_its_last_whole_frame_and_says_so(recordings, suffi
     n_read = int(warning[0].rsplit(": ", 1)[1].split()[0])
     assert 0 < n_read < full.frames and len(got) - 1 == n_read  # every frame read is a row here
     assert got == _rows(whole)[: len(got)]  # the whole frames before the cut, none made up
-    assert cli_main(["decode", str(cut), "-o", str(out), "--strict"]) == 2
+    assert cli_main(["decode", str(cut), "-o", str(out), "--strict", "--force"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "ended early" in err[0] and f"{n_read} frames read" in err[0], err
 
@@ -129,7 +129,7 @@ def test_a_cut_log_replays_to_its_end_with_exit_0_and_strict_fails(recordings, s
 
     s = json.loads((tmp_path / "s.json").read_text())
     assert s["identical"] and s["ended_early"] and s["mismatches"] == 0
-    assert cli_main(["replay", str(cut), "--out", str(dec), "--strict"]) == 2
+    assert cli_main(["replay", str(cut), "--out", str(dec), "--strict", "--force"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "ended early" in err[0], err
 
@@ -199,7 +199,7 @@ def test_replay_of_a_hand_run_compares_the_plants_interval(loop, tmp_path, capsy
     assert s["matches"] == s["ecu_frames_logged"] - outside["before"] - outside["after"] > 1000
     # a difference inside the interval is still a difference
     bad = _hand_run(loop, tmp_path / "bad" if (tmp_path / "bad").mkdir() is None else None, tamper=True)
-    assert cli_main(["replay", str(bad), "--out", str(tmp_path / "d.csv")]) == 1
+    assert cli_main(["replay", str(bad), "--out", str(tmp_path / "d.csv"), "--force"]) == 1
     assert "MISMATCH" in capsys.readouterr().err
 
 
@@ -219,5 +219,5 @@ def test_replay_shows_progress_on_long_logs(recordings, suffix, tmp_path, capsys
     assert len(pct) >= (5 if suffix == ".log" else 1) and pct == sorted(pct) and pct[-1] == 100.0, lines
     assert lines[-1].endswith(" frames, 3.0 s simulated"), lines[-1]
     for argv in (["--progress", "never"], []):  # auto: a small log off a terminal shows none
-        assert cli_main(["replay", str(log), "--out", str(dec), *argv]) == 0
+        assert cli_main(["replay", str(log), "--out", str(dec), "--force", *argv]) == 0
         assert "% " not in capsys.readouterr().err
