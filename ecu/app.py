@@ -508,7 +508,11 @@ class EcuApp:
             receive = self._receive
             for rx in received:
                 receive(t_ns, rx, triggers)
-                if rx.kind is not _NOT_A_FRAME:
+                # only a consumed record is an input: it is an 11-bit data frame of an input's
+                # ID (the intake keys on ID and frame format); a 29-bit frame, an error frame or
+                # a malformed one carrying an input's ID must not stand in for it (it would
+                # suppress that input's deadline)
+                if rx.kind is _CONSUMED:
                     seen.add(rx.can_id)
             for rx_id, rx in self._rx.items():
                 if rx_id not in seen:

@@ -27,6 +27,7 @@ import math
 import time
 from typing import Callable
 
+from dbc.intake import RxKind
 from dbc.link.node import NodeBase
 from dbc.link.stop import StopFlag
 from dbc.link.timings import Timings
@@ -218,7 +219,9 @@ class PlantNode(NodeBase):
                 msg = self._recv((left - spin_ns) * 1e-9 if left > spin_ns else 0.0)
                 if msg is not None:
                     f = self._take(msg, pending)
-                    if f.can_id == cmd_id:
+                    # an 11-bit command frame only (the record's kind says so): a 29-bit frame
+                    # or an error frame with the command's ID is not a command
+                    if f.kind is RxKind.CONSUMED and f.can_id == cmd_id:
                         last_cmd_ns = mono()
                 if stop:
                     return
