@@ -48,7 +48,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Protocol, Sequence
 
 import dbc
-from dbc.codec import RawCodec, RawFrameCodec
+from dbc.codec import E2E_SIGNALS, RawCodec, RawFrameCodec
 from dbc.e2e import DATA_IDS, E2EConfig, E2EState, E2EStatus, next_counter, protect, receiver_for
 from dbc.frame import Frame
 from dbc.intake import FrameIntake, Received, RxKind
@@ -144,6 +144,21 @@ def default_diagnostics(config: EcuConfig, classifier: Any, db: Any = None) -> E
     return build_diagnostics(Calibration.from_physical(config.beta_by_level, margin), db=db)
 
 
+def _value_limits(message: str, names: Sequence[str], db: Any) -> tuple[tuple[int, int, int], ...]:
+    """``(field index, raw_min, raw_max)`` of every signal of ``message`` whose DBC range is
+    narrower than its bit field (the E2E header's are not: it is checked by the E2E layer)."""
+    out = []
+    for i, name in enumerate(names):
+        if name in E2E_SIGNALS:
+            continue
+        spec = signal_spec(message, name, db)
+        full_lo, full_hi = ((-(1 << (spec.bits - 1)), (1 << (spec.bits - 1)) - 1) if spec.signed
+                            else (0, (1 << spec.bits) - 1))
+        if (spec.raw_min, spec.raw_max) != (full_lo, full_hi):
+            out.append((i, spec.raw_min, spec.raw_max))
+    return tuple(out)
+
+
 @dataclass
 class _Rx:
     """Latest usable values of one input message and when they arrived."""
@@ -197,12 +212,11 @@ class EcuApp:
         self._status = c[dbc.MSG_ECU_STATUS]
         self._counters = c[dbc.MSG_FAULT_COUNTERS]
         self._axle_id, self._body_id, self._speed_id = ax.frame_id, bd.frame_id, sp.frame_id
-        # plausibility limits as raw integers, scaled by the DBC factors (axle Q9.6, body Q5.10,
-        # speed uq8_8), so a change of a signal's scaling cannot leave a stale limit behind
+        # plausibility: each signal's DBC range as raw integers (a legal frame, a sensor at its
+        # rails included, is never a fault; the plant never sends raw -32768, outside the
+        # symmetric ranges); limits narrower than the bit field only, in field order
         db = self.db
-        self._acc_axle_lim = signal_spec(dbc.MSG_ACCEL_AXLE, "AccAxleFront", db).raw_within(config.acc_axle_limit_mps2)
-        self._acc_body_lim = signal_spec(dbc.MSG_ACCEL_BODY, "AccBodyCoM", db).raw_within(config.acc_body_limit_mps2)
-        self._speed_lim = signal_spec(dbc.MSG_VEHICLE_SPEED, "VehicleSpeed", db).raw_within(config.speed_max_mps)
+        self._limits = {c.frame_id: _value_limits(c.name, c.signal_names, db) for c in (ax, bd, sp)}
         # beta is Q1.15 in the controller; the status frame carries it with the DBC's LSB
         self._beta_shift = 15 - signal_spec(dbc.MSG_ECU_STATUS, "Beta", db).frac_bits
         self.diag = diag if diag is not None else default_diagnostics(config, self.classifier, db)
@@ -338,13 +352,11 @@ class EcuApp:
         return [(bad, None)] + good
 
     def _in_range(self, can_id: int, v: Any) -> bool:
-        if can_id == self._axle_id:
-            lim = self._acc_axle_lim
-            return abs(v.AccAxleFront) <= lim and abs(v.AccAxleRear) <= lim
-        if can_id == self._body_id:
-            lim = self._acc_body_lim
-            return abs(v.AccBodyFront) <= lim and abs(v.AccBodyRear) <= lim and abs(v.AccBodyCoM) <= lim
-        return v.VehicleSpeed <= self._speed_lim
+        for i, lo, hi in self._limits[can_id]:
+            x = v[i]
+            if x < lo or x > hi:
+                return False
+        return True
 
     def _fresh(self, can_id: int, t_ns: int, max_age_ns: int) -> tuple[int, ...] | None:
         r = self._latest[can_id]

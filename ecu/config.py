@@ -86,15 +86,10 @@ class EcuConfig:
         Period of ECU_Status and ECU_FaultCounters [ns].
     max_counter_jump : int
         Largest E2E counter increment still accepted as "some frames lost" (1 = none lost).
-    acc_axle_limit_mps2, acc_body_limit_mps2 : float
-        Plausibility limits of the axle and body accelerations [m/s^2]; larger magnitudes
-        (including a saturated int16) count as out of range and invalidate the cycle. The
-        axle signal is Q9.6 (+-512 m/s^2; ISO class F drives the wheels past 128 m/s^2); the
-        axle default 490 m/s^2 is the +-50 g full scale of a wheel-carrier accelerometer, so
-        the rail (+-511.98) and anything a real sensor cannot report are rejected. The body
-        signal is Q5.10 (+-32 m/s^2).
-    speed_max_mps : float
-        Plausibility limit of the vehicle speed [m/s]; faster counts as out of range.
+
+    The plausibility ranges of the inputs are not configured here: they are the DBC's signal
+    ranges (:func:`dbc.signals.signal_spec`), so a frame the matrix calls legal (a sensor at
+    its rails included) is never a fault, and a value outside them always is.
     classifier_sensor : str
         Sensor fed to the road classifier: "fused" (the default: both classifiers, axle
         180 m and body 360 m windows, their log10 Gd(n0) estimates averaged, so the axle's
@@ -132,9 +127,6 @@ class EcuConfig:
     speed_timeout_ns: int = 200_000_000
     status_period_ns: int = 100_000_000
     max_counter_jump: int = 3
-    acc_axle_limit_mps2: float = 490.0
-    acc_body_limit_mps2: float = 30.0
-    speed_max_mps: float = 90.0
     classifier_sensor: str = "fused"
     damper_a0p_n: float = 4002.75
     damper_a1p_n_per_a: float = -1567.91
@@ -196,11 +188,6 @@ class EcuConfig:
             _need(self.cycle_ns <= getattr(self, name) <= 60_000_000_000, name,
                   f"in [cycle_ns={self.cycle_ns}, 6e10] ns", getattr(self, name))
         _need(1 <= self.max_counter_jump <= 14, "max_counter_jump", "in [1, 14]", self.max_counter_jump)
-        _need(0.0 < self.acc_axle_limit_mps2 <= 512.0, "acc_axle_limit_mps2", "in (0, 512] m/s^2",
-              self.acc_axle_limit_mps2)
-        _need(0.0 < self.acc_body_limit_mps2 <= 32.0, "acc_body_limit_mps2", "in (0, 32] m/s^2",
-              self.acc_body_limit_mps2)
-        _need(0.0 < self.speed_max_mps <= 256.0, "speed_max_mps", "in (0, 256] m/s", self.speed_max_mps)
         for name in ("damper_b0p", "damper_v0p_mps", "damper_b0m", "damper_v0m_mps"):
             _need(getattr(self, name) > 0.0, name, "> 0", getattr(self, name))
         _need(self.damper_a0p_n > 0.0, "damper_a0p_n", "> 0 (rebound force)", self.damper_a0p_n)

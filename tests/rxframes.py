@@ -30,8 +30,10 @@ class Sender:
         self.ctr: dict[str, int] = {}
 
     def frame(self, name: str, counter: int | None = None, **values: int) -> Frame:
+        from tools.faults.inject import pack_unchecked  # any raw value, as a sender may put it
+
         c = CODEC[name]
-        buf = bytearray(c.encode_raw([values.get(n, 0) for n in c.signal_names]))
+        buf = bytearray(pack_unchecked(name, {n: values.get(n, 0) for n in c.signal_names}))
         ctr = self.ctr.get(name, 0) if counter is None else counter
         protect(DATA_IDS[name], buf, ctr)
         self.ctr[name] = next_counter(ctr)

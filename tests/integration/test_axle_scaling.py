@@ -37,8 +37,9 @@ def test_every_layer_scales_the_raw_integers_like_the_dbc() -> None:
     assert default_config("body").acc_lsb_mps2 == ACC_BODY.lsb
     # the speed signal is not an axle signal: it stays uq8_8
     assert _scale(dbc.MSG_VEHICLE_SPEED, "VehicleSpeed") == 2.0**-8
-    # the ECU's plausibility limit lies inside the signal and above the old +-128 m/s^2
-    assert 128.0 < EcuConfig().acc_axle_limit_mps2 < AXLE_SATURATION_MPS2
+    # the ECU's plausibility range is the signal's DBC range, which reaches the sensor's rails
+    # (a saturated rough-road sample is legal) and leaves out raw -32768 only
+    assert ACC_AXLE.raw_max * ACC_AXLE.lsb == AXLE_SATURATION_MPS2 == -ACC_AXLE.raw_min * ACC_AXLE.lsb
 
 
 def test_plant_app_puts_class_f_wheel_accelerations_beyond_128_on_the_bus() -> None:

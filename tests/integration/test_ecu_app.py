@@ -54,8 +54,10 @@ class FakePlant:
         self.cycle = 0
 
     def frame(self, name: str, values: dict[str, int], counter: int | None = None) -> Frame:
+        from tools.faults.inject import pack_unchecked  # any raw value, as a sender may put it
+
         c = CODEC[name]
-        buf = bytearray(c.encode_raw([values.get(n, 0) for n in c.signal_names]))
+        buf = bytearray(pack_unchecked(name, {n: values.get(n, 0) for n in c.signal_names}))
         ctr = self.ctr[name] if counter is None else counter
         protect(DATA_IDS[name], buf, ctr)
         self.ctr[name] = next_counter(ctr)
@@ -154,7 +156,7 @@ def test_each_fault_kind_is_counted() -> None:
                                  Frame(0, b"", is_error_frame=True), Frame(0x310, b"\x00" * 8)])
     assert app.faults["wrong_length"] == 1 and app.faults["unknown_id"] == 2 and app.faults["error_frames"] == 1
     _run(app, plant, 20, t0=t + 4 * CYCLE_NS)  # the E2E window forgets the errors (VALID again)
-    out = app.step(t + 24 * CYCLE_NS, plant.cycle_frames(axle=(32767, 0)))
+    out = app.step(t + 24 * CYCLE_NS, plant.cycle_frames(axle=(-32768, 0)))  # outside the DBC range
     assert app.faults["out_of_range"] == 1
     assert _cmds(out)[0]["CmdStatus"] & dbc.CMD_STATUS_INPUTS_DEGRADED
     assert app.faults["internal"] == 0
@@ -164,21 +166,27 @@ def test_each_fault_kind_is_counted() -> None:
     assert fc[0]["OutOfRange"] == 1 and fc[0]["CounterErrors"] >= 1
 
 
-def test_axle_plausibility_limit_in_q9_6() -> None:
-    """AccAxle is Q9.6 (LSB 2^-6 m/s^2): 300 m/s^2, beyond the former +-128 m/s^2 signal, is a
-    valid rough-road sample; beyond acc_axle_limit_mps2 (490, the +-50 g of the sensor) is not."""
+def test_plausibility_is_the_dbc_range_so_a_sensor_at_its_rails_is_legal() -> None:
+    """AccAxle is Q9.6 (LSB 2^-6 m/s^2): 300 m/s^2 and the rails (+-32767 raw, +-511.98 m/s^2,
+    where a wheel-carrier sensor saturates on a rough road) are legal samples; only values
+    outside the DBC's range (raw -32768) are out of range."""
+    from dbc.signals import signal_spec
+
     app, fake = _app()
     plant = FakePlant()
     _run(app, plant, 30)
-    lim = EcuConfig().acc_axle_limit_mps2
-    assert lim == 490.0
+    spec = signal_spec(dbc.MSG_ACCEL_AXLE, "AccAxleFront")
+    assert (spec.raw_min, spec.raw_max) == (-32767, 32767)
     rough = int(300.0 * 64)
     out = app.step(30 * CYCLE_NS, plant.cycle_frames(axle=(rough, -rough)))
     assert app.faults["out_of_range"] == 0 and not _cmds(out)[0]["CmdStatus"] & dbc.CMD_STATUS_INPUTS_DEGRADED
     assert fake.pushed[-1][0] == rough  # the classifier got it unchanged
-    app.step(31 * CYCLE_NS, plant.cycle_frames(axle=(int(lim * 64), 0)))  # at the limit: still valid
+    for k, axle in enumerate(((32767, -32767), (-32767, 32767))):  # at the rails: still valid
+        out = app.step((31 + k) * CYCLE_NS, plant.cycle_frames(axle=axle, body=(32767, -32767, 32767)))
+        assert not _cmds(out)[0]["CmdStatus"] & dbc.CMD_STATUS_INPUTS_DEGRADED
     assert app.faults["out_of_range"] == 0
-    out = app.step(32 * CYCLE_NS, plant.cycle_frames(axle=(0, -int(lim * 64) - 1)))
+    # outside the DBC range: raw -32768, a frame no sensor sends
+    out = app.step(33 * CYCLE_NS, plant.cycle_frames(axle=(0, -32768)))
     assert app.faults["out_of_range"] == 1 and _cmds(out)[0]["CmdStatus"] & dbc.CMD_STATUS_INPUTS_DEGRADED
 
 

@@ -116,8 +116,8 @@ def test_raw_frame_codec_layout_and_errors():
 
 def test_raw_path_takes_numpy_integers_without_wrapping():
     accel = RawCodec()["PLANT_AccelAxle"]
-    values = (np.uint8(0), np.uint8(5), np.uint16(65535), np.int16(-32768), np.int16(32767))
-    assert accel.decode_raw(accel.encode_raw(values)) == (0, 5, 65535, -32768, 32767)
+    values = (np.uint8(0), np.uint8(5), np.uint16(65535), np.int16(-32767), np.int16(32767))
+    assert accel.decode_raw(accel.encode_raw(values)) == (0, 5, 65535, -32767, 32767)
 
 
 def test_raw_path_saturates_and_counts():

@@ -89,13 +89,15 @@ def test_matrix_matches_the_contract(db):
             assert s.comment, s.name
 
 
-def test_acceleration_signals_span_their_full_int16_range(db):
-    # axle Q9.6 (+-512 m/s^2: class F roads exceed +-128 m/s^2 at the wheel), body Q5.10 (+-32)
+def test_acceleration_signals_span_their_symmetric_int16_range(db):
+    # axle Q9.6 (+-512 m/s^2: class F roads exceed +-128 m/s^2 at the wheel), body Q5.10 (+-32);
+    # the legal range is the sensors' symmetric one (the rails +-32767 included): the ECU's
+    # plausibility range, so raw -32768, which no sensor sends, is out of range
     for name, sig, lsb in [("PLANT_AccelAxle", "AccAxleFront", 2**-6), ("PLANT_AccelAxle", "AccAxleRear", 2**-6),
                            ("PLANT_AccelBody", "AccBodyFront", 2**-10), ("PLANT_AccelBody", "AccBodyRear", 2**-10),
                            ("PLANT_AccelBody", "AccBodyCoM", 2**-10)]:
         s = db.get_message_by_name(name).get_signal_by_name(sig)
-        assert (s.minimum, s.maximum) == (-32768 * lsb, 32767 * lsb), sig
+        assert (s.minimum, s.maximum) == (-32767 * lsb, 32767 * lsb), sig
         assert f"2^{round(math.log2(lsb))} m/s^2" in s.comment, sig
 
 

@@ -77,25 +77,17 @@ def test_repeated_and_skipped_counters_have_valid_crcs() -> None:
 
 
 def test_out_of_range_is_fresh_and_implausible() -> None:
-    from ecu.config import EcuConfig
-
-    cfg = EcuConfig()
-    db = dbc.load_database()
-
-    def phys(msg: str, sig: str, raw: int) -> float:  # the DBC's scale, not a copy of it
-        return raw * db.get_message_by_name(msg).get_signal_by_name(sig).scale
+    from dbc.signals import signal_spec
 
     for f in fi.gen_out_of_range(random.Random(1), LAST):
         assert e2e.check_crc(f.can_id, f.data) and f.data[1] & 0xF == 4 + fi.OOR_STEP
         c = CODEC.by_id(f.can_id)
         v = c.decode_raw(f.data)._asdict()
+        # outside the DBC's range of at least one signal (the ECU's plausibility ranges)
+        specs = {s: signal_spec(c.name, s) for s in v if not s.startswith("E2E")}
+        assert any(not spec.raw_min <= v[s] <= spec.raw_max for s, spec in specs.items()), v
         if c.name == dbc.MSG_ACCEL_AXLE:
             assert v["CycleCounter"] == 7
-            assert abs(phys(c.name, "AccAxleFront", v["AccAxleFront"])) > cfg.acc_axle_limit_mps2
-        elif c.name == dbc.MSG_ACCEL_BODY:
-            assert abs(phys(c.name, "AccBodyFront", v["AccBodyFront"])) > cfg.acc_body_limit_mps2
-        else:
-            assert phys(c.name, "VehicleSpeed", v["VehicleSpeed"]) > cfg.speed_max_mps
 
 
 def test_schedule_is_ordered_and_valid() -> None:

@@ -169,7 +169,7 @@ VEHICLE_RAW = _data("plant", "nominal.toml")
 VEHICLE = tomllib.loads(VEHICLE_RAW.decode())
 ECU_DOC = {"failsafe_current_ma": 800, "failsafe_hold_ns": 20_000_000, "recover_cycles": 50,
            "beta_by_level": [1.0, 1.0, 1.0, 0.6, 0.6, 0.3, 0.3, 0.3], "classifier_sensor": "axle",
-           "acc_axle_limit_mps2": 490.0, "current_min_ma": 300, "current_max_ma": 1600}
+           "current_min_ma": 300, "current_max_ma": 1600}
 ECU_RAW = to_toml(ECU_DOC).encode()
 TABLES_RAW = _data("ecu", "transfer_tables_v1.json")
 TABLES = json.loads(TABLES_RAW)

@@ -47,7 +47,7 @@ def test_q_formats(message, signal, q_format, frac_bits):
 
 def test_ranges_and_symmetric_limit():
     axle = signal_spec(dbc.MSG_ACCEL_AXLE, "AccAxleFront")
-    assert (axle.raw_min, axle.raw_max, axle.raw_symmetric_max) == (-32768, 32767, 32767)
+    assert (axle.raw_min, axle.raw_max, axle.raw_symmetric_max) == (-32767, 32767, 32767)
     cmd = signal_spec(dbc.MSG_DAMPER_CMD, "I_Rear_mA")
     assert (cmd.raw_min, cmd.raw_max, cmd.raw_symmetric_max) == (0, 2500, 2500)
 
@@ -69,7 +69,7 @@ def test_quantiser_rounds_half_away_from_zero_and_saturates():
         [1, 2, 3, -1, -2, -3, 0, 0]
     assert quantise(1e9, lsb, -32767, 32767) == 32767 and quantise(-1e9, lsb, -32767, 32767) == -32767
     speed = signal_spec(dbc.MSG_VEHICLE_SPEED, "VehicleSpeed")
-    assert speed.to_raw(-1.0) == 0 and speed.to_raw(300.0) == 65535 and speed.to_raw(13.0) == 13 * 256
+    assert speed.to_raw(-1.0) == 0 and speed.to_raw(300.0) == 90 * 256 and speed.to_raw(13.0) == 13 * 256
     assert speed.to_phys(speed.to_raw(13.0)) == 13.0
     assert signal_spec(dbc.MSG_ACCEL_AXLE, "AccAxleFront").raw_within(490.0) == int(490.0 * 64)
 

@@ -17,8 +17,8 @@ repeated_counter   an exact copy of the latest frame (valid CRC, same alive coun
 skipped_counter    the latest payload re-protected with the alive counter advanced by more
                    than the ECU tolerates (valid CRC): WRONGSEQUENCE, then the plant's next
                    frame is out of sequence too
-out_of_range       valid CRC and an alive counter 3 ahead (OKSOMELOST), but signals at their extremes
-                   (accelerations at int16 limits, speed at 0xFFFF): E2E-fresh, implausible
+out_of_range       valid CRC and an alive counter 3 ahead (OKSOMELOST), but signals outside their
+                   DBC ranges (an acceleration at -32768, speed beyond 90 m/s): E2E-fresh, illegal
 error_frame        python-can error frames (``Message(is_error_frame=True)``)
 crc_storm          every input frame of every cycle shadowed by corrupted copies: the sensor
                    data are unusable (E2E state INVALID) -> the ECU must go to failsafe
@@ -147,10 +147,23 @@ def gen_skipped_counter(last: dict[str, bytes], names: Iterable[str] = ECU_INPUT
     return out
 
 
-def gen_out_of_range(rng: random.Random, last: dict[str, bytes], names: Iterable[str] = ECU_INPUTS) -> list[Frame]:
-    """E2E-fresh frames (next alive counter, valid CRC) with signals at implausible extremes.
+def pack_unchecked(name: str, values: dict[str, int]) -> bytes:
+    """The payload of raw ``values`` as a hostile sender writes it: the bits, not saturated.
 
-    PLANT_AccelAxle keeps the plant's CycleCounter (see the module doc).
+    The project's encoders saturate to the DBC's ranges (a legal frame always), so a frame
+    outside them has to be packed by cantools without its range check.
+    """
+    msg = dbc.load_database().get_message_by_name(name)
+    return bytes(msg.encode(dict(values), scaling=False, strict=False, padding=False))
+
+
+def gen_out_of_range(rng: random.Random, last: dict[str, bytes], names: Iterable[str] = ECU_INPUTS) -> list[Frame]:
+    """E2E-fresh frames (next alive counter, valid CRC) with signals outside their DBC ranges.
+
+    The accelerations' ranges are symmetric (+-32767 raw: the sensors' rails are legal), so
+    the one illegal int16 value, -32768, goes on one signal and extremes on the others; the
+    speed goes beyond its 90 m/s. PLANT_AccelAxle keeps the plant's CycleCounter (see the
+    module doc).
     """
     codec = _raw_codec()
     out = []
@@ -159,14 +172,15 @@ def gen_out_of_range(rng: random.Random, last: dict[str, bytes], names: Iterable
         if not base:
             continue
         c = codec[n]
-        values = c.decode_raw(bytes(base))
-        extremes = {}
-        for sig in values._fields:
-            if sig.startswith("Acc"):
-                extremes[sig] = rng.choice((32767, -32768, 32000, -32000))
-            elif sig == "VehicleSpeed":
-                extremes[sig] = rng.choice((0xFFFF, 0xF000))
-        payload = c.encode_raw(values._replace(**extremes))
+        values = c.decode_raw(bytes(base))._asdict()
+        accs = [sig for sig in values if sig.startswith("Acc")]
+        for sig in accs:
+            values[sig] = rng.choice((32767, -32767, 32000, -32000))
+        if accs:
+            values[rng.choice(accs)] = -32768
+        if "VehicleSpeed" in values:
+            values["VehicleSpeed"] = rng.choice((0xFFFF, 0xF000))
+        payload = pack_unchecked(n, values)
         # counter + OOR_STEP (OKSOMELOST, tolerated): still fresh when it reaches the ECU up
         # to OOR_STEP - 1 plant frames late, so the ECU's range check sees it
         out.append(Frame(c.frame_id, _reprotect(n, payload, (base[1] & 0x0F) + OOR_STEP)))
