@@ -30,6 +30,7 @@ class RxKind(enum.IntEnum):
 
     CONSUMED = 0  #: a message of the matrix this node consumes: integrity checked, fields decoded
     IGNORED = 1  #: a message of the matrix this node does not consume (no check, no decode)
+    OWN_ID = 6  #: a message only this node sends (the DBC's sender): another sender masquerades
     UNKNOWN_ID = 2  #: an ID not in the matrix, or an extended (29-bit) ID
     ERROR_FRAME = 3  #: an error frame reported by the bus driver
     MALFORMED = 4  #: a frame whose payload is not bytes (never from a bus; from a caller's bug)
@@ -47,7 +48,7 @@ class Received(NamedTuple):
     can_id : int or None
         Its arbitration ID (None for NOT_A_FRAME).
     codec : RawFrameCodec or None
-        Its message's codec for CONSUMED and IGNORED (``codec.name``, ``codec.frame_id``).
+        Its message's codec for CONSUMED, IGNORED and OWN_ID (``codec.name``, ``codec.frame_id``).
     integrity : E2EStatus or None
         For CONSUMED: OK, WRONGLENGTH or WRONGCRC (:func:`dbc.e2e.integrity`).
     fields : NamedTuple or None
@@ -63,9 +64,9 @@ class Received(NamedTuple):
     fields: Any = None
 
 
-_CONSUMED, _IGNORED, _UNKNOWN, _ERROR, _MALFORMED, _NOT_A_FRAME = (
+_CONSUMED, _IGNORED, _UNKNOWN, _ERROR, _MALFORMED, _NOT_A_FRAME, _OWN = (
     RxKind.CONSUMED, RxKind.IGNORED, RxKind.UNKNOWN_ID, RxKind.ERROR_FRAME, RxKind.MALFORMED,
-    RxKind.NOT_A_FRAME)
+    RxKind.NOT_A_FRAME, RxKind.OWN_ID)
 _OK, _WRONGLENGTH = E2EStatus.OK, E2EStatus.WRONGLENGTH
 
 
@@ -79,17 +80,24 @@ class FrameIntake:
     consumed : iterable of str
         Names of the messages this node acts on; other messages of the matrix are IGNORED
         (as a hardware acceptance filter would drop them) without a CRC check or decode.
+    node : str, optional
+        The node's name in the DBC (``"ECU"``, ``"PLANT"``): frames of the messages it is the
+        sender of come out OWN_ID (no bus echoes a node's own frames back to it, so such a
+        frame comes from another sender), without a check or decode.
     """
 
-    def __init__(self, codec: RawCodec, consumed: Iterable[str]) -> None:
+    def __init__(self, codec: RawCodec, consumed: Iterable[str], node: str | None = None) -> None:
         self.codec = codec
         names = tuple(consumed)
         # per consumed 11-bit ID: (codec, E2E data ID, DLC, decode)
-        self._consumed = {codec[n].frame_id: (codec[n], DATA_IDS[n], codec[n].length, codec[n].decode_raw)
+        self._consumed = {codec[n].frame_id: (codec[n], DATA_IDS.get(n), codec[n].length, codec[n].decode_raw)
                           for n in names}
-        self._ignored = {m.frame_id: codec[m.name] for m in codec.db.messages
+        own = frozenset(m.name for m in codec.db.messages if node is not None and node in m.senders)
+        self._ignored = {m.frame_id: (codec[m.name], _OWN if m.name in own else _IGNORED) for m in codec.db.messages
                          if m.frame_id not in self._consumed and not m.is_extended_frame}
         self.consumed: frozenset[str] = frozenset(names)
+        #: names of the messages only this node sends (OWN_ID when received)
+        self.own: frozenset[str] = own
 
     def __call__(self, frame: Any) -> Received:
         """The :class:`Received` of ``frame`` (never raises)."""
@@ -107,7 +115,7 @@ class FrameIntake:
             if entry is None:
                 ignored = None if extended else self._ignored.get(can_id)
                 if ignored is not None:
-                    return Received(frame, _IGNORED, can_id, ignored)
+                    return Received(frame, ignored[1], can_id, ignored[0])
                 hash(can_id)
                 return Received(frame, _UNKNOWN, can_id)
         except (AttributeError, TypeError, ValueError):
@@ -115,4 +123,6 @@ class FrameIntake:
         codec, data_id, length, decode = entry
         if len(data) != length:
             return Received(frame, _CONSUMED, can_id, codec, _WRONGLENGTH)
+        if data_id is None:  # a message without E2E (authenticated by SecOC instead): length only
+            return Received(frame, _CONSUMED, can_id, codec, _OK, decode(data))
         return Received(frame, _CONSUMED, can_id, codec, integrity(data_id, length, data), decode(data))

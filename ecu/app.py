@@ -56,23 +56,31 @@ from dbc.signals import signal_spec
 from ecu.classifier.types import FAULT_FILLING, FAULT_SPEED_RANGE, ClassifierOutput
 from ecu.config import LEVEL_UNKNOWN, EcuConfig
 from ecu.controller import ControlMode, ControlOutputQ, HybridControllerQ, SensorSampleQ
+from ecu.cycle_rule import CounterStep, is_silence, step_of
 from ecu.diag.calibration import Calibration
 from ecu.diag.diagnostics import EcuDiagnostics, build_diagnostics
 from ecu.diag.dids import LiveData
 from ecu.diag.monitors import AppObservation
 from ecu.diag.server import Action
+from ecu.rx_guard import SenderGuard, SpeedGuard
 from ecu.errors import ConfigError
 
-#: Fault kinds counted by the app (keys of :attr:`EcuApp.faults`).
+#: Fault kinds counted by the app (keys of :attr:`EcuApp.faults`). The second line is what
+#: only another sender on the bus causes (ECU_SecurityCounters, :mod:`ecu.rx_guard`,
+#: :mod:`ecu.cycle_rule`).
 FAULT_KINDS = ("unknown_id", "wrong_length", "crc", "counter", "timeout", "out_of_range",
-               "error_frames", "internal")
+               "error_frames", "internal",
+               "own_id", "second_sender", "stale_cycle", "cycle_jump", "speed_implausible")
 #: Most missed cycles the app runs by itself in one call (bounds the work of a step).
 MAX_CATCH_UP_CYCLES = 64
 _U8 = 255
 #: the messages the ECU consumes; the rest of the matrix is ignored, as an acceptance filter would
 INPUT_MESSAGES = (dbc.MSG_ACCEL_AXLE, dbc.MSG_ACCEL_BODY, dbc.MSG_VEHICLE_SPEED)
-_CONSUMED, _IGNORED, _ERROR, _UNKNOWN, _NOT_A_FRAME = (
-    RxKind.CONSUMED, RxKind.IGNORED, RxKind.ERROR_FRAME, RxKind.UNKNOWN_ID, RxKind.NOT_A_FRAME)
+_CONSUMED, _IGNORED, _ERROR, _UNKNOWN, _NOT_A_FRAME, _OWN = (
+    RxKind.CONSUMED, RxKind.IGNORED, RxKind.ERROR_FRAME, RxKind.UNKNOWN_ID, RxKind.NOT_A_FRAME, RxKind.OWN_ID)
+_E2E_OK = E2EStatus.OK
+_NEXT, _REPEAT, _STALE, _JUMP, _LATE = (CounterStep.NEXT, CounterStep.REPEAT, CounterStep.STALE,
+                                        CounterStep.JUMP, CounterStep.LATE)
 
 
 class ClassifierLike(Protocol):
@@ -202,15 +210,18 @@ class EcuApp:
         #: The receive front end: a frame -> :class:`dbc.intake.Received` (kind, length and
         #: CRC check, named fields), stateless. The lockstep driver calls it once per frame
         #: and passes the records to :meth:`step_received`; :meth:`step` calls it itself.
-        #: Frames of the matrix the ECU does not consume (its own, the plant's truth) come
-        #: out IGNORED, as a hardware acceptance filter would drop them.
-        self.receive: Callable[[Frame], Received] = FrameIntake(self.codec, INPUT_MESSAGES)
+        #: Frames of the matrix the ECU does not consume (the plant's truth and counters) come
+        #: out IGNORED, as a hardware acceptance filter would drop them; frames with an ID
+        #: only the ECU sends come out OWN_ID: another sender masquerades as the ECU.
+        self.receive: Callable[[Frame], Received] = FrameIntake(self.codec, INPUT_MESSAGES, node="ECU")
         self.controller = HybridControllerQ(config)
         c = self.codec
         ax, bd, sp = c[dbc.MSG_ACCEL_AXLE], c[dbc.MSG_ACCEL_BODY], c[dbc.MSG_VEHICLE_SPEED]
         self._cmd = c[dbc.MSG_DAMPER_CMD]
         self._status = c[dbc.MSG_ECU_STATUS]
         self._counters = c[dbc.MSG_FAULT_COUNTERS]
+        self._security = c[dbc.MSG_SECURITY_COUNTERS]
+        self._speed_lsb_mps = signal_spec(dbc.MSG_VEHICLE_SPEED, "VehicleSpeed", self.db).lsb
         self._axle_id, self._body_id, self._speed_id = ax.frame_id, bd.frame_id, sp.frame_id
         # plausibility: each signal's DBC range as raw integers (a legal frame, a sensor at its
         # rails included, is never a fault; the plant never sends raw -32768, outside the
@@ -233,20 +244,33 @@ class EcuApp:
             self._speed_id: receiver_for(dbc.MSG_VEHICLE_SPEED, cfg.speed_timeout_ns, e2e_cfg, self.db),
         }
         self._latest = {k: _Rx() for k in self._rx}
+        # second-sender evidence per input: its data go unused for an E2E window of its cycles
+        self._guard = {k: SenderGuard(cfg.max_counter_jump, e2e_cfg.window_size * rx.cycle_ns)
+                       for k, rx in self._rx.items()}
+        self._speed_guard = SpeedGuard(self._speed_lsb_mps, cfg.speed_rate_max_mps2, cfg.speed_timeout_ns)
         self.controller.reset()
         if hasattr(self.classifier, "reset"):
             self.classifier.reset()
         self.faults: dict[str, int] = {k: 0 for k in FAULT_KINDS}
-        self._tx_counter = {self._cmd.frame_id: 0, self._status.frame_id: 0, self._counters.frame_id: 0}
+        self._tx_counter = {f: 0 for f in (self._cmd.frame_id, self._status.frame_id, self._counters.frame_id,
+                                           self._security.frame_id)}
         self._last_cycle_t_ns: int | None = None
         self._clf_body_seq = -1  # _Rx.seq of the body frame last fed to the classifier
-        self._clf_counter: int | None = None  # plant cycle (CycleCounter) last fed to the classifier
         self._timed = False  # True while the app runs cycles on its own timing (no axle frames)
         self._last_echo = 0
+        # the cycle rule's state (ecu.cycle_rule): the last cycle answered on an axle frame
+        # (counter, payload, time) and the cycles answered alone since
+        self._frame_echo: int | None = None
+        self._frame_data: bytes | None = None
+        self._frame_t_ns = 0
+        self._alone = 0
+        #: not faults: late frames for cycles answered alone, new time bases taken
+        self.rx_stats: dict[str, int] = {"late_frames": 0, "time_bases": 0}
         self._next_status_ns: int | None = None
         self._bad_frames_since_status = False
         self._invalid_since_status = [False, False, False]  # axle, body, speed
         self._failsafe_since_status = False
+        self._intrusion_since_status = False
         self.last_output: ControlOutputQ | None = None
         self.last_classifier: ClassifierOutput | None = None
         self.level = LEVEL_UNKNOWN
@@ -256,6 +280,10 @@ class EcuApp:
     def _count(self, kind: str) -> None:
         self.faults[kind] += 1
 
+    def _intrusion(self, kind: str) -> None:
+        self.faults[kind] += 1
+        self._intrusion_since_status = True
+
     def _receive(self, t_ns: int, received: Received, triggers: list) -> None:
         kind = received.kind
         if kind is not _CONSUMED:
@@ -264,14 +292,20 @@ class EcuApp:
             elif kind is _UNKNOWN:
                 self._count("unknown_id")
                 self._bad_frames_since_status = True
+            elif kind is _OWN:  # no bus echoes our own frames: another sender uses our ID
+                self._intrusion("own_id")
             elif kind is not _IGNORED:  # a payload that is not bytes, or not a frame at all
                 self._count("wrong_length")
                 self._bad_frames_since_status = True
             return
         can_id = received.can_id
         values = received.fields
-        res = self._rx[can_id].check_verified(t_ns, received.integrity,
-                                              values.E2E_Counter if values is not None else 0)
+        rx = self._rx[can_id]
+        crc_ok = received.integrity is _E2E_OK
+        if crc_ok and self._guard[can_id].observe(t_ns, values.E2E_Counter, bytes(received.frame.data),
+                                                  rx.timed_out):
+            self._intrusion("second_sender")
+        res = rx.check_verified(t_ns, received.integrity, values.E2E_Counter if values is not None else 0)
         st = res.status
         if st is E2EStatus.WRONGLENGTH:
             self._count("wrong_length")
@@ -287,69 +321,93 @@ class EcuApp:
             ok = self._in_range(can_id, values)
             if not ok:
                 self._count("out_of_range")
+            elif can_id == self._speed_id and not self._speed_guard.plausible(t_ns, values.VehicleSpeed):
+                ok = False
+                self._intrusion("speed_implausible")
             latest.values, latest.t_ns, latest.in_range = values, t_ns, ok
             latest.seq += 1
         if can_id == self._axle_id:
             # a frame of the right length is a trigger candidate; :meth:`_cycles_to_run`
-            # decides (a corrupt one may still have to answer its cycle: the plant waits for
-            # the echo); its data are used only when usable and in range
-            ok = usable and latest.in_range
-            triggers.append((values.CycleCounter, values if ok else None, st is not E2EStatus.WRONGCRC,
-                             usable))
+            # decides by the cycle rule (a corrupt one may still have to answer its cycle: the
+            # plant waits for the echo); its data are used only when usable, in range and from
+            # a trusted sender
+            ok = usable and latest.in_range and self._guard[can_id].trusted(t_ns)
+            triggers.append((values.CycleCounter, values if ok else None, crc_ok, received.frame.data))
 
-    def _cycles_to_run(self, triggers: list) -> list[tuple[int, tuple[int, ...] | None]]:
-        """At most one control cycle per plant cycle from this step's axle triggers (docs/design.md#cycle).
+    def _cycles_to_run(self, t_ns: int, triggers: list) -> list[tuple[int, tuple[int, ...] | None, int, bytes | None]]:
+        """The control cycles of this step's axle triggers: at most one per plant cycle (docs/design.md#cycle).
 
-        ``triggers``: ``(counter, values or None, crc_ok, usable)`` per axle frame of the right
-        length, in arrival order (``values`` only when the frame is usable and in range).
+        ``triggers``: ``(counter, values or None, crc_ok, payload)`` per axle frame of the
+        right length, in arrival order (``values`` only when the frame is usable, in range and
+        its sender trusted). Returns ``(echo, values or None, classifier slots, payload or
+        None)`` per cycle to run.
 
-        - A frame with a correct CRC is the plant's: each distinct CycleCounter not
-          answered yet is its own plant cycle (two in one step, as on a late host, are two
-          cycles); a repeated frame of the cycle answered last is none, and so is a stale
-          copy the E2E check rejects whose counter is 1..MAX_CATCH_UP_CYCLES behind the one
-          answered last (a cycle already answered; a plant restarted from counter 0 is
-          farther behind, or is answered once its E2E check passes).
+        - A frame with a correct CRC is judged by the cycle rule (:mod:`ecu.cycle_rule`)
+          against the last cycle answered: 1..64 ahead is a new cycle (``d`` ahead stands for
+          ``d`` classifier slots, ``d - 1`` of them lost frames); the last cycle again is
+          none (a duplicate, or with other data a second sender: counted, and a cycle of this
+          step not run yet loses its data); an older cycle is stale, one farther ahead a
+          jump, one answered alone late: none of them runs a cycle, the first two are counted.
+          After a silence (no cycle on an axle frame for ``sensor_timeout_ns``), any counter
+          starts a new time base (a restarted plant).
         - A frame with a wrong CRC runs at most one no-sample cycle per step, echoing the
-          newest such counter, and only for a cycle not answered yet: not the counter
-          answered last nor one behind it (a corrupt copy of a cycle already answered, e.g.
-          ``cdc-sil fuzz crc_storm``), not the counter of a CRC-correct frame in the same
-          step, and, with CRC-correct frames in the step, only a cycle before theirs (the
-          lockstep driver hands a corrupt frame of cycle k over with the trigger of k+1:
-          cycle k is still answered, so the plant waiting for its echo goes on).
+          newest such counter, only for a cycle the rule calls new, not the counter of a
+          CRC-correct frame in the step, and, with CRC-correct frames in the step, only a cycle
+          before theirs (the lockstep driver hands a corrupt frame of cycle k over with the
+          trigger of k+1: cycle k is still answered, so the plant waiting for its echo goes
+          on).
 
-        So the failsafe ramp and the slew limit advance once per real plant cycle.
+        So every CycleEcho is answered at most once, and the failsafe ramp and the slew
+        limit advance once per real plant cycle.
         """
-        answered = self._last_echo if self._last_cycle_t_ns is not None else None
-        good: list[tuple[int, tuple[int, ...] | None]] = []
-
-        def answered_already(ctr: int, usable: bool) -> bool:
-            return ctr == answered or (not usable and answered is not None
-                                       and 1 <= (answered - ctr) & 0xFFFF <= MAX_CATCH_UP_CYCLES)
-
+        last, alone, data = self._frame_echo, self._alone, self._frame_data
+        silent = last is None or is_silence(t_ns - self._frame_t_ns, self.config.sensor_timeout_ns)
+        silent_at_start = silent
+        good: list[list] = []
         good_ctrs = {ctr for ctr, _, crc_ok, _ in triggers if crc_ok}
-        first_good = next((ctr for ctr, _, crc_ok, usable in triggers
-                           if crc_ok and not answered_already(ctr, usable)), None)
+        for ctr, ax, crc_ok, payload in triggers:
+            if not crc_ok:
+                continue
+            if silent:  # a new time base: taken as it is, once
+                if last is not None:
+                    self.rx_stats["time_bases"] += 1
+                good.append([ctr, ax, 1, payload])
+                last, alone, data, silent = ctr, 0, payload, False
+                continue
+            kind, d = step_of(ctr, last, alone)
+            if kind is _NEXT:
+                good.append([ctr, ax, d, payload])
+                last, alone, data = ctr, 0, payload
+            elif kind is _REPEAT:
+                if payload != data and data is not None:
+                    self._intrusion("second_sender")
+                    for g in good:  # not run yet: which of the two is the plant's is unknown
+                        if g[0] == ctr:
+                            g[1] = None
+            elif kind is _STALE:
+                self._intrusion("stale_cycle")
+            elif kind is _JUMP:
+                self._intrusion("cycle_jump")
+            else:
+                self.rx_stats["late_frames"] += 1
         bad: int | None = None
-        for ctr, ax, crc_ok, usable in triggers:
-            if crc_ok:
-                if answered_already(ctr, usable):
+        if self._frame_echo is not None and not (good and good[0][2] == 1 and silent_at_start):
+            first_good = good[0][0] if good else None
+            for ctr, _ax, crc_ok, _payload in triggers:
+                if crc_ok or ctr in good_ctrs:
                     continue
-                if any(g == ctr for g, _ in good):  # the same cycle twice: keep the usable data
-                    if ax is not None:
-                        good = [(g, ax if g == ctr else a) for g, a in good]
+                if step_of(ctr, self._frame_echo, self._alone)[0] is not _NEXT:
                     continue
-                good.append((ctr, ax))
-                continue
-            if ctr in good_ctrs:
-                continue
-            if answered is not None and not 1 <= (ctr - answered) & 0xFFFF <= MAX_CATCH_UP_CYCLES:
-                continue
-            if first_good is not None and not 1 <= (first_good - ctr) & 0xFFFF <= MAX_CATCH_UP_CYCLES:
-                continue
-            bad = ctr
+                if first_good is not None and step_of(first_good, ctr)[0] is not _NEXT:
+                    continue
+                bad = ctr
+        out = [tuple(g) for g in good]
         if bad is None:
-            return good
-        return [(bad, None)] + good
+            return out
+        if out:  # the corrupt frame's cycle comes first: the good one stands for one slot less
+            ctr0, ax0, slots0, p0 = out[0]
+            out[0] = (ctr0, ax0, max(1, slots0 - step_of(bad, self._frame_echo, self._alone)[1]), p0)
+        return [(bad, None, step_of(bad, self._frame_echo, self._alone)[1], None)] + out
 
     def _in_range(self, can_id: int, v: Any) -> bool:
         for i, lo, hi in self._limits[can_id]:
@@ -362,13 +420,20 @@ class EcuApp:
         r = self._latest[can_id]
         if r.values is None or not r.in_range or r.t_ns is None or t_ns - r.t_ns > max_age_ns:
             return None
-        if self._rx[can_id].timed_out:
-            return None
+        if self._rx[can_id].timed_out or not self._guard[can_id].trusted(t_ns):
+            return None  # a second sender's data and the plant's cannot be told apart
         return r.values
 
     # ------------------------------------------------------------------ control cycle
-    def _cycle(self, t_ns: int, echo: int, ax: tuple[int, ...] | None) -> Frame:
-        """One control cycle; ``ax`` = the trigger frame's raw values (None: no usable axle data)."""
+    def _cycle(self, t_ns: int, echo: int, ax: tuple[int, ...] | None, slots: int = 1,
+               payload: bytes | None = None, on_frame: bool = True) -> Frame:
+        """One control cycle answering ``echo``.
+
+        ``ax``: the trigger frame's raw values (None: no usable axle data); ``slots``: plant
+        cycles it stands for in the classifier's time base (lost frames before it are fed as
+        missing samples); ``payload``: the trigger's bytes (None for a corrupt one);
+        ``on_frame`` False: a cycle the app runs alone (no axle frame).
+        """
         cfg = self.config
         bd = self._fresh(self._body_id, t_ns, cfg.cycle_ns)
         sp = self._fresh(self._speed_id, t_ns, cfg.speed_timeout_ns)
@@ -380,7 +445,6 @@ class EcuApp:
         self._invalid_since_status[2] |= sp is None
         # classifier: its sensor's new sample, None when missing (it holds the last one over
         # short gaps); a body frame already fed in an earlier cycle is not new
-        slots = self._classifier_slots(ax.CycleCounter if ax is not None else None)
         body_seq = self._latest[self._body_id].seq
         acc_body = None
         if slots and bd is not None and body_seq != self._clf_body_seq:
@@ -403,6 +467,10 @@ class EcuApp:
         self.last_output = o
         self._last_cycle_t_ns = t_ns
         self._last_echo = echo
+        if on_frame:
+            self._frame_echo, self._frame_data, self._frame_t_ns, self._alone = echo, payload, t_ns, 0
+        else:
+            self._alone += 1
         self.cycles += 1
         status = o.cmd_status | (dbc.CMD_STATUS_INPUTS_DEGRADED if sp is None else 0)
         return self._protected(self._cmd, self._cmd.encode(CmdStatus=status, CycleEcho=echo,
@@ -416,29 +484,6 @@ class EcuApp:
         if sensor == "body":
             return self.classifier.push_sample(acc_body, speed)
         return self.classifier.push_samples(acc_axle, acc_body, speed)
-
-    def _classifier_slots(self, counter: int | None) -> int:
-        """Plant cycles this control cycle stands for in the classifier's time base.
-
-        ``counter``: the usable trigger frame's CycleCounter, None for a catch-up cycle or a
-        corrupt trigger (one slot, the expected counter advances by one). A counter ahead
-        by d <= MAX_CATCH_UP_CYCLES stands for d slots (d - 1 lost frames, fed as missing
-        samples); one at or behind the expected cycle was already covered (a late frame
-        after a catch-up cycle): 0 slots; a bigger jump (a restarted plant) is one slot.
-        """
-        last = self._clf_counter
-        if counter is None:
-            if last is not None:
-                self._clf_counter = (last + 1) & 0xFFFF
-            return 1
-        if last is None:
-            self._clf_counter = counter
-            return 1
-        d = (counter - last) & 0xFFFF
-        if d == 0 or d > 0x8000:
-            return 0
-        self._clf_counter = counter
-        return d if d <= MAX_CATCH_UP_CYCLES else 1
 
     def _protected(self, codec: RawFrameCodec, payload: bytes) -> Frame:
         """The frame of an encoded payload with this message's next alive counter and CRC."""
@@ -466,9 +511,12 @@ class EcuApp:
             b |= dbc.FAULT_SPEED_OUT_OF_BAND
         if self._bad_frames_since_status:
             b |= dbc.FAULT_BAD_FRAMES
+        if self._intrusion_since_status:
+            b |= dbc.FAULT_INTRUSION
         return b
 
     def _status_frames(self) -> list[Frame]:
+        """ECU_Status, ECU_FaultCounters and ECU_SecurityCounters (in that order)."""
         co = self.last_classifier
         beta_q15 = self.last_output.beta_q15 if self.last_output is not None else \
             self.controller.schedule.beta_q15(LEVEL_UNKNOWN)[0]
@@ -488,10 +536,16 @@ class EcuApp:
             LengthErrors=min(_U8, f["wrong_length"]), Timeouts=min(_U8, f["timeout"]),
             UnknownIds=min(_U8, f["unknown_id"]), OutOfRange=min(_U8, f["out_of_range"]),
         ))
+        security = self._protected(self._security, self._security.encode(
+            OwnIdFrames=min(_U8, f["own_id"]), SecondSender=min(_U8, f["second_sender"]),
+            StaleCycles=min(_U8, f["stale_cycle"]), CycleJumps=min(_U8, f["cycle_jump"]),
+            SpeedImplausible=min(_U8, f["speed_implausible"]), TimeBases=min(_U8, self.rx_stats["time_bases"]),
+        ))
         self._bad_frames_since_status = False
+        self._intrusion_since_status = False
         self._invalid_since_status = [False, False, False]
         self._failsafe_since_status = False
-        return [status, counters]
+        return [status, counters, security]
 
     # ------------------------------------------------------------------ step
     def step(self, t_ns: int, frames: Sequence[Frame]) -> list[Frame]:
@@ -515,7 +569,7 @@ class EcuApp:
         try:
             t_ns = int(t_ns)
             cfg = self.config
-            triggers: list[tuple[int, tuple[int, ...] | None, bool]] = []
+            triggers: list[tuple[int, tuple[int, ...] | None, bool, bytes]] = []
             seen: set[int] = set()
             receive = self._receive
             for rx in received:
@@ -530,9 +584,9 @@ class EcuApp:
                 if rx_id not in seen:
                     rx.tick(t_ns)
             self.faults["timeout"] = sum(rx.timeouts for rx in self._rx.values())
-            cycles = self._cycles_to_run(triggers)
-            for echo, ax in cycles:
-                out.append(self._cycle(t_ns, echo, ax))
+            cycles = self._cycles_to_run(t_ns, triggers)
+            for echo, ax, slots, payload in cycles:
+                out.append(self._cycle(t_ns, echo, ax, slots, payload))
             if cycles:
                 self._timed = False
             elif self._last_cycle_t_ns is not None:
@@ -544,7 +598,9 @@ class EcuApp:
                     self._timed = True
                     frame = None
                     for _ in range(min(missed, MAX_CATCH_UP_CYCLES)):
-                        frame = self._cycle(self._last_cycle_t_ns + cfg.cycle_ns, self._last_echo, None)
+                        # each stands for the next plant cycle: a CycleEcho is never answered twice
+                        echo = (self._last_echo + 1) & 0xFFFF
+                        frame = self._cycle(self._last_cycle_t_ns + cfg.cycle_ns, echo, None, on_frame=False)
                     out.append(frame)
                     # beyond the cap, skip the rest of the gap (the failsafe is time based)
                     self._last_cycle_t_ns = max(self._last_cycle_t_ns, t_ns - cfg.cycle_ns)
@@ -609,12 +665,15 @@ class EcuApp:
 
     @classmethod
     def memory_bytes(cls) -> dict[str, int]:
-        """RAM/ROM of the app layer in a C port: receivers, latest values, counters.
+        """RAM/ROM of the app layer in a C port: receivers, guards, latest values, counters.
 
         Per input message: E2E state (state, reference counter, window of 8 statuses as
         uint8, ok/error counts, 3 int64 times) = 1 + 1 + 8 + 2 + 24 = 36 bytes, latest raw
-        values (up to 5 x int16 + an int64 time) = 18 bytes; fault counters 8 x uint32;
-        TX alive counters 3 bytes, status/cycle bookkeeping 2 int64 + uint16 + flags 8.
+        values (up to 5 x int16 + an int64 time) = 18 bytes, second-sender guard (last
+        counter, last payload, distrust deadline int64) = 1 + 8 + 8 = 17 bytes; the speed
+        guard (uint16 + int64) 10; the cycle rule (last echo uint16, its payload, its time
+        int64, cycles alone uint16) 20; fault counters uint32 each, two receive stats uint32;
+        TX alive counters 4 bytes, status/cycle bookkeeping 2 int64 + uint16 + flags 8.
         """
-        ram = 3 * (36 + 18) + 4 * len(FAULT_KINDS) + 3 + 16 + 2 + 8
+        ram = 3 * (36 + 18 + 17) + 10 + 20 + 4 * len(FAULT_KINDS) + 4 * 2 + 4 + 16 + 2 + 8
         return {"ram": ram, "rom": 0}

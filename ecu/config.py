@@ -86,10 +86,13 @@ class EcuConfig:
         Period of ECU_Status and ECU_FaultCounters [ns].
     max_counter_jump : int
         Largest E2E counter increment still accepted as "some frames lost" (1 = none lost).
-
-    The plausibility ranges of the inputs are not configured here: they are the DBC's signal
-    ranges (:func:`dbc.signals.signal_spec`), so a frame the matrix calls legal (a sensor at
-    its rails included) is never a fault, and a value outside them always is.
+    speed_rate_max_mps2 : float
+        Largest plausible change of the vehicle speed between two speed frames, per second
+        [m/s^2] (a larger step is refused and counted, :mod:`ecu.rx_guard`). The bound is
+        physical: a tyre on a road transmits at most mu*g of longitudinal acceleration, with
+        mu at most about 1.2 for road tyres on dry asphalt (1.5 for racing compounds), so
+        15 m/s^2 (1.5 g) is beyond any real braking or acceleration and still rejects a
+        second sender's speed (50 km/h to 0 in one 20 ms frame is 694 m/s^2).
     classifier_sensor : str
         Sensor fed to the road classifier: "fused" (the default: both classifiers, axle
         180 m and body 360 m windows, their log10 Gd(n0) estimates averaged, so the axle's
@@ -104,6 +107,10 @@ class EcuConfig:
         32 KiB with one shared FFT scratch). The app builds the classifier with this choice.
     damper_a0p_n ... damper_v0m_mps : float
         The ECU's copy of the CDC damper characteristic (docs/model.md#force-map).
+
+    The plausibility ranges of the inputs are not configured here: they are the DBC's signal
+    ranges (:func:`dbc.signals.signal_spec`), so a frame the matrix calls legal (a sensor at
+    its rails included) is never a fault, and a value outside them always is.
     """
 
     cycle_ns: int = 2_000_000
@@ -127,6 +134,7 @@ class EcuConfig:
     speed_timeout_ns: int = 200_000_000
     status_period_ns: int = 100_000_000
     max_counter_jump: int = 3
+    speed_rate_max_mps2: float = 15.0
     classifier_sensor: str = "fused"
     damper_a0p_n: float = 4002.75
     damper_a1p_n_per_a: float = -1567.91
@@ -188,6 +196,8 @@ class EcuConfig:
             _need(self.cycle_ns <= getattr(self, name) <= 60_000_000_000, name,
                   f"in [cycle_ns={self.cycle_ns}, 6e10] ns", getattr(self, name))
         _need(1 <= self.max_counter_jump <= 14, "max_counter_jump", "in [1, 14]", self.max_counter_jump)
+        _need(1.0 <= self.speed_rate_max_mps2 <= 100.0, "speed_rate_max_mps2", "in [1, 100] m/s^2",
+              self.speed_rate_max_mps2)
         for name in ("damper_b0p", "damper_v0p_mps", "damper_b0m", "damper_v0m_mps"):
             _need(getattr(self, name) > 0.0, name, "> 0", getattr(self, name))
         _need(self.damper_a0p_n > 0.0, "damper_a0p_n", "> 0 (rebound force)", self.damper_a0p_n)

@@ -13,12 +13,12 @@ bus or a clock:
   CRC) steps the app with the pending frames including the trigger; a corrupt or short axle
   frame never triggers (it is still handed to the app with the next step, which counts it);
 - ``t_ns`` is the plant's uint16 cycle counter, unwrapped by :class:`CycleClock`, times the
-  cycle; a counter that runs back or jumps by more than :data:`MAX_COUNTER_JUMP` (a
-  restarted plant) moves time on by one cycle, so time never runs backwards; a repeated
-  counter (a duplicated frame) keeps the time, and a stale copy that is followed by the old
-  sequence again is taken back as a stale frame, not a restart (else every stale or
-  masquerading axle frame would make the ECU's time jump ahead by the copy's age and trip
-  its deadlines: found by ``cdc-sil fuzz``);
+  cycle, by the rule of :mod:`ecu.cycle_rule`: a counter 1..64 ahead is a new cycle; a
+  repeated, stale (behind) or jumping (further ahead) counter is no cycle at all: the frame
+  does not trigger, it waits with the pending frames and the app refuses and counts it with
+  the next step. Time never runs back and a forged counter never moves it. Only after a
+  silence (the node stepping alone, :meth:`LockstepDriver.free_run`, for at least the app's
+  axle deadline) may any counter start a new time base, one cycle on: a restarted plant;
 - the app's time must strictly increase: a ``t_ns`` not after the previous step's becomes
   previous + 1 ns;
 - of the app's output, every frame but ECU_DamperCmd goes out first and the command last
@@ -37,11 +37,14 @@ from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD
 from dbc.e2e import E2EStatus
 from dbc.frame import Frame
 from dbc.intake import FrameIntake, Received
+from ecu.cycle_rule import MAX_CYCLE_STEP, CounterStep, is_silence, step_of
 
 #: default control cycle [ns] (the node's CYCLE_NS)
 CYCLE_NS = 2_000_000
-#: a cycle counter step larger than this is a restart, not lost frames
-MAX_COUNTER_JUMP = 1000
+#: a cycle counter step larger than this is no new cycle (:mod:`ecu.cycle_rule`)
+MAX_COUNTER_JUMP = MAX_CYCLE_STEP
+#: default silence before a new time base [ns]: the ECU's axle deadline (EcuConfig.sensor_timeout_ns)
+SILENCE_NS = 20_000_000
 
 
 class EcuAppLike(Protocol):
@@ -57,49 +60,82 @@ class EcuAppLike(Protocol):
 
 
 class CycleClock:
-    """Simulated time [ns] from the plant's uint16 cycle counter; never runs backwards."""
+    """Simulated time [ns] from the plant's uint16 cycle counter (:mod:`ecu.cycle_rule`).
 
-    def __init__(self, cycle_ns: int = CYCLE_NS) -> None:
+    Parameters
+    ----------
+    cycle_ns : int
+        Control cycle [ns].
+    silence_ns : int
+        Cycles stepped without the plant (:meth:`free_run`) for at least this long [ns] let
+        the next counter start a new time base (a restarted or returning plant).
+
+    Attributes
+    ----------
+    cycles : int
+        Cycles since the first frame (-1 before it).
+    restarts : int
+        New time bases taken after a silence.
+    repeats, stale, jumps : int
+        Counters refused: the same cycle again, an older one, one too far ahead.
+    """
+
+    def __init__(self, cycle_ns: int = CYCLE_NS, silence_ns: int = SILENCE_NS) -> None:
         self.cycle_ns = int(cycle_ns)
+        self.silence_ns = int(silence_ns)
         self.cycles = -1
         self._last: int | None = None
-        self._resume: tuple[int, int] | None = None  # (counter, cycles) before a supposed restart
+        self._alone = 0  # cycles stepped without the plant since the last counter taken
         self.restarts = 0
+        self.repeats = 0
         self.stale = 0
+        self.jumps = 0
+        self.late = 0
 
-    def t_ns(self, counter: int) -> int:
-        """Time of the cycle whose PLANT_AccelAxle carries ``counter``."""
-        if self._last is None:
-            self.cycles = 0 if self.cycles < 0 else self.cycles + 1
-            self._resume = None
+    def _rebase(self) -> bool:
+        return self._last is None or is_silence(self._alone * self.cycle_ns, self.silence_ns)
+
+    def accepts(self, counter: int) -> bool:
+        """True if :meth:`t_ns` would take ``counter`` as a new cycle (no state changes)."""
+        return self._rebase() or step_of(counter, self._last, self._alone)[0] is CounterStep.NEXT
+
+    def t_ns(self, counter: int) -> int | None:
+        """Time of the cycle whose PLANT_AccelAxle carries ``counter``; None if it is no new cycle."""
+        if self._last is None and self.cycles < 0:
+            self.cycles = 0
+        elif self._rebase():
+            self.cycles += 1  # a new time base, one cycle on: time never runs back
+            self.restarts += 1
         else:
-            delta = (counter - self._last) & 0xFFFF
-            resume, self._resume = self._resume, None
-            if delta == 0:  # a duplicate of the last trigger: the same cycle
-                self.stale += 1
-                return self.cycles * self.cycle_ns
-            if resume is not None:
-                d_old = (counter - resume[0]) & 0xFFFF
-                if 1 <= d_old <= MAX_COUNTER_JUMP and not 1 <= delta <= d_old:
-                    # the old sequence goes on: the frame before was stale, not a restart
-                    self.cycles = resume[1] + d_old
-                    self.restarts -= 1
+            kind, delta = step_of(counter, self._last, self._alone)
+            if kind is not CounterStep.NEXT:
+                if kind is CounterStep.REPEAT:
+                    self.repeats += 1
+                elif kind is CounterStep.STALE:
                     self.stale += 1
-                    self._last = counter
-                    return self.cycles * self.cycle_ns
-            if 1 <= delta <= MAX_COUNTER_JUMP:
-                self.cycles += delta
-            else:  # backwards or a far jump: the plant restarted (or a stale copy, see above)
-                self._resume = (self._last, self.cycles)
-                self.cycles += 1
-                self.restarts += 1
+                elif kind is CounterStep.LATE:
+                    self.late += 1
+                else:
+                    self.jumps += 1
+                return None
+            self.cycles += delta
         self._last = counter
+        self._alone = 0
+        return self.cycles * self.cycle_ns
+
+    def rebase(self, counter: int) -> int:
+        """Take ``counter`` as a new time base, one cycle on, whatever the rule says (a reader
+        of the log that sees the ECU take it: ``tools/sil/logger.py``)."""
+        self.cycles = max(self.cycles, 0) + 1 if self._last is not None else max(self.cycles, 0)
+        self.restarts += self._last is not None
+        self._last = counter
+        self._alone = 0
         return self.cycles * self.cycle_ns
 
     def free_run(self) -> int:
-        """One cycle on without a plant frame (the plant is lost); forgets the counter."""
+        """One cycle on without a plant frame (the plant is lost); it stands for the next counter."""
         self.cycles += 1
-        self._last = None
+        self._alone += 1
         return self.cycles * self.cycle_ns
 
 
@@ -117,7 +153,10 @@ class TriggerRule:
         self._axle_id = axle_id
 
     def is_trigger(self, rx: Received) -> bool:
-        """True for a PLANT_AccelAxle data frame of the right length with a correct E2E CRC."""
+        """True for a PLANT_AccelAxle data frame of the right length with a correct E2E CRC.
+
+        Whether it starts a cycle is the clock's decision (:meth:`LockstepDriver.accepts`).
+        """
         return rx.integrity is _OK and rx.can_id == self._axle_id
 
     @staticmethod
@@ -156,7 +195,10 @@ class LockstepDriver:
 
     def __init__(self, app: EcuAppLike, *, cycle_ns: int = CYCLE_NS, db=None) -> None:
         self.app = app
-        self.clock = CycleClock(cycle_ns)
+        # the silence that allows a new time base is the app's own axle deadline, so the
+        # driver and the app (:mod:`ecu.cycle_rule`) take a restarted plant at the same frame
+        cfg = getattr(app, "config", None)
+        self.clock = CycleClock(cycle_ns, int(getattr(cfg, "sensor_timeout_ns", SILENCE_NS)))
         self.rule = TriggerRule()
         receive = getattr(app, "receive", None)
         step_received = getattr(app, "step_received", None)
@@ -187,14 +229,22 @@ class LockstepDriver:
         """Take one received frame; the app's output if it triggered a step, else None."""
         return self.push_received(self.receive(frame))
 
+    def accepts(self, rx: Received) -> bool:
+        """True if ``rx`` would trigger a step: a trigger frame whose counter the clock takes."""
+        return self.rule.is_trigger(rx) and self.clock.accepts(self.rule.counter(rx))
+
     def push_received(self, rx: Received) -> list[Frame] | None:
         """:meth:`push` for a frame already through :attr:`receive` (the node, which needs the
-        trigger decision itself, checks each frame once too)."""
+        trigger decision itself, checks each frame once too). A trigger frame whose counter is
+        no new cycle waits with the pending frames (the app counts it at the next step)."""
         self.pending.append(rx)
         if not self.rule.is_trigger(rx):
             return None
+        t_ns = self.clock.t_ns(self.rule.counter(rx))
+        if t_ns is None:
+            return None
         received, self.pending = self.pending, []
-        return self.step_at(self.clock.t_ns(self.rule.counter(rx)), received)
+        return self.step_at(t_ns, received)
 
     def free_run(self) -> list[Frame]:
         """A step without a trigger (the node's plant-lost cycle) with the pending frames."""

@@ -131,7 +131,9 @@ class EcuNode(NodeBase):
 
     # -- helpers ---------------------------------------------------------------------------
     def _is_trigger(self, rx) -> bool:
-        return self._rule.is_trigger(rx)
+        # lockstep: a plant cycle only if the clock takes its counter (a replayed or forged
+        # counter keeps neither the plant "alive" nor the time moving: ecu.cycle_rule)
+        return self.driver.accepts(rx) if self.mode == "lockstep" else self._rule.is_trigger(rx)
 
     def _now_ns(self) -> int:
         return time.monotonic_ns() - self._t0_ns

@@ -222,7 +222,10 @@ def test_missing_axle_frames_failsafe_runs_on_time() -> None:
     cmds = [c for o in outs for c in _cmds(o)]
     assert len(cmds) >= 290  # one per missed cycle, from the app's own timing
     assert cmds[-1]["I_Front_mA"] == 800 and cmds[-1]["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE
-    assert cmds[-1]["CycleEcho"] == 199  # the last counter seen
+    # each of the app's own cycles stands for the next plant cycle: no CycleEcho twice (a call
+    # that runs two sends the newer one only)
+    echoes = [c["CycleEcho"] for c in cmds]
+    assert echoes == sorted(set(echoes)) and echoes[0] >= 200 and echoes[-1] - echoes[0] < 310
     assert len(fake.pushed) > n_pushed and fake.pushed[-1][0] is None  # classifier told of the gap
 
 
@@ -373,16 +376,19 @@ def test_lost_axle_frames_reach_the_classifier_as_missing_samples() -> None:
     assert [a for a, _s in got] == [None, None, 100, 100, 100, 100, 100]
 
 
-def test_a_late_axle_frame_after_a_catch_up_cycle_is_not_fed_twice() -> None:
+def test_a_late_axle_frame_after_a_catch_up_cycle_is_not_answered_twice() -> None:
+    """The catch-up cycle answered cycle 100 (it stands for it): the late frame of 100 is refused
+    (late, not a fault), 101 is answered once; every CycleEcho once, the classifier fed once."""
     app, fake = _app()
     plant = FakePlant()
     _run(app, plant, 100)
     n0 = len(fake.pushed)
     late = plant.cycle_frames(axle=(7, 7))          # cycle 100, delivered 1.5 cycles late
-    assert app.step(100 * CYCLE_NS + CYCLE_NS // 2, [])   # the app's catch-up cycle: None
+    assert [c["CycleEcho"] for c in _cmds(app.step(100 * CYCLE_NS + CYCLE_NS // 2, []))] == [100]
     more = plant.cycle_frames(axle=(9, 9))          # cycle 101
-    assert len(_cmds(app.step(101 * CYCLE_NS + CYCLE_NS // 2, late + more))) == 2
+    assert [c["CycleEcho"] for c in _cmds(app.step(101 * CYCLE_NS + CYCLE_NS // 2, late + more))] == [101]
     assert [a for a, _s in fake.pushed[n0:]] == [None, 9]
+    assert app.rx_stats["late_frames"] == 1 and app.faults["stale_cycle"] == 0
 
 
 def test_each_trigger_uses_its_own_axle_values() -> None:

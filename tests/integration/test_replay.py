@@ -243,7 +243,7 @@ def test_cli_exit_codes(node_log, tables_file, tmp_path, capsys) -> None:
     assert cli_main(["replay", str(tampered), *tables, "--out", str(out), "--force", "--no-compare", "-q"]) == 0
     # a log without ECU frames: nothing to compare, decisions still written
     plant_only = tmp_path / "plant_only.log"
-    plant_only.write_text("".join(s for s in lines if not any(f" {i}#" in s for i in ("100", "300", "301"))))
+    plant_only.write_text("".join(s for s in lines if not any(f" {i}#" in s for i in ("100", "300", "301", "302"))))
     assert cli_main(["replay", str(plant_only), *tables, "--out", str(out), "--force", "-q"]) == 0
     assert out.read_text() == _replay(path, tables_file)[1]
     assert cli_main(["replay", str(plant_only), *tables, "--out", str(out), "--force", "--compare", "-q"]) == 1

@@ -392,6 +392,9 @@ def test_cycle_clock_unwraps_and_never_runs_back() -> None:
     c = CycleClock(2_000_000)
     ts = [c.t_ns(k & 0xFFFF) for k in range(65530, 65540)]
     assert ts == [i * 2_000_000 for i in range(10)]
-    assert c.t_ns(0) == 10 * 2_000_000 and c.restarts == 1  # a restarted plant
-    assert c.t_ns(1) == 11 * 2_000_000
-    assert c.t_ns(4) == 14 * 2_000_000  # two frames lost
+    assert c.t_ns(0) is None and c.restarts == 0  # back to 0 without a silence: refused
+    for _ in range(10):  # 20 ms stepped alone: the axle deadline, a silence
+        c.free_run()
+    assert c.t_ns(0) == 20 * 2_000_000 and c.restarts == 1  # a restarted plant
+    assert c.t_ns(1) == 21 * 2_000_000
+    assert c.t_ns(4) == 24 * 2_000_000  # two frames lost

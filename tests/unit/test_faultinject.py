@@ -170,13 +170,16 @@ def test_app_storm_failsafe_then_recovery() -> None:
 
 
 def test_cycle_clock_ignores_stale_and_duplicated_axle_frames() -> None:
-    """A stale or duplicated (valid-CRC) PLANT_AccelAxle must not move the ECU's time ahead;
-    a real restart (counter back to 0 and counting on) still does."""
+    """A stale or duplicated (valid-CRC) PLANT_AccelAxle is no cycle: the time neither moves
+    ahead nor back; a real restart (counter back to 0) is taken only after a silence."""
     from ecu.drive import CycleClock
 
-    c = CycleClock(1)
+    c = CycleClock(1, silence_ns=10)
     seq = [1138, 1139, 1140, 1141, 1130, 1142, 1143, 1143, 1144, 1120, 1145]
     ts = [c.t_ns(k) for k in seq]
-    # the plant's own frames keep their spacing of one cycle; copies take the current time
-    assert ts == [0, 1, 2, 3, 4, 4, 5, 5, 6, 7, 7] and c.restarts == 0 and c.stale == 3
-    assert [c.t_ns(k) for k in (0, 1, 2)] == [8, 9, 10] and c.restarts == 1  # restarted plant
+    assert ts == [0, 1, 2, 3, None, 4, 5, None, 6, None, 7]
+    assert (c.restarts, c.stale, c.repeats, c.jumps) == (0, 2, 1, 0)
+    assert c.t_ns(0) is None and c.t_ns(2045) is None and c.jumps == 1  # no silence: refused
+    for _ in range(10):  # the node steps alone (plant lost) for the silence
+        c.free_run()
+    assert [c.t_ns(k) for k in (0, 1, 2)] == [18, 19, 20] and c.restarts == 1  # restarted plant

@@ -39,20 +39,40 @@ def test_corrupt_duplicate_and_stale_axle_frames_do_not_move_time() -> None:
     st = SimTimeStamper()
     out = stamps(st, [axle(100), axle(101), axle(101), axle(102, bad=True), axle(100), axle(102)])
     assert out[0] == [(0x110, 0.0)] and out[1] == [(0x110, 0.002)]
-    assert out[2] == [(0x110, 0.002)]  # duplicate: same cycle
-    assert out[3] == []  # bad CRC: waits, written with the next good axle frame
-    # stale copy of 100: stamped where the ECU's CycleClock steps it (one cycle on, as a
-    # possible restart); the old sequence going on takes that back, so 102 is not pushed further
-    assert out[4] == [(0x110, 0.004), (0x110, 0.004)]
-    assert out[5] == [(0x110, 0.004)]
+    # duplicate, bad CRC, stale copy: no cycle, they wait like the ECU's pending frames and are
+    # written with the next real cycle
+    assert out[2] == out[3] == out[4] == []
+    assert out[5] == [(0x110, 0.004)] * 4
 
 
-def test_lost_frames_and_restart_and_counter_wrap() -> None:
+def test_lost_frames_and_counter_wrap_and_a_forged_jump() -> None:
     st = SimTimeStamper()
-    ts = [st.push(axle(k))[0].timestamp for k in (65534, 65535, 0, 3, 20000)]
-    assert ts == pytest.approx([0.0, 0.002, 0.004, 0.010, 0.012])
+    ts = [[m.timestamp for m in st.push(axle(k))] for k in (65534, 65535, 0, 3, 20000, 4)]
+    assert ts[:4] == [[0.0], [0.002], [0.004], [0.010]]
+    assert ts[4] == [] and ts[5] == pytest.approx([0.012, 0.012])  # the jump waits, moves nothing
     rest = st.push(other(0x111))
     assert rest == [] and [m.timestamp for m in st.flush()] == pytest.approx([0.014])
+
+
+def test_a_restart_is_taken_when_the_ecu_answers_it() -> None:
+    """The plant restarted from 0: refused by the rule, until the ECU (which saw the silence)
+    answers counter 0; the log then takes it as a new time base, one cycle on."""
+    from dbc.codec import RawCodec
+
+    cmd = RawCodec()["ECU_DamperCmd"]
+
+    def command(echo: int) -> can.Message:
+        d = e2e.protected(FRAME_IDS["ECU_DamperCmd"], cmd.encode(CmdStatus=0, CycleEcho=echo, I_Front_mA=800, I_Rear_mA=800), 0)
+        return can.Message(arbitration_id=FRAME_IDS["ECU_DamperCmd"], data=d, is_extended_id=False)
+
+    st = SimTimeStamper()
+    for k in range(500, 510):
+        st.push(axle(k))
+        st.push(command(k))
+    assert st.push(axle(0)) == []  # refused: waits
+    out = st.push(command(0))  # the ECU took it
+    assert [(m.arbitration_id, round(m.timestamp, 6)) for m in out] == [(0x110, 0.020), (0x100, 0.020)]
+    assert [m.timestamp for m in st.push(axle(1))] == pytest.approx([0.022])
 
 
 def test_stale_copy_of_an_old_frame_does_not_shift_later_stamps() -> None:
@@ -61,12 +81,12 @@ def test_stale_copy_of_an_old_frame_does_not_shift_later_stamps() -> None:
     The logger's former rule took the copy (> 64 cycles back) as a restart and 2000 as a
     797-cycle jump, ending at 5.602 s while the ECU (ecu.drive.CycleClock) ended at 4.008 s.
     """
-    from ecu.drive import CycleClock
-
     st = SimTimeStamper()
-    clock = CycleClock()
     counters = list(range(2000)) + [1203] + list(range(2000, 2005))
-    for k in counters:
-        (m,) = st.push(axle(k))
-        assert m.timestamp == pytest.approx(clock.t_ns(k) * 1e-9)
-    assert m.timestamp == pytest.approx(4.008)
+    for i, k in enumerate(counters):
+        got = st.push(axle(k))
+        if i == 2000:
+            assert got == []  # the copy waits for the next real cycle
+        else:
+            assert got[-1].timestamp == pytest.approx(k * 0.002)
+    assert got[-1].timestamp == pytest.approx(4.008)

@@ -10,15 +10,19 @@ timestamps the bus gave them (the hub's). In lockstep mode each frame is stamped
 ``log_epoch_s``, default 2026-01-01T00:00:00Z), so two runs with the same seed write
 byte-identical files and log viewers show a real date:
 
-- a PLANT_AccelAxle with a correct E2E CRC closes the plant's group of a cycle (the plant
-  sends it last); its cycle counter, unwrapped by :class:`ecu.drive.CycleClock` (the ECU's
-  own lockstep rule, so a frame gets the time the ECU stepped at: duplicates keep the time,
-  lost frames advance it by the gap, a restart by one cycle, a stale copy followed by the
-  old sequence is taken back), times the cycle is the group's time. Frames that arrive before
-  it (speed, truth, body of the same cycle, or anything else) wait in a buffer and are
-  written, in arrival order, with that time;
-- the ECU's frames (command, status, fault counters, diagnostic responses) follow the axle
-  frame they answer and are written at once with the time of the last axle frame.
+- a PLANT_AccelAxle with a correct E2E CRC whose cycle counter is a new cycle by the ECU's
+  rule (:mod:`ecu.cycle_rule`, through :class:`ecu.drive.CycleClock`: 1..64 cycles ahead)
+  closes the plant's group of a cycle (the plant sends it last); the counter, unwrapped,
+  times the cycle is the group's time. Frames that arrive before it (speed, truth, body of
+  the same cycle, or anything else) wait in a buffer and are written, in arrival order, with
+  that time. An axle frame whose counter is no new cycle (a duplicate, a stale or replayed
+  one, a forged jump) waits in the buffer like any other frame, as it waits in the ECU's
+  pending frames: no frame moves the log's time but a real cycle;
+- the ECU's frames (command, status, counters, diagnostic responses) follow the axle frame
+  they answer and are written at once with the time of the last axle frame. The ECU decides
+  when a counter the rule refuses starts a new time base (a restarted plant, after a silence
+  the logger cannot see): an ECU_DamperCmd echoing such a refused counter says it did, and the
+  logger takes the same counter as its new base, one cycle on.
 
 Stopping: SIGINT or SIGTERM. The logger then keeps reading until the bus has been quiet for
 ``--drain-s`` (frames still in flight are not lost), but never longer than ``--max-drain-s``
@@ -57,25 +61,25 @@ class SimTimeStamper:
     """Assigns simulated timestamps [s] to the frames of a lockstep run (see module doc)."""
 
     def __init__(self, cycle_s: float = 0.002) -> None:
-        from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD, MSG_ECU_STATUS, MSG_FAULT_COUNTERS
+        import dbc
+        from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD, e2e
         from dbc.codec import RawCodec
         from ecu.drive import CycleClock
 
         self.cycle_s = cycle_s
-        # one unwrapping rule for the ECU and its log: a rule of the logger's own stamped a
-        # stale copy of an old frame as a restart and the next real frame as a forward jump
+        # one rule for the ECU and its log (ecu.cycle_rule): a rule of the logger's own once
+        # stamped a stale copy of an old frame as a restart and the next real frame as a jump
         self._clock = CycleClock(round(cycle_s * 1e9))
-        self._axle = RawCodec()[MSG_ACCEL_AXLE]
+        codec = RawCodec()
+        self._axle = codec[MSG_ACCEL_AXLE]
+        self._cmd = codec[MSG_DAMPER_CMD]
         self._axle_id = FRAME_IDS[MSG_ACCEL_AXLE]
-        from dbc import e2e
-
         self._check_crc = e2e.check_crc
         self._axle_data_id = e2e.DATA_IDS[MSG_ACCEL_AXLE]
-        from dbc import DIAG_IDS, MSG_DIAG_RESP
-
-        # the ECU's diagnostic responses are ECU frames too: written at once, in the step's order
-        self._ecu_ids = {FRAME_IDS[n] for n in (MSG_DAMPER_CMD, MSG_ECU_STATUS, MSG_FAULT_COUNTERS)} \
-            | {DIAG_IDS[MSG_DIAG_RESP]}
+        # every message the DBC names the ECU as sender of (commands, status, counters,
+        # diagnostic responses: written at once, in the step's order)
+        self._ecu_ids = {m.frame_id for m in dbc.load_database().messages if "ECU" in m.senders}
+        self._refused: set[int] = set()  # axle counters refused since the last cycle taken
         self._buffer: list = []
 
     @property
@@ -87,22 +91,41 @@ class SimTimeStamper:
     def t_s(self) -> float:
         return max(self._clock.cycles, 0) * self.cycle_s
 
+    def _release(self, msg=None) -> list:
+        out = self._buffer
+        if msg is not None:
+            out.append(msg)
+        self._buffer = []
+        t = self.t_s
+        for m in out:
+            m.timestamp = t
+        return out
+
     def push(self, msg) -> list:
         """Take one received message; return the messages ready to write (timestamps set)."""
         cid = msg.arbitration_id
-        if not msg.is_extended_id and cid in self._ecu_ids and not msg.is_error_frame:
+        if msg.is_extended_id or msg.is_error_frame:
+            self._buffer.append(msg)
+            return []
+        if cid in self._ecu_ids:
+            cmd = self._cmd
+            if cid == cmd.frame_id and self._refused and len(msg.data) == cmd.length:
+                echo = cmd.decode_raw(bytes(msg.data)).CycleEcho
+                if echo in self._refused:  # the ECU took a refused counter as a new time base
+                    self._clock.rebase(echo)
+                    self._refused.clear()
+                    out = self._release()
+                    msg.timestamp = self.t_s
+                    return out + [msg]
             msg.timestamp = self.t_s
             return [msg]
-        if (cid == self._axle_id and not msg.is_extended_id and not msg.is_error_frame
-                and len(msg.data) == self._axle.length and self._check_crc(self._axle_data_id, msg.data)):
-            self._clock.t_ns(self._axle.decode_raw(bytes(msg.data))[2])
-            out = self._buffer
-            out.append(msg)
-            self._buffer = []
-            t = self.t_s
-            for m in out:
-                m.timestamp = t
-            return out
+        if (cid == self._axle_id and len(msg.data) == self._axle.length
+                and self._check_crc(self._axle_data_id, msg.data)):
+            counter = self._axle.decode_raw(bytes(msg.data)).CycleCounter
+            if self._clock.t_ns(counter) is not None:
+                self._refused.clear()
+                return self._release(msg)
+            self._refused.add(counter)
         self._buffer.append(msg)
         return []
 
