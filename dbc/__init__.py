@@ -23,7 +23,8 @@ if TYPE_CHECKING:  # cantools is imported lazily so ``import dbc`` stays cheap
 __all__ = [
     "DEFAULT_DBC_NAME", "BITRATE_BPS", "load_database", "default_dbc_path",
     "MSG_DAMPER_CMD", "MSG_ACCEL_AXLE", "MSG_ACCEL_BODY", "MSG_VEHICLE_SPEED",
-    "MSG_ECU_STATUS", "MSG_FAULT_COUNTERS", "MSG_SECURITY_COUNTERS", "MSG_TRUTH", "FRAME_IDS",
+    "MSG_ECU_STATUS", "MSG_FAULT_COUNTERS", "MSG_SECURITY_COUNTERS", "MSG_TRUTH", "MSG_PLANT_COUNTERS",
+    "FRAME_IDS",
     "E2E_PROTECTED",
     "ROAD_LEVEL_UNKNOWN", "SENSOR_AXLE", "SENSOR_BODY", "SENSOR_FUSED",
     "CMD_STATUS_FAILSAFE", "CMD_STATUS_LEVEL_UNKNOWN", "CMD_STATUS_INPUTS_DEGRADED",
@@ -47,6 +48,7 @@ MSG_ECU_STATUS = "ECU_Status"
 MSG_FAULT_COUNTERS = "ECU_FaultCounters"
 MSG_SECURITY_COUNTERS = "ECU_SecurityCounters"
 MSG_TRUTH = "PLANT_Truth"
+MSG_PLANT_COUNTERS = "PLANT_RxCounters"
 
 #: message name -> 11-bit arbitration ID
 FRAME_IDS: dict[str, int] = {
@@ -58,6 +60,7 @@ FRAME_IDS: dict[str, int] = {
     MSG_FAULT_COUNTERS: 0x301,
     MSG_SECURITY_COUNTERS: 0x302,
     MSG_TRUTH: 0x310,
+    MSG_PLANT_COUNTERS: 0x311,
 }
 
 #: messages carrying E2E_CRC (byte 0) and E2E_Counter (byte 1 low nibble): all of them

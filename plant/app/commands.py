@@ -8,6 +8,19 @@ A received frame is used when its own E2E check is fresh and intact (profile 11 
 or OKSOMELOST), whatever the receiver state machine's state: the plant's valve driver has
 its own timeout and the first command must apply at once (one cycle of transport delay).
 The state machine still runs and its statuses are counted.
+
+The bus is hostile, so a command is also checked for what E2E cannot see:
+
+- *reject, not clip*: a current outside the damper's configured range (or the DBC's) is not
+  applied, the plant holds its last accepted current as for a missing command, and the
+  command is counted (``out_of_range_commands``);
+- *masquerade*: a frame with an ID only the plant sends (the DBC's sender) comes from
+  another sender (no bus echoes the plant's own frames): counted at once (``own_id_frames``);
+- *a second sender*: two valid commands for one cycle with different payloads (within the
+  cycle: neither is applied; the second arriving after the first was applied: counted).
+
+The lockstep node stops waiting only on a command this plant would apply (:meth:`answers`):
+a forged or corrupt frame echoing the cycle cannot make it skip the ECU's real command.
 """
 
 from __future__ import annotations
@@ -15,6 +28,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from dbc import CMD_STATUS_FAILSAFE, MSG_DAMPER_CMD, MSG_ECU_STATUS, e2e
+from dbc.e2e import E2EStatus
 from dbc.codec import RawCodec
 from dbc.frame import Frame
 from dbc.intake import FrameIntake, Received, RxKind
@@ -22,8 +36,10 @@ from dbc.signals import signal_spec
 
 #: a realtime command older than this many cycles is not applied (it is stale, not late)
 REALTIME_MAX_ECHO_AGE = 50
+_OK = E2EStatus.OK
 #: E2E statuses (lower-case names) whose payload the plant uses
 ACCEPT = frozenset({"ok", "oksomelost"})
+_CURRENTS = ("I_Front_mA", "I_Rear_mA")
 
 
 class CommandInput:
@@ -37,8 +53,8 @@ class CommandInput:
         any valid command up to :data:`REALTIME_MAX_ECHO_AGE` cycles old.
     cycle_ns : int
         Control cycle [ns] (frames of cycle ``k`` are checked at ``k * cycle_ns``).
-    clip_current : callable
-        The damper's current range: A -> A.
+    current_range_ma : (int, int)
+        The damper's configured current range [mA]; a command outside it is refused.
 
     Attributes
     ----------
@@ -50,30 +66,46 @@ class CommandInput:
     """
 
     def __init__(self, codec: RawCodec, *, mode: str, cycle_ns: int,
-                 clip_current: Callable[[float], float]) -> None:
+                 current_range_ma: tuple[int, int]) -> None:
         self._db = codec.db
         self.mode = mode
         self.cycle_ns = cycle_ns
-        self._clip = clip_current
+        # the configured range within the DBC's (a 12-bit field can carry up to 4095 mA)
+        dbc_lo, dbc_hi = (max(signal_spec(MSG_DAMPER_CMD, s, codec.db).raw_min for s in _CURRENTS),
+                          min(signal_spec(MSG_DAMPER_CMD, s, codec.db).raw_max for s in _CURRENTS))
+        self.i_min_ma, self.i_max_ma = max(current_range_ma[0], dbc_lo), min(current_range_ma[1], dbc_hi)
         self.cmd_id = codec[MSG_DAMPER_CMD].frame_id
         self._error_phys = signal_spec(MSG_ECU_STATUS, "ClassifierError", codec.db).to_phys
         self._log_gd_phys = signal_spec(MSG_ECU_STATUS, "LogGdEstimate", codec.db).to_phys
-        self.receive: Callable[[Frame], Received] = FrameIntake(codec, (MSG_DAMPER_CMD, MSG_ECU_STATUS))
+        self.receive: Callable[[Frame], Received] = FrameIntake(codec, (MSG_DAMPER_CMD, MSG_ECU_STATUS),
+                                                                node="PLANT")
         self.reset()
 
     def reset(self) -> None:
         """Fresh E2E receivers and an empty status log."""
         self._rx = {name: e2e.receiver_for(name, db=self._db) for name in (MSG_DAMPER_CMD, MSG_ECU_STATUS)}
         self.status_log: list[tuple[float, int, int, float, float, int]] = []
+        self._applied: tuple[int, bytes] | None = None  # (echo, payload) of the last command applied
+        self._cycle = -1  # the cycle of _seen
+        self._seen: dict[int, bytes] = {}  # echo -> payload of the CRC-valid commands of the cycle
+        self._conflicts: set[int] = set()  # echoes seen with two payloads in the cycle
+
+    def in_range(self, values) -> bool:
+        """Both currents within the configured range (:attr:`i_min_ma`, :attr:`i_max_ma`)."""
+        lo, hi = self.i_min_ma, self.i_max_ma
+        return lo <= values.I_Front_mA <= hi and lo <= values.I_Rear_mA <= hi
 
     def answers(self, rx: Received, k: int) -> bool:
-        """True if ``rx`` is an ECU_DamperCmd of the right length echoing cycle ``k`` (its CRC
-        is not required: the lockstep node stops waiting on it, :meth:`take` decides)."""
+        """True if ``rx`` is a command this plant would apply for cycle ``k``: an ECU_DamperCmd
+        of the right length and CRC echoing ``k``, in range. The lockstep node stops waiting on
+        it; a corrupt, out-of-range or forged-looking frame does not end the wait, so it cannot
+        make the plant skip the ECU's own command (:meth:`take` decides the rest)."""
         fields = rx.fields
-        return fields is not None and rx.can_id == self.cmd_id and fields.CycleEcho == (k & 0xFFFF)
+        return (fields is not None and rx.can_id == self.cmd_id and rx.integrity is _OK
+                and fields.CycleEcho == (k & 0xFFFF) and self.in_range(fields))
 
-    def take(self, k: int, rx: Received, c) -> tuple[float, float] | None:
-        """Count one frame received during cycle ``k``; the currents (front, rear) [A] of a
+    def take(self, k: int, rx: Received, c) -> tuple[tuple[float, float], bytes] | None:
+        """Count one frame received during cycle ``k``; ``((front, rear) [A], payload)`` of a
         command to apply, else None.
 
         ``c`` is the app's counters (:class:`plant.app.records.Counters`).
@@ -85,14 +117,21 @@ class CommandInput:
         if kind is RxKind.UNKNOWN_ID:
             c.unknown_ids += 1
             return None
+        if kind is RxKind.OWN_ID:  # another sender uses one of the plant's IDs
+            c.received[rx.can_id] = c.received.get(rx.can_id, 0) + 1
+            c.own_id_frames += 1
+            return None
         if kind is not RxKind.CONSUMED and kind is not RxKind.IGNORED:
             return None  # not a bus frame at all (a caller's bug): nothing to count it as
         c.received[rx.can_id] = c.received.get(rx.can_id, 0) + 1
         if kind is RxKind.IGNORED:
-            return None  # logger-only or our own IDs from another sender: counted, not used
+            return None  # logger-only messages: counted, not used
         name = rx.codec.name
         values = rx.fields
         t_ns = k * self.cycle_ns
+        data = bytes(rx.frame.data)
+        if name == MSG_DAMPER_CMD and rx.integrity is _OK:
+            self._second_sender(k, values.CycleEcho, data, c)
         status = self._rx[name].check_verified(t_ns, rx.integrity,
                                                values.E2E_Counter if values is not None else 0).status.name.lower()
         c.e2e[status] = c.e2e.get(status, 0) + 1
@@ -117,9 +156,28 @@ class CommandInput:
                 return None
             if age > 0:
                 c.late_commands += 1
-        i_f, i_r = values.I_Front_mA * 1e-3, values.I_Rear_mA * 1e-3
-        cf, cr = self._clip(i_f), self._clip(i_r)
-        if cf != i_f or cr != i_r:
+        if not self.in_range(values):  # refused, not clipped: the last accepted current holds
             c.out_of_range_commands += 1
-        c.commands_applied += 1
-        return cf, cr
+            return None
+        return (values.I_Front_mA * 1e-3, values.I_Rear_mA * 1e-3), data
+
+    def _second_sender(self, k: int, echo: int, data: bytes, c) -> None:
+        """Two CRC-valid commands with other data for one cycle: within the cycle, or after one
+        was applied. A sender never sends two payloads for one cycle (whatever its counters)."""
+        if self._cycle != k:
+            self._cycle, self._seen, self._conflicts = k, {}, set()
+        prev = self._seen.setdefault(echo, data)
+        if prev != data and echo not in self._conflicts:
+            self._conflicts.add(echo)
+            c.second_sender_commands += 1
+        elif self._applied is not None and echo == self._applied[0] and data != self._applied[1]:
+            c.second_sender_commands += 1
+
+    def conflicted(self, k: int) -> bool:
+        """True if cycle ``k`` got two valid commands with other data for one echo (none of the
+        cycle's commands is applied)."""
+        return self._cycle == k and bool(self._conflicts)
+
+    def applied(self, echo: int, payload: bytes) -> None:
+        """The command ``payload`` echoing ``echo`` was applied (for the second-sender check)."""
+        self._applied = (echo & 0xFFFF, payload)

@@ -79,7 +79,9 @@ class PlantApp:
 
         codec = RawCodec(db)
         self._frames = FrameBuilder(codec)
-        self._commands = CommandInput(codec, mode=mode, cycle_ns=cycle_ns, clip_current=self._clip_current)
+        d = params.damper
+        self._commands = CommandInput(codec, mode=mode, cycle_ns=cycle_ns,
+                                      current_range_ma=(round(d.i_min_a * 1000), round(d.i_max_a * 1000)))
         #: The receive front end: a frame -> :class:`dbc.intake.Received` (kind, E2E length
         #: and CRC check, named fields), stateless. The node calls it once per frame, asks
         #: :meth:`answers_cycle` and hands the records to :meth:`end_cycle_received`.
@@ -208,11 +210,20 @@ class PlantApp:
         k = self._k
         cmd = None
         c = self.counters
-        take = self._commands.take
+        commands = self._commands
+        take = commands.take
+        payload = None
         for rx in received:
             got = take(k, rx, c)
-            if got is not None:
-                cmd = got  # the last valid command of the cycle wins
+            if got is not None and payload is None:
+                cmd, payload = got
+        if commands.conflicted(k):
+            # two valid commands for this cycle with other data: a second sender; which one
+            # is the ECU's cannot be known, so neither applies (counted by the intake)
+            cmd = None
+        if cmd is not None:
+            commands.applied(k, payload)
+            c.commands_applied += 1
         if self.fixed_current_a is None:
             if cmd is not None:
                 self._target_front, self._target_rear = cmd
@@ -281,7 +292,7 @@ class PlantApp:
             x = inputs.x_m[rel]
             seg = self._road.segment_index(x)
             truth = (self._road.levels[seg], self._road.log_gd[seg], x)
-        return self._frames.cycle(k, raw, speed, truth)
+        return self._frames.cycle(k, raw, speed, truth, self.counters if truth is not None else None)
 
     def _event(self, k: int, kind: str, detail: str) -> None:
         self.events.append({"t_s": round(k * self.cycle_ns * 1e-9, 6), "event": kind, "detail": detail})
@@ -331,13 +342,18 @@ class PlantApp:
             "stale_commands": c.stale_commands,
             "late_commands": c.late_commands,
             "out_of_range_commands": c.out_of_range_commands,
+            "own_id_frames": c.own_id_frames,
+            "second_sender_commands": c.second_sender_commands,
             "ecu_failsafe_cycles": c.ecu_failsafe_cycles,
             "command_timeout_cycles": c.timeout_cycles,
             "lift_off_cycles": self.model_range.lift_off_cycles,
             # time on the stops, largest deflections, lift-off share (docs/model.md)
             "model_range": self.model_range.results(self.cycle_ns * 1e-9),
             "faults": {"e2e": dict(sorted(c.e2e.items())), "unknown_ids": c.unknown_ids,
-                       "error_frames": c.error_frames},
+                       "error_frames": c.error_frames,
+                       "security": {"own_id_frames": c.own_id_frames,
+                                    "second_sender_commands": c.second_sender_commands,
+                                    "out_of_range_commands": c.out_of_range_commands}},
             "events": list(self.events),
             "comfort": self.comfort(),
             "comfort_by_segment": self.comfort_by_segment(),

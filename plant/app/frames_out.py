@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_ACCEL_BODY, MSG_TRUTH, MSG_VEHICLE_SPEED, e2e
+from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_ACCEL_BODY, MSG_PLANT_COUNTERS, MSG_TRUTH, MSG_VEHICLE_SPEED, e2e
 from dbc.codec import RawCodec
 from dbc.frame import Frame
 from dbc.signals import signal_spec
@@ -27,6 +27,7 @@ class FrameBuilder:
         self._distance_raw = signal_spec(MSG_TRUTH, "Distance", db).to_raw
         self._speed = codec[MSG_VEHICLE_SPEED]
         self._truth = codec[MSG_TRUTH]
+        self._rx_counters = codec[MSG_PLANT_COUNTERS]
         self._body = codec[MSG_ACCEL_BODY]
         self._axle = codec[MSG_ACCEL_AXLE]
         self._ids = dict(e2e.DATA_IDS)
@@ -42,7 +43,7 @@ class FrameBuilder:
         return Frame(self._ids[name], e2e.protected(self._ids[name], payload, c))
 
     def cycle(self, k: int, raw: list[int], speed_mps: float | None,
-              truth: tuple[int, float, float] | None) -> list[Frame]:
+              truth: tuple[int, float, float] | None, counters=None) -> list[Frame]:
         """The frames of cycle ``k``, in bus order (AccelAxle last: it closes the cycle's group).
 
         Parameters
@@ -55,6 +56,8 @@ class FrameBuilder:
             Vehicle speed, for a PLANT_VehicleSpeed frame this cycle; None for none.
         truth : (level, log10 Gd, x_m) or None
             For a PLANT_Truth frame this cycle; None for none.
+        counters : Counters, optional
+            With ``truth``: the app's counters for a PLANT_RxCounters frame (saturated to 255).
         """
         frames = []
         if speed_mps is not None:
@@ -64,6 +67,11 @@ class FrameBuilder:
             level, log_gd, x_m = truth
             frames.append(self._frame(MSG_TRUTH, self._truth.encode(
                 TrueLevel=level, TrueLogGd=self._log_gd_raw(log_gd), Distance=self._distance_raw(x_m))))
+            if counters is not None:
+                c = counters
+                frames.append(self._frame(MSG_PLANT_COUNTERS, self._rx_counters.encode(
+                    CmdRejected=min(255, c.out_of_range_commands), OwnIdFrames=min(255, c.own_id_frames),
+                    SecondSender=min(255, c.second_sender_commands), StaleCommands=min(255, c.stale_commands))))
         frames.append(self._frame(MSG_ACCEL_BODY, self._body.encode(
             AccBodyFront=raw[2], AccBodyRear=raw[3], AccBodyCoM=raw[4])))
         frames.append(self._frame(MSG_ACCEL_AXLE, self._axle.encode(

@@ -20,7 +20,9 @@ class Counters:
         self.commands_applied = 0
         self.stale_commands = 0
         self.late_commands = 0
-        self.out_of_range_commands = 0
+        self.out_of_range_commands = 0  # refused (outside the configured or the DBC's range)
+        self.own_id_frames = 0  # frames with an ID only the plant sends: another sender
+        self.second_sender_commands = 0  # a second valid command, other data, for one cycle
         self.ecu_failsafe_cycles = 0
         self.timeout_cycles = 0
         self.unknown_ids = 0

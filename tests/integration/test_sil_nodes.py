@@ -149,6 +149,7 @@ def test_lockstep_two_runs_identical_and_complete() -> None:
     assert p1["app"]["deadline_misses"] == 0
     assert p1["app"]["commands_applied"] == n
     assert p1["frames_sent_bus"] == {"PLANT_AccelAxle": n, "PLANT_AccelBody": n, "PLANT_Truth": n // 50,
+                                     "PLANT_RxCounters": n // 50,
                                      "PLANT_VehicleSpeed": n // 10}
     assert e1["steps"] == n and e1["frames_received_bus"]["PLANT_AccelAxle"] == n
     # the ECU sent its status before the command in the cycles that have both
@@ -245,11 +246,13 @@ def test_corrupt_stale_and_out_of_range_commands() -> None:
     app.begin_cycle(); app.integrate(); app.end_cycle([cmd_frame(0, 1000, 1000, 1)])  # echoes cycle 0
     assert app.targets_a == (0.95, 0.95)
     app.begin_cycle(); app.integrate(); app.end_cycle([cmd_frame(2, 2500, 0, 2)])
-    assert app.targets_a == pytest.approx((1.6, 0.3))  # clipped to the damper range
+    assert app.targets_a == (0.95, 0.95)  # refused, not clipped: the last current holds
+    app.begin_cycle(); app.integrate(); app.end_cycle([cmd_frame(3, 1200, 1100, 3)])
+    assert app.targets_a == pytest.approx((1.2, 1.1))
     r = app.results()
     assert r["faults"]["e2e"]["wrongcrc"] == 1
     assert r["stale_commands"] == 1 and r["out_of_range_commands"] == 1
-    assert r["deadline_misses"] == 2 and r["commands_applied"] == 1
+    assert r["deadline_misses"] == 3 and r["commands_applied"] == 1
 
 
 def test_realtime_app_applies_late_commands() -> None:

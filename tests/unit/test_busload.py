@@ -59,7 +59,7 @@ def test_matrix_load_at_500_kbit():
     assert load.percent == pytest.approx(100 * expected / 500_000)
     assert sum(r.percent for r in load.messages) == pytest.approx(load.percent)
     # the three 2 ms frames dominate: 3 * 135 bits / 2 ms = 202.5 kbit/s
-    assert load.bits_per_s == pytest.approx(3 * 67_500 + 95 * 50 + 4 * 135 * 10)
+    assert load.bits_per_s == pytest.approx(3 * 67_500 + 95 * 50 + 5 * 135 * 10)
     assert load.percent <= MAX_LOAD_PERCENT
     assert bus_load(db, 250_000).percent == pytest.approx(2 * load.percent)
     table = format_table(load)

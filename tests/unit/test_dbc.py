@@ -40,13 +40,17 @@ MATRIX = {
     "ECU_SecurityCounters": (0x302, 8, 100, "ECU", {
         **E2E, **{n: (16 + 8 * i, 8, False, 1, "") for i, n in enumerate(
             ["OwnIdFrames", "SecondSender", "StaleCycles", "CycleJumps", "SpeedImplausible", "TimeBases"])}}),
+    "PLANT_RxCounters": (0x311, 8, 100, "PLANT", {
+        **E2E, **{n: (16 + 8 * i, 8, False, 1, "") for i, n in enumerate(
+            ["CmdRejected", "OwnIdFrames", "SecondSender", "StaleCommands"])}}),
     "PLANT_Truth": (0x310, 8, 100, "PLANT", {
         **E2E, "TrueLevel": (12, 4, False, 1, ""), "TrueLogGd": (16, 16, True, 2**-10, "log10(m^3)"),
         "Distance": (32, 24, False, 2**-4, "m")}),
 }
 RECEIVERS = {"ECU_DamperCmd": ["PLANT"], "PLANT_AccelAxle": ["ECU"], "PLANT_AccelBody": ["ECU"],
              "PLANT_VehicleSpeed": ["ECU"], "ECU_Status": ["PLANT", "LOGGER"],
-             "ECU_FaultCounters": ["LOGGER"], "ECU_SecurityCounters": ["LOGGER"], "PLANT_Truth": ["LOGGER"]}
+             "ECU_FaultCounters": ["LOGGER"], "ECU_SecurityCounters": ["LOGGER"], "PLANT_Truth": ["LOGGER"],
+             "PLANT_RxCounters": ["LOGGER"]}
 # diagnostic messages (ISO-TP frames, no E2E): message -> (id, sender, receiver, cycle_ms = the
 # least frame gap the load budget assumes, DiagRequest/DiagResponse attribute)
 DIAG = {"TESTER_DiagReqFunc": (0x7DF, "TESTER", "ECU", 100, "DiagRequest"),

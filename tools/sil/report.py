@@ -174,6 +174,7 @@ def build_summary(*, scenario, plant: dict | None, ecu: dict | None, logger: dic
         "plant_command_timeouts": sum(1 for e in p_app.get("events", []) if e["event"] == "command_timeout"),
         "plant_stale_commands": p_app.get("stale_commands", 0),
         "plant_out_of_range_commands": p_app.get("out_of_range_commands", 0),
+        "plant_security": p_app.get("faults", {}).get("security", {}),
         "ecu": (ecu or {}).get("app_faults", {}),
         "ecu_failsafe_cycles_seen_by_plant": p_app.get("ecu_failsafe_cycles", 0),
         "send_errors": {"plant": (plant or {}).get("send_errors"), "ecu": (ecu or {}).get("send_errors")},
