@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # cantools is imported lazily so ``import dbc`` stays cheap
 
 __all__ = [
     "DEFAULT_DBC_NAME", "BITRATE_BPS", "load_database", "default_dbc_path",
-    "MSG_DAMPER_CMD", "MSG_ACCEL_AXLE", "MSG_ACCEL_BODY", "MSG_VEHICLE_SPEED",
+    "MSG_DAMPER_CMD", "MSG_DAMPER_CMD_SECURED", "MSG_ACCEL_AXLE", "MSG_ACCEL_BODY", "MSG_VEHICLE_SPEED",
     "MSG_ECU_STATUS", "MSG_FAULT_COUNTERS", "MSG_SECURITY_COUNTERS", "MSG_TRUTH", "MSG_PLANT_COUNTERS",
     "FRAME_IDS",
     "E2E_PROTECTED",
@@ -41,6 +41,7 @@ BITRATE_BPS = 500_000
 
 # Message names (ECU_ / PLANT_ prefix = sender).
 MSG_DAMPER_CMD = "ECU_DamperCmd"
+MSG_DAMPER_CMD_SECURED = "ECU_DamperCmdSecured"
 MSG_ACCEL_AXLE = "PLANT_AccelAxle"
 MSG_ACCEL_BODY = "PLANT_AccelBody"
 MSG_VEHICLE_SPEED = "PLANT_VehicleSpeed"
@@ -53,6 +54,7 @@ MSG_PLANT_COUNTERS = "PLANT_RxCounters"
 #: message name -> 11-bit arbitration ID
 FRAME_IDS: dict[str, int] = {
     MSG_DAMPER_CMD: 0x100,
+    MSG_DAMPER_CMD_SECURED: 0x101,
     MSG_ACCEL_AXLE: 0x110,
     MSG_ACCEL_BODY: 0x111,
     MSG_VEHICLE_SPEED: 0x120,
@@ -63,8 +65,9 @@ FRAME_IDS: dict[str, int] = {
     MSG_PLANT_COUNTERS: 0x311,
 }
 
-#: messages carrying E2E_CRC (byte 0) and E2E_Counter (byte 1 low nibble): all of them
-E2E_PROTECTED: frozenset[str] = frozenset(FRAME_IDS)
+#: messages carrying E2E_CRC (byte 0) and E2E_Counter (byte 1 low nibble): all but the SecOC
+#: variant of the command, which a truncated MAC and a freshness value protect instead
+E2E_PROTECTED: frozenset[str] = frozenset(FRAME_IDS) - {MSG_DAMPER_CMD_SECURED}
 
 # Diagnostic messages (UDS over ISO-TP, no E2E, sent only while a tester is attached). They
 # are not in FRAME_IDS, which lists the E2E-protected application messages.

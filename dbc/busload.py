@@ -21,6 +21,11 @@ Messages sent only while a tester is attached (``GenMsgSendType`` "IfActive": th
 diagnostic request and response IDs) carry as ``GenMsgCycleTime`` the least gap between
 two of their frames (the STmin the ECU grants and its own pacing): their worst case is one
 frame per gap. They count only in the load "with a tester attached" (``tester=True``).
+
+A message with the DBC attribute ``CdcSilReplaces`` (a message name) is a variant sent
+*instead of* that message when its option is on, never beside it (the SecOC command,
+``ECU_DamperCmdSecured``): each option is a configuration of its own, the default without any
+variant, and the worst case is the largest of them (:func:`bus_loads`).
 """
 
 from __future__ import annotations
@@ -32,10 +37,13 @@ from dbc.errors import DbcError
 if TYPE_CHECKING:
     import cantools.database
 
-__all__ = ["worst_case_frame_bits", "MessageLoad", "BusLoad", "bus_load", "format_table", "is_tester_message"]
+__all__ = ["worst_case_frame_bits", "MessageLoad", "BusLoad", "bus_load", "bus_loads", "replaced_by",
+           "format_table", "is_tester_message", "REPLACES_ATTRIBUTE"]
 
 #: GenMsgSendType of the messages sent only while a tester is attached
 SEND_TYPE_IF_ACTIVE = "IfActive"
+#: DBC message attribute naming the message a variant is sent instead of
+REPLACES_ATTRIBUTE = "CdcSilReplaces"
 
 
 def worst_case_frame_bits(dlc: int) -> int:
@@ -86,8 +94,30 @@ def is_tester_message(msg: "cantools.database.can.Message") -> bool:
     return name == SEND_TYPE_IF_ACTIVE
 
 
-def bus_load(db: "cantools.database.can.Database", bitrate_bps: int, *, tester: bool = False) -> BusLoad:
-    """Worst-case load of every message of ``db`` at ``bitrate_bps``.
+def replaced_by(db: "cantools.database.can.Database") -> dict[str, str]:
+    """Variant message name -> the message it replaces (``CdcSilReplaces``)."""
+    out = {}
+    for msg in db.messages:
+        attr = (msg.dbc.attributes.get(REPLACES_ATTRIBUTE) if msg.dbc is not None else None)
+        if attr is not None and attr.value:
+            out[msg.name] = str(attr.value)
+    return out
+
+
+def bus_loads(db: "cantools.database.can.Database", bitrate_bps: int, *,
+              tester: bool = False) -> dict[str, BusLoad]:
+    """Worst-case load of each configuration: ``"default"`` (no variant) and one per variant
+    message (the variant instead of the message it replaces); with ``tester`` the messages of
+    an attached tester count in each."""
+    out = {"default": bus_load(db, bitrate_bps, tester=tester)}
+    for variant in replaced_by(db):
+        out[variant] = bus_load(db, bitrate_bps, variant=variant, tester=tester)
+    return out
+
+
+def bus_load(db: "cantools.database.can.Database", bitrate_bps: int, variant: str | None = None, *,
+             tester: bool = False) -> BusLoad:
+    """Worst-case load of the messages of ``db`` sent in one configuration at ``bitrate_bps``.
 
     Parameters
     ----------
@@ -95,6 +125,9 @@ def bus_load(db: "cantools.database.can.Database", bitrate_bps: int, *, tester: 
         Every message must be periodic (``GenMsgCycleTime`` > 0) with an 11-bit ID.
     bitrate_bps : int
         Nominal bit rate, bit/s (> 0).
+    variant : str, optional
+        A variant message (``CdcSilReplaces``) to count instead of the one it replaces;
+        default: no variant (the variants are left out).
     tester : bool
         Count the messages of an attached tester too (see the module doc).
 
@@ -106,9 +139,13 @@ def bus_load(db: "cantools.database.can.Database", bitrate_bps: int, *, tester: 
     """
     if bitrate_bps <= 0:
         raise DbcError(f"bitrate must be > 0 bit/s, got {bitrate_bps}")
+    variants = replaced_by(db)
+    if variant is not None and variant not in variants:
+        raise DbcError(f"{variant}: not a variant message (no {REPLACES_ATTRIBUTE} attribute)")
+    skip = {v for v in variants if v != variant} | ({variants[variant]} if variant is not None else set())
     rows = []
     for msg in sorted(db.messages, key=lambda m: m.frame_id):
-        if not tester and is_tester_message(msg):
+        if msg.name in skip or (not tester and is_tester_message(msg)):
             continue
         if msg.is_extended_frame:
             raise DbcError(f"{msg.name}: extended (29-bit) IDs are not covered by this load model")

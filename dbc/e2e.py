@@ -60,7 +60,7 @@ except ImportError as exc:  # e.g. a directory named "e2e" (tests/e2e with an __
     raise ImportError("dbc.e2e needs the autosar-e2e package (import name 'e2e'); "
                       f"'import e2e.p11' failed: {exc}") from exc
 
-from dbc import FRAME_IDS
+from dbc import E2E_PROTECTED, FRAME_IDS
 from dbc.errors import CodecError, DbcError
 from dbc.validate import require
 
@@ -69,8 +69,9 @@ __all__ = [
     "protect", "protected", "check_crc", "integrity", "next_counter", "data_id_of", "receiver_for",
 ]
 
-#: message name -> E2E data ID (16 bits, mode BOTH): the CAN ID, unique on this bus
-DATA_IDS: dict[str, int] = dict(FRAME_IDS)
+#: message name -> E2E data ID (16 bits, mode BOTH): the CAN ID, unique on this bus (every
+#: E2E-protected message: the SecOC command variant has none, :mod:`dbc.secoc`)
+DATA_IDS: dict[str, int] = {n: i for n, i in FRAME_IDS.items() if n in E2E_PROTECTED}
 #: largest valid alive counter of profile 11 (15 is invalid)
 COUNTER_MAX = 14
 _COUNTER_MOD = COUNTER_MAX + 1

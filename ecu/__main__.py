@@ -52,6 +52,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--nvm", metavar="FILE",
                         help="non-volatile memory image (DTCs, written calibration): read at start, "
                              "written on change and at stop (default: none, memory lost at exit)")
+    parser.add_argument("--secoc-key", metavar="FILE",
+                        help="send the damper command authenticated (ECU_DamperCmdSecured: truncated AES-128-CMAC "
+                             "and a freshness value) with the AES-128 key in FILE: 16 raw bytes or 32 hex digits; "
+                             "the plant must have the same key (needs the 'secoc' extra)")
     add_node_arguments(parser, quiet_help="no messages on stderr")
 
 
@@ -136,7 +140,12 @@ def build_app(args: argparse.Namespace, nvm: bytes | None = None):
         config = dataclasses.replace(config, beta_by_level=cal.beta_by_level())
         if cal.confirm_margin_q6 != defaults.confirm_margin_q6:
             classifier = _classifier(config, tables, cal.confirm_margin)
-    return EcuApp(config, classifier=classifier, diag=diag)
+    key = None
+    if getattr(args, "secoc_key", None):
+        from dbc.secoc import load_key
+
+        key = load_key(args.secoc_key)
+    return EcuApp(config, classifier=classifier, diag=diag, secoc_key=key)
 
 
 def run(args: argparse.Namespace) -> int:

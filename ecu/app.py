@@ -193,10 +193,14 @@ class EcuApp:
     diag : EcuDiagnostics, optional
         The diagnostic port (:mod:`ecu.diag`); default one with a blank fault memory and the
         calibration of ``config`` (the node passes one built from its NVM image).
+    secoc_key : bytes, optional
+        A 16-byte AES-128 key: the command goes out as ECU_DamperCmdSecured, authenticated
+        (:mod:`dbc.secoc`), instead of ECU_DamperCmd. The key is a secret, not a setting: it
+        is not part of :class:`EcuConfig`.
     """
 
     def __init__(self, config: EcuConfig, tables: Any = None, *, classifier: ClassifierLike | None = None,
-                 db: Any = None, diag: EcuDiagnostics | None = None) -> None:
+                 db: Any = None, diag: EcuDiagnostics | None = None, secoc_key: bytes | None = None) -> None:
         if not isinstance(config, EcuConfig):
             raise ConfigError(f"config must be an EcuConfig, got {type(config).__name__}")
         self.config = config
@@ -221,6 +225,12 @@ class EcuApp:
         self._status = c[dbc.MSG_ECU_STATUS]
         self._counters = c[dbc.MSG_FAULT_COUNTERS]
         self._security = c[dbc.MSG_SECURITY_COUNTERS]
+        self._secured = c[dbc.MSG_DAMPER_CMD_SECURED]
+        self._signer = None
+        if secoc_key is not None:
+            from dbc.secoc import SecOcSigner
+
+            self._signer = SecOcSigner(secoc_key, self._secured.frame_id)
         self._speed_lsb_mps = signal_spec(dbc.MSG_VEHICLE_SPEED, "VehicleSpeed", self.db).lsb
         self._axle_id, self._body_id, self._speed_id = ax.frame_id, bd.frame_id, sp.frame_id
         # plausibility: each signal's DBC range as raw integers (a legal frame, a sensor at its
@@ -258,6 +268,7 @@ class EcuApp:
         self._clf_body_seq = -1  # _Rx.seq of the body frame last fed to the classifier
         self._timed = False  # True while the app runs cycles on its own timing (no axle frames)
         self._last_echo = 0
+        self._fv: int | None = None  # SecOC freshness: the answered cycle, unwrapped to 32 bits
         # the cycle rule's state (ecu.cycle_rule): the last cycle answered on an axle frame
         # (counter, payload, time) and the cycles answered alone since
         self._frame_echo: int | None = None
@@ -473,8 +484,24 @@ class EcuApp:
             self._alone += 1
         self.cycles += 1
         status = o.cmd_status | (dbc.CMD_STATUS_INPUTS_DEGRADED if sp is None else 0)
+        if self._signer is not None:
+            return self._secured_command(echo, status, o)
         return self._protected(self._cmd, self._cmd.encode(CmdStatus=status, CycleEcho=echo,
                                                            I_Front_mA=o.i_front_ma, I_Rear_mA=o.i_rear_ma))
+
+    def _secured_command(self, echo: int, status: int, o: ControlOutputQ) -> Frame:
+        """ECU_DamperCmdSecured answering ``echo``: its freshness is the cycle unwrapped to 32
+        bits (forward steps add up; a step back is a restarted plant, whose count starts again)."""
+        fv = self._fv
+        if fv is None:
+            fv = echo
+        else:
+            d = (echo - fv) & 0xFFFF
+            fv = fv + d if d < 0x8000 else echo
+        self._fv = fv & 0xFFFFFFFF
+        payload = self._secured.encode(CmdStatus=status, I_Front_mA=o.i_front_ma, I_Rear_mA=o.i_rear_ma,
+                                       FreshnessValue=0, SecOC_MAC=0)
+        return Frame(self._secured.frame_id, self._signer.sign(payload, self._fv))
 
     def _push_classifier(self, acc_axle: int | None, acc_body: int | None,
                          speed: int | None) -> ClassifierOutput | None:

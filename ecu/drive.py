@@ -33,7 +33,7 @@ from __future__ import annotations
 
 from typing import Callable, Protocol, Sequence
 
-from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD
+from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD, MSG_DAMPER_CMD_SECURED
 from dbc.e2e import E2EStatus
 from dbc.frame import Frame
 from dbc.intake import FrameIntake, Received
@@ -165,11 +165,15 @@ class TriggerRule:
         return rx.fields.CycleCounter
 
 
-def send_order(frames: list[Frame], cmd_id: int = FRAME_IDS[MSG_DAMPER_CMD]) -> list[Frame]:
-    """The app's output in bus order: everything else first, ECU_DamperCmd last (stable)."""
+_CMD_IDS = frozenset({FRAME_IDS[MSG_DAMPER_CMD], FRAME_IDS[MSG_DAMPER_CMD_SECURED]})
+
+
+def send_order(frames: list[Frame], cmd_ids: frozenset[int] = _CMD_IDS) -> list[Frame]:
+    """The app's output in bus order: everything else first, the command (ECU_DamperCmd or its
+    SecOC variant) last (stable)."""
     if len(frames) <= 1:
         return frames
-    return [f for f in frames if f.can_id != cmd_id] + [f for f in frames if f.can_id == cmd_id]
+    return [f for f in frames if f.can_id not in cmd_ids] + [f for f in frames if f.can_id in cmd_ids]
 
 
 class LockstepDriver:

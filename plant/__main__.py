@@ -30,6 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--progress", choices=("auto", "redraw", "sparse", "all"), default="auto",
                         help="progress on stderr: auto redraws one line on a terminal, else a line every "
                              "10 %% of the run or 10 s; all: a line per update (for a supervisor)")
+    parser.add_argument("--secoc-key", metavar="FILE",
+                        help="apply only authenticated damper commands (ECU_DamperCmdSecured: truncated AES-128-CMAC "
+                             "checked, freshness = the plant cycle, replays refused) with the AES-128 key in FILE: "
+                             "16 raw bytes or 32 hex digits (needs the 'secoc' extra)")
     add_node_arguments(parser, quiet_help="no progress on stderr")
 
 
@@ -60,7 +64,12 @@ def run(args: argparse.Namespace) -> int:
     if args.lockstep_timeout_s is not None and not args.lockstep_timeout_s > 0:
         raise OptionError(f"--lockstep-timeout-s must be > 0, got {args.lockstep_timeout_s}")
     sc = load_scenario_from_args(args)
-    app = PlantApp(sc, vehicle_params_for(sc))
+    key = None
+    if args.secoc_key:
+        from dbc.secoc import load_key
+
+        key = load_key(args.secoc_key)
+    app = PlantApp(sc, vehicle_params_for(sc), secoc_key=key)
     printer = ProgressLine(mode=args.progress)
     announce = announcer("plant")
 

@@ -19,6 +19,11 @@ The bus is hostile, so a command is also checked for what E2E cannot see:
 - *a second sender*: two valid commands for one cycle with different payloads (within the
   cycle: neither is applied; the second arriving after the first was applied: counted).
 
+- *authentication* (optional, :mod:`dbc.secoc`): with a key, only ECU_DamperCmdSecured
+  applies, when its truncated MAC verifies for a freshness value (the plant cycle) inside the
+  acceptance window and newer than the last one applied; a plain ECU_DamperCmd is refused
+  as unauthenticated. A spoofed or a replayed command is never applied.
+
 The lockstep node stops waiting only on a command this plant would apply (:meth:`answers`):
 a forged or corrupt frame echoing the cycle cannot make it skip the ECU's real command.
 """
@@ -27,7 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from dbc import CMD_STATUS_FAILSAFE, MSG_DAMPER_CMD, MSG_ECU_STATUS, e2e
+from dbc import CMD_STATUS_FAILSAFE, MSG_DAMPER_CMD, MSG_DAMPER_CMD_SECURED, MSG_ECU_STATUS, e2e
 from dbc.e2e import E2EStatus
 from dbc.codec import RawCodec
 from dbc.frame import Frame
@@ -55,6 +60,8 @@ class CommandInput:
         Control cycle [ns] (frames of cycle ``k`` are checked at ``k * cycle_ns``).
     current_range_ma : (int, int)
         The damper's configured current range [mA]; a command outside it is refused.
+    secoc_key : bytes, optional
+        16-byte AES-128 key: only authenticated commands (ECU_DamperCmdSecured) apply.
 
     Attributes
     ----------
@@ -66,7 +73,7 @@ class CommandInput:
     """
 
     def __init__(self, codec: RawCodec, *, mode: str, cycle_ns: int,
-                 current_range_ma: tuple[int, int]) -> None:
+                 current_range_ma: tuple[int, int], secoc_key: bytes | None = None) -> None:
         self._db = codec.db
         self.mode = mode
         self.cycle_ns = cycle_ns
@@ -74,11 +81,22 @@ class CommandInput:
         dbc_lo, dbc_hi = (max(signal_spec(MSG_DAMPER_CMD, s, codec.db).raw_min for s in _CURRENTS),
                           min(signal_spec(MSG_DAMPER_CMD, s, codec.db).raw_max for s in _CURRENTS))
         self.i_min_ma, self.i_max_ma = max(current_range_ma[0], dbc_lo), min(current_range_ma[1], dbc_hi)
-        self.cmd_id = codec[MSG_DAMPER_CMD].frame_id
+        self.plain_id = codec[MSG_DAMPER_CMD].frame_id
+        self._verifier = None
+        consumed = (MSG_DAMPER_CMD, MSG_ECU_STATUS)
+        if secoc_key is not None:
+            from dbc.secoc import SecOcVerifier
+
+            sec = codec[MSG_DAMPER_CMD_SECURED]
+            # lockstep: the command must answer the current cycle; realtime: as plain commands
+            self._verifier = SecOcVerifier(secoc_key, sec.frame_id, length=sec.length,
+                                           window=0 if mode == "lockstep" else REALTIME_MAX_ECHO_AGE)
+            consumed += (MSG_DAMPER_CMD_SECURED,)
+        #: the ID of the command that applies (the SecOC variant's with a key)
+        self.cmd_id = codec[MSG_DAMPER_CMD_SECURED if secoc_key is not None else MSG_DAMPER_CMD].frame_id
         self._error_phys = signal_spec(MSG_ECU_STATUS, "ClassifierError", codec.db).to_phys
         self._log_gd_phys = signal_spec(MSG_ECU_STATUS, "LogGdEstimate", codec.db).to_phys
-        self.receive: Callable[[Frame], Received] = FrameIntake(codec, (MSG_DAMPER_CMD, MSG_ECU_STATUS),
-                                                                node="PLANT")
+        self.receive: Callable[[Frame], Received] = FrameIntake(codec, consumed, node="PLANT")
         self.reset()
 
     def reset(self) -> None:
@@ -86,6 +104,8 @@ class CommandInput:
         self._rx = {name: e2e.receiver_for(name, db=self._db) for name in (MSG_DAMPER_CMD, MSG_ECU_STATUS)}
         self.status_log: list[tuple[float, int, int, float, float, int]] = []
         self._applied: tuple[int, bytes] | None = None  # (echo, payload) of the last command applied
+        if self._verifier is not None:
+            self._verifier.reset()
         self._cycle = -1  # the cycle of _seen
         self._seen: dict[int, bytes] = {}  # echo -> payload of the CRC-valid commands of the cycle
         self._conflicts: set[int] = set()  # echoes seen with two payloads in the cycle
@@ -101,8 +121,13 @@ class CommandInput:
         it; a corrupt, out-of-range or forged-looking frame does not end the wait, so it cannot
         make the plant skip the ECU's own command (:meth:`take` decides the rest)."""
         fields = rx.fields
-        return (fields is not None and rx.can_id == self.cmd_id and rx.integrity is _OK
-                and fields.CycleEcho == (k & 0xFFFF) and self.in_range(fields))
+        if fields is None or rx.can_id != self.cmd_id or rx.integrity is not _OK or not self.in_range(fields):
+            return False
+        if self._verifier is not None:
+            from dbc.secoc import SecOcStatus
+
+            return self._verifier.verify(bytes(rx.frame.data), k).status is SecOcStatus.OK
+        return fields.CycleEcho == (k & 0xFFFF)
 
     def take(self, k: int, rx: Received, c) -> tuple[tuple[float, float], bytes] | None:
         """Count one frame received during cycle ``k``; ``((front, rear) [A], payload)`` of a
@@ -130,6 +155,8 @@ class CommandInput:
         values = rx.fields
         t_ns = k * self.cycle_ns
         data = bytes(rx.frame.data)
+        if self._verifier is not None and name != MSG_ECU_STATUS:
+            return self._take_secured(k, rx, values, data, c)
         if name == MSG_DAMPER_CMD and rx.integrity is _OK:
             self._second_sender(k, values.CycleEcho, data, c)
         status = self._rx[name].check_verified(t_ns, rx.integrity,
@@ -159,7 +186,35 @@ class CommandInput:
         if not self.in_range(values):  # refused, not clipped: the last accepted current holds
             c.out_of_range_commands += 1
             return None
-        return (values.I_Front_mA * 1e-3, values.I_Rear_mA * 1e-3), data
+        return (values.I_Front_mA * 1e-3, values.I_Rear_mA * 1e-3), data, k
+
+    def _take_secured(self, k: int, rx: Received, values, data: bytes, c):
+        """SecOC on: the authenticated command, or nothing (see the module doc)."""
+        from dbc.secoc import SecOcStatus
+
+        if rx.can_id == self.plain_id:  # without a MAC: anyone could have sent it
+            c.secoc_unauthenticated += 1
+            return None
+        v = self._verifier.verify(data, k)
+        if v.status is SecOcStatus.MAC_FAILED or v.status is SecOcStatus.WRONG_LENGTH:
+            c.secoc_mac_failures += 1
+            return None
+        if v.status is SecOcStatus.NOT_FRESH:
+            last = self._verifier.last_accepted
+            if last is not None and v.freshness <= last:
+                c.secoc_not_fresh += 1  # a replay: the MAC is right, its freshness was used
+            else:
+                c.stale_commands += 1  # the ECU's own, too late for the window
+            return None
+        self._second_sender(k, v.freshness & 0xFFFF, data, c)  # two signed payloads: a key holder's bug
+        if values.CmdStatus & CMD_STATUS_FAILSAFE:
+            c.ecu_failsafe_cycles += 1
+        if k - v.freshness > 0:
+            c.late_commands += 1
+        if not self.in_range(values):
+            c.out_of_range_commands += 1
+            return None
+        return (values.I_Front_mA * 1e-3, values.I_Rear_mA * 1e-3), data, v.freshness
 
     def _second_sender(self, k: int, echo: int, data: bytes, c) -> None:
         """Two CRC-valid commands with other data for one cycle: within the cycle, or after one
@@ -178,6 +233,9 @@ class CommandInput:
         cycle's commands is applied)."""
         return self._cycle == k and bool(self._conflicts)
 
-    def applied(self, echo: int, payload: bytes) -> None:
-        """The command ``payload`` echoing ``echo`` was applied (for the second-sender check)."""
+    def applied(self, echo: int, payload: bytes, freshness: int) -> None:
+        """The command ``payload`` for cycle ``echo`` was applied (for the second-sender check;
+        with SecOC its ``freshness`` is used up)."""
         self._applied = (echo & 0xFFFF, payload)
+        if self._verifier is not None:
+            self._verifier.accept(freshness)

@@ -48,11 +48,13 @@ class PlantApp:
         False skips frame encoding (a fast reference run without a bus).
     db : cantools Database, optional
         The CAN matrix (default :func:`dbc.load_database`).
+    secoc_key : bytes, optional
+        16-byte AES-128 key: only authenticated commands apply (:mod:`dbc.secoc`).
     """
 
     def __init__(self, scenario: Scenario, params: VehicleParams, *, mode: str | None = None,
                  cycle_ns: int = CYCLE_NS, fixed_current_a: float | None = None,
-                 emit_frames: bool = True, db=None) -> None:
+                 emit_frames: bool = True, db=None, secoc_key: bytes | None = None) -> None:
         if not isinstance(scenario, Scenario):
             raise ParameterError(f"scenario must be a Scenario, got {type(scenario).__name__}")
         if not isinstance(params, VehicleParams):
@@ -81,7 +83,8 @@ class PlantApp:
         self._frames = FrameBuilder(codec)
         d = params.damper
         self._commands = CommandInput(codec, mode=mode, cycle_ns=cycle_ns,
-                                      current_range_ma=(round(d.i_min_a * 1000), round(d.i_max_a * 1000)))
+                                      current_range_ma=(round(d.i_min_a * 1000), round(d.i_max_a * 1000)),
+                                      secoc_key=secoc_key)
         #: The receive front end: a frame -> :class:`dbc.intake.Received` (kind, E2E length
         #: and CRC check, named fields), stateless. The node calls it once per frame, asks
         #: :meth:`answers_cycle` and hands the records to :meth:`end_cycle_received`.
@@ -212,17 +215,17 @@ class PlantApp:
         c = self.counters
         commands = self._commands
         take = commands.take
-        payload = None
+        payload = fv = None
         for rx in received:
             got = take(k, rx, c)
             if got is not None and payload is None:
-                cmd, payload = got
+                cmd, payload, fv = got
         if commands.conflicted(k):
             # two valid commands for this cycle with other data: a second sender; which one
             # is the ECU's cannot be known, so neither applies (counted by the intake)
             cmd = None
         if cmd is not None:
-            commands.applied(k, payload)
+            commands.applied(k, payload, fv)
             c.commands_applied += 1
         if self.fixed_current_a is None:
             if cmd is not None:
@@ -353,7 +356,10 @@ class PlantApp:
                        "error_frames": c.error_frames,
                        "security": {"own_id_frames": c.own_id_frames,
                                     "second_sender_commands": c.second_sender_commands,
-                                    "out_of_range_commands": c.out_of_range_commands}},
+                                    "out_of_range_commands": c.out_of_range_commands,
+                                    "secoc_mac_failures": c.secoc_mac_failures,
+                                    "secoc_not_fresh": c.secoc_not_fresh,
+                                    "secoc_unauthenticated": c.secoc_unauthenticated}},
             "events": list(self.events),
             "comfort": self.comfort(),
             "comfort_by_segment": self.comfort_by_segment(),

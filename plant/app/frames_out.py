@@ -71,7 +71,9 @@ class FrameBuilder:
                 c = counters
                 frames.append(self._frame(MSG_PLANT_COUNTERS, self._rx_counters.encode(
                     CmdRejected=min(255, c.out_of_range_commands), OwnIdFrames=min(255, c.own_id_frames),
-                    SecondSender=min(255, c.second_sender_commands), StaleCommands=min(255, c.stale_commands))))
+                    SecondSender=min(255, c.second_sender_commands), StaleCommands=min(255, c.stale_commands),
+                    SecOcFailures=min(255, c.secoc_mac_failures + c.secoc_unauthenticated),
+                    SecOcReplays=min(255, c.secoc_not_fresh))))
         frames.append(self._frame(MSG_ACCEL_BODY, self._body.encode(
             AccBodyFront=raw[2], AccBodyRear=raw[3], AccBodyCoM=raw[4])))
         frames.append(self._frame(MSG_ACCEL_AXLE, self._axle.encode(

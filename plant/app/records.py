@@ -23,6 +23,9 @@ class Counters:
         self.out_of_range_commands = 0  # refused (outside the configured or the DBC's range)
         self.own_id_frames = 0  # frames with an ID only the plant sends: another sender
         self.second_sender_commands = 0  # a second valid command, other data, for one cycle
+        self.secoc_mac_failures = 0  # SecOC on: the MAC did not verify (forged or corrupt)
+        self.secoc_not_fresh = 0  # SecOC on: the MAC verified for a used or too old freshness (replay)
+        self.secoc_unauthenticated = 0  # SecOC on: a plain ECU_DamperCmd (no MAC), refused
         self.ecu_failsafe_cycles = 0
         self.timeout_cycles = 0
         self.unknown_ids = 0

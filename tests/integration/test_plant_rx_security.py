@@ -109,3 +109,91 @@ def test_the_lockstep_wait_ends_only_on_a_command_the_plant_would_apply() -> Non
     assert not app.answers_cycle(app.receive(Ecu().cmd(0, 4000, 1000)))
     assert not app.answers_cycle(app.receive(Ecu().cmd(1, 1000, 1000)))
     assert app.answers_cycle(app.receive(good))
+
+
+# ----------------------------------------------------------------------------- SecOC
+KEY = bytes(range(16))
+
+
+def _secured_pair(seconds: float = 2.0):
+    from ecu.app import EcuApp
+    from ecu.classifier.tables import load_transfer_tables
+    from ecu.config import EcuConfig
+
+    sc = scenario_from_mapping({"seed": 3, "mode": "lockstep", "duration_s": seconds,
+                                "road": [{"level": "C", "length_m": 200.0}], "speed": {"v_kmh": 50.0}})
+    plant = PlantApp(sc, vehicle_params_for(sc), secoc_key=KEY)
+    ecu = EcuApp(EcuConfig(), load_transfer_tables(), secoc_key=KEY)
+    return plant, ecu
+
+
+def _lockstep(plant, ecu, attack=lambda k, back: []) -> list[Frame]:
+    back: list[Frame] = []
+    log: list[Frame] = []
+    for k in range(plant.n_cycles):
+        frames = plant.step(k * plant.cycle_ns, back)
+        back = ecu.step(k * plant.cycle_ns, frames)
+        back = list(attack(k, back)) + back  # the attacker is first (it wins the race)
+        log += frames + back
+    return log
+
+
+def test_with_secoc_every_authenticated_command_applies() -> None:
+    plant, ecu = _secured_pair()
+    log = _lockstep(plant, ecu)
+    r = plant.results()
+    assert r["commands_applied"] == plant.n_cycles - 1 and r["deadline_misses"] == 0
+    assert all(v == 0 for k, v in r["faults"]["security"].items()), r["faults"]["security"]
+    assert not any(f.can_id == dbc.FRAME_IDS[dbc.MSG_DAMPER_CMD] for f in log)  # never the plain one
+    assert sum(f.can_id == dbc.FRAME_IDS[dbc.MSG_DAMPER_CMD_SECURED] for f in log) == plant.n_cycles
+
+
+def test_with_secoc_a_spoofed_command_is_never_applied() -> None:
+    """The spoofer has no key: a plain command, or the secured layout with a guessed MAC, for
+    every cycle, before the ECU's. None applies; the ECU's own apply in every cycle."""
+    import random
+
+    from dbc.codec import RawCodec
+
+    sec = RawCodec()[dbc.MSG_DAMPER_CMD_SECURED]
+    rng = random.Random(5)
+    attacker = Ecu()
+    plant, ecu = _secured_pair()
+
+    def attack(k, back):
+        payload = bytearray(sec.encode(CmdStatus=0, I_Front_mA=300, I_Rear_mA=300, FreshnessValue=(k + 1) & 0xFF,
+                                       SecOC_MAC=rng.getrandbits(24)))
+        return [attacker.cmd((k + 1) & 0xFFFF, 300, 300), Frame(sec.frame_id, bytes(payload))]
+
+    _lockstep(plant, ecu, attack)
+    r = plant.results()
+    sec_counts = r["faults"]["security"]
+    n = plant.n_cycles - 1
+    assert sec_counts["secoc_unauthenticated"] == n and sec_counts["secoc_mac_failures"] == n
+    assert r["commands_applied"] == n  # the ECU's, every cycle
+    ref_plant, ref_ecu = _secured_pair()
+    _lockstep(ref_plant, ref_ecu)
+    for name in ("target_front_a", "target_rear_a"):  # the attack changed nothing at the valves
+        assert (plant.trace()[name] == ref_plant.trace()[name]).all()
+
+
+def test_with_secoc_a_replayed_command_is_never_applied() -> None:
+    """The attacker replays the ECU's authenticated commands: the one just sent (same
+    freshness), and ones recorded 256 cycles earlier (the same 8-bit freshness byte)."""
+    plant, ecu = _secured_pair(3.0)
+    seen: list[Frame] = []
+    sid = dbc.FRAME_IDS[dbc.MSG_DAMPER_CMD_SECURED]
+
+    def attack(k, back):
+        out = [f for f in seen[-1:]]  # the previous cycle's command again
+        if len(seen) > 256:
+            out.append(seen[-256])  # cycle k - 255 + 1: FV byte of cycle k + 1
+        seen.extend(f for f in back if f.can_id == sid)
+        return out
+
+    _lockstep(plant, ecu, attack)
+    r = plant.results()
+    s = r["faults"]["security"]
+    assert s["secoc_not_fresh"] + r["stale_commands"] >= plant.n_cycles - 2
+    assert s["secoc_mac_failures"] >= plant.n_cycles - 258  # old FV byte, new cycle: MAC fails
+    assert r["commands_applied"] == plant.n_cycles - 1 and r["deadline_misses"] == 0

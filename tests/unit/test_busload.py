@@ -52,9 +52,10 @@ def test_frame_bits_rejects_non_classic_lengths(dlc):
 def test_matrix_load_at_500_kbit():
     db = dbc.load_database()
     load = bus_load(db, 500_000)
-    assert {r.name for r in load.messages} == set(dbc.FRAME_IDS)
+    # the default configuration: every application message but the SecOC variant of the command
+    assert {r.name for r in load.messages} == set(dbc.FRAME_IDS) - {"ECU_DamperCmdSecured"}
     expected = sum(worst_case_frame_bits(m.length) * 1000 / m.cycle_time for m in db.messages
-                   if m.name in dbc.FRAME_IDS)
+                   if m.name in dbc.FRAME_IDS and m.name != "ECU_DamperCmdSecured")
     assert load.bits_per_s == pytest.approx(expected)
     assert load.percent == pytest.approx(100 * expected / 500_000)
     assert sum(r.percent for r in load.messages) == pytest.approx(load.percent)
@@ -69,10 +70,27 @@ def test_matrix_load_at_500_kbit():
 def test_matrix_load_with_a_tester_stays_within_the_budget():
     db = dbc.load_database()
     base, with_tester = bus_load(db, 500_000), bus_load(db, 500_000, tester=True)
-    assert {r.name for r in with_tester.messages} == set(dbc.FRAME_IDS) | set(dbc.DIAG_IDS)
+    assert {r.name for r in with_tester.messages} == (set(dbc.FRAME_IDS) - {"ECU_DamperCmdSecured"}) \
+        | set(dbc.DIAG_IDS)
     # request and response: one 8-byte frame per 10 ms each; functional request one per 100 ms
     assert with_tester.bits_per_s - base.bits_per_s == pytest.approx(2 * 135 * 100 + 135 * 10)
     assert with_tester.percent <= MAX_LOAD_PERCENT
+
+
+def test_the_secoc_variant_replaces_the_command_never_adds_to_it():
+    from dbc.busload import bus_loads, replaced_by
+
+    db = dbc.load_database()
+    assert replaced_by(db) == {"ECU_DamperCmdSecured": "ECU_DamperCmd"}
+    for tester in (False, True):
+        loads = bus_loads(db, 500_000, tester=tester)
+        secured = {r.name for r in loads["ECU_DamperCmdSecured"].messages}
+        assert "ECU_DamperCmdSecured" in secured and "ECU_DamperCmd" not in secured
+        assert ("ECU_DiagResp" in secured) is tester
+        assert loads["ECU_DamperCmdSecured"].percent == pytest.approx(loads["default"].percent)  # both 8 bytes
+        assert max(v.percent for v in loads.values()) <= MAX_LOAD_PERCENT
+    with pytest.raises(DbcError, match="not a variant"):
+        bus_load(db, 500_000, variant="ECU_Status")
 
 
 def test_sporadic_messages_and_bad_bitrates_are_rejected(tmp_path):
@@ -88,8 +106,10 @@ def test_sporadic_messages_and_bad_bitrates_are_rejected(tmp_path):
 def test_cli_passes_at_500k_and_fails_over_the_limit(capsys):
     assert cli.main(["busload"]) == 0
     out = capsys.readouterr().out
-    assert "OK: within the limit of 50 %" in out and "PLANT_AccelBody" in out
+    assert "OK: every configuration within the limit of 50 %" in out and "PLANT_AccelBody" in out
     assert "with a diagnostic tester attached:" in out and "ECU_DiagResp" in out
+    assert "with ECU_DamperCmdSecured instead of ECU_DamperCmd: 42.80 %" in out
+    assert "with ECU_DamperCmdSecured instead of ECU_DamperCmd: 48.47 %" in out  # and a tester
     assert cli.main(["busload", "--bitrate", "250000"]) == 1
     assert "FAIL" in capsys.readouterr().out
     assert cli.main(["busload", "--max-percent", "40"]) == 1

@@ -22,6 +22,10 @@ MATRIX = {
     "ECU_DamperCmd": (0x100, 8, 2, "ECU", {
         **E2E, "CmdStatus": (12, 4, False, 1, ""), "CycleEcho": (16, 16, False, 1, ""),
         "I_Front_mA": (32, 12, False, 1, "mA"), "I_Rear_mA": (44, 12, False, 1, "mA")}),
+    "ECU_DamperCmdSecured": (0x101, 8, 2, "ECU", {
+        "CmdStatus": (0, 4, False, 1, ""), "I_Front_mA": (8, 12, False, 1, "mA"),
+        "I_Rear_mA": (20, 12, False, 1, "mA"), "FreshnessValue": (32, 8, False, 1, ""),
+        "SecOC_MAC": (40, 24, False, 1, "")}),
     "PLANT_AccelAxle": (0x110, 8, 2, "PLANT", {
         **E2E, "CycleCounter": (16, 16, False, 1, ""),
         "AccAxleFront": (32, 16, True, 2**-6, "m/s^2"), "AccAxleRear": (48, 16, True, 2**-6, "m/s^2")}),
@@ -42,12 +46,13 @@ MATRIX = {
             ["OwnIdFrames", "SecondSender", "StaleCycles", "CycleJumps", "SpeedImplausible", "TimeBases"])}}),
     "PLANT_RxCounters": (0x311, 8, 100, "PLANT", {
         **E2E, **{n: (16 + 8 * i, 8, False, 1, "") for i, n in enumerate(
-            ["CmdRejected", "OwnIdFrames", "SecondSender", "StaleCommands"])}}),
+            ["CmdRejected", "OwnIdFrames", "SecondSender", "StaleCommands", "SecOcFailures",
+             "SecOcReplays"])}}),
     "PLANT_Truth": (0x310, 8, 100, "PLANT", {
         **E2E, "TrueLevel": (12, 4, False, 1, ""), "TrueLogGd": (16, 16, True, 2**-10, "log10(m^3)"),
         "Distance": (32, 24, False, 2**-4, "m")}),
 }
-RECEIVERS = {"ECU_DamperCmd": ["PLANT"], "PLANT_AccelAxle": ["ECU"], "PLANT_AccelBody": ["ECU"],
+RECEIVERS = {"ECU_DamperCmd": ["PLANT"], "ECU_DamperCmdSecured": ["PLANT"], "PLANT_AccelAxle": ["ECU"], "PLANT_AccelBody": ["ECU"],
              "PLANT_VehicleSpeed": ["ECU"], "ECU_Status": ["PLANT", "LOGGER"],
              "ECU_FaultCounters": ["LOGGER"], "ECU_SecurityCounters": ["LOGGER"], "PLANT_Truth": ["LOGGER"],
              "PLANT_RxCounters": ["LOGGER"]}
@@ -122,9 +127,10 @@ def test_diagnostic_messages(db):
         assert all(sg.comment for sg in msg.signals)
 
 
-def test_every_application_frame_is_e2e_protected(db):
-    assert dbc.E2E_PROTECTED == frozenset(MATRIX)
-    for msg in (db.get_message_by_name(n) for n in MATRIX):
+def test_every_application_frame_but_the_secoc_command_is_e2e_protected(db):
+    assert dbc.E2E_PROTECTED == frozenset(MATRIX) - {"ECU_DamperCmdSecured"}
+    assert "E2E_CRC" not in [s.name for s in db.get_message_by_name("ECU_DamperCmdSecured").signals]
+    for msg in (m for m in db.messages if m.name in dbc.E2E_PROTECTED):
         crc, counter = msg.get_signal_by_name("E2E_CRC"), msg.get_signal_by_name("E2E_Counter")
         assert (crc.start, crc.length, counter.start, counter.length) == (0, 8, 8, 4)
         assert (counter.minimum, counter.maximum) == (0, 14)  # 15 is invalid in profile 11

@@ -101,7 +101,8 @@ def test_protect_rejects_sender_bugs():
 
 
 def test_data_ids_are_the_can_ids_and_catch_masquerade():
-    assert DATA_IDS == dbc.FRAME_IDS and len(set(DATA_IDS.values())) == len(DATA_IDS)
+    assert DATA_IDS == {n: i for n, i in dbc.FRAME_IDS.items() if n in dbc.E2E_PROTECTED}
+    assert len(set(DATA_IDS.values())) == len(DATA_IDS)
     assert data_id_of("PLANT_AccelBody") == 0x111
     with pytest.raises(CodecError):
         data_id_of("Nope")
@@ -321,7 +322,7 @@ def test_receiver_argument_errors(kwargs, match):
 
 def test_receiver_for_takes_dlc_and_cycle_from_the_dbc():
     db = dbc.load_database()
-    for msg in (db.get_message_by_name(n) for n in dbc.FRAME_IDS):
+    for msg in (m for m in db.messages if m.name in dbc.E2E_PROTECTED):
         rx = receiver_for(msg.name)
         assert (rx.data_id, rx.length, rx.cycle_ns, rx.timeout_ns) == (
             msg.frame_id, msg.length, msg.cycle_time * 1_000_000, 10 * msg.cycle_time * 1_000_000)

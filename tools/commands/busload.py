@@ -9,8 +9,10 @@ DESCRIPTION = (
     "Print the worst-case load of every periodic message of the DBC and the total, with the "
     "worst-case stuffed frame length 47 + 8n + floor((34 + 8n - 1)/4) bits (3-bit interframe "
     "space included) of a classic 11-bit frame with n data bytes, first without and then with a "
-    "diagnostic tester attached (the diagnostic IDs at one frame per least frame gap). Exit "
-    "status 1 if either total exceeds --max-percent."
+    "diagnostic tester attached (the diagnostic IDs at one frame per least frame gap). A variant "
+    "message sent instead of another when its option is on (the SecOC command, "
+    "ECU_DamperCmdSecured, with --secoc-key) is its own configuration: its total is printed too, "
+    "and the worst configuration is checked. Exit status 1 if a total exceeds --max-percent."
 )
 
 
@@ -25,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dbc import load_database
-    from dbc.busload import bus_load, format_table
+    from dbc.busload import bus_loads, format_table, replaced_by
     from tools.errors import UsageError
 
     if args.bitrate <= 0:
@@ -33,19 +35,28 @@ def run(args: argparse.Namespace) -> int:
     if not 0 < args.max_percent <= 100:
         raise UsageError(f"--max-percent must be in (0, 100], got {args.max_percent}")
     db = load_database(args.dbc)
-    loads = [("without a tester", bus_load(db, args.bitrate))]
-    with_tester = bus_load(db, args.bitrate, tester=True)
-    if len(with_tester.messages) != len(loads[0][1].messages):
-        loads.append(("with a diagnostic tester attached", with_tester))
-    worst = 0.0
-    for k, (what, load) in enumerate(loads):
+    variants = replaced_by(db)
+    sections = [("without a tester", bus_loads(db, args.bitrate))]
+    with_tester = bus_loads(db, args.bitrate, tester=True)
+    if len(with_tester["default"].messages) != len(sections[0][1]["default"].messages):
+        sections.append(("with a diagnostic tester attached", with_tester))
+    worst_name, worst = "", None
+    for k, (what, loads) in enumerate(sections):
         if k:
             print()
         print(f"{what}:")
-        print(format_table(load))
-        worst = max(worst, load.percent)
-    if worst > args.max_percent:
-        print(f"FAIL: {worst:.2f} % exceeds the limit of {args.max_percent:g} %")
+        print(format_table(loads["default"]))
+        for name, load in loads.items():
+            if name != "default":
+                print(f"with {name} instead of {variants[name]}: {load.percent:.2f} % "
+                      f"({load.bits_per_s:.0f} bit/s)")
+            if worst is None or load.percent > worst.percent:
+                worst_name = " and ".join(([] if name == "default" else [f"with {name}"]) + ([what] if k else []))
+                worst = load
+    where = f" ({worst_name})" if worst_name else ""
+    if worst.percent > args.max_percent:
+        print(f"FAIL: {worst.percent:.2f} %{where} exceeds the limit of {args.max_percent:g} %")
         return 1
-    print(f"OK: within the limit of {args.max_percent:g} %")
+    tail = f", {worst_name}" if worst_name else ""
+    print(f"OK: every configuration within the limit of {args.max_percent:g} % (worst {worst.percent:.2f} %{tail})")
     return 0

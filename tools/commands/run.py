@@ -79,6 +79,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the others (their round trip is strictly sequential and a wake-up on the same CPU "
                              "costs far less than one across CPUs); N: that CPU; split: plant apart from hub and "
                              "ECU; none: no pinning")
+    parser.add_argument("--secoc-key", metavar="FILE",
+                        help="authenticated damper commands (AUTOSAR SecOC style: ECU_DamperCmdSecured with a "
+                             "truncated AES-128-CMAC and a freshness value) between ECU and plant, with the "
+                             "AES-128 key in FILE (16 raw bytes or 32 hex digits; needs the 'secoc' extra)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.add_argument("--log", metavar="FILE",
                         help="the bus log, format by suffix: .log (candump -L), .log.gz, .asc, .blf (python-can), "
@@ -192,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
             ecu = sil.start_ecu(mode=sc.mode, stats_file=out / "ecu.json", nvm_file=out / "ecu.nvm",
                                 peer_timeout_s=LOCKSTEP_ECU_PEER_TIMEOUT_S if lockstep else None,
                                 config=args.ecu_config, tables=args.tables, rt_priority=args.rt_priority,
-                                bus=ecu_bus, relay=True, cpus=plan.get("ecu"))
+                                bus=ecu_bus, relay=True, cpus=plan.get("ecu"), secoc_key=args.secoc_key)
             sil.wait_ready(logger, args.startup_timeout_s)
             sil.wait_ready(ecu, args.startup_timeout_s)
             plant = sil.start_plant(seed=sc.seed, mode=sc.mode, duration_s=sc.duration_s,
@@ -200,7 +204,7 @@ def run(args: argparse.Namespace) -> int:
                                     trace_file=out / "trace.npz", scenario=args.scenario,
                                     lockstep_timeout_s=args.lockstep_timeout_s, rt_priority=args.rt_priority,
                                     bus=buses.bus_of("plant", bus), relay=True, cpus=plan.get("plant"),
-                                    wait_s=args.startup_timeout_s)
+                                    wait_s=args.startup_timeout_s, secoc_key=args.secoc_key)
             # the plant says "finished" after its last cycle, before writing its files: stop
             # the ECU then, before it would take the silence for a lost plant. Every child is
             # watched meanwhile: a dead hub (every node is on it) or logger (nothing is
@@ -391,7 +395,7 @@ def _check_inputs(args, sc) -> None:
     from tools.commands.ecu_node import build_app
 
     vehicle_params_for(sc)
-    build_app(Namespace(config=args.ecu_config, tables=args.tables))
+    build_app(Namespace(config=args.ecu_config, tables=args.tables, secoc_key=args.secoc_key))
 
 
 def _cpu_plan(choice: str) -> dict[str, set[int]] | None:

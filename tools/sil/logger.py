@@ -62,7 +62,7 @@ class SimTimeStamper:
 
     def __init__(self, cycle_s: float = 0.002) -> None:
         import dbc
-        from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD, e2e
+        from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD, MSG_DAMPER_CMD_SECURED, e2e
         from dbc.codec import RawCodec
         from ecu.drive import CycleClock
 
@@ -73,6 +73,7 @@ class SimTimeStamper:
         codec = RawCodec()
         self._axle = codec[MSG_ACCEL_AXLE]
         self._cmd = codec[MSG_DAMPER_CMD]
+        self._secured = codec[MSG_DAMPER_CMD_SECURED]
         self._axle_id = FRAME_IDS[MSG_ACCEL_AXLE]
         self._check_crc = e2e.check_crc
         self._axle_data_id = e2e.DATA_IDS[MSG_ACCEL_AXLE]
@@ -108,11 +109,12 @@ class SimTimeStamper:
             self._buffer.append(msg)
             return []
         if cid in self._ecu_ids:
-            cmd = self._cmd
-            if cid == cmd.frame_id and self._refused and len(msg.data) == cmd.length:
-                echo = cmd.decode_raw(bytes(msg.data)).CycleEcho
-                if echo in self._refused:  # the ECU took a refused counter as a new time base
-                    self._clock.rebase(echo)
+            echo = self._echo_of(cid, msg.data) if self._refused else None
+            if echo is not None:
+                value, mask = echo
+                taken = next((c for c in self._refused if c & mask == value), None)
+                if taken is not None:  # the ECU took a refused counter as a new time base
+                    self._clock.rebase(taken)
                     self._refused.clear()
                     out = self._release()
                     msg.timestamp = self.t_s
@@ -128,6 +130,15 @@ class SimTimeStamper:
             self._refused.add(counter)
         self._buffer.append(msg)
         return []
+
+    def _echo_of(self, cid: int, data) -> tuple[int, int] | None:
+        """``(value, mask)`` of the cycle a command answers: CycleEcho (16 bits), or the SecOC
+        variant's freshness (its low 8 bits)."""
+        if cid == self._cmd.frame_id and len(data) == self._cmd.length:
+            return self._cmd.decode_raw(bytes(data)).CycleEcho, 0xFFFF
+        if cid == self._secured.frame_id and len(data) == self._secured.length:
+            return self._secured.decode_raw(bytes(data)).FreshnessValue, 0xFF
+        return None
 
     def flush(self) -> list:
         """What is still buffered, stamped one cycle after the last (the end of a run)."""
