@@ -95,6 +95,14 @@ def test_no_crash_no_out_of_range_command(fuzz) -> None:
     assert c["i_min_ma"] <= c["min_ma"] <= c["max_ma"] <= c["i_max_ma"]
 
 
+def test_one_command_per_plant_cycle_from_the_bus_log(fuzz) -> None:
+    """Every CycleEcho at most once and every plant cycle answered, counted from the decoded log."""
+    per = fuzz["report"]["commands_per_cycle"]
+    assert per["max_per_cycle"] == 1 and per["n_answered_more_than_once"] == 0, per
+    assert per["axle_cycles_without_command"] == 0 and per["cycles_answered"] > 1000, per
+    assert fuzz["report"]["checks"]["one_command_per_cycle"]
+
+
 def test_storm_failsafe_and_recovery_within_deadlines(fuzz) -> None:
     rep = fuzz["report"]
     storm = next(e for e in rep["episodes"] if e["kind"] == "crc_storm")

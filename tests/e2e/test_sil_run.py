@@ -120,6 +120,16 @@ def test_run_classifies_and_beats_passive(two_runs) -> None:
         assert pinfo["returncode"] is not None and not alive(pinfo["pid"])
 
 
+def test_one_command_per_plant_cycle_from_the_bus_log(two_runs) -> None:
+    """Counted from the decoded log (ECU_DamperCmd per CycleEcho): every plant cycle answered once."""
+    from tools.faults.fuzz_report import commands_per_cycle
+
+    for out, _res in two_runs:
+        per = commands_per_cycle(out / "bus.log")
+        assert per["max_per_cycle"] == 1 and per["axle_cycles_without_command"] == 0, per
+        assert per["cycles_answered"] >= REPEAT_S / 0.002 - 1, per
+
+
 def test_lockstep_runs_give_byte_identical_logs(two_runs) -> None:
     """Same scenario, same seed, other processes: the same frames in the same order with the
     same simulated stamps, up to the last cycle of the shorter run (its shutdown is its own)."""

@@ -178,8 +178,8 @@ def error_frames_app_level(log_path, n_cycles: int = 500, every: int = 5) -> dic
 def build_report(out, *, rc_run, wall_s: float, quick: bool) -> dict:
     """Checks and figures of a fuzz run from its files (see the module doc)."""
     from ecu.config import EcuConfig
-    from tools.faults.fuzz_report import (analyse_episode, app_count_times, command_range, deadlines_s, frames_sent,
-                                   load_json, read_timeline)
+    from tools.faults.fuzz_report import (analyse_episode, app_count_times, command_range, commands_per_cycle,
+                                          deadlines_s, frames_sent, load_json, read_timeline)
 
     cfg = EcuConfig()
     dl = deadlines_s(cfg)
@@ -211,6 +211,12 @@ def build_report(out, *, rc_run, wall_s: float, quick: bool) -> dict:
         rep["commands"] = cr
         checks["commands_in_range"] = cr["out_of_range"] == 0 and cr["count"] > 0
         checks["commands_crc_intact"] = cr["bad_crc"] == 0
+        try:
+            per = commands_per_cycle(log)
+        except Exception as exc:  # noqa: BLE001 - reported as a failed check
+            per = {"error": f"{type(exc).__name__}: {exc}"}
+        rep["commands_per_cycle"] = per
+        checks["one_command_per_cycle"] = per.get("max_per_cycle") == 1
         try:
             counted = app_count_times(log)
         except Exception as exc:  # noqa: BLE001 - without it the detection is timed from the injection
@@ -259,10 +265,12 @@ def report_markdown(rep: dict) -> str:
              f"{rep.get('commands', {}).get('count', 'n/a')} (range [{rep.get('commands', {}).get('i_min_ma')}, "
              f"{rep.get('commands', {}).get('i_max_ma')}] mA, seen {rep.get('commands', {}).get('min_ma')}.."
              f"{rep.get('commands', {}).get('max_ma')} mA)",
-             f"commands per plant cycle: up to {rep.get('commands', {}).get('max_commands_per_plant_cycle')} "
-             f"({rep.get('commands', {}).get('count')} commands in "
-             f"{rep.get('commands', {}).get('plant_cycles_with_commands')} cycles; the ECU runs at most one "
-             "control cycle per plant cycle, whatever copies arrive)",
+             f"commands per plant cycle (ECU_DamperCmd per CycleEcho, from the bus log): at most "
+             f"{rep.get('commands_per_cycle', {}).get('max_per_cycle')} "
+             f"({rep.get('commands_per_cycle', {}).get('commands')} commands for "
+             f"{rep.get('commands_per_cycle', {}).get('cycles_answered')} cycles, "
+             f"{rep.get('commands_per_cycle', {}).get('n_answered_more_than_once')} answered twice; the rule: "
+             "every CycleEcho at most once, whatever copies arrive)",
              f"deadlines: flag {dl['flag_s'] * 1e3:.0f} ms, failsafe {dl['failsafe_s'] * 1e3:.0f} ms, "
              f"recovery {dl['recovery_s'] * 1e3:.0f} ms", "",
              "detected: first injection -> first ECU_FaultCounters showing it; counted: first injection -> "

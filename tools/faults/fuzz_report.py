@@ -220,15 +220,50 @@ def analyse_episode(tl: LogTimeline, ep: dict, next_start_s: float | None, dl: d
     return out
 
 
+def commands_per_cycle(log_path: str | Path) -> dict:
+    """ECU_DamperCmd frames per plant cycle, from the decoded bus log (:func:`tools.logs.table.read_bus_log`).
+
+    A command's cycle is its CycleEcho (unwrapped in log order: the 16-bit echo wraps every
+    131 s); only frames with a right length and CRC count (what the plant would take). The
+    rule (``ecu/app.py``): every CycleEcho at most once, also for the cycles the ECU answers
+    on its own timing (each stands for the next plant cycle).
+
+    Returns ``max_per_cycle``, ``cycles_answered``, ``answered_more_than_once`` (the first
+    few such cycles with their counts), and the axle cycles (valid PLANT_AccelAxle
+    CycleCounters) that got no command.
+    """
+    import numpy as np
+
+    import dbc
+    from tools.logs.table import read_bus_log
+
+    log = read_bus_log(log_path)
+    cmd = log[dbc.MSG_DAMPER_CMD]
+    echo = cmd.raw("CycleEcho")[cmd.valid].astype(np.int64)
+    axle = log[dbc.MSG_ACCEL_AXLE]
+    ctr = axle.raw("CycleCounter")[axle.valid].astype(np.int64)
+
+    def unwrap(x: np.ndarray) -> np.ndarray:
+        if x.size == 0:
+            return x
+        step = np.diff(x)
+        return x[0] + np.concatenate(([0], np.cumsum(np.where(step < -0x8000, step + 0x10000, step))))
+
+    e = unwrap(echo)
+    cycles, counts = np.unique(e, return_counts=True)
+    twice = cycles[counts > 1]
+    missing = np.setdiff1d(np.unique(unwrap(ctr)), cycles)
+    return {"commands": int(e.size), "cycles_answered": int(cycles.size),
+            "max_per_cycle": int(counts.max()) if counts.size else 0,
+            "answered_more_than_once": {int(c): int(n) for c, n in zip(twice[:10], counts[counts > 1][:10])},
+            "n_answered_more_than_once": int(twice.size),
+            "axle_cycles_without_command": int(missing.size)}
+
+
 def command_range(tl: LogTimeline, i_min_ma: int, i_max_ma: int) -> dict:
     """Every logged ECU_DamperCmd: currents inside [i_min, i_max] and an intact CRC."""
     bad = [(t, f, r) for t, _cs, f, r, _ok in tl.commands if not (i_min_ma <= f <= i_max_ma and i_min_ma <= r <= i_max_ma)]
-    per_cycle: dict[float, int] = {}
-    for t, *_rest in tl.commands:
-        per_cycle[t] = per_cycle.get(t, 0) + 1
     return {"count": len(tl.commands), "i_min_ma": i_min_ma, "i_max_ma": i_max_ma,
-            "plant_cycles_with_commands": len(per_cycle),
-            "max_commands_per_plant_cycle": max(per_cycle.values(), default=0),
             "out_of_range": len(bad), "first_out_of_range": bad[0] if bad else None,
             "bad_crc": sum(1 for c in tl.commands if not c[4]),
             "min_ma": min((min(c[2], c[3]) for c in tl.commands), default=None),
