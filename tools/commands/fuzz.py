@@ -50,6 +50,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--process-faults", action="store_true",
                         help="also kill the ECU (and restart it), kill the plant, stop the hub, each in its own "
                              "run under OUT/process/, and report detection and recovery (about 40 s more)")
+    parser.add_argument("--attacks", action="store_true",
+                        help="instead of the fault run: play every attack of the registry "
+                             "(tools.faults.attacks: spoofed commands without and with SecOC, replays, a "
+                             "counter jump, a second plant ...), each a short lockstep run with a hostile "
+                             "client on a loopback hub, and print their figures as a Markdown table "
+                             "(OUT/attacks.md, OUT/attacks.json); exit 1 if a defence failed")
+    parser.add_argument("--attack-duration-s", type=float, default=4.0, metavar="S",
+                        help="simulated time of each attack run (default 4)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
@@ -79,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
     from tools.sil.launcher import SilLauncher, hub_bus
 
     out = prepare_output_folder(args.out, args.force)  # a non-empty folder only with --force
+    if args.attacks:
+        return run_attacks(out, duration_s=args.attack_duration_s, quiet=args.quiet)
     for stale in ("fuzz.json", "fuzz.md", "injector.json", "fuzz-hub.port", "fuzz-hub.json", "run_report.txt"):
         (out / stale).unlink(missing_ok=True)
     episodes = default_schedule(quick=args.quick)
@@ -122,6 +132,59 @@ def run(args: argparse.Namespace) -> int:
     write_output_text(out / "fuzz.md", text)
     print(text, end="")
     return 0 if report["ok"] else 1
+
+
+def run_attacks(out, *, duration_s: float, quiet: bool) -> int:
+    """Every attack of :data:`tools.faults.attacks.ATTACKS`, its figures as a Markdown table."""
+    import json
+    import time
+
+    from tools.errors import UsageError
+    from tools.faults.attacks import load_all
+
+    if not 0.5 <= duration_s <= 60.0:
+        raise UsageError(f"--attack-duration-s must be in [0.5, 60], got {duration_s}")
+    results = []
+    for att in load_all():
+        if not quiet:
+            print(f"fuzz: attack {att.name}: {att.description} ...", file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
+        fig = att.run(out / "attacks" / att.name, duration_s=duration_s)
+        fig["wall_s"] = round(time.perf_counter() - t0, 1)
+        # an attack's own verdict ("passed": did the defence hold); without one, no errors
+        passed = bool(fig.get("passed", not fig.get("errors")))
+        results.append({**fig, "name": att.name, "description": att.description, "passed": passed})
+    text = attacks_markdown(results)
+    (out / "attacks.json").write_text(json.dumps(results, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    (out / "attacks.md").write_text(text, encoding="utf-8")
+    print(text, end="")
+    return 0 if all(r["passed"] for r in results) else 1
+
+
+def attacks_markdown(results: list[dict]) -> str:
+    """The attacks' figures: one row per attack (what was sent, what got through, detection)."""
+    def v(x) -> str:
+        return "-" if x is None else str(x)
+
+    lines = ["# cdc-sil fuzz --attacks: " + ("PASS" if all(r["passed"] for r in results) else "FAIL"), "",
+             "Each attack: a lockstep run of the built-in scenario with a hostile raw socketcand client on the "
+             "hub (CRC-valid frames, the next alive counters), from 1 s on. \"applied\": from the bus log, the "
+             "cycles whose first command the plant accepts is the attacker's; \"on the bus after\": simulated time "
+             "from the first attack frame to the first counter frame showing it.", "",
+             "| attack | frames sent | applied | honest commands lost | clock moved | counted by the nodes | "
+             "on the bus after [ms] | defence held |",
+             "|---|---:|---:|---:|---:|---|---:|---|"]
+    for r in results:
+        sent = r.get("spoofs_sent", r.get("replays_sent", r.get("jumps_sent", r.get("frames_sent"))))
+        applied = r.get("spoofs_applied", r.get("replays_applied", r.get("extra_commands")))
+        counted = r.get("plant_counts") or {k: r[k] for k in ("stale_counted", "second_sender_counted",
+                                                              "jumps_counted", "implausible_counted",
+                                                              "refused_as_replay", "refused_mac") if r.get(k)}
+        lines.append(f"| {r['name']} | {v(sent)} | {v(applied)} | {v(r.get('honest_commands_lost'))} | "
+                     f"{v(r.get('clock_moved'))} | {', '.join(f'{k} {n}' for k, n in counted.items()) or '-'} | "
+                     f"{v(r.get('detect_ms'))} | {'yes' if r['passed'] else 'NO'} |")
+    lines.append("")
+    return "\n".join(lines)
 
 
 def error_frames_app_level(log_path, n_cycles: int = 500, every: int = 5) -> dict:

@@ -1,0 +1,62 @@
+"""``cdc-sil fuzz --attacks``: each attack a real lockstep run with a hostile client on a loopback hub.
+
+The attacker is a raw socketcand client sending CRC-valid frames built with ``dbc.e2e`` and
+the next alive counters; every run is bounded (2.5 s simulated, a frame budget) and stops its
+processes. The figures are computed from each run's bus log.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def attacks(tmp_path_factory):
+    out = tmp_path_factory.mktemp("attacks")
+    res = subprocess.run([sys.executable, "-m", "tools.cli", "fuzz", "--attacks", "--out", str(out),
+                          "--attack-duration-s", "2.5", "--quiet"], capture_output=True, text=True, timeout=900)
+    results = {r["name"]: r for r in json.loads((out / "attacks.json").read_text())}
+    return res, results, out
+
+
+def test_every_defence_holds_and_the_table_is_printed(attacks) -> None:
+    res, results, out = attacks
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    assert "| attack | frames sent | applied |" in res.stdout and (out / "attacks.md").read_text() == res.stdout
+    assert set(results) >= {"spoof_commands", "spoof_commands_secoc", "replay_commands_secoc", "replay_axle",
+                            "counter_jump", "speed_zero"}
+    for r in results.values():
+        assert r["passed"] and not r["errors"], r
+        assert r["detect_ms"] is not None and r["detect_ms"] <= 110.0, r  # on the next counter frame
+
+
+def test_a_spoofer_wins_cycles_without_secoc_and_is_flagged(attacks) -> None:
+    r = attacks[1]["spoof_commands"]
+    assert r["spoofs_sent"] > 500 and r["spoofs_applied"] > 0  # the reason for SecOC
+    assert r["plant_counts"]["second_sender_commands"] > 0
+
+
+def test_with_secoc_no_spoof_and_no_replay_is_applied(attacks) -> None:
+    spoof, replay = attacks[1]["spoof_commands_secoc"], attacks[1]["replay_commands_secoc"]
+    assert spoof["spoofs_sent"] > 500 and spoof["spoofs_applied"] == 0 and spoof["honest_commands_lost"] == 0
+    assert spoof["plant_commands_applied"] == spoof["cycles"]  # the ECU's, every cycle
+    assert replay["replays_sent"] > 500 and replay["replays_applied"] == 0 and replay["refused_as_replay"] > 500
+
+
+def test_replays_and_jumps_run_no_extra_cycle_and_move_no_clock(attacks) -> None:
+    rep, jump = attacks[1]["replay_axle"], attacks[1]["counter_jump"]
+    assert rep["replays_sent"] > 500 and rep["extra_commands"] == 0 and rep["stale_counted"] > 500
+    assert jump["jumps_sent"] == 1 and jump["clock_moved"] == 0 and jump["jumps_counted"] == 1
+    assert jump["log_cycle_step_ms"] == [2.0, 2.0] and jump["failsafe_cycles"] == 0
+    assert abs(jump["ecu_sim_time_s"] - jump["plant_sim_time_s"]) <= 0.004
+
+
+def test_a_second_plant_sending_speed_0_is_flagged(attacks) -> None:
+    r = attacks[1]["speed_zero"]
+    assert r["frames_sent"] > 50 and r["second_sender_counted"] > 50 and r["status_flagged_share"] == 1.0
