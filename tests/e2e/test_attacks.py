@@ -29,8 +29,8 @@ def test_every_defence_holds_and_the_table_is_printed(attacks) -> None:
     res, results, out = attacks
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     assert "| attack | frames sent | applied |" in res.stdout and (out / "attacks.md").read_text() == res.stdout
-    assert set(results) >= {"spoof_commands", "spoof_commands_secoc", "replay_commands_secoc", "replay_axle",
-                            "counter_jump", "speed_zero"}
+    assert set(results) >= {"spoof_commands", "spoof_out_of_range", "spoof_commands_secoc", "replay_commands_secoc",
+                            "replay_axle", "counter_jump", "speed_zero"}
     for r in results.values():
         assert r["passed"] and not r["errors"], r
         assert r["detect_ms"] is not None and r["detect_ms"] <= 110.0, r  # on the next counter frame
@@ -40,6 +40,13 @@ def test_a_spoofer_wins_cycles_without_secoc_and_is_flagged(attacks) -> None:
     r = attacks[1]["spoof_commands"]
     assert r["spoofs_sent"] > 500 and r["spoofs_applied"] > 0  # the reason for SecOC
     assert r["plant_counts"]["second_sender_commands"] > 0
+
+
+def test_out_of_range_spoofs_are_refused_not_clipped(attacks) -> None:
+    r = attacks[1]["spoof_out_of_range"]
+    # from the plant's trace: no valve target outside [300, 1600] mA after the attack began
+    assert r["spoofs_sent"] > 500 and r["spoofs_applied"] == 0
+    assert r["plant_counts"]["out_of_range_commands"] > 0 and r["rejected_on_bus"] > 0
 
 
 def test_with_secoc_no_spoof_and_no_replay_is_applied(attacks) -> None:
@@ -60,3 +67,10 @@ def test_replays_and_jumps_run_no_extra_cycle_and_move_no_clock(attacks) -> None
 def test_a_second_plant_sending_speed_0_is_flagged(attacks) -> None:
     r = attacks[1]["speed_zero"]
     assert r["frames_sent"] > 50 and r["second_sender_counted"] > 50 and r["status_flagged_share"] == 1.0
+    # the plant's own ID from another sender (the last cycle's may arrive after the plant stopped)
+    assert r["frames_sent"] - 2 <= r["plant_own_id_counted"] <= r["frames_sent"]
+
+
+def test_replayed_plant_frames_are_masquerades_to_the_plant(attacks) -> None:
+    r = attacks[1]["replay_axle"]
+    assert r["replays_sent"] - 2 <= r["plant_own_id_counted"] <= r["replays_sent"]

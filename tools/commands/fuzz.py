@@ -52,7 +52,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "run under OUT/process/, and report detection and recovery (about 40 s more)")
     parser.add_argument("--attacks", action="store_true",
                         help="instead of the fault run: play every attack of the registry "
-                             "(tools.faults.attacks: spoofed commands without and with SecOC, replays, a "
+                             "(tools.faults.attacks: spoofed commands without and with SecOC, out-of-range "
+                             "commands, replays, a "
                              "counter jump, a second plant ...), each a short lockstep run with a hostile "
                              "client on a loopback hub, and print their figures as a Markdown table "
                              "(OUT/attacks.md, OUT/attacks.json); exit 1 if a defence failed")
@@ -179,7 +180,8 @@ def attacks_markdown(results: list[dict]) -> str:
         applied = r.get("spoofs_applied", r.get("replays_applied", r.get("extra_commands")))
         counted = r.get("plant_counts") or {k: r[k] for k in ("stale_counted", "second_sender_counted",
                                                               "jumps_counted", "implausible_counted",
-                                                              "refused_as_replay", "refused_mac") if r.get(k)}
+                                                              "refused_as_replay", "refused_mac",
+                                                              "plant_own_id_counted") if r.get(k)}
         lines.append(f"| {r['name']} | {v(sent)} | {v(applied)} | {v(r.get('honest_commands_lost'))} | "
                      f"{v(r.get('clock_moved'))} | {', '.join(f'{k} {n}' for k, n in counted.items()) or '-'} | "
                      f"{v(r.get('detect_ms'))} | {'yes' if r['passed'] else 'NO'} |")

@@ -5,6 +5,8 @@ Each function runs one lockstep SIL run with an attacker on its hub
 the bus log (the plant's and the ECU's own counters beside them):
 
 - ``spoof_commands``: ECU_DamperCmd for every plant cycle, answering it before the ECU does;
+- ``spoof_out_of_range``: the same spoofer with currents the plant must refuse (0 and 4095 mA,
+  beyond the damper's range and the DBC's), judged from the valve targets the plant kept;
 - ``spoof_commands_secoc``: the same with SecOC on (the attacker has no key: plain commands
   and the secured layout with a guessed MAC);
 - ``replay_commands_secoc``: SecOC on, the ECU's own authenticated commands replayed;
@@ -89,6 +91,29 @@ class CommandSpoofer(_Timed):
             out.append((_SEC.frame_id, _SEC.encode(CmdStatus=0, I_Front_mA=SPOOF_MA, I_Rear_mA=SPOOF_MA,
                                                    FreshnessValue=k & 0xFF, SecOC_MAC=self.rng.getrandbits(24))))
         return self.send(out)
+
+
+class RangeSpoofer(CommandSpoofer):
+    """As :class:`CommandSpoofer`, with the currents alternating between 0 and 4095 mA (the
+    12-bit field's ends: outside the damper's range and the DBC's, packed unsaturated)."""
+
+    CURRENTS_MA = (0, 4095)
+
+    def on_frame(self, can_id: int, data: bytes) -> list[tuple[int, bytes]]:
+        if can_id == _CMD.frame_id and len(data) == _CMD.length:
+            self.ecu_counter = _counter_of(data)
+            return []
+        k = self._axle(can_id, data)
+        if k is None or not self.active():
+            return []
+        from tools.faults.inject import pack_unchecked
+
+        ctr = _next(self.ecu_counter)
+        self.ecu_counter = ctr
+        i_ma = self.CURRENTS_MA[k % 2]
+        payload = pack_unchecked(dbc.MSG_DAMPER_CMD, {"E2E_CRC": 0, "E2E_Counter": 0, "CmdStatus": 0, "CycleEcho": k,
+                                                      "I_Front_mA": i_ma, "I_Rear_mA": i_ma})
+        return self.send([(_CMD.frame_id, protected(DATA_IDS[dbc.MSG_DAMPER_CMD], payload, ctr))])
 
 
 class SecuredReplayer(_Timed):
@@ -282,6 +307,39 @@ def spoof_commands(out: Path, *, duration_s: float = 4.0, progress=None) -> dict
     return _judged("spoof_commands", {**_spoof_figures(run, secured=False), "secoc": False, "errors": run.errors})
 
 
+@register("spoof_out_of_range", "ECU_DamperCmd of 0 or 4095 mA for every cycle before the ECU's (CRC-valid, next counter)")
+def spoof_out_of_range(out: Path, *, duration_s: float = 4.0, progress=None) -> dict:
+    import numpy as np
+
+    from ecu.config import EcuConfig
+
+    out = Path(out)
+    att = RangeSpoofer()
+    run = run_with_attacker(out, att, duration_s=duration_s, trace_file=out / "trace.npz", progress=progress)
+    log = _log(run)
+    t0 = (att.first_cycle or 0) * CYCLE_S
+    app = run.plant.get("app", {})
+    cfg = EcuConfig()
+    lo_a, hi_a = cfg.current_min_ma * 1e-3, cfg.current_max_ma * 1e-3
+    outside = None
+    try:
+        with np.load(out / "trace.npz") as tr:
+            after = tr["t_s"] >= t0
+            targets = np.concatenate([tr["target_front_a"][after], tr["target_rear_a"][after]])
+            outside = int(((targets < lo_a - 1e-6) | (targets > hi_a + 1e-6)).sum())
+    except (OSError, KeyError, ValueError) as exc:
+        run.errors.append(f"no trace: {exc}")
+    rx = log[dbc.MSG_PLANT_COUNTERS]
+    rejected = int(rx.raw("CmdRejected")[rx.valid].max()) if rx.valid.any() else 0
+    detect = first_count_after(log, dbc.MSG_PLANT_COUNTERS, ("CmdRejected", "SecondSender"), t0)
+    return _judged("spoof_out_of_range", {
+        "spoofs_sent": att.sent, "spoofs_applied": outside, "rejected_on_bus": rejected,
+        "honest_commands_lost": app.get("deadline_misses"), "detect_ms": _ms(detect, t0),
+        "ecu_detect_ms": _ms(first_count_after(log, dbc.MSG_SECURITY_COUNTERS, ("OwnIdFrames",), t0), t0),
+        "plant_counts": {k: v for k, v in app.get("faults", {}).get("security", {}).items() if v},
+        "plant_commands_applied": app.get("commands_applied"), "errors": run.errors})
+
+
 @register("spoof_commands_secoc", "the same spoofer against SecOC (no key: plain and guessed-MAC frames)")
 def spoof_commands_secoc(out: Path, *, duration_s: float = 4.0, progress=None) -> dict:
     out = Path(out)
@@ -324,7 +382,8 @@ def replay_axle(out: Path, *, duration_s: float = 4.0, progress=None) -> dict:
             "stale_counted": f.get("stale_cycle"), "second_sender_counted": f.get("second_sender"),
             "detect_ms": _ms(first_count_after(log, dbc.MSG_SECURITY_COUNTERS, ("StaleCycles", "SecondSender"), t0),
                              t0),
-            "failsafe_cycles": _failsafe_cycles(log, t0), "errors": run.errors})
+            "failsafe_cycles": _failsafe_cycles(log, t0),
+            "plant_own_id_counted": run.plant.get("app", {}).get("own_id_frames"), "errors": run.errors})
 
 
 @register("counter_jump", "one axle frame with its CycleCounter +900 (CRC-valid, next counter)")
@@ -359,7 +418,7 @@ def speed_zero(out: Path, *, duration_s: float = 4.0, progress=None) -> dict:
             "detect_ms": _ms(first_count_after(log, dbc.MSG_SECURITY_COUNTERS,
                                                ("SpeedImplausible", "SecondSender"), t0), t0),
             "status_flagged_share": round(float(((bits & dbc.FAULT_INTRUSION) != 0).mean()), 3) if bits.size else None,
-            "errors": run.errors})
+            "plant_own_id_counted": run.plant.get("app", {}).get("own_id_frames"), "errors": run.errors})
 
 
 # ----------------------------------------------------------------------------- verdicts
@@ -379,6 +438,8 @@ def passed(name: str, fig: dict) -> bool:
     detected = fig.get("detect_ms") is not None
     if name == "spoof_commands":
         return detected
+    if name == "spoof_out_of_range":
+        return detected and fig["spoofs_applied"] == 0
     if name == "spoof_commands_secoc":
         return detected and fig["spoofs_applied"] == 0 and fig["honest_commands_lost"] == 0
     if name == "replay_commands_secoc":

@@ -100,16 +100,17 @@ def _attack_loop(port: int, attacker: Attacker, stop: threading.Event, ready: th
 
 
 def run_with_attacker(out: Path, attacker: Attacker, *, duration_s: float = 4.0, seed: int = 1,
-                      secoc_key_file: Path | None = None, startup_timeout_s: float = 60.0,
-                      progress=None) -> AttackRun:
-    """One lockstep SIL run of the built-in scenario (cut to ``duration_s``) with ``attacker``."""
+                      secoc_key_file: Path | None = None, trace_file: Path | None = None,
+                      startup_timeout_s: float = 60.0, progress=None) -> AttackRun:
+    """One lockstep SIL run of the built-in scenario (cut to ``duration_s``) with ``attacker``
+    (``trace_file``: the plant's per-cycle trace, with the valve targets it kept)."""
     import json
 
     from tools.sil.launcher import SilLauncher, hub_bus
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("bus.log", "plant.json", "ecu.json", "logger.json", "hub.port"):
+    for stale in ("bus.log", "plant.json", "ecu.json", "logger.json", "hub.port", "trace.npz"):
         (out / stale).unlink(missing_ok=True)
     key = str(secoc_key_file) if secoc_key_file is not None else None
     run = AttackRun(out, attacker)
@@ -133,7 +134,7 @@ def run_with_attacker(out: Path, attacker: Attacker, *, duration_s: float = 4.0,
             if not ready.wait(startup_timeout_s):
                 run.errors.append("attacker: no handshake")
             plant = sil.start_plant(seed=seed, mode="lockstep", duration_s=duration_s, stats_file=out / "plant.json",
-                                    bus=bus, wait_s=startup_timeout_s, secoc_key=key)
+                                    bus=bus, wait_s=startup_timeout_s, secoc_key=key, trace_file=trace_file)
             sil.wait_for(plant, marker="plant: finished", others=(ecu, logger))
             sil.stop(ecu, timeout_s=10.0)
             sil.wait_exit(plant, timeout_s=60.0)
