@@ -169,9 +169,11 @@ def attacks_markdown(results: list[dict]) -> str:
 
     lines = ["# cdc-sil fuzz --attacks: " + ("PASS" if all(r["passed"] for r in results) else "FAIL"), "",
              "Each attack: a lockstep run of the built-in scenario with a hostile raw socketcand client on the "
-             "hub (CRC-valid frames, the next alive counters), from 1 s on. \"applied\": from the bus log, the "
-             "cycles whose first command the plant accepts is the attacker's; \"on the bus after\": simulated time "
-             "from the first attack frame to the first counter frame showing it.", "",
+             "hub (CRC-valid frames, the next alive counters), from 1 s on. \"applied\": what got through: from "
+             "the bus log, the cycles whose first command the plant accepts is the attacker's (out-of-range spoofs: "
+             "the cycles whose valve target left the damper's range, from the plant's trace; replayed axle frames: "
+             "the extra commands they caused); \"on the bus after\": simulated time from the first attack frame to "
+             "the first counter frame showing it.", "",
              "| attack | frames sent | applied | honest commands lost | clock moved | counted by the nodes | "
              "on the bus after [ms] | defence held |",
              "|---|---:|---:|---:|---:|---|---:|---|"]
