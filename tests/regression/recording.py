@@ -9,9 +9,10 @@ exact candump -L format, as ``tools/sil/logger.py`` stamps and writes a lockstep
 
 The road (120 km/h throughout) is 450 m of class C, long enough for the body classifier's
 360 m window to fill and for the fused classifier to confirm C from both sensors, then
-650 m of class E: the axle's 180 m window sees the change first and the fused classifier
-confirms E from the axle alone (the two estimates too far apart), then from both once the
-body window has caught up. After that a few bus faults are injected on the way to the ECU,
+650 m of class E: the axle's 180 m window sees the change first (reading D while it holds
+both roads) and the fused classifier confirms E from the axle alone (the two estimates too
+far apart), then from both once the body window has caught up. On the E road at 120 km/h
+the wheel accelerometer reaches its rails, a legal sample the classifier counts as clipped. After that a few bus faults are injected on the way to the ECU,
 so the recording also pins the fault paths: corrupted CRCs (body and axle), a dropped
 stretch of speed frames (speed timeout: both windows restart and the level is unknown), 60
 lost plant cycles (axle and body; the plant misses commands), a wrong-length frame and an

@@ -188,10 +188,12 @@ def test_the_recording_pins_fused_decisions(replayed) -> None:
     assert {r["level"] for r in before if r["valid"] == "1"} == {"C"}
     assert any(r["used"] == "both" and r["level"] == "C" for r in before if r["t"] >= t_full_ns)
     # E confirmed after the change: first from the axle alone (the body's window still holds C),
-    # then from both; no level but C and E, and no chattering back to C once E is confirmed
+    # then from both; on the way only C and the level between (D: a window holding both
+    # roads), never back down, and no chattering once E is confirmed
     levels = [r["level"] for r in after if r["valid"] == "1"]
     k = levels.index("E")
-    assert set(levels[:k]) == {"C"} and set(levels[k:]) == {"E"}
+    assert levels[0] == "C" and set(levels[:k]) <= {"C", "D"} and levels[:k] == sorted(levels[:k])
+    assert set(levels[k:]) == {"E"}
     first_e = [r for r in after if r["valid"] == "1"][k]
     assert first_e["used"] == "axle", first_e
     assert any(r["used"] == "both" and r["level"] == "E" for r in after)
