@@ -10,7 +10,7 @@ import pytest
 
 import dbc
 from dbc.codec import RawCodec
-from dbc.e2e import check_crc, protected
+from dbc.e2e import DATA_IDS, check_crc, protected
 from tools.logs.reader import LogReadError
 from tools.logs.table import crc8_profile11, read_bus_log
 
@@ -76,7 +76,9 @@ def test_every_frame_is_placed_and_checked(tmp_path, suffix):
         want_t = np.array([t for _, t, _ in mine])
         assert np.allclose(rows.t_s - rows.t_s[0], want_t - want_t[0], atol=2e-6)
         length = codec[name].length
-        want_valid = [len(d) == length and check_crc(fid, d) for _, _, d in mine]
+        # a message without an E2E header (the SecOC command) is valid on its length alone
+        protected_e2e = fid in DATA_IDS.values()
+        want_valid = [len(d) == length and (not protected_e2e or check_crc(fid, d)) for _, _, d in mine]
         assert rows.valid.tolist() == want_valid
         for (i, _, d), ok, got in zip(mine, want_valid, range(len(mine))):
             if ok:
