@@ -65,12 +65,12 @@ def test_no_failsafe_on_rough_roads(log) -> None:
     bits = st.raw("FaultBits")[st.valid]
     assert not (bits & (dbc.FAULT_FAILSAFE | dbc.FAULT_INTRUSION)).any()
     # after the start-up (the E2E receivers need three frames, the speed its first 20 ms)
-    late = bits[st.t_s[st.valid] > 0.15]
+    late = bits[st.t_rel_s[st.valid] > 0.15]
     assert not (late & (dbc.FAULT_AXLE_INVALID | dbc.FAULT_BODY_INVALID | dbc.FAULT_SPEED_INVALID)).any()
 
 
 def test_g_is_classified_once_its_segment_is_a_window_long(log) -> None:
     truth, st = log[dbc.MSG_TRUTH], log[dbc.MSG_ECU_STATUS]
-    t_g = truth.t_s[truth.valid][truth.raw("TrueLevel")[truth.valid] == 6].min()
-    levels = st.raw("RoadLevel")[st.valid & (st.t_s > t_g)]
+    t_g = truth.t_rel_s[truth.valid][truth.raw("TrueLevel")[truth.valid] == 6].min()
+    levels = st.raw("RoadLevel")[st.valid & (st.t_rel_s > t_g)]
     assert (levels == 6).any() and levels[-1] == 6

@@ -280,7 +280,7 @@ def _ms(t: float | None, t0: float) -> float | None:
 
 def _failsafe_cycles(log, after_s: float) -> int:
     m = log[dbc.MSG_DAMPER_CMD]
-    ok = m.valid & (m.t_s >= after_s)
+    ok = m.valid & (m.t_rel_s >= after_s)
     return int((m.raw("CmdStatus")[ok] & dbc.CMD_STATUS_FAILSAFE != 0).sum())
 
 
@@ -289,7 +289,7 @@ def _axle_time_steps(log) -> tuple[float, float]:
     import numpy as np
 
     a = log[dbc.MSG_ACCEL_AXLE]
-    t = np.unique(a.t_s[a.valid])
+    t = np.unique(a.t_rel_s[a.valid])
     d = np.diff(t)
     return (float(d.min()), float(d.max())) if d.size else (0.0, 0.0)
 
@@ -411,7 +411,7 @@ def speed_zero(out: Path, *, duration_s: float = 4.0, progress=None) -> dict:
     t0 = (att.first_cycle or 0) * CYCLE_S
     f = run.ecu.get("app_faults", {})
     st = log[dbc.MSG_ECU_STATUS]
-    ok = st.valid & (st.t_s > t0 + 0.2)
+    ok = st.valid & (st.t_rel_s > t0 + 0.2)
     bits = st.raw("FaultBits")[ok]
     return _judged("speed_zero", {"frames_sent": att.sent, "implausible_counted": f.get("speed_implausible"),
             "second_sender_counted": f.get("second_sender"),

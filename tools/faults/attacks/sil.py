@@ -163,7 +163,7 @@ def first_count_after(log, message: str, signals: tuple[str, ...], t0_s: float) 
 
     m = log[message]
     ok = m.valid
-    t = m.t_s[ok]
+    t = m.t_rel_s[ok]
     total = sum(m.raw(s)[ok].astype(np.int64) for s in signals)
     before = total[t < t0_s]
     base = int(before[-1]) if before.size else 0
