@@ -275,6 +275,7 @@ class EcuApp:
         self._frame_data: bytes | None = None
         self._frame_t_ns = 0
         self._alone = 0
+        self._bus_gap = False  # the node was off the bus since the last cycle taken (bus_gap)
         #: not faults: late frames for cycles answered alone, new time bases taken
         self.rx_stats: dict[str, int] = {"late_frames": 0, "time_bases": 0}
         self._next_status_ns: int | None = None
@@ -345,6 +346,13 @@ class EcuApp:
             ok = usable and latest.in_range and self._guard[can_id].trusted(t_ns)
             triggers.append((values.CycleCounter, values if ok else None, crc_ok, received.frame.data))
 
+    def bus_gap(self) -> None:
+        """The node was off the bus (its connection lost and reopened): the plant cycles of
+        the gap were missed, a silence by the cycle rule however little time the app saw pass
+        (a lockstep node does not step alone while the plant is only briefly away), so the
+        next axle counter may start a new time base."""
+        self._bus_gap = True
+
     def _cycles_to_run(self, t_ns: int, triggers: list) -> list[tuple[int, tuple[int, ...] | None, int, bytes | None]]:
         """The control cycles of this step's axle triggers: at most one per plant cycle (docs/design.md#cycle).
 
@@ -372,7 +380,7 @@ class EcuApp:
         limit advance once per real plant cycle.
         """
         last, alone, data = self._frame_echo, self._alone, self._frame_data
-        silent = last is None or is_silence(t_ns - self._frame_t_ns, self.config.sensor_timeout_ns)
+        silent = last is None or self._bus_gap or is_silence(t_ns - self._frame_t_ns, self.config.sensor_timeout_ns)
         silent_at_start = silent
         good: list[list] = []
         good_ctrs = {ctr for ctr, _, crc_ok, _ in triggers if crc_ok}
@@ -384,6 +392,7 @@ class EcuApp:
                     self.rx_stats["time_bases"] += 1
                 good.append([ctr, ax, 1, payload])
                 last, alone, data, silent = ctr, 0, payload, False
+                self._bus_gap = False
                 continue
             kind, d = step_of(ctr, last, alone)
             if kind is _NEXT:

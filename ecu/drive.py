@@ -86,6 +86,7 @@ class CycleClock:
         self.cycles = -1
         self._last: int | None = None
         self._alone = 0  # cycles stepped without the plant since the last counter taken
+        self._gap = False  # the node was off the bus since the last counter taken
         self.restarts = 0
         self.repeats = 0
         self.stale = 0
@@ -93,7 +94,13 @@ class CycleClock:
         self.late = 0
 
     def _rebase(self) -> bool:
-        return self._last is None or is_silence(self._alone * self.cycle_ns, self.silence_ns)
+        return self._last is None or self._gap or is_silence(self._alone * self.cycle_ns, self.silence_ns)
+
+    def bus_gap(self) -> None:
+        """The node was off the bus (its connection lost and reopened): what the plant sent
+        meanwhile was missed, a silence however short the node's own count of it, so the next
+        counter may start a new time base."""
+        self._gap = True
 
     def accepts(self, counter: int) -> bool:
         """True if :meth:`t_ns` would take ``counter`` as a new cycle (no state changes)."""
@@ -121,6 +128,7 @@ class CycleClock:
             self.cycles += delta
         self._last = counter
         self._alone = 0
+        self._gap = False
         return self.cycles * self.cycle_ns
 
     def rebase(self, counter: int) -> int:
@@ -130,6 +138,7 @@ class CycleClock:
         self.restarts += self._last is not None
         self._last = counter
         self._alone = 0
+        self._gap = False
         return self.cycles * self.cycle_ns
 
     def free_run(self) -> int:
@@ -249,6 +258,14 @@ class LockstepDriver:
             return None
         received, self.pending = self.pending, []
         return self.step_at(t_ns, received)
+
+    def bus_gap(self) -> None:
+        """The node was off the bus: the clock and the app may take the next counter as a new
+        time base (:meth:`CycleClock.bus_gap`, :meth:`ecu.app.EcuApp.bus_gap`)."""
+        self.clock.bus_gap()
+        gap = getattr(self.app, "bus_gap", None)
+        if gap is not None:
+            gap()
 
     def free_run(self) -> list[Frame]:
         """A step without a trigger (the node's plant-lost cycle) with the pending frames."""

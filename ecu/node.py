@@ -172,6 +172,7 @@ class EcuNode(NodeBase):
         cycle_s = self.cycle_ns * 1e-9
         lockstep = self.mode == "lockstep"
         gone_s = self.plant_gone_exit_s
+        n_bus_events = len(self.link.events)
         while not stop:
             if self.max_cycles is not None and self.steps >= self.max_cycles:
                 self.exit_reason = "max_cycles"
@@ -190,6 +191,10 @@ class EcuNode(NodeBase):
                 timeout = 0.05
             msg = self._recv(timeout)
             now = perf()
+            if len(self.link.events) != n_bus_events:
+                new, n_bus_events = self.link.events[n_bus_events:], len(self.link.events)
+                if lockstep and any(e["event"] == "bus_back" for e in new):
+                    driver.bus_gap()  # the plant's cycles of the gap were missed: a silence
             if msg is not None:
                 f = self._count(msg)
                 last_any = now

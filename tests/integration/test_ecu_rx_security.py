@@ -217,6 +217,36 @@ def test_a_restarted_plant_is_followed_after_a_silence_and_only_then() -> None:
     assert not commands(out)[-1]["CmdStatus"] & dbc.CMD_STATUS_FAILSAFE  # recovered
 
 
+def test_after_a_bus_gap_the_plant_is_followed_wherever_its_counter_went() -> None:
+    """The node's connection was lost and reopened (a hub restart): the plant ran on meanwhile,
+    its counter hundreds of cycles ahead. Without the gap that is a jump, refused; after it, a
+    new time base, one cycle on, and every later cycle answered once."""
+    from ecu.drive import LockstepDriver
+
+    app = _app()
+    drv = LockstepDriver(app)
+    plant = FakePlant()
+    for _ in range(300):
+        for f in plant.cycle_frames():
+            drv.push(f)
+    t_end = drv.last_t_ns
+    plant.cycle += 700  # 1.4 s of plant cycles the node never saw
+    for f in plant.cycle_frames():
+        assert drv.push(f) is None  # a jump while connected
+    assert drv.clock.jumps == 1
+    drv.bus_gap()
+    out = []
+    for _ in range(100):
+        for f in plant.cycle_frames():
+            got = drv.push(f)
+            if got is not None:
+                out += got
+    assert drv.last_t_ns == t_end + 100 * CYCLE_NS  # never back, no jump of the clock
+    assert drv.clock.restarts == 1 and app.rx_stats["time_bases"] == 1
+    # the frame refused while connected waited with the pending ones: answered with the next
+    assert [c["CycleEcho"] for c in commands(out)] == list(range(1000, 1101))
+
+
 # ----------------------------------------------------------------------------- second senders
 def test_a_forged_next_axle_frame_before_the_plants_own_is_a_second_sender() -> None:
     """An attacker sends cycle k+1 with the next alive counter before the plant does: the plant's
