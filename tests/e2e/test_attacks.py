@@ -15,12 +15,17 @@ import pytest
 
 pytestmark = pytest.mark.slow
 
+#: the frame attacks (tools/faults/attacks/frames.py; the hub's have their own test)
+FRAME_ATTACKS = ("spoof_commands", "spoof_out_of_range", "spoof_commands_secoc", "replay_commands_secoc",
+                 "replay_axle", "counter_jump", "speed_zero")
+
 
 @pytest.fixture(scope="module")
 def attacks(tmp_path_factory):
     out = tmp_path_factory.mktemp("attacks")
     res = subprocess.run([sys.executable, "-m", "tools.cli", "fuzz", "--attacks", "--out", str(out),
-                          "--attack-duration-s", "2.5", "--quiet"], capture_output=True, text=True, timeout=900)
+                          "--attack-duration-s", "2.5", "--quiet", *(a for n in FRAME_ATTACKS for a in ("--attack", n))],
+                         capture_output=True, text=True, timeout=900)
     results = {r["name"]: r for r in json.loads((out / "attacks.json").read_text())}
     return res, results, out
 

@@ -59,6 +59,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(OUT/attacks.md, OUT/attacks.json); exit 1 if a defence failed")
     parser.add_argument("--attack-duration-s", type=float, default=4.0, metavar="S",
                         help="simulated time of each attack run (default 4)")
+    parser.add_argument("--attack", action="append", metavar="NAME",
+                        help="with --attacks: play only this attack (repeatable; default: every one)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
@@ -89,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
 
     out = prepare_output_folder(args.out, args.force)  # a non-empty folder only with --force
     if args.attacks:
-        return run_attacks(out, duration_s=args.attack_duration_s, quiet=args.quiet)
+        return run_attacks(out, duration_s=args.attack_duration_s, quiet=args.quiet, only=args.attack)
     for stale in ("fuzz.json", "fuzz.md", "injector.json", "fuzz-hub.port", "fuzz-hub.json", "run_report.txt"):
         (out / stale).unlink(missing_ok=True)
     episodes = default_schedule(quick=args.quick)
@@ -135,26 +137,36 @@ def run(args: argparse.Namespace) -> int:
     return 0 if report["ok"] else 1
 
 
-def run_attacks(out, *, duration_s: float, quiet: bool) -> int:
-    """Every attack of :data:`tools.faults.attacks.ATTACKS`, its figures as a Markdown table."""
+def run_attacks(out, *, duration_s: float, quiet: bool, only: list[str] | None = None) -> int:
+    """The attacks of :data:`tools.faults.attacks.ATTACKS` (``only``: these names), their
+    figures as a Markdown table."""
+    import inspect
     import json
     import time
 
     from tools.errors import UsageError
-    from tools.faults.attacks import load_all
+    from tools.faults.attacks import ATTACKS, description_of, name_of
 
     if not 0.5 <= duration_s <= 60.0:
         raise UsageError(f"--attack-duration-s must be in [0.5, 60], got {duration_s}")
+    names = [name_of(a) for a in ATTACKS]
+    unknown = sorted(set(only or ()) - set(names))
+    if unknown:
+        raise UsageError(f"--attack {unknown[0]}: no such attack (one of: {', '.join(names)})")
     results = []
-    for att in load_all():
+    for att in ATTACKS:
+        name, description = name_of(att), description_of(att)
+        if only and name not in only:
+            continue
         if not quiet:
-            print(f"fuzz: attack {att.name}: {att.description} ...", file=sys.stderr, flush=True)
+            print(f"fuzz: attack {name}: {description} ...", file=sys.stderr, flush=True)
+        kwargs = {"duration_s": duration_s} if "duration_s" in inspect.signature(att).parameters else {}
         t0 = time.perf_counter()
-        fig = att.run(out / "attacks" / att.name, duration_s=duration_s)
+        fig = att(out / "attacks" / name, **kwargs)
         fig["wall_s"] = round(time.perf_counter() - t0, 1)
-        # an attack's own verdict ("passed": did the defence hold); without one, no errors
-        passed = bool(fig.get("passed", not fig.get("errors")))
-        results.append({**fig, "name": att.name, "description": att.description, "passed": passed})
+        # an attack's own verdict ("passed" or "ok": did the defence hold); without one, no errors
+        passed = bool(fig.get("passed", fig.get("ok", not fig.get("errors"))))
+        results.append({**fig, "name": name, "description": description, "passed": passed})
     text = attacks_markdown(results)
     (out / "attacks.json").write_text(json.dumps(results, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     (out / "attacks.md").write_text(text, encoding="utf-8")
