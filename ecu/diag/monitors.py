@@ -6,9 +6,10 @@ run:
 
 - ``timeout_axle/body/speed``: FAILED while the message's deadline is exceeded; PASSED
   once the message is received in time; not tested before its first frame;
-- ``crc``, ``counter``, ``implausible``, ``masquerade``: FAILED in a step whose count of that
-  kind went up, PASSED in a step with no new fault while some input arrives in time; not
-  tested while the app has no count of that kind (``masquerade`` until the app detects it);
+- ``crc``, ``counter``, ``implausible``, ``masquerade``: FAILED in a step whose app count
+  (:data:`COUNTED_KINDS`: ``crc``, ``counter``, ``out_of_range``, ``own_id``) went up, PASSED
+  in a step with no new fault while some input arrives in time. ``own_id`` counts frames with
+  an ID only the ECU sends: no bus echoes a node's own frames, so another node sent them;
 - ``failsafe``: FAILED while the controller's failsafe is active, PASSED otherwise (once
   the controller ran);
 - ``calibration`` is the server's own (the stored calibration's checksum, at power-on).
@@ -21,7 +22,8 @@ from typing import Mapping, NamedTuple
 from ecu.diag.dtc import MonitorResult
 
 _TIMEOUT_KINDS = ("timeout_axle", "timeout_body", "timeout_speed")
-_COUNTED = (("crc", "crc"), ("counter", "counter"), ("implausible", "out_of_range"), ("masquerade", "masquerade"))
+#: DTC kind -> the app's count it judges (``ecu.app.FAULT_KINDS``)
+COUNTED_KINDS = (("crc", "crc"), ("counter", "counter"), ("implausible", "out_of_range"), ("masquerade", "own_id"))
 
 
 class AppObservation(NamedTuple):
@@ -30,7 +32,8 @@ class AppObservation(NamedTuple):
     Attributes
     ----------
     faults : Mapping[str, int]
-        The app's fault counts by kind (``ecu.app.FAULT_KINDS``; a kind it lacks is not tested).
+        The app's fault counts by kind (``ecu.app.FAULT_KINDS``: every count of
+        :data:`COUNTED_KINDS`).
     timed_out : tuple of 3 bool
         Deadline exceeded: axle, body, speed message.
     seen : tuple of 3 bool
@@ -66,10 +69,8 @@ class FaultMonitors:
                 out.append((kind, passed))
         faults = obs.faults
         last = self._last
-        for kind, count_kind in _COUNTED:
-            n = faults.get(count_kind)
-            if n is None:  # the app has no such count (no detector): not tested
-                continue
+        for kind, count_kind in COUNTED_KINDS:
+            n = faults[count_kind]
             prev = last.get(count_kind, 0)
             if n > prev:
                 out.append((kind, failed))

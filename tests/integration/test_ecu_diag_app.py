@@ -217,13 +217,30 @@ def test_cdc_sil_diag_without_an_ecu_is_one_line_and_exit_1(capsys):
     assert "expected 8 betas in [0, 1]" in capsys.readouterr().err
 
 
-def test_masquerade_dtc_is_not_tested_until_the_app_counts_that_kind():
+def test_every_count_a_dtc_judges_is_one_the_app_keeps():
+    from ecu.app import FAULT_KINDS
+    from ecu.diag.monitors import COUNTED_KINDS
+
+    assert {kind for kind, _ in COUNTED_KINDS} <= set(D.DTC_KINDS)
+    assert {count for _, count in COUNTED_KINDS} <= set(FAULT_KINDS)
+
+
+def test_a_masquerade_sets_the_masquerade_dtc():
     b = Bench()
     b.run(50)
-    assert "masquerade" not in b.app.faults or status_of(b, 0xC40081) != D.STATUS_AFTER_CLEAR
-    if "masquerade" not in b.app.faults:
-        assert status_of(b, 0xC40081) == D.STATUS_AFTER_CLEAR  # never tested: no detector
-        assert status_of(b, 0xC40083) == 0  # the CRC test ran and passed
-    b.app.faults["masquerade"] = 1  # the feed point: a count of that kind going up
-    b.run(1)
-    assert status_of(b, 0xC40081) & D.TEST_FAILED
+    assert status_of(b, 0xC40081) == 0  # tested (the app counts masquerades) and passed
+    cmd = CODEC[dbc.MSG_DAMPER_CMD]
+    buf = bytearray(cmd.encode_raw([0] * len(cmd.signal_names)))
+    protect(DATA_IDS[dbc.MSG_DAMPER_CMD], buf, 0)  # a CRC-valid command: only the ECU sends it
+    b.step([Frame(cmd.frame_id, bytes(buf))])
+    st = status_of(b, 0xC40081)
+    assert b.app.faults["own_id"] == 1
+    assert st & D.TEST_FAILED and st & D.PENDING and st & D.FAILED_SINCE_CLEAR
+    b.run(5)  # no new masquerade: the test passes again, the DTC stays pending this cycle
+    st = status_of(b, 0xC40081)
+    assert not st & D.TEST_FAILED and st & D.PENDING
+    assert "C40081" in b.ask("190204")  # the tester reads it pending
+    # a diagnostic response on the ECU's ID from another node is a masquerade too
+    b.step([Frame(RESP, bytes([0x03, 0x7F, 0x22, 0x31]) + b"\xcc" * 4)])
+    assert b.app.faults["own_id"] == 2 and status_of(b, 0xC40081) & D.TEST_FAILED
+    assert b.app.faults["internal"] == 0
