@@ -198,3 +198,32 @@ def test_the_exit_code_rule():
     assert run_result(short)["exit_code"] == EXIT_PROCESS_FAILED
     assert "did not reach the scenario's end (4.200 s" in run_result(short)["reasons"][0]
     assert run_result(_summary(complete=False, interrupted=True))["exit_code"] == EXIT_INTERRUPTED
+
+
+def secured_command(echo: int) -> tuple[int, bytes]:
+    """ECU_DamperCmdSecured for cycle ``echo`` (the MAC is not checked from the log: any value)."""
+    c = CODEC[dbc.MSG_DAMPER_CMD_SECURED]
+    return c.frame_id, c.encode(CmdStatus=0, I_Front_mA=800, I_Rear_mA=800, FreshnessValue=echo & 0xFF,
+                                SecOC_MAC=0x123456)
+
+
+def test_secoc_commands_answer_their_cycles_by_the_freshness_value(tmp_path):
+    cmd_id = dbc.FRAME_IDS[dbc.MSG_DAMPER_CMD]
+    frames = [(t, fid, d) if fid != cmd_id else (t, *secured_command(CODEC[dbc.MSG_DAMPER_CMD].decode_raw(d).CycleEcho))
+              for t, fid, d in lockstep_run(300)]
+    del frames[3 * 120 + 2]  # cycle 120 without its command
+    r = check_run(write_log(tmp_path / "bus.log", frames), mode="lockstep", plant=None, ecu=None)
+    cm = r["commands"]
+    assert (cm["plant_cycles"], cm["commands"], cm["answered_in_time"], cm["missing"]) == (300, 299, 299, 1)
+    assert cm["first_missing_t_s"] == pytest.approx(120 * CYCLE_S)
+
+
+def test_a_replayed_axle_frame_is_no_plant_cycle_and_a_restart_is_one(tmp_path):
+    frames = lockstep_run(100)
+    # another sender replays cycle 10's axle frame after cycle 50 (the ECU does not answer it)
+    frames.insert(3 * 51, (50 * CYCLE_S, *axle(10)))
+    # the plant restarts after cycle 99: counter 0 again, and the ECU takes it as a new base
+    frames += [(t + 0.5, fid, d) for t, fid, d in lockstep_run(20)]
+    r = check_run(write_log(tmp_path / "bus.log", frames), mode="lockstep", plant=None, ecu=None)
+    cm = r["commands"]
+    assert (cm["plant_cycles"], cm["answered_in_time"], cm["missing"], cm["late"]) == (120, 120, 0, 0)

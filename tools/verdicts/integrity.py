@@ -11,8 +11,11 @@ own counters reported beside it, never instead of it:
   stats file is missing has sent an *unknown* number of frames: the loss is unknown (None),
   never 0. Frames a node failed to send (its bus refused them or was lost) are counted too.
 - **commands**: every plant cycle in the log (a PLANT_AccelAxle with the right length and
-  E2E CRC; its CycleCounter unwrapped with the ECU's own rule, :class:`ecu.drive.CycleClock`)
-  must be answered by a valid ECU_DamperCmd whose CycleEcho is that cycle's counter, in time:
+  E2E CRC whose CycleCounter is a new cycle by the ECU's own rule, :class:`ecu.drive.CycleClock`,
+  as the lockstep logger reads it: a repeated, stale or jumping counter is another sender's
+  frame, no cycle, unless the ECU takes it as a new time base) must be answered by a valid
+  ECU_DamperCmd whose CycleEcho is that cycle's counter (SecOC on: an ECU_DamperCmdSecured
+  whose FreshnessValue is its low 8 bits), in time:
   in lockstep before the plant's next cycle (the plant starts it only after the command or
   its wall-clock timeout), in realtime within one cycle of the axle frame by the log's
   timestamps. A cycle with no command is *missing*, one answered only later *late*; both
@@ -97,13 +100,66 @@ def frames_check(log, stats: Mapping[str, Mapping[str, Any] | None], db=None) ->
             "send_errors": send_errors}
 
 
-def _plant_cycles(counters: np.ndarray, cycle_ns: int) -> np.ndarray:
-    """Cycle numbers of the valid axle frames, in log order, by the ECU's unwrapping rule."""
+def _plant_cycles(a_rows: np.ndarray, a_counter: np.ndarray, c_rows: np.ndarray, c_echo: np.ndarray,
+                  c_mask: np.ndarray, cycle_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    """The valid axle frames that are plant cycles by the ECU's rule, and their cycle numbers.
+
+    The rule is the lockstep logger's (:class:`tools.sil.logger.SimTimeStamper`, through
+    :class:`ecu.drive.CycleClock`): a counter 1..64 cycles ahead is a new cycle; a repeated,
+    stale or jumping one is none (another sender's frame), unless the ECU's next command echoes
+    it: then the ECU took it as a new time base (a restarted plant) and so does this check.
+
+    Returns
+    -------
+    (index, cycle) : ndarray of int64
+        Indices into the axle arrays, in log order, and each frame's cycle number.
+    """
     from ecu.drive import CycleClock
 
     clock = CycleClock(cycle_ns)
-    return np.fromiter((clock.t_ns(int(c)) // cycle_ns for c in counters), dtype=np.int64,
-                       count=len(counters))
+    events = sorted([(int(r), 0, j) for j, r in enumerate(a_rows.tolist())]
+                    + [(int(r), 1, j) for j, r in enumerate(c_rows.tolist())])
+    refused: dict[int, int] = {}  # counter -> index of the axle frame that carried it
+    index: list[int] = []
+    cycle: list[int] = []
+    for _, kind, j in events:
+        if kind == 0:
+            c = int(a_counter[j])
+            if clock.t_ns(c) is not None:
+                refused.clear()
+                index.append(j)
+                cycle.append(clock.cycles)
+            else:
+                refused[c] = j
+        elif refused:
+            e, m = int(c_echo[j]), int(c_mask[j])
+            taken = next((c for c in refused if c & m == e), None)
+            if taken is not None:  # the ECU took a refused counter as a new time base
+                clock.rebase(taken)
+                index.append(refused[taken])
+                cycle.append(clock.cycles)
+                refused.clear()
+    return np.asarray(index, dtype=np.int64), np.asarray(cycle, dtype=np.int64)
+
+
+def _commands(log) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """The valid commands in log order, plain and SecOC-secured alike: rows, the cycle each
+    echoes (CycleEcho, or the secured variant's 8-bit FreshnessValue), its mask, times, and
+    the count of invalid ones."""
+    import dbc as _dbc
+
+    parts = []
+    invalid = 0
+    for name, signal, mask in ((_dbc.MSG_DAMPER_CMD, "CycleEcho", 0xFFFF),
+                               (_dbc.MSG_DAMPER_CMD_SECURED, "FreshnessValue", 0xFF)):
+        m = log[name]
+        ok = m.valid
+        invalid += int(np.count_nonzero(~ok))
+        parts.append((m.row[ok], m.raw(signal)[ok], np.full(int(ok.sum()), mask, dtype=np.int64), m.t_s[ok]))
+    rows = np.concatenate([p[0] for p in parts])
+    order = np.argsort(rows, kind="stable")
+    return (rows[order], np.concatenate([p[1] for p in parts])[order],
+            np.concatenate([p[2] for p in parts])[order], np.concatenate([p[3] for p in parts])[order], invalid)
 
 
 def commands_check(log, *, mode: str, cycle_s: float = 0.002) -> dict[str, Any]:
@@ -121,29 +177,26 @@ def commands_check(log, *, mode: str, cycle_s: float = 0.002) -> dict[str, Any]:
     import dbc as _dbc
 
     axle = log[_dbc.MSG_ACCEL_AXLE]
-    cmd = log[_dbc.MSG_DAMPER_CMD]
     ok_a = axle.valid
-    a_rows = axle.row[ok_a]
-    a_counter = axle.raw("CycleCounter")[ok_a]
-    a_t = axle.t_s[ok_a]
-    cycles = _plant_cycles(a_counter, round(cycle_s * 1e9))
+    c_rows, echo, mask, c_t, c_invalid = _commands(log)
+    keep, cycles = _plant_cycles(axle.row[ok_a], axle.raw("CycleCounter")[ok_a], c_rows, echo, mask,
+                                 round(cycle_s * 1e9))
+    a_rows = axle.row[ok_a][keep]
+    a_counter = axle.raw("CycleCounter")[ok_a][keep]
+    a_t = axle.t_s[ok_a][keep]
     first_t: dict[int, float] = {}
     for k, t in zip(cycles.tolist(), a_t.tolist()):
         first_t.setdefault(k, t)
-    ok_c = cmd.valid
-    c_rows = cmd.row[ok_c]
-    echo = cmd.raw("CycleEcho")[ok_c]
-    c_t = cmd.t_s[ok_c]
     before = np.searchsorted(a_rows, c_rows) - 1  # the newest plant cycle before each command
     in_time: set[int] = set()
     answered: set[int] = set()
     unmatched = 0
     realtime = mode == "realtime"
-    for i, e, t in zip(before.tolist(), echo.tolist(), c_t.tolist()):
+    for i, e, m, t in zip(before.tolist(), echo.tolist(), mask.tolist(), c_t.tolist()):
         if i < 0:
             unmatched += 1
             continue
-        age = (int(a_counter[i]) - e) & 0xFFFF
+        age = (int(a_counter[i]) - e) & m
         target = int(cycles[i]) - age
         if age > MAX_ECHO_AGE_CYCLES or target not in first_t:
             unmatched += 1
@@ -158,7 +211,7 @@ def commands_check(log, *, mode: str, cycle_s: float = 0.002) -> dict[str, Any]:
     missing = sorted(set(first_t) - answered)
     late = len(answered - in_time)
     return {"mode": mode, "plant_cycles": plant_cycles, "axle_frames_invalid": int(np.count_nonzero(~ok_a)),
-            "commands": int(ok_c.sum()), "commands_invalid": int(np.count_nonzero(~ok_c)),
+            "commands": int(len(c_rows)), "commands_invalid": c_invalid,
             "answered_in_time": len(in_time), "late": late, "missing": len(missing),
             "deadline_misses": late + len(missing),
             "first_missing_t_s": None if not missing else round(first_t[missing[0]], 6),
