@@ -144,6 +144,7 @@ def run_attacks(out, *, duration_s: float, quiet: bool, only: list[str] | None =
     import json
     import time
 
+    from dbc.link.outfile import write_output_text
     from tools.errors import UsageError
     from tools.faults.attacks import ATTACKS, description_of, name_of
 
@@ -168,8 +169,8 @@ def run_attacks(out, *, duration_s: float, quiet: bool, only: list[str] | None =
         passed = bool(fig.get("passed", fig.get("ok", not fig.get("errors"))))
         results.append({**fig, "name": name, "description": description, "passed": passed})
     text = attacks_markdown(results)
-    (out / "attacks.json").write_text(json.dumps(results, indent=1, sort_keys=True) + "\n", encoding="utf-8")
-    (out / "attacks.md").write_text(text, encoding="utf-8")
+    write_output_text(out / "attacks.json", json.dumps(results, indent=1, sort_keys=True) + "\n")
+    write_output_text(out / "attacks.md", text)
     print(text, end="")
     return 0 if all(r["passed"] for r in results) else 1
 

@@ -135,7 +135,9 @@ def run_with_attacker(out: Path, attacker: Attacker, *, duration_s: float = 4.0,
                 run.errors.append("attacker: no handshake")
             plant = sil.start_plant(seed=seed, mode="lockstep", duration_s=duration_s, stats_file=out / "plant.json",
                                     bus=bus, wait_s=startup_timeout_s, secoc_key=key, trace_file=trace_file)
-            sil.wait_for(plant, marker="plant: finished", others=(ecu, logger))
+            why = sil.wait_for(plant, marker="plant: finished", fatal=(ecu, logger))
+            if why != "marker":  # the plant ended without finishing, or the ECU or logger died
+                run.errors.append(f"the run ended early: {why}")
             sil.stop(ecu, timeout_s=10.0)
             sil.wait_exit(plant, timeout_s=60.0)
             stop.set()
