@@ -272,6 +272,8 @@ def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compa
     for f in read_log_frames(path, res.skipped, error=ReplayError,
                              ended_early=None if strict else res.ended_early, position=where):
         n += 1
+        if progress is not None and n % PROGRESS_EVERY == 0:
+            report()  # before the ECU frames' early continue: every frame counts towards progress
         std = not f.is_extended_id and not f.is_error_frame
         if std and f.can_id in ecu_ids:
             res.ecu_frames_logged += 1
@@ -297,8 +299,6 @@ def replay_log(path: str | Path, app, *, decisions: IO[str] | None = None, compa
             if compare:
                 replayed.extend((t, g) for g in out)
                 settle()
-        if progress is not None and n % PROGRESS_EVERY == 0:
-            report()
     if progress is not None:
         where[0] = size
         report()
