@@ -11,6 +11,7 @@ that keeps its fault memory (the NVM file).
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -216,8 +217,13 @@ def test_cdc_sil_diag_in_realtime(procs, tmp_path):
         assert diag("unlock").returncode == 0
         r = diag("routine", "self-test")  # realtime on a loaded machine may be in failsafe: exit 1 then
         assert (r.returncode, r.stdout.startswith("self-test passed")) in ((0, True), (1, False)), r.stdout + r.stderr
+        # which faults a realtime run on a loaded machine meets (late frames, a failsafe) is up
+        # to the machine: the lockstep fault scenario above pins a DTC; here the read must work
         r = diag("read-dtc", "--mask", "FF", "--snapshot")
-        assert r.returncode == 0 and "C11087" in r.stdout
+        assert r.returncode == 0, r.stderr
+        first = r.stdout.splitlines()[0]
+        assert first == "no DTC matches status mask 0xFF" or re.match(r"[0-9A-F]{6}  status 0x[0-9A-F]{2}  ", first), r.stdout
+        assert "  ?" not in r.stdout, r.stdout  # every DTC reported is one the ECU defines
         assert diag("clear").returncode == 0
         assert diag("reset").returncode == 0
         assert diag("write", "beta-table", "2,0,0,0,0,0,0,0").returncode == 2  # refused before the bus
