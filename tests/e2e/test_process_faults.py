@@ -165,4 +165,6 @@ def test_hub_stop_and_restart_everyone_reconnects(out: Path) -> None:
     # plus the new hub's start-up and what a loaded machine adds
     assert logger["bus_events"][0]["t_wall"] < logger["bus_events"][1]["t_wall"]
     assert 0 < r["reconnected_after_hub_up_wall_s"] <= 1.0 + LOADED_MACHINE_S + 3.0, r
+    # the loss is seen after the hub was asked to stop, never before
+    assert 0 <= r["detected_after_wall_s"] <= 1.0 + LOADED_MACHINE_S, r
     assert wait_none_left(str(out)) == []

@@ -300,8 +300,10 @@ def hub_stop(out: Path, *, duration_s: float = 8.0, stop_after_s: float = 0.8, d
         try:
             wait_text(out / "logs" / "plant.stderr", "plant: ready")
             time.sleep(stop_after_s)
-            sil.stop(first, timeout_s=5)
+            # from the stop request: the hub closes its clients' connections as it stops, before
+            # the launcher has reaped it, so a time taken after stop() could come after the loss
             t["stop"] = time.monotonic()
+            sil.stop(first, timeout_s=5)
             time.sleep(down_s)
             sil.start_hub("hub2", port=port)  # stopped with the launcher
             t["restart"] = time.monotonic()
