@@ -38,7 +38,9 @@ def test_every_defence_holds_and_the_table_is_printed(attacks) -> None:
                             "replay_axle", "counter_jump", "speed_zero"}
     for r in results.values():
         assert r["passed"] and not r["errors"], r
-        assert r["detect_ms"] is not None and r["detect_ms"] <= 110.0, r  # on the next counter frame
+        # simulated time between bus-log frames of a lockstep run (not wall time): the flag is on
+        # the next 100 ms counter frame whatever the machine's load
+        assert r["detect_ms"] is not None and r["detect_ms"] <= 110.0, r
 
 
 def test_a_spoofer_wins_cycles_without_secoc_and_is_flagged(attacks) -> None:

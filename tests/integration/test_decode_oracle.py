@@ -29,6 +29,7 @@ import can
 import pytest
 
 import dbc
+from closed_loop import lockstep_closed_loop
 from tools.logs.decode import decode_log
 
 pytestmark = pytest.mark.slow  # ~16 000-row logs in five formats, each against a per-frame oracle
@@ -44,30 +45,9 @@ def db():
 
 def _lockstep_frames() -> list[tuple[int, object]]:
     """(cycle, Frame) in bus order of a closed-loop lockstep run of 10.2 s."""
-    from ecu.app import EcuApp
-    from ecu.classifier.tables import load_transfer_tables
-    from ecu.config import EcuConfig
-    from ecu.drive import LockstepDriver
-    from plant.app import PlantApp
-    from plant.scenario import scenario_from_mapping, vehicle_params_for
-
-    sc = scenario_from_mapping({"seed": 3, "road": [{"level": "C", "length_m": 400.0}],
-                                "speed": {"v_kmh": 100.0}, "duration_s": 10.2})
-    plant = PlantApp(sc, vehicle_params_for(sc))
-    driver = LockstepDriver(EcuApp(EcuConfig(), load_transfer_tables()))
-    out = []
-    while not plant.done:
-        k = plant.cycle
-        sent = plant.begin_cycle()
-        plant.integrate()
-        replies = []
-        for f in sent:
-            r = driver.push(f)
-            if r:
-                replies.extend(r)
-        out += [(k, f) for f in sent + replies]
-        plant.end_cycle(replies)
-    return out
+    frames, _app, _driver = lockstep_closed_loop({"seed": 3, "road": [{"level": "C", "length_m": 400.0}],
+                                                  "speed": {"v_kmh": 100.0}, "duration_s": 10.2})
+    return frames
 
 
 def _msg(t_s: float, can_id: int, data: bytes, *, ext: bool = False, **kw) -> can.Message:

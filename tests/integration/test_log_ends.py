@@ -28,37 +28,15 @@ from tools.logs.decode import decode_log
 from tools.logs.writers import open_log_writer
 
 import dbc
+from closed_loop import lockstep_closed_loop
 
 CYCLE_S = 0.002
 
 
 def _closed_loop(duration_s: float = 3.0):
     """(cycle, frames in bus order, the ECU app) of a lockstep closed loop."""
-    from ecu.app import EcuApp
-    from ecu.classifier.tables import load_transfer_tables
-    from ecu.config import EcuConfig
-    from ecu.drive import LockstepDriver
-    from plant.app import PlantApp
-    from plant.scenario import scenario_from_mapping, vehicle_params_for
-
-    sc = scenario_from_mapping({"seed": 2, "road": [{"level": "D", "length_m": 200.0}], "speed": {"v_kmh": 90.0},
-                                "duration_s": duration_s})
-    plant = PlantApp(sc, vehicle_params_for(sc))
-    app = EcuApp(EcuConfig(), load_transfer_tables())
-    driver = LockstepDriver(app)
-    out = []
-    while not plant.done:
-        k = plant.cycle
-        sent = plant.begin_cycle()
-        plant.integrate()
-        replies = []
-        for f in sent:
-            r = driver.push(f)
-            if r:
-                replies.extend(r)
-        out += [(k, f) for f in sent + replies]
-        plant.end_cycle(replies)
-    return out, app, driver
+    return lockstep_closed_loop({"seed": 2, "road": [{"level": "D", "length_m": 200.0}], "speed": {"v_kmh": 90.0},
+                                 "duration_s": duration_s})
 
 
 def _write(path: Path, stamped) -> Path:
