@@ -34,6 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="apply only authenticated damper commands (ECU_DamperCmdSecured: truncated AES-128-CMAC "
                              "checked, freshness = the plant cycle, replays refused) with the AES-128 key in FILE: "
                              "16 raw bytes or 32 hex digits (needs the 'secoc' extra)")
+    parser.add_argument("--frame-faults", metavar="FILE.json",
+                        help="transmitter faults of the plant's sensor frames (drop, delay, freeze or corrupt, "
+                             "stick, bias, noise a signal), a JSON list of plant.app.frame_faults.FrameFault")
     add_node_arguments(parser, quiet_help="no progress on stderr")
 
 
@@ -50,6 +53,24 @@ def load_scenario_from_args(args: argparse.Namespace):
     if getattr(args, "duration_s", None) is not None:
         changes["duration_s"] = args.duration_s
     return with_overrides(sc, **changes) if changes else sc
+
+
+def _frame_faults(path: str | None) -> tuple:
+    """The episodes of ``--frame-faults FILE`` (none without it)."""
+    if not path:
+        return ()
+    import json
+
+    from plant.app.frame_faults import load_frame_faults
+    from plant.errors import ParameterError
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return load_frame_faults(json.load(fh))
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        raise ParameterError(f"--frame-faults {path}: {exc}") from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -69,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         from dbc.secoc import load_key
 
         key = load_key(args.secoc_key)
-    app = PlantApp(sc, vehicle_params_for(sc), secoc_key=key)
+    app = PlantApp(sc, vehicle_params_for(sc), secoc_key=key, frame_faults=_frame_faults(args.frame_faults))
     printer = ProgressLine(mode=args.progress)
     announce = announcer("plant")
 

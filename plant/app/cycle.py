@@ -10,6 +10,7 @@ from dbc.codec import RawCodec
 from dbc.frame import Frame
 from dbc.intake import Received
 from plant.app.commands import CommandInput
+from plant.app.frame_faults import FrameFaults
 from plant.app.frames_out import FrameBuilder
 from plant.app.inputs import CycleInputs
 from plant.app.rates import CHUNK_CYCLES, CYCLE_NS, SPEED_EVERY_CYCLES, STEP_NS, TRUTH_EVERY_CYCLES
@@ -50,11 +51,14 @@ class PlantApp:
         The CAN matrix (default :func:`dbc.load_database`).
     secoc_key : bytes, optional
         16-byte AES-128 key: only authenticated commands apply (:mod:`dbc.secoc`).
+    frame_faults : iterable of FrameFault, optional
+        Transmitter faults of the plant's sensor frames (:mod:`plant.app.frame_faults`).
     """
 
     def __init__(self, scenario: Scenario, params: VehicleParams, *, mode: str | None = None,
                  cycle_ns: int = CYCLE_NS, fixed_current_a: float | None = None,
-                 emit_frames: bool = True, db=None, secoc_key: bytes | None = None) -> None:
+                 emit_frames: bool = True, db=None, secoc_key: bytes | None = None,
+                 frame_faults=()) -> None:
         if not isinstance(scenario, Scenario):
             raise ParameterError(f"scenario must be a Scenario, got {type(scenario).__name__}")
         if not isinstance(params, VehicleParams):
@@ -81,6 +85,8 @@ class PlantApp:
 
         codec = RawCodec(db)
         self._frames = FrameBuilder(codec)
+        faults = tuple(frame_faults)
+        self.frame_faults = FrameFaults(faults, codec) if faults else None
         d = params.damper
         self._commands = CommandInput(codec, mode=mode, cycle_ns=cycle_ns,
                                       current_range_ma=(round(d.i_min_a * 1000), round(d.i_max_a * 1000)),
@@ -295,7 +301,8 @@ class PlantApp:
             x = inputs.x_m[rel]
             seg = self._road.segment_index(x)
             truth = (self._road.levels[seg], self._road.log_gd[seg], x)
-        return self._frames.cycle(k, raw, speed, truth, self.counters if truth is not None else None)
+        frames = self._frames.cycle(k, raw, speed, truth, self.counters if truth is not None else None)
+        return frames if self.frame_faults is None else self.frame_faults.apply(k, frames)
 
     def _event(self, k: int, kind: str, detail: str) -> None:
         self.events.append({"t_s": round(k * self.cycle_ns * 1e-9, 6), "event": kind, "detail": detail})

@@ -83,6 +83,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="authenticated damper commands (AUTOSAR SecOC style: ECU_DamperCmdSecured with a "
                              "truncated AES-128-CMAC and a freshness value) between ECU and plant, with the "
                              "AES-128 key in FILE (16 raw bytes or 32 hex digits; needs the 'secoc' extra)")
+    parser.add_argument("--frame-faults", metavar="FILE.json",
+                        help="the plant's sensor frames dropped, delayed or altered as in FILE "
+                             "(plant.app.frame_faults; the test bench writes it from a scenario's [[fault]])")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.add_argument("--log", metavar="FILE",
                         help="the bus log, format by suffix: .log (candump -L), .log.gz, .asc, .blf (python-can), "
@@ -204,7 +207,8 @@ def run(args: argparse.Namespace) -> int:
                                     trace_file=out / "trace.npz", scenario=args.scenario,
                                     lockstep_timeout_s=args.lockstep_timeout_s, rt_priority=args.rt_priority,
                                     bus=buses.bus_of("plant", bus), relay=True, cpus=plan.get("plant"),
-                                    wait_s=args.startup_timeout_s, secoc_key=args.secoc_key)
+                                    wait_s=args.startup_timeout_s, secoc_key=args.secoc_key,
+                                    frame_faults=args.frame_faults)
             # the plant says "finished" after its last cycle, before writing its files: stop
             # the ECU then, before it would take the silence for a lost plant. Every child is
             # watched meanwhile: a dead hub (every node is on it) or logger (nothing is

@@ -55,6 +55,8 @@ EXPECTED_COUNTER = {
     "out_of_range": "OutOfRange", "error_frame": "UnknownIds", "crc_storm": "CrcErrors",
     "burst": "UnknownIds",
 }
+#: kinds an episode can aim at one ECU input (``Episode.message``)
+MESSAGE_KINDS = ("repeated_counter", "skipped_counter", "out_of_range")
 #: ID of the burst frames: outside the matrix (diagnostic IDs included), low priority
 BURST_ID = 0x7F0
 #: ID python-can's socketcand client gives an error frame it sends as a data frame
@@ -220,6 +222,9 @@ class Episode:
         ``burst``: wall-clock duration [s] at ``burst_rate_fps``.
     burst_rate_fps : float
         ``burst``: frames per wall second (default: the bus limit).
+    message : str or None
+        ``repeated_counter``, ``skipped_counter``, ``out_of_range``: only this ECU input
+        (default: every input in turn).
     """
 
     kind: str
@@ -229,6 +234,7 @@ class Episode:
     per_cycle: int = 1
     burst_wall_s: float = 0.0
     burst_rate_fps: float = 0.0
+    message: str | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -239,6 +245,9 @@ class Episode:
             raise ValueError(f"episode {self.kind}: every_cycles and per_cycle must be >= 1")
         if self.kind == "burst" and not (self.burst_wall_s > 0 and self.burst_rate_fps > 0):
             raise ValueError("episode burst: burst_wall_s and burst_rate_fps must be > 0")
+        if self.message is not None and (self.message not in ECU_INPUTS or self.kind not in MESSAGE_KINDS):
+            raise ValueError(f"episode {self.kind}: message applies to {', '.join(MESSAGE_KINDS)} only, "
+                             f"one of {', '.join(ECU_INPUTS)}; got {self.message!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -287,7 +296,7 @@ def frames_for_cycle(ep: Episode, cycle_in_episode: int, rng: random.Random,
     if cycle_in_episode % ep.every_cycles:
         return []
     k = cycle_in_episode // ep.every_cycles
-    one = (ECU_INPUTS[k % len(ECU_INPUTS)],)  # rotate over the inputs
+    one = (ep.message,) if ep.message else (ECU_INPUTS[k % len(ECU_INPUTS)],)  # or rotate over the inputs
     kind = ep.kind
     if kind == "random_id":
         return gen_random_id(rng, ep.per_cycle)
