@@ -1,0 +1,156 @@
+"""One test scenario run and judged: its run folder, its faults carried out, its verdicts.
+
+:func:`run_test` writes into its folder the plant's scenario (``scenario.toml``), the fault
+schedule as given (``faults.json``: each fault with its simulated start and end) and what
+each carrier reads (``frame_faults.json`` for the plant, ``schedule.json`` for the
+injector), then runs ``cdc-sil run`` itself (:func:`tools.commands.run.run_captured`: the
+multi-process path, hub, plant, ECU and logger), on a hub of its own with the injector
+beside it when an injector fault is scheduled. Afterwards :mod:`tools.testbench.judge`
+reads the bus log; the verdicts go to ``verdicts.json`` and, with the fault episodes, into
+``summary.json`` under ``testbench``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+#: the run's files the bench adds
+FAULTS_FILE = "faults.json"
+FRAME_FAULTS_FILE = "frame_faults.json"
+SCHEDULE_FILE = "schedule.json"
+VERDICTS_FILE = "verdicts.json"
+
+
+@dataclass
+class TestResult:
+    """What :func:`run_test` gives back (picklable: it crosses process and Dask boundaries)."""
+
+    __test__ = False
+
+    name: str
+    path: str
+    out: str
+    run_exit_code: int | None
+    verdicts: list[dict] = field(default_factory=list)
+    expect_fail: bool = False
+    wall_s: float = 0.0
+    error: str | None = None
+
+    @property
+    def failed_checks(self) -> list[dict]:
+        return [v for v in self.verdicts if not v["passed"]]
+
+    @property
+    def passed(self) -> bool:
+        """Every check passed (an ``expect_fail`` scenario: at least one failed, and it ran)."""
+        if self.error is not None:
+            return False
+        failed = bool(self.failed_checks)
+        return failed if self.expect_fail else not failed
+
+
+def _write_json(path: Path, data: Any) -> None:
+    from dbc.link.outfile import write_output_text
+
+    write_output_text(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
+
+
+def _run_argv(spec, out: Path, scenario_file: Path, *, plots: bool, hub_port: int | None) -> list[str]:
+    from tools.sil.launcher import hub_bus
+
+    argv = ["--out", str(out), "--force", "--scenario", str(scenario_file), "--quiet"]
+    if spec.expect.comfort_gain_min_pct is None:
+        argv.append("--no-passive")  # the passive reference run only where a check needs it
+    if not plots:
+        argv.append("--no-plots")
+    if any(f.carrier == "plant" for f in spec.faults):
+        argv += ["--frame-faults", str(out / FRAME_FAULTS_FILE)]
+    if hub_port is not None:
+        argv += hub_bus(hub_port)
+    return argv
+
+
+def _execute(spec, out: Path, scenario_file: Path, *, plots: bool) -> tuple[int, list[str]]:
+    """The SIL run (with the injector and the node faults); (run exit code, carrier errors)."""
+    import signal
+
+    from tools.commands.run import run_captured
+    from tools.sil.launcher import SilLauncher, hub_bus
+    from tools.testbench.nodes import NodePauser
+
+    injected = [f for f in spec.faults if f.carrier == "injector"]
+    errors: list[str] = []
+    if not injected:
+        with NodePauser(out, spec.faults) as pauser:
+            rc, _ = run_captured(_run_argv(spec, out, scenario_file, plots=plots, hub_port=None),
+                                 report_file=out / "run_report.txt")
+        return rc, pauser.errors
+    sil = SilLauncher(out / "logs-bench")
+    with sil:
+        hub = sil.start_hub("bench-hub", port_file=out / "bench-hub.port", stats_file=out / "bench-hub.json")
+        port = sil.wait_hub(hub, 60.0)
+        inj = sil.start_injector(schedule=out / SCHEDULE_FILE, seed=spec.scenario.seed,
+                                 stats_file=out / "injector.json", bus=hub_bus(port), wait_s=60.0)
+        try:
+            with NodePauser(out, spec.faults) as pauser:
+                rc, _ = run_captured(_run_argv(spec, out, scenario_file, plots=plots, hub_port=port),
+                                     report_file=out / "run_report.txt")
+            errors += pauser.errors
+        finally:
+            inj.signal_group(signal.SIGTERM)
+            sil.wait_exit(inj, timeout_s=10.0)
+            sil.stop(hub, timeout_s=5.0)
+    return rc, errors
+
+
+def run_test(spec, out: str | Path, *, plots: bool = False) -> TestResult:
+    """Run and judge one test scenario (a :class:`TestSpec`, or a path to its file) in ``out``."""
+    from dbc.link.outfile import output_dir
+    from tools.testbench.judge import judge_folder
+    from tools.testbench.spec import load_test
+
+    t0 = time.perf_counter()
+    if not hasattr(spec, "expect"):
+        spec = load_test(spec)
+    out = output_dir(out)
+    scenario_file = spec.write_plant_scenario(out)
+    _write_json(out / FAULTS_FILE, [f.to_dict() for f in spec.faults])
+    _write_json(out / FRAME_FAULTS_FILE, [f.frame_fault(spec.scenario.seed).to_dict()
+                                          for f in spec.faults if f.carrier == "plant"])
+    _write_json(out / SCHEDULE_FILE, [f.injector_episode() for f in spec.faults if f.carrier == "injector"])
+    result = TestResult(name=spec.name, path=spec.path, out=str(out), run_exit_code=None,
+                        expect_fail=spec.expect_fail)
+    try:
+        rc, errors = _execute(spec, out, scenario_file, plots=plots)
+    except Exception as exc:  # noqa: BLE001 - a scenario that cannot run is one failed test, not a dead suite
+        result.error = f"{type(exc).__name__}: {exc}"
+        result.wall_s = round(time.perf_counter() - t0, 3)
+        return result
+    result.run_exit_code = rc
+    if errors:
+        result.error = "; ".join(errors)
+    result.verdicts = [v.as_dict() for v in judge_folder(spec, out)]
+    result.wall_s = round(time.perf_counter() - t0, 3)
+    _write_json(out / VERDICTS_FILE, {"scenario": spec.name, "file": spec.path, "passed": result.passed,
+                                      "expect_fail": spec.expect_fail, "verdicts": result.verdicts})
+    _mark_summary(out, spec, result)
+    return result
+
+
+def _mark_summary(out: Path, spec, result: TestResult) -> None:
+    """The fault episodes (simulated start and end, distance) and the verdicts into summary.json."""
+    path = out / "summary.json"
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return
+    summary["testbench"] = {"file": spec.path, "passed": result.passed, "expect_fail": spec.expect_fail,
+                            "fault_episodes": [{"label": f.label, "kind": f.kind, "carrier": f.carrier,
+                                                "start_s": f.start_s, "end_s": f.end_s, "at_m": f.at_m}
+                                               for f in spec.faults],
+                            "verdicts": result.verdicts}
+    _write_json(path, summary)
