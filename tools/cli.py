@@ -31,6 +31,7 @@ SUBCOMMANDS: dict[str, str] = {
     "bench": "bench",
     "fuzz": "fuzz",
     "diag": "diag",
+    "test": "test",
 }
 
 
