@@ -101,6 +101,10 @@ class SilLauncher(Supervisor):
             self.wait_hub(c, wait_s)
         return c
 
+    def hub_token_file(self, port: int) -> Path | None:
+        """The token file of the hub started here on ``port`` (None: none, or not started here)."""
+        return self._port_tokens.get(port)
+
     def wait_hub(self, c: Child, timeout_s: float) -> int:
         """Wait until the hub ``c`` listens; its port."""
         if c.ready_file is not None:

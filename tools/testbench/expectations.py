@@ -21,12 +21,14 @@ MAX_TIME_S = 3600.0
 MAX_REACTION_MS = 60_000
 #: ECU_FaultCounters' counters are uint8, saturating
 FAULT_COUNTER_MAX = 255
+#: most DTCs one scenario may expect
+MAX_DTCS = 32
 #: most [[expect.signal]] entries in one scenario
 MAX_SIGNAL_CHECKS = 100
 
 EXPECT_KEYS = ("correct_level_share_min", "change_delay_max_m", "no_failsafe", "failsafe_within_ms",
                "recovery_within_ms", "comfort_gain_min_pct", "deadline_misses_max", "deflection_max_m",
-               "fault_counters_min", "fault_counters_max", "signal")
+               "fault_counters_min", "fault_counters_max", "confirmed_dtcs", "signal")
 SIGNAL_KEYS = ("name", "message", "signal", "from_s", "to_s", "from_m", "to_m", "equals", "between",
                "changes_within_s", "changes_within_m")
 SIGNAL_CONDITIONS = ("equals", "between", "changes_within_s", "changes_within_m")
@@ -65,6 +67,7 @@ class Expectations:
     deflection_max_m: float | None = None
     fault_counters_min: Mapping[str, int] = field(default_factory=dict)
     fault_counters_max: Mapping[str, int] = field(default_factory=dict)
+    confirmed_dtcs: tuple[int, ...] = ()
     signals: tuple[SignalExpectation, ...] = ()
 
 
@@ -89,6 +92,35 @@ def _counts(key: str, value: Any) -> dict[str, int]:
             raise ParameterError(f"{key}.{name} must be in [0, {FAULT_COUNTER_MAX}], got {n}")
         out[name] = n
     return out
+
+
+def dtc_code(text: Any) -> int:
+    """The 24-bit code of a DTC written as the tester shows it: 6 hex digits (``"C40083"``)."""
+    try:
+        if isinstance(text, str) and len(text) == 6:
+            return int(text, 16)
+    except ValueError:
+        pass
+    raise ParameterError(f"a DTC is 6 hex digits as the tester shows it (C40083), got {text!r}")
+
+
+def _dtcs(value: Any) -> tuple[int, ...]:
+    from ecu.diag.dtc import DTCS
+
+    if not isinstance(value, list) or not value or len(value) > MAX_DTCS:
+        raise ParameterError(f"expect.confirmed_dtcs must be a list of 1..{MAX_DTCS} DTCs, got {value!r}")
+    known = {d.code for d in DTCS}
+    out = []
+    for n, text in enumerate(value):
+        try:
+            code = dtc_code(text)
+        except ParameterError as exc:
+            raise ParameterError(f"expect.confirmed_dtcs[{n}]: {exc}") from None
+        if code not in known:
+            names = ", ".join(f"{d.code:06X}" for d in DTCS)
+            raise ParameterError(f"expect.confirmed_dtcs[{n}]: {text!r} is not one of the ECU's DTCs ({names})")
+        out.append(code)
+    return tuple(out)
 
 
 def parse_expectations(data: Any, *, n_faults: int) -> Expectations:
@@ -123,6 +155,8 @@ def parse_expectations(data: Any, *, n_faults: int) -> Expectations:
     for key in ("fault_counters_min", "fault_counters_max"):
         if key in tab:
             kw[key] = _counts(f"expect.{key}", tab[key])
+    if "confirmed_dtcs" in tab:
+        kw["confirmed_dtcs"] = _dtcs(tab["confirmed_dtcs"])
     if "signal" in tab:
         raw = tab["signal"]
         if not isinstance(raw, list):

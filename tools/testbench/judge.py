@@ -47,6 +47,10 @@ def judge(spec, log, *, summary: Mapping, trace: Mapping | None) -> list[Verdict
         out.append(rc.largest_deflection(trace, e.deflection_max_m))
     if e.fault_counters_min or e.fault_counters_max:
         out += sg.fault_counters(log, clock, e.fault_counters_min, e.fault_counters_max)
+    if e.confirmed_dtcs:
+        from tools.verdicts.dtc_checks import confirmed_dtcs_in_log
+
+        out += confirmed_dtcs_in_log(log, clock, e.confirmed_dtcs)
     out += [sg.signal_check(log, clock, s) for s in e.signals]
     return out
 

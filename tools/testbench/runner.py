@@ -23,6 +23,9 @@ FAULTS_FILE = "faults.json"
 FRAME_FAULTS_FILE = "frame_faults.json"
 SCHEDULE_FILE = "schedule.json"
 VERDICTS_FILE = "verdicts.json"
+#: the tester reads the DTCs this long before the scenario's end [s simulated] (the ECU must
+#: still be stepping: a lockstep ECU answers a tester inside its steps)
+DTC_READ_BEFORE_END_S = 1.0
 
 
 @dataclass
@@ -75,34 +78,47 @@ def _run_argv(spec, out: Path, scenario_file: Path, *, plots: bool, hub_port: in
 
 
 def _execute(spec, out: Path, scenario_file: Path, *, plots: bool) -> tuple[int, list[str]]:
-    """The SIL run (with the injector and the node faults); (run exit code, carrier errors)."""
+    """The SIL run (with the injector, the tester and the node faults); (run exit code, carrier errors)."""
+    import contextlib
     import signal
 
     from tools.commands.run import run_captured
     from tools.sil.launcher import SilLauncher, hub_bus
+    from tools.testbench.dtc_reader import DtcReader
     from tools.testbench.nodes import NodePauser
 
     injected = [f for f in spec.faults if f.carrier == "injector"]
     errors: list[str] = []
-    if not injected:
+    if not injected and not spec.expect.confirmed_dtcs:
         with NodePauser(out, spec.faults) as pauser:
             rc, _ = run_captured(_run_argv(spec, out, scenario_file, plots=plots, hub_port=None),
                                  report_file=out / "run_report.txt")
         return rc, pauser.errors
+    # a hub of the bench's own: the injector and the tester join it beside the run's nodes
     sil = SilLauncher(out / "logs-bench")
     with sil:
         hub = sil.start_hub("bench-hub", port_file=out / "bench-hub.port", stats_file=out / "bench-hub.json")
         port = sil.wait_hub(hub, 60.0)
-        inj = sil.start_injector(schedule=out / SCHEDULE_FILE, seed=spec.scenario.seed,
-                                 stats_file=out / "injector.json", bus=hub_bus(port), wait_s=60.0)
+        inj = None
+        if injected:
+            inj = sil.start_injector(schedule=out / SCHEDULE_FILE, seed=spec.scenario.seed,
+                                     stats_file=out / "injector.json", bus=hub_bus(port), wait_s=60.0)
+        tester = None
         try:
-            with NodePauser(out, spec.faults) as pauser:
+            with contextlib.ExitStack() as stack:
+                pauser = stack.enter_context(NodePauser(out, spec.faults))
+                if spec.expect.confirmed_dtcs:
+                    tester = stack.enter_context(DtcReader(port, spec.scenario.duration_s - DTC_READ_BEFORE_END_S,
+                                                           token_file=sil.hub_token_file(port)))
                 rc, _ = run_captured(_run_argv(spec, out, scenario_file, plots=plots, hub_port=port),
                                      report_file=out / "run_report.txt")
             errors += pauser.errors
+            if tester is not None and tester.error:
+                errors.append(tester.error)
         finally:
-            inj.signal_group(signal.SIGTERM)
-            sil.wait_exit(inj, timeout_s=10.0)
+            if inj is not None:
+                inj.signal_group(signal.SIGTERM)
+                sil.wait_exit(inj, timeout_s=10.0)
             sil.stop(hub, timeout_s=5.0)
     return rc, errors
 

@@ -80,6 +80,9 @@ def spec_from_mapping(data: Mapping[str, Any], *, base_dir: str | Path | None = 
     try:
         faults = parse_faults(data["fault"], scenario) if "fault" in data else ()
         expect = parse_expectations(data.get("expect", {}), n_faults=len(faults))
+        if expect.confirmed_dtcs and scenario.duration_s < 2.0:
+            raise ParameterError("expect.confirmed_dtcs: the tester reads 1 s before the end, so duration_s "
+                                 f"must be at least 2 s, got {scenario.duration_s:g}")
         expect_fail = data.get("expect_fail", False)
         if not isinstance(expect_fail, bool):
             raise ParameterError(f"expect_fail must be true or false, got {expect_fail!r}")
