@@ -74,7 +74,7 @@ def failsafe_within(bt: BusTrack, clock: RunClock, faults: Iterable, within_ms: 
     worst, worst_fault = -1.0, None
     for f in faults:
         after = np.flatnonzero((sim >= f.start_s) & bt.failsafe)
-        delay_ms = (sim[after[0]] - f.start_s) * 1e3 if after.size else math.inf
+        delay_ms = round(float(sim[after[0]] - f.start_s) * 1e3, 3) if after.size else math.inf
         if delay_ms > worst:
             worst, worst_fault = delay_ms, f
     passed = worst <= within_ms
@@ -101,7 +101,7 @@ def recovery_within(bt: BusTrack, clock: RunClock, faults: Iterable, within_ms: 
         else:
             last_on = on[-1]
             later = np.flatnonzero(span & ~bt.failsafe & (np.arange(sim.size) > last_on))
-            delay_ms = (sim[later[0]] - f.end_s) * 1e3 if later.size else math.inf
+            delay_ms = round(float(sim[later[0]] - f.end_s) * 1e3, 3) if later.size else math.inf
         if delay_ms > worst:
             worst, worst_fault = delay_ms, f
     passed = worst <= within_ms

@@ -3,7 +3,8 @@
 Every check of the test bench returns :class:`Verdict`s computed from the decoded bus log
 (:func:`tools.logs.table.read_bus_log`). Where a check failed is given in simulated time and
 distance driven, both from the plant's own frames on the bus (:class:`RunClock`): the time
-from PLANT_AccelAxle.CycleCounter (unwrapped, 2 ms a cycle), the distance from
+from PLANT_AccelAxle.CycleCounter (unwrapped, 2 ms a cycle; between two axle frames linear in
+the log's stamps), the distance from
 PLANT_Truth.Distance, so the position means the same in a lockstep and a realtime log.
 """
 
@@ -88,12 +89,15 @@ class RunClock:
         self._log = log
 
     def sim_s(self, t_s) -> np.ndarray:
-        """Simulated time [s] at log timestamps (the latest plant cycle at or before each)."""
+        """Simulated time [s] at log timestamps: linear between the plant's cycles (exact in a
+        lockstep log, stamped with simulated time; across a gap without axle frames in a
+        realtime log, whose stamps run with the plant's clock), 1:1 past the last one."""
         t_q = np.asarray(t_s, dtype=float)
         if self._t.size == 0:
             return np.full(t_q.shape, np.nan)
-        i = np.searchsorted(self._t, t_q, side="right") - 1
-        return np.where(i >= 0, self._sim[np.maximum(i, 0)], 0.0)
+        out = np.interp(t_q, self._t, self._sim)
+        out = np.where(t_q > self._t[-1], self._sim[-1] + (t_q - self._t[-1]), out)
+        return np.round(np.where(t_q < self._t[0], self._sim[0], out), 6)
 
     def log_t(self, sim_s: float) -> float:
         """The log timestamp of the plant's cycle at simulated time ``sim_s`` (nan past the log)."""
