@@ -74,7 +74,7 @@ def test_faults_resolve_to_their_carriers():
                     {"kind": "repeat_counter", "message": "PLANT_VehicleSpeed", "at_s": 2, "duration_s": 0.5},
                     {"kind": "burst", "at_s": 3, "duration_s": 0.2}])
     stick, rep, burst = t.faults
-    assert stick.carrier == "plant" and stick.frame_fault(3).start_cycle == 500
+    assert stick.carrier == "plant" and stick.frame.start_cycle == 500 and stick.frame.seed == 3
     assert rep.injector_episode()["kind"] == "repeated_counter" and rep.injector_episode()["message"] == "PLANT_VehicleSpeed"
     ep = burst.injector_episode()
     assert ep["kind"] == "burst" and ep["burst_wall_s"] == pytest.approx(0.2) and ep["burst_rate_fps"] > 3000

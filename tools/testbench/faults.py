@@ -49,7 +49,8 @@ class FaultSpec:
     """One ``[[fault]]`` entry, its start resolved to simulated time.
 
     ``start_s``/``end_s``: simulated window [s]; ``at_m``: the distance it was given at (or
-    None); ``carrier``: ``"plant"``, ``"injector"`` or ``"node"``.
+    None); ``carrier``: ``"plant"``, ``"injector"`` or ``"node"``; ``frame``: the plant's
+    episode of a ``plant`` fault (its signal and values, in plant cycles).
     """
 
     index: int
@@ -59,30 +60,18 @@ class FaultSpec:
     end_s: float
     at_m: float | None = None
     message: str | None = None
-    signal: str | None = None
-    value: float | None = None
-    bias: float = 0.0
-    sigma: float = 0.0
-    delay_ms: float = 0.0
     every_cycles: int = 1
     node: str | None = None
+    frame: FrameFault | None = None
 
     @property
     def label(self) -> str:
-        what = ".".join(x for x in (self.message, self.signal) if x) or self.node or ""
+        signal = self.frame.signal if self.frame is not None else None
+        what = ".".join(x for x in (self.message, signal) if x) or self.node or ""
         return f"fault[{self.index}] {self.kind}{' ' + what if what else ''}"
 
     def to_dict(self) -> dict:
         return dict(asdict(self), label=self.label)
-
-    def frame_fault(self, seed: int) -> FrameFault:
-        """The plant's episode of a ``plant`` fault."""
-        return FrameFault(kind=self.kind, message=self.message, signal=self.signal, value=self.value,
-                          bias=self.bias, sigma=self.sigma,
-                          delay_cycles=int(round(self.delay_ms * 1e-3 / CYCLE_S)),
-                          start_cycle=int(round(self.start_s / CYCLE_S)),
-                          end_cycle=max(int(round(self.end_s / CYCLE_S)), int(round(self.start_s / CYCLE_S)) + 1),
-                          seed=seed)
 
     def injector_episode(self) -> dict:
         """The injector's :class:`tools.faults.inject.Episode` fields of an ``injector`` fault."""
@@ -155,11 +144,18 @@ def parse_fault(i: int, data: Any, scenario) -> FaultSpec:
                              "frame); give mode = \"realtime\" for it")
     if kind == "pause" and scenario.mode == "lockstep":
         raise ParameterError(f"{key}: pause needs mode = \"realtime\" (a lockstep plant waits for the ECU)")
-    spec = FaultSpec(index=i, kind=kind, carrier=carrier, start_s=round(start, 6), end_s=round(start + duration, 6),
-                     at_m=at_m, **kw)
-    if carrier == "plant":
-        spec.frame_fault(scenario.seed)  # the plant's own checks, now rather than in its process
-    return spec
+    frame_kw = {k: kw.pop(k) for k in ("signal", "value", "bias", "sigma", "delay_ms") if k in kw}
+    frame = None
+    if carrier == "plant":  # the plant's own checks, now rather than in its process
+        frame = FrameFault(kind=kind, message=kw["message"], signal=frame_kw.get("signal"),
+                           value=frame_kw.get("value"), bias=frame_kw.get("bias", 0.0),
+                           sigma=frame_kw.get("sigma", 0.0),
+                           delay_cycles=int(round(frame_kw.get("delay_ms", 0.0) * 1e-3 / CYCLE_S)),
+                           start_cycle=int(round(start / CYCLE_S)),
+                           end_cycle=max(int(round((start + duration) / CYCLE_S)), int(round(start / CYCLE_S)) + 1),
+                           seed=scenario.seed)
+    return FaultSpec(index=i, kind=kind, carrier=carrier, start_s=round(start, 6), end_s=round(start + duration, 6),
+                     at_m=at_m, frame=frame, **kw)
 
 
 def _message_keys(key: str, kind: str, tab: Mapping[str, Any], kw: dict) -> None:

@@ -135,7 +135,7 @@ def run_test(spec, out: str | Path, *, plots: bool = False) -> TestResult:
     out = output_dir(out)
     scenario_file = spec.write_plant_scenario(out)
     _write_json(out / FAULTS_FILE, [f.to_dict() for f in spec.faults])
-    _write_json(out / FRAME_FAULTS_FILE, [f.frame_fault(spec.scenario.seed).to_dict()
+    _write_json(out / FRAME_FAULTS_FILE, [f.frame.to_dict()
                                           for f in spec.faults if f.carrier == "plant"])
     _write_json(out / SCHEDULE_FILE, [f.injector_episode() for f in spec.faults if f.carrier == "injector"])
     result = TestResult(name=spec.name, path=spec.path, out=str(out), run_exit_code=None,

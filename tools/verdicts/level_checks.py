@@ -68,20 +68,25 @@ def _sim_grid(bt: BusTrack, clock: RunClock) -> np.ndarray:
     return clock.sim_s(bt.t_s) if bt.t_s.size else np.zeros(0)
 
 
+def _worst(check: str, what: str, clock: RunClock, delays: list, within_ms: float, edge: str) -> Verdict:
+    """The verdict of the worst ``(delay_ms, fault)`` pair, placed at the fault's ``edge`` (start_s or end_s)."""
+    worst, fault = max(delays, key=lambda d: d[0]) if delays else (math.inf, None)
+    t = None if fault is None else getattr(fault, edge)
+    x = None if t is None else float(clock.x_m(clock.log_t(t)))
+    return verdict(check, worst, f"<= {within_ms:g} ms", worst <= within_ms, t_s=t, x_m=x,
+                   what=f"{what} {fault.label if fault else 'the fault'} [ms]")
+
+
+def _ms(sim: np.ndarray, i: np.ndarray, since_s: float) -> float:
+    """Milliseconds from ``since_s`` to the first grid point of ``i`` (inf without one)."""
+    return round(float(sim[i[0]] - since_s) * 1e3, 3) if i.size else math.inf
+
+
 def failsafe_within(bt: BusTrack, clock: RunClock, faults: Iterable, within_ms: float) -> Verdict:
     """After each fault's start, the failsafe bit set within ``within_ms`` (the worst fault counts)."""
     sim = _sim_grid(bt, clock)
-    worst, worst_fault = -1.0, None
-    for f in faults:
-        after = np.flatnonzero((sim >= f.start_s) & bt.failsafe)
-        delay_ms = round(float(sim[after[0]] - f.start_s) * 1e3, 3) if after.size else math.inf
-        if delay_ms > worst:
-            worst, worst_fault = delay_ms, f
-    passed = worst <= within_ms
-    t = None if worst_fault is None else worst_fault.start_s
-    x = None if t is None else float(clock.x_m(clock.log_t(t)))
-    return verdict("failsafe_within_ms", worst, f"<= {within_ms:g} ms", passed, t_s=t, x_m=x,
-                   what=f"failsafe after {worst_fault.label if worst_fault else 'the fault'} [ms]")
+    delays = [(_ms(sim, np.flatnonzero((sim >= f.start_s) & bt.failsafe), f.start_s), f) for f in faults]
+    return _worst("failsafe_within_ms", "failsafe after", clock, delays, within_ms, "start_s")
 
 
 def recovery_within(bt: BusTrack, clock: RunClock, faults: Iterable, within_ms: float) -> Verdict:
@@ -89,7 +94,7 @@ def recovery_within(bt: BusTrack, clock: RunClock, faults: Iterable, within_ms: 
     to the next fault or the end of the log (the worst fault counts)."""
     sim = _sim_grid(bt, clock)
     faults = sorted(faults, key=lambda f: f.start_s)
-    worst, worst_fault = -1.0, None
+    delays = []
     for n, f in enumerate(faults):
         upto = faults[n + 1].start_s if n + 1 < len(faults) else math.inf
         span = (sim >= f.end_s) & (sim < upto)
@@ -99,13 +104,6 @@ def recovery_within(bt: BusTrack, clock: RunClock, faults: Iterable, within_ms: 
         elif on.size == 0:
             delay_ms = 0.0
         else:
-            last_on = on[-1]
-            later = np.flatnonzero(span & ~bt.failsafe & (np.arange(sim.size) > last_on))
-            delay_ms = round(float(sim[later[0]] - f.end_s) * 1e3, 3) if later.size else math.inf
-        if delay_ms > worst:
-            worst, worst_fault = delay_ms, f
-    passed = worst <= within_ms
-    t = None if worst_fault is None else worst_fault.end_s
-    x = None if t is None else float(clock.x_m(clock.log_t(t)))
-    return verdict("recovery_within_ms", worst, f"<= {within_ms:g} ms", passed, t_s=t, x_m=x,
-                   what=f"recovery after {worst_fault.label if worst_fault else 'the fault'} [ms]")
+            delay_ms = _ms(sim, np.flatnonzero(span & ~bt.failsafe & (np.arange(sim.size) > on[-1])), f.end_s)
+        delays.append((delay_ms, f))
+    return _worst("recovery_within_ms", "recovery after", clock, delays, within_ms, "end_s")
