@@ -40,14 +40,22 @@ def check_shape(el: ET.Element) -> None:
         assert int(el.get("failures")) == sum(1 for tc in inner if tc.find("failure") is not None)
 
 
-def test_a_fault_scenario_with_a_confirmed_dtc_and_the_failing_example(tmp_path):
-    out, junit, page = tmp_path / "out", tmp_path / "report.xml", tmp_path / "report.html"
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory):
+    """One ``cdc-sil test`` of a passing DTC scenario and the failing example, with both reports."""
+    tmp = tmp_path_factory.mktemp("suite")
+    out, junit, page = tmp / "out", tmp / "report.xml", tmp / "report.html"
     try:
         p = subprocess.run([sys.executable, "-P", "-m", "tools.cli", "test", "dtc_crc_confirmed",
                             "examples/failing_comfort", "--out", str(out), "--junit", str(junit), "--html", str(page),
                             "--jobs", "2"], cwd=str(ROOT), env=env(), capture_output=True, text=True, timeout=600)
     finally:
-        kill_mentioning(str(tmp_path))
+        kill_mentioning(str(tmp))
+    return p, tmp, out, junit, page
+
+
+def test_a_fault_scenario_with_a_confirmed_dtc_and_the_failing_example(suite):
+    p, _, out, junit, page = suite
     assert p.returncode == 1, p.stdout + p.stderr  # the failing example fails
     text = p.stdout
     assert re.search(r"\[\d/2\] PASS  confirmed DTC after a CRC fault", text)
@@ -77,15 +85,21 @@ def test_a_fault_scenario_with_a_confirmed_dtc_and_the_failing_example(tmp_path)
 
     html = page.read_text()
     assert html.count("data:image/png;base64,") >= 2 and run.resolve().as_uri() in html
+
+
+def test_the_html_page_renders_in_headless_chromium(suite):
+    _, tmp, _, _, page = suite
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
-        pytest.skip("headless Chromium not installed: the page's render is not checked")
-    shot = tmp_path / "page.png"
-    subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", f"--screenshot={shot}",
-                    "--window-size=1200,2000", page.resolve().as_uri()], capture_output=True, timeout=120)
-    dom = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom",
-                          page.resolve().as_uri()], capture_output=True, text=True, timeout=120).stdout
-    assert shot.stat().st_size > 10_000 and "comfort_gain_min_pct" in dom
+        pytest.skip("headless Chromium not installed (apt-get install -y chromium): the page's render is not checked")
+    shot = tmp / "page.png"
+    args = [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--user-data-dir=" + str(tmp / "chromium")]
+    subprocess.run(args + [f"--screenshot={shot}", "--window-size=1200,2000", page.resolve().as_uri()],
+                   capture_output=True, timeout=120)
+    dom = subprocess.run(args + ["--dump-dom", page.resolve().as_uri()], capture_output=True, text=True,
+                         timeout=120).stdout
+    assert shot.stat().st_size > 10_000
+    assert "comfort_gain_min_pct" in dom and dom.count("<img") >= 2 and "FAIL" in dom
 
 
 def test_the_same_verdicts_on_a_dask_local_cluster(tmp_path):

@@ -47,12 +47,16 @@ def _episodes(out: Path) -> str:
     return f"<table><tr><th>fault</th><th>carried out by</th><th>start [s]</th><th>end [s]</th></tr>{rows}</table>"
 
 
+def _shown(value) -> str:
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
+
+
 def _verdict_rows(result) -> str:
     rows = []
     for v in sorted(result.verdicts, key=lambda v: v["passed"]):
         cls = "pass" if v["passed"] else ("xfail" if result.expect_fail else "fail")
         where = "" if v["t_s"] is None else f"{v['t_s']:.3f} s" + ("" if v["x_m"] is None else f", {v['x_m']:.1f} m")
-        rows.append(f'<tr class="{cls}"><td>{cls}</td><td>{_esc(v["check"])}</td><td>{_esc(v["measured"])}</td>'
+        rows.append(f'<tr class="{cls}"><td>{cls}</td><td>{_esc(v["check"])}</td><td>{_esc(_shown(v["measured"]))}</td>'
                     f'<td>{_esc(v["limit"])}</td><td>{_esc(where)}</td></tr>')
     return "".join(rows)
 
