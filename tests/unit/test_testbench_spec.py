@@ -53,6 +53,10 @@ def test_the_plant_part_goes_to_the_plant_loader_and_is_written_for_the_plant(tm
                              "to_m": 3}]}}, "not both"),
     ({"fault": [{"kind": "drop", "message": "PLANT_AccelAxle", "at_s": 1, "duration_s": 1}]}, "realtime"),
     ({"fault": [{"kind": "pause", "at_s": 1, "duration_s": 0.5}]}, "realtime"),
+    ({"fault": [{"kind": "kill", "at_s": 1}]}, "realtime"),
+    ({"mode": "realtime", "fault": [{"kind": "kill", "at_s": 1, "duration_s": 1}]}, "stays dead"),
+    ({"mode": "realtime", "fault": [{"kind": "pause", "node": "plant", "at_s": 1, "duration_s": 1}]},
+     "only the ECU"),
     ({"fault": [{"kind": "drop", "message": "PLANT_AccelBody", "at_s": 3.5, "duration_s": 1}]}, "after the scenario"),
     ({"fault": [{"kind": "drop", "message": "PLANT_AccelBody", "at_m": 1e4, "duration_s": 1}]}, "ends at 1001.000 s"),
     ({"fault": [{"kind": "bias", "message": "PLANT_AccelBody", "signal": "AccBodyFront", "at_s": 1,
@@ -66,6 +70,11 @@ def test_the_plant_part_goes_to_the_plant_loader_and_is_written_for_the_plant(tm
 def test_bad_keys_and_values_are_refused_with_their_path(extra, text):
     with pytest.raises(ParameterError, match=text):
         spec(**extra)
+
+
+def test_a_kill_lasts_to_the_end():
+    (kill,) = spec(mode="realtime", fault=[{"kind": "kill", "at_s": 1.5}]).faults
+    assert (kill.carrier, kill.node, kill.start_s, kill.end_s) == ("node", "ecu", 1.5, 4.0)
 
 
 def test_faults_resolve_to_their_carriers():

@@ -10,7 +10,8 @@ time with the scenario's speed profile) and lasts ``duration_s``. Three carriers
 - the fault injector process (:mod:`tools.faults.injector`): frames added to the bus,
   ``repeat_counter``, ``skip_counter``, ``random_id``, ``wrong_length``, ``out_of_range``,
   ``error_frame``, ``crc_storm``, ``burst``;
-- the node's process: ``pause`` (SIGSTOP, then SIGCONT) of the ECU (:mod:`tools.testbench.nodes`).
+- the node's process: ``pause`` (SIGSTOP, then SIGCONT) and ``kill`` (SIGKILL, for the rest of
+  the run: no ``duration_s``) of the ECU (:mod:`tools.testbench.nodes`).
 
 In lockstep the plant's PLANT_AccelAxle is the cycle's clock: the ECU steps on it, so a
 fault that takes it away (drop, delay, freeze_counter, corrupt_crc on that message) is refused
@@ -31,7 +32,7 @@ CYCLE_S = 0.002
 INJECTOR_KINDS = {"repeat_counter": "repeated_counter", "skip_counter": "skipped_counter",
                   "random_id": "random_id", "wrong_length": "wrong_length", "out_of_range": "out_of_range",
                   "error_frame": "error_frame", "crc_storm": "crc_storm", "burst": "burst"}
-NODE_KINDS = ("pause",)
+NODE_KINDS = ("pause", "kill")
 FAULT_KINDS = FRAME_FAULT_KINDS + tuple(INJECTOR_KINDS) + NODE_KINDS
 #: injector kinds that can be aimed at one message (the others take every input in turn)
 MESSAGE_KINDS = ("repeat_counter", "skip_counter", "out_of_range")
@@ -116,10 +117,16 @@ def parse_fault(i: int, data: Any, scenario) -> FaultSpec:
             raise ParameterError(f"{key}.at_m: the vehicle never reaches {at_m:g} m") from None
     else:
         start = _number(key, tab, "at_s", 0.0, scenario.duration_s)
-    if "duration_s" not in tab:
+    if kind == "kill":  # the node stays dead: the episode lasts to the end
+        if "duration_s" in tab:
+            raise ParameterError(f"{key}.duration_s does not apply to kill (the ECU stays dead to the end)")
+        duration = round(scenario.duration_s - start, 6)
+        if duration <= 0:
+            raise ParameterError(f"{key}: a kill at the scenario's end kills nothing")
+    elif "duration_s" not in tab:
         raise ParameterError(f"{key}.duration_s is missing")
-    top = MAX_PAUSE_S if kind == "pause" else MAX_FAULT_S
-    duration = _number(key, tab, "duration_s", CYCLE_S, top)
+    else:
+        duration = _number(key, tab, "duration_s", CYCLE_S, MAX_PAUSE_S if kind == "pause" else MAX_FAULT_S)
     if start + duration > scenario.duration_s:
         raise ParameterError(f"{key}: ends at {start + duration:.3f} s, after the scenario's {scenario.duration_s:g} s")
     kw: dict[str, Any] = {}
@@ -132,18 +139,19 @@ def parse_fault(i: int, data: Any, scenario) -> FaultSpec:
         if not 1 <= n <= 500:
             raise ParameterError(f"{key}.every_cycles must be in [1, 500], got {n}")
         kw["every_cycles"] = n
-    if kind == "pause":
+    if kind in NODE_KINDS:
         node = tab.get("node", "ecu")
         if node != "ecu":
-            raise ParameterError(f"{key}.node: only the ECU can be paused (the plant is the time master), got {node!r}")
+            raise ParameterError(f"{key}.node: only the ECU can be paused or killed (the plant is the time "
+                                 f"master), got {node!r}")
         kw["node"] = node
     elif "node" in tab:
-        raise ParameterError(f"{key}.node only applies to pause")
+        raise ParameterError(f"{key}.node only applies to {', '.join(NODE_KINDS)}")
     if scenario.mode == "lockstep" and kind in CLOCK_KINDS and kw.get("message") == "PLANT_AccelAxle":
         raise ParameterError(f"{key}: {kind} of PLANT_AccelAxle stops a lockstep run (the ECU steps on that "
                              "frame); give mode = \"realtime\" for it")
-    if kind == "pause" and scenario.mode == "lockstep":
-        raise ParameterError(f"{key}: pause needs mode = \"realtime\" (a lockstep plant waits for the ECU)")
+    if kind in NODE_KINDS and scenario.mode == "lockstep":
+        raise ParameterError(f"{key}: {kind} needs mode = \"realtime\" (a lockstep plant waits for the ECU)")
     frame_kw = {k: kw.pop(k) for k in ("signal", "value", "bias", "sigma", "delay_ms") if k in kw}
     frame = None
     if carrier == "plant":  # the plant's own checks, now rather than in its process

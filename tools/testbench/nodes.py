@@ -1,8 +1,9 @@
-"""Node faults of a test run: the ECU process paused (SIGSTOP) and resumed (SIGCONT).
+"""Node faults of a test run: the ECU process paused (SIGSTOP) and resumed (SIGCONT), or killed (SIGKILL).
 
 Only in realtime runs (:mod:`tools.testbench.faults` refuses them in lockstep, where the plant
-would wait for the stopped ECU): the plant's clock is the wall clock there, so a pause at
-``start_s`` is sent that long after the plant says it is ready. The ECU is found by its
+would wait for the stopped ECU): the plant's clock is the wall clock there, so a pause or a
+kill at ``start_s`` is sent that long after the plant says it is ready. A killed ECU stays
+dead: the run reports the process death (exit code 3) and the plant drives on to the end. The ECU is found by its
 command line, which names the run folder's ``ecu.json`` (unique to the run).
 """
 
@@ -16,7 +17,7 @@ from pathlib import Path
 
 
 class NodePauser:
-    """A thread that pauses the run's ECU for each ``pause`` fault; a context manager.
+    """A thread that pauses or kills the run's ECU for each node fault; a context manager.
 
     ``events`` records what was done (``{"fault", "stop_wall_s", "cont_wall_s"}``, seconds
     after the plant's ready line), ``errors`` what went wrong.
@@ -24,7 +25,7 @@ class NodePauser:
 
     def __init__(self, out: Path, faults) -> None:
         self.out = Path(out)
-        self.faults = sorted((f for f in faults if f.kind == "pause"), key=lambda f: f.start_s)
+        self.faults = sorted((f for f in faults if f.carrier == "node"), key=lambda f: f.start_s)
         self.events: list[dict] = []
         self.errors: list[str] = []
         self._over = threading.Event()
@@ -58,6 +59,10 @@ class NodePauser:
             pid = self._ecu_pid()
             for f in self.faults:
                 if self._over.wait(max(0.0, t0 + f.start_s - time.monotonic())):
+                    return
+                if f.kind == "kill":
+                    os.kill(pid, signal.SIGKILL)
+                    self.events.append({"fault": f.label, "kill_wall_s": round(time.monotonic() - t0, 4)})
                     return
                 os.kill(pid, signal.SIGSTOP)
                 stopped = time.monotonic()
