@@ -61,6 +61,18 @@ def test_wrong_length_episode_covers_every_length_one_at_a_time() -> None:
     assert all(a != b for a, b in zip(ids, ids[1:]))  # the inputs take turns
 
 
+def test_an_episode_aimed_at_one_message_sends_that_message_only() -> None:
+    speed_id = dbc.FRAME_IDS[dbc.MSG_VEHICLE_SPEED]
+    for kind in fi.MESSAGE_KINDS:
+        ep = fi.Episode(kind=kind, start_s=0.0, end_s=1.0, message=dbc.MSG_VEHICLE_SPEED)
+        sent = [f for k in range(6) for f in fi.frames_for_cycle(ep, k, random.Random(0), LAST)]
+        assert len(sent) == 6 and {f.can_id for f in sent} == {speed_id}, kind
+    with pytest.raises(ValueError, match="message applies"):
+        fi.Episode(kind="random_id", start_s=0.0, end_s=1.0, message=dbc.MSG_VEHICLE_SPEED)
+    with pytest.raises(ValueError, match="message applies"):
+        fi.Episode(kind="repeated_counter", start_s=0.0, end_s=1.0, message=dbc.MSG_TRUTH)
+
+
 def test_bad_crc_never_passes() -> None:
     for flip in range(1, 256):
         for f in fi.gen_bad_crc(LAST, flip=flip):
