@@ -26,6 +26,7 @@ VERDICTS_FILE = "verdicts.json"
 #: the tester reads the DTCs this long before the scenario's end [s simulated] (the ECU must
 #: still be stepping: a lockstep ECU answers a tester inside its steps)
 DTC_READ_BEFORE_END_S = 1.0
+CYCLE_S = 0.002
 
 
 @dataclass
@@ -77,8 +78,9 @@ def _run_argv(spec, out: Path, scenario_file: Path, *, plots: bool, hub_port: in
     return argv
 
 
-def _execute(spec, out: Path, scenario_file: Path, *, plots: bool) -> tuple[int, list[str]]:
-    """The SIL run (with the injector, the tester and the node faults); (run exit code, carrier errors)."""
+def _execute(spec, out: Path, scenario_file: Path, *, plots: bool) -> tuple[int, list[str], list[dict]]:
+    """The SIL run (with the injector, the tester and the node faults); (run exit code, carrier
+    errors, what was done to the nodes)."""
     import contextlib
     import signal
 
@@ -93,7 +95,7 @@ def _execute(spec, out: Path, scenario_file: Path, *, plots: bool) -> tuple[int,
         with NodePauser(out, spec.faults) as pauser:
             rc, _ = run_captured(_run_argv(spec, out, scenario_file, plots=plots, hub_port=None),
                                  report_file=out / "run_report.txt")
-        return rc, pauser.errors
+        return rc, pauser.errors, pauser.events
     # a hub of the bench's own: the injector and the tester join it beside the run's nodes
     sil = SilLauncher(out / "logs-bench")
     with sil:
@@ -120,7 +122,7 @@ def _execute(spec, out: Path, scenario_file: Path, *, plots: bool) -> tuple[int,
                 inj.signal_group(signal.SIGTERM)
                 sil.wait_exit(inj, timeout_s=10.0)
             sil.stop(hub, timeout_s=5.0)
-    return rc, errors
+    return rc, errors, pauser.events
 
 
 def run_test(spec, out: str | Path, *, plots: bool = False) -> TestResult:
@@ -141,7 +143,7 @@ def run_test(spec, out: str | Path, *, plots: bool = False) -> TestResult:
     result = TestResult(name=spec.name, path=spec.path, out=str(out), run_exit_code=None,
                         expect_fail=spec.expect_fail)
     try:
-        rc, errors = _execute(spec, out, scenario_file, plots=plots)
+        rc, errors, node_events = _execute(spec, out, scenario_file, plots=plots)
     except Exception as exc:  # noqa: BLE001 - a scenario that cannot run is one failed test, not a dead suite
         result.error = f"{type(exc).__name__}: {exc}"
         result.wall_s = round(time.perf_counter() - t0, 3)
@@ -153,20 +155,45 @@ def run_test(spec, out: str | Path, *, plots: bool = False) -> TestResult:
     result.wall_s = round(time.perf_counter() - t0, 3)
     _write_json(out / VERDICTS_FILE, {"scenario": spec.name, "file": spec.path, "passed": result.passed,
                                       "expect_fail": spec.expect_fail, "verdicts": result.verdicts})
-    _mark_summary(out, spec, result)
+    _mark_summary(out, spec, result, node_events)
     return result
 
 
-def _mark_summary(out: Path, spec, result: TestResult) -> None:
-    """The fault episodes (simulated start and end, distance) and the verdicts into summary.json."""
+def _carried_out(out: Path, spec, node_events: list[dict]) -> list[dict]:
+    """Each fault episode as scheduled and as carried out: the plant's in its own cycles (exact),
+    the injector's from its stats (first and last plant cycle it injected in, frames), the
+    node's from the pauser (wall seconds after the plant's ready line)."""
+    try:
+        injected = json.loads((out / "injector.json").read_text(encoding="utf-8")).get("episodes", [])
+    except (OSError, ValueError):
+        injected = []
+    by_label = {e["fault"]: e for e in node_events}
+    rows, k = [], 0
+    for f in spec.faults:
+        row = {"label": f.label, "kind": f.kind, "carrier": f.carrier, "start_s": f.start_s, "end_s": f.end_s,
+               "at_m": f.at_m}
+        if f.carrier == "plant":
+            row["plant_cycles"] = [f.frame.start_cycle, f.frame.end_cycle]
+        elif f.carrier == "injector":
+            ep = injected[k] if k < len(injected) else {}
+            k += 1
+            first, last = ep.get("first_cycle"), ep.get("last_cycle")
+            row["injected"] = {"frames": ep.get("frames", 0),
+                               "first_s": None if first is None else round(first * CYCLE_S, 6),
+                               "last_s": None if last is None else round(last * CYCLE_S, 6)}
+        else:
+            row["done"] = by_label.get(f.label)
+        rows.append(row)
+    return rows
+
+
+def _mark_summary(out: Path, spec, result: TestResult, node_events: list[dict]) -> None:
+    """The fault episodes (scheduled and carried out) and the verdicts into summary.json."""
     path = out / "summary.json"
     try:
         summary = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return
     summary["testbench"] = {"file": spec.path, "passed": result.passed, "expect_fail": spec.expect_fail,
-                            "fault_episodes": [{"label": f.label, "kind": f.kind, "carrier": f.carrier,
-                                                "start_s": f.start_s, "end_s": f.end_s, "at_m": f.at_m}
-                                               for f in spec.faults],
-                            "verdicts": result.verdicts}
+                            "fault_episodes": _carried_out(out, spec, node_events), "verdicts": result.verdicts}
     _write_json(path, summary)
