@@ -86,6 +86,8 @@ def scenario_table(result, n: int, total: int) -> str:
     lines = [f"[{n}/{total}] {state}  {result.name}  ({result.wall_s:.1f} s)  {result.out}"]
     if result.error is not None:
         lines.append(f"    ERROR  {result.error}")
+    if result.run_exit_code not in (None, 0):
+        lines.append(f"    note   cdc-sil run exited {result.run_exit_code}: see {Path(result.out) / 'run_report.txt'}")
     for v in result.verdicts:
         mark = "pass" if v["passed"] else ("xfail" if result.expect_fail else "FAIL")
         measured = v["measured"]

@@ -23,6 +23,7 @@ FAULTS_FILE = "faults.json"
 FRAME_FAULTS_FILE = "frame_faults.json"
 SCHEDULE_FILE = "schedule.json"
 VERDICTS_FILE = "verdicts.json"
+RUN_REPORT_FILE = "run_report.txt"
 #: the tester reads the DTCs this long before the scenario's end [s simulated] (the ECU must
 #: still be stepping: a lockstep ECU answers a tester inside its steps)
 DTC_READ_BEFORE_END_S = 1.0
@@ -78,13 +79,32 @@ def _run_argv(spec, out: Path, scenario_file: Path, *, plots: bool, hub_port: in
     return argv
 
 
+def _run(argv: list[str], out: Path) -> int:
+    """``cdc-sil run ARGV`` in this process; its report and its stderr lines (why it failed,
+    if it did) go to ``OUT/run_report.txt``, not between the verdict tables."""
+    import contextlib
+    import io
+
+    from dbc.link.outfile import write_output_text
+    from tools.commands.run import run_captured
+
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err):
+            rc, report = run_captured(argv)
+    except BaseException:
+        write_output_text(out / RUN_REPORT_FILE, err.getvalue())
+        raise
+    write_output_text(out / RUN_REPORT_FILE, report + ("\n" + err.getvalue() if err.getvalue() else ""))
+    return rc
+
+
 def _execute(spec, out: Path, scenario_file: Path, *, plots: bool) -> tuple[int, list[str], list[dict]]:
     """The SIL run (with the injector, the tester and the node faults); (run exit code, carrier
     errors, what was done to the nodes)."""
     import contextlib
     import signal
 
-    from tools.commands.run import run_captured
     from tools.sil.launcher import SilLauncher, hub_bus
     from tools.testbench.dtc_reader import DtcReader
     from tools.testbench.nodes import NodePauser
@@ -93,8 +113,7 @@ def _execute(spec, out: Path, scenario_file: Path, *, plots: bool) -> tuple[int,
     errors: list[str] = []
     if not injected and not spec.expect.confirmed_dtcs:
         with NodePauser(out, spec.faults) as pauser:
-            rc, _ = run_captured(_run_argv(spec, out, scenario_file, plots=plots, hub_port=None),
-                                 report_file=out / "run_report.txt")
+            rc = _run(_run_argv(spec, out, scenario_file, plots=plots, hub_port=None), out)
         return rc, pauser.errors, pauser.events
     # a hub of the bench's own: the injector and the tester join it beside the run's nodes
     sil = SilLauncher(out / "logs-bench")
@@ -112,8 +131,7 @@ def _execute(spec, out: Path, scenario_file: Path, *, plots: bool) -> tuple[int,
                 if spec.expect.confirmed_dtcs:
                     tester = stack.enter_context(DtcReader(port, spec.scenario.duration_s - DTC_READ_BEFORE_END_S,
                                                            token_file=sil.hub_token_file(port)))
-                rc, _ = run_captured(_run_argv(spec, out, scenario_file, plots=plots, hub_port=port),
-                                     report_file=out / "run_report.txt")
+                rc = _run(_run_argv(spec, out, scenario_file, plots=plots, hub_port=port), out)
             errors += pauser.errors
             if tester is not None and tester.error:
                 errors.append(tester.error)
