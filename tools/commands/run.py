@@ -84,6 +84,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "truncated AES-128-CMAC and a freshness value) between ECU and plant, with the "
                              "AES-128 key in FILE (16 raw bytes or 32 hex digits; needs the 'secoc' extra)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    parser.add_argument("--in-process", action="store_true",
+                        help="lockstep in this one process, no hub and no sockets (tools/sil/inprocess.py): "
+                             "the same bus.log byte for byte as the processes' lockstep run, judged the same "
+                             "way, several times faster; no bus options, realtime, SecOC or fault injection")
     parser.add_argument("--log", metavar="FILE",
                         help="the bus log, format by suffix: .log (candump -L), .log.gz, .asc, .blf (python-can), "
                              ".mf4 (asammdf: pip install 'cdc-sil[mf4]') (default: OUT/bus.log)")
@@ -137,24 +141,19 @@ def run(args: argparse.Namespace) -> int:
     from tools.sil.buses import plan_buses
     from tools.sil.launcher import HUB_HOST, SilLauncher, hub_bus
     from tools.sil.processes import ChildFailedError
-    from tools.outputs import check_output_file, prepare_output_folder
     from tools.sil.report import EXIT_PROCESS_FAILED
 
     if not args.startup_timeout_s > 0:
         raise UsageError(f"--startup-timeout-s must be > 0, got {args.startup_timeout_s}")
     sc = load_scenario_from_args(args)  # a bad scenario fails here, before any process starts
+    if getattr(args, "in_process", False):
+        from tools.sil import inprocess
+
+        return inprocess.run(args, sc)
     own_hub = needs_own_hub(args)
     user_bus = None if own_hub else bus_argv(args)  # and bad bus options too
     buses = plan_buses(args, user_bus)  # one process per adapter, and a way between hub and adapter
-    _check_inputs(args, sc)  # vehicle file, ECU config and tables: one line now, not a dead child later
-    log_file = _log_file(args, args.out)
-    out = prepare_output_folder(args.out, args.force)  # a non-empty folder only with --force
-    if args.log:  # a --log outside OUT follows the file rule
-        check_output_file(log_file, args.force)
-    for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
-                  "hub.port", "trace.npz", "ecu.nvm",  # each run starts with a blank ECU memory
-                  "slcan.json", "slcan.port", SLCAN_LINK, "bridge.json"):
-        (out / stale).unlink(missing_ok=True)
+    out, log_file = prepare_run_folder(args, sc)
     progress, plant_progress_mode, end_progress = _progress_printer(args.quiet)
     plan = _cpu_plan(args.cpu) or {}
     if progress and plan:
@@ -238,7 +237,26 @@ def run(args: argparse.Namespace) -> int:
         print(f"cdc-sil run: {failed_start}; see {out / 'logs'}", file=sys.stderr)
         return EXIT_PROCESS_FAILED
     wall = time.perf_counter() - t0
-    return _finish(args, sc, out, sil, wall, interrupted)
+    plant_ran = any(c.name == "plant" for c in sil.children)
+    return finish(args, sc, out, wall=wall, interrupted=interrupted, processes=sil.report(), events=sil.events,
+                  plant_ran=plant_ran, describe=sil.describe)
+
+
+def prepare_run_folder(args: argparse.Namespace, sc):
+    """Check the inputs the nodes would load, then the output folder, emptied of a previous
+    run's files: ``(out, log_file)``. Bad input fails here, before anything starts."""
+    from tools.outputs import check_output_file, prepare_output_folder
+
+    _check_inputs(args, sc)  # vehicle file, ECU config and tables: one line now, not a dead child later
+    log_file = _log_file(args, args.out)
+    out = prepare_output_folder(args.out, args.force)  # a non-empty folder only with --force
+    if args.log:  # a --log outside OUT follows the file rule
+        check_output_file(log_file, args.force)
+    for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
+                  "hub.port", "trace.npz", "ecu.nvm",  # each run starts with a blank ECU memory
+                  "slcan.json", "slcan.port", SLCAN_LINK, "bridge.json"):
+        (out / stale).unlink(missing_ok=True)
+    return out, log_file
 
 
 def _start_links(sil, buses, bus: list[str], out, timeout_s: float) -> list:
@@ -291,7 +309,16 @@ def run_captured(argv: list[str], report_file=None) -> tuple[int, str]:
     return rc, buf.getvalue()
 
 
-def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
+def finish(args, sc, out, *, wall: float, interrupted: bool, processes: dict, events: list, plant_ran: bool,
+           describe, extra: dict | None = None) -> int:
+    """The run's end, whoever ran it (the processes, or :mod:`tools.sil.inprocess`): the
+    summary from the nodes' files, the passive reference, the verdict from the bus log, the
+    plots, summary.json and the report; returns the exit code.
+
+    ``processes`` and ``events`` are the supervisor's report and the deaths it saw,
+    ``plant_ran`` whether a plant was started, ``describe(name)`` one line on a child's end;
+    ``extra`` keys go into summary.json as they are.
+    """
     import json
 
     from plant.app import PlantApp
@@ -303,26 +330,26 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     from tools.verdicts.integrity import check_run
 
     plant, ecu, logger, trace = load_run_files(out)
-    plant_ran = any(c.name == "plant" for c in sup.children)
     if plant is None and interrupted and not plant_ran:
         print("cdc-sil run: interrupted before the plant ran; nothing to report", file=sys.stderr)
         return 130
     if plant is None and not plant_ran:
-        raise CliError(f"the plant did not start ({sup.describe('plant')}); see {out / 'logs'}")
+        raise CliError(f"the plant did not start ({describe('plant')}); see {out / 'logs'}")
     # a plant that died still leaves a (partial) summary: what the ECU and the logger saw
     params = vehicle_params_for(sc)
     truth_app = PlantApp(sc, params, emit_frames=False)  # road truth for the windows (no run)
     passive = None
     # a failed run (a process died) is judged failed whatever the comfort: no passive run
-    if not args.no_passive and not interrupted and plant is not None and not sup.events:
+    if not args.no_passive and not interrupted and plant is not None and not events:
         if not args.quiet:
             print("run: passive reference (dampers at 0.95 A) ...", file=sys.stderr, flush=True)
         passive = passive_reference(sc, params)
     window_m = _window_m(args)
     summary = build_summary(scenario=sc, plant=plant, ecu=ecu, logger=logger, app=truth_app, trace=trace,
                             passive_app=passive, window_m=window_m, wall_time_s=wall,
-                            processes=sup.report(), interrupted=interrupted)
-    summary["faults"]["process_events"] = sup.events
+                            processes=processes, interrupted=interrupted)
+    summary.update(extra or {})
+    summary["faults"]["process_events"] = events
     # the verdict comes from the bus log, the nodes' counters beside it
     summary["integrity"] = check_run(_log_file(args, out), mode=summary["mode"], plant=plant, ecu=ecu,
                                      logger=logger)
@@ -339,7 +366,7 @@ def _finish(args, sc, out, sup, wall: float, interrupted: bool) -> int:
     for reason in result["reasons"]:
         print(f"cdc-sil run: {reason}", file=sys.stderr)
     if plant is None:
-        print(f"cdc-sil run: the plant died ({sup.describe('plant')}); partial summary written",
+        print(f"cdc-sil run: the plant died ({describe('plant')}); partial summary written",
               file=sys.stderr)
     return result["exit_code"]
 

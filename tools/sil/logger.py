@@ -150,6 +150,91 @@ class SimTimeStamper:
         return out
 
 
+class LogRecorder:
+    """What the logger does with each received message: counted per ID, stamped (lockstep),
+    written. The logger process feeds it from its bus; the one-process lockstep run
+    (:mod:`tools.sil.inprocess`) feeds it the frames in bus order, so both write the same bytes.
+
+    Parameters
+    ----------
+    path : path
+        The log file (format by suffix, :func:`tools.logs.writers.open_log_writer`).
+    lockstep : bool
+        Stamp frames with the simulated time of their cycle (:class:`SimTimeStamper`).
+    epoch_s : float
+        Lockstep: the log time of simulated t = 0 [s since 1970 UTC].
+    direction : bool
+        candump lines end with python-can's `` R``.
+    """
+
+    def __init__(self, path, *, lockstep: bool, epoch_s: float, direction: bool = False) -> None:
+        from tools.logs.writers import open_log_writer
+
+        self.epoch_s = float(epoch_s) if lockstep else 0.0
+        self.writer = open_log_writer(path, channel=LOG_CHANNEL, direction=direction,
+                                      start_s=self.epoch_s if lockstep else None)
+        self.stamper = SimTimeStamper() if lockstep else None
+        self.counts: dict[int, int] = {}
+        self.other_ids = 0
+        self.written = 0
+
+    def _write(self, msgs) -> None:
+        writer, epoch_s = self.writer, self.epoch_s
+        for m in msgs:
+            m.channel = LOG_CHANNEL
+            if epoch_s:
+                m.timestamp += epoch_s  # simulated time on the calendar (the stamper counts from 0)
+            writer(m)
+            self.written += 1
+
+    def take(self, msg) -> None:
+        """Count one received message and write what it makes ready."""
+        cid = msg.arbitration_id
+        counts = self.counts
+        if cid in counts or len(counts) < MAX_COUNTED_IDS:
+            counts[cid] = counts.get(cid, 0) + 1
+        else:
+            self.other_ids += 1
+        stamper = self.stamper
+        if stamper is None:
+            self._write([msg])
+            return
+        self._write(stamper.push(msg))
+        if stamper.pending > MAX_PENDING_FRAMES:
+            self._write(stamper.flush())
+
+    def flush(self) -> None:
+        """Hand what the file writer gathered to the file (``tail -f`` shows the run)."""
+        flush = getattr(self.writer, "flush", None)
+        if flush is not None:
+            flush()
+
+    def close(self, failed=None):
+        """Write what the stamper still holds and close the file; after a failed write
+        (``failed``) only close it. Returns the write error: ``failed``, or one raised now."""
+        from tools.logs.writers import LogWriteError
+
+        try:
+            if failed is None:
+                if self.stamper is not None:
+                    self._write(self.stamper.flush())
+                self.writer.stop()
+        except LogWriteError as exc:
+            failed = exc
+        if failed is not None:
+            self.writer.stop()  # closes without writing more
+        return failed
+
+    def counts_stats(self) -> dict:
+        """The counting part of the logger's stats."""
+        from dbc.link.stats import named_counts
+
+        return {"frames": named_counts(self.counts), "frames_total": sum(self.counts.values()) + self.other_ids,
+                "frames_other_ids": self.other_ids,
+                # what the file holds, not what was handed over
+                "written": getattr(self.writer, "frames_written", self.written)}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from dbc.link.options import add_bus_arguments
 
@@ -186,7 +271,7 @@ def run(args: argparse.Namespace) -> int:
     from dbc.link.events import announcer
     from dbc.link.link import BusLink
     from dbc.link.options import open_bus, reopener
-    from dbc.link.stats import emit_stats, named_counts
+    from dbc.link.stats import emit_stats
     from dbc.link.stop import StopFlag
 
     if args.nice > 0:
@@ -199,31 +284,16 @@ def run(args: argparse.Namespace) -> int:
     stop = StopFlag().install()
     # a receive-only client: BusLink notices a closed hub connection and reconnects
     link = BusLink(open_bus(args), reopen=reopener(args), on_event=announcer("logger"))
-    from tools.logs.writers import LogWriteError, open_log_writer
+    from tools.logs.writers import LogWriteError
 
-    epoch_s = float(args.epoch_s) if args.lockstep else 0.0
-    writer = open_log_writer(args.out, channel=LOG_CHANNEL, direction=args.direction,
-                             start_s=epoch_s if args.lockstep else None)
-    stamper = SimTimeStamper() if args.lockstep else None
-    counts: dict[int, int] = {}
-    written = 0
+    recorder = LogRecorder(args.out, lockstep=args.lockstep, epoch_s=args.epoch_s, direction=args.direction)
     print("logger: ready", file=sys.stderr, flush=True)
     cpu0 = time.process_time()
     seen = False
     last_rx = time.monotonic()
     t_start = time.monotonic()
 
-    def write(msgs) -> None:
-        nonlocal written
-        for m in msgs:
-            m.channel = LOG_CHANNEL
-            if epoch_s:
-                m.timestamp += epoch_s  # simulated time on the calendar (the stamper counts from 0)
-            writer(m)
-            written += 1
-
     drain_end = None
-    other_ids = 0
     failed = None
     last_flush = time.monotonic()
     try:
@@ -255,14 +325,7 @@ def run(args: argparse.Namespace) -> int:
             if msg is not None:
                 seen = True
                 last_rx = now
-                cid = msg.arbitration_id
-                if cid in counts or len(counts) < MAX_COUNTED_IDS:
-                    counts[cid] = counts.get(cid, 0) + 1
-                else:
-                    other_ids += 1
-                write(stamper.push(msg) if stamper is not None else [msg])
-                if stamper is not None and stamper.pending > MAX_PENDING_FRAMES:
-                    write(stamper.flush())
+                recorder.take(msg)
                 if drain_until is not None:
                     drain_until = now + args.drain_s
                 continue
@@ -271,9 +334,7 @@ def run(args: argparse.Namespace) -> int:
                 break
             if now - last_flush >= FLUSH_S:
                 last_flush = now
-                flush = getattr(writer, "flush", None)
-                if flush is not None:
-                    flush()
+                recorder.flush()
             if args.idle_exit_s is not None and seen and now - last_rx >= args.idle_exit_s:
                 drain_end = "idle"
                 break
@@ -282,22 +343,13 @@ def run(args: argparse.Namespace) -> int:
         drain_end = "write error"
     finally:
         try:
-            if stamper is not None and failed is None:
-                write(stamper.flush())
-            if failed is None:
-                writer.stop()
-        except LogWriteError as exc:
-            failed = exc
+            failed = recorder.close(failed)
         finally:
-            if failed is not None:
-                writer.stop()  # after a failed write: closes without writing more
             link.shutdown()
             stop.restore()
-    written = getattr(writer, "frames_written", written)  # what the file holds, not what was handed over
-    stats = {"node": "logger", "frames": named_counts(counts), "frames_total": sum(counts.values()) + other_ids,
-             "frames_other_ids": other_ids,
+    stats = {"node": "logger", **recorder.counts_stats(),
              "bus_events": link.events,
-             "written": written, "file": args.out, "lockstep": bool(args.lockstep),
+             "file": args.out, "lockstep": bool(args.lockstep),
              "wall_time_s": round(time.monotonic() - t_start, 3), "cpu_time_s": round(time.process_time() - cpu0, 3),
              "stopped_by": stop.name, "drain_ended_by": drain_end,
              "error": str(failed) if failed is not None else None,

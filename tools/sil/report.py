@@ -414,8 +414,12 @@ def report_text(summary: dict) -> str:
     cpu = s.get("cpu_us_per_cycle")
     if cpu:
         wall = 1e6 * (s.get("plant_wall_time_s") or 0.0) / max(s.get("sim_time_s") or 1.0, 1e-9) * 0.002
-        lines.append("  CPU per cycle [us]: " + ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
-                     + f" (sum {sum(cpu.values()):.0f}; wall per cycle {wall:.0f})")
+        if s.get("runner") == "in-process":  # the plant's figure is the whole process's
+            lines.append(f"  CPU per cycle [us]: {cpu.get('plant', math.nan):.0f} for plant, ECU and logger in "
+                         f"one process (wall per cycle {wall:.0f})")
+        else:
+            lines.append("  CPU per cycle [us]: " + ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
+                         + f" (sum {sum(cpu.values()):.0f}; wall per cycle {wall:.0f})")
     lines += integrity_lines(s)
     return "\n".join(lines)
 
@@ -431,6 +435,11 @@ def cycle_time_line(summary: dict) -> str | None:
 
     def pm(d: dict) -> str:
         return f"{d.get('p50_us', math.nan):.0f}/{d.get('mean_us', math.nan):.0f}"
+
+    if summary.get("runner") == "in-process":  # no bus: the cycle is the apps' calls in a row
+        return (f"cycle p50/mean {pm(cyc)} us in one process: plant integrate "
+                f"{pm(p.get('integrate_and_next_frames', {}))}, ECU step {pm(e.get('app_step', {}))}, plant "
+                f"end_cycle {pm(p.get('end_cycle', {}))}, the rest the logger and the frames' hand-over")
 
     hub = {"p50_us": rt.get("p50_us", math.nan) - react.get("p50_us", math.nan),
            "mean_us": rt.get("mean_us", math.nan) - react.get("mean_us", math.nan)}
