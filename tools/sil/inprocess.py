@@ -179,6 +179,28 @@ def _message(f):
                        is_error_frame=f.is_error_frame, is_rx=True)
 
 
+class _Received:
+    """What the candump writer and the stamper read of a received ``can.Message``, without its
+    constructor's checks (the app's frames are valid by construction): a received classic
+    data frame. python-can's own writers (.asc, .blf, .mf4) get real messages (:func:`_message`)."""
+
+    __slots__ = ("arbitration_id", "data", "is_extended_id", "is_error_frame", "dlc", "timestamp", "channel")
+    is_remote_frame = False
+    is_fd = False
+    bitrate_switch = False
+    error_state_indicator = False
+    is_rx = True
+
+    def __init__(self, f) -> None:
+        self.arbitration_id = f.can_id
+        self.data = f.data
+        self.is_extended_id = f.is_extended_id
+        self.is_error_frame = f.is_error_frame
+        self.dlc = len(f.data)
+        self.timestamp = 0.0
+        self.channel = None
+
+
 def run_loop(args: argparse.Namespace, sc, out: Path, log_file: Path, *, stop=None) -> None:
     """The lockstep cycles of ``sc`` in this process; writes bus.log and the nodes' files."""
     from argparse import Namespace
@@ -229,9 +251,11 @@ def run_loop(args: argparse.Namespace, sc, out: Path, log_file: Path, *, stop=No
 
 def _cycles(plant, pnode, enode, recorder, stop, progress) -> None:
     """The lockstep cycles (see the module doc), timed as the nodes time theirs."""
+    from tools.logs.writers import CandumpWriter
+
     perf = time.perf_counter
     take = recorder.take
-    message = _message
+    message = _Received if isinstance(recorder.writer, CandumpWriter) else _message
     driver = enode.driver
     receive_ecu, push = driver.receive, driver.push_received
     receive_plant, answers = plant.receive, plant.answers_cycle
