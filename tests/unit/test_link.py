@@ -156,6 +156,22 @@ def test_timings_percentiles() -> None:
     assert s["count"] == 100 and s["p50_us"] == 50.0 and s["p99_us"] == 99.0 and s["max_us"] == 100.0
 
 
+def test_timings_stay_bounded_and_close_beyond_the_exact_values() -> None:
+    from dbc.link import timings
+
+    t = Timings()
+    n = 200_000  # > timings.EXACT_VALUES, whole periods of 1000
+    for k in range(n):
+        t.add_s((100.0 + (k % 1000)) * 1e-6)  # 100..1099 us, evenly
+    s = t.summary()
+    assert n > timings.EXACT_VALUES and t.values == [] and len(t._bins) < 2000  # the histogram, not the values
+    assert s["count"] == n and s["max_us"] == 1099.0
+    assert s["mean_us"] == 599.5
+    assert abs(s["p50_us"] - 599.0) <= 599.0 * timings.BIN_REL
+    assert abs(s["p99_us"] - 1089.0) <= 1089.0 * timings.BIN_REL
+    assert abs(t.total_s() - n * 599.5e-6) < 1e-6
+
+
 def test_link_holds_sends_after_a_reconnect() -> None:
     clock = Clock()
     bad, good = FakeBus(fail=True), FakeBus()
