@@ -2,23 +2,27 @@
 
 Rows (the SIL targets of docs/design.md#targets in brackets):
 
-1. **lockstep across processes** [>= 6x]: a real ``cdc-sil run`` (hub, logger, ECU, plant as
+1. **lockstep across processes** [>= 10x]: a real ``cdc-sil run`` (hub, logger, ECU, plant as
    processes, the default scenario cut to ``--duration-s``); simulated / wall seconds of the
    plant's loop and where a cycle's time goes (from the nodes' own timers).
 2. **bare round trip**: the nodes' bus (python-can's ``cdcsil`` interface) at both ends of the
    same hub, one frame each way, no ECU work: the floor of any lockstep design that waits for
    each command (2 ms / this round trip is its real-time cap); beside it the same with
    python-can's own ``socketcand`` client.
-3. **both nodes in one process** [>= 50x]: PlantNode and EcuNode (real apps) on python-can's
-   ``virtual`` bus, the ECU in a thread; and both apps called directly without a bus, the
-   ceiling set by the apps' own Python cost.
+3. **both nodes in one process** [>= 50x]: the one-process lockstep run (``cdc-sil run
+   --in-process``, :mod:`tools.sil.inprocess`: the same bus.log as row 1's mode, logger
+   included); PlantNode and EcuNode (real apps) on python-can's ``virtual`` bus, the ECU in a
+   thread; and both apps called directly without a bus, the ceiling set by the apps' own
+   Python cost.
 4. **realtime jitter** [p99 < 0.5 ms, misses < 0.1 %]: a realtime ``cdc-sil run``; beside it
    a bare timer loop (select() to an absolute 2 ms schedule, nothing else) on this machine,
    so the node's share can be told from the machine's.
 5. **decode** [>= 25x ``cantools decode``]: ``cdc-sil decode`` and ``cantools decode`` on the
    lockstep run's ``bus.log``, frames/s and the ratio (one run each).
 
-The load average is printed first: on a shared 2-core box every figure moves with it.
+The load average is printed first: on a shared 2-core box every figure moves with it. The
+last table puts each row beside what this machine allowed in the same run (the apps' own cost
+without a bus, the bare round trip's cap), so a row can be judged on a loaded machine too.
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ from pathlib import Path
 HELP = "SIL speed: lockstep real-time factor across processes and in one process, realtime jitter, decode"
 DESCRIPTION = __doc__
 
-TARGET_LOCKSTEP_RTF = 6.0
+TARGET_LOCKSTEP_RTF = 10.0
 TARGET_INPROCESS_RTF = 50.0
 TARGET_JITTER_P99_US = 500.0
 TARGET_MISS_PCT = 0.1
@@ -177,6 +181,7 @@ def in_process(duration_s: float) -> dict:
     params = vehicle_params_for(sc)
     # both apps, no bus
     plant, ecu = PlantApp(sc, params), _ecu_app()
+    c0 = time.process_time()
     t0 = time.perf_counter()
     out: list = []
     k = 0
@@ -187,6 +192,7 @@ def in_process(duration_s: float) -> dict:
         plant.end_cycle(out)
         k += 1
     direct_s = time.perf_counter() - t0
+    direct_cpu_s = time.process_time() - c0
     # the nodes on virtual
     ch = f"bench-{uuid.uuid4().hex}"
     pbus = can.Bus(interface="virtual", channel=ch, receive_own_messages=False, ignore_config=True)
@@ -205,7 +211,55 @@ def in_process(duration_s: float) -> dict:
         ebus.shutdown()
     return {"virtual_rtf": stats["real_time_factor"], "virtual_deadline_misses": stats["app"]["deadline_misses"],
             "apps_direct_rtf": round(sc.duration_s / direct_s, 2),
-            "apps_direct_us_per_cycle": round(direct_s / k * 1e6, 1)}
+            "apps_direct_us_per_cycle": round(direct_s / k * 1e6, 1),
+            "apps_direct_cpu_us_per_cycle": round(direct_cpu_s / k * 1e6, 1)}
+
+
+def in_process_lockstep(duration_s: float) -> dict:
+    """The one-process lockstep run (``cdc-sil run --in-process``) of the default scenario."""
+    from tools.sil.inprocess import run_in_process
+
+    import contextlib
+    import io
+
+    with tempfile.TemporaryDirectory() as td, contextlib.redirect_stdout(io.StringIO()):  # its report
+        res = run_in_process(None, None, Path(td) / "run", duration_s=duration_s, passive=False, plots=False)
+    s = res.summary
+    cycles = s["integrity"]["commands"]["plant_cycles"] or 1
+    return {"real_time_factor": s["real_time_factor"], "exit_code": res.exit_code,
+            "us_per_cycle": round(s["plant_wall_time_s"] / cycles * 1e6, 1),
+            "cpu_us_per_cycle": (s.get("cpu_us_per_cycle") or {}).get("plant")}
+
+
+def ratio_rows(res: dict) -> list[tuple[str, str, str, str]]:
+    """``(row, measured, against this machine in this run, target)`` for the final table."""
+    rows = []
+    ip, lp = res.get("in_process") or {}, res.get("lockstep_processes") or {}
+    cap = (res.get("bare_round_trip") or {}).get("cap_rtf")
+    direct = ip.get("apps_direct_rtf")
+    one = res.get("in_process_lockstep") or {}
+
+    def share(x, of) -> str:
+        return f"{x / of:.2f} of it" if x and of else "-"
+
+    if lp:
+        rows.append(("lockstep, 4 processes", f"{lp['real_time_factor']}x",
+                     f"round-trip cap {cap}x: {share(lp['real_time_factor'], cap)}" if cap else "-",
+                     f">= {TARGET_LOCKSTEP_RTF:g}x"))
+    if one:
+        cpu, cpu_direct = one.get("cpu_us_per_cycle"), ip.get("apps_direct_cpu_us_per_cycle")
+        rows.append(("lockstep, one process (--in-process)", f"{one['real_time_factor']}x, "
+                     f"{one['us_per_cycle']} us/cycle (CPU {cpu})",
+                     (f"apps without a bus {direct}x: {share(one['real_time_factor'], direct)}; CPU per cycle "
+                      f"{cpu_direct} us: {cpu / cpu_direct:.2f}x it" if direct and cpu and cpu_direct else "-"),
+                     f">= {TARGET_INPROCESS_RTF:g}x ({2000.0 / TARGET_INPROCESS_RTF:g} us/cycle)"))
+    if ip:
+        rows.append(("both nodes on python-can virtual", f"{ip['virtual_rtf']}x",
+                     f"apps without a bus {direct}x: {share(ip['virtual_rtf'], direct)}", "-"))
+        rows.append(("both apps, no bus", f"{direct}x, {ip['apps_direct_us_per_cycle']} us/cycle "
+                     f"(CPU {ip.get('apps_direct_cpu_us_per_cycle')})", "the ceiling",
+                     f">= {TARGET_INPROCESS_RTF:g}x"))
+    return rows
 
 
 def bare_timer_jitter(seconds: float = 5.0, period_ns: int = 2_000_000, spin_ns: int = 200_000) -> dict:
@@ -285,6 +339,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"  the same with python-can's socketcand client both ends: p50 {b['p50_us']} us, "
                   f"p99 {b['p99_us']} us (cap {b['cap_rtf']}x)", flush=True)
         if "inprocess" not in args.skip:
+            one = in_process_lockstep(args.duration_s)
+            res["in_process_lockstep"] = one
+            print(f"one process, lockstep mode (cdc-sil run --in-process, bus.log as the processes'): "
+                  f"{one['real_time_factor']}x [target >= {TARGET_INPROCESS_RTF}x], {one['us_per_cycle']} us per "
+                  f"cycle (CPU {one['cpu_us_per_cycle']} us), exit {one['exit_code']}", flush=True)
             ip = in_process(args.duration_s)
             res["in_process"] = ip
             print(f"one process, virtual bus: {ip['virtual_rtf']}x [target >= {TARGET_INPROCESS_RTF}x]; "
@@ -311,6 +370,13 @@ def run(args: argparse.Namespace) -> int:
                   f"{d['ratio_cli']:.1f}x command vs command, {d['ratio_cpu']:.1f}x in CPU time "
                   f"[target >= {TARGET_DECODE_RATIO}x]", flush=True)
     res["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
+    rows = ratio_rows(res)
+    if rows:
+        print(f"against this machine in this run (load average {res['load_average']} -> "
+              f"{res['load_average_after']}):")
+        widths = [max(len(r[i]) for r in rows) for i in range(4)]
+        for r in rows:
+            print("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip(), flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
     return 0
