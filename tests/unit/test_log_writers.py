@@ -161,3 +161,35 @@ def test_mf4_blocks_hold_every_frame_python_cans_writer_holds(tmp_path) -> None:
     ref.stop()
     got = read(ours)
     assert len(got) == len(msgs) and got == read(theirs)
+
+
+def test_candump_writer_fast_lines_are_candump_line(tmp_path) -> None:
+    """The writer's own path for data frames writes what candump_line writes, frame for frame."""
+    import random
+
+    rnd = random.Random(5)
+    msgs = []
+    t = T0
+    for k in range(3000):
+        if k % 3 == 0:
+            t += rnd.choice((0.002, 0.0, 1e-7, 0.0000005, 0.0000004999))
+        kind = rnd.random()
+        ext = kind < 0.1
+        cid = rnd.randrange(1 << 29) if ext else rnd.choice((0x000, 0x110, 0x7FF, rnd.randrange(0x800)))
+        data = bytes(rnd.randrange(256) for _ in range(rnd.randrange(9)))
+        extra = {}
+        if 0.1 <= kind < 0.15:
+            extra = {"is_remote_frame": True, "data": None, "dlc": rnd.randrange(9)}
+        elif 0.15 <= kind < 0.2:
+            extra = {"is_error_frame": True}
+        elif 0.2 <= kind < 0.3:
+            data = bytearray(data)
+        m = _m(max(t, 0.0), cid, data, is_extended_id=ext)
+        for key, v in extra.items():
+            setattr(m, key, v)
+        msgs.append(m)
+    w = CandumpWriter(tmp_path / "a.log", channel="cdc0")
+    for m in msgs:
+        w(m)
+    w.stop()
+    assert (tmp_path / "a.log").read_text() == "".join(candump_line(m, "cdc0") for m in msgs)

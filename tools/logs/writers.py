@@ -135,17 +135,44 @@ class CandumpWriter:
             self._raw = os.fdopen(self._fd, "wb")
             self._gzip = gzip.GzipFile(filename="", mode="wb", fileobj=self._raw, mtime=0)
         self._failed: str | None = None
+        self._last_ts: float | None = None
+        self._prefix = ""
+        self._idents: dict[int, str] = {}
 
     def __call__(self, msg) -> None:
         self.on_message_received(msg)
 
     def on_message_received(self, msg) -> None:
-        line = candump_line(msg, self.channel, self.direction)
+        if msg.is_error_frame or msg.is_remote_frame or msg.is_fd or self.direction:
+            line = candump_line(msg, self.channel, self.direction)
+        else:
+            line = self._data_line(msg)
         self._lines.append(line)
         self._size += len(line)
         self._n_pending += 1
         if self._size >= BATCH_BYTES:
             self.flush()
+
+    def _data_line(self, msg) -> str:
+        """:func:`candump_line` of a classic data frame without the direction flag, the same
+        characters: the stamp and channel are formatted once per timestamp (a lockstep
+        cycle's frames share one), an 11-bit ID once per ID (at most 2048 kept)."""
+        ts = msg.timestamp
+        if ts != self._last_ts:
+            us = max(round(ts * 1_000_000), 0)
+            self._prefix = f"({us // 1_000_000:010d}.{us % 1_000_000:06d}) {self.channel} "
+            self._last_ts = ts
+        cid = msg.arbitration_id
+        if msg.is_extended_id:
+            ident = f"{cid:08X}#"
+        else:
+            ident = self._idents.get(cid)
+            if ident is None:
+                ident = f"{cid:03X}#"
+                if 0 <= cid <= 0x7FF:
+                    self._idents[cid] = ident
+        data = msg.data
+        return f"{self._prefix}{ident}{(data if type(data) is bytes else bytes(data)).hex().upper()}\n"
 
     def flush(self) -> None:
         """Write the gathered lines (whole lines only)."""
