@@ -44,6 +44,8 @@ REALTIME_MAX_ECHO_AGE = 50
 _OK = E2EStatus.OK
 #: E2E statuses (lower-case names) whose payload the plant uses
 ACCEPT = frozenset({"ok", "oksomelost"})
+#: each E2E status's counter key (an enum's ``name`` is a property: looked up once, here)
+_STATUS_KEYS = {st: st.name.lower() for st in E2EStatus}
 _CURRENTS = ("I_Front_mA", "I_Rear_mA")
 
 
@@ -159,8 +161,8 @@ class CommandInput:
             return self._take_secured(k, rx, values, data, c)
         if name == MSG_DAMPER_CMD and rx.integrity is _OK:
             self._second_sender(k, values.CycleEcho, data, c)
-        status = self._rx[name].check_verified(t_ns, rx.integrity,
-                                               values.E2E_Counter if values is not None else 0).status.name.lower()
+        status = _STATUS_KEYS[self._rx[name].check_verified(t_ns, rx.integrity,
+                                                           values.E2E_Counter if values is not None else 0).status]
         c.e2e[status] = c.e2e.get(status, 0) + 1
         if status not in ACCEPT:
             return None
