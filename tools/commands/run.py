@@ -324,8 +324,8 @@ def finish(args, sc, out, *, wall: float, interrupted: bool, processes: dict, ev
     from plant.app import PlantApp
     from plant.scenario import vehicle_params_for
     from tools.errors import CliError
-    from tools.sil.report import (build_summary, load_run_files, passive_reference, report_text, run_result,
-                                  write_plots)
+    from tools.sil.report import (build_summary, cached_bus_log, load_run_files, passive_reference, report_text,
+                                  run_result, write_plots)
     from dbc.link.outfile import write_output_text
     from tools.verdicts.integrity import check_run
 
@@ -352,7 +352,7 @@ def finish(args, sc, out, *, wall: float, interrupted: bool, processes: dict, ev
     summary["faults"]["process_events"] = events
     # the verdict comes from the bus log, the nodes' counters beside it
     summary["integrity"] = check_run(_log_file(args, out), mode=summary["mode"], plant=plant, ecu=ecu,
-                                     logger=logger)
+                                     logger=logger, read=cached_bus_log)
     summary["result"] = run_result(summary)
     if not args.no_plots and trace:
         summary["plots"] = write_plots(out, scenario=sc, summary=summary, trace=trace,

@@ -470,8 +470,10 @@ def _bus_log_cached(path: str, mtime_ns: int, size: int):
     return read_bus_log(path)
 
 
-def _bus_log(path: str | Path):
-    p = Path(path)
+def cached_bus_log(path: str | Path):
+    """The decoded bus log of ``path`` (:func:`tools.logs.table.read_bus_log`), read once per
+    version of the file: the run's verdict, tracking and plots share one read."""
+    p = Path(path).resolve()  # the logger's name for it and the run's may differ
     st = p.stat()
     return _bus_log_cached(str(p), st.st_mtime_ns, st.st_size)
 
@@ -492,7 +494,7 @@ def tracking_summary(logger: dict | None) -> dict:
     if not path:
         return {"source": None, "error": "no bus log (the logger wrote no stats file)"}
     try:
-        log = _bus_log(path)
+        log = cached_bus_log(path)
     except (OSError, LogReadError) as exc:
         return {"source": None, "bus_log": None, "error": f"bus log unreadable: {exc}"}
     bt = bus_track(log)
@@ -545,7 +547,7 @@ def plot_level_tracking(path: Path, bus_log: str | Path) -> str | None:
     from tools.verdicts.tracking import bus_track
 
     try:
-        bt = bus_track(_bus_log(bus_log))
+        bt = bus_track(cached_bus_log(bus_log))
     except (OSError, LogReadError):
         return None
     if bt.distance_m.size == 0:

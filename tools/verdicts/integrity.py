@@ -220,7 +220,7 @@ def commands_check(log, *, mode: str, cycle_s: float = 0.002) -> dict[str, Any]:
 
 def check_run(log_path: str | Path, *, mode: str, plant: Mapping[str, Any] | None,
               ecu: Mapping[str, Any] | None, logger: Mapping[str, Any] | None = None,
-              cycle_s: float = 0.002, db=None) -> dict[str, Any]:
+              cycle_s: float = 0.002, db=None, read=None) -> dict[str, Any]:
     """Every integrity check of a run from its bus log, the nodes' counters beside them.
 
     Parameters
@@ -233,6 +233,9 @@ def check_run(log_path: str | Path, *, mode: str, plant: Mapping[str, Any] | Non
         The nodes' stats files as read (None: the file is missing or unreadable).
     cycle_s : float
         The control cycle [s].
+    read : callable, optional
+        ``read(log_path)`` -> the decoded log (default :func:`tools.logs.table.read_bus_log`;
+        the run passes its cached read, so a long run's log is decoded and held once).
 
     Returns
     -------
@@ -254,7 +257,7 @@ def check_run(log_path: str | Path, *, mode: str, plant: Mapping[str, Any] | Non
     out: dict[str, Any] = {"log": {"path": str(log_path), "readable": False, "frames": None, "error": None},
                            "frames": None, "commands": None, "nodes": nodes}
     try:
-        log = read_bus_log(log_path)
+        log = (read or read_bus_log)(log_path)
     except (LogReadError, OSError) as exc:
         out["log"]["error"] = " ".join(str(exc).split()) or type(exc).__name__
         out["failures"] = [f"the bus log cannot be read ({out['log']['error']}): nothing of the run can be checked"]
