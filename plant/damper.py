@@ -116,11 +116,18 @@ def small_velocity_slope_nspm(current_a: float, damper: DamperParams) -> tuple[f
             -(d.a0m_n + d.a1m_n_per_a * current_a) * d.b0m / d.v0m_mps)
 
 
+def force_coefficients(damper: DamperParams) -> tuple[float, float, float, float, float, float]:
+    """``(a0p, a1p, kp, a0m, a1m, km)`` of :func:`cdc_force_scalar_n`: rebound
+    ``(a0p + a1p*i) * -expm1(-kp*v)`` for v > 0, compression ``(a0m + a1m*i) * -expm1(km*v)``
+    for v < 0 (the plant's stepper computes the current terms once per step)."""
+    return (damper.a0p_n, damper.a1p_n_per_a, damper.b0p / damper.v0p_mps,
+            damper.a0m_n, damper.a1m_n_per_a, damper.b0m / damper.v0m_mps)
+
+
 def make_force_scalar(damper: DamperParams):
     """Return ``force(current_a, v_mps) -> force_n``: :func:`cdc_force_scalar_n` with the
-    coefficients bound as locals (the stepper's inner loop calls it 8 times per step)."""
-    a0p, a1p, kp = damper.a0p_n, damper.a1p_n_per_a, damper.b0p / damper.v0p_mps
-    a0m, a1m, km = damper.a0m_n, damper.a1m_n_per_a, damper.b0m / damper.v0m_mps
+    coefficients bound as locals."""
+    a0p, a1p, kp, a0m, a1m, km = force_coefficients(damper)
     expm1 = math.expm1
 
     def force(current_a: float, v_mps: float) -> float:

@@ -31,7 +31,7 @@ from typing import Callable, NamedTuple, Protocol, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from plant.damper import make_force_scalar
+from plant.damper import force_coefficients
 from plant.errors import ParameterError, SimulationError
 from plant.model import STATE_NAMES, CaseParams, derivatives, equilibrium_state, outputs
 from plant.params import NOMINAL, VehicleParams
@@ -305,7 +305,8 @@ class HalfCarPlant:
         l1, l2, ks, delta, kt = p.l1_m, p.l2_m, p.ks_npm, p.delta_1pm2, p.kt_npm
         n1s, n2s = p.static_tyre_load_front_n, p.static_tyre_load_rear_n
         uni = p.unilateral_tyre
-        force = make_force_scalar(p.damper)
+        a0p, a1p, kp, a0m, a1m, km = force_coefficients(p.damper)
+        expm1 = math.expm1
         stops = p.has_stops
         bump, rebound, k_stop = p.bump_travel_m, p.rebound_travel_m, p.stop_stiffness_npm
         onset, two_onset, half_onset = p.stop_onset_m, 2.0 * p.stop_onset_m, 0.5 * p.stop_onset_m
@@ -322,11 +323,18 @@ class HalfCarPlant:
 
         self._stop = stop
 
-        def rhs(y3, th, y1, y2, v3, w, v1, v2, q1, q2, i1, i2):
+        def rhs_held(y3, th, y1, y2, v3, w, v1, v2, q1, q2, gp1, gm1, gp2, gm2):
+            # gp*, gm*: the damper force's current terms (a0 + a1 * i) of each side, rebound
+            # and compression, fixed over a step; the force is plant.damper's
+            # cdc_force_scalar_n with the same arithmetic
             d1 = y3 + l1 * th - y1
             d2 = y3 - l2 * th - y2
-            f1 = ks * d1 * (1.0 + delta * d1 * d1) + force(i1, v3 + l1 * w - v1)
-            f2 = ks * d2 * (1.0 + delta * d2 * d2) + force(i2, v3 - l2 * w - v2)
+            u1 = v3 + l1 * w - v1
+            u2 = v3 - l2 * w - v2
+            f1 = ks * d1 * (1.0 + delta * d1 * d1) + (
+                gp1 * -expm1(-kp * u1) if u1 > 0.0 else gm1 * -expm1(km * u1) if u1 < 0.0 else 0.0)
+            f2 = ks * d2 * (1.0 + delta * d2 * d2) + (
+                gp2 * -expm1(-kp * u2) if u2 > 0.0 else gm2 * -expm1(km * u2) if u2 < 0.0 else 0.0)
             if stops:
                 f1 = f1 + stop(d1)
                 f2 = f2 + stop(d2)
@@ -339,25 +347,31 @@ class HalfCarPlant:
                     t2 = -n2s
             return -(f1 + f2) / m3, (l2 * f2 - l1 * f1) / i3, (f1 + t1) / m1, (f2 + t2) / m2
 
+        def rhs(y3, th, y1, y2, v3, w, v1, v2, q1, q2, i1, i2):
+            return rhs_held(y3, th, y1, y2, v3, w, v1, v2, q1, q2, a0p + a1p * i1, a0m + a1m * i1,
+                            a0p + a1p * i2, a0m + a1m * i2)
+
         self._rhs = rhs
         dt = self.dt_s
         h, hh, h6 = dt, 0.5 * dt, dt / 6.0
 
         def advance(x, i1, i2, qa1, qm1, qb1, qa2, qm2, qb2):
             y3, th, y1, y2, v3, w, v1, v2 = x
-            a3, ath, a1, a2 = rhs(y3, th, y1, y2, v3, w, v1, v2, qa1, qa2, i1, i2)
+            # the currents are held over the step: their force terms once for its 4 stages
+            gp1, gm1, gp2, gm2 = a0p + a1p * i1, a0m + a1m * i1, a0p + a1p * i2, a0m + a1m * i2
+            a3, ath, a1, a2 = rhs_held(y3, th, y1, y2, v3, w, v1, v2, qa1, qa2, gp1, gm1, gp2, gm2)
             # stage 2
             y3b, thb, y1b, y2b = y3 + hh * v3, th + hh * w, y1 + hh * v1, y2 + hh * v2
             v3b, wb, v1b, v2b = v3 + hh * a3, w + hh * ath, v1 + hh * a1, v2 + hh * a2
-            b3, bth, b1, b2 = rhs(y3b, thb, y1b, y2b, v3b, wb, v1b, v2b, qm1, qm2, i1, i2)
+            b3, bth, b1, b2 = rhs_held(y3b, thb, y1b, y2b, v3b, wb, v1b, v2b, qm1, qm2, gp1, gm1, gp2, gm2)
             # stage 3
             y3c, thc, y1c, y2c = y3 + hh * v3b, th + hh * wb, y1 + hh * v1b, y2 + hh * v2b
             v3c, wc, v1c, v2c = v3 + hh * b3, w + hh * bth, v1 + hh * b1, v2 + hh * b2
-            c3, cth, c1, c2 = rhs(y3c, thc, y1c, y2c, v3c, wc, v1c, v2c, qm1, qm2, i1, i2)
+            c3, cth, c1, c2 = rhs_held(y3c, thc, y1c, y2c, v3c, wc, v1c, v2c, qm1, qm2, gp1, gm1, gp2, gm2)
             # stage 4
             y3d, thd, y1d, y2d = y3 + h * v3c, th + h * wc, y1 + h * v1c, y2 + h * v2c
             v3d, wd, v1d, v2d = v3 + h * c3, w + h * cth, v1 + h * c1, v2 + h * c2
-            d3, dth, d1, d2 = rhs(y3d, thd, y1d, y2d, v3d, wd, v1d, v2d, qb1, qb2, i1, i2)
+            d3, dth, d1, d2 = rhs_held(y3d, thd, y1d, y2d, v3d, wd, v1d, v2d, qb1, qb2, gp1, gm1, gp2, gm2)
             return (y3 + h6 * (v3 + 2.0 * v3b + 2.0 * v3c + v3d),
                     th + h6 * (w + 2.0 * wb + 2.0 * wc + wd),
                     y1 + h6 * (v1 + 2.0 * v1b + 2.0 * v1c + v1d),
