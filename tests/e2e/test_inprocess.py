@@ -60,15 +60,17 @@ def _verdicts(summary: dict) -> dict:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [3, 11])
-def test_in_process_log_is_the_processes_log_byte_for_byte(tmp_path, scenario_file, seed):
-    procs = _cli("--scenario", str(scenario_file), "--seed", str(seed), "--out", str(tmp_path / "procs"))
-    inproc = _cli("--scenario", str(scenario_file), "--seed", str(seed), "--out", str(tmp_path / "one"),
-                  "--in-process")
+@pytest.mark.parametrize("seed, log", [(3, "bus.log"), (11, "bus.log"), (3, "bus.asc")])
+def test_in_process_log_is_the_processes_log_byte_for_byte(tmp_path, scenario_file, seed, log):
+    runs = {}
+    for name, extra in (("procs", ()), ("one", ("--in-process",))):
+        runs[name] = _cli("--scenario", str(scenario_file), "--seed", str(seed), "--out", str(tmp_path / name),
+                          "--log", str(tmp_path / name / log), *extra)
+    procs, inproc = runs["procs"], runs["one"]
     assert procs.returncode == 0, procs.stderr[-2000:]
     assert inproc.returncode == procs.returncode, inproc.stderr[-2000:]
-    a = (tmp_path / "procs" / "bus.log").read_bytes()
-    b = (tmp_path / "one" / "bus.log").read_bytes()
+    a = (tmp_path / "procs" / log).read_bytes()
+    b = (tmp_path / "one" / log).read_bytes()
     assert a.count(b"\n") > 6000  # ~4 s of cycles: the comparison is about a real log
     assert b == a
     sa = json.loads((tmp_path / "procs" / "summary.json").read_text())
