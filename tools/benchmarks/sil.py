@@ -231,6 +231,52 @@ def in_process_lockstep(duration_s: float) -> dict:
             "cpu_us_per_cycle": (s.get("cpu_us_per_cycle") or {}).get("plant")}
 
 
+def cycle_parts(duration_s: float) -> dict:
+    """CPU per cycle [us] of each part of a lockstep cycle, each run alone on the same
+    recorded cycles of the default scenario: the plant app (with the recorded commands), the
+    ECU app (the recorded plant frames through its LockstepDriver), the logger's recording
+    (stamp, candump line, write) of every frame. Where the one-process mode's time goes."""
+    from ecu.drive import LockstepDriver
+    from plant.app import PlantApp
+    from plant.scenario import load_default_scenario, vehicle_params_for, with_overrides
+    from tools.sil.inprocess import _Received
+    from tools.sil.logger import LogRecorder
+
+    sc = with_overrides(load_default_scenario(), duration_s=duration_s)
+    params = vehicle_params_for(sc)
+    plant, driver = PlantApp(sc, params), LockstepDriver(_ecu_app())
+    cycles = []
+    while not plant.done:
+        frames = plant.begin_cycle()
+        plant.integrate()
+        out = [o for f in frames for o in (driver.push(f) or ())]
+        plant.end_cycle(out)
+        cycles.append((frames, out))
+    cpu = time.process_time
+    plant, driver = PlantApp(sc, params), LockstepDriver(_ecu_app())
+    t0 = cpu()
+    for frames, out in cycles:
+        plant.begin_cycle()
+        plant.integrate()
+        plant.end_cycle(out)
+    t1 = cpu()
+    for frames, _ in cycles:
+        for f in frames:
+            driver.push(f)
+    t2 = cpu()
+    with tempfile.TemporaryDirectory() as td:
+        rec = LogRecorder(Path(td) / "bus.log", lockstep=True, epoch_s=sc.log_epoch_s)
+        t3 = cpu()
+        for frames, out in cycles:
+            for f in frames + out:
+                rec.take(_Received(f))
+        rec.close()
+        t4 = cpu()
+    n = max(len(cycles), 1)
+    return {"plant_cpu_us": round((t1 - t0) / n * 1e6, 1), "ecu_cpu_us": round((t2 - t1) / n * 1e6, 1),
+            "logger_cpu_us": round((t4 - t3) / n * 1e6, 1), "cycles": n}
+
+
 def ratio_rows(res: dict) -> list[tuple[str, str, str, str]]:
     """``(row, measured, against this machine in this run, target)`` for the final table."""
     rows = []
@@ -344,6 +390,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"one process, lockstep mode (cdc-sil run --in-process, bus.log as the processes'): "
                   f"{one['real_time_factor']}x [target >= {TARGET_INPROCESS_RTF}x], {one['us_per_cycle']} us per "
                   f"cycle (CPU {one['cpu_us_per_cycle']} us), exit {one['exit_code']}", flush=True)
+            parts = cycle_parts(args.duration_s)
+            res["cycle_parts"] = parts
+            print(f"  where its CPU goes, each part alone on the same {parts['cycles']} cycles: plant app "
+                  f"{parts['plant_cpu_us']} us, ECU app {parts['ecu_cpu_us']} us, logger {parts['logger_cpu_us']} us "
+                  "per cycle", flush=True)
             ip = in_process(args.duration_s)
             res["in_process"] = ip
             print(f"one process, virtual bus: {ip['virtual_rtf']}x [target >= {TARGET_INPROCESS_RTF}x]; "
