@@ -92,6 +92,7 @@ def test_run_in_process_function_returns_the_run_folder(tmp_path, scenario_file)
     assert res.summary == json.loads((res.out / "summary.json").read_text())
     assert res.summary["seed"] == 5 and res.summary["sim_time_s"] == 1.0
     assert res.summary["result"]["state"] == "OK"
+    assert "result: OK (exit 0)" in res.report
     lines = (res.out / "bus.log").read_text().splitlines()
     assert len(lines) == res.summary["integrity"]["log"]["frames"]
     assert res.summary["integrity"]["commands"]["plant_cycles"] == 500  # 1 s of 2 ms cycles

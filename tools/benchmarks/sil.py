@@ -219,10 +219,7 @@ def in_process_lockstep(duration_s: float) -> dict:
     """The one-process lockstep run (``cdc-sil run --in-process``) of the default scenario."""
     from tools.sil.inprocess import run_in_process
 
-    import contextlib
-    import io
-
-    with tempfile.TemporaryDirectory() as td, contextlib.redirect_stdout(io.StringIO()):  # its report
+    with tempfile.TemporaryDirectory() as td:
         res = run_in_process(None, None, Path(td) / "run", duration_s=duration_s, passive=False, plots=False)
     s = res.summary
     cycles = s["integrity"]["commands"]["plant_cycles"] or 1

@@ -53,17 +53,21 @@ class InProcessRun:
         ``cdc-sil run``'s exit code for this run (0 OK, 1 a check of the log failed, 3 incomplete).
     summary : dict
         ``summary.json`` as written (its ``result`` holds the verdict and the reasons).
+    report : str
+        The report ``cdc-sil run`` prints.
     """
 
     out: Path
     exit_code: int
     summary: dict
+    report: str
 
 
 def run_in_process(scenario: Any = None, seed: int | None = None, out: str | Path = "out/run", *,
                    duration_s: float | None = None, force: bool = False, passive: bool = True,
                    plots: bool = True, ecu_config: str | None = None, tables: str | None = None,
-                   log: str | None = None, log_direction: bool = False, quiet: bool = True) -> InProcessRun:
+                   log: str | None = None, log_direction: bool = False, quiet: bool = True,
+                   print_report: bool = False) -> InProcessRun:
     """One lockstep run in this process; its folder as ``cdc-sil run`` writes it.
 
     Parameters
@@ -87,7 +91,9 @@ def run_in_process(scenario: Any = None, seed: int | None = None, out: str | Pat
     log_direction : bool
         As ``--log-direction``.
     quiet : bool
-        No progress lines on stderr (the report still goes to stdout).
+        No progress lines on stderr.
+    print_report : bool
+        Also print the report on stdout (it is in the result either way).
 
     Returns
     -------
@@ -124,12 +130,21 @@ def run_in_process(scenario: Any = None, seed: int | None = None, out: str | Pat
         sc = load_scenario_from_args(args)
     else:
         raise TypeError(f"scenario must be a path, a Scenario or None, got {type(scenario).__name__}")
-    code = run(args, sc)
-    out_dir = Path(args.out)
+    import contextlib
+    import io
     import json
+    import sys
 
+    buf = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(buf):
+            code = run(args, sc)
+    finally:
+        if print_report:
+            sys.stdout.write(buf.getvalue())
+    out_dir = Path(args.out)
     summary = json.loads((out_dir / "summary.json").read_text())
-    return InProcessRun(out=out_dir, exit_code=code, summary=summary)
+    return InProcessRun(out=out_dir, exit_code=code, summary=summary, report=buf.getvalue())
 
 
 def check_args(args: argparse.Namespace, sc) -> None:
