@@ -414,8 +414,12 @@ def report_text(summary: dict) -> str:
     cpu = s.get("cpu_us_per_cycle")
     if cpu:
         wall = 1e6 * (s.get("plant_wall_time_s") or 0.0) / max(s.get("sim_time_s") or 1.0, 1e-9) * 0.002
-        lines.append("  CPU per cycle [us]: " + ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
-                     + f" (sum {sum(cpu.values()):.0f}; wall per cycle {wall:.0f})")
+        if s.get("runner") == "in-process":  # the plant's figure is the whole process's
+            lines.append(f"  CPU per cycle [us]: {cpu.get('plant', math.nan):.0f} for plant, ECU and logger in "
+                         f"one process (wall per cycle {wall:.0f})")
+        else:
+            lines.append("  CPU per cycle [us]: " + ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
+                         + f" (sum {sum(cpu.values()):.0f}; wall per cycle {wall:.0f})")
     lines += integrity_lines(s)
     return "\n".join(lines)
 
@@ -431,6 +435,11 @@ def cycle_time_line(summary: dict) -> str | None:
 
     def pm(d: dict) -> str:
         return f"{d.get('p50_us', math.nan):.0f}/{d.get('mean_us', math.nan):.0f}"
+
+    if summary.get("runner") == "in-process":  # no bus: the cycle is the apps' calls in a row
+        return (f"cycle p50/mean {pm(cyc)} us in one process: plant integrate "
+                f"{pm(p.get('integrate_and_next_frames', {}))}, ECU step {pm(e.get('app_step', {}))}, plant "
+                f"end_cycle {pm(p.get('end_cycle', {}))}, the rest the logger and the frames' hand-over")
 
     hub = {"p50_us": rt.get("p50_us", math.nan) - react.get("p50_us", math.nan),
            "mean_us": rt.get("mean_us", math.nan) - react.get("mean_us", math.nan)}
@@ -461,8 +470,10 @@ def _bus_log_cached(path: str, mtime_ns: int, size: int):
     return read_bus_log(path)
 
 
-def _bus_log(path: str | Path):
-    p = Path(path)
+def cached_bus_log(path: str | Path):
+    """The decoded bus log of ``path`` (:func:`tools.logs.table.read_bus_log`), read once per
+    version of the file: the run's verdict, tracking and plots share one read."""
+    p = Path(path).resolve()  # the logger's name for it and the run's may differ
     st = p.stat()
     return _bus_log_cached(str(p), st.st_mtime_ns, st.st_size)
 
@@ -483,7 +494,7 @@ def tracking_summary(logger: dict | None) -> dict:
     if not path:
         return {"source": None, "error": "no bus log (the logger wrote no stats file)"}
     try:
-        log = _bus_log(path)
+        log = cached_bus_log(path)
     except (OSError, LogReadError) as exc:
         return {"source": None, "bus_log": None, "error": f"bus log unreadable: {exc}"}
     bt = bus_track(log)
@@ -536,7 +547,7 @@ def plot_level_tracking(path: Path, bus_log: str | Path) -> str | None:
     from tools.verdicts.tracking import bus_track
 
     try:
-        bt = bus_track(_bus_log(bus_log))
+        bt = bus_track(cached_bus_log(bus_log))
     except (OSError, LogReadError):
         return None
     if bt.distance_m.size == 0:
