@@ -113,3 +113,33 @@ def test_in_process_refuses_what_it_cannot_do(tmp_path, extra, said):
     assert res.returncode == 2, res.stderr
     assert said in res.stderr
     assert not (tmp_path / "r" / "bus.log").exists()
+
+
+def test_in_process_stopped_by_sigterm_writes_the_run_so_far(tmp_path, scenario_file):
+    """SIGTERM mid-run: the loop stops at a cycle's end, the log is whole up to there, the
+    summary says interrupted and the exit code is 130 (as the processes' run)."""
+    import signal
+
+    long = tmp_path / "long.toml"
+    long.write_text(scenario_file.read_text().replace("duration_s = 4.0", "duration_s = 60.0")
+                    .replace("length_m = 60.0", "length_m = 1200.0"))
+    proc = subprocess.Popen([sys.executable, "-P", "-m", "tools", "run", "--no-plots", "--no-passive", "--in-process",
+                             "--scenario", str(long), "--out", str(tmp_path / "r")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stderr:  # the first progress line: the loop runs
+            if line.startswith("plant:"):
+                break
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err[-2000:]
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert s["interrupted"] and not s["complete"] and s["result"]["state"] == "INTERRUPTED"
+    assert 0 < s["sim_time_s"] < 60.0
+    integ = s["integrity"]
+    assert integ["frames"]["missing_total"] == 0 and integ["commands"]["deadline_misses"] == 0
+    assert (tmp_path / "r" / "bus.log").read_text().endswith("\n")
