@@ -55,7 +55,7 @@ def load_scenario_from_args(args: argparse.Namespace):
     return with_overrides(sc, **changes) if changes else sc
 
 
-def _frame_faults(path: str | None) -> tuple:
+def frame_faults_from_file(path: str | None) -> tuple:
     """The episodes of ``--frame-faults FILE`` (none without it)."""
     if not path:
         return ()
@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         from dbc.secoc import load_key
 
         key = load_key(args.secoc_key)
-    app = PlantApp(sc, vehicle_params_for(sc), secoc_key=key, frame_faults=_frame_faults(args.frame_faults))
+    app = PlantApp(sc, vehicle_params_for(sc), secoc_key=key, frame_faults=frame_faults_from_file(args.frame_faults))
     printer = ProgressLine(mode=args.progress)
     announce = announcer("plant")
 

@@ -59,13 +59,28 @@ def _verdicts(summary: dict) -> dict:
             "windows": summary["windows"], "comfort": summary["comfort"], "events": summary["events"]}
 
 
+#: the plant's transmitter faults that leave every cycle answered (no wall-clock wait in the
+#: processes' run): a corrupt speed CRC, a biased body signal, body frames held back 3 cycles
+FRAME_FAULTS = [
+    {"kind": "corrupt_crc", "message": "PLANT_VehicleSpeed", "start_cycle": 100, "end_cycle": 400},
+    {"kind": "bias", "message": "PLANT_AccelBody", "signal": "AccBodyCoM", "bias": 2.0,
+     "start_cycle": 500, "end_cycle": 900},
+    {"kind": "delay", "message": "PLANT_AccelBody", "delay_cycles": 3, "start_cycle": 1000, "end_cycle": 1200},
+]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seed, log", [(3, "bus.log"), (11, "bus.log"), (3, "bus.asc")])
-def test_in_process_log_is_the_processes_log_byte_for_byte(tmp_path, scenario_file, seed, log):
+@pytest.mark.parametrize("seed, log, faults", [(3, "bus.log", False), (11, "bus.log", False), (3, "bus.asc", False),
+                                               (5, "bus.log", True)])
+def test_in_process_log_is_the_processes_log_byte_for_byte(tmp_path, scenario_file, seed, log, faults):
     runs = {}
+    extra_faults: tuple[str, ...] = ()
+    if faults:
+        (tmp_path / "faults.json").write_text(json.dumps(FRAME_FAULTS))
+        extra_faults = ("--frame-faults", str(tmp_path / "faults.json"))
     for name, extra in (("procs", ()), ("one", ("--in-process",))):
         runs[name] = _cli("--scenario", str(scenario_file), "--seed", str(seed), "--out", str(tmp_path / name),
-                          "--log", str(tmp_path / name / log), *extra)
+                          "--log", str(tmp_path / name / log), *extra_faults, *extra)
     procs, inproc = runs["procs"], runs["one"]
     assert procs.returncode == 0, procs.stderr[-2000:]
     assert inproc.returncode == procs.returncode, inproc.stderr[-2000:]

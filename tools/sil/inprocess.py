@@ -23,8 +23,13 @@ the file writer) fed with ``can.Message`` objects as the hub delivers them. Noth
 waits on a wall clock, so a cycle is never missed: the multi-process run matches it when it
 misses no deadline (a miss there is a 1 s wall-clock timeout, which no log can replay).
 
-Not here: bus options, adapters, realtime mode, fault injection between the nodes, SecOC
-(``--secoc-key`` is refused; the multi-process run has it), ``--rt-priority`` and ``--cpu``.
+The plant's transmitter faults (``--frame-faults``, :mod:`plant.app.frame_faults`) are the
+plant app's own, so they are carried out here as in the processes' run. Not here: bus
+options, adapters, realtime mode, an injector on the bus, SecOC (``--secoc-key`` is refused;
+the multi-process run has it), ``--rt-priority`` and ``--cpu``. A frame fault that keeps the
+ECU from answering (a dropped axle frame) costs the processes' run a 1 s wall-clock wait per
+cycle, and after 3 s without a plant cycle its ECU steps alone on wall-clock time, which no
+log can replay: the two logs then differ; this mode never waits.
 """
 
 from __future__ import annotations
@@ -67,7 +72,7 @@ def run_in_process(scenario: Any = None, seed: int | None = None, out: str | Pat
                    duration_s: float | None = None, force: bool = False, passive: bool = True,
                    plots: bool = True, ecu_config: str | None = None, tables: str | None = None,
                    log: str | None = None, log_direction: bool = False, quiet: bool = True,
-                   print_report: bool = False) -> InProcessRun:
+                   print_report: bool = False, frame_faults: str | None = None) -> InProcessRun:
     """One lockstep run in this process; its folder as ``cdc-sil run`` writes it.
 
     Parameters
@@ -94,6 +99,8 @@ def run_in_process(scenario: Any = None, seed: int | None = None, out: str | Pat
         No progress lines on stderr.
     print_report : bool
         Also print the report on stdout (it is in the result either way).
+    frame_faults : str, optional
+        The plant's transmitter faults, a JSON file (as ``--frame-faults``).
 
     Returns
     -------
@@ -111,7 +118,7 @@ def run_in_process(scenario: Any = None, seed: int | None = None, out: str | Pat
     if isinstance(scenario, (str, Path)):
         argv += ["--scenario", str(scenario)]
     for flag, value in (("--seed", seed), ("--duration-s", duration_s), ("--ecu-config", ecu_config),
-                        ("--tables", tables), ("--log", log)):
+                        ("--tables", tables), ("--log", log), ("--frame-faults", frame_faults)):
         if value is not None:
             argv += [flag, repr(value) if isinstance(value, float) else str(value)]
     for flag, on in (("--force", force), ("--no-passive", not passive), ("--no-plots", not plots),
@@ -225,6 +232,7 @@ def run_loop(args: argparse.Namespace, sc, out: Path, log_file: Path, *, stop=No
     from dbc.link.stats import emit_stats
     from ecu.__main__ import NvmFile
     from ecu.node import EcuNode
+    from plant.__main__ import frame_faults_from_file
     from plant.app import PlantApp
     from plant.node import PlantNode
     from plant.scenario import vehicle_params_for
@@ -232,7 +240,9 @@ def run_loop(args: argparse.Namespace, sc, out: Path, log_file: Path, *, stop=No
     from tools.logs.writers import LogWriteError
     from tools.sil.logger import LogRecorder
 
-    plant = PlantApp(sc, vehicle_params_for(sc))
+    # the plant's own transmitter faults (--frame-faults) are the plant app's: carried out here too
+    faults = frame_faults_from_file(getattr(args, "frame_faults", None))
+    plant = PlantApp(sc, vehicle_params_for(sc), frame_faults=faults)
     ecu = build_app(Namespace(config=args.ecu_config, tables=args.tables, secoc_key=None))
     nvm = NvmFile(str(out / "ecu.nvm"))
     # the node objects keep the counts and timings their processes keep, and write the same
