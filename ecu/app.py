@@ -56,7 +56,7 @@ from dbc.signals import signal_spec
 from ecu.classifier.types import FAULT_FILLING, FAULT_SPEED_RANGE, ClassifierOutput
 from ecu.config import LEVEL_UNKNOWN, EcuConfig
 from ecu.controller import ControlMode, ControlOutputQ, HybridControllerQ, SensorSampleQ
-from ecu.cycle_rule import CounterStep, is_silence, step_of
+from ecu.cycle_rule import BodyTally, CounterStep, is_silence, step_of
 from ecu.diag.calibration import Calibration
 from ecu.diag.diagnostics import EcuDiagnostics, build_diagnostics
 from ecu.diag.dids import LiveData
@@ -276,6 +276,7 @@ class EcuApp:
         self._frame_t_ns = 0
         self._alone = 0
         self._bus_gap = False  # the node was off the bus since the last cycle taken (bus_gap)
+        self._bodies = BodyTally()  # body frames heard: each widens the cycle rule's step by one
         #: not faults: late frames for cycles answered alone, new time bases taken
         self.rx_stats: dict[str, int] = {"late_frames": 0, "time_bases": 0}
         self._next_status_ns: int | None = None
@@ -314,6 +315,8 @@ class EcuApp:
         values = received.fields
         rx = self._rx[can_id]
         crc_ok = received.integrity is _E2E_OK
+        if crc_ok and can_id == self._body_id:
+            self._bodies.hear(values.E2E_Counter)
         if crc_ok and self._guard[can_id].observe(t_ns, values.E2E_Counter, bytes(received.frame.data),
                                                   rx.timed_out):
             self._intrusion("second_sender")
@@ -344,7 +347,8 @@ class EcuApp:
             # plant waits for the echo); its data are used only when usable, in range and from
             # a trusted sender
             ok = usable and latest.in_range and self._guard[can_id].trusted(t_ns)
-            triggers.append((values.CycleCounter, values if ok else None, crc_ok, received.frame.data))
+            triggers.append((values.CycleCounter, values if ok else None, crc_ok, received.frame.data,
+                             self._bodies.heard))
 
     def bus_gap(self) -> None:
         """The node was off the bus (its connection lost and reopened): the plant cycles of
@@ -356,13 +360,15 @@ class EcuApp:
     def _cycles_to_run(self, t_ns: int, triggers: list) -> list[tuple[int, tuple[int, ...] | None, int, bytes | None]]:
         """The control cycles of this step's axle triggers: at most one per plant cycle (docs/design.md#cycle).
 
-        ``triggers``: ``(counter, values or None, crc_ok, payload)`` per axle frame of the
-        right length, in arrival order (``values`` only when the frame is usable, in range and
-        its sender trusted). Returns ``(echo, values or None, classifier slots, payload or
+        ``triggers``: ``(counter, values or None, crc_ok, payload, bodies heard)`` per axle
+        frame of the right length, in arrival order (``values`` only when the frame is usable,
+        in range and its sender trusted; the body frames heard before it, :class:`BodyTally`).
+        Returns ``(echo, values or None, classifier slots, payload or
         None)`` per cycle to run.
 
         - A frame with a correct CRC is judged by the cycle rule (:mod:`ecu.cycle_rule`)
-          against the last cycle answered: 1..64 ahead is a new cycle (``d`` ahead stands for
+          against the last cycle answered: 1..64 ahead, plus one per body frame heard since
+          the last cycle taken, is a new cycle (``d`` ahead stands for
           ``d`` classifier slots, ``d - 1`` of them lost frames); the last cycle again is
           none (a duplicate, or with other data a second sender: counted, and a cycle of this
           step not run yet loses its data); an older cycle is stale, one farther ahead a
@@ -382,9 +388,11 @@ class EcuApp:
         last, alone, data = self._frame_echo, self._alone, self._frame_data
         silent = last is None or self._bus_gap or is_silence(t_ns - self._frame_t_ns, self.config.sensor_timeout_ns)
         silent_at_start = silent
+        bodies = self._bodies
+        taken_at_start = bodies.taken_at
         good: list[list] = []
-        good_ctrs = {ctr for ctr, _, crc_ok, _ in triggers if crc_ok}
-        for ctr, ax, crc_ok, payload in triggers:
+        good_ctrs = {t[0] for t in triggers if t[2]}
+        for ctr, ax, crc_ok, payload, heard in triggers:
             if not crc_ok:
                 continue
             if silent:  # a new time base: taken as it is, once
@@ -393,11 +401,13 @@ class EcuApp:
                 good.append([ctr, ax, 1, payload])
                 last, alone, data, silent = ctr, 0, payload, False
                 self._bus_gap = False
+                bodies.taken(heard)
                 continue
-            kind, d = step_of(ctr, last, alone)
+            kind, d = step_of(ctr, last, alone, bodies.since_taken(heard))
             if kind is _NEXT:
                 good.append([ctr, ax, d, payload])
                 last, alone, data = ctr, 0, payload
+                bodies.taken(heard)
             elif kind is _REPEAT:
                 if payload != data and data is not None:
                     self._intrusion("second_sender")
@@ -411,23 +421,27 @@ class EcuApp:
             else:
                 self.rx_stats["late_frames"] += 1
         bad: int | None = None
+        bad_bodies = 0
         if self._frame_echo is not None and not (good and good[0][2] == 1 and silent_at_start):
             first_good = good[0][0] if good else None
-            for ctr, _ax, crc_ok, _payload in triggers:
+            for ctr, _ax, crc_ok, _payload, heard in triggers:
                 if crc_ok or ctr in good_ctrs:
                     continue
-                if step_of(ctr, self._frame_echo, self._alone)[0] is not _NEXT:
+                if step_of(ctr, self._frame_echo, self._alone, heard - taken_at_start)[0] is not _NEXT:
                     continue
                 if first_good is not None and step_of(first_good, ctr)[0] is not _NEXT:
                     continue
-                bad = ctr
+                bad, bad_heard = ctr, heard
+                bad_bodies = heard - taken_at_start
         out = [tuple(g) for g in good]
         if bad is None:
             return out
+        if not out:  # the corrupt frame's cycle is the last taken
+            bodies.taken(bad_heard)
         if out:  # the corrupt frame's cycle comes first: the good one stands for one slot less
             ctr0, ax0, slots0, p0 = out[0]
-            out[0] = (ctr0, ax0, max(1, slots0 - step_of(bad, self._frame_echo, self._alone)[1]), p0)
-        return [(bad, None, step_of(bad, self._frame_echo, self._alone)[1], None)] + out
+            out[0] = (ctr0, ax0, max(1, slots0 - step_of(bad, self._frame_echo, self._alone, bad_bodies)[1]), p0)
+        return [(bad, None, step_of(bad, self._frame_echo, self._alone, bad_bodies)[1], None)] + out
 
     def _in_range(self, can_id: int, v: Any) -> bool:
         for i, lo, hi in self._limits[can_id]:
@@ -605,7 +619,7 @@ class EcuApp:
         try:
             t_ns = int(t_ns)
             cfg = self.config
-            triggers: list[tuple[int, tuple[int, ...] | None, bool, bytes]] = []
+            triggers: list[tuple[int, tuple[int, ...] | None, bool, bytes, int]] = []
             seen: set[int] = set()
             receive = self._receive
             for rx in received:
@@ -708,8 +722,9 @@ class EcuApp:
         values (up to 5 x int16 + an int64 time) = 18 bytes, second-sender guard (last
         counter, last payload, distrust deadline int64) = 1 + 8 + 8 = 17 bytes; the speed
         guard (uint16 + int64) 10; the cycle rule (last echo uint16, its payload, its time
-        int64, cycles alone uint16) 20; fault counters uint32 each, two receive stats uint32;
+        int64, cycles alone uint16) 20; the body frames heard (two uint32 counts, the last alive
+        counter uint8) 9; fault counters uint32 each, two receive stats uint32;
         TX alive counters 4 bytes, status/cycle bookkeeping 2 int64 + uint16 + flags 8.
         """
-        ram = 3 * (36 + 18 + 17) + 10 + 20 + 4 * len(FAULT_KINDS) + 4 * 2 + 4 + 16 + 2 + 8
+        ram = 3 * (36 + 18 + 17) + 10 + 20 + 9 + 4 * len(FAULT_KINDS) + 4 * 2 + 4 + 16 + 2 + 8
         return {"ram": ram, "rom": 0}

@@ -16,9 +16,18 @@ bus or a clock:
   cycle, by the rule of :mod:`ecu.cycle_rule`: a counter 1..64 ahead is a new cycle; a
   repeated, stale (behind) or jumping (further ahead) counter is no cycle at all: the frame
   does not trigger, it waits with the pending frames and the app refuses and counts it with
-  the next step. Time never runs back and a forged counter never moves it. Only after a
+  the next step. The largest step taken as lost frames grows by one per PLANT_AccelBody
+  heard since the last cycle taken (E2E-valid, a fresh alive counter: the clock's
+  :class:`ecu.cycle_rule.BodyTally`), so an axle outage of any length while the plant goes on
+  ends at the first valid axle frame after it. Time never runs back and a forged counter
+  never moves it by more than the body frames heard. Only after a
   silence (the node stepping alone, :meth:`LockstepDriver.free_run`, for at least the app's
   axle deadline) may any counter start a new time base, one cycle on: a restarted plant;
+- the pending frames are bounded (:data:`MAX_PENDING_RECORDS`): while no trigger is taken
+  (an axle outage) the oldest half is dropped each time the bound is reached and counted
+  (:attr:`LockstepDriver.pending_dropped`); the app then counts fewer faults of the outage,
+  and its cycle rule still takes the returning cycle (the clock's step of more than
+  :data:`MAX_CYCLE_STEP` cycles is longer than the app's axle deadline: a silence to it);
 - the app's time must strictly increase: a ``t_ns`` not after the previous step's becomes
   previous + 1 ns;
 - of the app's output, every frame but ECU_DamperCmd goes out first and the command last
@@ -33,11 +42,11 @@ from __future__ import annotations
 
 from typing import Callable, Protocol, Sequence
 
-from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD, MSG_DAMPER_CMD_SECURED
+from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_ACCEL_BODY, MSG_DAMPER_CMD, MSG_DAMPER_CMD_SECURED
 from dbc.e2e import E2EStatus
 from dbc.frame import Frame
 from dbc.intake import FrameIntake, Received
-from ecu.cycle_rule import MAX_CYCLE_STEP, CounterStep, is_silence, step_of
+from ecu.cycle_rule import MAX_CYCLE_STEP, BodyTally, CounterStep, is_silence, step_of
 
 #: default control cycle [ns] (the node's CYCLE_NS)
 CYCLE_NS = 2_000_000
@@ -45,6 +54,9 @@ CYCLE_NS = 2_000_000
 MAX_COUNTER_JUMP = MAX_CYCLE_STEP
 #: default silence before a new time base [ns]: the ECU's axle deadline (EcuConfig.sensor_timeout_ns)
 SILENCE_NS = 20_000_000
+#: most received records waiting for a trigger (the frames of 256 plant cycles of 4 frames);
+#: beyond it the oldest half is dropped and counted
+MAX_PENDING_RECORDS = 1024
 
 
 class EcuAppLike(Protocol):
@@ -78,6 +90,9 @@ class CycleClock:
         New time bases taken after a silence.
     repeats, stale, jumps : int
         Counters refused: the same cycle again, an older one, one too far ahead.
+    bodies : BodyTally
+        PLANT_AccelBody frames heard since the last cycle taken (:meth:`hear_body`): each
+        widens the step taken as lost frames by one cycle (:func:`ecu.cycle_rule.max_step`).
     """
 
     def __init__(self, cycle_ns: int = CYCLE_NS, silence_ns: int = SILENCE_NS) -> None:
@@ -92,6 +107,11 @@ class CycleClock:
         self.stale = 0
         self.jumps = 0
         self.late = 0
+        self.bodies = BodyTally()
+
+    def hear_body(self, alive_counter: int) -> None:
+        """A PLANT_AccelBody with a correct E2E CRC and this alive counter was received."""
+        self.bodies.hear(alive_counter)
 
     def _rebase(self) -> bool:
         return self._last is None or self._gap or is_silence(self._alone * self.cycle_ns, self.silence_ns)
@@ -104,7 +124,8 @@ class CycleClock:
 
     def accepts(self, counter: int) -> bool:
         """True if :meth:`t_ns` would take ``counter`` as a new cycle (no state changes)."""
-        return self._rebase() or step_of(counter, self._last, self._alone)[0] is CounterStep.NEXT
+        return self._rebase() or step_of(counter, self._last, self._alone,
+                                         self.bodies.since_taken())[0] is CounterStep.NEXT
 
     def t_ns(self, counter: int) -> int | None:
         """Time of the cycle whose PLANT_AccelAxle carries ``counter``; None if it is no new cycle."""
@@ -114,7 +135,7 @@ class CycleClock:
             self.cycles += 1  # a new time base, one cycle on: time never runs back
             self.restarts += 1
         else:
-            kind, delta = step_of(counter, self._last, self._alone)
+            kind, delta = step_of(counter, self._last, self._alone, self.bodies.since_taken())
             if kind is not CounterStep.NEXT:
                 if kind is CounterStep.REPEAT:
                     self.repeats += 1
@@ -129,6 +150,7 @@ class CycleClock:
         self._last = counter
         self._alone = 0
         self._gap = False
+        self.bodies.taken()
         return self.cycles * self.cycle_ns
 
     def rebase(self, counter: int) -> int:
@@ -139,6 +161,7 @@ class CycleClock:
         self._last = counter
         self._alone = 0
         self._gap = False
+        self.bodies.taken()
         return self.cycles * self.cycle_ns
 
     def free_run(self) -> int:
@@ -158,8 +181,15 @@ class TriggerRule:
     entered): a consumed PLANT_AccelAxle whose length and CRC are right.
     """
 
-    def __init__(self, axle_id: int = FRAME_IDS[MSG_ACCEL_AXLE]) -> None:
+    def __init__(self, axle_id: int = FRAME_IDS[MSG_ACCEL_AXLE], body_id: int = FRAME_IDS[MSG_ACCEL_BODY]) -> None:
         self._axle_id = axle_id
+        self._body_id = body_id
+
+    def body_alive(self, rx: Received) -> int | None:
+        """The E2E alive counter of a PLANT_AccelBody with a correct CRC, else None."""
+        if rx.integrity is _OK and rx.can_id == self._body_id and rx.fields is not None:
+            return rx.fields.E2E_Counter
+        return None
 
     def is_trigger(self, rx: Received) -> bool:
         """True for a PLANT_AccelAxle data frame of the right length with a correct E2E CRC.
@@ -204,6 +234,9 @@ class LockstepDriver:
         App steps so far.
     last_t_ns : int
         ``t_ns`` of the last step (-1 before the first).
+    pending_dropped : int
+        Received records dropped unstepped: the oldest, while more than
+        :data:`MAX_PENDING_RECORDS` waited for a trigger.
     """
 
     def __init__(self, app: EcuAppLike, *, cycle_ns: int = CYCLE_NS, db=None) -> None:
@@ -218,7 +251,7 @@ class LockstepDriver:
         if receive is None or step_received is None:  # an app with step() only
             from dbc.codec import RawCodec
 
-            receive = FrameIntake(RawCodec(db), (MSG_ACCEL_AXLE,))
+            receive = FrameIntake(RawCodec(db), (MSG_ACCEL_AXLE, MSG_ACCEL_BODY))
 
             def step_received(t_ns: int, received: Sequence[Received]) -> list[Frame]:
                 return app.step(t_ns, [r.frame for r in received])
@@ -226,6 +259,7 @@ class LockstepDriver:
         self.receive: Callable[[Frame], Received] = receive
         self._step_received = step_received
         self.pending: list[Received] = []
+        self.pending_dropped = 0
         self.steps = 0
         self.last_t_ns = -1
 
@@ -250,8 +284,16 @@ class LockstepDriver:
         """:meth:`push` for a frame already through :attr:`receive` (the node, which needs the
         trigger decision itself, checks each frame once too). A trigger frame whose counter is
         no new cycle waits with the pending frames (the app counts it at the next step)."""
-        self.pending.append(rx)
+        pending = self.pending
+        if len(pending) >= MAX_PENDING_RECORDS:  # no trigger for long: the oldest half goes
+            k = len(pending) // 2
+            del pending[:k]
+            self.pending_dropped += k
+        pending.append(rx)
         if not self.rule.is_trigger(rx):
+            alive = self.rule.body_alive(rx)
+            if alive is not None:
+                self.clock.hear_body(alive)
             return None
         t_ns = self.clock.t_ns(self.rule.counter(rx))
         if t_ns is None:

@@ -257,6 +257,7 @@ class EcuNode(NodeBase):
             "self_steps": self.self_steps,
             "sim_time_s": round(max(self._last_t_ns, 0) * 1e-9, 6),
             "plant_restarts_seen": self.clock.restarts,
+            "pending_dropped": self.driver.pending_dropped,
             "exit_reason": self.exit_reason,
             "timing_us": {"app_step": self.t_step.summary(), "send": self.t_send.summary(),
                           "trigger_to_command_sent": self.t_react.summary()},

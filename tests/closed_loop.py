@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 
-def lockstep_closed_loop(scenario: dict):
-    """Run ``scenario`` (a mapping shaped like the TOML file) to its end.
+def lockstep_closed_loop(scenario: dict, frame_faults=()):
+    """Run ``scenario`` (a mapping shaped like the TOML file) to its end, with the plant's
+    transmitter faults ``frame_faults`` (:class:`plant.app.frame_faults.FrameFault`).
 
     Returns ``(frames, app, driver)``: ``(cycle, Frame)`` in bus order (the plant's frames of
     a cycle, then the ECU's answers), the ECU app and its lockstep driver.
@@ -17,7 +18,7 @@ def lockstep_closed_loop(scenario: dict):
     from plant.scenario import scenario_from_mapping, vehicle_params_for
 
     sc = scenario_from_mapping(scenario)
-    plant = PlantApp(sc, vehicle_params_for(sc))
+    plant = PlantApp(sc, vehicle_params_for(sc), frame_faults=frame_faults)
     app = EcuApp(EcuConfig(), load_transfer_tables())
     driver = LockstepDriver(app)
     out = []

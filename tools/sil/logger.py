@@ -11,7 +11,8 @@ timestamps the bus gave them (the hub's). In lockstep mode each frame is stamped
 byte-identical files and log viewers show a real date:
 
 - a PLANT_AccelAxle with a correct E2E CRC whose cycle counter is a new cycle by the ECU's
-  rule (:mod:`ecu.cycle_rule`, through :class:`ecu.drive.CycleClock`: 1..64 cycles ahead)
+  rule (:mod:`ecu.cycle_rule`, through :class:`ecu.drive.CycleClock`: 1..64 cycles ahead,
+  one more per CRC-correct PLANT_AccelBody with a fresh alive counter since the last cycle)
   closes the plant's group of a cycle (the plant sends it last); the counter, unwrapped,
   times the cycle is the group's time. Frames that arrive before it (speed, truth, body of
   the same cycle, or anything else) wait in a buffer and are written, in arrival order, with
@@ -62,7 +63,7 @@ class SimTimeStamper:
 
     def __init__(self, cycle_s: float = 0.002) -> None:
         import dbc
-        from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_DAMPER_CMD, MSG_DAMPER_CMD_SECURED, e2e
+        from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_ACCEL_BODY, MSG_DAMPER_CMD, MSG_DAMPER_CMD_SECURED, e2e
         from dbc.codec import RawCodec
         from ecu.drive import CycleClock
 
@@ -77,6 +78,9 @@ class SimTimeStamper:
         self._axle_id = FRAME_IDS[MSG_ACCEL_AXLE]
         self._check_crc = e2e.check_crc
         self._axle_data_id = e2e.DATA_IDS[MSG_ACCEL_AXLE]
+        # the body frames the ECU's clock hears widen its step (ecu.cycle_rule.max_step)
+        self._body = codec[MSG_ACCEL_BODY]
+        self._body_data_id = e2e.DATA_IDS[MSG_ACCEL_BODY]
         # every message the DBC names the ECU as sender of (commands, status, counters,
         # diagnostic responses: written at once, in the step's order)
         self._ecu_ids = {m.frame_id for m in dbc.load_database().messages if "ECU" in m.senders}
@@ -128,6 +132,9 @@ class SimTimeStamper:
                 self._refused.clear()
                 return self._release(msg)
             self._refused.add(counter)
+        elif (cid == self._body.frame_id and len(msg.data) == self._body.length
+              and self._check_crc(self._body_data_id, msg.data)):
+            self._clock.hear_body(self._body.decode_raw(bytes(msg.data)).E2E_Counter)
         self._buffer.append(msg)
         return []
 
