@@ -227,3 +227,41 @@ def test_a_replayed_axle_frame_is_no_plant_cycle_and_a_restart_is_one(tmp_path):
     r = check_run(write_log(tmp_path / "bus.log", frames), mode="lockstep", plant=None, ecu=None)
     cm = r["commands"]
     assert (cm["plant_cycles"], cm["answered_in_time"], cm["missing"], cm["late"]) == (120, 120, 0, 0)
+
+
+def test_valid_axle_frames_no_cycle_took_fail_a_run_without_another_sender(tmp_path) -> None:
+    # 100 plant cycles missing from the log, then 20 axle frames the ECU, refusing them as
+    # jumps, never answered (the lockstep bug of a long outage): no plant cycle takes them
+    frames = lockstep_run(10)
+    frames += [(k * CYCLE_S, *axle(k)) for k in range(110, 130)]
+    plant, ecu = stats(frames)
+    r = check_run(write_log(tmp_path / "bus.log", frames), mode="lockstep", plant=plant, ecu=ecu)
+    cm = r["commands"]
+    assert cm["axle_frames_refused"] == 20
+    assert cm["first_refused"] == {"t_s": round(110 * CYCLE_S, 6), "counter": 110}
+    assert cm["plant_cycles"] == 10
+    assert not r["ok"]
+    assert any("20 valid PLANT_AccelAxle frames that no plant cycle took" in f for f in r["failures"])
+    assert run_result({"complete": True, "integrity": r})["exit_code"] == EXIT_CHECK_FAILED
+
+
+def test_the_body_frames_of_an_axle_outage_let_the_verdict_take_the_cycles_after_it(tmp_path) -> None:
+    frames = lockstep_run(10)
+    frames += [(k * CYCLE_S, *body(k)) for k in range(10, 110)]  # axle and command missing
+    frames += lockstep_run(20, start=110)
+    plant, ecu = stats(frames)
+    r = check_run(write_log(tmp_path / "bus.log", frames), mode="lockstep", plant=plant, ecu=ecu)
+    assert r["commands"]["axle_frames_refused"] == 0
+    assert r["commands"]["plant_cycles"] == 30 and r["commands"]["missing"] == 0
+    assert r["ok"], r["failures"]
+
+
+def test_refused_axle_frames_of_another_sender_are_reported_not_failed(tmp_path) -> None:
+    frames = lockstep_run(10)
+    frames.insert(5, (4 * CYCLE_S, *axle(4 + 900)))  # a forged +900 (an attack's frame)
+    plant, ecu = stats(lockstep_run(10))  # the plant did not send it
+    r = check_run(write_log(tmp_path / "bus.log", frames), mode="lockstep", plant=plant, ecu=ecu)
+    assert r["commands"]["axle_frames_refused"] == 1
+    assert r["frames"]["by_message"][dbc.MSG_ACCEL_AXLE]["extra"] == 1
+    assert not any("no plant cycle took" in f for f in r["failures"])
+    assert "1 valid axle frames no plant cycle took" in "\n".join(integrity_lines({"integrity": r}))

@@ -674,7 +674,11 @@ def integrity_lines(summary: dict) -> list[str]:
                 lost = f"lost {fr['missing_total']} of {sent} sent"
             out.append(f"  from bus.log: {log['frames']} frames, {lost}, {fr['extra_total']} from other senders; "
                        f"{cm['plant_cycles']} plant cycles: {cm['answered_in_time']} answered in time, "
-                       f"{cm['missing']} missing, {cm['late']} late")
+                       f"{cm['missing']} missing, {cm['late']} late"
+                       + (f"; {cm['axle_frames_invalid']} axle frames invalid" if cm.get("axle_frames_invalid")
+                          else "")
+                       + (f"; {cm['axle_frames_refused']} valid axle frames no plant cycle took"
+                          if cm.get("axle_frames_refused") else ""))
 
             def known(v) -> str:
                 return "unknown" if v is None else str(v)

@@ -11,15 +11,24 @@ own counters reported beside it, never instead of it:
   stats file is missing has sent an *unknown* number of frames: the loss is unknown (None),
   never 0. Frames a node failed to send (its bus refused them or was lost) are counted too.
 - **commands**: every plant cycle in the log (a PLANT_AccelAxle with the right length and
-  E2E CRC whose CycleCounter is a new cycle by the ECU's own rule, :class:`ecu.drive.CycleClock`,
-  as the lockstep logger reads it: a repeated, stale or jumping counter is another sender's
-  frame, no cycle, unless the ECU takes it as a new time base) must be answered by a valid
+  E2E CRC whose CycleCounter is a new cycle by the cycle rule, :mod:`ecu.cycle_rule` through
+  :class:`ecu.drive.CycleClock`, as the lockstep logger reads it, the valid PLANT_AccelBody
+  frames of the log widening its step as they widen the ECU's: a repeated, stale or jumping
+  counter is another sender's frame, no cycle, unless the ECU takes it as a new time base)
+  must be answered by a valid
   ECU_DamperCmd whose CycleEcho is that cycle's counter (SecOC on: an ECU_DamperCmdSecured
   whose FreshnessValue is its low 8 bits), in time:
   in lockstep before the plant's next cycle (the plant starts it only after the command or
   its wall-clock timeout), in realtime within one cycle of the axle frame by the log's
   timestamps. A cycle with no command is *missing*, one answered only later *late*; both
   are deadline misses. The plant's own miss counter is reported beside.
+- **axle frames refused**: a verdict must not share the bug of the node it judges, so the
+  rule's refusals are counted, not trusted: the valid PLANT_AccelAxle frames of the log that
+  no plant cycle took (``axle_frames_refused``, the first one's time and counter). When the
+  log holds no axle frame of another sender (the plant's ``frames_sent_bus`` accounts for
+  all of them: no injector, no attack), every one is the plant's and a refused one is a plant
+  cycle the check could not judge: a failure. With another sender's axle frames in the log
+  (a fault injector, ``cdc-sil attack``/``fuzz``), refusals are expected and only reported.
 - **ECU alive**: the plant ran cycles and the ECU answered at least one.
 
 :func:`check_run` returns a JSON-ready dict whose ``failures`` are one-line statements of
@@ -41,6 +50,7 @@ MAX_ECHO_AGE_CYCLES = 50
 STAMP_SLACK_S = 1e-6
 #: nodes by the DBC's sender names, as their stats files name them
 NODE_OF_SENDER = {"PLANT": "plant", "ECU": "ecu"}
+_AXLE = "PLANT_AccelAxle"
 
 
 def _stat(stats: Mapping[str, Any] | None, *keys: str) -> Any:
@@ -101,13 +111,16 @@ def frames_check(log, stats: Mapping[str, Mapping[str, Any] | None], db=None) ->
 
 
 def _plant_cycles(a_rows: np.ndarray, a_counter: np.ndarray, c_rows: np.ndarray, c_echo: np.ndarray,
-                  c_mask: np.ndarray, cycle_ns: int) -> tuple[np.ndarray, np.ndarray]:
-    """The valid axle frames that are plant cycles by the ECU's rule, and their cycle numbers.
+                  c_mask: np.ndarray, cycle_ns: int, b_rows: np.ndarray | None = None,
+                  b_alive: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The valid axle frames that are plant cycles by the cycle rule, and their cycle numbers.
 
     The rule is the lockstep logger's (:class:`tools.sil.logger.SimTimeStamper`, through
-    :class:`ecu.drive.CycleClock`): a counter 1..64 cycles ahead is a new cycle; a repeated,
-    stale or jumping one is none (another sender's frame), unless the ECU's next command echoes
-    it: then the ECU took it as a new time base (a restarted plant) and so does this check.
+    :class:`ecu.drive.CycleClock`): a counter 1..64 cycles ahead, one more per valid body frame
+    (``b_rows``, ``b_alive``: rows and E2E alive counters) since the last cycle taken, is a new
+    cycle; a repeated, stale or jumping one is none (another sender's frame), unless the ECU's
+    next command echoes it: then the ECU took it as a new time base (a restarted plant) and so
+    does this check.
 
     Returns
     -------
@@ -118,7 +131,8 @@ def _plant_cycles(a_rows: np.ndarray, a_counter: np.ndarray, c_rows: np.ndarray,
 
     clock = CycleClock(cycle_ns)
     events = sorted([(int(r), 0, j) for j, r in enumerate(a_rows.tolist())]
-                    + [(int(r), 1, j) for j, r in enumerate(c_rows.tolist())])
+                    + [(int(r), 1, j) for j, r in enumerate(c_rows.tolist())]
+                    + ([] if b_rows is None else [(int(r), 2, j) for j, r in enumerate(b_rows.tolist())]))
     refused: dict[int, int] = {}  # counter -> index of the axle frame that carried it
     index: list[int] = []
     cycle: list[int] = []
@@ -131,6 +145,8 @@ def _plant_cycles(a_rows: np.ndarray, a_counter: np.ndarray, c_rows: np.ndarray,
                 cycle.append(clock.cycles)
             else:
                 refused[c] = j
+        elif kind == 2:
+            clock.hear_body(int(b_alive[j]))
         elif refused:
             e, m = int(c_echo[j]), int(c_mask[j])
             taken = next((c for c in refused if c & m == e), None)
@@ -176,11 +192,14 @@ def commands_check(log, *, mode: str, cycle_s: float = 0.002) -> dict[str, Any]:
     """
     import dbc as _dbc
 
-    axle = log[_dbc.MSG_ACCEL_AXLE]
-    ok_a = axle.valid
+    axle, body = log[_dbc.MSG_ACCEL_AXLE], log[_dbc.MSG_ACCEL_BODY]
+    ok_a, ok_b = axle.valid, body.valid
     c_rows, echo, mask, c_t, c_invalid = _commands(log)
     keep, cycles = _plant_cycles(axle.row[ok_a], axle.raw("CycleCounter")[ok_a], c_rows, echo, mask,
-                                 round(cycle_s * 1e9))
+                                 round(cycle_s * 1e9), body.row[ok_b], body.raw("E2E_Counter")[ok_b])
+    refused = np.ones(int(ok_a.sum()), dtype=bool)
+    refused[keep] = False
+    r_t, r_counter = axle.t_s[ok_a][refused], axle.raw("CycleCounter")[ok_a][refused]
     a_rows = axle.row[ok_a][keep]
     a_counter = axle.raw("CycleCounter")[ok_a][keep]
     a_t = axle.t_s[ok_a][keep]
@@ -215,7 +234,10 @@ def commands_check(log, *, mode: str, cycle_s: float = 0.002) -> dict[str, Any]:
             "answered_in_time": len(in_time), "late": late, "missing": len(missing),
             "deadline_misses": late + len(missing),
             "first_missing_t_s": None if not missing else round(first_t[missing[0]], 6),
-            "unmatched_commands": unmatched}
+            "unmatched_commands": unmatched,
+            "axle_frames_refused": int(refused.sum()),
+            "first_refused": None if not refused.any() else
+            {"t_s": round(float(r_t[0]), 6), "counter": int(r_counter[0])}}
 
 
 def check_run(log_path: str | Path, *, mode: str, plant: Mapping[str, Any] | None,
@@ -283,6 +305,12 @@ def failures(report: Mapping[str, Any]) -> list[str]:
     for node, n in fr["send_errors"].items():
         if n:
             out.append(f"{n} frames the {node} could not send (its bus refused them or was lost)")
+    axle_row = fr["by_message"].get(_AXLE, {})
+    if cm["axle_frames_refused"] and not axle_row.get("extra"):
+        first = cm["first_refused"]
+        out.append(f"{cm['axle_frames_refused']} valid {_AXLE} frames that no plant cycle took (first at "
+                   f"t={first['t_s']} s, CycleCounter {first['counter']}), with no other sender's "
+                   f"{_AXLE} in the log: the plant's own cycles, refused by the cycle rule")
     if cm["plant_cycles"] == 0:
         out.append("no plant cycle in the log (no valid PLANT_AccelAxle)")
     elif cm["commands"] == 0:
