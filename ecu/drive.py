@@ -50,7 +50,7 @@ from ecu.cycle_rule import MAX_CYCLE_STEP, BodyTally, CounterStep, is_silence, s
 
 #: default control cycle [ns] (the node's CYCLE_NS)
 CYCLE_NS = 2_000_000
-#: a cycle counter step larger than this is no new cycle (:mod:`ecu.cycle_rule`)
+#: a cycle counter step larger than this, plus the body frames heard, is no new cycle (:mod:`ecu.cycle_rule`)
 MAX_COUNTER_JUMP = MAX_CYCLE_STEP
 #: default silence before a new time base [ns]: the ECU's axle deadline (EcuConfig.sensor_timeout_ns)
 SILENCE_NS = 20_000_000
