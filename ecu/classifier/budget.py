@@ -25,10 +25,14 @@ SHARED_RAM = ("fft_in_out",)
 SHARED_ROM = ("rfft_tables", "log2_exp2_tables")
 #: Fusion state (:mod:`ecu.classifier.fused`): per sensor the latest output (log Gd int16,
 #: error uint16, held and clipped permille uint16, level, raw level, fault bits, valid,
-#: segments, band uint8 = 14 B), the confirmation state (3 x uint8), the use counters
+#: segments, band, road-change and provisional flags uint8 = 16 B), the confirmation state
+#: (4 x uint8), the use counters
 #: (5 x uint16) and the deferred-hop flag and segment speed / held / clipped counts
 #: (1 + 3 x uint16).
-FUSION_RAM_BYTES = 2 * 14 + 3 + 10 + 1 + 6
+FUSION_RAM_BYTES = 2 * 16 + 4 + 10 + 1 + 6
+#: RAM of the change detector (:mod:`ecu.classifier.change`): 2 x int32 sums, int16
+#: reference log Gd, uint8 reference level, refill and changed flags, uint16 counter.
+CHANGE_RAM_BYTES = 2 * 4 + 2 + 1 + 1 + 1 + 2
 #: Fusion ROM: log10 Gd_K(n0) of the 8 ISO classes (int16 Q10) and the clip limit.
 FUSION_ROM_BYTES = 8 * 2 + 2
 #: Points of the paper's ISO cost grid (the operation count of the costs).
@@ -69,12 +73,19 @@ def memory_bytes(cfg: ClassifierConfig, tables: Any = None, shared: bool = False
         "fir_delay_line": 2 * taps + 2,            # int16 ring + index
         "segment_buffer": 4 * n,                   # FIR outputs (int32) of the current segment
         "fft_in_out": 4 * n + 4 * 2 * n,           # q31 input and CMSIS rfft output (2N q31)
-        # uint32 mantissas + exponent + speed + held and clipped input-cycle counts (uint16)
-        "spectrum_ring": cfg.k_max * (4 * nbins + 2 + 2 + 2 + 2),
+        # uint32 mantissas + exponent + speed + held and clipped input-cycle counts (uint16),
+        # and a half-segment flag (one bit a slot, 64-bit mask)
+        "spectrum_ring": cfg.k_max * (4 * nbins + 2 + 2 + 2 + 2) + 8,
         "window_log_psd": 2 * 4 * nbins,           # log2 PSD and its H-corrected copy (Q16)
         "gap_hold": 16,                            # held sample, gap run, counters, half counts
         "scalars": 48,
     }
+    if cfg.change_detect:
+        # the one-segment fit runs before the long window's and reuses window_log_psd;
+        # its own state: CUSUM sums (2 x int32), the reference log Gd (int16) and level,
+        # the refill and changed flags, the fired counter (uint16)
+        ram["change_detector"] = CHANGE_RAM_BYTES
+    ram["confirm_weak_count"] = 1                  # the confirmation rule's wins-by-any-margin count (uint8)
     h_rom = (tables.rom_bytes(cfg.sensor) if tables is not None and cfg.sensor in getattr(tables, "sensors", {})
              else sum(2 * 8 * (b.bin_hi - b.bin_lo + 1) for b in bands))
     m = n // 2
@@ -83,6 +94,8 @@ def memory_bytes(cfg: ClassifierConfig, tables: Any = None, shared: bool = False
         "transfer_tables": h_rom,
         "log2_exp2_tables": TABLES_ROM_BYTES,
         "log2_bin_frequencies": 2 * nbins,
+        # drift and threshold (int16 Q10), keep / arm / provisional segments, weak hops (uint8)
+        "change_and_confirm_constants": 2 * 2 + 4,
         # N-specific CMSIS tables: real-split coefficients A and B (N q31 each), the
         # N/2-point CFFT twiddles (3/4 of N/2 complex q31) and its bit-reversal table
         "rfft_tables": 2 * 4 * n + 2 * 4 * (3 * m // 4) + 2 * (m // 2 + m // 8),
@@ -115,10 +128,12 @@ def operations(cfg: ClassifierConfig) -> dict[str, Any]:
     per_segment = sum(seg_ops.values())
     band = bands[select_band(bands, -1, kmh_to_raw(50), kmh_to_raw(cfg.band_hysteresis_kmh))]
     k50 = segments_for_window(cfg, band, kmh_to_raw(50))
-    evaluation = (k50 * nbins * 2 + nbins * 10            # Welch sum with exponent alignment, log2
-                  + 2 * (nbins * 2                        # per pass: minus log H, spatial shift
-                         + nbins * 7                      # least-squares sums
-                         + 8 * _COST_GRID_POINTS * 5 + 16))   # 8 ISO costs on the 101-point grid
+    one_pass = (nbins * 2                                 # per pass: minus log H, spatial shift
+                + nbins * 7                               # least-squares sums
+                + 8 * _COST_GRID_POINTS * 5 + 16)         # 8 ISO costs on the 101-point grid
+    evaluation = k50 * nbins * 2 + nbins * 10 + 2 * one_pass  # Welch sum with exponent alignment, log2
+    if cfg.change_detect:
+        evaluation += nbins * 2 + nbins * 10 + one_pass + 8   # the newest segment alone, one pass, CUSUM
     return {"per_segment": per_segment, "per_segment_by_stage": seg_ops, "per_evaluation": evaluation,
             "per_hop": per_segment + evaluation, "segments_per_window_at_50kmh": k50,
             "per_window_at_50kmh": k50 * per_segment + evaluation, "hop_cycles_at_50kmh": (n // 2) * band.decimation,

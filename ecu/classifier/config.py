@@ -50,6 +50,11 @@ _RANGES = {
     "fit_min_bins": (3, 64, ""),
     "confirm_hops": (1, 10, ""),
     "confirm_margin": (0, 100, ""),
+    "confirm_hops_weak": (1, 20, ""),
+    "change_drift": (0.0, 2.0, " decades"),
+    "change_threshold": (0.0, 5.0, " decades"),
+    "change_keep_segments": (0, 4, ""),
+    "change_arm_segments": (1, 64, ""),
     "speed_unsteady_pct": (1, 100, " %"),
     "stall_cycles": (50, 50_000, ""),
     "hold_max_cycles": (0, 50, " cycles"),
@@ -117,6 +122,33 @@ class ClassifierConfig:
     confirm_margin : float
         ... and by how much its cost must beat the confirmed level's cost each time
         (cost units; 6.0 is about 0.05 decades beyond the class boundary).
+    confirm_hops_weak : int
+        ... or this many hops in a row by any margin (persistence instead of distance: a
+        road just inside a class, whose estimate seldom clears the margin, is still
+        confirmed; docs/model.md#confirmation).
+    change_detect : bool or None
+        Run the road-change detector (:mod:`ecu.classifier.change`) on this classifier's
+        segments; None takes True for the axle, False for the body (in the fused
+        classifier the axle owns detection and the body's window follows it:
+        docs/model.md#change-detection).
+    change_drift, change_threshold : float
+        The detector's CUSUM drift ``k`` and threshold ``h`` [decades of log10 Gd(n0)].
+    change_keep_segments : int
+        Segments kept in the window when a change is detected (the newest ones; the
+        window is then re-estimated on them and the segments that follow).
+    change_arm_segments : int
+        The detector compares a segment with the long window only when that window had at
+        least this many segments (a reference worth comparing with).
+    restart_half_segment : bool
+        When the window restarts (power-on, a new decimation, a detected change with no
+        segment kept), the first half segment already gives a spectrum: the even samples of
+        the Hann taper over ``fft_len / 2`` samples, zero padded to ``fft_len`` (the same
+        bins, twice as wide; half the taper energy, so the power is doubled), a provisional
+        estimate ~30 m earlier than a full segment.
+    provisional_k_min : int
+        After a detected change, windows of this many segments or more (fewer than
+        ``k_min``) already give an estimate, marked provisional and confirmed after one
+        hop by the margin, until the window holds ``k_min`` segments again.
     speed_unsteady_pct : int
         Spread (max - min) of the segment speeds in a window above this percentage of their
         mean sets FAULT_SPEED_UNSTEADY (the estimate is still made).
@@ -153,6 +185,14 @@ class ClassifierConfig:
     first_pass_level: int = 2
     confirm_hops: int = 2
     confirm_margin: float = 6.0
+    confirm_hops_weak: int = 4
+    change_detect: bool | None = None
+    change_drift: float = 0.15
+    change_threshold: float = 0.25
+    change_keep_segments: int = 1
+    change_arm_segments: int = 2
+    restart_half_segment: bool = True
+    provisional_k_min: int = 1
     speed_unsteady_pct: int = 15
     stall_cycles: int = 500
     hold_max_cycles: int = 5
@@ -162,13 +202,18 @@ class ClassifierConfig:
         _need(self.sensor in SENSOR_CODES, "sensor", "'axle' or 'body'", self.sensor)
         if self.fit_n_max_cpm is None:
             object.__setattr__(self, "fit_n_max_cpm", SENSOR_FIT_MAX_CPM[self.sensor])
+        if self.change_detect is None:
+            object.__setattr__(self, "change_detect", self.sensor == "axle")
         for name in ("input_rate_hz", "fft_len", "window_m", "k_min", "k_max", "speed_min_kmh",
                      "speed_max_kmh", "band_hysteresis_kmh", "min_rate_hz",
                      "fir_taps_per_decimation", "fit_min_bin", "fit_nyquist_fraction_pct",
                      "fit_min_bins", "first_pass_level", "confirm_hops", "speed_unsteady_pct",
-                     "stall_cycles", "hold_max_cycles", "held_max_pct"):
+                     "stall_cycles", "hold_max_cycles", "held_max_pct", "confirm_hops_weak",
+                     "change_keep_segments", "change_arm_segments", "provisional_k_min"):
             _need(is_int(getattr(self, name)), name, "an integer", getattr(self, name))
-        for name in ("fit_n_min_cpm", "fit_n_max_cpm", "confirm_margin"):
+        for name in ("change_detect", "restart_half_segment"):
+            _need(isinstance(getattr(self, name), bool), name, "True or False", getattr(self, name))
+        for name in ("fit_n_min_cpm", "fit_n_max_cpm", "confirm_margin", "change_drift", "change_threshold"):
             _need(is_real(getattr(self, name)), name, "a finite real number", getattr(self, name))
         _need(self.input_rate_hz == 500, "input_rate_hz", "500 (the 2 ms cycle of the matrix)",
               self.input_rate_hz)
@@ -187,6 +232,8 @@ class ClassifierConfig:
         for name, (lo, hi, unit) in _RANGES.items():
             v = getattr(self, name)
             _need(lo <= v <= hi, name, f"in [{lo}, {hi}]{unit}", v)
+        _need(1 <= self.provisional_k_min <= self.k_min, "provisional_k_min", f"in [1, k_min={self.k_min}]",
+              self.provisional_k_min)
         _need(0 <= self.first_pass_level <= 7, "first_pass_level", "a level 0..7", self.first_pass_level)
         # a band must be able to hold its fit band: the decimation search must succeed
         band_plan(self)
@@ -210,6 +257,11 @@ class ClassifierConfig:
     def confirm_margin_q6(self) -> int:
         """``confirm_margin`` in the cost's integer unit (LSB 2^-6), rounded."""
         return int(round(self.confirm_margin * 64))
+
+    @property
+    def change_cusum_q10(self) -> tuple[int, int]:
+        """``(change_drift, change_threshold)`` in the estimate's unit (LSB 2^-10 decades), rounded."""
+        return int(round(self.change_drift * 1024)), int(round(self.change_threshold * 1024))
 
     @property
     def fit_n_max_mcpm(self) -> int:

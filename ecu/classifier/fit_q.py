@@ -51,6 +51,10 @@ class EstimateQ:
         """``costs_q6[level] - costs_q6[self.level]``: how much the chosen level beats ``level``."""
         return self.costs_q6[level] - self.costs_q6[self.level]
 
+    def log_gd_delta_q10(self, ref: "EstimateQ") -> int:
+        """``log_gd_q10 - ref.log_gd_q10`` (LSB 2^-10 decades): the change detector's deviation."""
+        return self.log_gd_q10 - ref.log_gd_q10
+
     def output_extras(self) -> dict:
         """The integer output has no fields beyond :class:`ClassifierOutput`."""
         return {}

@@ -13,7 +13,7 @@ Fusion rule (the classifiers' kernel set does the arithmetic: integer on the ECU
 float64 on the unquantised estimates, :meth:`ecu.classifier.kernels_float.FloatKernels.fuse`):
 
 1. a sensor counts when its latest output is valid (it is replaced at each of its hops;
-   a halted or filling window makes it invalid);
+   a halted or filling window makes it invalid); a provisional body estimate does not count;
 2. both valid, and the axle window has at most ``clip_max_permille`` of its input cycles at
    the int16 rails, and the two estimates differ by at most ``disagree_max_q10``: the fused
    estimate is the mean of the two log10 Gd(n0) estimates, ``(lg_axle + lg_body) / 2``
@@ -26,11 +26,19 @@ float64 on the unquantised estimates, :meth:`ecu.classifier.kernels_float.FloatK
    fresher one) until the body window has caught up;
 4. one valid: that one; none: an invalid output (level kept while a window fills, unknown
    when both classifiers are stopped);
+4b. road changes: the axle classifier owns change detection (its 180 m window and ~60 m
+   segments see a change first; a body detector of its own false-alarmed on a class-centre
+   A road, and a second vote would only add its false alarms). When an axle output says
+   ``road_change``, the body's window keeps its newest ``change_keep_segments`` segments
+   too (:meth:`ecu.classifier.pipeline.ClassifierPipeline.forget_segments`), so until it
+   has refilled to ``k_min`` segments the fused estimate is the axle's alone (rule 4), and
+   a provisional axle estimate is confirmed after one hop by the margin;
 5. the fused line is the ISO-slope line through the fused log10 Gd(n0); its cost against
    class K is the paper's 101-point cost of that line, ``101 * (lg - lg_K)^2`` (an
    ISO-slope line has no slope term), ``lg_K = log10(16e-6 * 4^K)``; level = argmin
    (lowest index on ties) and the same confirmation rule as one classifier
-   (:func:`ecu.classifier.rules.confirm_level`, margin and hops of the axle configuration).
+   (:func:`ecu.classifier.rules.confirm_level`, margin and hops of the axle configuration;
+   one hop while the estimate is provisional).
 
 Work per cycle stays bounded: the body classifier defers a hop that completes in a cycle in
 which the axle classifier ran one (``push_sample(..., defer_hop=True)``), so at most one
@@ -48,7 +56,7 @@ from typing import Any
 from ecu.classifier.classifiers import KERNEL_SETS
 from ecu.classifier.config import ClassifierConfig, default_config
 from ecu.classifier.kernel import Fit
-from ecu.classifier.rules import confirm_fit
+from ecu.classifier.rules import NO_CONFIRM, confirm_fit
 from ecu.classifier.types import ERROR_Q6_NONE, FAULT_FILLING, LEVEL_UNKNOWN, LOG_GD_Q10_NONE, ClassifierOutput
 from ecu.errors import ConfigError
 
@@ -135,7 +143,7 @@ class FusedClassifier:
     last_used: str | None
     _last_axle: ClassifierOutput | None     # latest output of each classifier
     _last_body: ClassifierOutput | None
-    _confirm: tuple[int, int, int]          # confirmation state of the fused level
+    _confirm: tuple[int, int, int, int]     # confirmation state of the fused level
 
     def __init__(self, axle: Any, body: Any, clip_max_permille: int = 20, arithmetic: str | None = None,
                  disagree_max_q10: int = 410) -> None:
@@ -150,6 +158,7 @@ class FusedClassifier:
         self._kernels = KERNEL_SETS[arithmetic]
         self._margin_q6 = axle.config.confirm_margin_q6
         self._hops = axle.config.confirm_hops
+        self._hops_weak = axle.config.confirm_hops_weak
         self.reset()
 
     def reset(self) -> None:
@@ -158,7 +167,7 @@ class FusedClassifier:
         self.body.reset()
         self._last_axle = None
         self._last_body = None
-        self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
+        self._confirm = NO_CONFIRM
         self.used_counts = {"both": 0, "axle": 0, "body": 0, "none": 0, "axle_clipped": 0, "apart": 0}
         self.last_used = None
 
@@ -183,13 +192,17 @@ class FusedClassifier:
         if ob is not None:
             self._last_body = ob
             bits |= ob.fault_bits
+        if oa is not None and oa.road_change:
+            # the body window holds the old road: refill it, and leave it out meanwhile
+            self.body.forget_segments(self.axle.config.change_keep_segments)
+            self._last_body = None
         return self._fuse(bits)
 
     def _sources(self) -> tuple[str, tuple[ClassifierOutput, ...]]:
         """Which estimates the fused output uses (rules 1-4), counted in ``used_counts``."""
         a, b = self._last_axle, self._last_body
         a_ok = a is not None and a.valid
-        b_ok = b is not None and b.valid
+        b_ok = b is not None and b.valid and not b.provisional
         a_clipped = a_ok and a.clipped_permille > self.config.clip_max_permille
         apart = a_ok and b_ok and abs(a.log_gd_q10 - b.log_gd_q10) > self.config.disagree_max_q10
         if a_ok and b_ok and not a_clipped and not apart:
@@ -213,19 +226,21 @@ class FusedClassifier:
         used, src = self._sources()
         if not src:
             if all(o is None or o.level == LEVEL_UNKNOWN for o in (a, b)):
-                self._confirm = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
+                self._confirm = NO_CONFIRM
             n_seg = max((o.n_segments for o in (a, b) if o is not None), default=0)
             return self._kernels.output_type(
                 level=self._confirm[0], error_q6=ERROR_Q6_NONE, log_gd_q10=LOG_GD_Q10_NONE,
                 first_pass_level=LEVEL_UNKNOWN, sensor=USED_BOTH, valid=False, fault_bits=bits,
                 n_segments=n_seg, band=a.band if a is not None else -1)
         fit: Fit = self._kernels.fuse(src)
-        self._confirm = confirm_fit(self._confirm, fit, self._margin_q6, self._hops)
+        hops = 1 if any(o.provisional for o in src) else self._hops
+        self._confirm = confirm_fit(self._confirm, fit, self._margin_q6, hops, self._hops_weak)
         lead = src[0]
         return self._kernels.output_type(
             level=self._confirm[0], error_q6=fit.error_q6, log_gd_q10=fit.log_gd_q10,
             first_pass_level=fit.level, sensor=_USED_CODES[used], valid=True, fault_bits=bits & ~FAULT_FILLING,
             raw_level=fit.level, n_segments=lead.n_segments, band=lead.band,
+            road_change=a is not None and a.road_change, provisional=any(o.provisional for o in src),
             held_permille=max(o.held_permille for o in src),
             clipped_permille=a.clipped_permille if a is not None and a.valid else 0, **fit.output_extras())
 

@@ -47,6 +47,10 @@ class Fit(Protocol):
     def cost_gain_q6(self, level: int) -> int | float:
         """``cost[level] - cost[self.level]`` in LSB 2^-6 (the confirmation rule's gain)."""
 
+    def log_gd_delta_q10(self, ref: Any) -> int | float:
+        """``log10 Gd(n0)`` of this estimate minus that of ``ref`` (same kernel set), LSB
+        2^-10 decades (the change detector's deviation, :mod:`ecu.classifier.change`)."""
+
     def output_extras(self) -> dict[str, Any]:
         """Fields the kernel set's output type adds to :class:`ClassifierOutput` (or none)."""
 

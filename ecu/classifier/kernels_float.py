@@ -93,6 +93,10 @@ class FitF:
         """``(costs[level] - costs[self.level]) * 64`` (unquantised)."""
         return (self.costs[level] - self.costs[self.level]) * 64.0
 
+    def log_gd_delta_q10(self, ref: "FitF") -> float:
+        """``(log_gd - ref.log_gd) * 1024`` (unquantised): the change detector's deviation."""
+        return (self.log_gd - ref.log_gd) * 1024.0
+
     def output_extras(self) -> dict:
         """The unquantised figures of :class:`ClassifierOutputF`."""
         return {"error_f": float(self.costs[self.level]), "log_gd_f": self.log_gd, "slope_f": self.slope,
@@ -121,6 +125,9 @@ class FloatKernels:
         w = hann_float(self._rom.hann_q15)
         self._s2 = float(np.sum(w ** 2))
         self._w_mps2 = w * config.acc_lsb_mps2      # taper with the raw LSB folded in
+        # a half segment's taper (even samples, zero padded) and its energy, taken as half of
+        # the full taper's as the integer kernels do (exponent + 1)
+        self._w_half_mps2 = np.concatenate([self._w_mps2[::2], np.zeros(self._n // 2)])
         self._bins = np.arange(self._bin0, self._bin1 + 1)
         self._h = [tables.on_bins(config.sensor, b.index, self._bin0, self._bin1) for b in band_plan(config)]
         self._bias = [0.0] + [-welch_log10_bias(k) for k in range(1, config.k_max + 1)]
@@ -131,9 +138,15 @@ class FloatKernels:
         return FirDecimatorFloat(self._rom.fir_q15[decimation], decimation)
 
     def store_spectrum(self, slot: int, segment: Sequence[float], band: Band) -> None:
-        """Hann periodogram of a segment in (m/s^2)^2/Hz into ``slot``."""
-        self._ring[slot] = hann_periodogram(np.asarray(segment), self._w_mps2, self._s2, band.rate_hz,
-                                            self._bin0, self._bin1)
+        """Hann periodogram of a segment in (m/s^2)^2/Hz into ``slot`` (a half segment: the
+        half-length taper, zero padded)."""
+        seg = np.asarray(segment, dtype=float)
+        if seg.size == self._n // 2:
+            seg = np.concatenate([seg, np.zeros(self._n // 2)])
+            self._ring[slot] = hann_periodogram(seg, self._w_half_mps2, self._s2 / 2.0, band.rate_hz,
+                                                self._bin0, self._bin1)
+            return
+        self._ring[slot] = hann_periodogram(seg, self._w_mps2, self._s2, band.rate_hz, self._bin0, self._bin1)
 
     def window(self, slots: list[int], band: Band, a: int, z: int, v_raw: int) -> WindowF | None:
         """Welch mean of ``slots`` over ring bins ``a:z`` in log10, bias corrected."""

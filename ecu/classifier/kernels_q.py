@@ -74,6 +74,9 @@ class IntegerKernels:
         self._rom = build_rom(config)
         self._bin0, self._bin1 = spectrum_bins(config)
         self._hann = np.array(self._rom.hann_q15, dtype=np.int64)
+        # a half segment's taper: the Hann's even samples (a Hann of N/2 points), zero padded
+        self._hann_half = np.concatenate([self._hann[::2], np.zeros(config.fft_len // 2, dtype=np.int64)])
+        self._pad = np.zeros(config.fft_len // 2, dtype=np.int64)
         self._fft = rfft_q31(config.fft_len)
         self._u_q12 = log2_bins_q12(self._bin0, self._bin1)
         # ROM: per band, log2 H of every level in Q16.16 over the ring's bin range
@@ -88,11 +91,20 @@ class IntegerKernels:
         return FirDecimatorQ(self._rom.fir_q15[decimation], decimation)
 
     def store_spectrum(self, slot: int, segment: Sequence[int], band: Band) -> None:
-        """Block-floating-point Q31 power spectrum of a segment into ``slot`` (band-independent)."""
-        mant, exp, _ = segment_power_q(np.array(segment, dtype=np.int64), self._hann, self._fft,
+        """Block-floating-point Q31 power spectrum of a segment into ``slot`` (band-independent).
+
+        A half segment (N/2 samples, after a restart) gets the half-length taper and zero
+        padding; its taper has half the energy of the Hann of N, so the exponent is one
+        higher (power doubled, exact).
+        """
+        seg = np.array(segment, dtype=np.int64)
+        half = seg.size == self._pad.size
+        if half:
+            seg = np.concatenate([seg, self._pad])
+        mant, exp, _ = segment_power_q(seg, self._hann_half if half else self._hann, self._fft,
                                        self._bin0, self._bin1)
         self._ring[slot] = mant
-        self._ring_exp[slot] = exp
+        self._ring_exp[slot] = exp + int(half)
 
     def window(self, slots: list[int], band: Band, a: int, z: int, v_raw: int) -> WindowQ | None:
         """Welch log2 PSD of ``slots`` over ring bins ``a:z`` (Q16.16, bias corrected)."""

@@ -24,7 +24,14 @@ acceleration integer and the latest raw speed (uq8_8) and, when a hop completes,
 6. first pass with the table of ``first_pass_level``, second pass with the table of the
    first pass's level (the kernels' fit: minus log H, spatial PSD, least-squares line, the
    8 ISO costs); level = argmin.
-7. confirmation rule (:func:`ecu.classifier.rules.confirm_level`).
+   Before that, with ``change_detect``, the newest segment alone is fitted (one pass, the
+   table of the long window's level) and its deviation from the previous hop's long-window
+   estimate goes to the change detector (:class:`ecu.classifier.change.ChangeDetector`);
+   when it fires, the window keeps only the newest ``change_keep_segments`` segments
+   (:meth:`ClassifierPipeline.forget_segments`) and refills on the new road: windows of
+   ``provisional_k_min`` .. ``k_min - 1`` segments give provisional estimates meanwhile.
+7. confirmation rule (:func:`ecu.classifier.rules.confirm_level`; a provisional estimate
+   needs one hop by the margin).
 
 Bad input never raises: a speed out of range or stale, a gap longer than
 ``hold_max_cycles`` or an acceleration outside int16 stops the pipeline, sets the level to
@@ -39,10 +46,11 @@ from typing import Any
 
 import numpy as np
 
+from ecu.classifier.change import ChangeDetector
 from ecu.classifier.config import ClassifierConfig, band_plan, kmh_to_raw, spectrum_bins
 from ecu.classifier.gaps import SampleHold
 from ecu.classifier.kernel import ClassifierKernels, Decimator, Fit
-from ecu.classifier.rules import confirm_fit, fit_bins, segments_for_window, select_band
+from ecu.classifier.rules import NO_CONFIRM, confirm_fit, fit_bins, segments_for_window, select_band
 from ecu.classifier.types import (
     ERROR_Q6_NONE,
     FAULT_ACC_CLIPPED,
@@ -62,8 +70,6 @@ from ecu.fixed_point import INT16_MAX, INT16_MIN, div_round
 
 #: Passes of one evaluation: the table of ``first_pass_level``, then that of its result.
 PASSES = 2
-#: Confirmation state with no level confirmed and no candidate.
-_NO_CONFIRM = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0)
 
 
 def _is_int(v: object) -> bool:
@@ -87,12 +93,15 @@ class ClassifierPipeline:
         Whether the last :meth:`push_sample` call ran a hop (segment spectrum + evaluation).
     hold : SampleHold
         The gap hold (its counters are diagnostics: held samples, outages).
+    detector : ChangeDetector
+        The road-change detector (its ``fired`` counter is a diagnostic).
     """
 
     config: ClassifierConfig
     kernels: ClassifierKernels
     hop_ran: bool
     hold: SampleHold
+    detector: ChangeDetector
     # ---- per-cycle state (a C port's struct; see ecu.classifier.budget for its bytes)
     _band: int                          # current speed band, -1 none
     _fir: Decimator | None              # None while halted or before the first band
@@ -109,11 +118,15 @@ class ClassifierPipeline:
     _ring_speed: list[int]              # per slot: mean segment speed (uq8_8)
     _ring_held: list[int]               # per slot: held input cycles of the segment
     _ring_clip: list[int]               # per slot: clipped input cycles of the segment
+    _ring_len: list[int]                # per slot: decimated samples of the segment (N, or N/2)
     _halted: bool                       # stopped by bad input
     _stall: int                         # cycles since the last invalid output while halted
     _pending: int                       # fault bits since the last output
-    _confirm: tuple[int, int, int]      # confirmation state (level, candidate, wins)
-    _deferred: tuple[int, int, int] | None  # a postponed hop: (segment speed, held, clipped)
+    _confirm: tuple[int, int, int, int]  # confirmation state (level, candidate, strong and weak wins)
+    _ref: Fit | None                    # the long window's last estimate (the detector's reference)
+    _refill: bool                       # the window refills after a change: provisional estimates
+    _changed: bool                      # a change was detected in this hop (the output says so)
+    _deferred: tuple[int, int, int, bool] | None  # a postponed hop: (segment speed, held, clipped, half)
     _last: tuple[Any, Fit, int] | None  # last successful evaluation (window, fit, table level)
 
     def __init__(self, config: ClassifierConfig, kernels: ClassifierKernels) -> None:
@@ -134,15 +147,18 @@ class ClassifierPipeline:
         k_max = self.config.k_max
         self._band = -1
         self._fir = None
+        self._confirm = NO_CONFIRM
+        self.detector = ChangeDetector(*self.config.change_cusum_q10)
+        self._changed = False
         self._reset_window()
         self._ring_speed = [0] * k_max
         self._ring_held = [0] * k_max
         self._ring_clip = [0] * k_max
+        self._ring_len = [0] * k_max
         self.hold = SampleHold(self.config.hold_max_cycles)
         self._halted = False
         self._stall = 0
         self._pending = 0
-        self._confirm = _NO_CONFIRM
         self._deferred = None
         self.hop_ran = False
         self._last = None
@@ -157,6 +173,26 @@ class ClassifierPipeline:
         self._half_clip = self._half_clip_prev = 0
         self._ring_next = 0
         self._ring_count = 0
+        self._forget_reference()
+
+    def _forget_reference(self) -> None:
+        """No reference for the detector; provisional estimates until ``k_min`` segments
+        (after power-on, a new decimation or a detected change alike: the confirmed level,
+        if any, is kept, and a short window on the current road beats a long one on the old)."""
+        self.detector.reset()
+        self._ref = None
+        self._refill = True
+
+    def forget_segments(self, keep: int) -> None:
+        """Keep only the newest ``keep`` segment spectra in the window (a road change).
+
+        The window is re-estimated on them and the segments that follow; the confirmed
+        level stays, and until the window holds ``k_min`` segments again its estimates are
+        provisional. The fused classifier calls this on the body when the axle detects a
+        change.
+        """
+        self._ring_count = min(self._ring_count, keep)
+        self._forget_reference()
 
     @property
     def hop_pending(self) -> bool:
@@ -200,10 +236,10 @@ class ClassifierPipeline:
         self.hop_ran = False
         done = None
         if self._deferred is not None:
-            seg_speed, held, clip = self._deferred
+            seg_speed, held, clip, half = self._deferred
             self._deferred = None
             self.hop_ran = True
-            done = self._run_hop(seg_speed, held, clip)
+            done = self._run_hop(seg_speed, held, clip, half)
         out = self._intake(acc_raw, speed_uq8_8, defer_hop or self.hop_ran)
         return out if out is not None else done
 
@@ -256,24 +292,35 @@ class ClassifierPipeline:
         held, self._half_held_prev = self._half_held_prev + self._half_held, self._half_held
         clip, self._half_clip_prev = self._half_clip_prev + self._half_clip, self._half_clip
         self._half_held = self._half_clip = 0
-        if len(self._seg) < self._n:
+        # after a restart, the first half segment alone already gives a spectrum (half-length
+        # taper, zero padded) when the window may give provisional estimates
+        half = (len(self._seg) == self._hop and self._ring_count == 0 and self._refill
+                and self.config.restart_half_segment)
+        if len(self._seg) < self._n and not half:
             return None
-        seg_speed = div_round(prev + self._half_speed_prev, self._n)
+        seg_speed = div_round(prev + self._half_speed_prev, self._n) if not half else \
+            div_round(self._half_speed_prev, self._hop)
         if defer:
-            self._deferred = (seg_speed, held, clip)
+            self._deferred = (seg_speed, held, clip, half)
             return None
         self.hop_ran = True
-        return self._run_hop(seg_speed, held, clip)
+        return self._run_hop(seg_speed, held, clip, half)
 
     # ----------------------------------------------------------------- per hop
-    def _run_hop(self, seg_speed: int, held: int, clip: int) -> ClassifierOutput:
-        """Segment spectrum into the ring (then drop the segment's older half), evaluate."""
+    def _run_hop(self, seg_speed: int, held: int, clip: int, half: bool = False) -> ClassifierOutput:
+        """Segment spectrum into the ring (then drop the segment's older half), evaluate.
+
+        ``half``: the first half segment after a restart (kept: it is the next segment's
+        older half).
+        """
         i = self._ring_next
         self.kernels.store_spectrum(i, self._seg, self._bands[self._band])
-        del self._seg[:self._hop]
+        if not half:
+            del self._seg[:self._hop]
         self._ring_speed[i] = seg_speed
         self._ring_held[i] = held
         self._ring_clip[i] = clip
+        self._ring_len[i] = self._hop if half else self._n
         self._ring_next = (i + 1) % self.config.k_max
         self._ring_count = min(self._ring_count + 1, self.config.k_max)
         return self._evaluate()
@@ -282,8 +329,10 @@ class ClassifierPipeline:
         cfg = self.config
         band = self._bands[self._band]
         newest = (self._ring_next - 1) % cfg.k_max
+        self._changed = cfg.change_detect and self._detect(band, newest)
         k = min(self._ring_count, segments_for_window(cfg, band, self._ring_speed[newest]))
-        if k < cfg.k_min:
+        provisional = k < cfg.k_min
+        if k < (cfg.provisional_k_min if self._refill else cfg.k_min):
             self._pending |= FAULT_FILLING
             return self._invalid_output(self._confirm[0], n_segments=k)
         slots = [(newest - i) % cfg.k_max for i in range(k)]
@@ -291,7 +340,7 @@ class ClassifierPipeline:
         v_raw = div_round(sum(speeds), k)
         if (max(speeds) - min(speeds)) * 100 > cfg.speed_unsteady_pct * v_raw:
             self._pending |= FAULT_SPEED_UNSTEADY
-        span = k * self._n * band.decimation
+        span = sum(self._ring_len[i] for i in slots) * band.decimation
         held = sum(self._ring_held[i] for i in slots)
         clip = sum(self._ring_clip[i] for i in slots)
         if held * 100 > cfg.held_max_pct * span:
@@ -313,21 +362,50 @@ class ClassifierPipeline:
             level = fit.level
         first, second = fits
         self._last = (window, second, table_level)
-        self._confirm = confirm_fit(self._confirm, second, cfg.confirm_margin_q6, cfg.confirm_hops)
+        if not provisional:
+            self._refill = False
+        if k >= cfg.change_arm_segments:
+            self._ref = second
+        self._confirm = confirm_fit(self._confirm, second, cfg.confirm_margin_q6,
+                                    1 if provisional else cfg.confirm_hops, cfg.confirm_hops_weak)
         bits = self._pending
         self._pending = 0
         return self.kernels.output_type(
             level=self._confirm[0], error_q6=second.error_q6, log_gd_q10=second.log_gd_q10,
             first_pass_level=first.level, sensor=cfg.sensor_code, valid=True, fault_bits=bits,
-            raw_level=second.level, n_segments=k, band=band.index,
+            raw_level=second.level, n_segments=k, band=band.index, road_change=self._take_changed(),
+            provisional=provisional,
             held_permille=(held * 1000 + span // 2) // span,
             clipped_permille=(clip * 1000 + span // 2) // span, **second.output_extras())
+
+    def _detect(self, band: Any, newest: int) -> bool:
+        """The newest segment alone against the long window's reference: True on a change.
+
+        One pass over the segment's own fit bins with the table of the reference's level;
+        nothing happens without a reference (a window of ``change_arm_segments`` since the
+        last restart) or when the segment gives no fit. On a change the window keeps the
+        newest ``change_keep_segments`` segments.
+        """
+        cfg = self.config
+        ref = self._ref
+        if ref is None:
+            return False
+        v_raw = self._ring_speed[newest]
+        j_lo, j_hi = fit_bins(cfg, band, v_raw)
+        if j_hi - j_lo + 1 < cfg.fit_min_bins:
+            return False
+        seg = self.kernels.window([newest], band, j_lo - self._bin0, j_hi - self._bin0 + 1, v_raw)
+        fit = self.kernels.fit(seg, ref.level) if seg is not None else None
+        if fit is None or not self.detector.step(fit.log_gd_delta_q10(ref)):
+            return False
+        self.forget_segments(cfg.change_keep_segments)
+        return True
 
     # ----------------------------------------------------------------- halt, invalid output
     def _fit_failed(self, k: int) -> ClassifierOutput:
         """Too few fit bins, a bin without power or a degenerate fit: no estimate, level unknown."""
         self._pending |= FAULT_FIT
-        self._confirm = _NO_CONFIRM
+        self._confirm = NO_CONFIRM
         return self._invalid_output(LEVEL_UNKNOWN, n_segments=k)
 
     def _halt(self, bits: int) -> ClassifierOutput | None:
@@ -338,7 +416,7 @@ class ClassifierPipeline:
         self._band = -1
         self._fir = None
         self.hold.reset()
-        self._confirm = _NO_CONFIRM
+        self._confirm = NO_CONFIRM
         self._stall = self._stall + 1 if not first else 0
         if first or self._stall >= self.config.stall_cycles:
             self._stall = 0
@@ -350,4 +428,10 @@ class ClassifierPipeline:
         self._pending = 0
         return self.kernels.output_type(level=level, error_q6=ERROR_Q6_NONE, log_gd_q10=LOG_GD_Q10_NONE,
                                         first_pass_level=LEVEL_UNKNOWN, sensor=self.config.sensor_code,
-                                        valid=False, fault_bits=bits, n_segments=n_segments, band=self._band)
+                                        valid=False, fault_bits=bits, n_segments=n_segments, band=self._band,
+                                        road_change=self._take_changed())
+
+    def _take_changed(self) -> bool:
+        """Whether a change was detected since the last output (then cleared)."""
+        changed, self._changed = self._changed, False
+        return changed

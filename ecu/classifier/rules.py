@@ -62,32 +62,44 @@ def fit_bins(cfg: ClassifierConfig, band: Band, speed_raw: int) -> tuple[int, in
     return max(cfg.fit_min_bin, lo), min(hi, nyq_bin, band.bin_hi)
 
 
-def confirm_level(state: tuple[int, int, int], raw_level: int, cost_gain_q6: int,
-                  margin_q6: int, hops: int) -> tuple[int, int, int]:
-    """Confirmation rule against chattering; returns the new ``(level, candidate, count)``.
+#: Confirmation state with no level confirmed and no candidate: (level, candidate, wins by
+#: the margin in a row, wins in a row).
+NO_CONFIRM = (LEVEL_UNKNOWN, LEVEL_UNKNOWN, 0, 0)
 
-    ``state`` is (confirmed level or LEVEL_UNKNOWN, candidate or LEVEL_UNKNOWN, consecutive
-    wins). With no confirmed level the first valid estimate is taken at once. Otherwise a level different
-    from the confirmed one becomes the candidate when it beats the confirmed level's cost by
-    at least ``margin_q6`` (``cost_gain_q6 = cost[confirmed] - cost[raw]``, both LSB 2^-6);
-    it replaces the confirmed level after ``hops`` such wins in a row. A hop that the confirmed level
-    wins, or a win below the margin, clears the candidate.
+
+def confirm_level(state: tuple[int, int, int, int], raw_level: int, cost_gain_q6: int | float,
+                  margin_q6: int, hops: int, hops_weak: int) -> tuple[int, int, int, int]:
+    """Confirmation rule against chattering; returns the new ``(level, candidate, strong, weak)``.
+
+    ``state`` is (confirmed level or LEVEL_UNKNOWN, candidate or LEVEL_UNKNOWN, the
+    candidate's wins in a row by at least ``margin_q6``, its wins in a row by any margin).
+    With no confirmed level the first valid estimate is taken at once. Otherwise a level
+    different from the confirmed one is the candidate while it keeps winning the argmin
+    (``cost_gain_q6 = cost[confirmed] - cost[raw]`` >= 0, both LSB 2^-6); it replaces the
+    confirmed level after ``hops`` wins in a row by at least the margin (a clear change:
+    the estimate lies about ``margin`` beyond the class boundary), or after ``hops_weak``
+    wins in a row by any margin (persistence: a road just inside a class, whose estimate
+    seldom clears the margin). A win below the margin restarts only the first count; a hop
+    that the confirmed level wins, or another candidate, restarts both
+    (docs/model.md#confirmation).
     """
-    level, cand, count = state
+    level, cand, strong, weak = state
     if level == LEVEL_UNKNOWN:
-        return raw_level, LEVEL_UNKNOWN, 0
-    if raw_level == level or cost_gain_q6 < margin_q6:
-        return level, LEVEL_UNKNOWN, 0
-    count = count + 1 if raw_level == cand else 1
-    if count >= hops:
-        return raw_level, LEVEL_UNKNOWN, 0
-    return level, raw_level, count
+        return raw_level, LEVEL_UNKNOWN, 0, 0
+    if raw_level == level:
+        return level, LEVEL_UNKNOWN, 0, 0
+    if raw_level != cand:
+        strong = weak = 0
+    weak += 1
+    strong = strong + 1 if cost_gain_q6 >= margin_q6 else 0
+    if strong >= hops or weak >= hops_weak:
+        return raw_level, LEVEL_UNKNOWN, 0, 0
+    return level, raw_level, strong, weak
 
 
-
-
-def confirm_fit(state: tuple[int, int, int], fit: Fit, margin_q6: int, hops: int) -> tuple[int, int, int]:
+def confirm_fit(state: tuple[int, int, int, int], fit: Fit, margin_q6: int, hops: int,
+                hops_weak: int) -> tuple[int, int, int, int]:
     """:func:`confirm_level` for an estimate: its level, and its cost gain over the confirmed level."""
     cur = state[0]
     gain = fit.cost_gain_q6(cur) if cur != LEVEL_UNKNOWN else 0
-    return confirm_level(state, fit.level, gain, margin_q6, hops)
+    return confirm_level(state, fit.level, gain, margin_q6, hops, hops_weak)

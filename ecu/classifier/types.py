@@ -80,6 +80,12 @@ class ClassifierOutput:
     held_permille, clipped_permille : int
         Share of the window's input cycles (segments counted with their overlap) that were
         held samples (gap tolerance) or at the int16 rails, in 1/1000 rounded (0 if no estimate).
+    road_change : bool
+        The change detector fired in this hop: the window restarted on the new road
+        (docs/model.md#change-detection).
+    provisional : bool
+        The estimate comes from a window still refilling after a change (fewer than
+        ``k_min`` segments); the confirmation rule takes it after one hop by the margin.
     """
 
     level: int
@@ -94,6 +100,8 @@ class ClassifierOutput:
     band: int = -1
     held_permille: int = 0
     clipped_permille: int = 0
+    road_change: bool = False
+    provisional: bool = False
 
     @property
     def log_gd(self) -> float:

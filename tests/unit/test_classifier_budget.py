@@ -15,7 +15,7 @@ def test_memory_and_operations_budget(synth_tables) -> None:
     assert mem["rom_detail"]["transfer_tables"] == synth_tables.rom_bytes("axle")
     # the ring holds k_max spectra of every fitted bin (uint32) plus 8 bytes of bookkeeping
     nbins = max(b.bin_hi for b in band_plan(CFG)) - CFG.fit_min_bin + 1
-    assert mem["ram_detail"]["spectrum_ring"] == CFG.k_max * (4 * nbins + 8)
+    assert mem["ram_detail"]["spectrum_ring"] == CFG.k_max * (4 * nbins + 8) + 8    # + the half-segment mask
     shared = memory_bytes(CFG, synth_tables, shared=True)
     assert set(mem["ram_detail"]) - set(shared["ram_detail"]) == set(SHARED_RAM)
     assert set(mem["rom_detail"]) - set(shared["rom_detail"]) == set(SHARED_ROM)

@@ -168,3 +168,40 @@ def test_real_classifiers_give_the_arithmetic_and_share_one_fft() -> None:
     assert fq.axle.kernels._fft is fq.body.kernels._fft
     with pytest.raises(ConfigError, match="arithmetic"):
         FusedClassifier(fq.axle, fq.body, arithmetic="double")
+
+
+class ForgetfulScripted(Scripted):
+    """A scripted classifier that records :meth:`forget_segments` calls."""
+
+    def reset(self) -> None:
+        super().reset()
+        self.forgot: list[tuple[int, int]] = []
+
+    def forget_segments(self, keep: int) -> None:
+        self.forgot.append((self.k, keep))
+
+
+def test_an_axle_road_change_refills_the_body_and_leaves_it_out_meanwhile() -> None:
+    a, b = ForgetfulScripted("axle"), ForgetfulScripted("body")
+    f = FusedClassifier(a, b)
+    a.script[0] = _out(LG_C)
+    b.script[0] = _out(LG_C, sensor=1)
+    assert f.push_samples(1, 1, 3556).sensor == 2
+    # the axle sees E: a change, a provisional one-segment estimate
+    a.script[1] = dataclasses_replace(_out(LG_C + 2 * 0.602, level=2), road_change=True, provisional=True)
+    o = f.push_samples(1, 1, 3556)
+    assert b.forgot == [(1, a.config.change_keep_segments)] and o.road_change and o.provisional
+    assert f.last_used == "axle" and o.level == 4          # provisional: one hop by the margin
+    # a provisional body estimate does not count; a full one does again
+    b.script[2] = dataclasses_replace(_out(LG_C + 1.5 * 0.602, sensor=1), provisional=True)
+    f.push_samples(1, 1, 3556)
+    assert f.last_used == "axle"
+    b.script[3] = _out(LG_C + 2 * 0.602, sensor=1)
+    f.push_samples(1, 1, 3556)
+    assert f.last_used == "both"
+
+
+def dataclasses_replace(o, **kw):
+    import dataclasses
+
+    return dataclasses.replace(o, **kw)

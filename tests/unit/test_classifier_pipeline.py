@@ -28,6 +28,8 @@ from ecu.classifier.types import (
 from ecu.errors import CalibrationError
 
 CFG = ClassifierConfig()
+#: No provisional estimates: a restarted window gives none before k_min full segments.
+CFG_FILL = dataclasses.replace(CFG, restart_half_segment=False, provisional_k_min=CFG.k_min)
 GD_C = 256e-6
 
 
@@ -55,7 +57,7 @@ def test_synthetic_roads_are_classified_and_both_kernel_sets_agree(synth_tables,
 
 def test_window_fills_before_the_first_estimate(synth_tables) -> None:
     raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=3)
-    out = _feed(RoadClassifierQ(CFG, synth_tables), raw, kmh_to_raw(50))
+    out = _feed(RoadClassifierQ(CFG_FILL, synth_tables), raw, kmh_to_raw(50))
     first_valid = next(i for i, o in enumerate(out) if o.valid)
     assert first_valid == CFG.k_min - 1
     for o in out[:first_valid]:
@@ -71,14 +73,18 @@ def test_reset_gives_identical_results(synth_tables) -> None:
     assert _feed(c, raw, kmh_to_raw(70)) == a
 
 
-def test_decimation_change_restarts_window_but_keeps_level(synth_tables) -> None:
-    c = RoadClassifierQ(CFG, synth_tables)
+@pytest.mark.parametrize("cfg", [CFG_FILL, CFG])
+def test_decimation_change_restarts_window_but_keeps_level(synth_tables, cfg) -> None:
+    c = RoadClassifierQ(cfg, synth_tables)
     raw, _q = synthetic_run(GD_C, 40 / 3.6, 40, seed=5)
     out = _feed(c, raw, kmh_to_raw(40))
     assert out[-1].valid and out[-1].level == 2
     raw2, _q = synthetic_run(GD_C, 90 / 3.6, 10, seed=6)
     out2 = _feed(c, raw2, kmh_to_raw(90))
-    assert out2[0].fault_bits & FAULT_FILLING and not out2[0].valid
+    if cfg is CFG_FILL:
+        assert out2[0].fault_bits & FAULT_FILLING and not out2[0].valid
+    else:   # the first half segment on the new band: a provisional estimate
+        assert out2[0].valid and out2[0].provisional and out2[0].n_segments == 1
     assert out2[0].level == 2 and out2[0].band == band_plan(CFG)[6].index
 
 
@@ -96,7 +102,7 @@ def _assert_invalid(o, bit):
 ])
 def test_bad_inputs_give_unknown_and_a_fault_bit(synth_tables, cls, acc, speed, bit) -> None:
     # no gap tolerance here: one missing sample must halt (the hold is tested below)
-    c = cls(dataclasses.replace(CFG, hold_max_cycles=0), synth_tables)
+    c = cls(dataclasses.replace(CFG_FILL, hold_max_cycles=0), synth_tables)
     raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=8)
     out = _feed(c, raw, kmh_to_raw(50))
     assert out[-1].valid and out[-1].level == 2
@@ -135,7 +141,7 @@ def test_short_gaps_are_held_and_counted_not_restarts(synth_tables, cls) -> None
 @pytest.mark.parametrize("cls", [RoadClassifierQ, RoadClassifierFloat])
 def test_a_gap_longer_than_the_hold_restarts_the_window(synth_tables, cls) -> None:
     raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=8)
-    c = cls(CFG, synth_tables)
+    c = cls(CFG_FILL, synth_tables)
     out = _feed(c, raw, kmh_to_raw(50))
     assert out[-1].valid
     for _ in range(CFG.hold_max_cycles):
@@ -154,7 +160,9 @@ def test_a_window_with_many_held_samples_is_flagged(synth_tables, cls) -> None:
     missing[::10] = True                         # 10 % held > held_max_pct = 5
     out = [o for o in _feed_with_gaps(cls(CFG, synth_tables), raw, kmh_to_raw(50), missing) if o.valid]
     assert out and all(o.fault_bits & FAULT_HELD for o in out)
-    assert all(95 <= o.held_permille <= 105 for o in out)
+    # the first (half) segment also counts the cycles that filled the FIR (~7 % of its span)
+    assert 95 <= out[0].held_permille <= 110
+    assert all(95 <= o.held_permille <= 105 for o in out[1:])
 
 
 def test_nothing_to_hold_after_reset_is_an_outage(synth_tables) -> None:

@@ -11,15 +11,28 @@ CFG = ClassifierConfig()
 
 
 def test_confirmation_rule() -> None:
-    m, n = 384, 2
-    assert confirm_level((15, 15, 0), 3, 0, m, n) == (3, 15, 0)          # first estimate at once
-    assert confirm_level((3, 15, 0), 3, 0, m, n) == (3, 15, 0)
-    assert confirm_level((3, 15, 0), 4, m - 1, m, n) == (3, 15, 0)      # below the margin
-    s = confirm_level((3, 15, 0), 4, m, m, n)
-    assert s == (3, 4, 1)                                               # candidate, not yet
-    assert confirm_level(s, 4, m, m, n) == (4, 15, 0)                   # second win: switch
-    assert confirm_level(s, 5, m, m, n) == (3, 5, 1)                    # another candidate
-    assert confirm_level(s, 3, 0, m, n) == (3, 15, 0)                   # current wins: cleared
+    m, n, w = 384, 2, 4
+    assert confirm_level((15, 15, 0, 0), 3, 0, m, n, w) == (3, 15, 0, 0)       # first estimate at once
+    assert confirm_level((3, 15, 0, 0), 3, 0, m, n, w) == (3, 15, 0, 0)
+    s = confirm_level((3, 15, 0, 0), 4, m - 1, m, n, w)
+    assert s == (3, 4, 0, 1)                                                    # below the margin: weak win
+    s = confirm_level((3, 15, 0, 0), 4, m, m, n, w)
+    assert s == (3, 4, 1, 1)                                                    # candidate, not yet
+    assert confirm_level(s, 4, m, m, n, w) == (4, 15, 0, 0)                     # second win by the margin
+    assert confirm_level(s, 4, m - 1, m, n, w) == (3, 4, 0, 2)                  # below: strong count restarts
+    assert confirm_level(s, 5, m, m, n, w) == (3, 5, 1, 1)                      # another candidate
+    assert confirm_level(s, 3, 0, m, n, w) == (3, 15, 0, 0)                     # current wins: cleared
+    assert confirm_level((3, 15, 0, 0), 4, m, m, 1, w) == (4, 15, 0, 0)         # one hop (provisional)
+
+
+def test_confirmation_by_persistence_without_the_margin() -> None:
+    m, n, w = 384, 2, 4
+    s = (3, 15, 0, 0)
+    for i in range(w - 1):
+        s = confirm_level(s, 4, 1, m, n, w)
+        assert s == (3, 4, 0, i + 1)
+    assert confirm_level(s, 4, 0, m, n, w) == (4, 15, 0, 0)                     # the w-th win in a row
+    assert confirm_level(s, 3, 0, m, n, w) == (3, 15, 0, 0)                     # interrupted: nothing
 
 
 def test_band_selection_hysteresis() -> None:
