@@ -133,6 +133,12 @@ class ClassifierConfig:
         docs/model.md#change-detection).
     change_drift, change_threshold : float
         The detector's CUSUM drift ``k`` and threshold ``h`` [decades of log10 Gd(n0)].
+        0.2 and 0.3, with ``change_keep_segments = 1`` and ``confirm_hops_weak = 4``, were
+        chosen on the tuning root seeds 1001 and 1002 only (tools/studies/seeds.py; 3 roads
+        each of the built-in road and stationary B at 90 / C at 50 km/h, and on 1001 the B/C
+        boundary road): no detection on the stationary roads, every built-in change seen,
+        the fewest changes never confirmed on the boundary road (1 of 9; 5 of 9 without
+        persistence). docs/model.md#change-detection.
     change_keep_segments : int
         Segments kept in the window when a change is detected (the newest ones; the
         window is then re-estimated on them and the segments that follow).
@@ -187,8 +193,8 @@ class ClassifierConfig:
     confirm_margin: float = 6.0
     confirm_hops_weak: int = 4
     change_detect: bool | None = None
-    change_drift: float = 0.15
-    change_threshold: float = 0.25
+    change_drift: float = 0.2
+    change_threshold: float = 0.3
     change_keep_segments: int = 1
     change_arm_segments: int = 2
     restart_half_segment: bool = True
