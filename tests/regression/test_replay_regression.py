@@ -187,12 +187,13 @@ def test_the_recording_pins_fused_decisions(replayed) -> None:
     # C confirmed on the C road, from both sensors once the body window is full, never another level
     assert {r["level"] for r in before if r["valid"] == "1"} == {"C"}
     assert any(r["used"] == "both" and r["level"] == "C" for r in before if r["t"] >= t_full_ns)
-    # E confirmed after the change: first from the axle alone (the body's window still holds C),
-    # then from both; on the way only C and the level between (D: a window holding both
-    # roads), never back down, and no chattering once E is confirmed
+    # E confirmed after the change: first from the axle alone (the body's window still holds C,
+    # or refills after the axle's change detection), then from both; on the way only C and the
+    # level between (D: a window holding both roads), never back down, and no chattering once
+    # E is confirmed (the first hop whose segment reaches the E road may already confirm it)
     levels = [r["level"] for r in after if r["valid"] == "1"]
     k = levels.index("E")
-    assert levels[0] == "C" and set(levels[:k]) <= {"C", "D"} and levels[:k] == sorted(levels[:k])
+    assert set(levels[:k]) <= {"C", "D"} and levels[:k] == sorted(levels[:k])
     assert set(levels[k:]) == {"E"}
     first_e = [r for r in after if r["valid"] == "1"][k]
     assert first_e["used"] == "axle", first_e
