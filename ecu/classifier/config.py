@@ -150,7 +150,7 @@ class ClassifierConfig:
         segment kept), the first half segment already gives a spectrum: the even samples of
         the Hann taper over ``fft_len / 2`` samples, zero padded to ``fft_len`` (the same
         bins, twice as wide; half the taper energy, so the power is doubled), a provisional
-        estimate ~30 m earlier than a full segment.
+        estimate ~30 m earlier than a full segment; the next full segment takes its slot.
     provisional_k_min : int
         After a detected change, windows of this many segments or more (fewer than
         ``k_min``) already give an estimate, marked provisional and confirmed after one

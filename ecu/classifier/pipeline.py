@@ -119,6 +119,7 @@ class ClassifierPipeline:
     _ring_held: list[int]               # per slot: held input cycles of the segment
     _ring_clip: list[int]               # per slot: clipped input cycles of the segment
     _ring_len: list[int]                # per slot: decimated samples of the segment (N, or N/2)
+    _half_slot: bool                    # the newest slot holds a half segment, replaced by the next one
     _halted: bool                       # stopped by bad input
     _stall: int                         # cycles since the last invalid output while halted
     _pending: int                       # fault bits since the last output
@@ -173,6 +174,7 @@ class ClassifierPipeline:
         self._half_clip = self._half_clip_prev = 0
         self._ring_next = 0
         self._ring_count = 0
+        self._half_slot = False
         self._forget_reference()
 
     def _forget_reference(self) -> None:
@@ -192,6 +194,7 @@ class ClassifierPipeline:
         change.
         """
         self._ring_count = min(self._ring_count, keep)
+        self._half_slot = self._half_slot and self._ring_count > 0
         self._forget_reference()
 
     @property
@@ -310,25 +313,30 @@ class ClassifierPipeline:
     def _run_hop(self, seg_speed: int, held: int, clip: int, half: bool = False) -> ClassifierOutput:
         """Segment spectrum into the ring (then drop the segment's older half), evaluate.
 
-        ``half``: the first half segment after a restart (kept: it is the next segment's
-        older half).
+        ``half``: the first half segment after a restart. Its samples stay in the segment
+        buffer (they are the next segment's older half), and its slot is the one the next
+        segment overwrites: the half segment serves one provisional estimate and is then
+        replaced by the full segment that contains it, so the windows that follow are those
+        of full segments only.
         """
         i = self._ring_next
         self.kernels.store_spectrum(i, self._seg, self._bands[self._band])
-        if not half:
-            del self._seg[:self._hop]
         self._ring_speed[i] = seg_speed
         self._ring_held[i] = held
         self._ring_clip[i] = clip
         self._ring_len[i] = self._hop if half else self._n
-        self._ring_next = (i + 1) % self.config.k_max
-        self._ring_count = min(self._ring_count + 1, self.config.k_max)
-        return self._evaluate()
+        if half:
+            self._ring_count = 1
+        else:
+            del self._seg[:self._hop]
+            self._ring_count = min(self._ring_count + (0 if self._half_slot else 1), self.config.k_max)
+        self._half_slot = half
+        self._ring_next = (i + (0 if half else 1)) % self.config.k_max
+        return self._evaluate(i)
 
-    def _evaluate(self) -> ClassifierOutput:
+    def _evaluate(self, newest: int) -> ClassifierOutput:
         cfg = self.config
         band = self._bands[self._band]
-        newest = (self._ring_next - 1) % cfg.k_max
         self._changed = cfg.change_detect and self._detect(band, newest)
         k = min(self._ring_count, segments_for_window(cfg, band, self._ring_speed[newest]))
         provisional = k < cfg.k_min

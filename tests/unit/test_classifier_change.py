@@ -85,12 +85,14 @@ def test_the_first_half_segment_gives_a_provisional_estimate(synth_tables) -> No
     raw = _road([(GD_C, 300.0, 5)], 50)
     out = _feed(RoadClassifierQ(CFG, synth_tables), raw, kmh_to_raw(50))
     assert out[0].valid and out[0].provisional and out[0].n_segments == 1 and out[0].level == 2
-    # the half segment stays in the ring: the next hop's window has it and the first full segment
-    assert out[1].n_segments == 2 and out[CFG.k_min - 1].n_segments == CFG.k_min
-    assert not out[CFG.k_min - 1].provisional
+    # the first full segment (which contains the half) replaces it: from then on the windows
+    # are those of a run without the half segment, one output later
+    assert out[1].n_segments == 1 and out[CFG.k_min].n_segments == CFG.k_min and not out[CFG.k_min].provisional
     plain = dataclasses.replace(CFG, restart_half_segment=False)
     out2 = _feed(RoadClassifierQ(plain, synth_tables), raw, kmh_to_raw(50))
     assert len(out2) == len(out) - 1 and out2[0].n_segments == 1 and out2[0].provisional
+    assert [o.log_gd_q10 for o in out2] == [o.log_gd_q10 for o in out[1:]]
+    assert [o.n_segments for o in out2] == [o.n_segments for o in out[1:]]
 
 
 def test_change_settings_are_checked() -> None:

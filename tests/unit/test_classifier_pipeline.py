@@ -161,7 +161,7 @@ def test_a_window_with_many_held_samples_is_flagged(synth_tables, cls) -> None:
     out = [o for o in _feed_with_gaps(cls(CFG, synth_tables), raw, kmh_to_raw(50), missing) if o.valid]
     assert out and all(o.fault_bits & FAULT_HELD for o in out)
     # the first (half) segment also counts the cycles that filled the FIR (~7 % of its span)
-    assert 95 <= out[0].held_permille <= 110
+    assert 95 <= out[0].held_permille <= 110 and out[0].n_segments == 1
     assert all(95 <= o.held_permille <= 105 for o in out[1:])
 
 
