@@ -143,3 +143,6 @@ def test_bad_options_give_one_line_and_exit_2(capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--seeds" in err[0]
     assert cli.main(["study", "accuracy", "--speeds-kmh", "10", "--out", str(tmp_path)]) == 2
+    capsys.readouterr()
+    assert cli.main(["study", "accuracy", "--seed", "1001", "--out", str(tmp_path)]) == 2   # a tuning seed
+    assert "tuning seed" in capsys.readouterr().err

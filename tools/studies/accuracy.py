@@ -5,6 +5,14 @@ classifiers: the axle and the body classifier alone, and the ECU's default one, 
 (:class:`ecu.classifier.fused.FusedClassifier`: both classifiers plus the integer fusion
 rule, fed cycle by cycle as on the ECU, so its row is what the ECU reports).
 
+Every accuracy figure is also given as the mean over the roads (seeds) with a 95 % Student-t
+interval (:func:`tools.studies.tracking.mean_ci`), and the study adds lines of its own, each
+reported on its own row, scored by distance like ``cdc-sil study tracking``: roads 0.05-0.10
+decades inside the B/C and D/E boundaries, a segment shorter than a window (80 m of E in C)
+and a speed ramp across a change (B at 100 km/h into D at 40 km/h). ``--vehicle`` picks the
+base vehicle (the default one with bump stops, or ``no_stops``, the model the tables are
+calibrated on). The tuning root seeds (:mod:`tools.studies.seeds`) are refused.
+
 Writes into ``--out``: ``accuracy.md`` (printed too), ``windows.csv`` (every scored window),
 ``transitions.csv``, ``confusion_<sensor>_<set>.csv``, ``summary.json`` and the plots
 ``log_gd_<sensor>.png`` (estimated against true log10 Gd(n0)), ``confusion_<sensor>.png``
@@ -43,6 +51,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicles", choices=("nominal", "reasonable", "grid"), default="grid",
                         help="plant variants: the nominal vehicle, the paper's reasonable uncertainty "
                              "(<= +15 %% mass, +-20 %% tyre) or the whole Tables 5/6 grid (default)")
+    parser.add_argument("--vehicle", choices=("default", "no_stops"), default="default",
+                        help="base vehicle: the default one (bump and rebound stops) or no_stops (the paper's "
+                             "stop-free model the tables are calibrated on)")
+    parser.add_argument("--extra-seeds", type=int, default=None, metavar="N",
+                        help="roads per extra line (boundary, short segment, ramp; default --seeds, 0: none)")
     parser.add_argument("--sigma", type=float, default=0.05, help="accelerometer noise in m/s^2 (default 0.05)")
     parser.add_argument("--tables", choices=("ecu", "paper"), default="ecu",
                         help="classifier tables: the ECU's per-level ones (default) or one H (paper)")
@@ -64,6 +77,9 @@ def spec_from_args(args: argparse.Namespace):
         raise UsageError(f"--seeds must be >= 1, got {args.seeds}")
     if args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    from tools.studies.seeds import check_scoring_root
+
+    check_scoring_root(args.seed)
     if not 0.0 <= args.sigma <= 5.0:
         raise UsageError(f"--sigma must be in [0, 5] m/s^2, got {args.sigma}")
     speeds = tuple(args.speeds_kmh) if args.speeds_kmh else SPEEDS_KMH
@@ -76,6 +92,7 @@ def spec_from_args(args: argparse.Namespace):
         if not 25.0 <= v <= 190.0:
             raise UsageError(f"--speeds-kmh must lie in [25, 190] km/h (the classifier's bands), got {v:g}")
     common = dict(root_seed=args.seed, window_m=windows, sigma_mps2=args.sigma, tables_mode=args.tables,
+                  vehicle=getattr(args, "vehicle", "default"),
                   tables_path=str(args.tables_file) if args.tables_file else None)
     if args.quick:
         # the cost is the plant's steps per batch (one batch per speed and one for the changing
@@ -88,6 +105,23 @@ def spec_from_args(args: argparse.Namespace):
 
 
 # --------------------------------------------------------------------------- report
+def accuracy_ci(records, realised: bool = False) -> tuple[float, float]:
+    """Mean over roads (seed index) of each road's window accuracy and its 95 % Student-t
+    half-width (:func:`tools.studies.tracking.mean_ci`; NaN half-width for one road)."""
+    from tools.studies.accuracy_core import accuracy
+    from tools.studies.tracking import mean_ci
+
+    by_seed: dict = {}
+    for r in records:
+        by_seed.setdefault(r.seed, []).append(r)
+    return mean_ci([accuracy(rs, realised=realised) for _s, rs in sorted(by_seed.items())])
+
+
+def _ci_pct(mh: tuple[float, float]) -> str:
+    m, h = mh
+    return "-" if math.isnan(m) else f"{100 * m:.1f} %" + ("" if math.isnan(h) else f" +- {100 * h:.1f}")
+
+
 def _confusion_md(m, levels) -> str:
     head = "| true \\ estimated | " + " | ".join(LETTERS[k] for k in range(8)) + " | accuracy |"
     lines = [head, "|" + "---|" * 10]
@@ -233,10 +267,8 @@ def _write_csv(path: Path, records) -> None:
 def run(args: argparse.Namespace) -> int:
     from tools.studies.accuracy_core import VEHICLE_SETS, accuracy, accuracy_by, accuracy_by_boundary_distance, \
         confusion, expected_accuracy, in_set, log_gd_errors, run_accuracy
-    from tools.studies.pipeline import describe_tables
+    from tools.studies.pipeline import describe_tables, vehicle_params
     from tools.studies.sweep import options_from_args
-
-    from plant.params import NOMINAL
 
     spec = spec_from_args(args)
     opts = options_from_args(args)
@@ -248,7 +280,8 @@ def run(args: argparse.Namespace) -> int:
     t = describe_tables(spec.tables_mode, spec.tables_path)
     md = ["## Accuracy benchmark: the ECU's fixed-point classifier past the paper\n",
           f"Levels {', '.join(LETTERS[k] for k in spec.levels)}; speeds {', '.join(f'{v:g}' for v in spec.speeds_kmh)} "
-          f"km/h; {len(spec.vehicles)} plant variant(s) of the nominal vehicle ({NOMINAL.describe_stops()}; "
+          f"km/h; {len(spec.vehicles)} plant variant(s) of the {spec.vehicle} vehicle "
+          f"({vehicle_params(spec.vehicle).describe_stops()}; "
           f"body mass/inertia %, tyre %: "
           f"{', '.join(f'{m:+g}/{k:+g}' for m, k in spec.vehicles)}); {spec.seeds} road(s) per level with Gd(n0) "
           f"drawn log-uniformly inside the class, stratified (road s in the s-th of {spec.seeds} slices of the "
@@ -269,9 +302,10 @@ def run(args: argparse.Namespace) -> int:
         s_sum: dict = {}
         md.append("### fused: the ECU's default classifier (axle + body, integer fusion rule)\n" if sensor == "fused"
                   else f"### {sensor} sensor alone\n")
-        md.append("| vehicles | windows | accuracy (drawn class) | accuracy (class of the driven road) "
-                  "| log10 Gd error vs drawn: mean +- sd; median +- robust sd | Gaussian expectation |")
-        md.append("|---|---|---|---|---|---|")
+        md.append("| vehicles | windows | accuracy (drawn class) | over roads, 95 % CI | accuracy (class of the "
+                  "driven road) | over roads, 95 % CI | log10 Gd error vs drawn: mean +- sd; median +- robust sd "
+                  "| Gaussian expectation |")
+        md.append("|---|---|---|---|---|---|---|---|")
         mats = {}
         for name, veh in sets.items():
             sel = [r for r in rs if in_set(r, veh)]
@@ -280,11 +314,14 @@ def run(args: argparse.Namespace) -> int:
             a, ar = accuracy(sel), accuracy(sel, realised=True)
             e = log_gd_errors(sel)
             ceil = expected_accuracy(e["median_vs_drawn"], e["robust_sd_vs_drawn"])
+            a_ci, ar_ci = accuracy_ci(sel), accuracy_ci(sel, realised=True)
             s_sum[name] = {"windows": len(sel), "accuracy": a, "accuracy_realised": ar,
+                           "accuracy_over_roads": {"mean": a_ci[0], "ci95": a_ci[1]},
+                           "accuracy_realised_over_roads": {"mean": ar_ci[0], "ci95": ar_ci[1]},
                            "bias_dec": e["bias_vs_drawn"], "sd_dec": e["sd_vs_drawn"],
                            "median_dec": e["median_vs_drawn"], "robust_sd_dec": e["robust_sd_vs_drawn"],
                            "gaussian_expectation": ceil}
-            md.append(f"| {name} ({len(veh)}) | {len(sel)} | {a:.1%} | {ar:.1%} | "
+            md.append(f"| {name} ({len(veh)}) | {len(sel)} | {a:.1%} | {_ci_pct(a_ci)} | {ar:.1%} | {_ci_pct(ar_ci)} | "
                       f"{e['bias_vs_drawn']:+.3f} +- {e['sd_vs_drawn']:.3f}; {e['median_vs_drawn']:+.3f} +- "
                       f"{e['robust_sd_vs_drawn']:.3f} | {ceil:.1%} |")
             mats[f"{sensor}, {name} vehicles"] = confusion(sel)
@@ -336,8 +373,9 @@ def run(args: argparse.Namespace) -> int:
         md.append("Same runs, same raw integers. 'mean' / 'axle alone' / 'body alone': share of the scored fused "
                   "outputs for which the fusion rule took the mean of the two estimates, the axle alone (the "
                   "estimates more than 0.4 decades apart) or the body alone (axle window clipped).\n")
-        md.append("| vehicles | axle alone | body alone | fused (ECU) | fused windows | mean | axle alone | body alone |")
-        md.append("|---|---|---|---|---|---|---|---|")
+        md.append("| vehicles | axle alone | body alone | fused (ECU) | fused over roads, 95 % CI | fused windows "
+                  "| mean | axle alone | body alone |")
+        md.append("|---|---|---|---|---|---|---|---|---|")
         f_sum = {}
         for name, veh in sets.items():
             fs = [r for r in fused if in_set(r, veh)]
@@ -348,7 +386,9 @@ def run(args: argparse.Namespace) -> int:
             share = {u: sum(r.used == u for r in fs) / len(fs) for u in ("both", "axle", "body")}
             f_sum[name] = {"windows": len(fs), "accuracy": accuracy(fs), "axle": a_ax, "body": a_bo,
                            "used_share": share}
-            md.append(f"| {name} ({len(veh)}) | {a_ax:.1%} | {a_bo:.1%} | {accuracy(fs):.1%} | {len(fs)} | "
+            f_sum[name]["accuracy_over_roads"] = dict(zip(("mean", "ci95"), accuracy_ci(fs)))
+            md.append(f"| {name} ({len(veh)}) | {a_ax:.1%} | {a_bo:.1%} | {accuracy(fs):.1%} | "
+                      f"{_ci_pct(accuracy_ci(fs))} | {len(fs)} | "
                       f"{share['both']:.0%} | {share['axle']:.0%} | {share['body']:.0%} |")
         summary["fused_vs_single"] = f_sum
         md.append("")
@@ -358,6 +398,20 @@ def run(args: argparse.Namespace) -> int:
                   "level (anti-chatter rule) and the window's own decision; one value per seed.\n")
         md.append(_transitions_md(transitions))
         md.append("")
+    n_extra = spec.seeds if getattr(args, "extra_seeds", None) is None else args.extra_seeds
+    if n_extra > 0 and not args.quick:
+        from tools.studies.accuracy_lines import lines_md, run_lines
+
+        extra = run_lines(n_extra, spec.root_seed, spec.vehicle,
+                          progress=lambda t: print(t, file=sys.stderr, flush=True))
+        md.append(f"### Boundary roads, short segments, speed ramps (fused classifier, {spec.vehicle} vehicle)\n")
+        md.append("Each line on its own, scored by distance as `cdc-sil study tracking` does "
+                  "(tools.studies.accuracy_lines); means over roads with a 95 % Student-t interval.\n")
+        md.append(lines_md(extra))
+        md.append("")
+        from tools.studies.tracking import _json_safe
+
+        summary["extra_lines"] = _json_safe(extra)
     # the accuracy targets (docs/design.md#targets)
     md.append("### Targets\n")
     checks = []
@@ -372,7 +426,8 @@ def run(args: argparse.Namespace) -> int:
         if sel:
             a = accuracy(sel)
             who = "fused (the ECU's default classifier)" if sensor == "fused" else sensor
-            checks.append((f"reasonable uncertainty, {who}: >= 95 % of windows correct", a >= 0.95, f"{a:.1%}"))
+            checks.append((f"reasonable uncertainty, {who}: >= 95 % of windows correct", a >= 0.95,
+                           f"{a:.1%} (over roads {_ci_pct(accuracy_ci(sel))})"))
     for name, ok, detail in checks:
         md.append(f"- {'met' if ok else 'MISSED'}: {name}: {detail}")
     summary["targets"] = [{"target": n, "met": ok, "detail": d} for n, ok, d in checks]

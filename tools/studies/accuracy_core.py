@@ -96,6 +96,7 @@ class AccuracySpec:
     transition_tail_m: float = 500.0
     transition_sensors: tuple[str, ...] | None = None
     window_m: tuple[tuple[str, int], ...] = ()
+    vehicle: str = "default"
 
     def window_of(self, sensor: str) -> int | None:
         """Classifier window override of ``sensor`` [m], None for the ECU's default."""
@@ -215,7 +216,7 @@ def run_uniform_chunk(chunk: UniformChunk) -> list[WindowRecord]:
                 segments=((length, drawn_gd(c.level, c.seed, spec.root_seed, spec.seeds)),),
                 road_key=("accuracy-road", c.level, c.seed), noise_key=("accuracy-noise", c.level, c.seed, v_kmh),
                 beta=beta_for_level(c.level)) for c in chunk.cases]
-    res = simulate_group(runs, v_kmh, spec.settle_m, spec.root_seed)
+    res = simulate_group(runs, v_kmh, spec.settle_m, spec.root_seed, spec.vehicle)
     v = v_kmh / 3.6
     start = int(round(spec.settle_m / v / CYCLE_S))
     steps = int(round(CYCLE_S / res.dt_s))
@@ -276,7 +277,7 @@ def run_transition_chunk(chunk: TransitionChunk) -> list[TransitionRecord]:
                 segments=((lead, iso_gd_n0_m3(a)), (spec.transition_tail_m, iso_gd_n0_m3(b))),
                 road_key=("accuracy-change", a, b, s), noise_key=("accuracy-change-noise", a, b, s, v_kmh),
                 beta=beta_for_level(a)) for a, b, s in chunk.cases]
-    res = simulate_group(runs, v_kmh, spec.settle_m, spec.root_seed)
+    res = simulate_group(runs, v_kmh, spec.settle_m, spec.root_seed, spec.vehicle)
     v = v_kmh / 3.6
     start = int(round(spec.settle_m / v / CYCLE_S))
     out = []

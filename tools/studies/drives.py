@@ -48,12 +48,16 @@ class DriveSpec:
         Speed changes between segments happen at this rate, inside the new segment.
     body_mass_pct, tyre_pct : float
         Vehicle variant (body mass and inertia, tyre stiffness) [%].
+    vehicle : str
+        Base vehicle the variant scales: "default" (with stops) or "no_stops"
+        (:func:`tools.studies.pipeline.vehicle_params`).
     """
 
     segments: tuple[tuple[float, float, float], ...]
     ramp_mps2: float = 2.5
     body_mass_pct: float = 0.0
     tyre_pct: float = 0.0
+    vehicle: str = "default"
 
     def __post_init__(self) -> None:
         if not self.segments:
@@ -161,7 +165,6 @@ class ScheduledHybrid:
 def simulate_drives(cases: Sequence[DriveCase], *, root_seed: int, sigma_mps2: float = 0.05,
                     settle_m: float = DRIVE_SETTLE_M) -> list[DriveSignals]:
     """The sensors of every case of one spec, in one plant batch (module docstring)."""
-    from plant.params import NOMINAL
     from plant.road import RoadSegment, generate_road_profile
     from plant.road.inputs import axle_inputs
     from plant.simulate import simulate_batch
@@ -174,6 +177,9 @@ def simulate_drives(cases: Sequence[DriveCase], *, root_seed: int, sigma_mps2: f
     if len(specs) != 1:
         raise ValueError(f"the cases of one batch must share one spec, got {len(specs)}")
     spec = specs.pop()
+    from tools.studies.pipeline import vehicle_params
+
+    base = vehicle_params(spec.vehicle)
     pts = spec.speed_points()
     v0 = pts[0][1]
     t_settle = settle_m / v0
@@ -188,15 +194,15 @@ def simulate_drives(cases: Sequence[DriveCase], *, root_seed: int, sigma_mps2: f
     q1s, q2s = [], []
     for c in cases:
         prof = generate_road_profile(segs, case_seed(*c.road_key, root_seed=root_seed),
-                                     lead_in_m=NOMINAL.wheelbase_m + 10.0)
-        q1, q2 = axle_inputs(prof, np.minimum(x + settle_m, prof.x_end_m), NOMINAL.wheelbase_m)
+                                     lead_in_m=base.wheelbase_m + 10.0)
+        q1, q2 = axle_inputs(prof, np.minimum(x + settle_m, prof.x_end_m), base.wheelbase_m)
         q1s.append(q1)
         q2s.append(q2)
     steps = int(round(CYCLE_S / PLANT_DT_S))
     x_ctrl = x[::steps]
     beta_by_level = np.array([BETA_BY_LEVEL[k] for k in range(8)], dtype=float)
     beta = np.tile(beta_by_level[spec.level_at(np.maximum(x_ctrl, 0.0))], (len(cases), 1))
-    params = [scaled_params(spec.body_mass_pct, spec.tyre_pct, NOMINAL) for _ in cases]
+    params = [scaled_params(spec.body_mass_pct, spec.tyre_pct, base) for _ in cases]
     res = simulate_batch(params, np.array(q1s), np.array(q2s), ScheduledHybrid(beta), dt_s=PLANT_DT_S,
                          control_period_steps=steps)
     start = int(round(t_settle / CYCLE_S))

@@ -236,19 +236,35 @@ class Run:
     beta: float = 0.8
 
 
-def simulate_group(runs: Sequence[Run], speed_kmh: float, settle_m: float, root_seed: int):
+#: The base vehicles a study may run (``--vehicle``): the default vehicle (with bump and
+#: rebound stops) and the paper's stop-free model the transfer tables are calibrated on.
+VEHICLES = ("default", "no_stops")
+
+
+def vehicle_params(vehicle: str = "default"):
+    """The base :class:`plant.params.VehicleParams` of ``vehicle`` (one of :data:`VEHICLES`)."""
+    from plant.params import NO_STOPS, NOMINAL
+
+    if vehicle not in VEHICLES:
+        raise ValueError(f"vehicle must be one of {VEHICLES}, got {vehicle!r}")
+    return NOMINAL if vehicle == "default" else NO_STOPS
+
+
+def simulate_group(runs: Sequence[Run], speed_kmh: float, settle_m: float, root_seed: int,
+                   vehicle: str = "default"):
     """All runs of a group in one vectorised plant batch; returns the BatchResult.
 
     The road of each run is ``settle_m`` of its first segment followed by its segments;
-    every run has the same length (they share the time axis).
+    every run has the same length (they share the time axis). ``vehicle``: the base vehicle
+    the runs' variants scale (:func:`vehicle_params`).
     """
-    from plant.params import NOMINAL
     from plant.reference_control import HybridController
     from plant.road import RoadSegment, temporal_road_inputs
     from plant.simulate import simulate_batch
     from plant.uncertainty import scaled_params
     from tools.studies.sweep import case_seed
 
+    base = vehicle_params(vehicle)
     lengths = {round(sum(s[0] for s in r.segments), 6) for r in runs}
     if len(lengths) != 1:
         raise ValueError(f"runs of a group must have one road length, got {sorted(lengths)}")
@@ -260,10 +276,10 @@ def simulate_group(runs: Sequence[Run], speed_kmh: float, settle_m: float, root_
         segs = [RoadSegment(length_m=settle_m + r.segments[0][0], gd_n0_m3=r.segments[0][1])]
         segs += [RoadSegment(length_m=L, gd_n0_m3=gd) for L, gd in r.segments[1:]]
         _t, q1, q2 = temporal_road_inputs(segs, v, PLANT_DT_S, duration_s,
-                                          case_seed(*r.road_key, root_seed=root_seed), NOMINAL.wheelbase_m)
+                                          case_seed(*r.road_key, root_seed=root_seed), base.wheelbase_m)
         q1s.append(q1)
         q2s.append(q2)
-    params = [scaled_params(r.body_mass_pct, r.tyre_pct, NOMINAL) for r in runs]
+    params = [scaled_params(r.body_mass_pct, r.tyre_pct, base) for r in runs]
     betas = np.array([r.beta for r in runs], dtype=float)
     steps = int(round(CYCLE_S / PLANT_DT_S))
     return simulate_batch(params, np.array(q1s), np.array(q2s), HybridController(beta=betas), dt_s=PLANT_DT_S,
