@@ -41,3 +41,25 @@ def test_accuracy_interval_is_over_roads_not_windows() -> None:
     assert m == pytest.approx((0.9 + 0.5 + 1.0) / 3) and h > 0
     m1, h1 = accuracy_ci([r for r in rs if r.seed == 0])
     assert m1 == pytest.approx(0.9) and math.isnan(h1)
+
+
+def test_extra_lines_are_summed_and_tabled_per_line(monkeypatch) -> None:
+    from tools.verdicts.tracking import track_levels
+
+    def fake_run_line(line, n_seeds, root_seed, sensor="fused"):
+        # every road: right from 100 m on, one change at 400 m seen 50 m late
+        out = []
+        for s in range(n_seeds):
+            t = track_levels([0.0, 100.0, 400.0, 450.0], [15, 2, 2, 4], [2, 2, 4, 4], end_m=800.0)
+            out.append(tracking.SeedResult(line=line.name, seed=s, tracking=t, settled=(4, 3 + s % 2)))
+        return out
+
+    monkeypatch.setattr(tracking, "run_line", fake_run_line)
+    seen = []
+    rows = accuracy_lines.run_lines(3, 2026, "no_stops", progress=seen.append)
+    assert [r["line"] for r in rows] == [ln.name for ln in accuracy_lines.lines()] and len(seen) == 4
+    r = rows[0]
+    assert r["seeds"] == 3 and r["median_delay_m"] == pytest.approx(50.0) and r["never"] == 0
+    assert r["correct_share"]["mean"] == pytest.approx(650.0 / 800.0)
+    md = accuracy_lines.lines_md(rows)
+    assert md.count("\n") == 1 + len(rows) and "| near-boundary-DE |" in md and "50 m" in md
