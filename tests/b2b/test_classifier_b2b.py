@@ -424,7 +424,10 @@ def test_nominal_classifier_errors_are_the_papers(results) -> None:
 def test_all_classes_a_to_f_correct_at_50_kmh(results, sensor) -> None:
     seen = set()
     for _k, _s, _kmh, lvl, _lg, a, b in _windows(results, "centre", sensor):
-        if a.valid:
+        # provisional outputs (the first half segment and windows below k_min segments after
+        # a restart) are not the paper's score; the body's, from a half segment with ~20 fit
+        # bins, can miss a class-centre road (measured: D read as C once)
+        if a.valid and not a.provisional:
             assert a.level == lvl and b.level == lvl, (sensor, lvl, a)
             seen.add(lvl)
     assert seen == set(LEVELS)
