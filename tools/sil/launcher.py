@@ -31,9 +31,12 @@ from tools.sil.processes import Child, Supervisor
 HUB_HOST = "127.0.0.1"
 
 
-def python_module(module: str, *args: str) -> list[str]:
-    """``python -P -m MODULE ARGS...`` with this interpreter (see the module docstring)."""
-    return [sys.executable, "-P", "-m", module, *args]
+def python_module(module: str, *args: str, with_mf4: bool = False) -> list[str]:
+    """``python -P -m MODULE ARGS...`` with this interpreter (see the module docstring),
+    started through :mod:`tools.sil.child`, which keeps python-can's eager MF4 import
+    (asammdf, pandas) out of the child unless ``with_mf4``."""
+    lean = [] if not with_mf4 else ["--with-mf4"]
+    return [sys.executable, "-P", "-m", "tools.sil.child", *lean, module, *args]
 
 
 def hub_bus(port: int) -> list[str]:
@@ -127,7 +130,7 @@ class SilLauncher(Supervisor):
                      wait_s: float | None = None, options: Sequence[str] = ()) -> Child:
         """The bus logger (``python -m tools.sil.logger``, :mod:`tools.sil.logger`); ``options``:
         more of its options (``--epoch-s``, ``--direction``)."""
-        cmd = python_module("tools.sil.logger", "--out", str(log_file)) + _opt("--stats-file", stats_file) \
+        cmd = python_module("tools.sil.logger", "--out", str(log_file), with_mf4=Path(log_file).suffix.lower() == ".mf4") + _opt("--stats-file", stats_file) \
             + _opt("--nice", nice) + (["--lockstep"] if lockstep else []) + list(options) + self._bus(bus)
         return self._node(name, "logger", cmd, relay, cpus, wait_s)
 
