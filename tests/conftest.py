@@ -3,6 +3,10 @@
 Every test must stop what it starts: :func:`no_leaked_buses_or_processes` (autouse) fails a
 test that leaves a python-can bus open or a child process running, names what leaked, and
 cleans it up so the next test starts clean.
+
+Under pytest-xdist (``-n 2 --dist loadgroup``, the command of .ci/run), :func:`pytest_collection_modifyitems`
+keeps the tests that share a fixture wider than a test on one worker, so that a module's
+shared SIL run (or a session fixture) is made once and not once per worker.
 """
 
 from __future__ import annotations
@@ -33,6 +37,28 @@ _bus_init = can.BusABC.__init__
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--update-goldens", action="store_true", default=False,
                      help="rewrite the golden files of tests/regression from a fresh recording")
+
+
+def _shared_scope_group(item: pytest.Item) -> str | None:
+    """The xdist group of a test that uses a fixture of the suite's wider than a test: the
+    session fixture's name, else the test's module; None for a test whose fixtures are all its
+    own (pytest's own session fixtures, tmp_path_factory and the like, are per worker anyway)."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return None
+    scopes = {name: defs[-1].scope for name, defs in info.name2fixturedefs.items() if defs and defs[-1].baseid}
+    session = sorted(n for n, sc in scopes.items() if sc == "session")
+    if session:
+        return "session fixture " + session[0]
+    if any(sc in ("package", "module", "class") for sc in scopes.values()):
+        return item.nodeid.split("::", 1)[0]
+    return None
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None and (group := _shared_scope_group(item)):
+            item.add_marker(pytest.mark.xdist_group(group))
 
 
 def _created_at() -> str:
