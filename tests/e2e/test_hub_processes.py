@@ -23,10 +23,12 @@ import pytest
 
 from tools.hub import Hub
 from tools.hub.peers import launch
-from waits import process_state, tcp_peer_ports, tcp_queues, wait_until
+from waits import WAIT_TIMEOUT_S, process_state, tcp_peer_ports, tcp_queues, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 TOTAL_FRAMES = 100_000
+#: bound on one small `cdc-sil bench bus` (20 s on an idle machine; over 120 s seen at load 12)
+BENCH_TIMEOUT_S = 600
 LOG_LINE_RE = re.compile(r"^\((\d+)\.(\d{6})\) cdc0 ([0-9A-F]{3})#([0-9A-F]*) R$")
 
 
@@ -49,8 +51,10 @@ def hub_process(tmp_path: Path) -> Iterator[tuple[str, int, subprocess.Popen, Pa
                              str(port_file), "--stats-file", str(stats_file)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     try:
-        ready, _, _ = select.select([proc.stdout], [], [], 15)
-        assert ready, "hub printed nothing within 15 s"
+        # start-up is mostly imports (python-can pulls in asammdf and pandas where installed):
+        # seconds of CPU that a machine at load 8-12 stretches well past 15 s
+        ready, _, _ = select.select([proc.stdout], [], [], WAIT_TIMEOUT_S)
+        assert ready, f"hub printed nothing within {WAIT_TIMEOUT_S:g} s"
         line = proc.stdout.readline()
         m = re.fullmatch(r"listening on (127\.0\.0\.1):(\d+)\n", line)
         assert m, line
@@ -197,7 +201,7 @@ def test_bench_bus_runs_and_reports_lossless_rows(tmp_path: Path) -> None:
     out_json = tmp_path / "bench.json"
     out = subprocess.run([sys.executable, "-m", "tools", "bench", "bus", "--frames", "2000",
                           "--round-trips", "100", "--repeat", "1", "--json", str(out_json)],
-                         capture_output=True, text=True, timeout=120, cwd=ROOT)
+                         capture_output=True, text=True, timeout=BENCH_TIMEOUT_S, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     assert "RTT median ms" in out.stdout and "targets:" in out.stdout
     rows = json.loads(out_json.read_text())["rows"]
