@@ -4,7 +4,7 @@ Every test must stop what it starts: :func:`no_leaked_buses_or_processes` (autou
 test that leaves a python-can bus open or a child process running, names what leaked, and
 cleans it up so the next test starts clean.
 
-Under pytest-xdist (``-n 2 --dist loadgroup``, the command of .ci/run), :func:`pytest_collection_modifyitems`
+Under pytest-xdist (``-n 2 --dist loadgroup``, opt-in, not CI's command), :func:`pytest_collection_modifyitems`
 keeps the tests that share a fixture wider than a test on one worker, so that a module's
 shared SIL run (or a session fixture) is made once and not once per worker.
 """

@@ -14,7 +14,9 @@ import pytest
 from tools import cli
 from tools.studies.paper_tables import TABLE5, TABLE6
 
-pytestmark = pytest.mark.slow
+# one xdist worker for the module: a parametrized test reaches the table fixtures through
+# request.getfixturevalue, which tests/conftest.py cannot see when it groups tests by fixture
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("tests/integration/test_studies_quick.py")]
 
 PAPER_COLUMNS = ("| case | body mass/inertia | tyre stiffness | sigma (m/s^2) | paper level | paper error "
                  "| level (mode) |")
