@@ -1,8 +1,11 @@
 """``cdc-sil test PATH...``: run test scenarios, print their verdicts as they come, report for CI.
 
 A test scenario is a scenario file with ``[expect]``, ``[[expect.signal]]`` and ``[[fault]]``
-tables (docs/testbench.md). Each runs as ``cdc-sil run`` does (hub, plant, ECU, logger as
-processes) in its own folder under ``--out``; its verdicts come from its bus log. Without a
+tables (docs/testbench.md). Each runs as ``cdc-sil run`` does in its own folder under
+``--out``: a lockstep scenario whose faults are the plant's own runs in one process (as
+``cdc-sil run --in-process``, the same bus log), the others as processes (hub, plant, ECU,
+logger, and the injector or the tester); ``--processes`` takes the processes for every one.
+Its verdicts come from its bus log. Without a
 PATH the scenario library shipped with the package runs (``--list`` shows it); a PATH may
 also name a library scenario (``class_c_50kmh``, ``examples/failing_comfort``).
 
@@ -37,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="scenarios in parallel on this machine (default 1; at most the usable CPUs)")
     parser.add_argument("--scheduler", metavar="ADDR",
                         help="run the scenarios on a Dask distributed scheduler (tcp://HOST:PORT), as the studies do")
+    parser.add_argument("--processes", action="store_true",
+                        help="run every scenario as processes (hub, plant, ECU, logger: the realistic path), "
+                             "also those that would run in one process")
     parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
@@ -57,8 +63,8 @@ def run(args: argparse.Namespace) -> int:
             check_output_file(report, args.force)
     out = prepare_output_folder(args.out, args.force)
     width = len(str(len(specs)))
-    cases = [Case(i, str(f), str(out / f"{i + 1:0{width}d}-{Path(f).stem}"), plots=bool(args.html))
-             for i, f in enumerate(files)]
+    cases = [Case(i, str(f), str(out / f"{i + 1:0{width}d}-{Path(f).stem}"), plots=bool(args.html),
+                  processes=args.processes) for i, f in enumerate(files)]
     progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     results = [None] * len(cases)
     for n, (case, result) in enumerate(run_suite(cases, jobs=jobs, scheduler=args.scheduler,
@@ -83,7 +89,7 @@ def scenario_table(result, n: int, total: int) -> str:
     state = "PASS" if result.passed else "FAIL"
     if result.expect_fail:
         state += " (expected to fail)" if result.passed else " (was expected to fail)"
-    lines = [f"[{n}/{total}] {state}  {result.name}  ({result.wall_s:.1f} s)  {result.out}"]
+    lines = [f"[{n}/{total}] {state}  {result.name}  ({result.wall_s:.1f} s, {result.runner})  {result.out}"]
     if result.error is not None:
         lines.append(f"    ERROR  {result.error}")
     if result.run_exit_code not in (None, 0):

@@ -3,9 +3,12 @@
 :func:`run_test` writes into its folder the plant's scenario (``scenario.toml``), the fault
 schedule as given (``faults.json``: each fault with its simulated start and end) and what
 each carrier reads (``frame_faults.json`` for the plant, ``schedule.json`` for the
-injector), then runs ``cdc-sil run`` itself (:func:`tools.commands.run.run_captured`: the
-multi-process path, hub, plant, ECU and logger), on a hub of its own with the injector
-beside it when an injector fault is scheduled. Afterwards :mod:`tools.testbench.judge`
+injector), then runs ``cdc-sil run`` itself (:func:`tools.commands.run.run_captured`). A lockstep
+scenario whose faults are all the plant's transmitter faults runs in one process
+(``--in-process``, :mod:`tools.sil.inprocess`: the same bus.log byte for byte, several times
+faster); every other one, and every one with ``processes=True``, takes the multi-process
+path (hub, plant, ECU and logger), on a hub of its own with the injector beside it when an
+injector fault is scheduled (:func:`process_reason` says why a scenario needs the processes). Afterwards :mod:`tools.testbench.judge`
 reads the bus log; the verdicts go to ``verdicts.json`` and, with the fault episodes, into
 ``summary.json`` under ``testbench``.
 """
@@ -44,6 +47,8 @@ class TestResult:
     expect_fail: bool = False
     wall_s: float = 0.0
     error: str | None = None
+    #: how the run went: ``"in-process"`` or ``"processes"``
+    runner: str = "processes"
 
     @property
     def failed_checks(self) -> list[dict]:
@@ -64,10 +69,28 @@ def _write_json(path: Path, data: Any) -> None:
     write_output_text(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
 
 
-def _run_argv(spec, out: Path, scenario_file: Path, *, plots: bool, hub_port: int | None) -> list[str]:
+def process_reason(spec) -> str | None:
+    """Why ``spec`` needs the multi-process path, or None when it runs in one process.
+
+    The injector's frames reach the hub beside the ECU's output, in an order the processes'
+    race decides anew each run (and a burst is paced on wall time), so no one-process order is
+    *the* order; a node fault needs a node process, the DTC tester a hub, realtime a clock.
+    """
+    if spec.scenario.mode != "lockstep":
+        return f"mode {spec.scenario.mode!r}"
+    if spec.expect.confirmed_dtcs:
+        return "the DTC tester (a client of the hub)"
+    other = sorted({f.carrier for f in spec.faults} - {"plant"})
+    return f"{' and '.join(other)} faults" if other else None
+
+
+def _run_argv(spec, out: Path, scenario_file: Path, *, plots: bool, hub_port: int | None,
+              in_process: bool = False) -> list[str]:
     from tools.sil.launcher import hub_bus
 
     argv = ["--out", str(out), "--force", "--scenario", str(scenario_file), "--quiet"]
+    if in_process:
+        argv.append("--in-process")
     if spec.expect.comfort_gain_min_pct is None:
         argv.append("--no-passive")  # the passive reference run only where a check needs it
     if not plots:
@@ -99,7 +122,8 @@ def _run(argv: list[str], out: Path) -> int:
     return rc
 
 
-def _execute(spec, out: Path, scenario_file: Path, *, plots: bool) -> tuple[int, list[str], list[dict]]:
+def _execute(spec, out: Path, scenario_file: Path, *, plots: bool,
+             in_process: bool = False) -> tuple[int, list[str], list[dict]]:
     """The SIL run (with the injector, the tester and the node faults); (run exit code, carrier
     errors, what was done to the nodes)."""
     import contextlib
@@ -109,6 +133,8 @@ def _execute(spec, out: Path, scenario_file: Path, *, plots: bool) -> tuple[int,
     from tools.testbench.dtc_reader import DtcReader
     from tools.testbench.nodes import NodePauser
 
+    if in_process:  # plant faults only (process_reason): nothing beside the run
+        return _run(_run_argv(spec, out, scenario_file, plots=plots, hub_port=None, in_process=True), out), [], []
     injected = [f for f in spec.faults if f.carrier == "injector"]
     errors: list[str] = []
     if not injected and not spec.expect.confirmed_dtcs:
@@ -143,8 +169,10 @@ def _execute(spec, out: Path, scenario_file: Path, *, plots: bool) -> tuple[int,
     return rc, errors, pauser.events
 
 
-def run_test(spec, out: str | Path, *, plots: bool = False) -> TestResult:
-    """Run and judge one test scenario (a :class:`TestSpec`, or a path to its file) in ``out``."""
+def run_test(spec, out: str | Path, *, plots: bool = False, processes: bool = False) -> TestResult:
+    """Run and judge one test scenario (a :class:`TestSpec`, or a path to its file) in ``out``:
+    in one process where it can (:func:`process_reason`), on the processes' path if not or
+    with ``processes``."""
     from dbc.link.outfile import output_dir
     from tools.testbench.judge import judge_folder
     from tools.testbench.spec import load_test
@@ -158,10 +186,11 @@ def run_test(spec, out: str | Path, *, plots: bool = False) -> TestResult:
     _write_json(out / FRAME_FAULTS_FILE, [f.frame.to_dict()
                                           for f in spec.faults if f.carrier == "plant"])
     _write_json(out / SCHEDULE_FILE, [f.injector_episode() for f in spec.faults if f.carrier == "injector"])
+    in_process = not processes and process_reason(spec) is None
     result = TestResult(name=spec.name, path=spec.path, out=str(out), run_exit_code=None,
-                        expect_fail=spec.expect_fail)
+                        expect_fail=spec.expect_fail, runner="in-process" if in_process else "processes")
     try:
-        rc, errors, node_events = _execute(spec, out, scenario_file, plots=plots)
+        rc, errors, node_events = _execute(spec, out, scenario_file, plots=plots, in_process=in_process)
     except Exception as exc:  # noqa: BLE001 - a scenario that cannot run is one failed test, not a dead suite
         result.error = f"{type(exc).__name__}: {exc}"
         result.wall_s = round(time.perf_counter() - t0, 3)
@@ -213,5 +242,6 @@ def _mark_summary(out: Path, spec, result: TestResult, node_events: list[dict]) 
     except (OSError, ValueError):
         return
     summary["testbench"] = {"file": spec.path, "passed": result.passed, "expect_fail": spec.expect_fail,
+                            "runner": result.runner,
                             "fault_episodes": _carried_out(out, spec, node_events), "verdicts": result.verdicts}
     _write_json(path, summary)

@@ -24,13 +24,15 @@ class Case:
     spec: object
     out: str
     plots: bool = False
+    #: the multi-process path even where one process would do (``cdc-sil test --processes``)
+    processes: bool = False
 
 
 def run_case(case: Case):
     """Worker entry point: :func:`tools.testbench.runner.run_test` of one case."""
     from tools.testbench.runner import run_test
 
-    return run_test(case.spec, case.out, plots=case.plots)
+    return run_test(case.spec, case.out, plots=case.plots, processes=case.processes)
 
 
 def _local(cases: Sequence[Case], jobs: int) -> Iterator[tuple[Case, object]]:
