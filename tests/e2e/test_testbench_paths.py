@@ -35,3 +35,21 @@ def test_a_fault_scenario_has_the_same_verdicts_and_bus_log_either_way(tmp_path)
     assert episodes[0] == episodes[1] and episodes[0][0]["kind"] == "stick"
     one, procs = ((tmp_path / d / "bus.log").read_bytes() for d in ("one", "processes"))
     assert one and one == procs
+
+
+def test_the_bench_row_counts_the_scenarios_and_their_logged_frames(tmp_path):
+    import argparse
+
+    from tools.benchmarks import test as bench_test
+
+    parser = argparse.ArgumentParser()
+    bench_test.add_arguments(parser)
+    figures = tmp_path / "bench.json"
+    args = parser.parse_args([SCENARIO.removesuffix(".toml"), "--jobs", "1", "--no-processes", "--json", str(figures)])
+    assert bench_test.run(args) == 0
+    fig = json.loads(figures.read_text())
+    chosen = fig["chosen"]
+    assert (chosen["scenarios"], chosen["passed"], chosen["runners"]) == (1, 1, {"in-process": 1, "processes": 0})
+    # 6 s of 2 ms cycles: at least the plant's axle frame (the cycle's clock) and the ECU's command each cycle
+    assert chosen["frames"] >= 2 * 3000 and chosen["frames_per_s"] > 0
+    assert "processes" not in fig

@@ -1,4 +1,4 @@
-"""``cdc-sil bench NAME``: benchmarks that print their figures (plant, bus, ecu, sil, study, tracking).
+"""``cdc-sil bench NAME``: benchmarks that print their figures (plant, bus, ecu, sil, study, tracking, test).
 
 Each benchmark lives in ``tools/benchmarks/<name>.py`` with ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``.
@@ -10,8 +10,8 @@ import argparse
 
 from tools.commands._named import add_named_subparsers, run_named
 
-HELP = "benchmarks that print measured figures: plant, bus, ecu, sil, study, tracking"
-NAMES = ("plant", "bus", "ecu", "sil", "study", "tracking")
+HELP = "benchmarks that print measured figures: plant, bus, ecu, sil, study, tracking, test"
+NAMES = ("plant", "bus", "ecu", "sil", "study", "tracking", "test")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
