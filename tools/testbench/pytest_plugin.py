@@ -77,8 +77,9 @@ class SilResult:
             raise KeyError(f"no frames of {message}.{signal} in {self.out / 'bus.log'}") from None
 
 
-def run_scenario(scenario, out: str | Path) -> SilResult:
-    """Run a test scenario (path, library name or dict) in ``out``: its :class:`SilResult`."""
+def run_scenario(scenario, out: str | Path, *, processes: bool = False) -> SilResult:
+    """Run a test scenario (path, library name or dict) in ``out``: its :class:`SilResult`
+    (in one process where it can, as ``cdc-sil test``; as processes with ``processes``)."""
     import json
 
     from tools.testbench.library import resolve_paths
@@ -89,7 +90,7 @@ def run_scenario(scenario, out: str | Path) -> SilResult:
         spec = spec_from_mapping(scenario, base_dir=Path.cwd(), source="<dict>")
     else:
         spec = str(resolve_paths([str(scenario)])[0])
-    r = run_test(spec, out)
+    r = run_test(spec, out, processes=processes)
     try:
         summary = json.loads((Path(r.out) / "summary.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -99,12 +100,13 @@ def run_scenario(scenario, out: str | Path) -> SilResult:
 
 @pytest.fixture
 def sil_run(tmp_path):
-    """``sil_run(scenario) -> SilResult``: run a test scenario (file, library name or dict)."""
+    """``sil_run(scenario, processes=False) -> SilResult``: run a test scenario (file, library name
+    or dict); ``processes=True`` takes the processes' path even where one process would do."""
     count = [0]
 
-    def run(scenario) -> SilResult:
+    def run(scenario, processes: bool = False) -> SilResult:
         count[0] += 1
-        return run_scenario(scenario, tmp_path / f"sil-{count[0]}")
+        return run_scenario(scenario, tmp_path / f"sil-{count[0]}", processes=processes)
 
     return run
 
