@@ -90,7 +90,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--in-process", action="store_true",
                         help="lockstep in this one process, no hub and no sockets (tools/sil/inprocess.py): "
                              "the same bus.log byte for byte as the processes' lockstep run, judged the same "
-                             "way, several times faster; --frame-faults too; no bus options, realtime, SecOC or injector")
+                             "way, several times faster; --frame-faults too; no bus options, realtime, SecOC "
+                             "or injector")
     parser.add_argument("--log", metavar="FILE",
                         help="the bus log, format by suffix: .log (candump -L), .log.gz, .asc, .blf (python-can), "
                              ".mf4 (asammdf: pip install 'cdc-sil[mf4]') (default: OUT/bus.log)")

@@ -8,8 +8,8 @@ scenario whose faults are all the plant's transmitter faults runs in one process
 (``--in-process``, :mod:`tools.sil.inprocess`: the same bus.log byte for byte, several times
 faster); every other one, and every one with ``processes=True``, takes the multi-process
 path (hub, plant, ECU and logger), on a hub of its own with the injector beside it when an
-injector fault is scheduled (:func:`process_reason` says why a scenario needs the processes). Afterwards :mod:`tools.testbench.judge`
-reads the bus log; the verdicts go to ``verdicts.json`` and, with the fault episodes, into
+injector fault is scheduled (:func:`process_reason` says why a scenario needs the
+processes). Afterwards :mod:`tools.testbench.judge` reads the bus log; the verdicts go to ``verdicts.json`` and, with the fault episodes, into
 ``summary.json`` under ``testbench``.
 """
 
