@@ -16,6 +16,7 @@ from pathlib import Path
 
 # one copy of these helpers: the process-fault tool's (re-exported for the tests)
 from tools.faults.process_faults import free_port, wait_text  # noqa: F401
+from tools.sil.launcher import runs_module
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -74,7 +75,7 @@ def cdc_sil(argv: list[str], **kw) -> subprocess.Popen:
 
 def pid_of(out: Path, stats_name: str, module: str) -> int:
     """The pid of the run's child ``python -m MODULE`` that writes ``OUT/stats_name``."""
-    hits = [pid for pid, cmd in procs_mentioning(str(Path(out) / stats_name)) if f" -m {module} " in cmd]
+    hits = [pid for pid, cmd in procs_mentioning(str(Path(out) / stats_name)) if runs_module(cmd, module)]
     assert len(hits) == 1, (stats_name, hits)
     return hits[0]
 

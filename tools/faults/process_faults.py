@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 
 from tools.sil.report import EXIT_CHECK_FAILED, EXIT_PROCESS_FAILED
+from tools.sil.launcher import runs_module
 
 CYCLE_S = 0.002
 #: _KEEP_THREAD: a child started from a helper thread gets the supervisor's parent-death
@@ -147,7 +148,7 @@ def ecu_kill_restart(out: Path, *, duration_s: float = 9.0, kill_after_s: float 
         try:
             t["plant_ready"] = wait_text(out / "logs" / "plant.stderr", "plant: ready")
             time.sleep(kill_after_s)
-            ecu = [pid for pid, cmd in procs_mentioning(str(out / "ecu.json")) if " -m ecu " in cmd]
+            ecu = [pid for pid, cmd in procs_mentioning(str(out / "ecu.json")) if runs_module(cmd, "ecu")]
             os.kill(ecu[0], signal.SIGKILL)
             t["kill"] = time.monotonic()
             time.sleep(down_s)

@@ -39,6 +39,19 @@ def python_module(module: str, *args: str, with_mf4: bool = False) -> list[str]:
     return [sys.executable, "-P", "-m", "tools.sil.child", *lean, module, *args]
 
 
+def runs_module(cmdline: str, module: str) -> bool:
+    """True if the command line ``cmdline`` (words separated by spaces, as /proc gives it) is a
+    child :func:`python_module` started for ``module`` (directly with ``-m``, or through
+    :mod:`tools.sil.child`)."""
+    words = cmdline.split()
+    if "-m" not in words:
+        return False
+    rest = words[words.index("-m") + 1:]
+    if rest[:1] == ["tools.sil.child"]:
+        rest = [w for w in rest[1:] if w != "--with-mf4"][:1]
+    return rest[:1] == [module]
+
+
 def hub_bus(port: int) -> list[str]:
     """The bus options of a client of the hub on ``port`` of this machine."""
     return ["--hub", f"{HUB_HOST}:{port}"]

@@ -43,8 +43,9 @@ class NodePauser:
 
     def _ecu_pid(self) -> int:
         from tools.faults.process_faults import procs_mentioning
+        from tools.sil.launcher import runs_module
 
-        pids = [pid for pid, cmd in procs_mentioning(str(self.out / "ecu.json")) if " -m ecu " in cmd]
+        pids = [pid for pid, cmd in procs_mentioning(str(self.out / "ecu.json")) if runs_module(cmd, "ecu")]
         if not pids:
             raise RuntimeError("the run's ECU process was not found")
         return pids[0]

@@ -13,6 +13,7 @@ from __future__ import annotations
 import multiprocessing
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
 
@@ -35,11 +36,30 @@ def run_case(case: Case):
     return run_test(case.spec, case.out, plots=case.plots, processes=case.processes)
 
 
+def measures_time(case: Case) -> bool:
+    """True for a realtime scenario: its verdicts depend on the wall clock, so it runs alone."""
+    from tools.testbench.spec import load_test
+
+    spec = load_test(case.spec) if isinstance(case.spec, (str, Path)) else case.spec
+    return spec.scenario.mode == "realtime"
+
+
 def _local(cases: Sequence[Case], jobs: int) -> Iterator[tuple[Case, object]]:
-    if jobs == 1:
-        for c in cases:
-            yield c, run_case(c)
-        return
+    """With ``jobs`` > 1 the lockstep cases run side by side, then each realtime case alone:
+    a realtime ECU beside another scenario's processes on a 2-core machine misses its
+    deadlines for the neighbour's sake, which is no verdict on the ECU."""
+    if jobs > 1:
+        alone = [c for c in cases if measures_time(c)]
+        together = [c for c in cases if c not in alone]
+    else:
+        alone, together = list(cases), []
+    if together:
+        yield from _pool(together, jobs)
+    for c in alone:
+        yield c, run_case(c)
+
+
+def _pool(cases: Sequence[Case], jobs: int) -> Iterator[tuple[Case, object]]:
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["numpy", "tools.testbench.runner"])
     with ProcessPoolExecutor(max_workers=min(jobs, len(cases)), mp_context=ctx) as pool:
