@@ -242,7 +242,7 @@ def _process(func, chunks, workers: int, prog: _Progress) -> list[list[Any]]:
     return results  # type: ignore[return-value]
 
 
-def _dask_client(address: str, timeout_s: float):
+def dask_client(address: str, timeout_s: float):
     try:
         from dask.distributed import Client
     except ImportError:
@@ -257,7 +257,7 @@ def _dask_client(address: str, timeout_s: float):
 def _dask(func, chunks, address: str, timeout_s: float, label: str, prog: _Progress) -> list[list[Any]]:
     from dask.distributed import as_completed
 
-    client = _dask_client(address, timeout_s)
+    client = dask_client(address, timeout_s)
     try:
         prog.start(f"Dask at {address} ({sum(client.nthreads().values())} worker thread(s))")
         token = hashlib.sha256(f"{label}-{time.time_ns()}-{os.getpid()}".encode()).hexdigest()[:12]

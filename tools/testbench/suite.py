@@ -78,9 +78,9 @@ def _pool(cases: Sequence[Case], jobs: int) -> Iterator[tuple[Case, object]]:
 def _dask(cases: Sequence[Case], address: str, timeout_s: float) -> Iterator[tuple[Case, object]]:
     from dask.distributed import as_completed
 
-    from tools.studies.sweep import _dask_client
+    from tools.studies.sweep import dask_client
 
-    client = _dask_client(address, timeout_s)
+    client = dask_client(address, timeout_s)
     try:
         futures = {client.submit(run_case, c, key=f"cdc-sil-test-{c.index}-{id(c)}", pure=False): c for c in cases}
         for fut in as_completed(list(futures), loop=client.loop):
