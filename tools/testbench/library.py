@@ -2,7 +2,13 @@
 
 The default set is ``scenarios/*.toml`` (what ``cdc-sil test`` runs without a PATH; it passes);
 ``scenarios/examples/`` holds scenarios kept out of it, such as the failing example that shows
-what a failure looks like. A library scenario is named by its path below ``scenarios`` without
+what a failure looks like; ``scenarios/realtime/`` the realtime scenarios (the faults only a
+realtime run can show: the axle frame that clocks a lockstep ECU dropped, the ECU's process
+paused). They are kept out of the default set because their verdicts measure the host as
+much as the ECU: on a shared machine whose timer loop misses 2 ms by 17-36 ms at p99, the
+ECU's 20 ms receive deadline keeps firing and its failsafe may not end in time (a CI run of
+the library saw the dropped-axle scenario stay in failsafe to its end at load ~3). Run them
+on a quiet or dedicated host: ``cdc-sil test realtime/fault_drop_axle``. A library scenario is named by its path below ``scenarios`` without
 ``.toml`` (``class_c_50kmh``, ``examples/failing_comfort``).
 """
 
@@ -25,6 +31,11 @@ def default_set() -> list[Path]:
 
 def examples() -> list[Path]:
     return sorted((library_dir() / "examples").glob("*.toml"))
+
+
+def realtime_set() -> list[Path]:
+    """The realtime scenarios (not in the default set: see the module docstring)."""
+    return sorted((library_dir() / "realtime").glob("*.toml"))
 
 
 def library_name(path: Path) -> str:
@@ -58,7 +69,9 @@ def library_listing() -> str:
     from tools.testbench.spec import load_test
 
     lines = [f"scenario library: {library_dir()}", "default set (cdc-sil test):"]
-    for group, files in (("default", default_set()), ("examples", examples())):
+    for group, files in (("default", default_set()), ("realtime", realtime_set()), ("examples", examples())):
+        if group == "realtime":
+            lines.append("realtime (not in the default set: they measure the host too; run by name on a quiet host):")
         if group == "examples":
             lines.append("examples (not in the default set; run by name):")
         for f in files:
