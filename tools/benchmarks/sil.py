@@ -8,7 +8,8 @@ Rows (the SIL targets of docs/design.md#targets in brackets):
 2. **bare round trip**: the nodes' bus (python-can's ``cdcsil`` interface) at both ends of the
    same hub, one frame each way, no ECU work: the floor of any lockstep design that waits for
    each command (2 ms / this round trip is its real-time cap); beside it the same with
-   python-can's own ``socketcand`` client.
+   python-can's own ``socketcand`` client, and the machine's floor: plain TCP through a plain
+   relay process, the same hops with none of our code (:mod:`tools.benchmarks.floor`).
 3. **both nodes in one process** [>= 50x]: the one-process lockstep run (``cdc-sil run
    --in-process``, :mod:`tools.sil.inprocess`: the same bus.log as row 1's mode, logger
    included); PlantNode and EcuNode (real apps) on python-can's ``virtual`` bus, the ECU in a
@@ -285,6 +286,11 @@ def ratio_rows(res: dict) -> list[tuple[str, str, str, str]]:
     def share(x, of) -> str:
         return f"{x / of:.2f} of it" if x and of else "-"
 
+    floor = (res.get("relay_round_trip") or {}).get("p50_us")
+    bare = (res.get("bare_round_trip") or {}).get("p50_us")
+    if floor and bare:
+        rows.append(("bare round trip through the hub", f"p50 {bare} us",
+                     f"plain TCP relay {floor} us: {bare / floor:.1f}x it", "well under 200 us"))
     if lp:
         rows.append(("lockstep, 4 processes", f"{lp['real_time_factor']}x",
                      f"round-trip cap {cap}x: {share(lp['real_time_factor'], cap)}" if cap else "-",
@@ -381,6 +387,16 @@ def run(args: argparse.Namespace) -> int:
             res["bare_round_trip_socketcand"] = b
             print(f"  the same with python-can's socketcand client both ends: p50 {b['p50_us']} us, "
                   f"p99 {b['p99_us']} us (cap {b['cap_rtf']}x)", flush=True)
+            from tools.benchmarks.floor import parse_cost_us, relay_round_trip
+
+            f = relay_round_trip()
+            res["relay_round_trip"] = f
+            pc = parse_cost_us()
+            res["frame_cost_us"] = pc
+            print(f"  this machine's floor, plain TCP through a plain relay process (same hops, none of our "
+                  f"code): p50 {f['p50_us']} us, p99 {f['p99_us']} us; per frame on the nodes' bus: format "
+                  f"{pc['format_us']} us, parse into a can.Message {pc['parse_us']} us (the constructor alone "
+                  f"{pc['message_us']} us)", flush=True)
         if "inprocess" not in args.skip:
             one = in_process_lockstep(args.duration_s)
             res["in_process_lockstep"] = one
