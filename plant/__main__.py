@@ -37,6 +37,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frame-faults", metavar="FILE.json",
                         help="transmitter faults of the plant's sensor frames (drop, delay, freeze or corrupt, "
                              "stick, bias, noise a signal), a JSON list of plant.app.frame_faults.FrameFault")
+    parser.add_argument("--kernels", choices=("auto", "pure", "compiled"), default="auto",
+                        help="the per-cycle numeric work: pure Python (the reference), compiled with numba "
+                             "(the 'fast' extra) or auto: compiled iff numba imports; the same bits either way "
+                             "(default auto)")
     add_node_arguments(parser, quiet_help="no progress on stderr")
 
 
@@ -90,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
         from dbc.secoc import load_key
 
         key = load_key(args.secoc_key)
-    app = PlantApp(sc, vehicle_params_for(sc), secoc_key=key, frame_faults=frame_faults_from_file(args.frame_faults))
+    app = PlantApp(sc, vehicle_params_for(sc), secoc_key=key, frame_faults=frame_faults_from_file(args.frame_faults),
+                   kernels=getattr(args, "kernels", "auto"))
     printer = ProgressLine(mode=args.progress)
     announce = announcer("plant")
 

@@ -18,3 +18,7 @@ class ParameterError(PlantError, ValueError):
 
 class SimulationError(PlantError, ArithmeticError):
     """The simulation went non-finite; the message says at which time and in which state."""
+
+
+class KernelError(PlantError, RuntimeError):
+    """The compiled kernels were asked for and cannot run here (numba does not import)."""

@@ -268,6 +268,7 @@ class PlantNode(NodeBase):
             "scenario": app.scenario.name,
             "seed": app.scenario.seed,
             "complete": app.done,
+            "kernels": app.kernels,
             "sim_time_s": sim,
             "real_time_factor": round(sim / wall, 3) if wall > 0 else None,
             "timing_us": {

@@ -399,6 +399,20 @@ class HalfCarPlant:
         """Simulated time since :meth:`reset` [s]."""
         return self._k * self.dt_s
 
+    @property
+    def held_inputs(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """``((q1, q2), (i_front, i_rear))``: the road at the current time and the currents held
+        over the last step, what :meth:`sample` evaluates with [m, A]."""
+        return self._q, self._i
+
+    def restore(self, state: Sequence[float], step_count: int, q_m: tuple[float, float],
+                i_a: tuple[float, float]) -> None:
+        """Put the plant back to a state it had (:attr:`state`, :attr:`step_count`, :attr:`held_inputs`)."""
+        self._x = tuple(float(v) for v in state)
+        self._k = int(step_count)
+        self._q = (float(q_m[0]), float(q_m[1]))
+        self._i = (float(i_a[0]), float(i_a[1]))
+
     def reset(self, q1_m: float = 0.0, q2_m: float = 0.0) -> PlantSample:
         """Start at static equilibrium on the road (``y_i = q_i``, ``d_i = 0``, at rest)."""
         q1, q2 = float(q1_m), float(q2_m)

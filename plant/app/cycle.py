@@ -13,16 +13,17 @@ from plant.app.commands import CommandInput
 from plant.app.frame_faults import FrameFaults
 from plant.app.frames_out import FrameBuilder
 from plant.app.inputs import CycleInputs
+from plant.app.integration import CompiledIntegrator, PureIntegrator
 from plant.app.rates import CHUNK_CYCLES, CYCLE_NS, SPEED_EVERY_CYCLES, STEP_NS, TRUTH_EVERY_CYCLES
 from plant.app.records import Counters, CycleRecords, ModelRange
 from plant.app.road_truth import RoadTruth
 from plant.app.sensor_channels import SENSOR_ORDER, SensorChannels
 from plant.app.valve import ValveLag
 from plant.errors import ParameterError
+from plant.kernels import resolve_kernels
 from plant.params import VehicleParams
 from plant.road import RoadSegment
 from plant.scenario import Scenario
-from plant.simulate import HalfCarPlant
 from plant.speed_profile import PiecewiseLinearSpeed
 
 
@@ -53,12 +54,16 @@ class PlantApp:
         16-byte AES-128 key: only authenticated commands apply (:mod:`dbc.secoc`).
     frame_faults : iterable of FrameFault, optional
         Transmitter faults of the plant's sensor frames (:mod:`plant.app.frame_faults`).
+    kernels : str
+        The per-cycle numeric work: ``"pure"`` Python (the reference), ``"compiled"`` (numba,
+        the ``fast`` extra; :class:`plant.errors.KernelError` without it) or ``"auto"``
+        (compiled iff numba imports). Both give the same bits; :attr:`kernels` says which runs.
     """
 
     def __init__(self, scenario: Scenario, params: VehicleParams, *, mode: str | None = None,
                  cycle_ns: int = CYCLE_NS, fixed_current_a: float | None = None,
                  emit_frames: bool = True, db=None, secoc_key: bytes | None = None,
-                 frame_faults=()) -> None:
+                 frame_faults=(), kernels: str = "auto") -> None:
         if not isinstance(scenario, Scenario):
             raise ParameterError(f"scenario must be a Scenario, got {type(scenario).__name__}")
         if not isinstance(params, VehicleParams):
@@ -81,7 +86,11 @@ class PlantApp:
         settings = scenario.plant
         self.default_current_a = self._clip_current(settings.default_current_a)
         self.timeout_cycles = max(1, int(math.ceil(settings.command_timeout_s * 1e9 / cycle_ns - 1e-9)))
-        self._lag = ValveLag.design(settings.valve_tau_s, self.dt_s)
+        lag = ValveLag.design(settings.valve_tau_s, self.dt_s)
+        #: ``"pure"`` or ``"compiled"``: the path the cycles run on
+        self.kernels = resolve_kernels(kernels)
+        integrator = CompiledIntegrator if self.kernels == "compiled" else PureIntegrator
+        self._integrator = integrator(params, self.dt_s, self.steps_per_cycle, lag)
 
         codec = RawCodec(db)
         self._frames = FrameBuilder(codec)
@@ -103,7 +112,6 @@ class PlantApp:
                                    steps_per_cycle=self.steps_per_cycle, dt_s=self.dt_s,
                                    n_channels=len(SENSOR_ORDER), chunk_cycles=CHUNK_CYCLES)
         self._sensors = SensorChannels(scenario.sensors)
-        self._plant = HalfCarPlant(params, dt_s=self.dt_s)
         self.reset()
 
     # -- set-up ------------------------------------------------------------------------
@@ -131,8 +139,7 @@ class PlantApp:
         inputs.reset()
         self._profile = inputs.profile
         # at rest the damper carries no force, so the reset's current does not matter here
-        self._plant.reset(inputs.q_front_m[0], inputs.q_rear_m[0])
-        self._sample = self._plant.sample()
+        self._sample = self._integrator.reset(inputs.q_front_m[0], inputs.q_rear_m[0])
         self._next_frames = self._build_frames(0, self._sample)
 
     # -- properties ----------------------------------------------------------------------
@@ -184,21 +191,8 @@ class PlantApp:
         s = self._sample
         self._record(k, s)
         inputs = self._inputs
-        spc = self.steps_per_cycle
-        q1, q2 = inputs.q_front_m, inputs.q_rear_m
-        j = (k - inputs.start) * spc
-        keep, mkeep = self._lag.keep, self._lag.mean_keep
-        cf, cr = self._target_front, self._target_rear
-        i_f, i_r = self._i_front, self._i_rear
-        plant = self._plant
-        for n in range(spc):
-            hf = cf + (i_f - cf) * mkeep
-            hr = cr + (i_r - cr) * mkeep
-            plant.advance(hf, hr, q1[j + n], q1[j + n + 1], q2[j + n], q2[j + n + 1])
-            i_f = cf + (i_f - cf) * keep
-            i_r = cr + (i_r - cr) * keep
-        self._i_front, self._i_rear = i_f, i_r
-        self._sample = plant.sample()
+        self._i_front, self._i_rear, self._sample = self._integrator.cycle(
+            inputs, k, self._target_front, self._target_rear, self._i_front, self._i_rear)
         nk = k + 1
         if nk < self.n_cycles:
             if nk - inputs.start >= inputs.chunk_cycles:

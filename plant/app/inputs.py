@@ -42,6 +42,8 @@ class CycleInputs:
     q_front_m, q_rear_m : list of float
         Road height under the front / rear axle at every integrator step of the chunk
         (one more than the steps, so a cycle's last step has its end point) [m].
+    q_front_m_array, q_rear_m_array : numpy.ndarray
+        The same as float64 arrays (the compiled integrator's input).
     x_m, v_mps : list of float
         Front axle position and speed at each cycle start [m, m/s].
     xi : list of list of float
@@ -80,8 +82,10 @@ class CycleInputs:
         t = (k0 * spc + np.arange(n_steps)) * self._dt_s
         x = np.asarray(self._speed.positions_m(t), dtype=float)
         x = np.minimum(x, self.profile.x_end_m)
-        self.q_front_m = self.profile.q_at(x).tolist()
-        self.q_rear_m = self.profile.q_at(x - self._wheelbase_m).tolist()
+        self.q_front_m_array = np.ascontiguousarray(self.profile.q_at(x), dtype=np.float64)
+        self.q_rear_m_array = np.ascontiguousarray(self.profile.q_at(x - self._wheelbase_m), dtype=np.float64)
+        self.q_front_m = self.q_front_m_array.tolist()
+        self.q_rear_m = self.q_rear_m_array.tolist()
         self.x_m = x[::spc].tolist()
         self.v_mps = np.asarray(self._speed.speed_mps(t[::spc]), dtype=float).tolist()
         # One normal per channel and cycle, drawn cycle by cycle in SensorName order (the
