@@ -18,6 +18,7 @@ from plant.app.rates import CHUNK_CYCLES, CYCLE_NS, SPEED_EVERY_CYCLES, STEP_NS,
 from plant.app.records import Counters, CycleRecords, ModelRange
 from plant.app.road_truth import RoadTruth
 from plant.app.sensor_channels import SENSOR_ORDER, SensorChannels
+from plant.app.sensor_frames import CompiledSensorFrames
 from plant.app.valve import ValveLag
 from plant.errors import ParameterError
 from plant.kernels import resolve_kernels
@@ -112,6 +113,8 @@ class PlantApp:
                                    steps_per_cycle=self.steps_per_cycle, dt_s=self.dt_s,
                                    n_channels=len(SENSOR_ORDER), chunk_cycles=CHUNK_CYCLES)
         self._sensors = SensorChannels(scenario.sensors)
+        self._fast_frames = CompiledSensorFrames(codec, self._sensors, self._integrator.out) \
+            if self.kernels == "compiled" and self.emit_frames else None
         self.reset()
 
     # -- set-up ------------------------------------------------------------------------
@@ -130,6 +133,8 @@ class PlantApp:
         self._started = False  # step() has begun cycle 0
         self._road.reset()
         self._frames.reset()
+        if self._fast_frames is not None:
+            self._fast_frames.reset()
         self._commands.reset()
         self.counters = Counters()
         self.events: list[dict] = []
@@ -288,14 +293,18 @@ class PlantApp:
             return []
         inputs = self._inputs
         rel = k - inputs.start
-        raw = self._sensors.raw(s, inputs.xi[rel])
         speed = inputs.v_mps[rel] if k % SPEED_EVERY_CYCLES == 0 else None
         truth = None
         if k % TRUTH_EVERY_CYCLES == 0:
             x = inputs.x_m[rel]
             seg = self._road.segment_index(x)
             truth = (self._road.levels[seg], self._road.log_gd[seg], x)
-        frames = self._frames.cycle(k, raw, speed, truth, self.counters if truth is not None else None)
+        counters = self.counters if truth is not None else None
+        if self._fast_frames is None:
+            frames = self._frames.cycle(k, self._sensors.raw(s, inputs.xi[rel]), speed, truth, counters)
+        else:  # the same bytes, compiled (plant.app.sensor_frames)
+            frames = self._frames.slow_frames(speed, truth, counters)
+            frames += self._fast_frames.frames(k, s, inputs.xi_array, inputs.xi, rel)
         return frames if self.frame_faults is None else self.frame_faults.apply(k, frames)
 
     def _event(self, k: int, kind: str, detail: str) -> None:

@@ -59,6 +59,14 @@ class FrameBuilder:
         counters : Counters, optional
             With ``truth``: the app's counters for a PLANT_RxCounters frame (saturated to 255).
         """
+        frames = self.slow_frames(speed_mps, truth, counters)
+        frames += self.sensor_frames(k, raw)
+        return frames
+
+    def slow_frames(self, speed_mps: float | None, truth: tuple[int, float, float] | None,
+                    counters=None) -> list[Frame]:
+        """The frames of a cycle before the sensor frames (:meth:`cycle`'s arguments): speed,
+        truth and the receive counters on the cycles that have them, else none."""
         frames = []
         if speed_mps is not None:
             frames.append(self._frame(MSG_VEHICLE_SPEED, self._speed.encode(
@@ -74,8 +82,13 @@ class FrameBuilder:
                     SecondSender=min(255, c.second_sender_commands), StaleCommands=min(255, c.stale_commands),
                     SecOcFailures=min(255, c.secoc_mac_failures + c.secoc_unauthenticated),
                     SecOcReplays=min(255, c.secoc_not_fresh))))
-        frames.append(self._frame(MSG_ACCEL_BODY, self._body.encode(
-            AccBodyFront=raw[2], AccBodyRear=raw[3], AccBodyCoM=raw[4])))
-        frames.append(self._frame(MSG_ACCEL_AXLE, self._axle.encode(
-            CycleCounter=k & 0xFFFF, AccAxleFront=raw[0], AccAxleRear=raw[1])))
         return frames
+
+    def sensor_frames(self, k: int, raw: list[int]) -> list[Frame]:
+        """PLANT_AccelBody and PLANT_AccelAxle of cycle ``k`` (:meth:`cycle`'s arguments), the
+        cycle's last two frames (:class:`plant.app.sensor_frames.CompiledSensorFrames` is the
+        compiled form, sensor model included)."""
+        return [self._frame(MSG_ACCEL_BODY, self._body.encode(AccBodyFront=raw[2], AccBodyRear=raw[3],
+                                                              AccBodyCoM=raw[4])),
+                self._frame(MSG_ACCEL_AXLE, self._axle.encode(CycleCounter=k & 0xFFFF, AccAxleFront=raw[0],
+                                                              AccAxleRear=raw[1]))]

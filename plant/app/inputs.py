@@ -48,6 +48,8 @@ class CycleInputs:
         Front axle position and speed at each cycle start [m, m/s].
     xi : list of list of float
         The noise draws per cycle, one per channel.
+    xi_array : numpy.ndarray
+        The same as a float64 array ``(cycles, channels)`` (the compiled sensor frames' input).
     profile : RoadProfile
         The road of this run (after :meth:`reset`).
     """
@@ -91,5 +93,6 @@ class CycleInputs:
         # One normal per channel and cycle, drawn cycle by cycle in SensorName order (the
         # same stream as plant.sensors.measure_all called once per cycle); chunking does
         # not change the stream.
-        self.xi = self._rng.standard_normal((n_cyc, self._n_channels)).tolist()
+        self.xi_array = self._rng.standard_normal((n_cyc, self._n_channels))
+        self.xi = self.xi_array.tolist()
         self.start = k0

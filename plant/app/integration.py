@@ -87,7 +87,8 @@ class CompiledIntegrator:
         self.steps_per_cycle = steps_per_cycle
         self._dt_s = self.plant.dt_s
         self._par = halfcar.constants(params, self._dt_s, lag.keep, lag.mean_keep)
-        self._out = np.zeros(halfcar.N_OUT)
+        #: the state, currents and sample outputs (layout plant.kernels.halfcar.OUT_*)
+        self.out = self._out = np.zeros(halfcar.N_OUT)
         self._run = halfcar.cycle
         self._warm_up(np)
 
@@ -114,6 +115,7 @@ class CompiledIntegrator:
         out[:] = 0.0
         out[h.OUT_STATE:h.OUT_STATE + 8] = self.plant.state
         (out[h.OUT_Q1], out[h.OUT_Q2]), (out[h.OUT_HELD_FRONT], out[h.OUT_HELD_REAR]) = self.plant.held_inputs
+        h.sample(self._par, out)  # the sample's outputs there, as cycle() leaves them
 
     def cycle(self, inputs: CycleInputs, k: int, cf: float, cr: float, i_f: float, i_r: float
               ) -> tuple[float, float, PlantSample]:

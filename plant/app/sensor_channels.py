@@ -36,8 +36,9 @@ class SensorChannels:
             cfg = (axle_config if name in AXLE_SENSORS else body_config)(n.sigma_mps2, n.bias_mps2)
             top = int(round(cfg.effective_saturation_mps2 / cfg.lsb_mps2))
             channels.append((cfg.bias_mps2, cfg.sigma_mps2, cfg.lsb_mps2, -top, top))
-        # (bias, sigma, lsb, min count, max count) in SensorName order, the order of the noise draws
-        self._channels = channels
+        #: (bias, sigma, lsb, min count, max count) in SensorName order, the order of the noise draws
+        self.channels: tuple[tuple[float, float, float, int, int], ...] = tuple(channels)
+        self._channels = self.channels
 
     def raw(self, s, xi: list[float]) -> list[int]:
         """Raw counts of one cycle, in :data:`SENSOR_ORDER`.

@@ -1,15 +1,18 @@
-"""The plant's compiled cycle (plant.kernels.halfcar) against the pure path, bit for bit.
+"""The plant's compiled cycle (plant.kernels.halfcar) and sensor frames (plant.kernels.frames)
+against the pure path, bit for bit.
 
 Random states over every branch of the closures (damper rebound / compression / at rest,
 both stops in their quadratic and linear parts, a tyre off the road, bilateral and
 unilateral), every vehicle of the uncertainty grid with and without stops, valve lags and
-steps per cycle; a state that goes non-finite raises the pure path's error; and the choice
-of path (auto, pure, compiled, numba missing).
+steps per cycle; a state that goes non-finite raises the pure path's error; the sensor
+frames' bytes, saturations, counters and clamp counts; and the choice of path (auto, pure,
+compiled, numba missing).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import struct
 import subprocess
 import sys
@@ -20,10 +23,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from plant.app.integration import CompiledIntegrator, PureIntegrator
+from plant.app.sensor_channels import SensorChannels
 from plant.app.valve import ValveLag
 from plant.errors import KernelError, ParameterError, SimulationError
 from plant.kernels import resolve_kernels
 from plant.params import NO_STOPS, NOMINAL
+from plant.simulate import PlantSample
 from plant.uncertainty import paper_grid
 
 pytest.importorskip("numba")
@@ -173,6 +178,11 @@ def test_reset_gives_the_same_sample_and_the_same_first_cycles():
     q = np.linspace(0.0, 0.02, 21)
     inputs = _Inputs(q, q[::-1].copy())
     assert _bits(comp.reset(0.0, 0.02)) == _bits(pure.reset(0.0, 0.02))
+    from plant.kernels import halfcar
+
+    s = pure.plant.sample()  # the compiled array holds the reset's sample too (the first frames read it)
+    assert _bits(tuple(float(comp.out[i]) for i in (halfcar.OUT_A3, halfcar.OUT_A1, halfcar.OUT_ABF, halfcar.OUT_D1))) \
+        == _bits((s.acc_y3_mps2, s.acc_y1_mps2, s.acc_body_front_mps2, s.d1_m))
     a = b = (p.damper.i_max_a, p.damper.i_max_a)
     for k in range(10):
         wa = pure.cycle(inputs, k, 0.4, 1.7, *a)
@@ -210,3 +220,75 @@ def test_the_pure_path_does_not_import_numba():
             "app.begin_cycle(); app.integrate()\n"
             "assert app.kernels == 'pure' and 'numba' not in sys.modules, sorted(sys.modules)\n")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+# -- the sensor frames ---------------------------------------------------------------------------
+
+class _Channels:
+    """SensorChannels' interface with chosen channels (e.g. counts past the codec's range)."""
+
+    def __init__(self, channels) -> None:
+        self.channels = self._channels = tuple(channels)
+
+    raw = SensorChannels.raw
+
+
+def _frames_pair(channels):
+    from dbc.codec import RawCodec
+    from plant.app.frames_out import FrameBuilder
+    from plant.app.sensor_frames import CompiledSensorFrames
+    from plant.kernels import halfcar
+
+    pure_codec, fast_codec = RawCodec(), RawCodec()
+    out = np.zeros(halfcar.N_OUT)
+    return (FrameBuilder(pure_codec), pure_codec), (CompiledSensorFrames(fast_codec, _Channels(channels), out),
+                                                    fast_codec, out)
+
+
+def _sample_in(out: np.ndarray, acc) -> PlantSample:
+    from plant.kernels import halfcar
+
+    a1, a2, abf, abr, a3 = acc
+    out[[halfcar.OUT_A1, halfcar.OUT_A2, halfcar.OUT_ABF, halfcar.OUT_ABR, halfcar.OUT_A3]] = acc
+    return PlantSample(0.0, (0.0,) * 8, a3, 0.0, a1, a2, abf, abr, 0.0, 0.0, 0.0, 0.0, False, False)
+
+
+@pytest.mark.parametrize("sigma, scale", [(0.05, 3.0), (0.2, 60.0), (0.0, 1e5)])
+def test_compiled_sensor_frames_are_the_pure_bytes(sigma, scale):
+    from plant.scenario.parts import ChannelNoise, SensorNoiseSpec
+
+    noise = {n: ChannelNoise(sigma_mps2=sigma, bias_mps2=0.01 * i) for i, n in enumerate(
+        ("front_axle", "rear_axle", "body_front", "body_rear", "body_com"))}
+    sensors = SensorChannels(SensorNoiseSpec(**noise))
+    (builder, _), (fast, _, out) = _frames_pair(sensors.channels)
+    rng = np.random.default_rng(int(scale))
+    xi = rng.standard_normal((300, 5))
+    xi_list = xi.tolist()
+    for n in range(300):  # the counters wrap 14 -> 0 many times; the cycle counter wraps at 2**16
+        k = int(rng.integers(0, 200_000))
+        acc = rng.normal(0.0, scale, 5)
+        acc[rng.random(5) < 0.1] = 0.0
+        s = _sample_in(out, acc)
+        want = builder.sensor_frames(k, sensors.raw(s, xi_list[n]))
+        assert fast.frames(k, s, xi, xi_list, n) == want, (k, acc)
+    fast.reset()
+    builder.reset()
+    s = _sample_in(out, np.full(5, 0.5))
+    assert fast.frames(3, s, xi, xi_list, 0) == builder.sensor_frames(3, sensors.raw(s, xi_list[0]))
+
+
+def test_compiled_sensor_frames_count_the_codec_clamps_and_raise_on_nan():
+    wide = [(0.0, 0.0, 0.0009765625, -40000, 40000)] * 5  # counts past the signals' +-32767
+    (builder, pure_codec), (fast, fast_codec, out) = _frames_pair(wide)
+    xi = np.zeros((1, 5))
+    for acc in ([35.0, -0.5, 33.0, -36.0, 1.0], [0.1, 0.2, -31.999, 40.0, -40.0]):
+        s = _sample_in(out, np.array(acc))
+        want = builder.sensor_frames(7, _Channels(wide).raw(s, [0.0] * 5))
+        assert fast.frames(7, s, xi, xi.tolist(), 0) == want
+    assert fast_codec.clamps.as_dict() == pure_codec.clamps.as_dict() != {}
+    s = _sample_in(out, np.array([0.0, math.nan, 0.0, 0.0, 0.0]))
+    with pytest.raises(ValueError) as want:
+        _Channels(wide).raw(s, [0.0] * 5)
+    with pytest.raises(ValueError) as got:
+        fast.frames(8, s, xi, xi.tolist(), 0)
+    assert str(got.value) == str(want.value)
