@@ -292,3 +292,16 @@ def test_compiled_sensor_frames_count_the_codec_clamps_and_raise_on_nan():
     with pytest.raises(ValueError) as got:
         fast.frames(8, s, xi, xi.tolist(), 0)
     assert str(got.value) == str(want.value)
+
+
+def test_the_plant_node_says_compiled_needs_numba_in_one_line(tmp_path):
+    import os
+
+    (tmp_path / "numba.py").write_text("raise ImportError('numba hidden by the test')\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    r = subprocess.run([sys.executable, "-m", "plant", "--kernels", "compiled", "--duration-s", "0.1",
+                        "-i", "virtual", "-c", "kernels-test"], capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [
+        "python -m plant: error: kernels 'compiled' needs numba, which does not import here: "
+        "pip install 'cdc-sil[fast]', or use kernels 'auto' or 'pure'"]
