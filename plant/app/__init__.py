@@ -28,7 +28,10 @@ One module per concept:
 - :mod:`plant.app.rates` - the cycle, the integrator step and the frame rates;
 - :mod:`plant.app.inputs` - road heights, position, speed and sensor noise, in chunks;
 - :mod:`plant.app.sensor_channels` - the accelerometers' raw counts of a cycle;
+- :mod:`plant.app.integration` - a cycle of the car (RK4 substeps with the valve lag, the
+  sample at its end), pure or compiled (:mod:`plant.kernels`, the ``kernels`` option);
 - :mod:`plant.app.frames_out` - encoding and E2E protection of the plant's frames;
+- :mod:`plant.app.sensor_frames` - the compiled form of a cycle's two sensor frames;
 - :mod:`plant.app.commands` - the receive front end and which commands apply;
 - :mod:`plant.app.valve` - the valve's current lag;
 - :mod:`plant.app.road_truth` - the true level under the front axle;
