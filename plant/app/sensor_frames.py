@@ -42,6 +42,9 @@ class CompiledSensorFrames:
         self._run = frames.sensor_frames
         self._sensors = sensors
         self._acc = acc_out
+        if any(not -2**31 < lo <= hi < 2**31 for _b, _s, _lsb, lo, hi in sensors.channels):
+            # the kernel turns a count saturated to these limits into an int64: keep them far inside
+            raise ParameterError(f"sensor count limits must be within +-2**31, got {sensors.channels!r}")
         self._ch = np.array([[b, s, lsb, lo, hi] for b, s, lsb, lo, hi in sensors.channels], dtype=np.float64)
         lay = [halfcar.OUT_A1, halfcar.OUT_A2, halfcar.OUT_ABF, halfcar.OUT_ABR, halfcar.OUT_A3]
         self._clamp_names = []

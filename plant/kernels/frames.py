@@ -7,8 +7,10 @@ those two messages (:class:`dbc.codec.RawFrameCodec`: saturation to the signal's
 counted, little-endian two's complement) and of :func:`dbc.e2e.protected` (alive counter in
 byte 1's low nibble, CRC-8 0x1D with start 0 and no final XOR over the data ID's low and high
 byte and payload bytes 1..7, table-driven). tests/unit/test_plant_kernels.py holds the bytes
-against the pure path. Every integer here is below 2**17 in magnitude (raw counts are
-saturated before they become integers), so int64 cannot wrap.
+against the pure path. No int64 can wrap: a count is saturated as a float to its channel's
+limits (checked to be within +-2**31 by :class:`plant.app.sensor_frames.CompiledSensorFrames`)
+before it becomes an integer, the codec's limits are 16-bit, the cycle counter is masked to
+16 bits and the CRC works on bytes.
 
 Importing this module imports numba (only the compiled path does, see :mod:`plant.kernels`).
 """

@@ -305,3 +305,8 @@ def test_the_plant_node_says_compiled_needs_numba_in_one_line(tmp_path):
     assert r.stderr.strip().splitlines() == [
         "python -m plant: error: kernels 'compiled' needs numba, which does not import here: "
         "pip install 'cdc-sil[fast]', or use kernels 'auto' or 'pure'"]
+
+
+def test_compiled_sensor_frames_refuse_count_limits_an_int64_kernel_could_not_hold():
+    with pytest.raises(ParameterError, match="within"):
+        _frames_pair([(0.0, 0.0, 1e-12, -2**40, 2**40)] * 5)
