@@ -310,3 +310,27 @@ def test_the_plant_node_says_compiled_needs_numba_in_one_line(tmp_path):
 def test_compiled_sensor_frames_refuse_count_limits_an_int64_kernel_could_not_hold():
     with pytest.raises(ParameterError, match="within"):
         _frames_pair([(0.0, 0.0, 1e-12, -2**40, 2**40)] * 5)
+
+
+def test_the_compiled_code_has_no_fused_multiply_add_and_no_fast_math(tmp_path):
+    # a fresh compile (an empty cache: code loaded from numba's cache has no assembly to show)
+    import os
+
+    code = ("import re\n"
+            "from plant.kernels import frames, halfcar\n"
+            "from plant.app.integration import CompiledIntegrator\n"
+            "from plant.app.valve import ValveLag\n"
+            "from plant.params import NOMINAL\n"
+            "CompiledIntegrator(NOMINAL, 1e-3, 2, ValveLag.design(0.006, 1e-3))\n"
+            "import numpy as np\n"
+            "out = np.zeros(halfcar.N_OUT)\n"
+            "frames.sensor_frames(np.ones((5, 5)), out, np.zeros((1, 5)), 0, 0, np.zeros(31, np.int64),\n"
+            "                     np.zeros(2, np.int64), frames.crc8_table(), np.zeros(16, np.uint8))\n"
+            "for f in (halfcar.cycle, halfcar.sample, frames.sensor_frames):\n"
+            "    (asm,), (ir,) = f.inspect_asm().values(), f.inspect_llvm().values()\n"
+            "    assert not re.findall(r'\\bv?f?n?m(?:add|sub)\\d{3}[sp]d', asm), f\n"
+            "    assert 'llvm.fma' not in ir and 'fmuladd' not in ir, f\n"
+            "    assert not re.findall(r'f(?:mul|add|sub|div) (?:fast|contract|reassoc|afn|nnan|ninf|nsz|arcp)', ir), f\n"
+            "assert halfcar.cycle.inspect_asm().popitem()[1].count('expm1') >= 4  # libm's, called\n")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=300)
