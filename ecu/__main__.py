@@ -56,6 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="send the damper command authenticated (ECU_DamperCmdSecured: truncated AES-128-CMAC "
                              "and a freshness value) with the AES-128 key in FILE: 16 raw bytes or 32 hex digits; "
                              "the plant must have the same key (needs the 'secoc' extra)")
+    parser.add_argument("--kernels", choices=("auto", "pure", "compiled"), default="auto",
+                        help="the per-cycle integer work in pure Python or compiled with numba (the 'fast' "
+                             "extra), bit for bit the same output; auto: compiled when numba is installed "
+                             "(default auto)")
     add_node_arguments(parser, quiet_help="no messages on stderr")
 
 
@@ -121,7 +125,8 @@ def _classifier(config, tables, confirm_margin: float | None):
 
 
 def build_app(args: argparse.Namespace, nvm: bytes | None = None):
-    """The ECU app from ``--config``, ``--tables`` (defaults: packaged) and an NVM image."""
+    """The ECU app from ``--config``, ``--tables`` (defaults: packaged), ``--kernels``
+    (default auto) and an NVM image."""
     import dataclasses
 
     from ecu.app import EcuApp, default_diagnostics
@@ -145,7 +150,8 @@ def build_app(args: argparse.Namespace, nvm: bytes | None = None):
         from dbc.secoc import load_key
 
         key = load_key(args.secoc_key)
-    return EcuApp(config, classifier=classifier, diag=diag, secoc_key=key)
+    return EcuApp(config, classifier=classifier, diag=diag, secoc_key=key,
+                  kernels=getattr(args, "kernels", None) or "auto")
 
 
 def run(args: argparse.Namespace) -> int:

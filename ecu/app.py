@@ -55,7 +55,7 @@ from dbc.intake import FrameIntake, Received, RxKind
 from dbc.signals import signal_spec
 from ecu.classifier.types import FAULT_FILLING, FAULT_SPEED_RANGE, ClassifierOutput
 from ecu.config import LEVEL_UNKNOWN, EcuConfig
-from ecu.controller import ControlMode, ControlOutputQ, HybridControllerQ, SensorSampleQ
+from ecu.controller import ControlMode, ControlOutputQ, SensorSampleQ
 from ecu.cycle_rule import BodyTally, CounterStep, is_silence, step_of
 from ecu.diag.calibration import Calibration
 from ecu.diag.diagnostics import EcuDiagnostics, build_diagnostics
@@ -64,6 +64,7 @@ from ecu.diag.monitors import AppObservation
 from ecu.diag.server import Action
 from ecu.rx_guard import SenderGuard, SpeedGuard
 from ecu.errors import ConfigError
+from ecu.kernels import controller_for, resolve_for
 
 #: Fault kinds counted by the app (keys of :attr:`EcuApp.faults`). The second line is what
 #: only another sender on the bus causes (ECU_SecurityCounters, :mod:`ecu.rx_guard`,
@@ -197,13 +198,25 @@ class EcuApp:
         A 16-byte AES-128 key: the command goes out as ECU_DamperCmdSecured, authenticated
         (:mod:`dbc.secoc`), instead of ECU_DamperCmd. The key is a secret, not a setting: it
         is not part of :class:`EcuConfig`.
+    kernels : str
+        ``"auto"`` (default), ``"pure"`` or ``"compiled"`` (:mod:`ecu.kernels`): the pure-Python
+        controller, or its compiled twin (numba), bit for bit the same output. The resolved
+        choice is :attr:`kernels` (``"pure"`` or ``"compiled"``).
+
+    Raises
+    ------
+    ecu.kernels.KernelsError
+        ``kernels="compiled"`` without numba, or an unknown choice.
     """
 
     def __init__(self, config: EcuConfig, tables: Any = None, *, classifier: ClassifierLike | None = None,
-                 db: Any = None, diag: EcuDiagnostics | None = None, secoc_key: bytes | None = None) -> None:
+                 db: Any = None, diag: EcuDiagnostics | None = None, secoc_key: bytes | None = None,
+                 kernels: str = "auto") -> None:
         if not isinstance(config, EcuConfig):
             raise ConfigError(f"config must be an EcuConfig, got {type(config).__name__}")
         self.config = config
+        #: the kernels that run: "pure" or "compiled" (the node's stats report it)
+        self.kernels = resolve_for(kernels, config)
         self.db = dbc.load_database() if db is None else db
         self.classifier = build_classifier(config, tables) if classifier is None else classifier
         csensor = getattr(getattr(self.classifier, "config", None), "sensor", config.classifier_sensor)
@@ -218,7 +231,7 @@ class EcuApp:
         #: out IGNORED, as a hardware acceptance filter would drop them; frames with an ID
         #: only the ECU sends come out OWN_ID: another sender masquerades as the ECU.
         self.receive: Callable[[Frame], Received] = FrameIntake(self.codec, INPUT_MESSAGES, node="ECU")
-        self.controller = HybridControllerQ(config)
+        self.controller = controller_for(config, self.kernels)
         c = self.codec
         ax, bd, sp = c[dbc.MSG_ACCEL_AXLE], c[dbc.MSG_ACCEL_BODY], c[dbc.MSG_VEHICLE_SPEED]
         self._cmd = c[dbc.MSG_DAMPER_CMD]
@@ -685,7 +698,7 @@ class EcuApp:
                 beta = diag.server.calibration.beta_by_level()
                 if beta != self.config.beta_by_level:
                     self.config = dataclasses.replace(self.config, beta_by_level=beta)
-                    self.controller = HybridControllerQ(self.config)
+                    self.controller = controller_for(self.config, self.kernels)
                 self.reset()
                 diag.after_reset()
         return out

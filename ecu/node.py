@@ -262,6 +262,9 @@ class EcuNode(NodeBase):
             "timing_us": {"app_step": self.t_step.summary(), "send": self.t_send.summary(),
                           "trigger_to_command_sent": self.t_react.summary()},
         }
+        kernels = getattr(self.app, "kernels", None)
+        if isinstance(kernels, str):  # which implementation ran: "pure" or "compiled" (ecu.kernels)
+            out["kernels"] = kernels
         faults = getattr(self.app, "faults", None)
         if isinstance(faults, dict):
             out["app_faults"] = dict(faults)

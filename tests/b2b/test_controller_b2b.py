@@ -3,7 +3,8 @@
 Both are fed the same raw accelerometer integers every 2 ms cycle (the integer ECU drives
 the plant in closed loop, the float reference runs alongside). The commanded currents must
 agree within :data:`CURRENT_TOL_LSB` after quantisation to the command frame's 1 mA, and the
-velocity estimates within :data:`VELOCITY_TOL_MPS`.
+velocity estimates within :data:`VELOCITY_TOL_MPS`. The integer path runs on both kernel
+sets (:mod:`ecu.kernels`: the pure controller and the compiled one).
 """
 
 from __future__ import annotations
@@ -14,8 +15,9 @@ import numpy as np
 import pytest
 
 from ecu.config import EcuConfig
-from ecu.controller import HybridControllerQ, SensorSampleQ
+from ecu.controller import SensorSampleQ
 from ecu.controller_float import HybridControllerFloat
+from ecu.kernels import controller_for
 from plant.params import NOMINAL
 from plant.road import RoadSegment, temporal_road_inputs
 from plant.sensors import axle_config, body_config, measure, raw_counts
@@ -32,12 +34,19 @@ DURATION_S = 4.0
 SPEED_MPS = 50.0 / 3.6
 
 
-def _closed_loop(level: int, speed_mps: float, seed: int, cfg: EcuConfig):
+@pytest.fixture(params=["pure", "compiled"])
+def kernels(request) -> str:
+    if request.param == "compiled":
+        pytest.importorskip("numba")
+    return request.param
+
+
+def _closed_loop(level: int, speed_mps: float, seed: int, cfg: EcuConfig, kernels: str):
     _, q1, q2 = temporal_road_inputs(RoadSegment(length_m=speed_mps * DURATION_S + 5.0, level=level),
                                      speed_mps, PLANT_DT_S, DURATION_S, seed, NOMINAL.l1_m + NOMINAL.l2_m)
     plant = HalfCarPlant(NOMINAL, PLANT_DT_S)
     s = plant.reset(float(q1[0]), float(q2[0]))
-    ctrl_q = HybridControllerQ(cfg)
+    ctrl_q = controller_for(cfg, kernels)
     ctrl_f = HybridControllerFloat(cfg)
     rng = np.random.default_rng(seed)
     ax, bd = axle_config(0.05), body_config(0.05)
@@ -65,9 +74,9 @@ def _closed_loop(level: int, speed_mps: float, seed: int, cfg: EcuConfig):
 
 
 @pytest.mark.parametrize("level,speed_kmh", [(2, 50), (3, 80), (5, 50), (0, 120)])
-def test_currents_within_one_lsb_in_closed_loop(level: int, speed_kmh: float) -> None:
+def test_currents_within_one_lsb_in_closed_loop(level: int, speed_kmh: float, kernels: str) -> None:
     cfg = EcuConfig()
-    d_i, d_v, n_mid = _closed_loop(level, speed_kmh / 3.6, seed=level + 11, cfg=cfg)
+    d_i, d_v, n_mid = _closed_loop(level, speed_kmh / 3.6, seed=level + 11, cfg=cfg, kernels=kernels)
     worst = int(np.max(np.abs(d_i)))
     print(f"\nlevel {level} {speed_kmh} km/h: max |dI| {worst} mA, "
           f"{np.mean(d_i != 0) * 100:.2f} % of commands differ, max |dv| {np.max(d_v):.2e} m/s, "
@@ -78,18 +87,18 @@ def test_currents_within_one_lsb_in_closed_loop(level: int, speed_kmh: float) ->
     assert n_mid > 0.1 * d_i.size
 
 
-def test_currents_within_one_lsb_with_other_settings() -> None:
+def test_currents_within_one_lsb_with_other_settings(kernels: str) -> None:
     cfg = EcuConfig(current_min_ma=0, current_max_ma=2000, velocity_corner_hz=0.3,
                     velocity_dc_block_hz=0.0, slew_ma_per_cycle=2000)
-    d_i, _, _ = _closed_loop(3, SPEED_MPS, seed=5, cfg=cfg)
+    d_i, _, _ = _closed_loop(3, SPEED_MPS, seed=5, cfg=cfg, kernels=kernels)
     assert int(np.max(np.abs(d_i))) <= CURRENT_TOL_LSB
 
 
-def test_random_accelerations_b2b() -> None:
+def test_random_accelerations_b2b(kernels: str) -> None:
     """Full-scale-ish random integers (not a plant signal): still within one LSB."""
     cfg = EcuConfig()
     rng = np.random.default_rng(99)
-    q, f = HybridControllerQ(cfg), HybridControllerFloat(cfg)
+    q, f = controller_for(cfg, kernels), HybridControllerFloat(cfg)
     n = 5000
     t = np.arange(n) * cfg.cycle_s
     ax = np.round(rng.standard_normal((n, 2)) * 800 + 1500 * np.sin(2 * math.pi * 11 * t)[:, None]).astype(int)

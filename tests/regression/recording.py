@@ -89,17 +89,18 @@ def _inject(k: int, frames: list):
     return out
 
 
-def ecu_app():
-    """The ECU app as shipped: default configuration (fused classifier), packaged tables."""
+def ecu_app(kernels: str = "auto"):
+    """The ECU app as shipped: default configuration (fused classifier), packaged tables;
+    ``kernels`` as :class:`ecu.app.EcuApp` takes it."""
     from ecu.app import EcuApp
     from ecu.config import EcuConfig
     from ecu.classifier.tables import load_transfer_tables
 
-    return EcuApp(EcuConfig(), load_transfer_tables())
+    return EcuApp(EcuConfig(), load_transfer_tables(), kernels=kernels)
 
 
-def record(path: Path) -> dict:
-    """Run the closed loop and write the log to ``path``; returns counts."""
+def record(path: Path, kernels: str = "auto") -> dict:
+    """Run the closed loop and write the log to ``path`` (the ECU on ``kernels``); returns counts."""
     import can
 
     from ecu.drive import LockstepDriver
@@ -111,7 +112,7 @@ def record(path: Path) -> dict:
     path.parent.mkdir(parents=True, exist_ok=True)
     sc = scenario_from_mapping(SCENARIO)
     plant = PlantApp(sc, vehicle_params_for(sc, base=NO_STOPS))
-    driver = LockstepDriver(ecu_app())
+    driver = LockstepDriver(ecu_app(kernels))
     writer = CandumpWriter(path, channel=CHANNEL)
     n_lines = 0
 

@@ -95,13 +95,19 @@ def _commands_csv(cmd_rows: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-@pytest.fixture(scope="module")
-def replayed(update_goldens: bool, tmp_path_factory: pytest.TempPathFactory) -> dict:
+@pytest.fixture(scope="module", params=["pure", "compiled"])
+def replayed(request: pytest.FixtureRequest, update_goldens: bool, tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """The recording made and replayed with the ECU on the pure and on the compiled kernels
+    (ecu.kernels): the same goldens hold both, the recording's hash included."""
     from tools.logs.replay import replay_log
 
+    kernels = request.param
+    if kernels == "compiled":
+        pytest.importorskip("numba")
     log = tmp_path_factory.mktemp("regression") / f"{recording.NAME}.log"
-    counts = recording.record(log)
-    app = _Watched(recording.ecu_app())
+    counts = recording.record(log, kernels)
+    app = _Watched(recording.ecu_app(kernels))
+    assert app.app.kernels == kernels
     buf = io.StringIO()
     res = replay_log(log, app, decisions=buf)
     status, cmd_rows = _split(buf.getvalue())
