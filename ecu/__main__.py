@@ -103,19 +103,20 @@ class NvmFile:
             self.save(server.nvm_image())
 
 
-def _classifier(config, tables, confirm_margin: float | None):
-    """The app's classifier; with ``confirm_margin`` (a written calibration) in its settings."""
+def _classifier(config, tables, confirm_margin: float | None, kernels: str = "pure"):
+    """The app's classifier; with ``confirm_margin`` (a written calibration) in its settings;
+    on the resolved ``kernels`` (:mod:`ecu.kernels`)."""
     import dataclasses
 
     from ecu.app import build_classifier, classifier_config_for
     from ecu.classifier.classifiers import RoadClassifierQ
 
     if confirm_margin is None:
-        return build_classifier(config, tables)
+        return build_classifier(config, tables, kernels)
 
     def one(sensor: str):
         cfg = dataclasses.replace(classifier_config_for(tables, sensor), confirm_margin=confirm_margin)
-        return RoadClassifierQ(cfg, tables)
+        return RoadClassifierQ(cfg, tables, kernels)
 
     if config.classifier_sensor == "fused":
         from ecu.classifier.fused import FusedClassifier
@@ -133,10 +134,13 @@ def build_app(args: argparse.Namespace, nvm: bytes | None = None):
     from ecu.classifier.tables import load_transfer_tables
     from ecu.config import EcuConfig, load_ecu_config
     from ecu.diag.diagnostics import build_diagnostics
+    from ecu.kernels import resolve_for
 
     config = load_ecu_config(args.config) if args.config else EcuConfig()
     tables = load_transfer_tables(args.tables)
-    classifier = _classifier(config, tables, None)
+    choice = getattr(args, "kernels", None) or "auto"
+    kernels = resolve_for(choice, config)
+    classifier = _classifier(config, tables, None, kernels)
     defaults = default_diagnostics(config, classifier).server.calibration
     diag = build_diagnostics(defaults, nvm=nvm)
     server = diag.server
@@ -144,14 +148,13 @@ def build_app(args: argparse.Namespace, nvm: bytes | None = None):
         cal = server.calibration
         config = dataclasses.replace(config, beta_by_level=cal.beta_by_level())
         if cal.confirm_margin_q6 != defaults.confirm_margin_q6:
-            classifier = _classifier(config, tables, cal.confirm_margin)
+            classifier = _classifier(config, tables, cal.confirm_margin, kernels)
     key = None
     if getattr(args, "secoc_key", None):
         from dbc.secoc import load_key
 
         key = load_key(args.secoc_key)
-    return EcuApp(config, classifier=classifier, diag=diag, secoc_key=key,
-                  kernels=getattr(args, "kernels", None) or "auto")
+    return EcuApp(config, classifier=classifier, diag=diag, secoc_key=key, kernels=kernels)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -92,14 +92,15 @@ class ClassifierLike(Protocol):
     def reset(self) -> None: ...
 
 
-def build_classifier(config: EcuConfig, tables: Any) -> ClassifierLike:
+def build_classifier(config: EcuConfig, tables: Any, kernels: str = "pure") -> ClassifierLike:
     """The integer classifier for ``tables`` (:class:`ecu.classifier.tables.TransferTables`).
 
     "fused": a :class:`ecu.classifier.fused.FusedClassifier` of an axle and a body
     :class:`ecu.classifier.classifiers.RoadClassifierQ`. The classifier settings are the ones stored
     with the tables for each sensor of ``config.classifier_sensor`` (a calibration is only valid for the front end it was made
     with); the classifier checks the match and raises
-    :class:`ecu.errors.CalibrationError` otherwise.
+    :class:`ecu.errors.CalibrationError` otherwise. ``kernels``: ``"pure"`` or ``"compiled"``
+    (resolved, :mod:`ecu.kernels`), the integer kernel set the classifiers run on.
 
     Raises
     ------
@@ -116,9 +117,9 @@ def build_classifier(config: EcuConfig, tables: Any) -> ClassifierLike:
     if config.classifier_sensor == "fused":
         from ecu.classifier.fused import FusedClassifier
 
-        return FusedClassifier(RoadClassifierQ(classifier_config_for(tables, "axle"), tables),
-                               RoadClassifierQ(classifier_config_for(tables, "body"), tables))
-    return RoadClassifierQ(classifier_config_for(tables, config.classifier_sensor), tables)
+        return FusedClassifier(RoadClassifierQ(classifier_config_for(tables, "axle"), tables, kernels),
+                               RoadClassifierQ(classifier_config_for(tables, "body"), tables, kernels))
+    return RoadClassifierQ(classifier_config_for(tables, config.classifier_sensor), tables, kernels)
 
 
 def classifier_config_for(tables: Any, sensor: str):
@@ -200,8 +201,9 @@ class EcuApp:
         is not part of :class:`EcuConfig`.
     kernels : str
         ``"auto"`` (default), ``"pure"`` or ``"compiled"`` (:mod:`ecu.kernels`): the pure-Python
-        controller, or its compiled twin (numba), bit for bit the same output. The resolved
-        choice is :attr:`kernels` (``"pure"`` or ``"compiled"``).
+        controller and classifier kernels, or their compiled twins (numba), bit for bit the
+        same output. A ready ``classifier`` keeps its own kernels. The resolved choice is
+        :attr:`kernels` (``"pure"`` or ``"compiled"``).
 
     Raises
     ------
@@ -218,7 +220,7 @@ class EcuApp:
         #: the kernels that run: "pure" or "compiled" (the node's stats report it)
         self.kernels = resolve_for(kernels, config)
         self.db = dbc.load_database() if db is None else db
-        self.classifier = build_classifier(config, tables) if classifier is None else classifier
+        self.classifier = build_classifier(config, tables, self.kernels) if classifier is None else classifier
         csensor = getattr(getattr(self.classifier, "config", None), "sensor", config.classifier_sensor)
         if csensor != config.classifier_sensor:
             raise ConfigError(f"classifier_sensor is {config.classifier_sensor!r} but the classifier "

@@ -29,14 +29,15 @@ bounded as follows (``|v|, |vd|, |F| <= 2^31`` because each is saturated to int3
 - currents, slew and ramp: mA within 16 bits (EcuConfig); times: ns, ``t_ns`` an int64
   (the app's), ``age`` a difference of two of them; the valid-run counter counts cycles.
 
-The division idiom of :func:`ecu.fixed_point.div_round` is repeated with ``//`` on
-non-negative operands, where floor and truncation agree.
+The scalar helpers are :mod:`ecu.fixed_point_nb` (numba twins of :mod:`ecu.fixed_point`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from ecu.fixed_point_nb import div, rshift_round, sat32
 
 # --- state (RAM), int64 words
 S_DC = 0            # 4 DC-blocker states (body front, body rear, wheel front, wheel rear)
@@ -63,8 +64,6 @@ R_SECANT = R_BETA_TABLE + N_LEVELS
 # mode codes (ecu.controller.ControlMode)
 NORMAL, HOLD, FAILSAFE, RECOVER, STARTUP = 0, 1, 2, 3, 4
 
-_I32_MAX = (1 << 31) - 1
-_I32_MIN = -(1 << 31)
 _I16_MAX = (1 << 15) - 1
 _I16_MIN = -(1 << 15)
 _BETA_ONE = 1 << 15
@@ -83,34 +82,8 @@ def rom_bounds_ok(rate_q24: int, a0_q16: int, a1_q16: int) -> bool:
 
 
 @njit(cache=True, nogil=True)
-def _sat32(x):
-    if x > _I32_MAX:
-        return _I32_MAX
-    if x < _I32_MIN:
-        return _I32_MIN
-    return x
-
-
-@njit(cache=True, nogil=True)
-def _rshift_round(x, n):
-    return (x + (1 << (n - 1))) >> n
-
-
-@njit(cache=True, nogil=True)
-def _div_round(a, b):
-    if b == 0:
-        return 0
-    aa = a if a >= 0 else -a
-    ab = b if b >= 0 else -b
-    q = (aa + ab // 2) // ab
-    if (a >= 0) == (b > 0):
-        return q
-    return -q
-
-
-@njit(cache=True, nogil=True)
 def _force(c, v):
-    return _sat32(_rshift_round(c * v, 8))
+    return sat32(rshift_round(c * v, 8))
 
 
 @njit(cache=True, nogil=True)
@@ -123,7 +96,7 @@ def _hybrid_force(vb, vw, vd, beta, rom):
         f_grd = -_force(rom[R_C_GRD], vw)
     else:
         f_grd = _force(rom[R_C_MIN], vd)
-    return _sat32(_rshift_round(beta * f_sky + (_BETA_ONE - beta) * f_grd, 15))
+    return sat32(rshift_round(beta * f_sky + (_BETA_ONE - beta) * f_grd, 15))
 
 
 @njit(cache=True, nogil=True)
@@ -134,25 +107,25 @@ def _current(force, vd, rom):
     if avd < rom[R_DEADBAND]:
         return i_max, False
     side = R_RATE_REB if vd > 0 else R_RATE_CMP
-    x = _rshift_round(rom[side] * avd, 24)
+    x = rshift_round(rom[side] * avd, 24)
     if x >= _X_MAX_Q24:
         g = np.int64(1 << 30)
     else:
         k = x >> _IDX_SHIFT
         frac = x & _IDX_MASK
         s0 = rom[R_SECANT + k]
-        s = s0 + _rshift_round((rom[R_SECANT + k + 1] - s0) * frac, _IDX_SHIFT)
-        g = _rshift_round(s * x, 24)
+        s = s0 + rshift_round((rom[R_SECANT + k + 1] - s0) * frac, _IDX_SHIFT)
+        g = rshift_round(s * x, 24)
     if g <= 0:
         return i_max, False
     a0 = rom[side + 1]
     a1 = rom[side + 2]
-    fg = _sat32(_div_round(force << 30, g))
-    i_ma = _div_round(1000 * (fg - a0), a1)
+    fg = sat32(div(force << 30, g, True))
+    i_ma = div(1000 * (fg - a0), a1, True)
     if i_ma < rom[R_I_MIN]:
         return rom[R_I_MIN], True
     if i_ma > i_max:
-        return i_max, i_ma > _div_round(-1000 * a0, a1)
+        return i_max, i_ma > div(-1000 * a0, a1, True)
     return i_ma, False
 
 
@@ -182,10 +155,10 @@ def _estimate(state, rom, acc_axle_front, acc_axle_rear, acc_body_front, acc_bod
         xs = x << 15
         dc = state[S_DC + k]
         if alpha != 0:
-            dc = dc + _rshift_round(alpha * (xs - dc), 31)
+            dc = dc + rshift_round(alpha * (xs - dc), 31)
             state[S_DC + k] = dc
-        h = _sat32(xs - dc)
-        state[S_V + k] = _sat32(_rshift_round(a * state[S_V + k] + gain * h, 31))
+        h = sat32(xs - dc)
+        state[S_V + k] = sat32(rshift_round(a * state[S_V + k] + gain * h, 31))
 
 
 @njit(cache=True, nogil=True)
@@ -219,8 +192,8 @@ def controller_step(state, rom, t_ns, has_sample, acc_axle_front, acc_axle_rear,
     vd1 = np.int64(0)
     if has_sample:
         _estimate(state, rom, acc_axle_front, acc_axle_rear, acc_body_front, acc_body_rear)
-        vd0 = _sat32(state[S_V] - state[S_V + 2])
-        vd1 = _sat32(state[S_V + 1] - state[S_V + 3])
+        vd0 = sat32(state[S_V] - state[S_V + 2])
+        vd1 = sat32(state[S_V + 1] - state[S_V + 3])
         state[S_HAS_VALID] = 1
         state[S_LAST_VALID_T] = t_ns
         state[S_VALID_RUN] += 1

@@ -24,10 +24,19 @@ class RoadClassifierQ(ClassifierPipeline):
         Calibrated H tables; checked against ``config`` here (raises
         :class:`ecu.errors.CalibrationError` on a mismatch, the only exception this class
         raises, and only at construction).
+    kernels : str
+        ``"pure"`` (default): :class:`IntegerKernels`; ``"compiled"``: their numba twin
+        :class:`ecu.classifier.kernels_compiled.CompiledIntegerKernels`, the same integers
+        (a resolved choice, :mod:`ecu.kernels`).
     """
 
-    def __init__(self, config: ClassifierConfig, tables: TransferTables) -> None:
-        super().__init__(config, IntegerKernels(config, tables))
+    def __init__(self, config: ClassifierConfig, tables: TransferTables, kernels: str = "pure") -> None:
+        if kernels == "compiled":
+            from ecu.classifier.kernels_compiled import CompiledIntegerKernels
+
+            super().__init__(config, CompiledIntegerKernels(config, tables))
+        else:
+            super().__init__(config, IntegerKernels(config, tables))
 
 
 class RoadClassifierFloat(ClassifierPipeline):
