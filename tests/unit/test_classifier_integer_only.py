@@ -7,6 +7,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from ecu.classifier.classifiers import RoadClassifierQ
 from ecu.classifier.config import ClassifierConfig, kmh_to_raw
@@ -15,7 +16,8 @@ from ecu.classifier.synthetic import synthetic_run
 ROOT = Path(__file__).resolve().parents[2]
 #: Modules of the integer path: scanned for floats, true division and float math.
 INTEGER_MODULES = tuple(f"ecu/classifier/{m}.py" for m in ("pipeline", "rules", "kernel", "kernels_q", "psd_q", "fit_q",
-                                                            "gaps", "fused", "classifiers")) + ("ecu/fixed_point.py",)
+                                                            "gaps", "fused", "classifiers", "kernels_compiled",
+                                                            "kernels_nb")) + ("ecu/fixed_point.py", "ecu/fixed_point_nb.py")
 #: Calls that would bring floats into the integer path.
 FLOAT_CALLS = {"float", "round", "log", "log2", "log10", "exp", "sqrt", "mean", "polyfit", "rfft", "fft",
                "float64", "float32", "divide", "true_divide", "linspace", "isfinite"}
@@ -94,8 +96,11 @@ def _walk_state(obj, path, seen, bad):
             _walk_state(getattr(obj, s, None), f"{path}.{s}", seen, bad)
 
 
-def test_integer_classifier_state_is_integer_at_runtime(synth_tables) -> None:
-    c = RoadClassifierQ(CFG, synth_tables)
+@pytest.mark.parametrize("kernels", ["pure", "compiled"])
+def test_integer_classifier_state_is_integer_at_runtime(synth_tables, kernels: str) -> None:
+    if kernels == "compiled":
+        pytest.importorskip("numba")
+    c = RoadClassifierQ(CFG, synth_tables, kernels)
     raw, _q = synthetic_run(GD_C, 50 / 3.6, 30, seed=10)
     outs = _feed(c, raw, kmh_to_raw(50))
     assert outs[-1].valid
