@@ -9,7 +9,10 @@ pass's fit and costs, and the fusion of two estimates. Two sets implement it:
 :class:`ecu.classifier.kernels_q.IntegerKernels` (the ECU: Q formats, CMSIS-DSP
 ``arm_rfft_q31``, block floating point, log2 tables) and
 :class:`ecu.classifier.kernels_float.FloatKernels` (numpy/scipy float64). Back-to-back
-tests hold the two sets to each other kernel by kernel and through the one pipeline.
+tests hold the two sets to each other kernel by kernel and through the one pipeline. A
+third, :class:`ecu.classifier.kernels_compiled.CompiledIntegerKernels`, is the integer set
+with its arithmetic compiled (numba, the ``compiled`` kernels of :mod:`ecu.kernels`), held
+to the integer set bit for bit.
 """
 
 from __future__ import annotations
