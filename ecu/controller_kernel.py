@@ -37,6 +37,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ecu.config import N_LEVELS
+from ecu.controller import BETA_ONE_Q15, ControlMode
+from ecu.damper_map import G_FRAC_BITS, X_FRAC_BITS, X_MAX, X_STEP_BITS
 from ecu.fixed_point_nb import div, rshift_round, sat32
 
 # --- state (RAM), int64 words
@@ -58,17 +61,19 @@ R_I_MIN, R_I_MAX, R_DEADBAND = 12, 13, 14
 R_RATE_REB, R_A0_REB, R_A1_REB, R_RATE_CMP, R_A0_CMP, R_A1_CMP = 15, 16, 17, 18, 19, 20
 R_BETA_UNKNOWN, R_HOLD = 21, 22
 R_BETA_TABLE = 23   # N_LEVELS entries
-N_LEVELS = 8
 R_SECANT = R_BETA_TABLE + N_LEVELS
 
 # mode codes (ecu.controller.ControlMode)
-NORMAL, HOLD, FAILSAFE, RECOVER, STARTUP = 0, 1, 2, 3, 4
+NORMAL, HOLD, FAILSAFE, RECOVER, STARTUP = (int(m) for m in (ControlMode.NORMAL, ControlMode.HOLD,
+                                                               ControlMode.FAILSAFE, ControlMode.RECOVER,
+                                                               ControlMode.STARTUP))
 
 _I16_MAX = (1 << 15) - 1
 _I16_MIN = -(1 << 15)
-_BETA_ONE = 1 << 15
-_X_MAX_Q24 = 12 << 24
-_IDX_SHIFT = 24 - 5
+_BETA_ONE = BETA_ONE_Q15
+_X_MAX_Q24 = X_MAX << X_FRAC_BITS
+_IDX_SHIFT = X_FRAC_BITS - X_STEP_BITS
+_G_ONE = 1 << G_FRAC_BITS
 _IDX_MASK = (1 << _IDX_SHIFT) - 1
 #: bounds of :func:`rom_bounds_ok` (module docstring)
 RATE_Q24_MAX = (1 << 31) - 1
@@ -109,7 +114,7 @@ def _current(force, vd, rom):
     side = R_RATE_REB if vd > 0 else R_RATE_CMP
     x = rshift_round(rom[side] * avd, 24)
     if x >= _X_MAX_Q24:
-        g = np.int64(1 << 30)
+        g = np.int64(_G_ONE)
     else:
         k = x >> _IDX_SHIFT
         frac = x & _IDX_MASK
@@ -120,7 +125,7 @@ def _current(force, vd, rom):
         return i_max, False
     a0 = rom[side + 1]
     a1 = rom[side + 2]
-    fg = sat32(div(force << 30, g, True))
+    fg = sat32(div(force << G_FRAC_BITS, g, True))
     i_ma = div(1000 * (fg - a0), a1, True)
     if i_ma < rom[R_I_MIN]:
         return rom[R_I_MIN], True
