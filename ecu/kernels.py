@@ -13,43 +13,27 @@ from __future__ import annotations
 
 from typing import Any
 
+from dbc import kernels as _choice
 from ecu.errors import EcuError
 
 #: the values of the app's ``kernels`` argument and of ``--kernels``
-KERNEL_CHOICES = ("auto", "pure", "compiled")
+KERNEL_CHOICES = _choice.KERNEL_CHOICES
+numba_available = _choice.numba_available
 
 
 class KernelsError(EcuError, ValueError):
     """The compiled kernels were asked for and cannot run (numba missing), or an unknown choice."""
 
 
-def numba_available() -> bool:
-    """Whether numba imports (it is then imported: the compiled path needs it anyway)."""
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def resolve_kernels(choice: str) -> str:
-    """``"pure"`` or ``"compiled"`` for a choice of :data:`KERNEL_CHOICES`.
+    """``"pure"`` or ``"compiled"`` for a choice of :data:`KERNEL_CHOICES` (:func:`dbc.kernels.resolve`).
 
     Raises
     ------
     KernelsError
         An unknown choice, or ``"compiled"`` without numba.
     """
-    if choice not in KERNEL_CHOICES:
-        raise KernelsError(f"kernels must be one of {', '.join(KERNEL_CHOICES)}, got {choice!r}")
-    if choice == "pure":
-        return "pure"
-    if numba_available():
-        return "compiled"
-    if choice == "auto":
-        return "pure"
-    raise KernelsError("kernels 'compiled' needs numba, which is not installed "
-                       "(pip install 'cdc-sil[fast]'), or use kernels 'pure'")
+    return _choice.resolve(choice, bad_choice=KernelsError, missing=KernelsError)
 
 
 def controller_for(config: Any, kernels: str):

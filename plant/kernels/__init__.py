@@ -8,25 +8,15 @@ tests. Importing this package never imports numba: only selecting the compiled p
 
 from __future__ import annotations
 
+from dbc import kernels as _choice
 from plant.errors import KernelError, ParameterError
 
-#: the accepted values of a ``kernels`` option
-KERNEL_CHOICES = ("auto", "pure", "compiled")
-
-
-def numba_available() -> bool:
-    """True if ``import numba`` works (it is imported here: that is the test)."""
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
+KERNEL_CHOICES = _choice.KERNEL_CHOICES
+numba_available = _choice.numba_available
 
 
 def resolve_kernels(kernels: str) -> str:
-    """``"pure"`` or ``"compiled"`` for a ``kernels`` option.
-
-    ``"auto"`` is compiled iff numba imports; ``"compiled"`` without numba raises.
+    """``"pure"`` or ``"compiled"`` for a ``kernels`` option (:func:`dbc.kernels.resolve`).
 
     Raises
     ------
@@ -35,13 +25,4 @@ def resolve_kernels(kernels: str) -> str:
     KernelError
         ``"compiled"`` was asked for and numba does not import.
     """
-    if kernels not in KERNEL_CHOICES:
-        raise ParameterError(f"kernels must be one of {', '.join(KERNEL_CHOICES)}, got {kernels!r}")
-    if kernels == "pure":
-        return "pure"
-    if numba_available():
-        return "compiled"
-    if kernels == "compiled":
-        raise KernelError("kernels 'compiled' needs numba, which does not import here: "
-                          "pip install 'cdc-sil[fast]', or use kernels 'auto' or 'pure'")
-    return "pure"
+    return _choice.resolve(kernels, bad_choice=ParameterError, missing=KernelError)
