@@ -21,6 +21,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from dbc.kernels import KERNEL_CHOICES
+
 #: the run's lockstep ECU takes the plant for lost after this much silence [s]
 LOCKSTEP_ECU_PEER_TIMEOUT_S = 3.0
 #: the emulated slcan adapter's port in the run's folder (a symlink to its pty)
@@ -86,6 +88,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frame-faults", metavar="FILE.json",
                         help="the plant's sensor frames dropped, delayed or altered as in FILE "
                              "(plant.app.frame_faults; the test bench writes it from a scenario's [[fault]])")
+    parser.add_argument("--kernels", choices=KERNEL_CHOICES, default=default_kernels(),
+                        help="the nodes' per-cycle numeric work: compiled (numba, the 'fast' extra), pure "
+                             "Python, or auto (compiled when numba imports); bit for bit the same bus.log "
+                             "(default: $CDC_SIL_KERNELS or auto)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.add_argument("--in-process", action="store_true",
                         help="lockstep in this one process, no hub and no sockets (tools/sil/inprocess.py): "
@@ -101,6 +107,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     buses.add_arguments(parser)
     add_bus_arguments(parser)
+
+
+def default_kernels() -> str:
+    """``--kernels``' default: ``$CDC_SIL_KERNELS`` (checked in :func:`check_kernels`) or ``auto``."""
+    import os
+
+    return os.environ.get("CDC_SIL_KERNELS") or "auto"
+
+
+def check_kernels(args: argparse.Namespace) -> None:
+    """Refuse a bad ``--kernels`` (from ``$CDC_SIL_KERNELS``; argparse checks the flag) and
+    ``compiled`` without numba, in one line before anything starts."""
+    from dbc.kernels import resolve
+    from tools.errors import UsageError
+
+    kernels = getattr(args, "kernels", None) or "auto"
+    try:
+        resolve(kernels, bad_choice=UsageError, missing=UsageError)
+    except UsageError as exc:
+        where = "" if kernels in KERNEL_CHOICES else " ($CDC_SIL_KERNELS)"
+        raise UsageError(f"--kernels{where}: {exc}") from None
 
 
 def bus_argv(args: argparse.Namespace) -> list[str]:
@@ -149,6 +176,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.startup_timeout_s > 0:
         raise UsageError(f"--startup-timeout-s must be > 0, got {args.startup_timeout_s}")
+    check_kernels(args)
     sc = load_scenario_from_args(args)  # a bad scenario fails here, before any process starts
     if getattr(args, "in_process", False):
         from tools.sil import inprocess
@@ -199,7 +227,8 @@ def run(args: argparse.Namespace) -> int:
             ecu = sil.start_ecu(mode=sc.mode, stats_file=out / "ecu.json", nvm_file=out / "ecu.nvm",
                                 peer_timeout_s=LOCKSTEP_ECU_PEER_TIMEOUT_S if lockstep else None,
                                 config=args.ecu_config, tables=args.tables, rt_priority=args.rt_priority,
-                                bus=ecu_bus, relay=True, cpus=plan.get("ecu"), secoc_key=args.secoc_key)
+                                bus=ecu_bus, relay=True, cpus=plan.get("ecu"), secoc_key=args.secoc_key,
+                                kernels=args.kernels)
             sil.wait_ready(logger, args.startup_timeout_s)
             sil.wait_ready(ecu, args.startup_timeout_s)
             plant = sil.start_plant(seed=sc.seed, mode=sc.mode, duration_s=sc.duration_s,
@@ -208,7 +237,7 @@ def run(args: argparse.Namespace) -> int:
                                     lockstep_timeout_s=args.lockstep_timeout_s, rt_priority=args.rt_priority,
                                     bus=buses.bus_of("plant", bus), relay=True, cpus=plan.get("plant"),
                                     wait_s=args.startup_timeout_s, secoc_key=args.secoc_key,
-                                    frame_faults=args.frame_faults)
+                                    frame_faults=args.frame_faults, kernels=args.kernels)
             # the plant says "finished" after its last cycle, before writing its files: stop
             # the ECU then, before it would take the silence for a lost plant. Every child is
             # watched meanwhile: a dead hub (every node is on it) or logger (nothing is

@@ -72,7 +72,8 @@ def run_in_process(scenario: Any = None, seed: int | None = None, out: str | Pat
                    duration_s: float | None = None, force: bool = False, passive: bool = True,
                    plots: bool = True, ecu_config: str | None = None, tables: str | None = None,
                    log: str | None = None, log_direction: bool = False, quiet: bool = True,
-                   print_report: bool = False, frame_faults: str | None = None) -> InProcessRun:
+                   print_report: bool = False, frame_faults: str | None = None,
+                   kernels: str | None = None) -> InProcessRun:
     """One lockstep run in this process; its folder as ``cdc-sil run`` writes it.
 
     Parameters
@@ -101,6 +102,8 @@ def run_in_process(scenario: Any = None, seed: int | None = None, out: str | Pat
         Also print the report on stdout (it is in the result either way).
     frame_faults : str, optional
         The plant's transmitter faults, a JSON file (as ``--frame-faults``).
+    kernels : str, optional
+        ``auto``, ``pure`` or ``compiled`` (as ``--kernels``; default ``$CDC_SIL_KERNELS`` or auto).
 
     Returns
     -------
@@ -118,7 +121,8 @@ def run_in_process(scenario: Any = None, seed: int | None = None, out: str | Pat
     if isinstance(scenario, (str, Path)):
         argv += ["--scenario", str(scenario)]
     for flag, value in (("--seed", seed), ("--duration-s", duration_s), ("--ecu-config", ecu_config),
-                        ("--tables", tables), ("--log", log), ("--frame-faults", frame_faults)):
+                        ("--tables", tables), ("--log", log), ("--frame-faults", frame_faults),
+                        ("--kernels", kernels)):
         if value is not None:
             argv += [flag, repr(value) if isinstance(value, float) else str(value)]
     for flag, on in (("--force", force), ("--no-passive", not passive), ("--no-plots", not plots),
@@ -157,7 +161,10 @@ def run_in_process(scenario: Any = None, seed: int | None = None, out: str | Pat
 def check_args(args: argparse.Namespace, sc) -> None:
     """Refuse what the in-process mode cannot do (one line, before anything is written)."""
     from dbc.link.options import needs_own_hub
+    from tools.commands.run import check_kernels
     from tools.errors import UsageError
+
+    check_kernels(args)
 
     if sc.mode != "lockstep":
         raise UsageError(f"--in-process runs lockstep only; the scenario's mode is {sc.mode!r}")
@@ -242,8 +249,9 @@ def run_loop(args: argparse.Namespace, sc, out: Path, log_file: Path, *, stop=No
 
     # the plant's own transmitter faults (--frame-faults) are the plant app's: carried out here too
     faults = frame_faults_from_file(getattr(args, "frame_faults", None))
-    plant = PlantApp(sc, vehicle_params_for(sc), frame_faults=faults)
-    ecu = build_app(Namespace(config=args.ecu_config, tables=args.tables, secoc_key=None))
+    kernels = getattr(args, "kernels", None) or "auto"
+    plant = PlantApp(sc, vehicle_params_for(sc), frame_faults=faults, kernels=kernels)
+    ecu = build_app(Namespace(config=args.ecu_config, tables=args.tables, secoc_key=None, kernels=kernels))
     nvm = NvmFile(str(out / "ecu.nvm"))
     # the node objects keep the counts and timings their processes keep, and write the same
     # stats files; no bus: this loop moves the frames itself

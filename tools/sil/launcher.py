@@ -152,12 +152,12 @@ class SilLauncher(Supervisor):
                   config: str | None = None, tables: str | None = None, rt_priority: int | None = None,
                   relay: bool = False, cpus: Iterable[int] | None = None,
                   wait_s: float | None = None, nvm_file: Path | None = None,
-                  secoc_key: str | None = None) -> Child:
+                  secoc_key: str | None = None, kernels: str | None = None) -> Child:
         """The ECU node (``python -m ecu``, the options of ``cdc-sil ecu``)."""
         cmd = python_module("ecu", "--mode", mode) + _opt("--stats-file", stats_file) \
             + _opt("--peer-timeout-s", peer_timeout_s) + _opt("--config", config) + _opt("--tables", tables) \
             + _opt("--rt-priority", rt_priority) + _opt("--nvm", nvm_file) + _opt("--secoc-key", secoc_key) \
-            + self._bus(bus)
+            + _opt("--kernels", kernels) + self._bus(bus)
         return self._node(name, "ecu", cmd, relay, cpus, wait_s)
 
     def start_plant(self, name: str = "plant", *, bus: Sequence[str], seed: int | None = None,
@@ -166,14 +166,15 @@ class SilLauncher(Supervisor):
                     scenario: str | None = None, lockstep_timeout_s: float | None = None,
                     rt_priority: int | None = None, relay: bool = False,
                     cpus: Iterable[int] | None = None, wait_s: float | None = None,
-                    secoc_key: str | None = None, frame_faults: Path | None = None) -> Child:
+                    secoc_key: str | None = None, frame_faults: Path | None = None,
+                    kernels: str | None = None) -> Child:
         """The plant node (``python -m plant``, the options of ``cdc-sil plant``)."""
         cmd = python_module("plant") + _opt("--seed", seed) + _opt("--mode", mode) \
             + _opt("--duration-s", duration_s) + _opt("--progress", progress) \
             + _opt("--stats-file", stats_file) + _opt("--trace-file", trace_file) \
             + _opt("--scenario", scenario) + _opt("--lockstep-timeout-s", lockstep_timeout_s) \
             + _opt("--rt-priority", rt_priority) + _opt("--secoc-key", secoc_key) \
-            + _opt("--frame-faults", frame_faults) + self._bus(bus)
+            + _opt("--frame-faults", frame_faults) + _opt("--kernels", kernels) + self._bus(bus)
         return self._node(name, "plant", cmd, relay, cpus, wait_s)
 
     def start_injector(self, name: str = "injector", *, bus: Sequence[str], schedule: Path, seed: int,

@@ -205,6 +205,8 @@ def build_summary(*, scenario, plant: dict | None, ecu: dict | None, logger: dic
         "processes": processes,
     }
     summary["tracking"] = tracking_summary(logger)
+    # which implementation of the per-cycle numeric work each node ran (docs/speed.md)
+    summary["kernels"] = {"plant": (plant or {}).get("kernels"), "ecu": (ecu or {}).get("kernels")}
     cycles = p_app.get("cycles") or 0
     if cycles:
         cpu = {"plant": (plant or {}).get("cpu_time_s"), "ecu": (ecu or {}).get("cpu_time_s"),
@@ -412,14 +414,16 @@ def report_text(summary: dict) -> str:
     if tl:
         lines.append("  " + tl)
     cpu = s.get("cpu_us_per_cycle")
+    kern = s.get("kernels") or {}
+    kinds = f"; kernels: plant {kern.get('plant') or '?'}, ECU {kern.get('ecu') or '?'}" if any(kern.values()) else ""
     if cpu:
         wall = 1e6 * (s.get("plant_wall_time_s") or 0.0) / max(s.get("sim_time_s") or 1.0, 1e-9) * 0.002
         if s.get("runner") == "in-process":  # the plant's figure is the whole process's
             lines.append(f"  CPU per cycle [us]: {cpu.get('plant', math.nan):.0f} for plant, ECU and logger in "
-                         f"one process (wall per cycle {wall:.0f})")
+                         f"one process (wall per cycle {wall:.0f}{kinds})")
         else:
             lines.append("  CPU per cycle [us]: " + ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
-                         + f" (sum {sum(cpu.values()):.0f}; wall per cycle {wall:.0f})")
+                         + f" (sum {sum(cpu.values()):.0f}; wall per cycle {wall:.0f}{kinds})")
     lines += integrity_lines(s)
     return "\n".join(lines)
 
