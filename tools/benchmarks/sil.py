@@ -161,12 +161,13 @@ bus.shutdown()
 """
 
 
-def _ecu_app():
-    from ecu.app import EcuApp
-    from ecu.config import EcuConfig
-    from ecu.classifier.tables import load_transfer_tables
+def _ecu_app(kernels: str = "auto"):
+    from argparse import Namespace
 
-    return EcuApp(EcuConfig(), load_transfer_tables())
+    from tools.commands.ecu_node import build_app
+
+    # as the ECU node builds it (the default configuration and tables), on the chosen kernels
+    return build_app(Namespace(config=None, tables=None, secoc_key=None, kernels=kernels))
 
 
 def in_process(duration_s: float) -> dict:
@@ -216,20 +217,25 @@ def in_process(duration_s: float) -> dict:
             "apps_direct_cpu_us_per_cycle": round(direct_cpu_s / k * 1e6, 1)}
 
 
-def in_process_lockstep(duration_s: float) -> dict:
+def in_process_lockstep(duration_s: float, kernels: str = "auto") -> dict:
     """The one-process lockstep run (``cdc-sil run --in-process``) of the default scenario."""
     from tools.sil.inprocess import run_in_process
 
     with tempfile.TemporaryDirectory() as td:
-        res = run_in_process(None, None, Path(td) / "run", duration_s=duration_s, passive=False, plots=False)
+        res = run_in_process(None, None, Path(td) / "run", duration_s=duration_s, passive=False, plots=False,
+                             kernels=kernels)
+        import hashlib
+
+        log_sha256 = hashlib.sha256((res.out / "bus.log").read_bytes()).hexdigest()
     s = res.summary
     cycles = s["integrity"]["commands"]["plant_cycles"] or 1
     return {"real_time_factor": s["real_time_factor"], "exit_code": res.exit_code,
             "us_per_cycle": round(s["plant_wall_time_s"] / cycles * 1e6, 1),
-            "cpu_us_per_cycle": (s.get("cpu_us_per_cycle") or {}).get("plant")}
+            "cpu_us_per_cycle": (s.get("cpu_us_per_cycle") or {}).get("plant"), "kernels": s.get("kernels"),
+            "bus_log_sha256": log_sha256}
 
 
-def cycle_parts(duration_s: float) -> dict:
+def cycle_parts(duration_s: float, kernels: str = "auto") -> dict:
     """CPU per cycle [us] of each part of a lockstep cycle, each run alone on the same
     recorded cycles of the default scenario: the plant app (with the recorded commands), the
     ECU app (the recorded plant frames through its LockstepDriver), the logger's recording
@@ -242,7 +248,7 @@ def cycle_parts(duration_s: float) -> dict:
 
     sc = with_overrides(load_default_scenario(), duration_s=duration_s)
     params = vehicle_params_for(sc)
-    plant, driver = PlantApp(sc, params), LockstepDriver(_ecu_app())
+    plant, driver = PlantApp(sc, params, kernels=kernels), LockstepDriver(_ecu_app(kernels))
     cycles = []
     while not plant.done:
         frames = plant.begin_cycle()
@@ -251,7 +257,7 @@ def cycle_parts(duration_s: float) -> dict:
         plant.end_cycle(out)
         cycles.append((frames, out))
     cpu = time.process_time
-    plant, driver = PlantApp(sc, params), LockstepDriver(_ecu_app())
+    plant, driver = PlantApp(sc, params, kernels=kernels), LockstepDriver(_ecu_app(kernels))
     t0 = cpu()
     for frames, out in cycles:
         plant.begin_cycle()
@@ -275,6 +281,13 @@ def cycle_parts(duration_s: float) -> dict:
             "logger_cpu_us": round((t4 - t3) / n * 1e6, 1), "cycles": n}
 
 
+def _kernel_paths() -> list[str]:
+    """The kernel paths this machine can run: pure, and compiled where numba imports (last)."""
+    from dbc.kernels import numba_available
+
+    return ["pure", "compiled"] if numba_available() else ["pure"]
+
+
 def ratio_rows(res: dict) -> list[tuple[str, str, str, str]]:
     """``(row, measured, against this machine in this run, target)`` for the final table."""
     rows = []
@@ -295,6 +308,14 @@ def ratio_rows(res: dict) -> list[tuple[str, str, str, str]]:
         rows.append(("lockstep, 4 processes", f"{lp['real_time_factor']}x",
                      f"round-trip cap {cap}x: {share(lp['real_time_factor'], cap)}" if cap else "-",
                      f">= {TARGET_LOCKSTEP_RTF:g}x"))
+    by = res.get("in_process_lockstep_by_kernels") or {}
+    if "pure" in by and "compiled" in by:
+        p, c = by["pure"].get("cpu_us_per_cycle"), by["compiled"].get("cpu_us_per_cycle")
+        if p and c:
+            same = by["pure"].get("bus_log_sha256") == by["compiled"].get("bus_log_sha256")
+            rows.append(("one process, compiled against pure kernels", f"CPU {c} against {p} us/cycle",
+                         f"{p / c:.2f}x less CPU; bus.log " + ("the same" if same else "DIFFERS"),
+                         "byte-identical"))
     if one:
         cpu, cpu_direct = one.get("cpu_us_per_cycle"), ip.get("apps_direct_cpu_us_per_cycle")
         rows.append(("lockstep, one process (--in-process)", f"{one['real_time_factor']}x, "
@@ -398,16 +419,22 @@ def run(args: argparse.Namespace) -> int:
                   f"{pc['format_us']} us, parse into a can.Message {pc['parse_us']} us (the constructor alone "
                   f"{pc['message_us']} us)", flush=True)
         if "inprocess" not in args.skip:
-            one = in_process_lockstep(args.duration_s)
-            res["in_process_lockstep"] = one
-            print(f"one process, lockstep mode (cdc-sil run --in-process, bus.log as the processes'): "
-                  f"{one['real_time_factor']}x [target >= {TARGET_INPROCESS_RTF}x], {one['us_per_cycle']} us per "
-                  f"cycle (CPU {one['cpu_us_per_cycle']} us), exit {one['exit_code']}", flush=True)
-            parts = cycle_parts(args.duration_s)
-            res["cycle_parts"] = parts
-            print(f"  where its CPU goes, each part alone on the same {parts['cycles']} cycles: plant app "
-                  f"{parts['plant_cpu_us']} us, ECU app {parts['ecu_cpu_us']} us, logger {parts['logger_cpu_us']} us "
-                  "per cycle", flush=True)
+            paths = _kernel_paths()
+            for kernels in paths:
+                one = in_process_lockstep(args.duration_s, kernels)
+                parts = cycle_parts(args.duration_s, kernels)
+                res.setdefault("in_process_lockstep_by_kernels", {})[kernels] = one
+                res.setdefault("cycle_parts_by_kernels", {})[kernels] = parts
+                print(f"one process, lockstep mode (cdc-sil run --in-process --kernels {kernels}, bus.log as the "
+                      f"processes'): {one['real_time_factor']}x [target >= {TARGET_INPROCESS_RTF}x], "
+                      f"{one['us_per_cycle']} us per cycle (CPU {one['cpu_us_per_cycle']} us), exit {one['exit_code']}",
+                      flush=True)
+                print(f"  where its CPU goes, each part alone on the same {parts['cycles']} cycles: plant app "
+                      f"{parts['plant_cpu_us']} us, ECU app {parts['ecu_cpu_us']} us, logger "
+                      f"{parts['logger_cpu_us']} us per cycle", flush=True)
+            # the default path's figures carry the rows below (compiled where numba imports)
+            res["in_process_lockstep"] = res["in_process_lockstep_by_kernels"][paths[-1]]
+            res["cycle_parts"] = res["cycle_parts_by_kernels"][paths[-1]]
             ip = in_process(args.duration_s)
             res["in_process"] = ip
             print(f"one process, virtual bus: {ip['virtual_rtf']}x [target >= {TARGET_INPROCESS_RTF}x]; "
