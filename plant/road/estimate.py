@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.signal
 
 from dbc.validate import positive
 from plant.errors import ParameterError
@@ -46,6 +45,8 @@ def welch_gd_n0_m3(q_m: np.ndarray, ds_m: float, band_cycles_per_m: tuple[float,
         raise ParameterError(f"q_m must be 1-D and at least segment_m/ds_m = {nperseg} samples, "
                              f"got shape {q.shape}")
     lo, hi = (float(b) for b in band_cycles_per_m)
+    import scipy.signal  # a check's and study's tool: not imported by every plant start
+
     n, psd = scipy.signal.welch(q, fs=1.0 / ds, window="hann", nperseg=nperseg)
     band = (n >= lo) & (n <= hi)
     if np.count_nonzero(band) < 3 or not np.all(psd[band] > 0.0):

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 from numbers import Integral, Real
 
 import numpy as np
-import scipy.signal
 
 from dbc.validate import positive
 from plant.errors import ParameterError
@@ -244,5 +243,25 @@ def generate_road_profile(segments: Sequence[RoadSegment] | RoadSegment, seed: i
     drive = np.empty(n_points)
     drive[0] = q0
     drive[1:] = rho_table[seg_of_step] * gain * xi
-    q = scipy.signal.lfilter([1.0], [1.0, -phi], drive)
+    q = one_pole(drive, phi)
     return RoadProfile(segments=segs, q_m=q, x_start_m=x_start, ds_m=ds, alpha_1pm=alpha, seed=seed_i)
+
+
+def one_pole(drive: np.ndarray, phi: float) -> np.ndarray:
+    """``q[k] = drive[k] + phi * q[k-1]`` from rest: ``scipy.signal.lfilter([1], [1, -phi], drive)``.
+
+    lfilter's own arithmetic (direct form II transposed: ``y = x * b0 + z``, then
+    ``z = x * b1 - y * a1`` with ``b = (1, 0)``, ``a1 = -phi``), so the floats are the same, signed
+    zeros included (tests/unit/test_road_profile_filter.py checks it against scipy bit for
+    bit). Written out because ``scipy.signal`` takes 0.5-2 s to import and every plant start
+    generates a road.
+    """
+    a1 = -phi
+    z = 0.0
+    out = []
+    append = out.append
+    for x in drive.tolist():
+        y = x * 1.0 + z
+        z = x * 0.0 - y * a1
+        append(y)
+    return np.array(out, dtype=float)
