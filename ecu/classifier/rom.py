@@ -1,7 +1,8 @@
 """ROM tables of the classifier, generated from a :class:`ClassifierConfig` at build time.
 
 This is the classifier's offline table generator: float design code (numpy/scipy) that a C
-build would run once and compile in as ``const`` arrays. Nothing here runs per cycle; the
+build would run once and compile in as ``const`` arrays (scipy's results for the packaged
+configurations are shipped in ``ecu/data/`` :data:`DESIGN_FILE`, so an ECU start needs no scipy). Nothing here runs per cycle; the
 integer path (:mod:`ecu.classifier.kernels_q`, :mod:`ecu.classifier.psd_q`, :mod:`ecu.classifier.fit_q`) only
 reads the integer tuples of :class:`ClassifierRom`. The float reference reads the same
 tuples (as floats), so both paths filter with bit-identical coefficients, and
@@ -28,9 +29,9 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
+from importlib import resources
+
 import numpy as np
-from scipy.signal import firwin
-from scipy.special import digamma
 
 from ecu.classifier.config import ClassifierConfig, band_plan
 from ecu.classifier.types import N_LEVELS
@@ -50,6 +51,23 @@ FIR_KAISER_BETA = 5.65
 DEC_FRAC_BITS = 8
 
 
+#: scipy's results for the designs the packaged configurations need (the FIR taps per
+#: decimation and the Welch bias per segment count), written by
+#: ``python -m tools.calibration.design_file`` and checked against a fresh scipy design by
+#: tests/unit/test_classifier_design_file.py: an ECU start reads them instead of importing
+#: scipy.signal and scipy.special (0.5-2 s), as a C build compiles its tables in.
+DESIGN_FILE = "classifier_design.json"
+
+
+@lru_cache(maxsize=1)
+def _shipped() -> dict:
+    try:
+        text = resources.files("ecu").joinpath("data", DESIGN_FILE).read_text(encoding="utf-8")
+    except FileNotFoundError:  # a tree without the file designs everything with scipy
+        return {"fir_q15": {}, "welch_log10_bias": {}}
+    return json.loads(text)
+
+
 def _q16(x: float) -> int:
     return int(math.floor(x * 65536.0 + 0.5))
 
@@ -67,8 +85,17 @@ def welch_dof(k: int) -> float:
 def welch_log10_bias(k: int) -> float:
     """E[log10(Welch/true)] for K segments: (digamma(nu/2) - ln(nu/2)) / ln 10, negative.
 
-    K = 1 gives -gamma/ln10 = -0.2507 decades (docs/model.md#bias-correction).
+    K = 1 gives -gamma/ln10 = -0.2507 decades (docs/model.md#bias-correction). Read from
+    :data:`DESIGN_FILE` where it holds ``k``, else :func:`design_welch_log10_bias`.
     """
+    got = _shipped()["welch_log10_bias"].get(str(k))
+    return float(got) if got is not None else design_welch_log10_bias(k)
+
+
+def design_welch_log10_bias(k: int) -> float:
+    """:func:`welch_log10_bias` computed with scipy's digamma."""
+    from scipy.special import digamma
+
     if k == 1:
         half = 1.0
     else:
@@ -81,8 +108,17 @@ def design_fir_q15(decimation: int, taps_per_dec: int) -> tuple[int, ...]:
 
     Kaiser-windowed sinc with cut-off at 0.5 * fs_c (the centre of the transition band
     0.4 fs_c .. 0.6 fs_c: the fit band ends at 0.4 fs_c, and aliases only fold into it from
-    above 0.6 fs_c). Rounding error of the DC gain goes into the centre tap.
+    above 0.6 fs_c). Rounding error of the DC gain goes into the centre tap. Read from
+    :data:`DESIGN_FILE` where it holds the pair, else :func:`design_fir_q15_scipy`.
     """
+    got = _shipped()["fir_q15"].get(str(taps_per_dec), {}).get(str(decimation))
+    return tuple(int(v) for v in got) if got is not None else design_fir_q15_scipy(decimation, taps_per_dec)
+
+
+def design_fir_q15_scipy(decimation: int, taps_per_dec: int) -> tuple[int, ...]:
+    """:func:`design_fir_q15` designed with scipy's ``firwin`` (Kaiser window)."""
+    from scipy.signal import firwin
+
     ntaps = taps_per_dec * decimation + 1
     h = firwin(ntaps, 0.5 / decimation, window=("kaiser", FIR_KAISER_BETA), fs=1.0)
     q = np.round(h * 32768.0).astype(np.int64)
