@@ -688,7 +688,7 @@ class EcuApp:
         diag = self.diag
         ids = diag.ids
         diag.receive(t_ns, [rx.frame for rx in received if rx.can_id in ids])
-        diag.feed(t_ns, self.diag_observation(), self.live_data)
+        diag.feed_keyed(t_ns, self.diag_key(), self.diag_observation, self.live_data)
         out = diag.transmit(t_ns)
         for action in diag.take_actions():
             if action is Action.CLASSIFIER_RESET:
@@ -714,6 +714,19 @@ class EcuApp:
         return AppObservation(self.faults, (a.timed_out, b.timed_out, c.timed_out),
                               (a.state is not nodata, b.state is not nodata, c.state is not nodata),
                               None if o is None else o.failsafe_active)
+
+    def diag_key(self) -> tuple:
+        """:func:`ecu.diag.monitors.observation_key` of :meth:`diag_observation`, without
+        building the observation (the diagnostic port skips a quiet step on it)."""
+        rx = self._rx
+        a, b, c = rx[self._axle_id], rx[self._body_id], rx[self._speed_id]
+        o = self.last_output
+        nodata = E2EState.NODATA
+        f = self.faults
+        return (a.timed_out, b.timed_out, c.timed_out,
+                a.state is not nodata, b.state is not nodata, c.state is not nodata,
+                None if o is None else o.failsafe_active,
+                f["crc"], f["counter"], f["out_of_range"], f["own_id"])
 
     def live_data(self) -> LiveData:
         """The live values the diagnostic server reads (raw integers, :mod:`ecu.diag.dids`)."""

@@ -21,7 +21,7 @@ from dbc.frame import Frame
 from ecu.diag.calibration import Calibration
 from ecu.diag.dids import LiveData
 from ecu.diag.dtc import Snapshot, MonitorResult
-from ecu.diag.monitors import AppObservation, FaultMonitors
+from ecu.diag.monitors import AppObservation, FaultMonitors, observation_key
 from ecu.diag.server import Action, ServerConfig, UdsServer
 from ecu.diag.transport import IsoTpChannel, IsoTpConfig
 
@@ -68,6 +68,10 @@ class EcuDiagnostics:
         self.monitors = FaultMonitors()
         self._pending: list[tuple[bytes, bool]] = []  # requests waiting for the TX side
         self._calibration_reported = False
+        # the last quiet step (see :meth:`feed_keyed`): its observation key, and the fault
+        # memory, its version and the monitors' resets after it
+        self._quiet_key: tuple | None = None
+        self._quiet_token: tuple = ()
 
     def receive(self, t_ns: int, frames: list[Frame]) -> None:
         """Frames of this step with a diagnostic request ID (others are ignored)."""
@@ -94,16 +98,39 @@ class EcuDiagnostics:
 
         ``live`` is called only when a value is needed (a DID read, a snapshot), not every step.
         """
+        self.feed_keyed(t_ns, observation_key(obs), lambda: obs, live)
+
+    def feed_keyed(self, t_ns: int, key: tuple, observe: Callable[[], AppObservation],
+                   live: Callable[[], LiveData]) -> None:
+        """:meth:`feed` with the observation's :func:`ecu.diag.monitors.observation_key` given
+        and the observation itself made only when the monitors must run.
+
+        A quiet step, one whose key equals that of the last step and after which every
+        report was a no-op (passes of DTCs passed already, no calibration report), with the
+        fault memory and the monitors untouched since (:attr:`DtcManager.version`,
+        :attr:`FaultMonitors.resets`), is skipped: the monitors would give the same passes
+        (their last counts are the key's counts) and every report would again be a no-op,
+        which reads no time. So skipping changes no state and no later result.
+        """
         server = self.server
         server.live_source = live
-        snap = _Snap(live)
         dtcs = server.dtcs
-        for kind, result in self.monitors.results(obs):
-            dtcs.report(t_ns, kind, result, snap)
+        monitors = self.monitors
+        if key == self._quiet_key and self._quiet_token == (dtcs, dtcs.version, monitors.resets):
+            return
+        snap = _Snap(live)
+        quiet = True
+        report = dtcs.report
+        for kind, result in monitors.results(observe()):
+            if report(t_ns, kind, result, snap):
+                quiet = False
         if not self._calibration_reported:  # one result per operation cycle, at power-on
             dtcs.report(t_ns, "calibration",
                         MonitorResult.FAILED if server.calibration_fault else MonitorResult.PASSED, snap)
             self._calibration_reported = True
+            quiet = False
+        self._quiet_key = key if quiet else None
+        self._quiet_token = (dtcs, dtcs.version, monitors.resets)
 
     def transmit(self, t_ns: int) -> list[Frame]:
         """Answer complete requests; the frames to send now."""
@@ -134,6 +161,7 @@ class EcuDiagnostics:
         self.monitors.reset()
         self._pending.clear()
         self._calibration_reported = False
+        self._quiet_key = None
 
     @staticmethod
     def memory_bytes(isotp: IsoTpConfig | None = None) -> dict[str, int]:

@@ -164,6 +164,9 @@ class DtcManager:
             raise DiagError(f"records must hold {len(specs)} DTCs, got {len(records)}")
         self.records = records
         self.changed = False  #: set when stored state changed (the node saves the image)
+        #: bumped by every call that may change any state of the memory (a report that is not
+        #: a no-op, a clear, a new operation cycle): equal versions, equal state
+        self.version = 0
         self._debounce = [0] * len(specs)
         self._failed_since_ns: list[int | None] = [None] * len(specs)
         self._failed_this_cycle = [False] * len(specs)
@@ -176,6 +179,7 @@ class DtcManager:
 
     def start_operation_cycle(self) -> None:
         """A new operation cycle (power-on, ECU reset)."""
+        self.version += 1
         for k, r in enumerate(self.records):
             st = r.status
             if self._tested_this_cycle[k] and not self._failed_this_cycle[k]:
@@ -194,8 +198,9 @@ class DtcManager:
             r.status = status
             self.changed = True
 
-    def report(self, t_ns: int, kind: str, result: MonitorResult, live: "Snapshot | Callable[[], Snapshot]") -> None:
-        """One monitor result at ``t_ns`` [ns].
+    def report(self, t_ns: int, kind: str, result: MonitorResult, live: "Snapshot | Callable[[], Snapshot]") -> bool:
+        """One monitor result at ``t_ns`` [ns]; False if it was a no-op (a pass of a DTC
+        passed already: no state read or written depends on ``t_ns``), True otherwise.
 
         ``live`` (a :class:`Snapshot`, or a callable giving one, called only when needed) is
         stored as the snapshot on the first failure since the last clear.
@@ -207,7 +212,8 @@ class DtcManager:
         r = self.records[k]
         st = r.status
         if result is _PASSED and self._debounce[k] == -spec.pass_at and not st & _PASS_CLEARS:
-            return  # passed again: nothing changes (the common case, kept cheap)
+            return False  # passed again: nothing changes (the common case, kept cheap)
+        self.version += 1
         self._tested_this_cycle[k] = True
         if result is MonitorResult.FAILED:
             # jump up: a failure after passes starts from 0, not from the negative count
@@ -236,9 +242,11 @@ class DtcManager:
                 st &= ~(TEST_FAILED | NOT_COMPLETED_SINCE_CLEAR | NOT_COMPLETED_THIS_CYCLE)
                 self._failed_since_ns[k] = None
         self._set(k, st)
+        return True
 
     def clear(self, index: int | None = None) -> None:
         """ClearDiagnosticInformation: one DTC (``index``) or all."""
+        self.version += 1
         for k in (range(len(self.records)) if index is None else (index,)):
             self.records[k] = DtcRecord()
             self._debounce[k] = 0

@@ -48,14 +48,33 @@ class AppObservation(NamedTuple):
     failsafe: bool | None
 
 
+def observation_key(obs: AppObservation) -> tuple:
+    """Everything of ``obs`` that :meth:`FaultMonitors.results` reads, as one flat tuple:
+    the three deadlines, the three seen flags, the failsafe and the counts of
+    :data:`COUNTED_KINDS` (in that order). Two observations with the same key give the same
+    results from the same monitor state (the app builds this key itself every step,
+    :meth:`ecu.app.EcuApp.diag_key`, so a quiet step costs no observation object)."""
+    f = obs.faults
+    return (*obs.timed_out, *obs.seen, obs.failsafe, *(f[c] for _, c in COUNTED_KINDS))
+
+
 class FaultMonitors:
-    """Turns successive :class:`AppObservation` into test results (keeps the last counts)."""
+    """Turns successive :class:`AppObservation` into test results (keeps the last counts).
+
+    Attributes
+    ----------
+    resets : int
+        :meth:`reset` calls (a cache of results keyed on the observation, as
+        :meth:`ecu.diag.diagnostics.EcuDiagnostics.feed_keyed` keeps, is void after one).
+    """
 
     def __init__(self) -> None:
         self._last: dict[str, int] = {}
+        self.resets = 0
 
     def reset(self) -> None:
         self._last = {}
+        self.resets += 1
 
     def results(self, obs: AppObservation) -> list[tuple[str, MonitorResult]]:
         out: list[tuple[str, MonitorResult]] = []

@@ -244,3 +244,23 @@ def test_a_masquerade_sets_the_masquerade_dtc():
     b.step([Frame(RESP, bytes([0x03, 0x7F, 0x22, 0x31]) + b"\xcc" * 4)])
     assert b.app.faults["own_id"] == 2 and status_of(b, 0xC40081) & D.TEST_FAILED
     assert b.app.faults["internal"] == 0
+
+
+def test_the_apps_diag_key_is_the_key_of_its_observation():
+    """The key the diagnostic port skips quiet steps on (EcuApp.diag_key) is
+    observation_key(diag_observation()) in every step: outages, corrupt frames, recovery."""
+    from ecu.diag.monitors import observation_key
+
+    b = Bench()
+    app = b.app
+    assert app.diag_key() == observation_key(app.diag_observation())
+    for i in range(600):
+        b.send_body = not 150 <= i < 260
+        extra = []
+        if 300 <= i < 304:  # corrupt body frames: the crc count goes up
+            bad = bytearray(b._frame(dbc.MSG_ACCEL_BODY, AccBodyFront=1).data)
+            bad[0] ^= 0xFF
+            extra.append(Frame(dbc.FRAME_IDS[dbc.MSG_ACCEL_BODY], bytes(bad)))
+        b.step(extra)
+        assert app.diag_key() == observation_key(app.diag_observation()), i
+    assert app.faults["crc"] > 0 and app.faults["timeout"] > 0
