@@ -293,21 +293,6 @@ class E2EReceiver:
         self._last_fresh_ns: int | None = None
         self._next_due_ns: int | None = None
 
-    # -- profile check -------------------------------------------------------------------------
-
-    def _profile_status(self, integrity: E2EStatus, received: int) -> tuple[E2EStatus, bool]:
-        if integrity is not _OK:
-            return integrity, False
-        delta = (received - self.reference_counter) % _COUNTER_MOD
-        self.reference_counter = received
-        if delta == 1:
-            return _OK, True
-        if delta == 0:
-            return _REPEATED, False
-        if delta <= self.config.max_delta_counter:
-            return _OKSOMELOST, True
-        return _WRONGSEQUENCE, True
-
     # -- state machine -------------------------------------------------------------------------
 
     @property
@@ -400,9 +385,27 @@ class E2EReceiver:
         counter : int
             Its alive counter (E2E_Counter); read only when ``integrity`` is OK.
         """
-        self._start(t_ns)
-        self._catch_up(t_ns)
-        status, fresh = self._profile_status(integrity, counter)
+        # _start, _catch_up's test and the profile 11 check inlined (the per-frame path of every input)
+        if self._last_fresh_ns is None:
+            self._last_fresh_ns = t_ns
+        due = self._next_due_ns
+        if due is None:
+            due = t_ns + self._late_ns
+        if t_ns >= due:
+            self._catch_up(t_ns)
+        if integrity is not _OK:
+            status, fresh = integrity, False
+        else:
+            delta = (counter - self.reference_counter) % _COUNTER_MOD
+            self.reference_counter = counter
+            if delta == 1:
+                status, fresh = _OK, True
+            elif delta == 0:
+                status, fresh = _REPEATED, False
+            elif delta <= self.config.max_delta_counter:
+                status, fresh = _OKSOMELOST, True
+            else:
+                status, fresh = _WRONGSEQUENCE, True
         self.counts[status] += 1
         self._next_due_ns = t_ns + self._late_ns
         if fresh:

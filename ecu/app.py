@@ -79,7 +79,12 @@ _U8 = 255
 INPUT_MESSAGES = (dbc.MSG_ACCEL_AXLE, dbc.MSG_ACCEL_BODY, dbc.MSG_VEHICLE_SPEED)
 _CONSUMED, _IGNORED, _ERROR, _UNKNOWN, _NOT_A_FRAME, _OWN = (
     RxKind.CONSUMED, RxKind.IGNORED, RxKind.ERROR_FRAME, RxKind.UNKNOWN_ID, RxKind.NOT_A_FRAME, RxKind.OWN_ID)
-_E2E_OK = E2EStatus.OK
+_E2E_OK, _OKSOMELOST, _WRONGLENGTH, _WRONGCRC, _REPEATED, _WRONGSEQUENCE = (
+    E2EStatus.OK, E2EStatus.OKSOMELOST, E2EStatus.WRONGLENGTH, E2EStatus.WRONGCRC, E2EStatus.REPEATED,
+    E2EStatus.WRONGSEQUENCE)
+_VALID = E2EState.VALID
+_FAILSAFE = ControlMode.FAILSAFE
+_INPUTS_DEGRADED = dbc.CMD_STATUS_INPUTS_DEGRADED
 _NEXT, _REPEAT, _STALE, _JUMP, _LATE = (CounterStep.NEXT, CounterStep.REPEAT, CounterStep.STALE,
                                         CounterStep.JUMP, CounterStep.LATE)
 
@@ -329,26 +334,35 @@ class EcuApp:
         can_id = received.can_id
         values = received.fields
         rx = self._rx[can_id]
-        crc_ok = received.integrity is _E2E_OK
-        if crc_ok and can_id == self._body_id:
-            self._bodies.hear(values.E2E_Counter)
-        if crc_ok and self._guard[can_id].observe(t_ns, values.E2E_Counter, bytes(received.frame.data),
-                                                  rx.timed_out):
-            self._intrusion("second_sender")
-        res = rx.check_verified(t_ns, received.integrity, values.E2E_Counter if values is not None else 0)
+        integ = received.integrity
+        crc_ok = integ is _E2E_OK
+        if crc_ok:  # the length is right, so the fields are decoded
+            counter = values.E2E_Counter
+            if can_id == self._body_id:
+                self._bodies.hear(counter)
+            if self._guard[can_id].observe(t_ns, counter, bytes(received.frame.data), rx.timed_out):
+                self._intrusion("second_sender")
+        else:
+            counter = values.E2E_Counter if values is not None else 0
+        res = rx.check_verified(t_ns, integ, counter)
         st = res.status
-        if st is E2EStatus.WRONGLENGTH:
+        if st is _WRONGLENGTH:
             self._count("wrong_length")
             self._bad_frames_since_status = True
             return
-        if st is E2EStatus.WRONGCRC:
+        if st is _WRONGCRC:
             self._count("crc")
-        elif st in (E2EStatus.REPEATED, E2EStatus.WRONGSEQUENCE):
+        elif st is _REPEATED or st is _WRONGSEQUENCE:
             self._count("counter")
-        usable = res.usable
+        usable = res.state is _VALID and (st is _E2E_OK or st is _OKSOMELOST)  # E2EResult.usable
         latest = self._latest[can_id]
         if usable:
-            ok = self._in_range(can_id, values)
+            ok = True
+            for i, lo, hi in self._limits[can_id]:  # the DBC ranges narrower than the field
+                x = values[i]
+                if x < lo or x > hi:
+                    ok = False
+                    break
             if not ok:
                 self._count("out_of_range")
             elif can_id == self._speed_id and not self._speed_guard.plausible(t_ns, values.VehicleSpeed):
@@ -458,13 +472,6 @@ class EcuApp:
             out[0] = (ctr0, ax0, max(1, slots0 - step_of(bad, self._frame_echo, self._alone, bad_bodies)[1]), p0)
         return [(bad, None, step_of(bad, self._frame_echo, self._alone, bad_bodies)[1], None)] + out
 
-    def _in_range(self, can_id: int, v: Any) -> bool:
-        for i, lo, hi in self._limits[can_id]:
-            x = v[i]
-            if x < lo or x > hi:
-                return False
-        return True
-
     def _fresh(self, can_id: int, t_ns: int, max_age_ns: int) -> tuple[int, ...] | None:
         r = self._latest[can_id]
         if r.values is None or not r.in_range or r.t_ns is None or t_ns - r.t_ns > max_age_ns:
@@ -510,7 +517,7 @@ class EcuApp:
                 self.level = out.level
         mode_before = self.controller.mode
         o = self.controller.step(t_ns, sample, self.level)
-        if o.mode is ControlMode.FAILSAFE and mode_before is not ControlMode.FAILSAFE:
+        if o.mode is _FAILSAFE and mode_before is not _FAILSAFE:
             self._failsafe_since_status = True
         self._failsafe_since_status |= o.failsafe_active
         self.last_output = o
@@ -521,7 +528,7 @@ class EcuApp:
         else:
             self._alone += 1
         self.cycles += 1
-        status = o.cmd_status | (dbc.CMD_STATUS_INPUTS_DEGRADED if sp is None else 0)
+        status = o.cmd_status | (_INPUTS_DEGRADED if sp is None else 0)
         if self._signer is not None:
             return self._secured_command(echo, status, o)
         return self._protected(self._cmd, self._cmd.encode(CmdStatus=status, CycleEcho=echo,
@@ -645,10 +652,12 @@ class EcuApp:
                 # suppress that input's deadline)
                 if rx.kind is _CONSUMED:
                     seen.add(rx.can_id)
+            timeouts = 0
             for rx_id, rx in self._rx.items():
                 if rx_id not in seen:
                     rx.tick(t_ns)
-            self.faults["timeout"] = sum(rx.timeouts for rx in self._rx.values())
+                timeouts += rx.timeouts
+            self.faults["timeout"] = timeouts
             cycles = self._cycles_to_run(t_ns, triggers)
             for echo, ax, slots, payload in cycles:
                 out.append(self._cycle(t_ns, echo, ax, slots, payload))

@@ -250,7 +250,8 @@ class ClassifierPipeline:
         """One cycle's input checks, gap hold, band, FIR; a hop when a half segment completes."""
         if speed_uq8_8 is None:
             return self._halt(FAULT_STALE)
-        if not _is_int(speed_uq8_8) or not self._speed_lo_raw <= speed_uq8_8 <= self._speed_hi_raw:
+        # type(v) is int: the common case, without _is_int's call (a bool is not of type int)
+        if not (type(speed_uq8_8) is int or _is_int(speed_uq8_8)) or not self._speed_lo_raw <= speed_uq8_8 <= self._speed_hi_raw:
             return self._halt(FAULT_SPEED_RANGE)
         if acc_raw is None:
             acc_raw = self.hold.repeat()
@@ -258,7 +259,7 @@ class ClassifierPipeline:
                 return self._halt(FAULT_STALE)
             self._half_held += 1
         else:
-            if not _is_int(acc_raw) or not INT16_MIN <= acc_raw <= INT16_MAX:
+            if not (type(acc_raw) is int or _is_int(acc_raw)) or not INT16_MIN <= acc_raw <= INT16_MAX:
                 return self._halt(FAULT_ACC_RANGE)
             acc_raw = int(acc_raw)
             self.hold.take(acc_raw)
