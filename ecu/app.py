@@ -421,8 +421,10 @@ class EcuApp:
         taken_at_start = bodies.taken_at
         good: list[list] = []
         good_ctrs = {t[0] for t in triggers if t[2]}
+        any_bad = False
         for ctr, ax, crc_ok, payload, heard in triggers:
             if not crc_ok:
+                any_bad = True
                 continue
             if silent:  # a new time base: taken as it is, once
                 if last is not None:
@@ -451,7 +453,7 @@ class EcuApp:
                 self.rx_stats["late_frames"] += 1
         bad: int | None = None
         bad_bodies = 0
-        if self._frame_echo is not None and not (good and good[0][2] == 1 and silent_at_start):
+        if any_bad and self._frame_echo is not None and not (good and good[0][2] == 1 and silent_at_start):
             first_good = good[0][0] if good else None
             for ctr, _ax, crc_ok, _payload, heard in triggers:
                 if crc_ok or ctr in good_ctrs:

@@ -59,6 +59,9 @@ class CounterStep(enum.IntEnum):
     LATE = 4  #: a cycle the ECU answered alone (after the last plant frame): too late
 
 
+_NEXT = CounterStep.NEXT
+
+
 def max_step(bodies: int = 0) -> int:
     """Largest forward step [cycles] taken as lost frames with ``bodies`` PLANT_AccelBody frames
     heard since the last cycle taken (below half the counter's range: never a step back)."""
@@ -116,8 +119,9 @@ def step_of(counter: int, last: int, alone: int = 0, bodies: int = 0) -> tuple[C
     d = (counter - answered) % _WRAP
     if d == 0 and alone == 0:
         return CounterStep.REPEAT, 0
-    if 0 < d <= max_step(bodies):
-        return CounterStep.NEXT, d
+    # max_step(bodies) >= MAX_CYCLE_STEP: the common step of 1 needs no call
+    if 0 < d and (d <= MAX_CYCLE_STEP or d <= max_step(bodies)):
+        return _NEXT, d
     if d == 0 or _WRAP - d < alone:  # in (last, answered]: answered alone
         return CounterStep.LATE, d
     if d >= _HALF:

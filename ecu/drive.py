@@ -290,12 +290,14 @@ class LockstepDriver:
             del pending[:k]
             self.pending_dropped += k
         pending.append(rx)
-        if not self.rule.is_trigger(rx):
-            alive = self.rule.body_alive(rx)
-            if alive is not None:
-                self.clock.hear_body(alive)
+        rule = self.rule
+        if not rule.is_trigger(rx):
+            if rx.integrity is _OK:  # else body_alive is None: no call for the frames that cannot count
+                alive = rule.body_alive(rx)
+                if alive is not None:
+                    self.clock.hear_body(alive)
             return None
-        t_ns = self.clock.t_ns(self.rule.counter(rx))
+        t_ns = self.clock.t_ns(rule.counter(rx))
         if t_ns is None:
             return None
         received, self.pending = self.pending, []

@@ -113,3 +113,31 @@ def test_the_driver_s_pending_frames_are_bounded_and_the_dropped_counted() -> No
     assert d.push(ax(n + 1)) is not None  # the cycle after the outage is taken
     assert d.last_t_ns == (n + 1) * 2_000_000 and d.clock.jumps == 0
     assert app.calls[-1] == 2 * n + 2 - d.pending_dropped
+
+
+def _step_of_reference(counter, last, alone=0, bodies=0):
+    """step_of as written before its fast path for steps up to MAX_CYCLE_STEP (max_step every time)."""
+    answered = (last + alone) % 0x10000
+    d = (counter - answered) % 0x10000
+    if d == 0 and alone == 0:
+        return CounterStep.REPEAT, 0
+    if 0 < d <= max_step(bodies):
+        return CounterStep.NEXT, d
+    if d == 0 or 0x10000 - d < alone:
+        return CounterStep.LATE, d
+    if d >= 0x8000:
+        return CounterStep.REPEAT if counter == last else CounterStep.STALE, d
+    return CounterStep.JUMP, d
+
+
+def test_step_of_fast_path_equals_the_rule_with_max_step():
+    import random
+
+    rng = random.Random(7)
+    edges = (0, 1, 2, MAX_CYCLE_STEP - 1, MAX_CYCLE_STEP, MAX_CYCLE_STEP + 1, 200, 0x7FFF, 0x8000, 0xFFFF)
+    for _ in range(20000):
+        last = rng.randrange(0x10000)
+        counter = (last + rng.choice(edges + (rng.randrange(0x10000),))) % 0x10000
+        alone = rng.choice((0, 0, 1, 3, rng.randrange(200)))
+        bodies = rng.choice((0, 1, 5, MAX_CYCLE_STEP, rng.randrange(1000), 40000))
+        assert step_of(counter, last, alone, bodies) == _step_of_reference(counter, last, alone, bodies)
