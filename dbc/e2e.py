@@ -6,8 +6,13 @@ CRC-8 SAE J1850 (polynomial 0x1D) into byte 0, computed by ``autosar-e2e``
 its high byte, then payload bytes 1..n-1 (equivalently CRC-8/0x1D with start 0x00 and no final
 XOR, which ``tests/unit/test_e2e.py`` holds against an independent ``crccheck`` model). The
 data ID of a message is its CAN ID (:data:`DATA_IDS`), so a payload copied onto another ID
-fails the check (masquerade). The library is a C extension and costs well under a microsecond
-per frame here, so it is the hot-path implementation (no table-driven copy is needed).
+fails the check (masquerade). The hot path computes that CRC with a precomputed 256-entry
+table (:func:`crc8`): a call into the library (its argument parsing, a writable copy of
+the payload) costs more than the table loop over at most 9 bytes in Python. The library
+stays the reference: ``tests/unit/test_e2e_table.py`` holds the table's protect and check
+byte for byte against ``e2e_p11_protect`` / ``e2e_p11_check`` on random payloads of every
+data ID, lengths 2..8 and every counter (15 included), and payloads shorter than 2 bytes
+still go to the library.
 
 Receiver side: :class:`E2EReceiver` is one object per received message. It follows the
 AUTOSAR E2E profile 11 check (statuses OK, NONEWDATA, WRONGCRC (= profile ERROR), REPEATED,
@@ -66,7 +71,7 @@ from dbc.validate import require
 
 __all__ = [
     "DATA_IDS", "COUNTER_MAX", "E2EStatus", "E2EState", "E2EResult", "E2EConfig", "E2EReceiver",
-    "protect", "protected", "check_crc", "integrity", "next_counter", "data_id_of", "receiver_for",
+    "protect", "protected", "check_crc", "crc8", "integrity", "next_counter", "data_id_of", "receiver_for",
 ]
 
 #: message name -> E2E data ID (16 bits, mode BOTH): the CAN ID, unique on this bus (every
@@ -76,8 +81,31 @@ DATA_IDS: dict[str, int] = {n: i for n, i in FRAME_IDS.items() if n in E2E_PROTE
 COUNTER_MAX = 14
 _COUNTER_MOD = COUNTER_MAX + 1
 _BOTH = _p11.E2E_P11_DATAID_BOTH
-_protect = _p11.e2e_p11_protect
 _check = _p11.e2e_p11_check
+
+
+def _crc8_table() -> bytes:
+    """CRC-8 SAE J1850 (polynomial 0x1D, MSB first) of each byte value from a zero register."""
+    table = []
+    for i in range(256):
+        c = i
+        for _ in range(8):
+            c = ((c << 1) ^ 0x1D) & 0xFF if c & 0x80 else (c << 1) & 0xFF
+        table.append(c)
+    return bytes(table)
+
+
+_CRC8 = _crc8_table()
+
+
+def crc8(data_id: int, data: bytes | bytearray) -> int:
+    """The profile 11 CRC (data ID mode BOTH) of ``data`` (at least 2 bytes): the CRC-8 over
+    the data ID's low byte, its high byte, then payload bytes 1..n-1 (byte 0 is the CRC)."""
+    t = _CRC8
+    c = t[t[data_id & 0xFF] ^ (data_id >> 8 & 0xFF)]
+    for b in data[1:]:
+        c = t[c ^ b]
+    return c
 
 
 def data_id_of(name: str) -> int:
@@ -96,7 +124,7 @@ def next_counter(counter: int) -> int:
 def protect(data_id: int, buf: bytearray, counter: int) -> None:
     """Protect a payload in place: counter into byte 1 bits 0..3, CRC into byte 0.
 
-    Byte 1's high nibble (payload bits 12..15) is kept. Costs ~0.6 us here.
+    Byte 1's high nibble (payload bits 12..15) is kept. The CRC comes from :func:`crc8`.
 
     Parameters
     ----------
@@ -117,7 +145,7 @@ def protect(data_id: int, buf: bytearray, counter: int) -> None:
     if len(buf) < 2:
         raise CodecError(f"E2E profile 11 needs at least 2 bytes, got {len(buf)}")
     buf[1] = (buf[1] & 0xF0) | counter
-    _protect(buf, data_id, data_id_mode=_BOTH, increment_counter=False)
+    buf[0] = crc8(data_id, buf)
 
 
 def protected(data_id: int, data: bytes, counter: int) -> bytes:
@@ -131,8 +159,7 @@ def check_crc(data_id: int, data: bytes | bytearray) -> bool:
     """True if byte 0 is the profile 11 CRC of ``data`` for ``data_id`` and the counter is 0..14."""
     if len(data) < 2:
         return False
-    # the library insists on a writable buffer even for checking
-    return _check(data if isinstance(data, bytearray) else bytearray(data), data_id, data_id_mode=_BOTH)
+    return data[1] & 0x0F != 0x0F and crc8(data_id, data) == data[0]
 
 
 def integrity(data_id: int, length: int, data: bytes | bytearray) -> "E2EStatus":
@@ -145,9 +172,17 @@ def integrity(data_id: int, length: int, data: bytes | bytearray) -> "E2EStatus"
     """
     if len(data) != length:
         return _WRONGLENGTH
-    if not _check(data if isinstance(data, bytearray) else bytearray(data), data_id, data_id_mode=_BOTH):
-        return _WRONGCRC
-    return _OK
+    if length < 2:  # no CRC byte and counter: the library's answer (not reached for the matrix)
+        ok = _check(data if isinstance(data, bytearray) else bytearray(data), data_id, data_id_mode=_BOTH)
+    elif data[1] & 0x0F == 0x0F:  # the invalid counter 15
+        ok = False
+    else:  # crc8, inlined (once per received frame)
+        t = _CRC8
+        c = t[t[data_id & 0xFF] ^ (data_id >> 8 & 0xFF)]
+        for b in data[1:]:
+            c = t[c ^ b]
+        ok = c == data[0]
+    return _OK if ok else _WRONGCRC
 
 
 class E2EStatus(enum.IntEnum):

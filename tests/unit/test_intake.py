@@ -6,6 +6,7 @@ import pytest
 
 import dbc
 from dbc import e2e
+from dbc import intake as intake_module
 from dbc.codec import RawCodec, RawFrameCodec
 from dbc.e2e import E2EStatus
 from dbc.frame import Frame
@@ -60,12 +61,13 @@ def test_everything_else_is_classified_without_raising(intake, frame, kind):
 
 
 class _Spy:
-    """Counts CRC computations (the E2E library's check) and raw decodes process-wide."""
+    """Counts CRC computations (dbc.e2e.integrity, where the intake and E2EReceiver.check
+    compute it) and raw decodes process-wide."""
 
     def __init__(self, monkeypatch) -> None:
         self.crc = 0
         self.decodes = 0
-        check, init = e2e._check, RawFrameCodec.__init__
+        check, init = e2e.integrity, RawFrameCodec.__init__
 
         def counting_check(*a, **kw):
             self.crc += 1
@@ -80,7 +82,8 @@ class _Spy:
                 return decode(data)
             codec.decode_raw = counting_decode
 
-        monkeypatch.setattr(e2e, "_check", counting_check)
+        monkeypatch.setattr(e2e, "integrity", counting_check)
+        monkeypatch.setattr(intake_module, "integrity", counting_check)
         monkeypatch.setattr(RawFrameCodec, "__init__", counting_init)
 
 
