@@ -96,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
         key = load_key(args.secoc_key)
     app = PlantApp(sc, vehicle_params_for(sc), secoc_key=key, frame_faults=frame_faults_from_file(args.frame_faults),
                    kernels=getattr(args, "kernels", "auto"))
+    if args.trace_file:  # written as the run goes, a chunk of cycles at a time
+        app.stream_trace(args.trace_file)
     printer = ProgressLine(mode=args.progress)
     announce = announcer("plant")
 
@@ -115,9 +117,7 @@ def run(args: argparse.Namespace) -> int:
 
     def outputs(stats: dict) -> None:
         if args.trace_file:
-            import numpy as np
-
-            np.savez_compressed(args.trace_file, **app.trace())
+            app.close_trace()
 
     def make_node(bus, **link) -> PlantNode:
         return PlantNode(bus, app, progress=None if args.quiet else progress,

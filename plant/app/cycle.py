@@ -340,6 +340,16 @@ class PlantApp:
         and the true velocity states y3', th', y1', y2' (:attr:`CycleRecords.FIELDS`)."""
         return self._records.arrays(self._k, self.cycle_ns)
 
+    def stream_trace(self, path) -> None:
+        """Write the trace to ``path`` (.npz) a chunk of cycles at a time as the run goes, so
+        that only one chunk is in memory (:mod:`plant.app.trace_file`); :meth:`close_trace`
+        finishes the file. :meth:`trace` is then refused."""
+        self._records.stream_to(path, self.cycle_ns)
+
+    def close_trace(self):
+        """The streamed trace's ``.npz`` of the cycles run, written; its path."""
+        return self._records.close(self._k)
+
     def results(self) -> dict:
         """Counters, events and comfort figures (JSON-serialisable)."""
         c = self.counters

@@ -4,8 +4,12 @@ far the run went towards the model's limits (stops, deflection, lift-off)."""
 from __future__ import annotations
 
 import math
+from array import array
 
 import numpy as np
+
+#: cycles of the trace kept in memory at a time (a chunk: 14 signals, 8 s of 2 ms cycles)
+CHUNK_CYCLES = 4096
 
 
 class Counters:
@@ -38,12 +42,20 @@ class CycleRecords:
     Comfort (docs/model.md): Jacc = rms(th'') + rms(y3''), Jhand = rms(d1) + rms(d2), over
     the whole run and per road segment (the cycles with the front axle on it).
 
+    The trace is kept a chunk of ``chunk_cycles`` cycles at a time (a flat buffer of float64,
+    the cheapest per-cycle store from Python): each full chunk becomes one float32 array of
+    ``(len(FIELDS), chunk_cycles)``, kept in memory, or, after :meth:`stream_to`, appended to
+    the trace's file (:class:`plant.app.trace_file.TraceWriter`) so that only the current
+    chunk is in memory whatever the run's length. Cycles never recorded are zero.
+
     Parameters
     ----------
     n_cycles : int
-        Cycles of the scenario (the trace's length).
+        Cycles of the scenario (a shorter run takes one chunk of its length).
     n_segments : int
         Road segments.
+    chunk_cycles : int
+        Cycles per chunk (default :data:`CHUNK_CYCLES`).
     """
 
     #: The true velocity states (:data:`plant.model.STATE_NAMES` 4..7) are in the trace so a
@@ -52,22 +64,61 @@ class CycleRecords:
               "i_front_a", "i_rear_a", "target_front_a", "target_rear_a",
               "y3_mps", "th_radps", "y1_mps", "y2_mps")
 
-    def __init__(self, n_cycles: int, n_segments: int) -> None:
-        self._a = np.zeros((len(self.FIELDS), max(n_cycles, 1)), dtype=np.float32)
-        # Python-level writes into one numpy row are the cheapest per-cycle store
-        self._rows = [self._a[i] for i in range(len(self.FIELDS))]
+    def __init__(self, n_cycles: int, n_segments: int, chunk_cycles: int = CHUNK_CYCLES) -> None:
+        self.chunk_cycles = max(1, min(int(chunk_cycles), int(n_cycles)))
+        self._chunk_len = self.chunk_cycles * len(self.FIELDS)
+        self._buf = array("d")  # the current chunk, cycle after cycle, FIELDS in order
+        self._k0 = 0  # the current chunk's first cycle
+        self._next = 0  # the cycle record() expects next (the fast path)
+        self._done: list[np.ndarray] = []  # full chunks, when not streamed
+        self._writer = None  # TraceWriter after stream_to()
         self._acc_sums = np.zeros(4)  # y3'', th'', d1, d2 squared sums over cycles
         self._seg_sums = np.zeros((n_segments, 5))  # per segment: n, y3'', th'', d1, d2
+
+    @property
+    def chunks_done(self) -> int:
+        """Full chunks handed on (kept or written)."""
+        return self._k0 // self.chunk_cycles
+
+    @property
+    def buffered_cycles(self) -> int:
+        """Cycles in the current chunk's buffer (at most :attr:`chunk_cycles`)."""
+        return len(self._buf) // len(self.FIELDS)
+
+    def stream_to(self, path, cycle_ns: int) -> None:
+        """From now on write the full chunks to ``path`` (.npz, finished by :meth:`close`)."""
+        from plant.app.trace_file import TraceWriter
+
+        if self._writer is not None:
+            raise ValueError(f"the trace already streams to {self._writer.path}")
+        self._writer = TraceWriter(path, self.FIELDS, self.chunk_cycles, cycle_ns)
+        for chunk in self._done:
+            self._writer.append(chunk)
+        self._done = []
+
+    def close(self, n_cycles: int):
+        """The streamed trace's file of the first ``n_cycles`` cycles, written (its path)."""
+        if self._writer is None:
+            raise ValueError("the trace does not stream to a file (stream_to)")
+        self._writer.append(self._padded_chunk())
+        writer, self._writer = self._writer, None
+        return writer.close(n_cycles)
 
     def record(self, k: int, seg: int, x_m: float, v_mps: float, s, i_front_a: float, i_rear_a: float,
                target_front_a: float, target_rear_a: float) -> None:
         """Cycle ``k``'s state ``s`` (a HalfCarSample) at position ``x_m`` on segment ``seg``."""
         x = s.state
-        for row, v in zip(self._rows, (x_m, v_mps, s.acc_y3_mps2, s.acc_th_radps2, s.d1_m, s.d2_m,
-                                       i_front_a, i_rear_a, target_front_a, target_rear_a,
-                                       x[4], x[5], x[6], x[7])):
-            row[k] = v
         a3, ath, d1, d2 = s.acc_y3_mps2, s.acc_th_radps2, s.d1_m, s.d2_m
+        values = (x_m, v_mps, a3, ath, d1, d2, i_front_a, i_rear_a, target_front_a, target_rear_a,
+                  x[4], x[5], x[6], x[7])
+        if k == self._next:
+            buf = self._buf
+            buf.extend(values)
+            self._next = k + 1
+            if len(buf) >= self._chunk_len:
+                self._chunk_full()
+        else:
+            self._record_at(k, values)
         sums = self._acc_sums
         sums[0] += a3 * a3
         sums[1] += ath * ath
@@ -79,6 +130,43 @@ class CycleRecords:
         row[2] += ath * ath
         row[3] += d1 * d1
         row[4] += d2 * d2
+
+    def _record_at(self, k: int, values: tuple) -> None:
+        """Cycle ``k`` out of turn: again (its values replaced) or after a gap (zeros between)."""
+        nf = len(self.FIELDS)
+        if k < self._k0:
+            raise ValueError(f"cycle {k} is in a chunk already handed on (the current one starts at {self._k0})")
+        while k >= self._k0 + self.chunk_cycles:  # a gap past the current chunk
+            self._buf.extend([0.0] * (self._chunk_len - len(self._buf)))
+            self._chunk_full()
+        j = (k - self._k0) * nf
+        if j >= len(self._buf):
+            self._buf.extend([0.0] * (j - len(self._buf)))
+            self._buf.extend(values)
+        else:
+            self._buf[j:j + nf] = array("d", values)
+        self._next = max(self._next, k + 1)
+        if len(self._buf) >= self._chunk_len:
+            self._chunk_full()
+
+    def _as_chunk(self, flat: np.ndarray) -> np.ndarray:
+        return np.array(flat.reshape(-1, len(self.FIELDS)).T, dtype=np.float32, order="C")
+
+    def _padded_chunk(self) -> np.ndarray:
+        out = np.zeros((len(self.FIELDS), self.chunk_cycles), dtype=np.float32)
+        part = self._as_chunk(np.frombuffer(self._buf, dtype=np.float64))
+        out[:, :part.shape[1]] = part
+        return out
+
+    def _chunk_full(self) -> None:
+        chunk = self._as_chunk(np.frombuffer(self._buf, dtype=np.float64))
+        self._buf = array("d")
+        self._k0 += self.chunk_cycles
+        self._next = max(self._next, self._k0)
+        if self._writer is not None:
+            self._writer.append(chunk)
+        else:
+            self._done.append(chunk)
 
     def comfort(self, n_cycles: int) -> dict[str, float]:
         """Jacc, Jhand and their rms terms over the first ``n_cycles`` cycles."""
@@ -102,9 +190,15 @@ class CycleRecords:
         return out
 
     def arrays(self, n: int, cycle_ns: int) -> dict[str, np.ndarray]:
-        """The first ``n`` cycles' trace, with ``t_s``."""
-        out = {"t_s": (np.arange(n) * (cycle_ns * 1e-9)).astype(np.float64)}
-        for name, row in zip(self.FIELDS, self._rows):
+        """The first ``n`` cycles' trace, with ``t_s`` (in memory: not once it streams to a file)."""
+        from plant.app.trace_file import time_block
+
+        if self._writer is not None:
+            raise ValueError(f"the trace streams to {self._writer.path}: read it there (plant.app.trace_file)")
+        whole = np.concatenate(self._done + [self._padded_chunk()], axis=1)
+        n = max(0, min(int(n), whole.shape[1]))
+        out = {"t_s": time_block(0, n, cycle_ns)}
+        for name, row in zip(self.FIELDS, whole):
             out[name] = row[:n].copy()
         return out
 

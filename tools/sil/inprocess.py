@@ -234,8 +234,6 @@ def run_loop(args: argparse.Namespace, sc, out: Path, log_file: Path, *, stop=No
     """The lockstep cycles of ``sc`` in this process; writes bus.log and the nodes' files."""
     from argparse import Namespace
 
-    import numpy as np
-
     from dbc.link.stats import emit_stats
     from ecu.__main__ import NvmFile
     from ecu.node import EcuNode
@@ -251,6 +249,7 @@ def run_loop(args: argparse.Namespace, sc, out: Path, log_file: Path, *, stop=No
     faults = frame_faults_from_file(getattr(args, "frame_faults", None))
     kernels = getattr(args, "kernels", None) or "auto"
     plant = PlantApp(sc, vehicle_params_for(sc), frame_faults=faults, kernels=kernels)
+    plant.stream_trace(out / "trace.npz")  # a chunk of cycles in memory, the rest on disk
     ecu = build_app(Namespace(config=args.ecu_config, tables=args.tables, secoc_key=None, kernels=kernels))
     nvm = NvmFile(str(out / "ecu.nvm"))
     # the node objects keep the counts and timings their processes keep, and write the same
@@ -266,6 +265,7 @@ def run_loop(args: argparse.Namespace, sc, out: Path, log_file: Path, *, stop=No
         failed = exc
     finally:
         failed = recorder.close(failed)
+        plant.close_trace()  # trace.npz of the cycles run
         if progress is not None:
             progress(final=True)
     if failed is not None:
@@ -275,7 +275,6 @@ def run_loop(args: argparse.Namespace, sc, out: Path, log_file: Path, *, stop=No
     logger = {"node": "logger", **recorder.counts_stats(), "bus_events": [], "file": str(log_file),
               "lockstep": True, "wall_time_s": pstats["wall_time_s"], "cpu_time_s": None,
               "stopped_by": pstats["stopped_by"], "drain_ended_by": "end", "error": None, "max_rss_kib": None}
-    np.savez_compressed(out / "trace.npz", **plant.trace())
     nvm.save_if_changed(ecu.diag.server, force=True)
     emit_stats(pstats, str(out / "plant.json"))
     emit_stats(estats, str(out / "ecu.json"))

@@ -12,8 +12,6 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
-import numpy as np
-
 from tools.verdicts.verdict import RunClock, Verdict, verdict
 
 
@@ -40,16 +38,21 @@ def comfort_gain(summary: Mapping, minimum_pct: float) -> Verdict:
                    what="Jacc gain over passive [%]")
 
 
-def largest_deflection(trace: Mapping[str, np.ndarray] | None, maximum_m: float) -> Verdict:
-    """Largest |suspension deflection| front or rear (trace d1_m, d2_m), at most ``maximum_m``."""
+def largest_deflection(trace, maximum_m: float) -> Verdict:
+    """Largest |suspension deflection| front or rear (trace d1_m, d2_m), at most ``maximum_m``.
+
+    ``trace``: a mapping of arrays or a :class:`plant.app.trace_file.TraceFile`, read a block
+    of cycles at a time (:mod:`tools.sil.trace_view`)."""
+    from tools.sil.trace_view import largest_abs, values_at
+
     if not trace or "d1_m" not in trace:
         return verdict("deflection_max_m", "no plant trace", f"<= {maximum_m:g} m", False,
                        what="largest deflection:")
-    d = np.maximum(np.abs(np.asarray(trace["d1_m"])), np.abs(np.asarray(trace["d2_m"])))
-    if d.size == 0:
+    found = largest_abs(trace, "d1_m", "d2_m")
+    if found is None:
         return verdict("deflection_max_m", "empty plant trace", f"<= {maximum_m:g} m", False,
                        what="largest deflection:")
-    i = int(np.argmax(d))
-    top = float(d[i])
+    i, top = found
     return verdict("deflection_max_m", top, f"<= {maximum_m:g} m", top <= maximum_m and math.isfinite(top),
-                   t_s=float(trace["t_s"][i]), x_m=float(trace["x_m"][i]), what="largest deflection [m]")
+                   t_s=float(values_at(trace, "t_s", [i])[0]), x_m=float(values_at(trace, "x_m", [i])[0]),
+                   what="largest deflection [m]")
