@@ -27,6 +27,8 @@ from dbc.kernels import KERNEL_CHOICES
 LOCKSTEP_ECU_PEER_TIMEOUT_S = 3.0
 #: the emulated slcan adapter's port in the run's folder (a symlink to its pty)
 SLCAN_LINK = "slcan-tty"
+#: the passive reference's trace while the run's end plots it (removed after)
+PASSIVE_TRACE = "passive_trace.npz"
 
 HELP = "run a scenario: hub, plant, ECU and logger as processes; bus.log, summary.json, plots, report"
 DESCRIPTION = """\
@@ -287,7 +289,8 @@ def prepare_run_folder(args: argparse.Namespace, sc):
     if args.log:  # a --log outside OUT follows the file rule
         check_output_file(log_file, args.force)
     for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
-                  "hub.port", "trace.npz", "ecu.nvm",  # each run starts with a blank ECU memory
+                  "hub.port", "trace.npz", "trace.npz.spool", PASSIVE_TRACE,
+                  "ecu.nvm",  # each run starts with a blank ECU memory
                   "slcan.json", "slcan.port", SLCAN_LINK, "bridge.json"):
         (out / stale).unlink(missing_ok=True)
     return out, log_file
@@ -358,9 +361,10 @@ def finish(args, sc, out, *, wall: float, interrupted: bool, processes: dict, ev
     from plant.app import PlantApp
     from plant.scenario import vehicle_params_for
     from tools.errors import CliError
-    from tools.sil.report import (build_summary, cached_bus_log, load_run_files, passive_reference, report_text,
+    from tools.sil.report import (build_summary, cached_run_log, load_run_files, passive_reference, report_text,
                                   run_result, write_plots)
     from dbc.link.outfile import write_output_text
+    from tools.sil.trace_view import open_trace
     from tools.verdicts.integrity import check_run
 
     plant, ecu, logger, trace = load_run_files(out)
@@ -377,7 +381,8 @@ def finish(args, sc, out, *, wall: float, interrupted: bool, processes: dict, ev
     if not args.no_passive and not interrupted and plant is not None and not events:
         if not args.quiet:
             print("run: passive reference (dampers at 0.95 A) ...", file=sys.stderr, flush=True)
-        passive = passive_reference(sc, params)
+        # its trace streams to a file beside the run's, for the plots only, removed at the end
+        passive = passive_reference(sc, params, trace_file=out / PASSIVE_TRACE)
     window_m = _window_m(args)
     summary = build_summary(scenario=sc, plant=plant, ecu=ecu, logger=logger, app=truth_app, trace=trace,
                             passive_app=passive, window_m=window_m, wall_time_s=wall,
@@ -386,12 +391,13 @@ def finish(args, sc, out, *, wall: float, interrupted: bool, processes: dict, ev
     summary["faults"]["process_events"] = events
     # the verdict comes from the bus log, the nodes' counters beside it
     summary["integrity"] = check_run(_log_file(args, out), mode=summary["mode"], plant=plant, ecu=ecu,
-                                     logger=logger, read=cached_bus_log)
+                                     logger=logger, read=cached_run_log)
     summary["result"] = run_result(summary)
     if not args.no_plots and trace:
         summary["plots"] = write_plots(out, scenario=sc, summary=summary, trace=trace,
-                                       passive_trace=passive.trace() if passive is not None else None,
+                                       passive_trace=open_trace(out / PASSIVE_TRACE) if passive is not None else None,
                                        app=truth_app, status=plant.get("app", {}).get("ecu_status"))
+    (out / PASSIVE_TRACE).unlink(missing_ok=True)
     write_output_text(out / "summary.json", json.dumps(summary, indent=1, sort_keys=True) + "\n")
     print(report_text(summary))
     print(f"  files: {_log_file(args, out)}, {out / 'summary.json'}"

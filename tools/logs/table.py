@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 
@@ -38,7 +39,7 @@ from tools.logs.blocks import CLASSIC, ERROR, EXTENDED_KEY_BIT, FD, REMOTE, Fram
 from tools.logs.decode.signals import compile_database, extract_raw
 from tools.logs.reader import LogReadError, iter_log_blocks
 
-__all__ = ["BusLog", "MessageRows", "read_bus_log", "crc8_profile11"]
+__all__ = ["BusLog", "MessageRows", "read_bus_log", "scan_bus_log", "crc8_profile11"]
 
 #: name of the E2E CRC signal; messages without it are not E2E protected
 E2E_CRC_SIGNAL = "E2E_CRC"
@@ -158,6 +159,9 @@ class BusLog:
     epoch_s : float
         The time ``t_rel_s`` counts from [s as logged]: the one asked for, else the first
         frame's timestamp (0.0 for an empty log).
+    frame_counts : dict of str to int, optional
+        Frames of each message of the matrix in the log; given when ``messages`` holds only
+        some of them (:func:`scan_bus_log`).
     """
 
     path: Path
@@ -166,12 +170,22 @@ class BusLog:
     unknown_ids: dict[int, int]
     kinds: dict[str, int]
     epoch_s: float = 0.0
+    frame_counts: dict[str, int] | None = None
 
     def __getitem__(self, name: str) -> MessageRows:
         try:
             return self.messages[name]
         except KeyError:
+            if self.frame_counts is not None and name in self.frame_counts:
+                raise KeyError(f"message {name!r} was counted, not kept, in this read of {self.path} "
+                               "(scan_bus_log keep=...)") from None
             raise KeyError(f"no message {name!r} in the matrix") from None
+
+    def count(self, name: str) -> int:
+        """Frames of message ``name`` in the log (0 for a message of the matrix never seen)."""
+        if self.frame_counts is not None:
+            return int(self.frame_counts.get(name, 0))
+        return len(self.messages[name]) if name in self.messages else 0
 
     @property
     def t_end_s(self) -> float:
@@ -215,15 +229,35 @@ def read_bus_log(path: str | Path, db=None, *, epoch_s: float | None = None,
     error : exception class
         Raised with a one-line message naming the file when it cannot be read.
     """
+    return scan_bus_log(path, db, epoch_s=epoch_s, error=error)
+
+
+def scan_bus_log(path: str | Path, db=None, *, epoch_s: float | None = None, keep: Iterable[str] | None = None,
+                 consumers: Iterable = (), error: type[Exception] = LogReadError) -> BusLog:
+    """:func:`read_bus_log` in one pass that need not hold the whole log.
+
+    Only the messages named in ``keep`` (default: all) are in the returned log whole; every
+    message's frames are counted (:meth:`BusLog.count`). Each of ``consumers`` (an object
+    with ``names``, the messages it reads, and ``feed(rows)``) is fed, block after block of
+    the file in log order, ``{name: MessageRows}`` of the block's frames of its messages
+    (rows, times and signals as :func:`read_bus_log` gives them; a message without frames in
+    the block is absent). A verdict that needs a per-cycle message as a stream, not whole,
+    reads it so: memory then holds one block of it, whatever the log's length.
+    """
     import dbc
 
     db = dbc.load_database() if db is None else db
     plans = {p.key: p for p in compile_database(db)}
     lengths = {frame_key(m.frame_id, m.is_extended_frame): int(m.length) for m in db.messages}
+    kept = set(plans) if keep is None else {k for k, p in plans.items() if p.name in set(keep)}
+    consumers = list(consumers)
+    wanted = {p.name for p in plans.values() if any(p.name in c.names for c in consumers)}
     parts: dict[int, list[tuple]] = {k: [] for k in plans}
+    counts = {k: 0 for k in plans}
     unknown: dict[int, int] = {}
     kinds = {"remote": 0, "fd": 0, "error": 0}
     n_total = 0
+    known_keys = np.fromiter(plans, dtype=np.int64)
     epoch_us = None if epoch_s is None else round(epoch_s * 1e6)
     for block in iter_log_blocks(path, error=error):
         n = len(block)
@@ -241,37 +275,50 @@ def read_bus_log(path: str | Path, db=None, *, epoch_s: float | None = None,
             epoch_us = int(t_us[0])
         t_rel = (t_us - epoch_us) / 1e6  # exact to the microsecond, unlike t_s - epoch_s
         keys = block.key
-        known = np.isin(keys, np.fromiter(plans, dtype=np.int64)) & classic
+        known = np.isin(keys, known_keys) & classic
         other = classic & ~known
         if other.any():
             u, c = np.unique(keys[other], return_counts=True)
             for k, cnt in zip(u.tolist(), c.tolist()):
                 unknown[k] = unknown.get(k, 0) + cnt
+        fed: dict[str, MessageRows] = {}
         for key in np.unique(keys[known]).tolist():
             sel = known & (keys == key)
-            parts[key].append((rows[sel], t_s[sel], block.dlc[sel], block.payload[sel], t_rel[sel]))
-    messages: dict[str, MessageRows] = {}
-    for key, plan in plans.items():
-        chunks = parts[key]
-        row = np.concatenate([c[0] for c in chunks]) if chunks else np.zeros(0, np.int64)
-        t_s = np.concatenate([c[1] for c in chunks]) if chunks else np.zeros(0)
-        dlc = np.concatenate([c[2] for c in chunks]) if chunks else np.zeros(0, np.int16)
-        payload = np.concatenate([c[3] for c in chunks]) if chunks else np.zeros(0, np.uint64)
-        t_rel = np.concatenate([c[4] for c in chunks]) if chunks else np.zeros(0)
-        length = lengths[key]
-        dlc_ok = dlc == length
-        raw = {s.name: extract_raw(payload, None, s) for s in plan.signals} if not any(
-            s.big_endian for s in plan.signals) else {
-            s.name: extract_raw(payload, payload.byteswap(), s) for s in plan.signals}
-        if E2E_CRC_SIGNAL in raw and E2E_COUNTER_SIGNAL in raw:
-            frame_id = key & ~EXTENDED_KEY_BIT
-            pb = payload.astype("<u8", copy=False).view(np.uint8).reshape(-1, 8)
-            crc = crc8_profile11(frame_id, pb, length)
-            crc_ok = (crc == pb[:, 0]) & (raw[E2E_COUNTER_SIGNAL] <= 14) if len(pb) else np.zeros(0, bool)
-        else:
-            crc_ok = np.ones(row.shape, dtype=bool)
-        messages[plan.name] = MessageRows(
-            name=plan.name, frame_id=key & ~EXTENDED_KEY_BIT, row=row, t_s=t_s, t_rel_s=t_rel, dlc_ok=dlc_ok,
-            crc_ok=crc_ok & dlc_ok, _raw=raw, _scale={s.name: (s.scale, s.offset) for s in plan.signals})
+            part = (rows[sel], t_s[sel], block.dlc[sel], block.payload[sel], t_rel[sel])
+            counts[key] += int(part[0].shape[0])
+            if key in kept:
+                parts[key].append(part)
+            if plans[key].name in wanted:
+                fed[plans[key].name] = _message_rows(plans[key], lengths[key], [part])
+        for c in consumers:
+            mine = {name: m for name, m in fed.items() if name in c.names}
+            if mine:
+                c.feed(mine)
+    messages = {plan.name: _message_rows(plan, lengths[key], parts[key]) for key, plan in plans.items()
+                if key in kept}
     return BusLog(path=Path(path), n_frames=n_total, messages=messages, unknown_ids=unknown, kinds=kinds,
-                  epoch_s=(epoch_us or 0) / 1e6)
+                  epoch_s=(epoch_us or 0) / 1e6, frame_counts={plans[k].name: n for k, n in counts.items()})
+
+
+def _message_rows(plan, length: int, chunks: list[tuple]) -> MessageRows:
+    """One message's frames (``chunks`` of rows, t_s, dlc, payload, t_rel) decoded with the DBC."""
+    key = plan.key
+    row = np.concatenate([c[0] for c in chunks]) if chunks else np.zeros(0, np.int64)
+    t_s = np.concatenate([c[1] for c in chunks]) if chunks else np.zeros(0)
+    dlc = np.concatenate([c[2] for c in chunks]) if chunks else np.zeros(0, np.int16)
+    payload = np.concatenate([c[3] for c in chunks]) if chunks else np.zeros(0, np.uint64)
+    t_rel = np.concatenate([c[4] for c in chunks]) if chunks else np.zeros(0)
+    dlc_ok = dlc == length
+    raw = {s.name: extract_raw(payload, None, s) for s in plan.signals} if not any(
+        s.big_endian for s in plan.signals) else {
+        s.name: extract_raw(payload, payload.byteswap(), s) for s in plan.signals}
+    if E2E_CRC_SIGNAL in raw and E2E_COUNTER_SIGNAL in raw:
+        frame_id = key & ~EXTENDED_KEY_BIT
+        pb = payload.astype("<u8", copy=False).view(np.uint8).reshape(-1, 8)
+        crc = crc8_profile11(frame_id, pb, length)
+        crc_ok = (crc == pb[:, 0]) & (raw[E2E_COUNTER_SIGNAL] <= 14) if len(pb) else np.zeros(0, bool)
+    else:
+        crc_ok = np.ones(row.shape, dtype=bool)
+    return MessageRows(name=plan.name, frame_id=key & ~EXTENDED_KEY_BIT, row=row, t_s=t_s, t_rel_s=t_rel,
+                       dlc_ok=dlc_ok, crc_ok=crc_ok & dlc_ok, _raw=raw,
+                       _scale={s.name: (s.scale, s.offset) for s in plan.signals})

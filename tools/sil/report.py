@@ -62,20 +62,26 @@ def _read_json(path: Path) -> dict | None:
         return None
 
 
-def classifier_windows(status: list[list[float]], trace: dict[str, np.ndarray], app, window_m: float,
+def classifier_windows(status: list[list[float]], trace, app, window_m: float,
                        cycle_s: float = 0.002) -> list[dict[str, Any]]:
-    """Windows from the ECU_Status history (see module doc)."""
-    out = []
+    """Windows from the ECU_Status history (see module doc); ``trace`` is a mapping of arrays
+    or a :class:`plant.app.trace_file.TraceFile` (read for the windows' cycles only)."""
+    from tools.sil.trace_view import length, values_at
+
+    news = []
     prev = None
-    x = trace.get("x_m")
     for t_s, level, _sensor, err, log_gd, faults in status:
         key = (round(err, 6), round(log_gd, 6))
         if log_gd <= NO_ESTIMATE_LOG_GD or key == prev:
             prev = key if log_gd > NO_ESTIMATE_LOG_GD else prev
             continue
         prev = key
-        k = int(round(t_s / cycle_s))
-        x_end = float(x[min(k, len(x) - 1)]) if x is not None and len(x) else 0.0
+        news.append((t_s, level, err, log_gd, faults))
+    n = length(trace) if trace and "x_m" in trace else 0
+    ks = [min(int(round(t_s / cycle_s)), n - 1) for t_s, *_ in news] if n else []
+    xs = values_at(trace, "x_m", ks).tolist() if n else [0.0] * len(news)
+    out = []
+    for (t_s, level, err, log_gd, faults), x_end in zip(news, xs):
         truth = app.window_truth(x_end, window_m)
         est = int(level)
         out.append({"t_s": round(float(t_s), 3), "x_m": round(x_end, 1), "true_level": letter(truth),
@@ -106,15 +112,20 @@ def accuracy(windows: list[dict]) -> tuple[float | None, int, int]:
     return (correct / len(scored) if scored else None), len(scored), correct
 
 
-def passive_reference(scenario, params, current_a: float = 0.95):
-    """The same scenario with the dampers held at ``current_a`` (no bus, no ECU)."""
+def passive_reference(scenario, params, current_a: float = 0.95, trace_file: Path | None = None):
+    """The same scenario with the dampers held at ``current_a`` (no bus, no ECU); with
+    ``trace_file`` its trace streams there (a chunk of cycles in memory) and is written."""
     from plant.app import PlantApp
 
     app = PlantApp(scenario, params, fixed_current_a=current_a, emit_frames=False)
+    if trace_file is not None:
+        app.stream_trace(trace_file)
     while not app.done:
         app.begin_cycle()
         app.integrate()
         app.end_cycle(())
+    if trace_file is not None:
+        app.close_trace()
     return app
 
 
@@ -204,7 +215,7 @@ def build_summary(*, scenario, plant: dict | None, ecu: dict | None, logger: dic
         "timing_us": {"plant": (plant or {}).get("timing_us"), "ecu": (ecu or {}).get("timing_us")},
         "processes": processes,
     }
-    summary["tracking"] = tracking_summary(logger)
+    summary["tracking"] = tracking_summary(logger, summary["mode"])
     # which implementation of the per-cycle numeric work each node ran (docs/speed.md)
     summary["kernels"] = {"plant": (plant or {}).get("kernels"), "ecu": (ecu or {}).get("kernels")}
     cycles = p_app.get("cycles") or 0
@@ -292,24 +303,30 @@ def model_range_lines(summary: dict) -> list[str]:
     return lines
 
 
-def write_plots(out_dir: Path, *, scenario, summary: dict, trace: dict, passive_trace: dict | None,
-                app, status: list | None = None) -> list[str]:
-    """The run's figures as PNG: level timeline, last-window PSD, body/pitch response, currents."""
+def write_plots(out_dir: Path, *, scenario, summary: dict, trace, passive_trace, app,
+                status: list | None = None) -> list[str]:
+    """The run's figures as PNG: level timeline, last-window PSD, body/pitch response, currents.
+
+    ``trace`` and ``passive_trace`` (None: no passive run) are mappings of arrays or
+    :class:`plant.app.trace_file.TraceFile`; a long run's signals are plotted as their
+    envelope (:func:`tools.sil.trace_view.envelope`), never read whole.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from tools.sil.trace_view import envelope, has
+
     files = []
-    t = trace.get("t_s", np.zeros(0))
-    x = trace.get("x_m", np.zeros(0))
     # 1. level timeline: from the bus log when it can be read, else from the stats
     bus_log = (summary.get("tracking") or {}).get("bus_log")
-    level_plot = plot_level_tracking(out_dir / "levels.png", bus_log) if bus_log else None
+    mode = summary.get("mode", "lockstep")
+    level_plot = plot_level_tracking(out_dir / "levels.png", bus_log, mode) if bus_log else None
     if level_plot is not None:
         files.append(level_plot)
     else:
-        files.append(_plot_levels_from_stats(out_dir / "levels.png", plt, t, x, app, summary, status))
+        files.append(_plot_levels_from_stats(out_dir / "levels.png", plt, trace, app, summary, status))
     # 2. PSD of the road under the last window, the ECU's estimate and the ISO lines
     from plant.road import N0_CYCLES_PER_M, iso_gd_n0_m3
 
@@ -345,10 +362,10 @@ def write_plots(out_dir: Path, *, scenario, summary: dict, trace: dict, passive_
     # 3. body heave and pitch acceleration, ECU vs passive
     fig, axs = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
     for a, key, unit in ((axs[0], "acc_y3_mps2", "y3'' [m/s^2]"), (axs[1], "acc_th_radps2", "th'' [rad/s^2]")):
-        if passive_trace is not None and key in passive_trace:
-            a.plot(passive_trace["t_s"], passive_trace[key], color="0.6", lw=0.5, label="passive 0.95 A")
-        if key in trace:
-            a.plot(t, trace[key], color="tab:blue", lw=0.5, label="ECU (hybrid, road-adaptive)")
+        if passive_trace is not None and has(passive_trace, "t_s", key):
+            a.plot(*envelope(passive_trace, key), color="0.6", lw=0.5, label="passive 0.95 A")
+        if has(trace, "t_s", key):
+            a.plot(*envelope(trace, key), color="tab:blue", lw=0.5, label="ECU (hybrid, road-adaptive)")
         a.set_ylabel(unit)
         a.grid(alpha=0.3)
     axs[0].legend(fontsize=7, loc="upper right")
@@ -360,9 +377,9 @@ def write_plots(out_dir: Path, *, scenario, summary: dict, trace: dict, passive_
     files.append(_save(fig, out_dir / "response.png"))
     # 4. damper currents
     fig, ax = plt.subplots(figsize=(9, 3.2))
-    if "i_front_a" in trace:
-        ax.plot(t, trace["i_front_a"], lw=0.5, label="front valve current")
-        ax.plot(t, trace["i_rear_a"], lw=0.5, label="rear valve current", alpha=0.8)
+    if has(trace, "t_s", "i_front_a", "i_rear_a"):
+        ax.plot(*envelope(trace, "i_front_a"), lw=0.5, label="front valve current")
+        ax.plot(*envelope(trace, "i_rear_a"), lw=0.5, label="rear valve current", alpha=0.8)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("current [A]")
     ax.legend(fontsize=7, loc="upper right")
@@ -453,36 +470,36 @@ def cycle_time_line(summary: dict) -> str | None:
             f"end_cycle {pm(p.get('end_cycle', {}))} (on one CPU a send also runs the receivers it wakes)")
 
 
-def load_run_files(out_dir: Path) -> tuple[dict | None, dict | None, dict | None, dict[str, np.ndarray]]:
+def load_run_files(out_dir: Path) -> tuple[dict | None, dict | None, dict | None, Any]:
+    """``(plant, ecu, logger, trace)`` of a run folder: the stats files (None where missing)
+    and ``trace.npz`` as a :class:`plant.app.trace_file.TraceFile` (read lazily, in blocks),
+    or ``{}`` without one."""
+    from tools.sil.trace_view import open_trace
+
     plant = _read_json(out_dir / "plant.json")
     ecu = _read_json(out_dir / "ecu.json")
     logger = _read_json(out_dir / "logger.json")
-    trace: dict[str, np.ndarray] = {}
-    try:
-        with np.load(out_dir / "trace.npz") as z:
-            trace = {k: z[k] for k in z.files}
-    except (OSError, ValueError):
-        pass
-    return plant, ecu, logger, trace
+    return plant, ecu, logger, open_trace(out_dir / "trace.npz")
 
 
 # --------------------------------------------------------------------------- level tracking
 @functools.lru_cache(maxsize=2)
-def _bus_log_cached(path: str, mtime_ns: int, size: int):
-    from tools.logs.table import read_bus_log
+def _run_log_cached(path: str, mtime_ns: int, size: int, mode: str, cycle_s: float):
+    from tools.verdicts.integrity import read_run_log
 
-    return read_bus_log(path)
+    return read_run_log(path, mode=mode, cycle_s=cycle_s)
 
 
-def cached_bus_log(path: str | Path):
-    """The decoded bus log of ``path`` (:func:`tools.logs.table.read_bus_log`), read once per
-    version of the file: the run's verdict, tracking and plots share one read."""
+def cached_run_log(path: str | Path, *, mode: str = "lockstep", cycle_s: float = 0.002):
+    """``(log, commands)`` of the bus log ``path`` (:func:`tools.verdicts.integrity.read_run_log`:
+    the tracking's messages whole, the commands check streamed), read once per version of
+    the file: the run's verdict, tracking and plots share one pass."""
     p = Path(path).resolve()  # the logger's name for it and the run's may differ
     st = p.stat()
-    return _bus_log_cached(str(p), st.st_mtime_ns, st.st_size)
+    return _run_log_cached(str(p), st.st_mtime_ns, st.st_size, mode, float(cycle_s))
 
 
-def tracking_summary(logger: dict | None) -> dict:
+def tracking_summary(logger: dict | None, mode: str = "lockstep") -> dict:
     """summary.json's ``tracking``: the road-level verdict computed from the run's bus log.
 
     The ECU's ECU_Status frames against the plant's PLANT_Truth frames, by distance
@@ -498,7 +515,7 @@ def tracking_summary(logger: dict | None) -> dict:
     if not path:
         return {"source": None, "error": "no bus log (the logger wrote no stats file)"}
     try:
-        log = cached_bus_log(path)
+        log, _ = cached_run_log(path, mode=mode)
     except (OSError, LogReadError) as exc:
         return {"source": None, "bus_log": None, "error": f"bus log unreadable: {exc}"}
     bt = bus_track(log)
@@ -539,7 +556,7 @@ def tracking_report_lines(summary: dict) -> list[str]:
     return lines
 
 
-def plot_level_tracking(path: Path, bus_log: str | Path) -> str | None:
+def plot_level_tracking(path: Path, bus_log: str | Path, mode: str = "lockstep") -> str | None:
     """levels.png from the bus log: true and confirmed level by distance, the unknown and
     failsafe spans shaded, the speed on a second axis. None when the log cannot be read."""
     import matplotlib
@@ -551,7 +568,7 @@ def plot_level_tracking(path: Path, bus_log: str | Path) -> str | None:
     from tools.verdicts.tracking import bus_track
 
     try:
-        bt = bus_track(cached_bus_log(bus_log))
+        bt = bus_track(cached_run_log(bus_log, mode=mode)[0])
     except (OSError, LogReadError):
         return None
     if bt.distance_m.size == 0:
@@ -605,12 +622,17 @@ def _spans(d: np.ndarray, mask: np.ndarray, end_m: float) -> list[tuple[float, f
     return out
 
 
-def _plot_levels_from_stats(path: Path, plt, t, x, app, summary: dict, status: list | None) -> str:
+def _plot_levels_from_stats(path: Path, plt, trace, app, summary: dict, status: list | None) -> str:
     """The level timeline from the nodes' stats (when the bus log cannot be read)."""
+    from tools.sil.trace_view import has, length, values_at
+
     fig, ax = plt.subplots(figsize=(9, 3.2))
-    if len(t):
-        true_lv = np.array([app.level_at(float(xx)) for xx in x[::25]])
-        ax.step(t[::25], true_lv, where="post", color="k", lw=1.5, label="true (under the front axle)")
+    n = length(trace) if has(trace, "t_s", "x_m") else 0
+    if n:
+        every = np.arange(0, n, max(25, -(-n // 40_000)))  # every 25th cycle, at most 40 000 points
+        t, x = values_at(trace, "t_s", every), values_at(trace, "x_m", every)
+        true_lv = np.array([app.level_at(float(xx)) for xx in x])
+        ax.step(t, true_lv, where="post", color="k", lw=1.5, label="true (under the front axle)")
     status = status or []
     if status:
         ts = [s[0] for s in status]

@@ -37,6 +37,7 @@ what went wrong (empty: the run kept its integrity).
 
 from __future__ import annotations
 
+from collections import deque
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -82,7 +83,7 @@ def frames_check(log, stats: Mapping[str, Mapping[str, Any] | None], db=None) ->
     for msg in db.messages:
         sender = msg.senders[0] if msg.senders else None
         node = NODE_OF_SENDER.get(sender or "")
-        in_log = len(log.messages[msg.name]) if msg.name in log.messages else 0
+        in_log = log.count(msg.name)
         if node is None:  # a message no node of the run sends (a tester's): nothing to lose
             if in_log:
                 outside[msg.name] = in_log
@@ -110,72 +111,197 @@ def frames_check(log, stats: Mapping[str, Mapping[str, Any] | None], db=None) ->
             "send_errors": send_errors}
 
 
-def _plant_cycles(a_rows: np.ndarray, a_counter: np.ndarray, c_rows: np.ndarray, c_echo: np.ndarray,
-                  c_mask: np.ndarray, cycle_ns: int, b_rows: np.ndarray | None = None,
-                  b_alive: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The valid axle frames that are plant cycles by the cycle rule, and their cycle numbers.
+class CommandsCheck:
+    """Plant cycles against the commands that answered them, in one pass over the log in
+    log order (see the module doc), in bounded memory: fed block after block
+    (:func:`tools.logs.table.scan_bus_log`), it keeps the cycles a command may still answer
+    (:data:`MAX_ECHO_AGE_CYCLES`), not the log.
 
-    The rule is the lockstep logger's (:class:`tools.sil.logger.SimTimeStamper`, through
-    :class:`ecu.drive.CycleClock`): a counter 1..64 cycles ahead, one more per valid body frame
-    (``b_rows``, ``b_alive``: rows and E2E alive counters) since the last cycle taken, is a new
-    cycle; a repeated, stale or jumping one is none (another sender's frame), unless the ECU's
-    next command echoes it: then the ECU took it as a new time base (a restarted plant) and so
-    does this check.
+    The cycle rule is the lockstep logger's (:class:`tools.sil.logger.SimTimeStamper`,
+    through :class:`ecu.drive.CycleClock`): a counter 1..64 cycles ahead, one more per valid
+    body frame since the last cycle taken, is a new cycle; a repeated, stale or jumping one
+    is none (another sender's frame), unless the ECU's next command echoes it: then the ECU
+    took it as a new time base (a restarted plant) and so does this check. A command is
+    matched against the newest plant cycle before it in the log; while refused axle frames
+    may still become that cycle (a later command may take one as a new time base), the
+    commands after them wait.
 
-    Returns
-    -------
-    (index, cycle) : ndarray of int64
-        Indices into the axle arrays, in log order, and each frame's cycle number.
+    Parameters
+    ----------
+    mode : str
+        ``"lockstep"`` or ``"realtime"`` (:func:`commands_check`).
+    cycle_s : float
+        The control cycle [s].
     """
-    from ecu.drive import CycleClock
 
-    clock = CycleClock(cycle_ns)
-    events = sorted([(int(r), 0, j) for j, r in enumerate(a_rows.tolist())]
-                    + [(int(r), 1, j) for j, r in enumerate(c_rows.tolist())]
-                    + ([] if b_rows is None else [(int(r), 2, j) for j, r in enumerate(b_rows.tolist())]))
-    refused: dict[int, int] = {}  # counter -> index of the axle frame that carried it
-    index: list[int] = []
-    cycle: list[int] = []
-    for _, kind, j in events:
-        if kind == 0:
-            c = int(a_counter[j])
-            if clock.t_ns(c) is not None:
-                refused.clear()
-                index.append(j)
-                cycle.append(clock.cycles)
+    def __init__(self, *, mode: str, cycle_s: float = 0.002) -> None:
+        import dbc as _dbc
+        from ecu.drive import CycleClock
+
+        self.mode, self.cycle_s = mode, cycle_s
+        self._axle, self._body = _dbc.MSG_ACCEL_AXLE, _dbc.MSG_ACCEL_BODY
+        #: the commands' messages, the signal with the cycle each answers and its mask
+        self._commands = ((_dbc.MSG_DAMPER_CMD, "CycleEcho", 0xFFFF),
+                          (_dbc.MSG_DAMPER_CMD_SECURED, "FreshnessValue", 0xFF))
+        self.names = frozenset((self._axle, self._body) + tuple(c[0] for c in self._commands))
+        self._clock = CycleClock(round(cycle_s * 1e9))
+        self._refused: dict[int, tuple[int, int, float]] = {}  # counter -> (axle index, row, t), in order heard
+        self._pending: list[tuple[int, int, int, float]] = []  # commands (row, echo, mask, t) waiting
+        self._last: tuple[int, int, int] | None = None  # newest plant cycle: (row, counter, cycle)
+        self._first_t: dict[int, float] = {}  # cycles a command may still answer -> their first axle time
+        self._open: deque[int] = deque()  # the same cycles, in order (cycles only grow)
+        self._answered: set[int] = set()
+        self._in_time: set[int] = set()
+        self._axles = 0  # valid axle frames seen (their index)
+        self.plant_cycles = self.kept = self.missing = self.late = self.unmatched = 0
+        self.axle_invalid = self.commands = self.commands_invalid = 0
+        self._first_missing: tuple[int, float] | None = None  # (cycle, t)
+        self._first_refused: tuple[int, float, int] | None = None  # (axle index, t, counter)
+
+    def feed(self, rows: Mapping[str, Any]) -> None:
+        """The next block's frames: ``{name: MessageRows}`` of the axle, body and command messages."""
+        events = []  # (rows, kind, columns): 0 axle, 1 command, 2 body, as arrays of the valid frames
+        axle = rows.get(self._axle)
+        if axle is not None:
+            ok = axle.valid
+            self.axle_invalid += int(np.count_nonzero(~ok))
+            events.append((axle.row[ok], 0, (axle.raw("CycleCounter")[ok], axle.t_s[ok])))
+        body = rows.get(self._body)
+        if body is not None:
+            ok = body.valid
+            events.append((body.row[ok], 2, (body.raw("E2E_Counter")[ok],)))
+        for name, signal, mask in self._commands:
+            m = rows.get(name)
+            if m is not None:
+                ok = m.valid
+                self.commands_invalid += int(np.count_nonzero(~ok))
+                self.commands += int(np.count_nonzero(ok))
+                events.append((m.row[ok], 1, (m.raw(signal)[ok], np.full(int(ok.sum()), mask), m.t_s[ok])))
+        if not events:
+            return
+        row = np.concatenate([e[0] for e in events])
+        order = np.argsort(row, kind="stable")
+        kind = np.concatenate([np.full(len(e[0]), e[1], dtype=np.int8) for e in events])[order]
+        # the columns of every kind, padded to three, in the events' order
+        cols = [np.concatenate([(e[2] + (np.zeros(len(e[0])),) * 3)[i].astype(np.float64) for e in events])[order]
+                for i in range(3)]
+        for r, k, a, b, c in zip(row[order].tolist(), kind.tolist(), cols[0].tolist(), cols[1].tolist(),
+                                 cols[2].tolist()):
+            if k == 0:
+                self._axle_frame(r, int(a), b)
+            elif k == 2:
+                self._clock.hear_body(int(a))
             else:
-                refused[c] = j
-        elif kind == 2:
-            clock.hear_body(int(b_alive[j]))
-        elif refused:
-            e, m = int(c_echo[j]), int(c_mask[j])
-            taken = next((c for c in refused if c & m == e), None)
-            if taken is not None:  # the ECU took a refused counter as a new time base
-                clock.rebase(taken)
-                index.append(refused[taken])
-                cycle.append(clock.cycles)
-                refused.clear()
-    return np.asarray(index, dtype=np.int64), np.asarray(cycle, dtype=np.int64)
+                self._command(r, int(a), int(b), c)
 
+    def _axle_frame(self, row: int, counter: int, t: float) -> None:
+        j = self._axles
+        self._axles += 1
+        if self._clock.t_ns(counter) is not None:
+            for cmd in self._pending:  # they came before this cycle, after the last one
+                self._match(cmd, self._last)
+            self._pending = []
+            self._take(row, counter, t)
+            return
+        old = self._refused.get(counter)
+        if old is not None:  # the same counter again: the earlier frame can be no cycle now
+            self._refuse(old[0], old[2], counter)
+        self._refused[counter] = (j, row, t)
 
-def _commands(log) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-    """The valid commands in log order, plain and SecOC-secured alike: rows, the cycle each
-    echoes (CycleEcho, or the secured variant's 8-bit FreshnessValue), its mask, times, and
-    the count of invalid ones."""
-    import dbc as _dbc
+    def _command(self, row: int, echo: int, mask: int, t: float) -> None:
+        cmd = (row, echo, mask, t)
+        if not self._refused:
+            self._match(cmd, self._last)
+            return
+        taken = next((c for c in self._refused if c & mask == echo), None)
+        if taken is None:
+            self._pending.append(cmd)
+            return
+        j, a_row, a_t = self._refused.pop(taken)  # the ECU took a refused counter as a new time base
+        self._clock.rebase(taken)
+        before = self._last
+        now = (a_row, taken, self._clock.cycles)
+        self._open_cycle(now[2], a_t)
+        for p in self._pending:  # the commands after the taken frame answer against it
+            self._match(p, now if a_row < p[0] else before)
+        self._pending = []
+        self._match(cmd, now)
+        self._take(a_row, taken, a_t)
 
-    parts = []
-    invalid = 0
-    for name, signal, mask in ((_dbc.MSG_DAMPER_CMD, "CycleEcho", 0xFFFF),
-                               (_dbc.MSG_DAMPER_CMD_SECURED, "FreshnessValue", 0xFF)):
-        m = log[name]
-        ok = m.valid
-        invalid += int(np.count_nonzero(~ok))
-        parts.append((m.row[ok], m.raw(signal)[ok], np.full(int(ok.sum()), mask, dtype=np.int64), m.t_s[ok]))
-    rows = np.concatenate([p[0] for p in parts])
-    order = np.argsort(rows, kind="stable")
-    return (rows[order], np.concatenate([p[1] for p in parts])[order],
-            np.concatenate([p[2] for p in parts])[order], np.concatenate([p[3] for p in parts])[order], invalid)
+    def _take(self, row: int, counter: int, t: float) -> None:
+        """A plant cycle (by the rule or a rebase): the refused frames before it are no cycle."""
+        for c, (j, _r, rt) in self._refused.items():
+            self._refuse(j, rt, c)
+        self._refused.clear()
+        cycle = self._clock.cycles
+        self.kept += 1
+        self._last = (row, counter, cycle)
+        self._open_cycle(cycle, t)
+        self._settle(cycle - MAX_ECHO_AGE_CYCLES)
+
+    def _open_cycle(self, cycle: int, t: float) -> None:
+        if cycle not in self._first_t:
+            self._first_t[cycle] = t
+            self._open.append(cycle)
+
+    def _refuse(self, j: int, t: float, counter: int) -> None:
+        if self._first_refused is None or j < self._first_refused[0]:
+            self._first_refused = (j, t, counter)
+
+    def _match(self, cmd: tuple[int, int, int, float], last: tuple[int, int, int] | None) -> None:
+        """The command ``cmd`` against ``last``, the newest plant cycle before it."""
+        _row, e, m, t = cmd
+        if last is None:
+            self.unmatched += 1
+            return
+        age = (last[1] - e) & m
+        target = last[2] - age
+        if age > MAX_ECHO_AGE_CYCLES or target not in self._first_t:
+            self.unmatched += 1
+            return
+        self._answered.add(target)
+        if self.mode == "realtime":
+            if t - self._first_t[target] <= self.cycle_s + STAMP_SLACK_S:
+                self._in_time.add(target)
+        elif age == 0:
+            self._in_time.add(target)
+
+    def _settle(self, below: int | None) -> None:
+        """Count the cycles before ``below`` (None: all), which no later command can answer."""
+        opened = self._open
+        while opened and (below is None or opened[0] < below):
+            cycle = opened.popleft()
+            t = self._first_t.pop(cycle)
+            self.plant_cycles += 1
+            if cycle not in self._answered:
+                self.missing += 1
+                if self._first_missing is None or cycle < self._first_missing[0]:
+                    self._first_missing = (cycle, t)
+            elif cycle not in self._in_time:
+                self.late += 1
+            self._answered.discard(cycle)
+            self._in_time.discard(cycle)
+
+    def result(self) -> dict[str, Any]:
+        """The figures of :func:`commands_check` (the log's end: what still waits is settled)."""
+        for cmd in self._pending:
+            self._match(cmd, self._last)
+        self._pending = []
+        for c, (j, _r, t) in self._refused.items():
+            self._refuse(j, t, c)
+        self._refused.clear()
+        self._settle(None)
+        refused = self._axles - self.kept
+        first = self._first_refused
+        return {"mode": self.mode, "plant_cycles": self.plant_cycles, "axle_frames_invalid": self.axle_invalid,
+                "commands": self.commands, "commands_invalid": self.commands_invalid,
+                "answered_in_time": self.plant_cycles - self.missing - self.late, "late": self.late,
+                "missing": self.missing, "deadline_misses": self.late + self.missing,
+                "first_missing_t_s": None if self._first_missing is None else round(self._first_missing[1], 6),
+                "unmatched_commands": self.unmatched,
+                "axle_frames_refused": refused,
+                "first_refused": None if not refused or first is None else
+                {"t_s": round(float(first[1]), 6), "counter": int(first[2])}}
 
 
 def commands_check(log, *, mode: str, cycle_s: float = 0.002) -> dict[str, Any]:
@@ -190,54 +316,25 @@ def commands_check(log, *, mode: str, cycle_s: float = 0.002) -> dict[str, Any]:
     cycle_s : float
         The control cycle [s].
     """
-    import dbc as _dbc
+    check = CommandsCheck(mode=mode, cycle_s=cycle_s)
+    check.feed({name: log[name] for name in check.names})
+    return check.result()
 
-    axle, body = log[_dbc.MSG_ACCEL_AXLE], log[_dbc.MSG_ACCEL_BODY]
-    ok_a, ok_b = axle.valid, body.valid
-    c_rows, echo, mask, c_t, c_invalid = _commands(log)
-    keep, cycles = _plant_cycles(axle.row[ok_a], axle.raw("CycleCounter")[ok_a], c_rows, echo, mask,
-                                 round(cycle_s * 1e9), body.row[ok_b], body.raw("E2E_Counter")[ok_b])
-    refused = np.ones(int(ok_a.sum()), dtype=bool)
-    refused[keep] = False
-    r_t, r_counter = axle.t_s[ok_a][refused], axle.raw("CycleCounter")[ok_a][refused]
-    a_rows = axle.row[ok_a][keep]
-    a_counter = axle.raw("CycleCounter")[ok_a][keep]
-    a_t = axle.t_s[ok_a][keep]
-    first_t: dict[int, float] = {}
-    for k, t in zip(cycles.tolist(), a_t.tolist()):
-        first_t.setdefault(k, t)
-    before = np.searchsorted(a_rows, c_rows) - 1  # the newest plant cycle before each command
-    in_time: set[int] = set()
-    answered: set[int] = set()
-    unmatched = 0
-    realtime = mode == "realtime"
-    for i, e, m, t in zip(before.tolist(), echo.tolist(), mask.tolist(), c_t.tolist()):
-        if i < 0:
-            unmatched += 1
-            continue
-        age = (int(a_counter[i]) - e) & m
-        target = int(cycles[i]) - age
-        if age > MAX_ECHO_AGE_CYCLES or target not in first_t:
-            unmatched += 1
-            continue
-        answered.add(target)
-        if realtime:
-            if t - first_t[target] <= cycle_s + STAMP_SLACK_S:
-                in_time.add(target)
-        elif age == 0:
-            in_time.add(target)
-    plant_cycles = len(first_t)
-    missing = sorted(set(first_t) - answered)
-    late = len(answered - in_time)
-    return {"mode": mode, "plant_cycles": plant_cycles, "axle_frames_invalid": int(np.count_nonzero(~ok_a)),
-            "commands": int(len(c_rows)), "commands_invalid": c_invalid,
-            "answered_in_time": len(in_time), "late": late, "missing": len(missing),
-            "deadline_misses": late + len(missing),
-            "first_missing_t_s": None if not missing else round(first_t[missing[0]], 6),
-            "unmatched_commands": unmatched,
-            "axle_frames_refused": int(refused.sum()),
-            "first_refused": None if not refused.any() else
-            {"t_s": round(float(r_t[0]), 6), "counter": int(r_counter[0])}}
+
+def read_run_log(log_path: str | Path, *, mode: str, cycle_s: float = 0.002, keep=None, db=None):
+    """A run's bus log in one pass, in bounded memory: ``(log, commands)``.
+
+    ``log`` (:func:`tools.logs.table.scan_bus_log`) holds the messages of ``keep`` whole
+    (default :data:`tools.verdicts.tracking.TRACKING_MESSAGES`: truth, status and speed, a
+    few frames a second) and counts every message; the per-cycle ones stream through
+    :class:`CommandsCheck`, whose figures are ``commands`` (:func:`commands_check`'s).
+    """
+    from tools.logs.table import scan_bus_log
+    from tools.verdicts.tracking import TRACKING_MESSAGES
+
+    check = CommandsCheck(mode=mode, cycle_s=cycle_s)
+    log = scan_bus_log(log_path, db, keep=TRACKING_MESSAGES if keep is None else keep, consumers=[check])
+    return log, check.result()
 
 
 def check_run(log_path: str | Path, *, mode: str, plant: Mapping[str, Any] | None,
@@ -256,8 +353,9 @@ def check_run(log_path: str | Path, *, mode: str, plant: Mapping[str, Any] | Non
     cycle_s : float
         The control cycle [s].
     read : callable, optional
-        ``read(log_path)`` -> the decoded log (default :func:`tools.logs.table.read_bus_log`;
-        the run passes its cached read, so a long run's log is decoded and held once).
+        ``read(log_path, mode=, cycle_s=)`` -> ``(log, commands)`` as :func:`read_run_log`
+        gives them (its default; the run passes its cached read, so a long run's log is
+        read once for the verdict, the tracking and the plots).
 
     Returns
     -------
@@ -266,7 +364,6 @@ def check_run(log_path: str | Path, *, mode: str, plant: Mapping[str, Any] | Non
         ``nodes`` (their own counters), ``failures`` (one line each) and ``ok``.
     """
     from tools.logs.reader import LogReadError
-    from tools.logs.table import read_bus_log
 
     nodes = {"plant_deadline_misses": _stat(plant, "app", "deadline_misses"),
              "plant_realtime_deadline_misses": _stat(plant, "realtime_deadline_misses"),
@@ -279,7 +376,10 @@ def check_run(log_path: str | Path, *, mode: str, plant: Mapping[str, Any] | Non
     out: dict[str, Any] = {"log": {"path": str(log_path), "readable": False, "frames": None, "error": None},
                            "frames": None, "commands": None, "nodes": nodes}
     try:
-        log = (read or read_bus_log)(log_path)
+        if read is None:
+            log, commands = read_run_log(log_path, mode=mode, cycle_s=cycle_s, db=db)
+        else:
+            log, commands = read(log_path, mode=mode, cycle_s=cycle_s)
     except (LogReadError, OSError) as exc:
         out["log"]["error"] = " ".join(str(exc).split()) or type(exc).__name__
         out["failures"] = [f"the bus log cannot be read ({out['log']['error']}): nothing of the run can be checked"]
@@ -287,7 +387,7 @@ def check_run(log_path: str | Path, *, mode: str, plant: Mapping[str, Any] | Non
         return out
     out["log"].update(readable=True, frames=log.n_frames)
     out["frames"] = frames_check(log, {"plant": plant, "ecu": ecu}, db)
-    out["commands"] = commands_check(log, mode=mode, cycle_s=cycle_s)
+    out["commands"] = commands
     out["failures"] = failures(out)
     out["ok"] = not out["failures"]
     return out

@@ -46,6 +46,8 @@ LOG_GD_RAW_NONE = -32768
 #: 180 m window after a change, the body's joining once it agrees, so the axle's).
 SETTLED_WINDOW_M = {0: 180.0, 1: 360.0, 2: 180.0}
 LETTERS = "ABCDEFGH"
+#: the messages the tracking reads (a few frames a second: a run's end keeps them whole)
+TRACKING_MESSAGES = ("PLANT_Truth", "ECU_Status", "PLANT_VehicleSpeed")
 
 
 def letter(level: int) -> str:
