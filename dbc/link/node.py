@@ -115,6 +115,7 @@ class NodeBase:
                 "stopped_by": self.stopped_by,
                 "wall_time_s": round(self.wall_time_s, 4),
                 "cpu_time_s": round(self.cpu_time_s, 4),
+                "max_rss_kib": _max_rss_kib(),  # peak resident memory so far (bounded over a run)
                 "frames_sent_bus": named_counts(link.sent),
                 "frames_received_bus": named_counts(self.received),
                 "send_errors": link.errors,
@@ -122,3 +123,13 @@ class NodeBase:
                 "bus_faults": dict(link.faults),
                 "bus_events": link.events,
                 "peer_events": self.peer_events}
+
+
+def _max_rss_kib() -> int | None:
+    """Peak resident memory of this process [KiB] (Linux: getrusage), None where unknown."""
+    try:
+        import resource
+
+        return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+    except (ImportError, OSError, ValueError):
+        return None

@@ -265,3 +265,49 @@ def test_refused_axle_frames_of_another_sender_are_reported_not_failed(tmp_path)
     assert r["frames"]["by_message"][dbc.MSG_ACCEL_AXLE]["extra"] == 1
     assert not any("no plant cycle took" in f for f in r["failures"])
     assert "1 valid axle frames no plant cycle took" in "\n".join(integrity_lines({"integrity": r}))
+
+
+def _rows_between(m, lo: int, hi: int):
+    """The frames of MessageRows ``m`` whose log row is in [lo, hi) (one block of a stream)."""
+    import dataclasses
+
+    sel = (m.row >= lo) & (m.row < hi)
+    return dataclasses.replace(m, row=m.row[sel], t_s=m.t_s[sel], t_rel_s=m.t_rel_s[sel], dlc_ok=m.dlc_ok[sel],
+                               crc_ok=m.crc_ok[sel], _raw={k: v[sel] for k, v in m._raw.items()})
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_the_streamed_check_in_small_blocks_gives_the_whole_logs_figures(tmp_path, mode):
+    """Fed block after block (as scan_bus_log feeds it), the check finds what it finds in the
+    whole log: a restarted plant (a rebase), a replayed axle frame, a repeated counter, a
+    missing and a late command, cut across blocks of 7 frames."""
+    import random
+
+    from tools.logs.table import read_bus_log, scan_bus_log
+    from tools.verdicts.integrity import CommandsCheck, commands_check, read_run_log
+
+    frames = lockstep_run(120, skip_cmd={30}, late_cmd={40})
+    frames += [(frames[-1][0] + CYCLE_S * (i + 1), *f) for i, f in enumerate(
+        [axle(7), command(7, 1), axle(7), body(3), axle(8), command(8, 2)])]  # a new time base at counter 7
+    frames += lockstep_run(60, start=9)
+    rnd = random.Random(5)
+    for _ in range(20):  # replays of older frames, in time order
+        i = rnd.randrange(len(frames))
+        frames.insert(rnd.randrange(i, len(frames)), (0.0, frames[i][1], frames[i][2]))
+    t = 0.0
+    frames = [(t := max(t, f[0]), f[1], f[2]) for f in frames]
+    path = write_log(tmp_path / "bus.log", frames)
+    log = read_bus_log(path)
+    whole = commands_check(log, mode=mode)
+    assert whole["axle_frames_refused"] > 0 and whole["missing"] >= 1
+    check = CommandsCheck(mode=mode)
+    for lo in range(0, log.n_frames, 7):
+        check.feed({n: _rows_between(log[n], lo, lo + 7) for n in check.names})
+    assert check.result() == whole
+    assert check._clock.restarts >= 1  # the ECU's new time base was taken
+    streamed_log, streamed = read_run_log(path, mode=mode)
+    assert streamed == whole
+    assert streamed_log.count(dbc.MSG_ACCEL_AXLE) == len(log[dbc.MSG_ACCEL_AXLE])
+    with pytest.raises(KeyError, match="counted, not kept"):
+        streamed_log[dbc.MSG_ACCEL_AXLE]
+    assert scan_bus_log(path, keep=()).count(dbc.MSG_DAMPER_CMD) == len(log[dbc.MSG_DAMPER_CMD])

@@ -18,7 +18,11 @@ Rows (the SIL targets of docs/design.md#targets in brackets):
 4. **realtime jitter** [p99 < 0.5 ms, misses < 0.1 %]: a realtime ``cdc-sil run``; beside it
    a bare timer loop (select() to an absolute 2 ms schedule, nothing else) on this machine,
    so the node's share can be told from the machine's.
-5. **decode** [>= 25x ``cantools decode``]: ``cdc-sil decode`` and ``cantools decode`` on the
+5. **memory** [bounded: the same peak for a longer run]: one-process lockstep runs
+   (``--memory-s``, default 600 and 1800 s simulated, the default road repeated, passive
+   reference and plots included), each in a child process: its peak RSS (``wait4``); and the
+   peak RSS of each process of row 1's run (the nodes' own figures, the hub's at its stop).
+6. **decode** [>= 25x ``cantools decode``]: ``cdc-sil decode`` and ``cantools decode`` on the
    lockstep run's ``bus.log``, frames/s and the ratio (one run each).
 
 The load average is printed first: on a shared 2-core box every figure moves with it. The
@@ -57,8 +61,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rt-priority", type=int, metavar="PRIO",
                         help="pass --rt-priority to the runs (SCHED_FIFO for hub, plant, ECU)")
     parser.add_argument("--skip", action="append", default=[],
-                        choices=("processes", "baseline", "inprocess", "realtime", "decode"),
+                        choices=("processes", "baseline", "inprocess", "realtime", "memory", "decode"),
                         help="leave a row out (repeatable)")
+    parser.add_argument("--memory-s", type=float, nargs="+", default=[600.0, 1800.0], metavar="S",
+                        help="simulated seconds of the memory row's one-process runs (default 600 1800)")
     parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
 
 
@@ -332,6 +338,53 @@ def ratio_rows(res: dict) -> list[tuple[str, str, str, str]]:
     return rows
 
 
+def long_scenario(duration_s: float, road_s: float | None = None):
+    """The default scenario run for ``duration_s``, its road repeated to be driven for
+    ``road_s`` (default ``duration_s``; the road stays under plant.scenario's 50 km limit up
+    to ~1850 s at its speeds). The memory row drives every duration on the same road, so that
+    the road's own memory (generated whole before the drive) is the same in each."""
+    import math
+
+    from plant.scenario import load_default_scenario, with_overrides
+    from plant.scenario.definition import MAX_ROAD_LENGTH_M
+
+    sc = load_default_scenario()
+    lap_m = sum(seg.length_m for seg in sc.road)
+    longest = with_overrides(sc, road=tuple(sc.road) * int(MAX_ROAD_LENGTH_M // lap_m))
+    need_m = longest.distance_m_at(max(duration_s, road_s or 0.0))
+    reps = max(1, math.ceil(need_m / lap_m + 1e-9))
+    return with_overrides(sc, road=tuple(sc.road) * reps, duration_s=duration_s)
+
+
+def _memory_child(duration_s: float, road_s: float, folder: str) -> None:
+    """A memory row's run, in the child process that is measured."""
+    from tools.sil.inprocess import run_in_process
+
+    run_in_process(long_scenario(duration_s, road_s), None, Path(folder) / "run", duration_s=duration_s)
+
+
+def peak_rss_in_process(duration_s: float, road_s: float | None = None) -> dict:
+    """Peak RSS [MiB] of a child process that makes one whole in-process run of ``duration_s``
+    on the road of ``road_s`` (plant, ECU, logger, then the run's end: passive reference,
+    verdicts, plots)."""
+    with tempfile.TemporaryDirectory() as td:
+        code = ("import sys; from tools.benchmarks.sil import _memory_child; "
+                f"_memory_child({duration_s!r}, {road_s or duration_s!r}, sys.argv[1])")
+        t0 = time.perf_counter()
+        with open(Path(td) / "stderr.txt", "wb") as err:
+            p = subprocess.Popen([*_py(), "-c", code, td], env=_env(), stdout=subprocess.DEVNULL, stderr=err)
+            _, status, ru = os.wait4(p.pid, 0)
+        p.returncode = os.waitstatus_to_exitcode(status)
+        wall = time.perf_counter() - t0
+        try:
+            s = json.loads((Path(td) / "run" / "summary.json").read_text())
+        except (OSError, ValueError):
+            tail = (Path(td) / "stderr.txt").read_text(errors="replace").strip().splitlines()[-1:]
+            raise RuntimeError(f"the memory row's run of {duration_s:g} s failed: {tail}") from None
+    return {"sim_s": duration_s, "max_rss_mib": round(ru.ru_maxrss / 1024, 1), "wall_s": round(wall, 1),
+            "frames": (s.get("integrity") or {}).get("log", {}).get("frames"), "exit_code": p.returncode}
+
+
 def bare_timer_jitter(seconds: float = 5.0, period_ns: int = 2_000_000, spin_ns: int = 200_000) -> dict:
     """Lateness of a loop that only waits for an absolute 2 ms schedule (this machine's floor)."""
     import select
@@ -398,6 +451,11 @@ def run(args: argparse.Namespace) -> int:
             if cpu:
                 print("  CPU per cycle [us]: " + ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
                       + " (hub, plant and ECU share one CPU: their sum is the cycle's floor)", flush=True)
+            rss = {k: v for k, v in (s.get("max_rss_kib") or {}).items() if v is not None}
+            r["max_rss_kib"] = rss
+            if rss:
+                print("  peak RSS [MiB]: " + ", ".join(f"{k} {v / 1024:.0f}" for k, v in rss.items())
+                      + f" ({args.duration_s:g} s simulated)", flush=True)
             log = td / "lockstep" / "bus.log"
         if "baseline" not in args.skip:
             b = bare_round_trip()
@@ -452,6 +510,13 @@ def run(args: argparse.Namespace) -> int:
                   f"late cycles {misses} ({pct:.2f} %) [target p99 < {TARGET_JITTER_P99_US:.0f} us, "
                   f"< {TARGET_MISS_PCT} %]; bare timer loop here: p99 {floor['p99_us']} us, "
                   f"late {floor['late_pct']} %", flush=True)
+        if "memory" not in args.skip:
+            rows = [peak_rss_in_process(d, max(args.memory_s)) for d in args.memory_s]
+            res["memory"] = rows
+            print("memory, one process, whole run (plant, ECU, logger, passive reference, verdicts, plots): "
+                  + "; ".join(f"{r['sim_s']:g} s simulated ({r['frames']} frames): peak RSS {r['max_rss_mib']:.0f} MiB"
+                              for r in rows)
+                  + " [bounded: no growth with the duration]", flush=True)
         if "decode" not in args.skip and log is not None and log.exists():
             d = decode_ratio(log)
             res["decode"] = d

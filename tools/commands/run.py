@@ -375,7 +375,6 @@ def finish(args, sc, out, *, wall: float, interrupted: bool, processes: dict, ev
         raise CliError(f"the plant did not start ({describe('plant')}); see {out / 'logs'}")
     # a plant that died still leaves a (partial) summary: what the ECU and the logger saw
     params = vehicle_params_for(sc)
-    truth_app = PlantApp(sc, params, emit_frames=False)  # road truth for the windows (no run)
     passive = None
     # a failed run (a process died) is judged failed whatever the comfort: no passive run
     if not args.no_passive and not interrupted and plant is not None and not events:
@@ -383,6 +382,9 @@ def finish(args, sc, out, *, wall: float, interrupted: bool, processes: dict, ev
             print("run: passive reference (dampers at 0.95 A) ...", file=sys.stderr, flush=True)
         # its trace streams to a file beside the run's, for the plots only, removed at the end
         passive = passive_reference(sc, params, trace_file=out / PASSIVE_TRACE)
+    # road truth for the windows and the plots: the passive run's road is the scenario's (one
+    # road generated, not two: a long road's generation is the end's largest allocation)
+    truth_app = passive if passive is not None else PlantApp(sc, params, emit_frames=False)
     window_m = _window_m(args)
     summary = build_summary(scenario=sc, plant=plant, ecu=ecu, logger=logger, app=truth_app, trace=trace,
                             passive_app=passive, window_m=window_m, wall_time_s=wall,

@@ -95,6 +95,7 @@ class Child:
         self.tail: collections.deque[str] = collections.deque(maxlen=30)
         self.ready_file: Path | None = None
         self.cpu_s: float | None = None
+        self.max_rss_kib: int | None = None  # peak resident memory (VmHWM) when last sampled
         self.ready_text: str | None = None
         #: the supervisor asked it to stop (an exit after that is expected, not a death)
         self.stopping = False
@@ -154,6 +155,9 @@ class Child:
             with open(f"/proc/{self.popen.pid}/stat") as fh:
                 fields = fh.read().rsplit(")", 1)[1].split()
             self.cpu_s = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+            with open(f"/proc/{self.popen.pid}/status") as fh:
+                hwm = [ln.split()[1] for ln in fh if ln.startswith("VmHWM:")]
+            self.max_rss_kib = int(hwm[0]) if hwm else None
         except (OSError, ValueError, IndexError):
             pass
 
@@ -320,7 +324,7 @@ class Supervisor:
     def report(self) -> dict[str, dict]:
         """Per child: pid, return code, CPU seconds, and whether it died on its own."""
         return {c.name: {"pid": c.popen.pid, "returncode": c.popen.returncode, "cpu_s": c.cpu_s,
-                         "died": c.died} for c in self.children}
+                         "max_rss_kib": c.max_rss_kib, "died": c.died} for c in self.children}
 
     def describe(self, name: str) -> str:
         for c in self.children:

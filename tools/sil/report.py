@@ -223,6 +223,10 @@ def build_summary(*, scenario, plant: dict | None, ecu: dict | None, logger: dic
         cpu = {"plant": (plant or {}).get("cpu_time_s"), "ecu": (ecu or {}).get("cpu_time_s"),
                "hub": (processes.get("hub") or {}).get("cpu_s"), "logger": (logger or {}).get("cpu_time_s")}
         summary["cpu_us_per_cycle"] = {k: round(v / cycles * 1e6, 1) for k, v in cpu.items() if v is not None}
+    # peak resident memory of each process [KiB] (their own figures; the hub's sampled at its stop)
+    summary["max_rss_kib"] = {"plant": (plant or {}).get("max_rss_kib"), "ecu": (ecu or {}).get("max_rss_kib"),
+                              "logger": (logger or {}).get("max_rss_kib"),
+                              "hub": (processes.get("hub") or {}).get("max_rss_kib")}
     if (plant or {}).get("jitter_us") is not None:
         summary["jitter_us"] = plant["jitter_us"]
         summary["realtime_deadline_misses"] = plant.get("realtime_deadline_misses")
