@@ -301,8 +301,11 @@ def test_the_streamed_check_in_small_blocks_gives_the_whole_logs_figures(tmp_pat
     whole = commands_check(log, mode=mode)
     assert whole["axle_frames_refused"] > 0 and whole["missing"] >= 1
     check = CommandsCheck(mode=mode)
+    most = 0
     for lo in range(0, log.n_frames, 7):
         check.feed({n: _rows_between(log[n], lo, lo + 7) for n in check.names})
+        most = max(most, len(check._first_t))
+    assert most <= MAX_ECHO_AGE_CYCLES + 1  # it holds the cycles a command may answer, not the run's
     assert check.result() == whole
     assert check._clock.restarts >= 1  # the ECU's new time base was taken
     streamed_log, streamed = read_run_log(path, mode=mode)
