@@ -107,7 +107,7 @@ class NodeBase:
     def node_stats(self) -> dict:
         """The common part of :meth:`stats`: the node, its mode, run time, what stopped it,
         frames per message name, bus errors and faults, bus and peer events."""
-        from dbc.link.stats import named_counts
+        from dbc.link.stats import max_rss_kib, named_counts
 
         link = self.link
         return {"node": self.name,
@@ -115,7 +115,7 @@ class NodeBase:
                 "stopped_by": self.stopped_by,
                 "wall_time_s": round(self.wall_time_s, 4),
                 "cpu_time_s": round(self.cpu_time_s, 4),
-                "max_rss_kib": _max_rss_kib(),  # peak resident memory so far (bounded over a run)
+                "max_rss_kib": max_rss_kib(),  # peak resident memory so far (bounded over a run)
                 "frames_sent_bus": named_counts(link.sent),
                 "frames_received_bus": named_counts(self.received),
                 "send_errors": link.errors,
@@ -124,12 +124,3 @@ class NodeBase:
                 "bus_events": link.events,
                 "peer_events": self.peer_events}
 
-
-def _max_rss_kib() -> int | None:
-    """Peak resident memory of this process [KiB] (Linux: getrusage), None where unknown."""
-    try:
-        import resource
-
-        return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
-    except (ImportError, OSError, ValueError):
-        return None

@@ -21,6 +21,25 @@ def named_counts(counts: dict[int, int]) -> dict[str, int]:
     return {names.get(i, f"0x{i:03X}"): n for i, n in sorted(counts.items())}
 
 
+def max_rss_kib() -> int | None:
+    """Peak resident memory of this process [KiB]: ``VmHWM`` of ``/proc/self/status`` (Linux;
+    getrusage's ru_maxrss keeps the peak of the process before its exec, the parent's copy
+    a child was forked from), else ru_maxrss, else None."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import resource
+
+        return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+    except (ImportError, OSError, ValueError):
+        return None
+
+
 def emit_stats(stats: dict, path: str | None, stream: IO[str] | None = None) -> None:
     """Write the final stats as JSON to ``path`` (atomically: a reader never sees half a file)
     or as one line on ``stream`` (default stdout)."""

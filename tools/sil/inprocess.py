@@ -272,6 +272,7 @@ def run_loop(args: argparse.Namespace, sc, out: Path, log_file: Path, *, stop=No
         raise failed
     pstats, estats = pnode.stats(), enode.stats()
     estats["cpu_time_s"] = None  # the process's CPU time is all under the plant's
+    estats["max_rss_kib"] = None  # and so is its memory (the plant's figure: the loop's peak)
     logger = {"node": "logger", **recorder.counts_stats(), "bus_events": [], "file": str(log_file),
               "lockstep": True, "wall_time_s": pstats["wall_time_s"], "cpu_time_s": None,
               "stopped_by": pstats["stopped_by"], "drain_ended_by": "end", "error": None, "max_rss_kib": None}

@@ -372,12 +372,9 @@ def run(args: argparse.Namespace) -> int:
 
 def _max_rss_kib() -> int | None:
     """Peak resident memory of this process [KiB] (the logger streams: it stays flat over a run)."""
-    try:
-        import resource
+    from dbc.link.stats import max_rss_kib
 
-        return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
-    except (ImportError, OSError):
-        return None
+    return max_rss_kib()
 
 
 def main(argv=None) -> int:
