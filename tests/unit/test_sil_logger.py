@@ -90,3 +90,19 @@ def test_stale_copy_of_an_old_frame_does_not_shift_later_stamps() -> None:
         else:
             assert got[-1].timestamp == pytest.approx(k * 0.002)
     assert got[-1].timestamp == pytest.approx(4.008)
+
+
+def test_the_stamper_holds_one_cycle_of_frames_however_long_the_run() -> None:
+    """Memory: the buffer is emptied by each cycle's axle frame, the refused counters by each
+    cycle taken; over 5 000 cycles with a stale copy every 100 neither grows."""
+    st = SimTimeStamper()
+    body, cmd = FRAME_IDS["PLANT_AccelBody"], FRAME_IDS["ECU_DamperCmd"]
+    most_pending = most_refused = 0
+    for k in range(5_000):
+        msgs = [other(body), axle(k), other(cmd)] + ([axle(k - 50)] if k % 100 == 99 else [])
+        for m in msgs:
+            st.push(m)
+            most_pending = max(most_pending, st.pending)
+            most_refused = max(most_refused, len(st._refused))
+    assert most_pending <= 2 and most_refused <= 1
+    assert st.t_s == 4_999 * 0.002
