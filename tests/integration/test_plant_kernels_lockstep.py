@@ -6,7 +6,6 @@ A rough road at speed, so that the run goes through the stops as well as the fre
 
 from __future__ import annotations
 
-import functools
 import json
 
 import pytest
@@ -31,23 +30,19 @@ v_kmh = 90.0
 """
 
 
-def _run(tmp_path, monkeypatch, kernels: str):
-    import plant.app
+def _run(tmp_path, kernels: str):
     from tools.sil.inprocess import run_in_process
 
-    # tools.sil.inprocess builds its PlantApp from plant.app at call time: fix the path there
-    monkeypatch.setattr(plant.app, "PlantApp", functools.partial(plant.app.cycle.PlantApp, kernels=kernels))
     scenario = tmp_path / "rough.toml"
     scenario.write_text(SCENARIO)
-    res = run_in_process(scenario, None, tmp_path / kernels, plots=False, passive=False)
-    monkeypatch.undo()
+    res = run_in_process(scenario, None, tmp_path / kernels, plots=False, passive=False, kernels=kernels)
     return res.out
 
 
 @pytest.mark.slow
-def test_pure_and_compiled_plant_give_the_same_bus_log(tmp_path, monkeypatch):
-    pure = _run(tmp_path, monkeypatch, "pure")
-    compiled = _run(tmp_path, monkeypatch, "compiled")
+def test_pure_and_compiled_plant_give_the_same_bus_log(tmp_path):
+    pure = _run(tmp_path, "pure")
+    compiled = _run(tmp_path, "compiled")
     log = (pure / "bus.log").read_bytes()
     assert len(log.splitlines()) > 3000  # 1500 cycles of frames and commands
     assert (compiled / "bus.log").read_bytes() == log
