@@ -10,6 +10,8 @@ that keeps its fault memory (the NVM file).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import re
 import subprocess
@@ -193,17 +195,35 @@ def test_fault_scenario_confirms_its_dtc_clear_and_restart_keep_memory(procs, tm
             bus.shutdown()
 
 
+def _diag_here(port: int, *argv: str) -> subprocess.CompletedProcess:
+    """``cdc-sil diag`` through its entry point in this process (tools.cli.main: the same parser,
+    command and exit codes as the executable, without an interpreter start-up per call)."""
+    from tools import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = cli.main(["diag", "--hub", f"127.0.0.1:{port}", "--timeout-s", "5", *argv])
+        except SystemExit as e:  # argparse's refusals
+            rc = e.code
+    return subprocess.CompletedProcess(argv, rc, out.getvalue(), err.getvalue())
+
+
 def test_cdc_sil_diag_in_realtime(procs, tmp_path):
-    def diag(*argv: str) -> subprocess.CompletedProcess:
+    def diag_process(*argv: str) -> subprocess.CompletedProcess:
         return subprocess.run([sys.executable, "-P", "-m", "tools.cli", "diag", "--hub", f"127.0.0.1:{hub.port}",
                                "--timeout-s", "5", *argv], cwd=str(ROOT), env=env(), capture_output=True,
                               text=True, timeout=60)
+
+    def diag(*argv: str) -> subprocess.CompletedProcess:
+        return _diag_here(hub.port, *argv)
 
     with Hub("127.0.0.1", 0) as hub:
         start_ecu(procs, tmp_path, hub.port, "realtime")
         start_plant(procs, tmp_path, hub.port, "realtime", PLANT_S)
         wait_until(lambda: diag("read", "speed").returncode == 0, "the ECU answering", timeout_s=60, poll_s=0.5)
-        r = diag("read", "sw-version", "speed", "currents", "beta-table")
+        # the executable once (its own process on the hub), then the entry point in this process
+        r = diag_process("read", "sw-version", "speed", "currents", "beta-table")
         assert r.returncode == 0, r.stderr
         assert "cdc-sil 0.1.0" in r.stdout and "km/h" in r.stdout and "front" in r.stdout
         r = diag("session", "programming")

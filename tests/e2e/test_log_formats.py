@@ -1,6 +1,10 @@
 """``cdc-sil run --log FILE``: each format read back by the tools of its world.
 
-One short lockstep run per format (the same seed and scenario): python-can's LogReader and
+One short lockstep run per format (the same seed and scenario): the candump log's by
+``cdc-sil run`` with its processes (the logger process writes it), the other formats' by the
+in-process run in this test's process (the same LogRecorder and writers, and a bus.log
+byte-identical to the processes' run: tests/e2e/test_inprocess.py), so each format's frames
+are compared with a log the processes wrote. python-can's LogReader and
 cantools decode every frame of each, and every format holds the same frames in the same order
 as the candump log with the same timestamps; can-utils (log2long, log2asc) and Wireshark's
 tshark read every line of the candump log; asammdf opens the MF4 with the run's epoch as its
@@ -26,11 +30,21 @@ DURATION_S = 2.0
 
 
 def _run(out: Path, log: Path) -> None:
+    """The processes' run (hub, logger, ECU, plant) writing ``log``."""
     r = subprocess.run([sys.executable, "-P", "-m", "tools", "run", "--out", str(out), "--log", str(log),
                         "--duration-s", repr(DURATION_S), "--no-passive", "--no-plots", "--quiet"],
                        capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stderr[-2000:] + r.stdout[-2000:]
     assert str(log) in r.stdout  # the report names the file written
+
+
+def _run_in_process(out: Path, log: Path) -> None:
+    """The same run in this process (no interpreter start-up, no hub) writing ``log``."""
+    from tools.sil.inprocess import run_in_process
+
+    r = run_in_process(None, out=out, duration_s=DURATION_S, log=str(log), passive=False, plots=False)
+    assert r.exit_code == 0, r.report[-2000:]
+    assert str(log) in r.report  # the report names the file written
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +58,7 @@ def runs(tmp_path_factory) -> dict[str, Path]:
     for suffix in (".log", ".log.gz", ".asc", ".blf") + ((".mf4",) if have_mf4 else ()):
         out = tmp_path_factory.mktemp("run" + suffix.replace(".", "_"))
         log = out / f"bus{suffix}"
-        _run(out, log)
+        (_run if suffix == ".log" else _run_in_process)(out, log)
         logs[suffix] = log
     return logs
 

@@ -7,9 +7,6 @@ G once its segment is a window long (370 m > the body classifier's 360 m).
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -39,12 +36,15 @@ v_kmh = 30.0
 
 @pytest.fixture(scope="module")
 def log(tmp_path_factory):
+    """The run in this process (tools.sil.inprocess): these checks are about the ECU's verdicts
+    on rough roads, not about processes, and its bus.log is the processes' run's byte for byte
+    (tests/e2e/test_inprocess.py); no interpreter start-ups, no hub."""
+    from tools.sil.inprocess import run_in_process
+
     d = tmp_path_factory.mktemp("cfg")
     (d / "cfg.toml").write_text(SCENARIO)
-    res = subprocess.run([sys.executable, "-m", "tools.cli", "run", "--scenario", str(d / "cfg.toml"),
-                          "--out", str(d / "out"), "--no-passive", "--no-plots", "--quiet"],
-                         capture_output=True, text=True, timeout=1200)
-    assert res.returncode == 0, res.stderr[-3000:]
+    res = run_in_process(d / "cfg.toml", out=d / "out", passive=False, plots=False)
+    assert res.exit_code == 0, res.report[-3000:]
     return read_bus_log(d / "out" / "bus.log")
 
 
