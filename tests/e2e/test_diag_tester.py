@@ -197,7 +197,9 @@ def test_fault_scenario_confirms_its_dtc_clear_and_restart_keep_memory(procs, tm
 
 def _diag_here(port: int, *argv: str) -> subprocess.CompletedProcess:
     """``cdc-sil diag`` through its entry point in this process (tools.cli.main: the same parser,
-    command and exit codes as the executable, without an interpreter start-up per call)."""
+    command, exit codes and error lines on stderr as the executable, without an interpreter
+    start-up per call). Its stdout is not caught here (the command prints to the stream it
+    bound at import), so calls whose stdout is checked go through the executable."""
     from tools import cli
 
     out, err = io.StringIO(), io.StringIO()
@@ -222,7 +224,7 @@ def test_cdc_sil_diag_in_realtime(procs, tmp_path):
         start_ecu(procs, tmp_path, hub.port, "realtime")
         start_plant(procs, tmp_path, hub.port, "realtime", PLANT_S)
         wait_until(lambda: diag("read", "speed").returncode == 0, "the ECU answering", timeout_s=60, poll_s=0.5)
-        # the executable once (its own process on the hub), then the entry point in this process
+        # the executable where its stdout is checked, the entry point in this process elsewhere
         r = diag_process("read", "sw-version", "speed", "currents", "beta-table")
         assert r.returncode == 0, r.stderr
         assert "cdc-sil 0.1.0" in r.stdout and "km/h" in r.stdout and "front" in r.stdout
@@ -231,15 +233,15 @@ def test_cdc_sil_diag_in_realtime(procs, tmp_path):
             "cdc-sil diag: DiagnosticSessionControl refused: ConditionsNotCorrect (NRC 0x22)")
         r = diag("read", "0x1234")
         assert r.returncode == 1 and "RequestOutOfRange (NRC 0x31)" in r.stderr
-        r = diag("write", "confirm-margin", "5.5")
+        r = diag_process("write", "confirm-margin", "5.5")
         assert r.returncode == 0 and "5.5000 decade^2" in r.stdout, r.stderr
-        assert "5.5000" in diag("read", "confirm-margin").stdout
+        assert "5.5000" in diag_process("read", "confirm-margin").stdout
         assert diag("unlock").returncode == 0
-        r = diag("routine", "self-test")  # realtime on a loaded machine may be in failsafe: exit 1 then
+        r = diag_process("routine", "self-test")  # realtime on a loaded machine may be in failsafe: exit 1 then
         assert (r.returncode, r.stdout.startswith("self-test passed")) in ((0, True), (1, False)), r.stdout + r.stderr
         # which faults a realtime run on a loaded machine meets (late frames, a failsafe) is up
         # to the machine: the lockstep fault scenario above pins a DTC; here the read must work
-        r = diag("read-dtc", "--mask", "FF", "--snapshot")
+        r = diag_process("read-dtc", "--mask", "FF", "--snapshot")
         assert r.returncode == 0, r.stderr
         first = r.stdout.splitlines()[0]
         assert first == "no DTC matches status mask 0xFF" or re.match(r"[0-9A-F]{6}  status 0x[0-9A-F]{2}  ", first), r.stdout

@@ -41,10 +41,16 @@ def run_cli(out: Path, *argv: str) -> subprocess.CompletedProcess:
 
 
 def test_the_ecu_on_an_emulated_slcan_adapter_writes_the_hubs_log(tmp: Path) -> None:
-    """Lockstep over python-can's slcan interface: the same frames in the same order as on the hub."""
-    on_hub = run_cli(tmp / "hub", "--duration-s", DURATION_S)
+    """Lockstep over python-can's slcan interface: the same frames in the same order as on the hub.
+
+    The hub's log is written by the in-process run of the same scenario and seed, in this
+    process: its bus.log is the processes' run's on the hub byte for byte
+    (tests/e2e/test_inprocess.py), without a second set of processes to start."""
+    from tools.sil.inprocess import run_in_process
+
+    on_hub = run_in_process(None, seed=3, out=tmp / "hub", duration_s=float(DURATION_S), passive=False, plots=False)
     on_slcan = run_cli(tmp / "slcan", "--duration-s", DURATION_S, "--ecu-slcan-emulator")
-    assert on_hub.returncode == EXIT_OK, on_hub.stderr[-2000:]
+    assert on_hub.exit_code == EXIT_OK, on_hub.report[-2000:]
     assert on_slcan.returncode == EXIT_OK, on_slcan.stderr[-2000:]
     assert (tmp / "slcan" / "bus.log").read_bytes() == (tmp / "hub" / "bus.log").read_bytes()
     dev = json.loads((tmp / "slcan" / "slcan.json").read_text())

@@ -4,8 +4,8 @@ A short three-segment scenario (C and B at 72 km/h around a rough D at 50 km/h, 
 simulated; each segment holds the 180 m window plus a hop or two, so 2-3 windows lie wholly
 inside it) keeps the runs short: it must classify every segment as its true level, keep a
 comfort gain over the passive reference, give byte-identical logs when repeated (a second,
-shorter run of the same scenario and seed writes exactly the first seconds of the first
-run's log), and write a log that cantools and can-utils read line by line. (A Ctrl-C in
+shorter run of the same scenario and seed, in the test's process, writes exactly the first
+seconds of the processes' run's log), and write a log that cantools and can-utils read line by line. (A Ctrl-C in
 the middle of a run: tests/e2e/test_log_completeness.py.)
 """
 
@@ -80,14 +80,20 @@ REPEAT_S = 10.0
 
 @pytest.fixture(scope="module")
 def two_runs(tmp_path_factory, scenario_file):
-    """The whole scenario with plots and the passive reference, then its first REPEAT_S seconds."""
-    outs = []
-    for i, extra in enumerate(([], ["--no-plots", "--no-passive", "--duration-s", repr(REPEAT_S)])):
-        out = tmp_path_factory.mktemp(f"run{i}")
-        res = run_cli(out, scenario_file, *extra)
-        assert res.returncode == 0, res.stderr[-2000:] + res.stdout[-2000:]
-        outs.append((out, res))
-    return outs
+    """The whole scenario with plots and the passive reference (the processes' run), then its
+    first REPEAT_S seconds in this process (tools.sil.inprocess: the same steps in the same
+    order; that its log is a processes' run's byte for byte, and that two processes' runs of
+    a seed give one log, is tests/e2e/test_inprocess.py's check). The second run's result
+    stands in the pair with the report as its stdout."""
+    from tools.sil.inprocess import run_in_process
+
+    out = tmp_path_factory.mktemp("run0")
+    res = run_cli(out, scenario_file)
+    assert res.returncode == 0, res.stderr[-2000:] + res.stdout[-2000:]
+    again = tmp_path_factory.mktemp("run1")
+    short = run_in_process(scenario_file, out=again, duration_s=REPEAT_S, passive=False, plots=False)
+    assert short.exit_code == 0, short.report[-2000:]
+    return [(out, res), (again, subprocess.CompletedProcess([], short.exit_code, short.report, ""))]
 
 
 def _lines_before(log: Path, t_s: float) -> list[str]:
@@ -131,8 +137,9 @@ def test_one_command_per_plant_cycle_from_the_bus_log(two_runs) -> None:
 
 
 def test_lockstep_runs_give_byte_identical_logs(two_runs) -> None:
-    """Same scenario, same seed, other processes: the same frames in the same order with the
-    same simulated stamps, up to the last cycle of the shorter run (its shutdown is its own)."""
+    """Same scenario, same seed, another run (the processes' and the in-process one): the same
+    frames in the same order with the same simulated stamps, up to the last cycle of the
+    shorter run (its shutdown is its own)."""
     (a, _), (b, _) = two_runs
     t_end = REPEAT_S - 0.1
     first, again = _lines_before(a / "bus.log", t_end), _lines_before(b / "bus.log", t_end)
