@@ -10,10 +10,10 @@ frame as a plant cycle and reports the outage's invalid frames.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
+
+from tools.sil.inprocess import run_in_process
 
 pytestmark = pytest.mark.slow  # a 3 s simulated run: ~15 s at a load of 8
 
@@ -25,10 +25,9 @@ def test_the_ecu_answers_every_cycle_after_a_100_cycle_axle_outage(tmp_path) -> 
     faults.write_text(json.dumps([{"kind": "corrupt_crc", "message": "PLANT_AccelAxle",
                                    "start_cycle": OUTAGE[0], "end_cycle": OUTAGE[1]}]))
     out = tmp_path / "run"
-    r = subprocess.run([sys.executable, "-P", "-m", "tools", "run", "--in-process", "--quiet", "--no-plots",
-                        "--no-passive", "--duration-s", "3", "--frame-faults", str(faults), "--out", str(out)],
-                       capture_output=True, text=True, timeout=300)
-    summary = json.loads((out / "summary.json").read_text())
+    # the in-process run (as ``cdc-sil run --in-process``) in this test's process: no start-up
+    r = run_in_process(None, out=out, duration_s=3.0, frame_faults=str(faults), passive=False, plots=False)
+    summary = r.summary
     integ = summary["integrity"]
     cm, nodes = integ["commands"], integ["nodes"]
     n_cycles, lost = 1500, OUTAGE[1] - OUTAGE[0]
@@ -38,4 +37,4 @@ def test_the_ecu_answers_every_cycle_after_a_100_cycle_axle_outage(tmp_path) -> 
     assert cm["missing"] == 0 and cm["late"] == 0
     assert nodes["ecu_steps"] == n_cycles - lost
     assert nodes["plant_deadline_misses"] == lost
-    assert r.returncode == 0, r.stderr
+    assert r.exit_code == 0, r.report

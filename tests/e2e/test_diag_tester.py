@@ -252,7 +252,7 @@ def test_cdc_sil_diag_in_realtime(procs, tmp_path):
         assert diag("read", "nope").returncode == 2
 
 
-def test_a_lockstep_run_with_a_tester_replays_byte_for_byte(procs, tmp_path):
+def test_a_lockstep_run_with_a_tester_replays_byte_for_byte(procs, tmp_path, capsys):
     out = tmp_path / "run"
     with Hub("127.0.0.1", 0) as hub:
         run = subprocess.Popen([sys.executable, "-P", "-m", "tools.cli", "run", "--hub", f"127.0.0.1:{hub.port}",
@@ -277,6 +277,9 @@ def test_a_lockstep_run_with_a_tester_replays_byte_for_byte(procs, tmp_path):
     assert answered >= 20
     log = (out / "bus.log").read_text()
     assert log.count(" 7E8#") >= answered
-    r = subprocess.run([sys.executable, "-P", "-m", "tools.cli", "replay", str(out / "bus.log")], cwd=str(ROOT),
-                       env=env(), capture_output=True, text=True, timeout=240)
-    assert r.returncode == 0 and "compare identical" in r.stderr, r.stderr
+    from tools import cli
+
+    capsys.readouterr()
+    rc = cli.main(["replay", str(out / "bus.log")])  # cdc-sil replay's entry point, in this process
+    err = capsys.readouterr().err
+    assert rc == 0 and "compare identical" in err, err

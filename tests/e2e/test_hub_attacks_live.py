@@ -99,10 +99,13 @@ def _node_frames(d: Path):
 
 @pytest.mark.slow
 def test_a_run_under_a_flood_completes_with_the_figures_of_a_run_without(out: Path) -> None:
+    # the run without the flood: in this process (tools.sil.inprocess writes the processes'
+    # run's bus.log byte for byte: tests/e2e/test_inprocess.py); the flooded run is processes
+    from tools.sil.inprocess import run_in_process
+
     ref = out / "ref"
-    p = _run(ref)
-    _, se = _finish(p)
-    assert p.returncode == 0, se[-2000:]
+    res = run_in_process(None, out=ref, duration_s=4.0, passive=False, plots=False)
+    assert res.exit_code == 0, res.report[-2000:]
 
     d = out / "flood"
     p = _run(d)
