@@ -30,6 +30,10 @@ from test_log_completeness import Sender, _seqs, read_all
 from tools.faults.inject import bus_limit_frames_per_s
 
 LIMIT_BYTES = 96 * 1024
+#: the BLF's limit: python-can's BLF writer writes whole zlib-compressed containers of up to
+#: 128 KiB of objects, so filling 96 KiB took several containers of bus-limit traffic (~12 s
+#: of the suite); 16 KiB is cut inside the first container written, the same failed write
+BLF_LIMIT_BYTES = 16 * 1024
 #: the logger stops within this of its failed write on a loaded machine [s]
 EXIT_DEADLINE_S = 60
 
@@ -100,7 +104,7 @@ def test_file_size_limit_on_a_blf_is_one_line_and_a_cut_file(out: Path) -> None:
     from tools.logs.reader import LogReadError, read_log_frames
 
     log = out / "bus.blf"
-    rc, err = _fill(out, log, fsize=LIMIT_BYTES)
+    rc, err = _fill(out, log, fsize=BLF_LIMIT_BYTES)
     lines = [ln for ln in err.splitlines() if ln.strip() and ln != "logger: ready"]
     assert rc != 0 and "Traceback" not in err and len(lines) == 1 and "file-size limit" in lines[0], err
     with pytest.raises(LogReadError, match="ended early"):  # the readers say so instead of reading half
