@@ -69,38 +69,21 @@ FRAME_FAULTS = [
 ]
 
 
-def _in_process(scenario_file: Path, seed: int, out: Path, log: str, faults: Path | None,
-                cli: bool) -> tuple[int, str]:
-    """The in-process run: ``cdc-sil run --in-process`` (its own interpreter) or, with ``cli``
-    False, :func:`tools.sil.inprocess.run_in_process` in this process (the same run without
-    an interpreter start-up); its exit code and its stderr or report."""
-    if cli:
-        extra = ("--frame-faults", str(faults)) if faults else ()
-        r = _cli("--scenario", str(scenario_file), "--seed", str(seed), "--out", str(out), "--log", str(out / log),
-                 *extra, "--in-process")
-        return r.returncode, r.stderr
-    from tools.sil.inprocess import run_in_process
-
-    res = run_in_process(scenario_file, seed, out, log=str(out / log), plots=False,
-                         frame_faults=str(faults) if faults else None)
-    return res.exit_code, res.report
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("seed, log, faults, cli", [(3, "bus.log", False, True), (11, "bus.log", False, False),
-                                                    (3, "bus.asc", False, False), (5, "bus.log", True, True)])
-def test_in_process_log_is_the_processes_log_byte_for_byte(tmp_path, scenario_file, seed, log, faults, cli):
+@pytest.mark.parametrize("seed, log, faults", [(3, "bus.log", False), (11, "bus.log", False), (3, "bus.asc", False),
+                                               (5, "bus.log", True)])
+def test_in_process_log_is_the_processes_log_byte_for_byte(tmp_path, scenario_file, seed, log, faults):
+    runs = {}
     extra_faults: tuple[str, ...] = ()
-    fault_file = None
     if faults:
-        fault_file = tmp_path / "faults.json"
-        fault_file.write_text(json.dumps(FRAME_FAULTS))
-        extra_faults = ("--frame-faults", str(fault_file))
-    procs = _cli("--scenario", str(scenario_file), "--seed", str(seed), "--out", str(tmp_path / "procs"),
-                 "--log", str(tmp_path / "procs" / log), *extra_faults)
-    code, said = _in_process(scenario_file, seed, tmp_path / "one", log, fault_file, cli)
+        (tmp_path / "faults.json").write_text(json.dumps(FRAME_FAULTS))
+        extra_faults = ("--frame-faults", str(tmp_path / "faults.json"))
+    for name, extra in (("procs", ()), ("one", ("--in-process",))):
+        runs[name] = _cli("--scenario", str(scenario_file), "--seed", str(seed), "--out", str(tmp_path / name),
+                          "--log", str(tmp_path / name / log), *extra_faults, *extra)
+    procs, inproc = runs["procs"], runs["one"]
     assert procs.returncode == 0, procs.stderr[-2000:]
-    assert code == procs.returncode, said[-2000:]
+    assert inproc.returncode == procs.returncode, inproc.stderr[-2000:]
     a = (tmp_path / "procs" / log).read_bytes()
     b = (tmp_path / "one" / log).read_bytes()
     assert a.count(b"\n") > 6000  # ~4 s of cycles: the comparison is about a real log
