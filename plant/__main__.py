@@ -41,6 +41,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the per-cycle numeric work: pure Python (the reference), compiled with numba "
                              "(the 'fast' extra) or auto: compiled iff numba imports; the same bits either way "
                              "(default auto)")
+    parser.add_argument("--start-after", metavar="FILE",
+                        help="build the scenario's app, then wait until FILE exists before joining the bus "
+                             "(a supervisor starts the plant beside its peers and creates FILE once they are "
+                             "ready: cdc-sil run does)")
+    parser.add_argument("--start-after-timeout-s", type=float, default=300.0, metavar="S",
+                        help="give up waiting for --start-after's file after S seconds (default 300)")
     add_node_arguments(parser, quiet_help="no progress on stderr")
 
 
@@ -98,6 +104,10 @@ def run(args: argparse.Namespace) -> int:
                    kernels=getattr(args, "kernels", "auto"))
     if args.trace_file:  # written as the run goes, a chunk of cycles at a time
         app.stream_trace(args.trace_file)
+    if args.start_after:  # prepared: join the bus once the supervisor says the peers are there
+        from dbc.link.start_gate import wait_for_start
+
+        wait_for_start(args.start_after, args.start_after_timeout_s)
     printer = ProgressLine(mode=args.progress)
     announce = announcer("plant")
 

@@ -111,6 +111,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_bus_arguments(parser)
 
 
+#: the file that lets the plant join the bus (``python -m plant --start-after``), in the run folder
+PLANT_START_FILE = "plant.start"
+
+
 def default_kernels() -> str:
     """``--kernels``' default: ``$CDC_SIL_KERNELS`` (checked in :func:`check_kernels`) or ``auto``."""
     import os
@@ -231,15 +235,21 @@ def run(args: argparse.Namespace) -> int:
                                 config=args.ecu_config, tables=args.tables, rt_priority=args.rt_priority,
                                 bus=ecu_bus, relay=True, cpus=plan.get("ecu"), secoc_key=args.secoc_key,
                                 kernels=args.kernels)
-            sil.wait_ready(logger, args.startup_timeout_s)
-            sil.wait_ready(ecu, args.startup_timeout_s)
+            # the plant starts now and builds its app (road, kernels) while the ECU and the
+            # logger start; it joins the bus only once they are ready (dbc/link/start_gate.py)
+            gate = out / PLANT_START_FILE
             plant = sil.start_plant(seed=sc.seed, mode=sc.mode, duration_s=sc.duration_s,
                                     progress=plant_progress_mode, stats_file=out / "plant.json",
                                     trace_file=out / "trace.npz", scenario=args.scenario,
                                     lockstep_timeout_s=args.lockstep_timeout_s, rt_priority=args.rt_priority,
                                     bus=buses.bus_of("plant", bus), relay=True, cpus=plan.get("plant"),
-                                    wait_s=args.startup_timeout_s, secoc_key=args.secoc_key,
-                                    frame_faults=args.frame_faults, kernels=args.kernels)
+                                    secoc_key=args.secoc_key, frame_faults=args.frame_faults,
+                                    kernels=args.kernels, start_after=gate)
+            sil.wait_ready(logger, args.startup_timeout_s)
+            sil.wait_ready(ecu, args.startup_timeout_s)
+            gate.touch()
+            sil.wait_ready(plant, args.startup_timeout_s)
+            gate.unlink(missing_ok=True)
             # the plant says "finished" after its last cycle, before writing its files: stop
             # the ECU then, before it would take the silence for a lost plant. Every child is
             # watched meanwhile: a dead hub (every node is on it) or logger (nothing is
@@ -291,7 +301,7 @@ def prepare_run_folder(args: argparse.Namespace, sc):
     for stale in ("bus.log", "summary.json", "plant.json", "ecu.json", "logger.json", "hub.json",
                   "hub.port", "trace.npz", "trace.npz.spool", PASSIVE_TRACE,
                   "ecu.nvm",  # each run starts with a blank ECU memory
-                  "slcan.json", "slcan.port", SLCAN_LINK, "bridge.json"):
+                  "slcan.json", "slcan.port", SLCAN_LINK, "bridge.json", PLANT_START_FILE):
         (out / stale).unlink(missing_ok=True)
     return out, log_file
 

@@ -167,14 +167,15 @@ class SilLauncher(Supervisor):
                     rt_priority: int | None = None, relay: bool = False,
                     cpus: Iterable[int] | None = None, wait_s: float | None = None,
                     secoc_key: str | None = None, frame_faults: Path | None = None,
-                    kernels: str | None = None) -> Child:
+                    kernels: str | None = None, start_after: Path | None = None) -> Child:
         """The plant node (``python -m plant``, the options of ``cdc-sil plant``)."""
         cmd = python_module("plant") + _opt("--seed", seed) + _opt("--mode", mode) \
             + _opt("--duration-s", duration_s) + _opt("--progress", progress) \
             + _opt("--stats-file", stats_file) + _opt("--trace-file", trace_file) \
             + _opt("--scenario", scenario) + _opt("--lockstep-timeout-s", lockstep_timeout_s) \
             + _opt("--rt-priority", rt_priority) + _opt("--secoc-key", secoc_key) \
-            + _opt("--frame-faults", frame_faults) + _opt("--kernels", kernels) + self._bus(bus)
+            + _opt("--frame-faults", frame_faults) + _opt("--kernels", kernels) \
+            + _opt("--start-after", start_after) + self._bus(bus)
         return self._node(name, "plant", cmd, relay, cpus, wait_s)
 
     def start_injector(self, name: str = "injector", *, bus: Sequence[str], schedule: Path, seed: int,
