@@ -125,7 +125,6 @@ class CandumpWriter:
         self.frames_written = 0
         self._lines: list[str] = []
         self._size = 0
-        self._n_pending = 0
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
         self._gzip = None
         if self.path.name.lower().endswith(".gz"):
@@ -143,44 +142,45 @@ class CandumpWriter:
         self.on_message_received(msg)
 
     def on_message_received(self, msg) -> None:
+        """Gather the candump line of ``msg``: a classic data frame without the direction flag
+        by a short way, the same characters as :func:`candump_line` (the stamp and channel
+        are formatted once per timestamp, which a lockstep cycle's frames share, an 11-bit
+        ID once per ID, at most 2048 kept); every other frame by :func:`candump_line`."""
         if msg.is_error_frame or msg.is_remote_frame or msg.is_fd or self.direction:
             line = candump_line(msg, self.channel, self.direction)
         else:
-            line = self._data_line(msg)
+            ts = msg.timestamp
+            if ts != self._last_ts:
+                us = max(round(ts * 1_000_000), 0)
+                self._prefix = f"({us // 1_000_000:010d}.{us % 1_000_000:06d}) {self.channel} "
+                self._last_ts = ts
+            cid = msg.arbitration_id
+            ident = None if msg.is_extended_id else self._idents.get(cid)
+            if ident is None:
+                ident = self._ident(cid, msg.is_extended_id)
+            data = msg.data
+            line = f"{self._prefix}{ident}{(data if type(data) is bytes else bytes(data)).hex().upper()}\n"
         self._lines.append(line)
         self._size += len(line)
-        self._n_pending += 1
         if self._size >= BATCH_BYTES:
             self.flush()
 
-    def _data_line(self, msg) -> str:
-        """:func:`candump_line` of a classic data frame without the direction flag, the same
-        characters: the stamp and channel are formatted once per timestamp (a lockstep
-        cycle's frames share one), an 11-bit ID once per ID (at most 2048 kept)."""
-        ts = msg.timestamp
-        if ts != self._last_ts:
-            us = max(round(ts * 1_000_000), 0)
-            self._prefix = f"({us // 1_000_000:010d}.{us % 1_000_000:06d}) {self.channel} "
-            self._last_ts = ts
-        cid = msg.arbitration_id
-        if msg.is_extended_id:
-            ident = f"{cid:08X}#"
-        else:
-            ident = self._idents.get(cid)
-            if ident is None:
-                ident = f"{cid:03X}#"
-                if 0 <= cid <= 0x7FF:
-                    self._idents[cid] = ident
-        data = msg.data
-        return f"{self._prefix}{ident}{(data if type(data) is bytes else bytes(data)).hex().upper()}\n"
+    def _ident(self, cid: int, extended: bool) -> str:
+        """``ID#`` of a data frame (an 11-bit one kept for the next frames of its ID)."""
+        if extended:
+            return f"{cid:08X}#"
+        ident = f"{cid:03X}#"
+        if 0 <= cid <= 0x7FF:
+            self._idents[cid] = ident
+        return ident
 
     def flush(self) -> None:
         """Write the gathered lines (whole lines only)."""
         if not self._lines:
             return
         data = "".join(self._lines).encode("ascii")
-        n = self._n_pending
-        self._lines, self._size, self._n_pending = [], 0, 0
+        n = len(self._lines)
+        self._lines, self._size = [], 0
         if self._gzip is not None:
             try:
                 self._gzip.write(data)

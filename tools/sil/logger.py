@@ -58,16 +58,40 @@ FLUSH_S = 0.5
 MAX_PENDING_FRAMES = 20_000
 
 
-class SimTimeStamper:
-    """Assigns simulated timestamps [s] to the frames of a lockstep run (see module doc)."""
+#: what the stamper does with a standard-ID data frame, by its ID (other frames wait)
+_ECU, _AXLE, _BODY = 1, 2, 3
 
-    def __init__(self, cycle_s: float = 0.002) -> None:
+
+def _field(codec, signal: str) -> tuple[int, int]:
+    """``(shift, mask)`` of an unsigned little-endian ``signal`` of ``codec``'s message:
+    ``int.from_bytes(data, "little") >> shift & mask`` is the field :meth:`decode_raw` gives."""
+    import dbc
+
+    sig = dbc.load_database().get_message_by_name(codec.name).get_signal_by_name(signal)
+    if sig.byte_order != "little_endian" or sig.is_signed:
+        raise ValueError(f"{codec.name}.{signal}: the stamper reads unsigned little-endian fields only")
+    return sig.start, (1 << sig.length) - 1
+
+
+class SimTimeStamper:
+    """Assigns simulated timestamps [s] to the frames of a lockstep run (see module doc).
+
+    Parameters
+    ----------
+    cycle_s : float
+        The control cycle [s].
+    offset_s : float
+        Added to every stamp (the log's epoch: the recorder's calendar time of t = 0).
+    """
+
+    def __init__(self, cycle_s: float = 0.002, offset_s: float = 0.0) -> None:
         import dbc
         from dbc import FRAME_IDS, MSG_ACCEL_AXLE, MSG_ACCEL_BODY, MSG_DAMPER_CMD, MSG_DAMPER_CMD_SECURED, e2e
         from dbc.codec import RawCodec
         from ecu.drive import CycleClock
 
         self.cycle_s = cycle_s
+        self.offset_s = float(offset_s)
         # one rule for the ECU and its log (ecu.cycle_rule): a rule of the logger's own once
         # stamped a stale copy of an old frame as a restart and the next real frame as a jump
         self._clock = CycleClock(round(cycle_s * 1e9))
@@ -81,11 +105,16 @@ class SimTimeStamper:
         # the body frames the ECU's clock hears widen its step (ecu.cycle_rule.max_step)
         self._body = codec[MSG_ACCEL_BODY]
         self._body_data_id = e2e.DATA_IDS[MSG_ACCEL_BODY]
+        # the one field of each plant frame the clock reads, without decoding the rest
+        self._counter_field = _field(self._axle, "CycleCounter")
+        self._alive_field = _field(self._body, "E2E_Counter")
         # every message the DBC names the ECU as sender of (commands, status, counters,
         # diagnostic responses: written at once, in the step's order)
         self._ecu_ids = {m.frame_id for m in dbc.load_database().messages if "ECU" in m.senders}
+        self._kinds = {**{i: _ECU for i in self._ecu_ids}, self._axle_id: _AXLE, self._body.frame_id: _BODY}
         self._refused: set[int] = set()  # axle counters refused since the last cycle taken
         self._buffer: list = []
+        self._stamp = self._cycle_stamp()  # the stamp of the current cycle, kept with the clock
 
     @property
     def pending(self) -> int:
@@ -96,47 +125,65 @@ class SimTimeStamper:
     def t_s(self) -> float:
         return max(self._clock.cycles, 0) * self.cycle_s
 
+    def _cycle_stamp(self) -> float:
+        """:attr:`t_s` plus the offset (computed whenever the clock's cycle changes)."""
+        return max(self._clock.cycles, 0) * self.cycle_s + self.offset_s
+
     def _release(self, msg=None) -> list:
         out = self._buffer
         if msg is not None:
             out.append(msg)
         self._buffer = []
-        t = self.t_s
+        t = self._stamp
         for m in out:
             m.timestamp = t
         return out
 
     def push(self, msg) -> list:
         """Take one received message; return the messages ready to write (timestamps set)."""
-        cid = msg.arbitration_id
         if msg.is_extended_id or msg.is_error_frame:
             self._buffer.append(msg)
             return []
-        if cid in self._ecu_ids:
-            echo = self._echo_of(cid, msg.data) if self._refused else None
-            if echo is not None:
-                value, mask = echo
-                taken = next((c for c in self._refused if c & mask == value), None)
-                if taken is not None:  # the ECU took a refused counter as a new time base
-                    self._clock.rebase(taken)
-                    self._refused.clear()
-                    out = self._release()
-                    msg.timestamp = self.t_s
-                    return out + [msg]
-            msg.timestamp = self.t_s
+        kind = self._kinds.get(msg.arbitration_id)
+        if kind is _ECU:
+            if self._refused:
+                return self._ecu_after_refusal(msg)
+            msg.timestamp = self._stamp
             return [msg]
-        if (cid == self._axle_id and len(msg.data) == self._axle.length
-                and self._check_crc(self._axle_data_id, msg.data)):
-            counter = self._axle.decode_raw(bytes(msg.data)).CycleCounter
-            if self._clock.t_ns(counter) is not None:
-                self._refused.clear()
-                return self._release(msg)
-            self._refused.add(counter)
-        elif (cid == self._body.frame_id and len(msg.data) == self._body.length
-              and self._check_crc(self._body_data_id, msg.data)):
-            self._clock.hear_body(self._body.decode_raw(bytes(msg.data)).E2E_Counter)
+        if kind is _AXLE:
+            data = msg.data
+            if len(data) == self._axle.length and self._check_crc(self._axle_data_id, data):
+                shift, mask = self._counter_field
+                counter = int.from_bytes(data, "little") >> shift & mask
+                if self._clock.t_ns(counter) is not None:
+                    self._refused.clear()
+                    self._stamp = self._cycle_stamp()
+                    return self._release(msg)
+                self._refused.add(counter)
+        elif kind is _BODY:
+            data = msg.data
+            if len(data) == self._body.length and self._check_crc(self._body_data_id, data):
+                shift, mask = self._alive_field
+                self._clock.hear_body(int.from_bytes(data, "little") >> shift & mask)
         self._buffer.append(msg)
         return []
+
+    def _ecu_after_refusal(self, msg) -> list:
+        """An ECU frame while axle counters were refused: a command echoing one of them says
+        the ECU took it as a new time base (see the module doc)."""
+        echo = self._echo_of(msg.arbitration_id, msg.data)
+        if echo is not None:
+            value, mask = echo
+            taken = next((c for c in self._refused if c & mask == value), None)
+            if taken is not None:  # the ECU took a refused counter as a new time base
+                self._clock.rebase(taken)
+                self._refused.clear()
+                self._stamp = self._cycle_stamp()
+                out = self._release()
+                msg.timestamp = self._stamp
+                return out + [msg]
+        msg.timestamp = self._stamp
+        return [msg]
 
     def _echo_of(self, cid: int, data) -> tuple[int, int] | None:
         """``(value, mask)`` of the cycle a command answers: CycleEcho (16 bits), or the SecOC
@@ -151,7 +198,7 @@ class SimTimeStamper:
         """What is still buffered, stamped one cycle after the last (the end of a run)."""
         out, self._buffer = self._buffer, []
         cycles = self._clock.cycles
-        t = (cycles + 1) * self.cycle_s if cycles >= 0 else 0.0
+        t = ((cycles + 1) * self.cycle_s if cycles >= 0 else 0.0) + self.offset_s
         for m in out:
             m.timestamp = t
         return out
@@ -175,39 +222,47 @@ class LogRecorder:
     """
 
     def __init__(self, path, *, lockstep: bool, epoch_s: float, direction: bool = False) -> None:
-        from tools.logs.writers import open_log_writer
+        from tools.logs.writers import CandumpWriter, open_log_writer
 
         self.epoch_s = float(epoch_s) if lockstep else 0.0
         self.writer = open_log_writer(path, channel=LOG_CHANNEL, direction=direction,
                                       start_s=self.epoch_s if lockstep else None)
-        self.stamper = SimTimeStamper() if lockstep else None
+        # the stamper puts the simulated time on the calendar (its stamps count from the epoch)
+        self.stamper = SimTimeStamper(offset_s=self.epoch_s) if lockstep else None
         self.counts: dict[int, int] = {}
         self.other_ids = 0
         self.written = 0
+        self._put = self.writer.on_message_received
+        # the candump writer writes its own channel; python-can's writers read the message's
+        self._set_channel = not isinstance(self.writer, CandumpWriter)
 
     def _write(self, msgs) -> None:
-        writer, epoch_s = self.writer, self.epoch_s
+        put = self._put
         for m in msgs:
-            m.channel = LOG_CHANNEL
-            if epoch_s:
-                m.timestamp += epoch_s  # simulated time on the calendar (the stamper counts from 0)
-            writer(m)
+            if self._set_channel:
+                m.channel = LOG_CHANNEL
+            put(m)
             self.written += 1
 
     def take(self, msg) -> None:
         """Count one received message and write what it makes ready."""
         cid = msg.arbitration_id
         counts = self.counts
-        if cid in counts or len(counts) < MAX_COUNTED_IDS:
-            counts[cid] = counts.get(cid, 0) + 1
+        n = counts.get(cid)
+        if n is not None:
+            counts[cid] = n + 1
+        elif len(counts) < MAX_COUNTED_IDS:
+            counts[cid] = 1
         else:
             self.other_ids += 1
         stamper = self.stamper
         if stamper is None:
-            self._write([msg])
+            self._write((msg,))
             return
-        self._write(stamper.push(msg))
-        if stamper.pending > MAX_PENDING_FRAMES:
+        ready = stamper.push(msg)
+        if ready:
+            self._write(ready)
+        elif stamper.pending > MAX_PENDING_FRAMES:  # a push that writes leaves the buffer empty or as it was
             self._write(stamper.flush())
 
     def flush(self) -> None:
