@@ -106,3 +106,35 @@ def test_the_stamper_holds_one_cycle_of_frames_however_long_the_run() -> None:
             most_refused = max(most_refused, len(st._refused))
     assert most_pending <= 2 and most_refused <= 1
     assert st.t_s == 4_999 * 0.002
+
+
+def test_recorder_takes_frames_as_it_takes_messages(tmp_path) -> None:
+    """take_frame (the one-process run's way, no message object) writes the bytes and counts
+    take writes for the same frames: groups, an ECU frame, a restart the ECU answers, a
+    29-bit frame, an error frame and the end-of-run flush."""
+    from dbc.codec import RawCodec
+    from dbc.frame import Frame
+    from tools.sil.inprocess import _Received
+    from tools.sil.logger import LogRecorder
+
+    cmd = RawCodec()["ECU_DamperCmd"]
+
+    def command(echo: int) -> Frame:
+        return Frame(FRAME_IDS["ECU_DamperCmd"], e2e.protected(
+            FRAME_IDS["ECU_DamperCmd"], cmd.encode(CmdStatus=0, CycleEcho=echo, I_Front_mA=800, I_Rear_mA=800), 0))
+
+    frames = []
+    for k in list(range(500, 520)) + [0, 1, 2]:
+        frames += [Frame(FRAME_IDS["PLANT_AccelBody"], bytes(8)), Frame(0x110, bytes(axle(k).data)), command(k)]
+    frames += [Frame(0x18FF1234, b"\x01\x02", True), Frame(0x7, bytes(4), False, True),
+               Frame(FRAME_IDS["PLANT_AccelBody"], bytes(8))]
+    results = []
+    for how in ("take", "take_frame"):
+        rec = LogRecorder(tmp_path / f"{how}.log", lockstep=True, epoch_s=1767225600.0)
+        assert rec.takes_frames
+        for f in frames:
+            rec.take(_Received(f)) if how == "take" else rec.take_frame(f)
+        assert rec.close() is None
+        results.append(((tmp_path / f"{how}.log").read_bytes(), rec.counts_stats()))
+    assert results[0] == results[1]
+    assert results[0][1]["written"] == len(frames) and b"20000087#" in results[0][0]

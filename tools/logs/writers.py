@@ -23,6 +23,7 @@ from __future__ import annotations
 import errno
 import os
 from pathlib import Path
+from typing import NamedTuple
 
 #: suffixes a run's log may have, by format
 LOG_SUFFIXES = (".log", ".log.gz", ".asc", ".blf", ".mf4")
@@ -106,6 +107,15 @@ def candump_line(msg, channel: str, direction: bool = False) -> str:
     return f"({us // 1_000_000:010d}.{us % 1_000_000:06d}) {channel} {ident}#{body}{flag}\n"
 
 
+class _StampedError(NamedTuple):
+    """What :func:`candump_line` reads of an error frame."""
+
+    timestamp: float
+    arbitration_id: int
+    data: bytes
+    is_error_frame: bool = True
+
+
 class CandumpWriter:
     """candump -L lines into ``path`` (``.log``, or gzip for ``.log.gz``), see the module doc.
 
@@ -151,9 +161,7 @@ class CandumpWriter:
         else:
             ts = msg.timestamp
             if ts != self._last_ts:
-                us = max(round(ts * 1_000_000), 0)
-                self._prefix = f"({us // 1_000_000:010d}.{us % 1_000_000:06d}) {self.channel} "
-                self._last_ts = ts
+                self._stamp_prefix(ts)
             cid = msg.arbitration_id
             ident = None if msg.is_extended_id else self._idents.get(cid)
             if ident is None:
@@ -164,6 +172,35 @@ class CandumpWriter:
         self._size += len(line)
         if self._size >= BATCH_BYTES:
             self.flush()
+
+    def write_frames(self, timestamp: float, frames) -> None:
+        """The lines of frames without a message object, all at ``timestamp`` [s]: each frame
+        ``(can_id, data, is_extended_id, is_error_frame)`` (a ``dbc.frame.Frame``) gets the
+        line :meth:`on_message_received` writes for a received message with these fields."""
+        if self.direction:
+            raise ValueError("write_frames writes no direction flag: use on_message_received")
+        prefix = self._stamp_prefix(timestamp) if timestamp != self._last_ts else self._prefix
+        idents, lines, size = self._idents, self._lines, self._size
+        for can_id, data, extended, error in frames:
+            if error:
+                line = candump_line(_StampedError(timestamp, can_id, data), self.channel)
+            else:
+                ident = None if extended else idents.get(can_id)
+                if ident is None:
+                    ident = self._ident(can_id, extended)
+                line = f"{prefix}{ident}{(data if type(data) is bytes else bytes(data)).hex().upper()}\n"
+            lines.append(line)
+            size += len(line)
+        self._size = size
+        if size >= BATCH_BYTES:
+            self.flush()
+
+    def _stamp_prefix(self, ts: float) -> str:
+        """``(SECONDS.MICROS) CHANNEL `` of ``ts``, kept for the next lines of that stamp."""
+        us = max(round(ts * 1_000_000), 0)
+        self._prefix = f"({us // 1_000_000:010d}.{us % 1_000_000:06d}) {self.channel} "
+        self._last_ts = ts
+        return self._prefix
 
     def _ident(self, cid: int, extended: bool) -> str:
         """``ID#`` of a data frame (an 11-bit one kept for the next frames of its ID)."""

@@ -287,8 +287,13 @@ def _cycles(plant, pnode, enode, recorder, stop, progress) -> None:
     from tools.logs.writers import CandumpWriter
 
     perf = time.perf_counter
-    take = recorder.take
-    message = _Received if isinstance(recorder.writer, CandumpWriter) else _message
+    if recorder.takes_frames:  # the candump lines need no message object
+        take = recorder.take_frame
+    else:
+        message = _Received if isinstance(recorder.writer, CandumpWriter) else _message
+
+        def take(f) -> None:
+            recorder.take(message(f))
     driver = enode.driver
     receive_ecu, push = driver.receive, driver.push_received
     receive_plant, answers = plant.receive, plant.answers_cycle
@@ -296,6 +301,7 @@ def _cycles(plant, pnode, enode, recorder, stop, progress) -> None:
     e_received, e_sent = enode.received, enode.link.sent
     t_integrate, t_step, t_end, t_cycle, t_react = (pnode.t_integrate, enode.t_step, pnode.t_end,
                                                    pnode.t_cycle, enode.t_react)
+    plant_frames: dict[int, int] = {}  # sent by the plant = received by the ECU: added to both at the end
     gc.collect()
     gc.freeze()  # as NodeBase.run: the long-lived heap out of the collector's scans
     cpu0 = time.process_time()
@@ -309,9 +315,8 @@ def _cycles(plant, pnode, enode, recorder, stop, progress) -> None:
             t1 = perf()
             out = None
             for f in frames:  # the hub delivers the plant's frames to the ECU and the logger
-                p_sent[f.can_id] = p_sent.get(f.can_id, 0) + 1
-                take(message(f))
-                e_received[f.can_id] = e_received.get(f.can_id, 0) + 1
+                plant_frames[f.can_id] = plant_frames.get(f.can_id, 0) + 1
+                take(f)
                 got = push(receive_ecu(f))
                 if got is not None:
                     out = got
@@ -323,7 +328,7 @@ def _cycles(plant, pnode, enode, recorder, stop, progress) -> None:
                 t_react.add_s(t2 - t1)
                 for f in out:  # ... and the ECU's to the plant and the logger
                     e_sent[f.can_id] = e_sent.get(f.can_id, 0) + 1
-                    take(message(f))
+                    take(f)
                     if answered:  # the plant reads on after the command only in its next cycle
                         continue
                     p_received[f.can_id] = p_received.get(f.can_id, 0) + 1
@@ -349,6 +354,9 @@ def _cycles(plant, pnode, enode, recorder, stop, progress) -> None:
     finally:
         wall = perf() - w0
         cpu = time.process_time() - cpu0
+        for cid, n in plant_frames.items():
+            p_sent[cid] = p_sent.get(cid, 0) + n
+            e_received[cid] = e_received.get(cid, 0) + n
         pnode.wall_time_s = enode.wall_time_s = wall
         pnode.cpu_time_s = cpu  # plant, ECU and logger together: one process (the report says so)
         if stop:

@@ -129,49 +129,60 @@ class SimTimeStamper:
         """:attr:`t_s` plus the offset (computed whenever the clock's cycle changes)."""
         return max(self._clock.cycles, 0) * self.cycle_s + self.offset_s
 
-    def _release(self, msg=None) -> list:
+    @property
+    def stamp(self) -> float:
+        """The stamp of the frames :meth:`take` returns: :attr:`t_s` plus the offset [s]."""
+        return self._stamp
+
+    def _release(self, item=None) -> list:
         out = self._buffer
-        if msg is not None:
-            out.append(msg)
+        if item is not None:
+            out.append(item)
         self._buffer = []
-        t = self._stamp
-        for m in out:
-            m.timestamp = t
         return out
 
     def push(self, msg) -> list:
         """Take one received message; return the messages ready to write (timestamps set)."""
-        if msg.is_extended_id or msg.is_error_frame:
-            self._buffer.append(msg)
+        ready = self.take(msg.arbitration_id, msg.data, msg.is_extended_id or msg.is_error_frame, msg)
+        if ready is None:
             return []
-        kind = self._kinds.get(msg.arbitration_id)
+        t = self._stamp
+        for m in ready:
+            m.timestamp = t
+        return ready
+
+    def take(self, can_id: int, data, special: bool, item) -> list | None:
+        """:meth:`push` of a frame given by its fields (``special``: a 29-bit ID or an error
+        frame), for a caller without a message object: the ``item`` of each frame ready to
+        write, all stamped :attr:`stamp` (the caller puts it on them), or None."""
+        if special:
+            self._buffer.append(item)
+            return None
+        kind = self._kinds.get(can_id)
         if kind is _ECU:
             if self._refused:
-                return self._ecu_after_refusal(msg)
-            msg.timestamp = self._stamp
-            return [msg]
+                return self._ecu_after_refusal(can_id, data, item)
+            return [item]
         if kind is _AXLE:
-            data = msg.data
             if len(data) == self._axle.length and self._check_crc(self._axle_data_id, data):
                 shift, mask = self._counter_field
                 counter = int.from_bytes(data, "little") >> shift & mask
                 if self._clock.t_ns(counter) is not None:
                     self._refused.clear()
                     self._stamp = self._cycle_stamp()
-                    return self._release(msg)
+                    return self._release(item)
                 self._refused.add(counter)
         elif kind is _BODY:
-            data = msg.data
             if len(data) == self._body.length and self._check_crc(self._body_data_id, data):
                 shift, mask = self._alive_field
                 self._clock.hear_body(int.from_bytes(data, "little") >> shift & mask)
-        self._buffer.append(msg)
-        return []
+        self._buffer.append(item)
+        return None
 
-    def _ecu_after_refusal(self, msg) -> list:
+    def _ecu_after_refusal(self, can_id: int, data, item) -> list:
         """An ECU frame while axle counters were refused: a command echoing one of them says
         the ECU took it as a new time base (see the module doc)."""
-        echo = self._echo_of(msg.arbitration_id, msg.data)
+        echo = self._echo_of(can_id, data)
         if echo is not None:
             value, mask = echo
             taken = next((c for c in self._refused if c & mask == value), None)
@@ -179,11 +190,8 @@ class SimTimeStamper:
                 self._clock.rebase(taken)
                 self._refused.clear()
                 self._stamp = self._cycle_stamp()
-                out = self._release()
-                msg.timestamp = self._stamp
-                return out + [msg]
-        msg.timestamp = self._stamp
-        return [msg]
+                return self._release(item)
+        return [item]
 
     def _echo_of(self, cid: int, data) -> tuple[int, int] | None:
         """``(value, mask)`` of the cycle a command answers: CycleEcho (16 bits), or the SecOC
@@ -196,12 +204,16 @@ class SimTimeStamper:
 
     def flush(self) -> list:
         """What is still buffered, stamped one cycle after the last (the end of a run)."""
-        out, self._buffer = self._buffer, []
-        cycles = self._clock.cycles
-        t = ((cycles + 1) * self.cycle_s if cycles >= 0 else 0.0) + self.offset_s
+        t, out = self.flush_items()
         for m in out:
             m.timestamp = t
         return out
+
+    def flush_items(self) -> tuple[float, list]:
+        """:meth:`flush` for :meth:`take`'s callers: ``(stamp, items)``."""
+        out, self._buffer = self._buffer, []
+        cycles = self._clock.cycles
+        return ((cycles + 1) * self.cycle_s if cycles >= 0 else 0.0) + self.offset_s, out
 
 
 class LogRecorder:
@@ -235,6 +247,7 @@ class LogRecorder:
         self._put = self.writer.on_message_received
         # the candump writer writes its own channel; python-can's writers read the message's
         self._set_channel = not isinstance(self.writer, CandumpWriter)
+        self._frames = False  # take_frame was used (the stamper holds frames, not messages)
 
     def _write(self, msgs) -> None:
         put = self._put
@@ -244,9 +257,7 @@ class LogRecorder:
             put(m)
             self.written += 1
 
-    def take(self, msg) -> None:
-        """Count one received message and write what it makes ready."""
-        cid = msg.arbitration_id
+    def _count(self, cid: int) -> None:
         counts = self.counts
         n = counts.get(cid)
         if n is not None:
@@ -255,6 +266,35 @@ class LogRecorder:
             counts[cid] = 1
         else:
             self.other_ids += 1
+
+    @property
+    def takes_frames(self) -> bool:
+        """True if :meth:`take_frame` can be used: lockstep into a candump file without the
+        direction flag (the writer's lines then need nothing a message has beyond a frame's fields)."""
+        from tools.logs.writers import CandumpWriter
+
+        return self.stamper is not None and isinstance(self.writer, CandumpWriter) and not self.writer.direction
+
+    def take_frame(self, f) -> None:
+        """:meth:`take` of a ``dbc.frame.Frame`` as a bus client receives it, when
+        :attr:`takes_frames`: the same counts, stamps and lines without a message object."""
+        cid = f.can_id
+        self._count(cid)
+        self._frames = True
+        stamper = self.stamper
+        ready = stamper.take(cid, f.data, f.is_extended_id or f.is_error_frame, f)
+        if ready is not None:
+            self._write_frames(stamper.stamp, ready)
+        elif stamper.pending > MAX_PENDING_FRAMES:
+            self._write_frames(*stamper.flush_items())
+
+    def _write_frames(self, t: float, frames) -> None:
+        self.writer.write_frames(t, frames)
+        self.written += len(frames)
+
+    def take(self, msg) -> None:
+        """Count one received message and write what it makes ready."""
+        self._count(msg.arbitration_id)
         stamper = self.stamper
         if stamper is None:
             self._write((msg,))
@@ -278,7 +318,9 @@ class LogRecorder:
 
         try:
             if failed is None:
-                if self.stamper is not None:
+                if self._frames:  # what the stamper holds came through take_frame
+                    self._write_frames(*self.stamper.flush_items())
+                elif self.stamper is not None:
                     self._write(self.stamper.flush())
                 self.writer.stop()
         except LogWriteError as exc:
