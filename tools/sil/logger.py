@@ -279,12 +279,17 @@ class LogRecorder:
         """:meth:`take` of a ``dbc.frame.Frame`` as a bus client receives it, when
         :attr:`takes_frames`: the same counts, stamps and lines without a message object."""
         cid = f.can_id
-        self._count(cid)
+        n = self.counts.get(cid)
+        if n is None:  # a new ID, or one beyond those counted one by one
+            self._count(cid)
+        else:
+            self.counts[cid] = n + 1
         self._frames = True
         stamper = self.stamper
         ready = stamper.take(cid, f.data, f.is_extended_id or f.is_error_frame, f)
         if ready is not None:
-            self._write_frames(stamper.stamp, ready)
+            self.writer.write_frames(stamper._stamp, ready)
+            self.written += len(ready)
         elif stamper.pending > MAX_PENDING_FRAMES:
             self._write_frames(*stamper.flush_items())
 
