@@ -42,6 +42,8 @@ from dbc.signals import signal_spec
 #: a realtime command older than this many cycles is not applied (it is stale, not late)
 REALTIME_MAX_ECHO_AGE = 50
 _OK = E2EStatus.OK
+_CONSUMED, _IGNORED, _ERROR_FRAME, _UNKNOWN_ID, _OWN_ID = (RxKind.CONSUMED, RxKind.IGNORED, RxKind.ERROR_FRAME,
+                                                         RxKind.UNKNOWN_ID, RxKind.OWN_ID)
 #: E2E statuses (lower-case names) whose payload the plant uses
 ACCEPT = frozenset({"ok", "oksomelost"})
 #: each E2E status's counter key (an enum's ``name`` is a property: looked up once, here)
@@ -138,21 +140,9 @@ class CommandInput:
         ``c`` is the app's counters (:class:`plant.app.records.Counters`).
         """
         kind = rx.kind
-        if kind is RxKind.ERROR_FRAME:
-            c.error_frames += 1
-            return None
-        if kind is RxKind.UNKNOWN_ID:
-            c.unknown_ids += 1
-            return None
-        if kind is RxKind.OWN_ID:  # another sender uses one of the plant's IDs
-            c.received[rx.can_id] = c.received.get(rx.can_id, 0) + 1
-            c.own_id_frames += 1
-            return None
-        if kind is not RxKind.CONSUMED and kind is not RxKind.IGNORED:
-            return None  # not a bus frame at all (a caller's bug): nothing to count it as
+        if kind is not _CONSUMED:  # the ECU's command and status come first: one test for them
+            return self._take_other(kind, rx, c)
         c.received[rx.can_id] = c.received.get(rx.can_id, 0) + 1
-        if kind is RxKind.IGNORED:
-            return None  # logger-only messages: counted, not used
         name = rx.codec.name
         values = rx.fields
         t_ns = k * self.cycle_ns
@@ -190,6 +180,21 @@ class CommandInput:
             return None
         return (values.I_Front_mA * 1e-3, values.I_Rear_mA * 1e-3), data, k
 
+    @staticmethod
+    def _take_other(kind: RxKind, rx: Received, c) -> None:
+        """:meth:`take` of a frame that is not one the plant consumes: counted, never used."""
+        if kind is _ERROR_FRAME:
+            c.error_frames += 1
+        elif kind is _UNKNOWN_ID:
+            c.unknown_ids += 1
+        elif kind is _OWN_ID:  # another sender uses one of the plant's IDs
+            c.received[rx.can_id] = c.received.get(rx.can_id, 0) + 1
+            c.own_id_frames += 1
+        elif kind is _IGNORED:  # logger-only messages: counted, not used
+            c.received[rx.can_id] = c.received.get(rx.can_id, 0) + 1
+        # anything else is not a bus frame at all (a caller's bug): nothing to count it as
+        return None
+
     def _take_secured(self, k: int, rx: Received, values, data: bytes, c):
         """SecOC on: the authenticated command, or nothing (see the module doc)."""
         from dbc.secoc import SecOcStatus
@@ -221,8 +226,10 @@ class CommandInput:
     def _second_sender(self, k: int, echo: int, data: bytes, c) -> None:
         """Two CRC-valid commands with other data for one cycle: within the cycle, or after one
         was applied. A sender never sends two payloads for one cycle (whatever its counters)."""
-        if self._cycle != k:
-            self._cycle, self._seen, self._conflicts = k, {}, set()
+        if self._cycle != k:  # emptied, not replaced: no one else holds them
+            self._cycle = k
+            self._seen.clear()
+            self._conflicts.clear()
         prev = self._seen.setdefault(echo, data)
         if prev != data and echo not in self._conflicts:
             self._conflicts.add(echo)
