@@ -30,6 +30,36 @@ def attacks(tmp_path_factory):
     return res, results, out
 
 
+def _foreign_frames(run_dir, message: str, foreign) -> tuple[int, int]:
+    """``(before, total)``: frames of ``message`` in the run's bus.log that ``foreign(data, seen)``
+    says another sender sent, before the last ECU_DamperCmd and in all.
+
+    The plant reads every frame the hub delivered to it before the command of its last cycle
+    (the hub gives every receiver the same order, the logger's order), so it must have counted
+    at least ``before`` of them; the ones after may reach it after it stopped reading, and how
+    many do depends on the machine's load, not on the defence.
+    """
+    import dbc
+
+    db = dbc.load_database()
+    fid, cmd = db.get_message_by_name(message).frame_id, db.get_message_by_name("ECU_DamperCmd").frame_id
+    frames = []
+    for line in (run_dir / "bus.log").read_text().splitlines():
+        can_id, data = line.split()[2].split("#")
+        frames.append((int(can_id, 16), bytes.fromhex(data)))
+    last_cmd = max(i for i, (c, _) in enumerate(frames) if c == cmd)
+    seen: set[bytes] = set()
+    before = total = 0
+    for i, (c, data) in enumerate(frames):
+        if c != fid:
+            continue
+        if foreign(data, seen):
+            total += 1
+            before += i < last_cmd
+        seen.add(data)
+    return before, total
+
+
 def test_every_defence_holds_and_the_table_is_printed(attacks) -> None:
     res, results, out = attacks
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
@@ -74,10 +104,24 @@ def test_replays_and_jumps_run_no_extra_cycle_and_move_no_clock(attacks) -> None
 def test_a_second_plant_sending_speed_0_is_flagged(attacks) -> None:
     r = attacks[1]["speed_zero"]
     assert r["frames_sent"] > 50 and r["second_sender_counted"] > 50 and r["status_flagged_share"] == 1.0
-    # the plant's own ID from another sender (the last cycle's may arrive after the plant stopped)
-    assert r["frames_sent"] - 2 <= r["plant_own_id_counted"] <= r["frames_sent"]
+    # the plant's own ID from another sender: every one the plant read before its last cycle
+    # ended is counted (the attacker's say 0 km/h; the plant drives at 45-100 km/h)
+    speed = attacks[2] / "attacks" / "speed_zero"
+    import dbc
+
+    msg = dbc.load_database().get_message_by_name("PLANT_VehicleSpeed")
+    before, total = _foreign_frames(speed, "PLANT_VehicleSpeed",
+                                    lambda data, seen: msg.decode(data)["VehicleSpeed"] == 0)
+    assert total == r["frames_sent"]
+    assert before <= r["plant_own_id_counted"] <= r["frames_sent"]
 
 
 def test_replayed_plant_frames_are_masquerades_to_the_plant(attacks) -> None:
     r = attacks[1]["replay_axle"]
-    assert r["replays_sent"] - 2 <= r["plant_own_id_counted"] <= r["replays_sent"]
+    run_dir = attacks[2] / "attacks" / "replay_axle"
+    # a replay is a byte-for-byte copy of an earlier frame (a plant frame never repeats: its
+    # CycleCounter, or the body's alive counter with fresh noise, moves every cycle)
+    axle = _foreign_frames(run_dir, "PLANT_AccelAxle", lambda data, seen: data in seen)
+    body = _foreign_frames(run_dir, "PLANT_AccelBody", lambda data, seen: data in seen)
+    assert axle[1] + body[1] == r["replays_sent"] > 500  # every replay is in the log
+    assert axle[0] + body[0] <= r["plant_own_id_counted"] <= r["replays_sent"]
