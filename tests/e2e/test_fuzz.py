@@ -107,7 +107,10 @@ def test_storm_failsafe_and_recovery_within_deadlines(fuzz) -> None:
     rep = fuzz["report"]
     storm = next(e for e in rep["episodes"] if e["kind"] == "crc_storm")
     dl = rep["deadlines_s"]
-    assert 0 <= storm["failsafe_entered_s"] <= dl["failsafe_s"], storm
+    # the clock starts at the storm's first injection, or at the last usable sample the log
+    # shows in it when a loaded machine starved the injector (tests/unit/test_fuzz_storm_verdict.py)
+    assert storm["storm_delivered"] and storm["failsafe_entered_s"] >= 0, storm
+    assert 0 <= storm["failsafe_latency_s"] <= dl["failsafe_s"], storm
     assert 0 <= storm["recovery_s"] <= dl["recovery_s"], storm
     # single, sparse faults never take the ECU to failsafe
     for e in rep["episodes"]:

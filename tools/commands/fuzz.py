@@ -314,6 +314,7 @@ def build_report(out, *, rc_run, wall_s: float, quick: bool) -> dict:
             checks[f"{k}_injected"] = bool(r.get("injected"))
             checks[f"{k}_flagged_in_time"] = bool(r.get("detect_within_deadline"))
             if k == "crc_storm":
+                checks["crc_storm_delivered"] = bool(r.get("storm_delivered"))
                 checks["crc_storm_failsafe_in_time"] = bool(r.get("failsafe_within_deadline"))
                 checks["crc_storm_recovered_in_time"] = bool(r.get("recovery_within_deadline"))
         sent = frames_sent(plant, ecu, inj)
@@ -336,6 +337,22 @@ def build_report(out, *, rc_run, wall_s: float, quick: bool) -> dict:
     return rep
 
 
+def _storm_lines(rep: dict) -> list[str]:
+    """The CRC storm's failsafe clock, when it did not start at the first injection."""
+    r = next((e for e in rep.get("episodes", []) if e.get("kind") == "crc_storm"), None)
+    if r is None or not r.get("injected"):
+        return []
+    if r.get("failsafe_latency_s") is None:
+        return [f"crc_storm: no failsafe; the longest stretch without a usable sample inside the storm was "
+                f"{r.get('longest_unusable_s', 0) * 1e3:.0f} ms"
+                + ("" if r.get("storm_delivered") else " (the storm was not delivered)"), ""]
+    if not r.get("failsafe_clock_start_s"):
+        return []
+    return [f"crc_storm: the injector missed {r.get('late_cycles', 0)} cycles and the log shows a usable sample "
+            f"{r['failsafe_clock_start_s'] * 1e3:.0f} ms into the storm; failsafe "
+            f"{r['failsafe_latency_s'] * 1e3:.0f} ms after it", ""]
+
+
 def report_markdown(rep: dict) -> str:
     """The figures as Markdown (what the README and the closing note quote)."""
     dl = rep["deadlines_s"]
@@ -353,8 +370,10 @@ def report_markdown(rep: dict) -> str:
              "every CycleEcho at most once, whatever copies arrive)",
              f"deadlines: flag {dl['flag_s'] * 1e3:.0f} ms, failsafe {dl['failsafe_s'] * 1e3:.0f} ms, "
              f"recovery {dl['recovery_s'] * 1e3:.0f} ms", "",
+             *_storm_lines(rep),
              "detected: first injection -> first ECU_FaultCounters showing it; counted: first injection -> "
-             "the ECU's first count (log replay); shown: that count -> the status frame (the flag deadline)", "",
+             "the ECU's first count (log replay); shown: that count -> the status frame (the flag deadline); "
+             "failsafe: the storm's start, or the last usable sample in it, -> the first failsafe command", "",
              "| fault | frames injected | counter | count (delta) | all counter changes | detected [ms] | "
              "counted [ms] | shown [ms] | failsafe after [ms] | recovered after [ms] |",
              "|---|---:|---|---:|---|---:|---:|---:|---:|---:|"]
@@ -366,7 +385,7 @@ def report_markdown(rep: dict) -> str:
         other = ", ".join(f"{k} +{v}" for k, v in r.get("all_counter_deltas", {}).items()) or "-"
         lines.append(f"| {r['kind']} | {r['frames']} | {r['counter']} | {r.get('counter_delta', '-')}{sat} | "
                      f"{other} | {ms('detect_s')} | {ms('counted_s')} | {ms('flag_latency_s')} | "
-                     f"{ms('failsafe_entered_s')} | {ms('recovery_s')} |")
+                     f"{ms('failsafe_latency_s')} | {ms('recovery_s')} |")
     fr = rep.get("frames", {})
     lines += ["", f"frames: sent {fr.get('sent_total')}, logged {fr.get('logged_total')}"
               + (f", mismatch {fr['mismatch_by_id']}" if fr.get("mismatch_by_id") else " (all sent frames logged)")]

@@ -13,7 +13,14 @@ Deadlines (from the ECU configuration, stated in the report):
   period plus two cycles;
 - failsafe: sensor data unusable (a CRC storm puts the E2E state machine in INVALID after
   ``max_error_valid + 1`` errors, in the next step) -> the failsafe bit on ECU_DamperCmd
-  within ``failsafe_hold_ns`` plus three cycles;
+  within ``failsafe_hold_ns`` plus three cycles. The clock starts at the storm's first
+  injection or at the last sample the log shows as usable, whichever is later: an injector
+  that a loaded machine starves for a few cycles lets the inputs recover in between (eight
+  clean frames empty the E2E window), and the ECU's hold rightly starts again. Which samples
+  were usable comes from the log alone: every ECU input frame, in log order, through the E2E
+  profile and state machine of :mod:`dbc.e2e` with the ECU's configuration
+  (:attr:`LogTimeline.valid_samples`). A storm that never made the inputs unusable for longer
+  than the deadline did not test the failsafe and fails as not delivered;
 - recovery: valid frames again -> the failsafe bit clears within ``window_size`` frames
   (the errors leave the E2E window) plus ``recover_cycles`` valid cycles plus five cycles.
 """
@@ -38,6 +45,47 @@ class LogTimeline:
     frames_by_id: dict[str, int] = field(default_factory=dict)
     lines: int = 0
     error_frames: int = 0
+    #: times of the PLANT_AccelAxle frames that made a usable sample: the axle frame fresh and
+    #: E2E VALID, the latest body frame fresh, VALID and not older than one cycle
+    valid_samples: list[float] = field(default_factory=list)
+
+
+class _InputModel:
+    """The E2E view of the ECU's sensor inputs over a log (see :attr:`LogTimeline.valid_samples`)."""
+
+    def __init__(self) -> None:
+        import dbc
+        from dbc.e2e import E2EConfig, E2EState, E2EStatus, integrity, receiver_for
+        from ecu.config import EcuConfig
+
+        cfg = EcuConfig()
+        e2e = E2EConfig(max_delta_counter=cfg.max_counter_jump)
+        self._integrity = integrity
+        self._ok = E2EStatus.OK
+        self._usable = (E2EStatus.OK, E2EStatus.OKSOMELOST)
+        self._valid = E2EState.VALID
+        self._rx = {dbc.FRAME_IDS[n]: receiver_for(n, cfg.sensor_timeout_ns, e2e)
+                    for n in (dbc.MSG_ACCEL_AXLE, dbc.MSG_ACCEL_BODY)}
+        self.axle_id = dbc.FRAME_IDS[dbc.MSG_ACCEL_AXLE]
+        self._cycle_ns = cfg.cycle_ns
+        self._body_ok_ns: int | None = None  # the last body frame that was usable
+
+    def take(self, can_id: int, data: bytes, t_ns: int) -> bool | None:
+        """Feed one frame; for an axle frame whether it made a usable sample, else None."""
+        rx = self._rx.get(can_id)
+        if rx is None:
+            return None
+        status = self._integrity(rx.data_id, rx.length, data)
+        r = rx.check_verified(t_ns, status, data[1] & 0x0F if status is self._ok else 0)
+        ok = r.status in self._usable and r.state is self._valid and not r.timed_out
+        if can_id != self.axle_id:
+            if ok:
+                self._body_ok_ns = t_ns
+            elif r.status in self._usable:  # fresh but the window says INVALID: not usable
+                self._body_ok_ns = None
+            return None
+        body = self._body_ok_ns
+        return ok and body is not None and t_ns - body <= self._cycle_ns
 
 
 def read_timeline(log_path: str | Path) -> LogTimeline:
@@ -57,6 +105,7 @@ def read_timeline(log_path: str | Path) -> LogTimeline:
     i_fb = st.index("FaultBits")
     fc_names = [n for n in fc.signal_names if not n.startswith("E2E")]
     tl = LogTimeline()
+    inputs = _InputModel()
     cycles, last = -1, None
     for f in read_log_frames(log_path):
         tl.lines += 1
@@ -77,8 +126,11 @@ def read_timeline(log_path: str | Path) -> LogTimeline:
                 if 0 < delta < 0x8000:
                     cycles += delta
                     last = ctr
-            continue
         t = max(cycles, 0) * CYCLE_S
+        if inputs.take(cid, data, max(cycles, 0) * 2_000_000):
+            tl.valid_samples.append(t)
+        if cid == axle.frame_id:
+            continue
         if cid == cmd.frame_id and len(data) == cmd.length:
             v = cmd.decode_raw(data)
             tl.commands.append((t, v[i_cs], v[i_f], v[i_r], check_crc(DATA_IDS[cmd.name], data)))
@@ -161,7 +213,8 @@ def analyse_episode(tl: LogTimeline, ep: dict, next_start_s: float | None, dl: d
     first = ep.get("first_cycle")
     if kind == "burst" and ep.get("sim_start_cycle") is not None:
         first = ep["sim_start_cycle"]
-    out: dict[str, Any] = {"kind": kind, "frames": ep["frames"], "counter": sig}
+    out: dict[str, Any] = {"kind": kind, "frames": ep["frames"], "counter": sig,
+                           "late_cycles": ep.get("late_cycles", 0)}
     if not ep["frames"] or first is None:
         out.update(injected=False)
         return out
@@ -212,12 +265,39 @@ def analyse_episode(tl: LogTimeline, ep: dict, next_start_s: float | None, dl: d
     if kind == "crc_storm":
         entered = next((tt for tt, fs in cmds if fs), None)
         out["failsafe_entered_s"] = None if entered is None else round(entered - t0, 4)
-        out["failsafe_within_deadline"] = entered is not None and entered - t0 <= dl["failsafe_s"] + 1e-9
+        out.update(storm_failsafe(tl.valid_samples, t0, t1, entered, dl["failsafe_s"]))
         still = [tt for tt, fs in cmds if tt >= t1 and fs]
         cleared = next((tt for tt, fs in cmds if tt >= t1 and not fs and (not still or tt > still[-1])), None)
         out["recovery_s"] = None if cleared is None else round(cleared - t1, 4)
         out["recovery_within_deadline"] = cleared is not None and cleared - t1 <= dl["recovery_s"] + 1e-9
     return out
+
+
+def storm_failsafe(valid_s: list[float], t0: float, t1: float, entered: float | None,
+                   deadline_s: float) -> dict:
+    """The failsafe verdict of a storm over ``[t0, t1)`` (module doc, "failsafe").
+
+    ``valid_s``: the times of the usable samples (sorted); ``entered``: the first failsafe
+    command at or after ``t0`` (None: none). The clock starts at ``t0`` or at the last usable
+    sample before the entry, whichever is later. Without an entry, the longest stretch
+    without a usable sample inside the storm decides: longer than the deadline, the ECU
+    missed it; shorter, the storm was not delivered (the check fails either way).
+    """
+    import bisect
+
+    eps = 1e-9
+    if entered is not None:
+        i = bisect.bisect_left(valid_s, entered + eps)  # samples at or before the entry
+        start = max(t0, valid_s[i - 1]) if i else t0
+        latency = entered - start
+        return {"failsafe_clock_start_s": round(start - t0, 4), "failsafe_latency_s": round(latency, 4),
+                "storm_delivered": True, "failsafe_within_deadline": latency <= deadline_s + eps}
+    inside = [t for t in valid_s if t0 <= t < t1]
+    edges = [t0] + inside + [t1]
+    gap = max(b - a for a, b in zip(edges, edges[1:]))
+    return {"failsafe_clock_start_s": None, "failsafe_latency_s": None,
+            "longest_unusable_s": round(gap, 4), "storm_delivered": gap > deadline_s + eps,
+            "failsafe_within_deadline": False}
 
 
 def commands_per_cycle(log_path: str | Path) -> dict:
