@@ -112,9 +112,22 @@ def join_option_strings(argv: Sequence[str]) -> list[str]:
     return out
 
 
+#: subcommands whose process needs python-can's MF4 support only for an ``.mf4`` path it is given
+MF4_ONLY_BY_PATH = ("run",)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    own_process = argv is None
     argv = join_option_strings(sys.argv[1:] if argv is None else argv)
-    parser = build_parser(_selected(argv))
+    selected = _selected(argv)
+    if own_process and selected in MF4_ONLY_BY_PATH and "can" not in sys.modules \
+            and not any(tok.lower().endswith(".mf4") for tok in argv):
+        # a run that logs no MF4 never needs asammdf, which python-can imports at ``import
+        # can`` (with pandas: 0.8 s of every run's start here, tools/sil/child.py)
+        from tools.sil.child import skip_unused_log_libraries
+
+        skip_unused_log_libraries()
+    parser = build_parser(selected)
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()

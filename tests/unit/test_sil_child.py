@@ -40,3 +40,24 @@ def test_an_unknown_module_is_an_error() -> None:
     r = subprocess.run([sys.executable, "-P", "-m", "tools.sil.child", "no_such_module_here"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode != 0 and "no_such_module_here" in r.stderr
+
+
+def _parent_imports(tmp_path, *extra: str) -> set[str]:
+    """The modules ``cdc-sil run`` (processes, 0.1 s) imports in its own process."""
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-X", "importtime", "-m", "tools.cli", "run", "--duration-s", "0.1",
+                        "--no-passive", "--no-plots", "--quiet", "--out", str(out), *extra],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return {line.split("|")[-1].strip() for line in r.stderr.splitlines() if line.startswith("import time:")}
+
+
+def test_the_run_parent_imports_neither_numba_nor_asammdf(tmp_path) -> None:
+    """The parent supervises and judges: it steps no app (numba) and reads no MF4 (asammdf,
+    pandas), which cost it 1.3 s of every start; an .mf4 log brings asammdf back."""
+    mods = _parent_imports(tmp_path)
+    assert "can" in mods and "ecu.app" in mods  # the probe sees the imports at all
+    # (a refused import of asammdf still prints its line: its submodules and pandas do not)
+    assert "numba" not in mods and "asammdf.mdf" not in mods and "pandas" not in mods
+    mods = _parent_imports(tmp_path / "mf4", "--log", str(tmp_path / "mf4" / "bus.mf4"))
+    assert "asammdf.mdf" in mods and "numba" not in mods

@@ -129,6 +129,8 @@ def check_kernels(args: argparse.Namespace) -> None:
     from tools.errors import UsageError
 
     kernels = getattr(args, "kernels", None) or "auto"
+    if kernels == "auto":
+        return  # never an error, and each node resolves it (importing numba here cost 0.6 s of start)
     try:
         resolve(kernels, bad_choice=UsageError, missing=UsageError)
     except UsageError as exc:
@@ -394,7 +396,8 @@ def finish(args, sc, out, *, wall: float, interrupted: bool, processes: dict, ev
         passive = passive_reference(sc, params, trace_file=out / PASSIVE_TRACE)
     # road truth for the windows and the plots: the passive run's road is the scenario's (one
     # road generated, not two: a long road's generation is the end's largest allocation)
-    truth_app = passive if passive is not None else PlantApp(sc, params, emit_frames=False)
+    # (never stepped: pure kernels, so no numba import for it)
+    truth_app = passive if passive is not None else PlantApp(sc, params, emit_frames=False, kernels="pure")
     window_m = _window_m(args)
     summary = build_summary(scenario=sc, plant=plant, ecu=ecu, logger=logger, app=truth_app, trace=trace,
                             passive_app=passive, window_m=window_m, wall_time_s=wall,
@@ -474,7 +477,11 @@ def _check_inputs(args, sc) -> None:
     from tools.commands.ecu_node import build_app
 
     vehicle_params_for(sc)
-    build_app(Namespace(config=args.ecu_config, tables=args.tables, secoc_key=args.secoc_key))
+    # "auto" cannot fail (a configuration the compiled kernels do not take runs pure), so the
+    # check builds the pure app and this process never imports numba (0.6 s of every start)
+    kernels = getattr(args, "kernels", None) or "auto"
+    build_app(Namespace(config=args.ecu_config, tables=args.tables, secoc_key=args.secoc_key,
+                        kernels="pure" if kernels == "auto" else kernels))
 
 
 def _cpu_plan(choice: str) -> dict[str, set[int]] | None:

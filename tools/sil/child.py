@@ -20,6 +20,12 @@ import sys
 UNUSED_IN_CHILDREN = ("asammdf",)
 
 
+def skip_unused_log_libraries() -> None:
+    """Mark :data:`UNUSED_IN_CHILDREN` absent in this process (before python-can is imported)."""
+    for name in UNUSED_IN_CHILDREN:
+        sys.modules.setdefault(name, None)  # type: ignore[assignment]
+
+
 def main(argv: list[str]) -> None:
     with_mf4 = bool(argv) and argv[0] == "--with-mf4"
     if with_mf4:
@@ -27,8 +33,7 @@ def main(argv: list[str]) -> None:
     if not argv:
         sys.exit("usage: python -m tools.sil.child [--with-mf4] MODULE [ARGS...]")
     if not with_mf4:
-        for name in UNUSED_IN_CHILDREN:
-            sys.modules.setdefault(name, None)  # type: ignore[assignment]
+        skip_unused_log_libraries()
     module, args = argv[0], argv[1:]
     sys.argv = [module, *args]
     runpy.run_module(module, run_name="__main__", alter_sys=True)
