@@ -420,6 +420,13 @@ class E2EReceiver:
         counter : int
             Its alive counter (E2E_Counter); read only when ``integrity`` is OK.
         """
+        status = self.receive_verified(t_ns, integrity, counter)
+        return E2EResult(status, self.state, self.timed_out)
+
+    def receive_verified(self, t_ns: int, integrity: E2EStatus, counter: int) -> E2EStatus:
+        """:meth:`check_verified` without the result record: the frame's status; the state
+        and the deadline are :attr:`state` and :attr:`timed_out` (the ECU's per-frame path
+        reads them there instead of allocating an :class:`E2EResult` per frame)."""
         # _start, _catch_up's test and the profile 11 check inlined (the per-frame path of every input)
         if self._last_fresh_ns is None:
             self._last_fresh_ns = t_ns
@@ -449,7 +456,7 @@ class E2EReceiver:
         else:
             self._deadline(t_ns)
         self._sm(status)
-        return E2EResult(status, self.state, self.timed_out)
+        return status
 
     def tick(self, t_ns: int) -> E2EResult:
         """Advance time to ``t_ns`` without a frame: NONEWDATA per missed cycle, deadline check.
@@ -457,10 +464,14 @@ class E2EReceiver:
         Call it once per control cycle for every message that did not arrive in that cycle
         (calling it more often is harmless: a cycle is only missed once).
         """
+        self.advance(t_ns)
+        return E2EResult(_NONEWDATA, self.state, self.timed_out)
+
+    def advance(self, t_ns: int) -> None:
+        """:meth:`tick` without the result record (state and deadline stay on the receiver)."""
         self._start(t_ns)
         self._catch_up(t_ns)
         self._deadline(t_ns)
-        return E2EResult(_NONEWDATA, self.state, self.timed_out)
 
     def _catch_up(self, t_ns: int) -> None:
         # enter one NONEWDATA per whole cycle missed before t_ns; more than a window's worth

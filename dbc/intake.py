@@ -68,6 +68,7 @@ _CONSUMED, _IGNORED, _UNKNOWN, _ERROR, _MALFORMED, _NOT_A_FRAME, _OWN = (
     RxKind.CONSUMED, RxKind.IGNORED, RxKind.UNKNOWN_ID, RxKind.ERROR_FRAME, RxKind.MALFORMED,
     RxKind.NOT_A_FRAME, RxKind.OWN_ID)
 _OK, _WRONGLENGTH = E2EStatus.OK, E2EStatus.WRONGLENGTH
+_new = tuple.__new__
 
 
 class FrameIntake:
@@ -125,4 +126,5 @@ class FrameIntake:
             return Received(frame, _CONSUMED, can_id, codec, _WRONGLENGTH)
         if data_id is None:  # a message without E2E (authenticated by SecOC instead): length only
             return Received(frame, _CONSUMED, can_id, codec, _OK, decode(data))
-        return Received(frame, _CONSUMED, can_id, codec, integrity(data_id, length, data), decode(data))
+        # the record of every input frame, made without the NamedTuple's Python-level __new__
+        return _new(Received, (frame, _CONSUMED, can_id, codec, integrity(data_id, length, data), decode(data)))
