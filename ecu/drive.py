@@ -129,13 +129,15 @@ class CycleClock:
 
     def t_ns(self, counter: int) -> int | None:
         """Time of the cycle whose PLANT_AccelAxle carries ``counter``; None if it is no new cycle."""
-        if self._last is None and self.cycles < 0:
+        last = self._last
+        if last is None and self.cycles < 0:
             self.cycles = 0
-        elif self._rebase():
+        elif last is None or self._gap or is_silence(self._alone * self.cycle_ns, self.silence_ns):  # _rebase
             self.cycles += 1  # a new time base, one cycle on: time never runs back
             self.restarts += 1
         else:
-            kind, delta = step_of(counter, self._last, self._alone, self.bodies.since_taken())
+            bodies = self.bodies
+            kind, delta = step_of(counter, last, self._alone, bodies.heard - bodies.taken_at)
             if kind is not CounterStep.NEXT:
                 if kind is CounterStep.REPEAT:
                     self.repeats += 1
@@ -150,7 +152,8 @@ class CycleClock:
         self._last = counter
         self._alone = 0
         self._gap = False
-        self.bodies.taken()
+        bodies = self.bodies
+        bodies.taken_at = bodies.heard  # bodies.taken(), inlined
         return self.cycles * self.cycle_ns
 
     def rebase(self, counter: int) -> int:
@@ -182,12 +185,12 @@ class TriggerRule:
     """
 
     def __init__(self, axle_id: int = FRAME_IDS[MSG_ACCEL_AXLE], body_id: int = FRAME_IDS[MSG_ACCEL_BODY]) -> None:
-        self._axle_id = axle_id
-        self._body_id = body_id
+        self.axle_id = axle_id
+        self.body_id = body_id
 
     def body_alive(self, rx: Received) -> int | None:
         """The E2E alive counter of a PLANT_AccelBody with a correct CRC, else None."""
-        if rx.integrity is _OK and rx.can_id == self._body_id and rx.fields is not None:
+        if rx.integrity is _OK and rx.can_id == self.body_id and rx.fields is not None:
             return rx.fields.E2E_Counter
         return None
 
@@ -196,7 +199,7 @@ class TriggerRule:
 
         Whether it starts a cycle is the clock's decision (:meth:`LockstepDriver.accepts`).
         """
-        return rx.integrity is _OK and rx.can_id == self._axle_id
+        return rx.integrity is _OK and rx.can_id == self.axle_id
 
     @staticmethod
     def counter(rx: Received) -> int:
@@ -246,6 +249,7 @@ class LockstepDriver:
         cfg = getattr(app, "config", None)
         self.clock = CycleClock(cycle_ns, int(getattr(cfg, "sensor_timeout_ns", SILENCE_NS)))
         self.rule = TriggerRule()
+        self._axle_id, self._body_id = self.rule.axle_id, self.rule.body_id
         receive = getattr(app, "receive", None)
         step_received = getattr(app, "step_received", None)
         if receive is None or step_received is None:  # an app with step() only
@@ -290,14 +294,15 @@ class LockstepDriver:
             del pending[:k]
             self.pending_dropped += k
         pending.append(rx)
-        rule = self.rule
-        if not rule.is_trigger(rx):
-            if rx.integrity is _OK:  # else body_alive is None: no call for the frames that cannot count
-                alive = rule.body_alive(rx)
-                if alive is not None:
-                    self.clock.hear_body(alive)
+        # the trigger rule (TriggerRule.is_trigger, body_alive, counter) inlined: once per frame
+        if rx.integrity is not _OK:
             return None
-        t_ns = self.clock.t_ns(rule.counter(rx))
+        can_id = rx.can_id
+        if can_id != self._axle_id:
+            if can_id == self._body_id and rx.fields is not None:
+                self.clock.bodies.hear(rx.fields.E2E_Counter)
+            return None
+        t_ns = self.clock.t_ns(rx.fields.CycleCounter)
         if t_ns is None:
             return None
         received, self.pending = self.pending, []
