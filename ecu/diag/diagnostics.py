@@ -136,6 +136,8 @@ class EcuDiagnostics:
         """Answer complete requests; the frames to send now."""
         server = self.server
         server.tick(t_ns)
+        if not self._pending and self.physical.idle and self.functional.idle:
+            return []  # the common step: no request, nothing in flight (both polls would be no-ops)
         if self._pending and not self.physical.tx_busy:
             payload, functional = self._pending.pop(0)
             response = server.handle(t_ns, payload, functional=functional)

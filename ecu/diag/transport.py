@@ -139,6 +139,12 @@ class IsoTpChannel:
         """A message is being sent."""
         return self._tx_state != "idle"
 
+    @property
+    def idle(self) -> bool:
+        """Nothing in flight either way and no flow control due: :meth:`poll` would return
+        nothing and change nothing, at any time."""
+        return self._rx_deadline_ns is None and not self._fc_out and self._tx_state == "idle"
+
     def reset(self) -> None:
         """Drop everything in flight (ECU reset)."""
         errors = self.errors
