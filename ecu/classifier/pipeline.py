@@ -147,6 +147,7 @@ class ClassifierPipeline:
         """Back to power-on: no band, empty window, level unknown, no pending faults."""
         k_max = self.config.k_max
         self._band = -1
+        self._keep_lo_raw, self._keep_hi_raw = 1, 0  # the speeds that keep the band: none
         self._fir = None
         self._confirm = NO_CONFIRM
         self.detector = ChangeDetector(*self.config.change_cusum_q10)
@@ -270,13 +271,18 @@ class ClassifierPipeline:
         if self._halted:
             self._halted = False
             self._stall = 0
-        band = select_band(self._bands, self._band, speed, self._hyst_raw)
-        if band != self._band:
-            decimation = self._bands[band].decimation
-            if self._fir is None or decimation != self._fir.decimation:
-                self._fir = self.kernels.decimator(decimation)
-                self._reset_window()
-            self._band = band
+        if not self._keep_lo_raw <= speed < self._keep_hi_raw:
+            # outside the current band's edges widened by the hysteresis: select_band's own
+            # first test, kept here so the common cycle (the band kept) needs no call
+            band = select_band(self._bands, self._band, speed, self._hyst_raw)
+            if band != self._band:
+                decimation = self._bands[band].decimation
+                if self._fir is None or decimation != self._fir.decimation:
+                    self._fir = self.kernels.decimator(decimation)
+                    self._reset_window()
+                self._band = band
+                b = self._bands[band]
+                self._keep_lo_raw, self._keep_hi_raw = b.lo_raw - self._hyst_raw, b.hi_raw + self._hyst_raw
         y = self._fir.push(acc_raw)
         if y is None:
             return None
@@ -423,6 +429,7 @@ class ClassifierPipeline:
         first = not self._halted
         self._halted = True
         self._band = -1
+        self._keep_lo_raw, self._keep_hi_raw = 1, 0
         self._fir = None
         self.hold.reset()
         self._confirm = NO_CONFIRM
