@@ -83,7 +83,7 @@ _E2E_OK, _OKSOMELOST, _WRONGLENGTH, _WRONGCRC, _REPEATED, _WRONGSEQUENCE = (
     E2EStatus.OK, E2EStatus.OKSOMELOST, E2EStatus.WRONGLENGTH, E2EStatus.WRONGCRC, E2EStatus.REPEATED,
     E2EStatus.WRONGSEQUENCE)
 _VALID = E2EState.VALID
-_FAILSAFE = ControlMode.FAILSAFE
+_new = tuple.__new__
 _INPUTS_DEGRADED = dbc.CMD_STATUS_INPUTS_DEGRADED
 _NEXT, _REPEAT, _STALE, _JUMP, _LATE = (CounterStep.NEXT, CounterStep.REPEAT, CounterStep.STALE,
                                         CounterStep.JUMP, CounterStep.LATE)
@@ -261,6 +261,7 @@ class EcuApp:
         # beta is Q1.15 in the controller; the status frame carries it with the DBC's LSB
         self._beta_shift = 15 - signal_spec(dbc.MSG_ECU_STATUS, "Beta", db).frac_bits
         self.diag = diag if diag is not None else default_diagnostics(config, self.classifier, db)
+        self._feed = self._classifier_feed()
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -277,6 +278,10 @@ class EcuApp:
         # second-sender evidence per input: its data go unused for an E2E window of its cycles
         self._guard = {k: SenderGuard(cfg.max_counter_jump, e2e_cfg.window_size * rx.cycle_ns)
                        for k, rx in self._rx.items()}
+        #: per input ID, everything its frames touch, found with one look-up per frame:
+        #: (receiver, latest values, sender guard, value limits)
+        self._inputs = {k: (rx, self._latest[k], self._guard[k], self._limits[k]) for k, rx in self._rx.items()}
+        self._receivers = tuple(self._rx.items())
         self._speed_guard = SpeedGuard(self._speed_lsb_mps, cfg.speed_rate_max_mps2, cfg.speed_timeout_ns)
         self.controller.reset()
         if hasattr(self.classifier, "reset"):
@@ -318,53 +323,45 @@ class EcuApp:
         self._intrusion_since_status = True
 
     def _receive(self, t_ns: int, received: Received, triggers: list) -> None:
-        kind = received.kind
-        if kind is not _CONSUMED:
-            if kind is _ERROR:
-                self._count("error_frames")
-            elif kind is _UNKNOWN:
-                self._count("unknown_id")
-                self._bad_frames_since_status = True
-            elif kind is _OWN:  # no bus echoes our own frames: another sender uses our ID
-                self._intrusion("own_id")
-            elif kind is not _IGNORED:  # a payload that is not bytes, or not a frame at all
-                self._count("wrong_length")
-                self._bad_frames_since_status = True
+        if received.kind is not _CONSUMED:
+            self._receive_other(received.kind)
             return
         can_id = received.can_id
         values = received.fields
-        rx = self._rx[can_id]
+        rx, latest, guard, limits = self._inputs[can_id]
         integ = received.integrity
         crc_ok = integ is _E2E_OK
         if crc_ok:  # the length is right, so the fields are decoded
             counter = values.E2E_Counter
             if can_id == self._body_id:
                 self._bodies.hear(counter)
-            if self._guard[can_id].observe(t_ns, counter, bytes(received.frame.data), rx.timed_out):
+            if guard.observe(t_ns, counter, bytes(received.frame.data), rx.timed_out):
                 self._intrusion("second_sender")
         else:
             counter = values.E2E_Counter if values is not None else 0
-        res = rx.check_verified(t_ns, integ, counter)
-        st = res.status
-        if st is _WRONGLENGTH:
-            self._count("wrong_length")
-            self._bad_frames_since_status = True
-            return
-        if st is _WRONGCRC:
-            self._count("crc")
-        elif st is _REPEATED or st is _WRONGSEQUENCE:
-            self._count("counter")
-        usable = res.state is _VALID and (st is _E2E_OK or st is _OKSOMELOST)  # E2EResult.usable
-        latest = self._latest[can_id]
+        st = rx.receive_verified(t_ns, integ, counter)
+        if st is not _E2E_OK and st is not _OKSOMELOST:
+            faults = self.faults
+            if st is _WRONGLENGTH:
+                faults["wrong_length"] += 1
+                self._bad_frames_since_status = True
+                return
+            if st is _WRONGCRC:
+                faults["crc"] += 1
+            elif st is _REPEATED or st is _WRONGSEQUENCE:
+                faults["counter"] += 1
+            usable = False
+        else:
+            usable = rx.state is _VALID  # E2EResult.usable
         if usable:
             ok = True
-            for i, lo, hi in self._limits[can_id]:  # the DBC ranges narrower than the field
+            for i, lo, hi in limits:  # the DBC ranges narrower than the field
                 x = values[i]
                 if x < lo or x > hi:
                     ok = False
                     break
             if not ok:
-                self._count("out_of_range")
+                self.faults["out_of_range"] += 1
             elif can_id == self._speed_id and not self._speed_guard.plausible(t_ns, values.VehicleSpeed):
                 ok = False
                 self._intrusion("speed_implausible")
@@ -375,9 +372,22 @@ class EcuApp:
             # decides by the cycle rule (a corrupt one may still have to answer its cycle: the
             # plant waits for the echo); its data are used only when usable, in range and from
             # a trusted sender
-            ok = usable and latest.in_range and self._guard[can_id].trusted(t_ns)
+            ok = usable and latest.in_range and guard.trusted(t_ns)
             triggers.append((values.CycleCounter, values if ok else None, crc_ok, received.frame.data,
                              self._bodies.heard))
+
+    def _receive_other(self, kind: RxKind) -> None:
+        """Count a record that is no input frame (error frame, unknown or own ID, malformed)."""
+        if kind is _ERROR:
+            self._count("error_frames")
+        elif kind is _UNKNOWN:
+            self._count("unknown_id")
+            self._bad_frames_since_status = True
+        elif kind is _OWN:  # no bus echoes our own frames: another sender uses our ID
+            self._intrusion("own_id")
+        elif kind is not _IGNORED:  # a payload that is not bytes, or not a frame at all
+            self._count("wrong_length")
+            self._bad_frames_since_status = True
 
     def bus_gap(self) -> None:
         """The node was off the bus (its connection lost and reopened): the plant cycles of
@@ -416,8 +426,16 @@ class EcuApp:
         """
         last, alone, data = self._frame_echo, self._alone, self._frame_data
         silent = last is None or self._bus_gap or is_silence(t_ns - self._frame_t_ns, self.config.sensor_timeout_ns)
-        silent_at_start = silent
         bodies = self._bodies
+        if len(triggers) == 1 and not silent and triggers[0][2]:
+            # the common step: one CRC-correct axle frame; the next counter is its cycle (the
+            # general rule below gives the same for it, with the lists and sets it needs)
+            ctr, ax, _crc_ok, payload, heard = triggers[0]
+            kind, d = step_of(ctr, last, alone, heard - bodies.taken_at)
+            if kind is _NEXT:
+                bodies.taken(heard)
+                return [(ctr, ax, d, payload)]
+        silent_at_start = silent
         taken_at_start = bodies.taken_at
         good: list[list] = []
         good_ctrs = {t[0] for t in triggers if t[2]}
@@ -475,10 +493,10 @@ class EcuApp:
         return [(bad, None, step_of(bad, self._frame_echo, self._alone, bad_bodies)[1], None)] + out
 
     def _fresh(self, can_id: int, t_ns: int, max_age_ns: int) -> tuple[int, ...] | None:
-        r = self._latest[can_id]
+        rx, r, guard, _limits = self._inputs[can_id]
         if r.values is None or not r.in_range or r.t_ns is None or t_ns - r.t_ns > max_age_ns:
             return None
-        if self._rx[can_id].timed_out or not self._guard[can_id].trusted(t_ns):
+        if rx.timed_out or not guard.trusted(t_ns):
             return None  # a second sender's data and the plant's cannot be told apart
         return r.values
 
@@ -496,32 +514,36 @@ class EcuApp:
         bd = self._fresh(self._body_id, t_ns, cfg.cycle_ns)
         sp = self._fresh(self._speed_id, t_ns, cfg.speed_timeout_ns)
         sample = None
-        if ax is not None and bd is not None:
-            sample = SensorSampleQ(ax.AccAxleFront, ax.AccAxleRear, bd.AccBodyFront, bd.AccBodyRear)
-        self._invalid_since_status[0] |= ax is None
-        self._invalid_since_status[1] |= bd is None
-        self._invalid_since_status[2] |= sp is None
+        if ax is not None and bd is not None:  # a SensorSampleQ, without its Python-level __new__
+            sample = _new(SensorSampleQ, (ax.AccAxleFront, ax.AccAxleRear, bd.AccBodyFront, bd.AccBodyRear))
+        invalid = self._invalid_since_status
+        if ax is None:
+            invalid[0] = True
+        if bd is None:
+            invalid[1] = True
+        if sp is None:
+            invalid[2] = True
         # classifier: its sensor's new sample, None when missing (it holds the last one over
         # short gaps); a body frame already fed in an earlier cycle is not new
-        body_seq = self._latest[self._body_id].seq
+        body_seq = self._inputs[self._body_id][1].seq
         acc_body = None
         if slots and bd is not None and body_seq != self._clf_body_seq:
             acc_body = bd.AccBodyCoM
             self._clf_body_seq = body_seq
         acc_axle = ax.AccAxleFront if ax is not None else None
         speed = sp.VehicleSpeed if sp is not None else None
+        feed = self._feed
         for k in range(slots):
             # cycles the CycleCounter says were lost come first, as missing samples
             newest = k == slots - 1
-            out = self._push_classifier(acc_axle if newest else None, acc_body if newest else None, speed)
+            out = feed(acc_axle if newest else None, acc_body if newest else None, speed)
             if out is not None:
                 self.last_classifier = out
                 self.level = out.level
-        mode_before = self.controller.mode
         o = self.controller.step(t_ns, sample, self.level)
-        if o.mode is _FAILSAFE and mode_before is not _FAILSAFE:
+        # entering FAILSAFE is covered: failsafe_active holds in FAILSAFE (and RECOVER)
+        if o.failsafe_active:
             self._failsafe_since_status = True
-        self._failsafe_since_status |= o.failsafe_active
         self.last_output = o
         self._last_cycle_t_ns = t_ns
         self._last_echo = echo
@@ -558,6 +580,13 @@ class EcuApp:
         if sensor == "body":
             return self.classifier.push_sample(acc_body, speed)
         return self.classifier.push_samples(acc_axle, acc_body, speed)
+
+    def _classifier_feed(self) -> Callable[[int | None, int | None, int | None], ClassifierOutput | None]:
+        """What :meth:`_cycle` calls per classifier slot with (axle, body, speed): the fused
+        classifier's own ``push_samples`` (one call less per cycle), else :meth:`_push_classifier`."""
+        if self.config.classifier_sensor == "fused":
+            return self.classifier.push_samples
+        return self._push_classifier
 
     def _protected(self, codec: RawFrameCodec, payload: bytes) -> Frame:
         """The frame of an encoded payload with this message's next alive counter and CRC."""
@@ -655,9 +684,9 @@ class EcuApp:
                 if rx.kind is _CONSUMED:
                     seen.add(rx.can_id)
             timeouts = 0
-            for rx_id, rx in self._rx.items():
+            for rx_id, rx in self._receivers:
                 if rx_id not in seen:
-                    rx.tick(t_ns)
+                    rx.advance(t_ns)
                 timeouts += rx.timeouts
             self.faults["timeout"] = timeouts
             cycles = self._cycles_to_run(t_ns, triggers)
@@ -698,7 +727,9 @@ class EcuApp:
         """The diagnostic port's step: hand over its frames, feed the faults, collect its frames."""
         diag = self.diag
         ids = diag.ids
-        diag.receive(t_ns, [rx.frame for rx in received if rx.can_id in ids])
+        frames = [rx.frame for rx in received if rx.can_id in ids]
+        if frames:  # receive() of no frames does nothing
+            diag.receive(t_ns, frames)
         diag.feed_keyed(t_ns, self.diag_key(), self.diag_observation, self.live_data)
         out = diag.transmit(t_ns)
         for action in diag.take_actions():
