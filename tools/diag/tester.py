@@ -107,8 +107,9 @@ def client_config(timeout_s: float = 2.0) -> dict:
 
 
 @contextlib.contextmanager
-def open_client(bus: "can.BusABC", *, timeout_s: float = 2.0, db=None) -> Iterator["Client"]:
-    """A connected udsoncan ``Client`` to the ECU on ``bus`` (see the module doc)."""
+def open_client(bus: "can.BusABC", *, timeout_s: float = 2.0, db=None, listeners=()) -> Iterator["Client"]:
+    """A connected udsoncan ``Client`` to the ECU on ``bus`` (see the module doc); the
+    ``listeners`` (python-can ``Listener`` objects) get every frame the notifier reads too."""
     import can
     import isotp
     from udsoncan.client import Client
@@ -121,7 +122,7 @@ def open_client(bus: "can.BusABC", *, timeout_s: float = 2.0, db=None) -> Iterat
                             rxid=ids[dbc.MSG_DIAG_RESP])
     params = {"tx_padding": PADDING_BYTE, "tx_data_min_length": 8, "stmin": 0, "blocksize": 8,
               "rx_flowcontrol_timeout": 1000, "rx_consecutive_frame_timeout": 1000}
-    notifier = can.Notifier(bus, [], timeout=0.05)
+    notifier = can.Notifier(bus, list(listeners), timeout=0.05)
     try:
         stack = isotp.NotifierBasedCanStack(bus, notifier, address=address, params=params)
         conn = PythonIsoTpConnection(stack, name="cdc-sil-tester")

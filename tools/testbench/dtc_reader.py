@@ -1,10 +1,13 @@
 """The tester of a test run: reads the ECU's DTCs over UDS near the end of the run, through the hub.
 
-A thread with its own connection to the run's hub follows the plant's simulated time on the
-bus (PLANT_AccelAxle.CycleCounter) and, at ``read_at_s``, asks ReadDTCInformation
-reportDTCByStatusMask with udsoncan's client over can-isotp (:func:`tools.diag.tester.open_client`).
-It reads before the plant's last cycle because a lockstep ECU serves a tester inside its
-steps, and the run stops the ECU right after the last one. The verdict does not use what the
+A thread with its own connection to the run's hub opens udsoncan's client over can-isotp
+(:func:`tools.diag.tester.open_client`) at once, follows the plant's simulated time on the
+bus (PLANT_AccelAxle.CycleCounter, read by a listener on the client's notifier) and, at
+``read_at_s``, asks ReadDTCInformation reportDTCByStatusMask. It reads before the plant's
+last cycle because a lockstep ECU serves a tester inside its steps, and the run stops the
+ECU right after the last one; a lockstep run does not wait for the tester, so the client is
+ready before the read time (on a loaded machine, opening it at the read time and reading
+every frame in the tester's own loop made the request reach the bus in the plant's last cycle). The verdict does not use what the
 tester got: the request and the response are frames on the bus log, and
 :mod:`tools.verdicts.dtc_checks` decodes them from there. ``response`` keeps the tester's
 own view for the report only.
@@ -47,29 +50,6 @@ class DtcReader:
         kw = {"token_file": str(self.token_file)} if self.token_file else {}
         return can.Bus(interface="cdcsil", channel="cdc0", host="127.0.0.1", port=self.port, **kw)
 
-    def _wait_sim_time(self, bus) -> bool:
-        import dbc
-        from dbc.codec import RawCodec
-
-        axle_id = dbc.FRAME_IDS[dbc.MSG_ACCEL_AXLE]
-        axle = RawCodec()[dbc.MSG_ACCEL_AXLE]
-        target = int(round(self.read_at_s / CYCLE_S))
-        cycle, last = -1, None
-        while not self._over.is_set():
-            msg = bus.recv(0.1)
-            if msg is None or msg.arbitration_id != axle_id or len(msg.data) != axle.length:
-                continue
-            counter = axle.decode_raw(bytes(msg.data)).CycleCounter
-            step = 0 if last is None else (counter - last) & 0xFFFF
-            if last is None:
-                cycle = counter
-            elif 0 < step < 0x8000:
-                cycle += step
-            last = counter
-            if cycle >= target:
-                return True
-        return False
-
     def _run(self) -> None:
         from tools.diag.tester import open_client
 
@@ -78,14 +58,57 @@ class DtcReader:
         except Exception as exc:  # noqa: BLE001 - reported with the run
             self.error = f"tester: cannot join the hub: {exc}"
             return
+        clock = SimTimeWatch(self.read_at_s)
         try:
-            if not self._wait_sim_time(bus):
-                self.error = f"tester: the run ended before {self.read_at_s:g} s"
-                return
-            with open_client(bus, timeout_s=self.timeout_s) as client:
+            with open_client(bus, timeout_s=self.timeout_s, listeners=[clock]) as client:
+                while not (clock.reached.wait(0.1) or self._over.is_set()):
+                    pass
+                if not clock.reached.is_set():
+                    self.error = f"tester: the run ended before {self.read_at_s:g} s"
+                    return
                 dtcs = client.get_dtc_by_status_mask(DTC_STATUS_MASK).service_data.dtcs
                 self.response = [(d.id, d.status.get_byte_as_int()) for d in dtcs]
         except Exception as exc:  # noqa: BLE001 - a tester that failed is reported, the log still judges
             self.error = f"tester: {type(exc).__name__}: {exc}"
         finally:
             bus.shutdown()
+
+
+class SimTimeWatch:
+    """A python-can listener that sets ``reached`` once the plant's simulated time is ``at_s``
+    (PLANT_AccelAxle.CycleCounter, unwrapped; frames with a wrong length are not the plant's)."""
+
+    def __init__(self, at_s: float) -> None:
+        import dbc
+        from dbc.codec import RawCodec
+
+        self.reached = threading.Event()
+        self._axle_id = dbc.FRAME_IDS[dbc.MSG_ACCEL_AXLE]
+        self._axle = RawCodec()[dbc.MSG_ACCEL_AXLE]
+        self._target = int(round(at_s / CYCLE_S))
+        self.cycle = -1
+        self._last: int | None = None
+
+    def on_message_received(self, msg) -> None:
+        if self.reached.is_set() or msg.arbitration_id != self._axle_id or len(msg.data) != self._axle.length:
+            return
+        counter = self._axle.decode_raw(bytes(msg.data)).CycleCounter
+        if self._last is None:
+            self.cycle = counter
+        else:
+            step = (counter - self._last) & 0xFFFF
+            if 0 < step < 0x8000:
+                self.cycle += step
+        self._last = counter
+        if self.cycle >= self._target:
+            self.reached.set()
+
+    # the rest of python-can's Listener interface
+    def __call__(self, msg) -> None:
+        self.on_message_received(msg)
+
+    def on_error(self, exc: Exception) -> None:
+        pass
+
+    def stop(self) -> None:
+        pass
