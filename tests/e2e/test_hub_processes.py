@@ -102,13 +102,17 @@ def test_hub_process_refuses_non_loopback_bind() -> None:
 def _has_read_everything(hub: Hub, logger: subprocess.Popen, logger_port: int):
     """A condition for :func:`wait_until`: the hub has nothing left for the logger, in its
     queue or in the kernel's, and the logger sleeps in its receive (python-can parses what a
-    read brought before it waits again), twice in a row with no byte sent in between."""
+    read brought before it waits again), twice in a row with no byte sent in between. The
+    hub's own queue counts: ``frames_out`` counts a frame when it is queued, and a loaded
+    machine once let two samples 20 ms apart find the sockets empty while the hub's thread had
+    not written the last frames yet (the log lacked 11 of 700)."""
     last: list[object] = [None]
 
     def idle() -> bool:
         hub_side, logger_side = tcp_queues(hub.port, logger_port), tcp_queues(logger_port, hub.port)
-        now = (hub.stats().bytes_out, hub_side, logger_side, process_state(logger.pid))
-        quiet = hub_side == (0, 0) and logger_side is not None and logger_side[1] == 0 and now[3] == "S"
+        now = (hub.stats().bytes_out, hub_side, logger_side, process_state(logger.pid), hub.pending_out_bytes())
+        quiet = hub_side == (0, 0) and logger_side is not None and logger_side[1] == 0 and now[3] == "S" \
+            and now[4] == 0
         ok, last[0] = quiet and now == last[0], now if quiet else None
         return ok
 

@@ -432,6 +432,11 @@ class Hub:
                 return len(self._channels.get(channel.encode(), ()))
             return sum(len(v) for v in self._channels.values())
 
+    def pending_out_bytes(self) -> int:
+        """Bytes queued in the hub for its clients and not yet handed to their sockets (``frames_out``
+        counts a frame when it is queued); read from another thread it is a snapshot."""
+        return sum(c.out_bytes for c in list(self._clients.values()))
+
     def wait_for_clients(self, n: int, *, channel: str | None = None, timeout_s: float = 10.0) -> bool:
         """Block until at least ``n`` clients are in raw mode; False on timeout or stop."""
         deadline = time.monotonic() + timeout_s
