@@ -41,12 +41,38 @@ class Timings:
         if self._bins is None:
             self.values.append(us)
             if len(self.values) >= EXACT_VALUES:
-                self._bins = {}
-                for v in self.values:
-                    self._bin(v)
-                self.values = []
+                self._to_bins()
         else:
             self._bin(us)
+
+    def add_many_s(self, seconds) -> None:
+        """Record durations [s] in their order: the state :meth:`add_s` of each in turn leaves
+        (a loop that measures every cycle can fold its durations in once per many cycles)."""
+        us = [s * 1e6 for s in seconds]
+        if not us:
+            return
+        self._n += len(us)
+        total = self._sum
+        for u in us:  # one addition after the other, as add_s adds them
+            total += u
+        self._sum = total
+        top = max(us)
+        if top > self._max:
+            self._max = top
+        if self._bins is None:
+            self.values.extend(us)
+            if len(self.values) >= EXACT_VALUES:
+                self._to_bins()
+        else:
+            for u in us:
+                self._bin(u)
+
+    def _to_bins(self) -> None:
+        """The kept values into the histogram (:data:`EXACT_VALUES` reached)."""
+        self._bins = {}
+        for v in self.values:
+            self._bin(v)
+        self.values = []
 
     def _bin(self, us: float) -> None:
         k = int(math.floor(math.log(max(us, _FLOOR_US)) / _LOG_STEP))

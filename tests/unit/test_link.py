@@ -172,6 +172,29 @@ def test_timings_stay_bounded_and_close_beyond_the_exact_values() -> None:
     assert abs(t.total_s() - n * 599.5e-6) < 1e-6
 
 
+def test_timings_folded_in_many_at_a_time_are_those_added_one_by_one() -> None:
+    """add_many_s (a loop's durations folded in once per many cycles) leaves the state add_s
+    of each in turn leaves: below the exact values, across the switch to the histogram
+    (a fold that crosses it) and beyond it."""
+    import random
+
+    from dbc.link import timings
+
+    rng = random.Random(7)
+    durations = [rng.uniform(1e-6, 2e-3) for _ in range(timings.EXACT_VALUES + 5_000)]
+    one, many = Timings(), Timings()
+    for d in durations:
+        one.add_s(d)
+        if len(one.values) == 1_000:  # before the switch: both hold the same values
+            many.add_many_s(durations[:1_000])
+            assert many.values == one.values and many.summary() == one.summary()
+    many.add_many_s([])
+    for i in range(1_000, len(durations), 1024):  # one fold crosses EXACT_VALUES
+        many.add_many_s(durations[i:i + 1024])
+    assert many._bins is not None and many._bins == one._bins and many.values == one.values == []
+    assert many.summary() == one.summary() and many.total_s() == one.total_s()
+
+
 def test_link_holds_sends_after_a_reconnect() -> None:
     clock = Clock()
     bad, good = FakeBus(fail=True), FakeBus()

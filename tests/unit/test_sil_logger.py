@@ -129,12 +129,19 @@ def test_recorder_takes_frames_as_it_takes_messages(tmp_path) -> None:
     frames += [Frame(0x18FF1234, b"\x01\x02", True), Frame(0x7, bytes(4), False, True),
                Frame(FRAME_IDS["PLANT_AccelBody"], bytes(8))]
     results = []
-    for how in ("take", "take_frame"):
+    # take_frames: a cycle's frames (body, axle, command) per call, and all of them in one call
+    # (its batches of one stamp then end at the restart and around the frames that wait)
+    for how in ("take", "take_frame", "take_frames", "take_frames_all"):
         rec = LogRecorder(tmp_path / f"{how}.log", lockstep=True, epoch_s=1767225600.0)
         assert rec.takes_frames
-        for f in frames:
+        if how == "take_frames":
+            for i in range(0, len(frames), 3):
+                rec.take_frames(frames[i:i + 3])
+        elif how == "take_frames_all":
+            rec.take_frames(frames)
+        for f in frames if how in ("take", "take_frame") else ():
             rec.take(_Received(f)) if how == "take" else rec.take_frame(f)
         assert rec.close() is None
         results.append(((tmp_path / f"{how}.log").read_bytes(), rec.counts_stats()))
-    assert results[0] == results[1]
+    assert results[0] == results[1] == results[2] == results[3]
     assert results[0][1]["written"] == len(frames) and b"20000087#" in results[0][0]

@@ -282,26 +282,33 @@ def run_loop(args: argparse.Namespace, sc, out: Path, log_file: Path, *, stop=No
     emit_stats(logger, str(out / "logger.json"))
 
 
+#: cycles whose perf_counter marks are kept before they are folded into the nodes' timings
+#: (every duration is measured each cycle; only the bookkeeping is done once per this many)
+FOLD_CYCLES = 1024
+
+
 def _cycles(plant, pnode, enode, recorder, stop, progress) -> None:
     """The lockstep cycles (see the module doc), timed as the nodes time theirs."""
     from tools.logs.writers import CandumpWriter
 
     perf = time.perf_counter
-    if recorder.takes_frames:  # the candump lines need no message object
-        take = recorder.take_frame
+    if recorder.takes_frames:  # the candump lines need no message object: a cycle's frames in one call
+        take_all = recorder.take_frames
     else:
         message = _Received if isinstance(recorder.writer, CandumpWriter) else _message
 
-        def take(f) -> None:
-            recorder.take(message(f))
+        def take_all(frames) -> None:
+            for f in frames:
+                recorder.take(message(f))
     driver = enode.driver
     receive_ecu, push = driver.receive, driver.push_received
     receive_plant, answers = plant.receive, plant.answers_cycle
     p_received, p_sent = pnode.received, pnode.link.sent
     e_received, e_sent = enode.received, enode.link.sent
-    t_integrate, t_step, t_end, t_cycle, t_react = (pnode.t_integrate, enode.t_step, pnode.t_end,
-                                                   pnode.t_cycle, enode.t_react)
-    plant_frames: dict[int, int] = {}  # sent by the plant = received by the ECU: added to both at the end
+    # the plant's frames sent = received by the ECU: what begin_cycle counts, added to both at the end
+    sent_before = dict(plant.counters.sent)
+    marks: list[tuple] = []  # per cycle (t0, t1, t2, t3, t4, ECU stepped, whole cycle): _fold
+    mark = marks.append
     gc.collect()
     gc.freeze()  # as NodeBase.run: the long-lived heap out of the collector's scans
     cpu0 = time.process_time()
@@ -315,8 +322,6 @@ def _cycles(plant, pnode, enode, recorder, stop, progress) -> None:
             t1 = perf()
             out = None
             for f in frames:  # the hub delivers the plant's frames to the ECU and the logger
-                plant_frames[f.can_id] = plant_frames.get(f.can_id, 0) + 1
-                take(f)
                 got = push(receive_ecu(f))
                 if got is not None:
                     out = got
@@ -324,27 +329,27 @@ def _cycles(plant, pnode, enode, recorder, stop, progress) -> None:
             pending = []
             answered = False
             if out is not None:
-                t_step.add_s(t2 - t1)
-                t_react.add_s(t2 - t1)
+                take_all(frames + out)  # the logger's order: the plant's frames, then the ECU's
                 for f in out:  # ... and the ECU's to the plant and the logger
                     e_sent[f.can_id] = e_sent.get(f.can_id, 0) + 1
-                    take(f)
                     if answered:  # the plant reads on after the command only in its next cycle
                         continue
                     p_received[f.can_id] = p_received.get(f.can_id, 0) + 1
                     rx = receive_plant(f)
                     pending.append(rx)
                     answered = answers(rx)
+            else:
+                take_all(frames)
             last = plant.cycle + 1 >= plant.n_cycles
             stopping = bool(stop)
             t3 = perf()
             plant.end_cycle_received(pending)
             frames = plant.begin_cycle() if not (last or stopping) and not plant.done else []
             t4 = perf()
-            t_integrate.add_s(t1 - t0)
-            t_end.add_s(t4 - t3)
-            if frames:  # as the plant node: its last cycle is not a whole one
-                t_cycle.add_s(t4 - t0)
+            # as the plant node: its last cycle is not a whole one
+            mark((t0, t1, t2, t3, t4, out is not None, bool(frames)))
+            if len(marks) >= FOLD_CYCLES:
+                _fold(marks, pnode, enode)
             if not answered:
                 pnode._account(False, t0, t4)
             if progress is not None:
@@ -354,13 +359,31 @@ def _cycles(plant, pnode, enode, recorder, stop, progress) -> None:
     finally:
         wall = perf() - w0
         cpu = time.process_time() - cpu0
-        for cid, n in plant_frames.items():
-            p_sent[cid] = p_sent.get(cid, 0) + n
-            e_received[cid] = e_received.get(cid, 0) + n
+        _fold(marks, pnode, enode)
+        for cid, n in plant.counters.sent.items():
+            n -= sent_before.get(cid, 0)
+            if n:
+                p_sent[cid] = p_sent.get(cid, 0) + n
+                e_received[cid] = e_received.get(cid, 0) + n
         pnode.wall_time_s = enode.wall_time_s = wall
         pnode.cpu_time_s = cpu  # plant, ECU and logger together: one process (the report says so)
         if stop:
             pnode.stopped_by = enode.stopped_by = stop.name
+
+
+def _fold(marks: list, pnode, enode) -> None:
+    """The durations of the marked cycles into the nodes' timings (in cycle order), then
+    ``marks`` emptied: the plant's integration, end and whole cycle, the ECU's step (the
+    plant's frames delivered, the app stepped: also its reaction time)."""
+    if not marks:
+        return
+    pnode.t_integrate.add_many_s([m[1] - m[0] for m in marks])
+    stepped = [m[2] - m[1] for m in marks if m[5]]
+    enode.t_step.add_many_s(stepped)
+    enode.t_react.add_many_s(stepped)
+    pnode.t_end.add_many_s([m[4] - m[3] for m in marks])
+    pnode.t_cycle.add_many_s([m[4] - m[0] for m in marks if m[6]])
+    marks.clear()
 
 
 def _progress(plant):

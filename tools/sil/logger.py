@@ -278,20 +278,39 @@ class LogRecorder:
     def take_frame(self, f) -> None:
         """:meth:`take` of a ``dbc.frame.Frame`` as a bus client receives it, when
         :attr:`takes_frames`: the same counts, stamps and lines without a message object."""
-        cid = f.can_id
-        n = self.counts.get(cid)
-        if n is None:  # a new ID, or one beyond those counted one by one
-            self._count(cid)
-        else:
-            self.counts[cid] = n + 1
-        self._frames = True
+        self.take_frames((f,))
+
+    def take_frames(self, frames) -> None:
+        """:meth:`take_frame` of each of ``frames`` in turn (a cycle's frames in bus order):
+        the frames made ready with one stamp one after the other go to the writer in one call."""
+        counts = self.counts
         stamper = self.stamper
-        ready = stamper.take(cid, f.data, f.is_extended_id or f.is_error_frame, f)
-        if ready is not None:
-            self.writer.write_frames(stamper._stamp, ready)
-            self.written += len(ready)
-        elif stamper.pending > MAX_PENDING_FRAMES:
-            self._write_frames(*stamper.flush_items())
+        take = stamper.take
+        self._frames = True
+        batch: list = []
+        batch_t = None
+        for f in frames:
+            cid = f.can_id
+            n = counts.get(cid)
+            if n is None:  # a new ID, or one beyond those counted one by one
+                self._count(cid)
+            else:
+                counts[cid] = n + 1
+            ready = take(cid, f.data, f.is_extended_id or f.is_error_frame, f)
+            if ready is not None:
+                t = stamper._stamp
+                if t != batch_t and batch:
+                    self._write_frames(batch_t, batch)
+                    batch = []
+                batch_t = t
+                batch += ready
+            elif stamper.pending > MAX_PENDING_FRAMES:
+                if batch:
+                    self._write_frames(batch_t, batch)
+                    batch = []
+                self._write_frames(*stamper.flush_items())
+        if batch:
+            self._write_frames(batch_t, batch)
 
     def _write_frames(self, t: float, frames) -> None:
         self.writer.write_frames(t, frames)
