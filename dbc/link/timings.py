@@ -59,13 +59,13 @@ class Timings:
         top = max(us)
         if top > self._max:
             self._max = top
-        if self._bins is None:
-            self.values.extend(us)
-            if len(self.values) >= EXACT_VALUES:
-                self._to_bins()
-        else:
+        if self._bins is not None:
             for u in us:
                 self._bin(u)
+            return
+        self.values.extend(us)
+        if len(self.values) >= EXACT_VALUES:
+            self._to_bins()
 
     def _to_bins(self) -> None:
         """The kept values into the histogram (:data:`EXACT_VALUES` reached)."""

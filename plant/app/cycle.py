@@ -181,18 +181,20 @@ class PlantApp:
     # -- the cycle -----------------------------------------------------------------------
     def begin_cycle(self) -> list[Frame]:
         """Frames to send at the start of the current cycle (empty once :attr:`done`)."""
-        if self.done:
+        if self._k >= self.n_cycles:  # done (the property's test, without its call: once per cycle)
             return []
         frames = self._next_frames
+        sent = self.counters.sent
         for f in frames:
-            self.counters.sent[f.can_id] = self.counters.sent.get(f.can_id, 0) + 1
+            cid = f.can_id
+            sent[cid] = sent.get(cid, 0) + 1
         return frames
 
     def integrate(self) -> None:
         """Advance the current cycle (1 ms RK4 steps) with the held target; prepare the next frames."""
-        if self.done:
-            return
         k = self._k
+        if k >= self.n_cycles:  # done
+            return
         s = self._sample
         self._record(k, s)
         inputs = self._inputs
@@ -213,9 +215,9 @@ class PlantApp:
 
     def end_cycle_received(self, received: Iterable[Received] = ()) -> None:
         """:meth:`end_cycle` for frames already through :attr:`receive` (the node's call)."""
-        if self.done:
-            return
         k = self._k
+        if k >= self.n_cycles:  # done
+            return
         cmd = None
         c = self.counters
         commands = self._commands

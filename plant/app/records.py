@@ -72,8 +72,9 @@ class CycleRecords:
         self._next = 0  # the cycle record() expects next (the fast path)
         self._done: list[np.ndarray] = []  # full chunks, when not streamed
         self._writer = None  # TraceWriter after stream_to()
-        self._acc_sums = np.zeros(4)  # y3'', th'', d1, d2 squared sums over cycles
-        self._seg_sums = np.zeros((n_segments, 5))  # per segment: n, y3'', th'', d1, d2
+        # plain floats (the cheapest per-cycle sums from Python; the same double additions)
+        self._acc_sums = [0.0] * 4  # y3'', th'', d1, d2 squared sums over cycles
+        self._seg_sums = [[0.0] * 5 for _ in range(n_segments)]  # per segment: n, y3'', th'', d1, d2
 
     @property
     def chunks_done(self) -> int:
@@ -119,17 +120,18 @@ class CycleRecords:
                 self._chunk_full()
         else:
             self._record_at(k, values)
+        q3, qth, q1, q2 = a3 * a3, ath * ath, d1 * d1, d2 * d2
         sums = self._acc_sums
-        sums[0] += a3 * a3
-        sums[1] += ath * ath
-        sums[2] += d1 * d1
-        sums[3] += d2 * d2
+        sums[0] += q3
+        sums[1] += qth
+        sums[2] += q1
+        sums[3] += q2
         row = self._seg_sums[seg]
         row[0] += 1.0
-        row[1] += a3 * a3
-        row[2] += ath * ath
-        row[3] += d1 * d1
-        row[4] += d2 * d2
+        row[1] += q3
+        row[2] += qth
+        row[3] += q1
+        row[4] += q2
 
     def _record_at(self, k: int, values: tuple) -> None:
         """Cycle ``k`` out of turn: again (its values replaced) or after a gap (zeros between)."""
@@ -171,7 +173,7 @@ class CycleRecords:
     def comfort(self, n_cycles: int) -> dict[str, float]:
         """Jacc, Jhand and their rms terms over the first ``n_cycles`` cycles."""
         n = max(n_cycles, 1)
-        rms = np.sqrt(self._acc_sums / n)
+        rms = np.sqrt(np.array(self._acc_sums) / n)
         return {"jacc": float(rms[1] + rms[0]), "jhand": float(rms[2] + rms[3]),
                 "rms_y3_mps2": float(rms[0]), "rms_th_radps2": float(rms[1]),
                 "rms_d1_m": float(rms[2]), "rms_d2_m": float(rms[3])}
@@ -184,7 +186,7 @@ class CycleRecords:
             if n == 0:
                 out.append({"segment": i, "cycles": 0})
                 continue
-            r = np.sqrt(row[1:] / n)
+            r = np.sqrt(np.array(row[1:]) / n)
             out.append({"segment": i, "cycles": int(n), "jacc": float(r[1] + r[0]),
                         "jhand": float(r[2] + r[3])})
         return out
