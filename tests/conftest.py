@@ -34,6 +34,22 @@ _buses: list[tuple[can.BusABC, str]] | None = None
 _bus_init = can.BusABC.__init__
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    _ctrl_c_as_a_terminal_gives_it()
+
+
+def _ctrl_c_as_a_terminal_gives_it() -> None:
+    """Undo an inherited "ignore SIGINT": a shell without job control starts a background
+    command (``./.ci/run &``) with SIGINT ignored, every child inherits that through exec, and
+    the tests that stop a third-party child with SIGINT as Ctrl-C would (``python -m can.logger``
+    writes its file on it) then wait for a process that never sees it. Our own nodes take
+    SIGINT over themselves (:class:`dbc.link.stop.StopFlag`); python-can's logger does not.
+    A handled signal is reset to its default in an exec'd child, so each child starts as it
+    would from a terminal."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--update-goldens", action="store_true", default=False,
                      help="rewrite the golden files of tests/regression from a fresh recording")
