@@ -245,11 +245,12 @@ def cycle_parts(duration_s: float, kernels: str = "auto") -> dict:
     """CPU per cycle [us] of each part of a lockstep cycle, each run alone on the same
     recorded cycles of the default scenario: the plant app (with the recorded commands), the
     ECU app (the recorded plant frames through its LockstepDriver), the logger's recording
-    (stamp, candump line, write) of every frame. Where the one-process mode's time goes."""
+    (stamp, candump line, write) of every frame, a cycle's frames in one call as the
+    one-process run hands them over (:meth:`LogRecorder.take_frames`). Where the one-process
+    mode's time goes."""
     from ecu.drive import LockstepDriver
     from plant.app import PlantApp
     from plant.scenario import load_default_scenario, vehicle_params_for, with_overrides
-    from tools.sil.inprocess import _Received
     from tools.sil.logger import LogRecorder
 
     sc = with_overrides(load_default_scenario(), duration_s=duration_s)
@@ -276,10 +277,10 @@ def cycle_parts(duration_s: float, kernels: str = "auto") -> dict:
     t2 = cpu()
     with tempfile.TemporaryDirectory() as td:
         rec = LogRecorder(Path(td) / "bus.log", lockstep=True, epoch_s=sc.log_epoch_s)
+        take_frames = rec.take_frames  # the one-process run's path (tools.sil.inprocess._cycles)
         t3 = cpu()
         for frames, out in cycles:
-            for f in frames + out:
-                rec.take(_Received(f))
+            take_frames(frames + out)
         rec.close()
         t4 = cpu()
     n = max(len(cycles), 1)
