@@ -31,6 +31,10 @@ LOG_SUFFIXES = (".log", ".log.gz", ".asc", ".blf", ".mf4")
 CAN_ERR_FLAG, CAN_ERR_BUSERROR = 0x20000000, 0x00000080
 #: bytes of lines gathered before one write
 BATCH_BYTES = 64 * 1024
+#: stamps [us] whose seconds have exactly 10 digits (2001-09-09 to 2286-11-20): their
+#: ``SECONDS.MICROS`` is the stamp's decimal digits with a point before the last six, which
+#: costs half the divisions and padded formats (measured, one per lockstep cycle)
+_TEN_DIGIT_S_US = (10 ** 15, 10 ** 16)
 
 
 class LogWriteError(OSError):
@@ -197,8 +201,13 @@ class CandumpWriter:
 
     def _stamp_prefix(self, ts: float) -> str:
         """``(SECONDS.MICROS) CHANNEL `` of ``ts``, kept for the next lines of that stamp."""
-        us = max(round(ts * 1_000_000), 0)
-        self._prefix = f"({us // 1_000_000:010d}.{us % 1_000_000:06d}) {self.channel} "
+        us = round(ts * 1_000_000)
+        if _TEN_DIGIT_S_US[0] <= us < _TEN_DIGIT_S_US[1]:  # the seconds' digits, a point, the micros'
+            digits = str(us)
+            self._prefix = f"({digits[:10]}.{digits[10:]}) {self.channel} "
+        else:
+            us = max(us, 0)
+            self._prefix = f"({us // 1_000_000:010d}.{us % 1_000_000:06d}) {self.channel} "
         self._last_ts = ts
         return self._prefix
 
