@@ -145,3 +145,34 @@ def test_recorder_takes_frames_as_it_takes_messages(tmp_path) -> None:
         results.append(((tmp_path / f"{how}.log").read_bytes(), rec.counts_stats()))
     assert results[0] == results[1] == results[2] == results[3]
     assert results[0][1]["written"] == len(frames) and b"20000087#" in results[0][0]
+
+
+def test_recorder_takes_frames_as_messages_when_waiting_frames_overflow(tmp_path, monkeypatch) -> None:
+    """A bus without axle frames for a while: beyond MAX_PENDING_FRAMES waiting frames,
+    take_frames writes them (stamped one cycle on) where take does, batches of one stamp
+    around them included, and the counts agree."""
+    import tools.sil.logger as logger
+    from dbc.frame import Frame
+    from tools.sil.inprocess import _Received
+
+    monkeypatch.setattr(logger, "MAX_PENDING_FRAMES", 4)
+    cmd = FRAME_IDS["ECU_DamperCmd"]
+    frames = [Frame(0x110, bytes(axle(7).data)), Frame(cmd, bytes(8))]
+    frames += [Frame(0x200 + i, bytes(2)) for i in range(11)] + [Frame(cmd, bytes(8))]
+    frames += [Frame(0x110, bytes(axle(8).data)), Frame(cmd, bytes(8)), Frame(0x201, bytes(2))]
+    results = []
+    for how in ("take", "take_frames"):
+        rec = logger.LogRecorder(tmp_path / f"{how}.log", lockstep=True, epoch_s=1767225600.0)
+        if how == "take":
+            for f in frames:
+                rec.take(_Received(f))
+        else:
+            rec.take_frames(frames)
+        assert rec.close() is None
+        results.append(((tmp_path / f"{how}.log").read_bytes(), rec.counts_stats()))
+    assert results[0] == results[1]
+    # twice 5 waiting frames written a cycle on, the command between them at its cycle's stamp,
+    # then the next cycle's group (the last waiting frame, axle, command); the rest at the end
+    stamps_s = [line.split(b")")[0] for line in results[0][0].splitlines()]
+    assert [stamps_s.count(b"(1767225600.%06d" % us) for us in (0, 2000, 4000)] == [3, 5 + 5 + 3, 1]
+    assert results[0][1]["written"] == len(frames)

@@ -164,20 +164,79 @@ class SimTimeStamper:
                 return self._ecu_after_refusal(can_id, data, item)
             return [item]
         if kind is _AXLE:
-            if len(data) == self._axle.length and self._check_crc(self._axle_data_id, data):
-                shift, mask = self._counter_field
-                counter = int.from_bytes(data, "little") >> shift & mask
-                if self._clock.t_ns(counter) is not None:
-                    self._refused.clear()
-                    self._stamp = self._cycle_stamp()
-                    return self._release(item)
-                self._refused.add(counter)
-        elif kind is _BODY:
-            if len(data) == self._body.length and self._check_crc(self._body_data_id, data):
-                shift, mask = self._alive_field
-                self._clock.hear_body(int.from_bytes(data, "little") >> shift & mask)
+            return self._take_axle(data, item)
+        if kind is _BODY:
+            self._hear_body(data)
         self._buffer.append(item)
         return None
+
+    def take_frames(self, frames, write, max_pending: int) -> None:
+        """:meth:`take` of each of ``frames`` (``dbc.frame.Frame``, a cycle's frames in bus
+        order) in one call: ``write(stamp, items)`` gets the frames made ready, those made ready
+        one after the other with one stamp in one call; once more than ``max_pending`` frames
+        wait, they go to ``write`` as :meth:`flush_items` gives them."""
+        kinds, buffer = self._kinds, self._buffer
+        batch: list = []
+        batch_t = None
+        for f in frames:
+            can_id, data, extended, error = f
+            kind = None if extended or error else kinds.get(can_id)
+            if kind is _ECU and not self._refused:  # a cycle's command and status: ready at once
+                ready = None
+                t = self._stamp
+                if t != batch_t:
+                    if batch:
+                        write(batch_t, batch)
+                        batch = []
+                    batch_t = t
+                batch.append(f)
+                continue
+            if kind is _AXLE:
+                ready = self._take_axle(data, f)
+                buffer = self._buffer  # a released buffer is a new list
+            elif kind is _ECU:
+                ready = self._ecu_after_refusal(can_id, data, f)
+                buffer = self._buffer
+            else:
+                if kind is _BODY:
+                    self._hear_body(data)
+                buffer.append(f)
+                ready = None
+            if ready is not None:
+                t = self._stamp
+                if t != batch_t and batch:
+                    write(batch_t, batch)
+                    batch = []
+                batch_t = t
+                batch += ready
+            elif len(buffer) > max_pending:
+                if batch:
+                    write(batch_t, batch)
+                    batch = []
+                write(*self.flush_items())
+                buffer = self._buffer
+        if batch:
+            write(batch_t, batch)
+
+    def _take_axle(self, data, item) -> list | None:
+        """A PLANT_AccelAxle: the buffer and ``item`` if its counter is a new cycle (the stamp
+        moved on), else None (``item`` waits)."""
+        if len(data) == self._axle.length and self._check_crc(self._axle_data_id, data):
+            shift, mask = self._counter_field
+            counter = int.from_bytes(data, "little") >> shift & mask
+            if self._clock.t_ns(counter) is not None:
+                self._refused.clear()
+                self._stamp = self._cycle_stamp()
+                return self._release(item)
+            self._refused.add(counter)
+        self._buffer.append(item)
+        return None
+
+    def _hear_body(self, data) -> None:
+        """A PLANT_AccelBody: its alive counter to the clock if its CRC is correct."""
+        if len(data) == self._body.length and self._check_crc(self._body_data_id, data):
+            shift, mask = self._alive_field
+            self._clock.hear_body(int.from_bytes(data, "little") >> shift & mask)
 
     def _ecu_after_refusal(self, can_id: int, data, item) -> list:
         """An ECU frame while axle counters were refused: a command echoing one of them says
@@ -282,35 +341,18 @@ class LogRecorder:
 
     def take_frames(self, frames) -> None:
         """:meth:`take_frame` of each of ``frames`` in turn (a cycle's frames in bus order):
-        the frames made ready with one stamp one after the other go to the writer in one call."""
+        the frames made ready with one stamp one after the other go to the writer in one call
+        (:meth:`SimTimeStamper.take_frames`)."""
         counts = self.counts
-        stamper = self.stamper
-        take = stamper.take
         self._frames = True
-        batch: list = []
-        batch_t = None
         for f in frames:
-            cid = f.can_id
+            cid = f[0]
             n = counts.get(cid)
             if n is None:  # a new ID, or one beyond those counted one by one
                 self._count(cid)
             else:
                 counts[cid] = n + 1
-            ready = take(cid, f.data, f.is_extended_id or f.is_error_frame, f)
-            if ready is not None:
-                t = stamper._stamp
-                if t != batch_t and batch:
-                    self._write_frames(batch_t, batch)
-                    batch = []
-                batch_t = t
-                batch += ready
-            elif stamper.pending > MAX_PENDING_FRAMES:
-                if batch:
-                    self._write_frames(batch_t, batch)
-                    batch = []
-                self._write_frames(*stamper.flush_items())
-        if batch:
-            self._write_frames(batch_t, batch)
+        self.stamper.take_frames(frames, self._write_frames, MAX_PENDING_FRAMES)
 
     def _write_frames(self, t: float, frames) -> None:
         self.writer.write_frames(t, frames)
