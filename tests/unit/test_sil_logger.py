@@ -176,3 +176,33 @@ def test_recorder_takes_frames_as_messages_when_waiting_frames_overflow(tmp_path
     stamps_s = [line.split(b")")[0] for line in results[0][0].splitlines()]
     assert [stamps_s.count(b"(1767225600.%06d" % us) for us in (0, 2000, 4000)] == [3, 5 + 5 + 3, 1]
     assert results[0][1]["written"] == len(frames)
+
+
+def test_recorder_takes_messages_in_batches_as_one_by_one(tmp_path) -> None:
+    """take_messages (the logger process's batches) writes what take writes message by
+    message: through the frame path, and after a remote frame (which needs its message)
+    message by message, the frames already waiting included."""
+    from tools.sil.logger import LogRecorder
+
+    body, cmd = FRAME_IDS["PLANT_AccelBody"], FRAME_IDS["ECU_DamperCmd"]
+    msgs = []
+    for k in range(40):
+        msgs += [other(body), axle(k), other(cmd)]
+    msgs[50:50] = [other(0x321), can.Message(arbitration_id=0x321, is_remote_frame=True, dlc=2,
+                                             is_extended_id=False)]
+    msgs += [other(body)]
+    results = []
+    for how in ("take", "take_messages"):
+        rec = LogRecorder(tmp_path / f"{how}.log", lockstep=True, epoch_s=1767225600.0)
+        for m in msgs:
+            m.timestamp = 0.0
+        if how == "take":
+            for m in msgs:
+                rec.take(m)
+        else:
+            for i in range(0, len(msgs), 7):
+                rec.take_messages(msgs[i:i + 7])
+        assert rec.close() is None
+        results.append(((tmp_path / f"{how}.log").read_bytes(), rec.counts_stats()))
+    assert results[0] == results[1]
+    assert results[0][1]["written"] == len(msgs) and b"321#R" in results[0][0]

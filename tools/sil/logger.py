@@ -27,7 +27,8 @@ byte-identical files and log viewers show a real date:
 
 Stopping: SIGINT or SIGTERM. The logger then keeps reading until the bus has been quiet for
 ``--drain-s`` (frames still in flight are not lost), but never longer than ``--max-drain-s``
-after the signal, checked at every frame, so a sender that never stops cannot keep it
+after the signal, checked at every batch of frames already received (at most
+``RECV_BATCH``), so a sender that never stops cannot keep it
 reading until a supervisor kills it; then it writes every frame it has received (the count
 of frames received equals the count written, ``drain_ended_by`` says why it stopped reading),
 closes the file and writes its counts to ``--stats-file``. It also ends by itself after
@@ -40,11 +41,16 @@ import argparse
 import sys
 import time
 
+from dbc.frame import Frame
+
 #: python-can's ``.log`` writer prints the channel; fixed so the file does not depend on the bus
 LOG_CHANNEL = "cdc0"
 DRAIN_S = 0.3
 #: the logger reads in batches: one wake-up per this period instead of one per frame [s]
 BATCH_S = 0.01
+#: messages already received handed to the recorder in one call, at most (the drain's cap
+#: below is checked between such batches)
+RECV_BATCH = 64
 #: the drain ends after this long even if the bus never goes quiet [s]
 MAX_DRAIN_S = 3.0
 #: distinct IDs counted one by one; frames of further IDs (a sweep over 29-bit IDs) are
@@ -261,6 +267,10 @@ class SimTimeStamper:
             return self._secured.decode_raw(bytes(data)).FreshnessValue, 0xFF
         return None
 
+    def convert_pending(self, convert) -> None:
+        """Each frame waiting for its cycle's axle frame replaced by ``convert(frame)``."""
+        self._buffer = [convert(item) for item in self._buffer]
+
     def flush(self) -> list:
         """What is still buffered, stamped one cycle after the last (the end of a run)."""
         t, out = self.flush_items()
@@ -307,6 +317,7 @@ class LogRecorder:
         # the candump writer writes its own channel; python-can's writers read the message's
         self._set_channel = not isinstance(self.writer, CandumpWriter)
         self._frames = False  # take_frame was used (the stamper holds frames, not messages)
+        self._by_frames = self.takes_frames  # take_messages goes through take_frames
 
     def _write(self, msgs) -> None:
         put = self._put
@@ -353,6 +364,34 @@ class LogRecorder:
             else:
                 counts[cid] = n + 1
         self.stamper.take_frames(frames, self._write_frames, MAX_PENDING_FRAMES)
+
+    def take_messages(self, msgs) -> None:
+        """:meth:`take` of each of ``msgs`` (received ``can.Message``, in bus order): when
+        :attr:`takes_frames`, as frames through :meth:`take_frames` (the same lines, counts
+        and stamps, fewer calls per frame) until a remote or CAN FD frame, which a candump
+        line needs the message for: from then on message by message (what the stamper holds
+        becomes messages too)."""
+        if self._by_frames:
+            frames = []  # (can_id, data, is_extended_id, is_error_frame): a Frame's fields
+            for m in msgs:
+                if m.is_remote_frame or m.is_fd:
+                    break
+                frames.append((m.arbitration_id, m.data, m.is_extended_id, m.is_error_frame))
+            self.take_frames(frames)
+            if len(frames) == len(msgs):
+                return
+            self._to_messages()
+            msgs = msgs[len(frames):]
+        for m in msgs:
+            self.take(m)
+
+    def _to_messages(self) -> None:
+        """Leave the frame path for good: the frames the stamper holds become message objects
+        that :meth:`take`'s writes read alike (:class:`tools.sil.inprocess._Received`)."""
+        from tools.sil.inprocess import _Received
+
+        self._by_frames = self._frames = False
+        self.stamper.convert_pending(lambda f: _Received(Frame(*f)))
 
     def _write_frames(self, t: float, frames) -> None:
         self.writer.write_frames(t, frames)
@@ -495,7 +534,7 @@ def run(args: argparse.Namespace) -> int:
             if msg is not None:
                 seen = True
                 last_rx = now
-                recorder.take(msg)
+                recorder.take_messages(_with_buffered(link, msg))
                 if drain_until is not None:
                     drain_until = now + args.drain_s
                 continue
@@ -531,6 +570,24 @@ def run(args: argparse.Namespace) -> int:
     if failed is not None:
         raise failed  # one line "logger: error: ..." and a non-zero exit (the entry-point policy)
     return 0
+
+
+def _with_buffered(link, msg) -> list:
+    """``msg`` and the messages the link holds already, at most :data:`RECV_BATCH` in all
+    (one batch for the recorder; a bus error is left for the next read to see)."""
+    import can
+
+    batch = [msg]
+    recv = link.recv
+    try:
+        while len(batch) < RECV_BATCH:
+            m = recv(0.0)
+            if m is None:
+                break
+            batch.append(m)
+    except can.CanError:
+        pass
+    return batch
 
 
 def _max_rss_kib() -> int | None:
