@@ -172,3 +172,19 @@ def test_the_hub_token_and_the_client_agree_on_the_words() -> None:
     assert wire.auth_command(TOKEN) == b"< auth " + TOKEN.encode() + b" >"
     with pytest.raises(HubConfigError, match="token"):
         Hub("127.0.0.1", 0, token="not a token!")
+
+
+@pytest.mark.skipif(not hasattr(socket, "TCP_QUICKACK"), reason="TCP_QUICKACK is Linux's")
+def test_quickack_is_kept_for_clients_that_may_run_nagle_not_for_token_clients(socks) -> None:
+    """The hub sets TCP_QUICKACK after each read for a client that may not have disabled
+    Nagle; a token client is dbc.link.bus's, which disables it (checked here), so the hub
+    spares it that system call per read. Both still exchange frames."""
+    with Hub("127.0.0.1", 0, limits=HubLimits(rawmode_grace_s=0), token=TOKEN) as hub:
+        plain = _idle_raw(hub, socks)
+        with _bus(hub, token=TOKEN) as a, _bus(hub) as b:
+            _exchange(a, b)
+            _exchange(b, a)
+            assert a._sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY)
+            by_reserved = sorted((c.reserved, c.quickack) for c in hub._clients.values())
+        assert plain.sock.fileno() >= 0
+    assert by_reserved == [(False, True), (False, True), (True, False)]

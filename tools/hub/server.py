@@ -146,7 +146,9 @@ class HubLimits:
         with one ``recv(256)`` and fails if a frame arrives in the same read.
     quickack
         Set ``TCP_QUICKACK`` after every read (as socketcand does), so a sender that has not
-        disabled Nagle is not held up by the hub's delayed ACKs.
+        disabled Nagle is not held up by the hub's delayed ACKs. Not for a client that
+        presented the token: that is ``dbc.link.bus``'s client, which always disables Nagle
+        (one system call less per read: 7 of the hub's 82 us of CPU per lockstep cycle).
     sndbuf_bytes
         ``SO_SNDBUF`` of each client socket, or None for the kernel's autotuning (up to a few
         MiB on loopback). The kernel buffer comes on top of ``max_out_bytes`` before a client
@@ -201,9 +203,10 @@ class _Client:
                  "bad", "grace_until", "closed", "frames_in", "accepted_t", "reserved", "slot",
                  "tokens", "tokens_t", "cmd_tokens", "cmd_t", "paused_until", "over_share_t",
                  "over_rate_t", "flood_since", "last_frame_t", "skipping", "backlog_by", "held_by",
-                 "holding", "hold_since", "events")
+                 "holding", "hold_since", "events", "quickack")
 
-    def __init__(self, sock: socket.socket, peer: str, now: float, burst: float, cmd_burst: float) -> None:
+    def __init__(self, sock: socket.socket, peer: str, now: float, burst: float, cmd_burst: float,
+                 quickack: bool) -> None:
         self.sock = sock
         self.peer = peer
         self.state = _GREETED
@@ -234,6 +237,7 @@ class _Client:
         self.holding: set[_Client] = set()   # senders it holds back
         self.hold_since = 0.0                # when it started holding senders back
         self.events = 0        # selector interest registered
+        self.quickack = quickack  # TCP_QUICKACK after each read (HubLimits.quickack)
 
 
 def check_bind_address(host: str, *, allow_non_loopback: bool) -> None:
@@ -301,6 +305,7 @@ class Hub:
         self._burst = float(lim.client_burst_frames)
         self._cmd_rate = float(lim.max_commands_per_s)
         self._cmd_burst = max(self._cmd_rate, 8.0)
+        self._quickack = lim.quickack and _QUICKACK is not None
         self._host = host
         self._port = port
         self._listener: socket.socket | None = None
@@ -553,7 +558,7 @@ class Hub:
                 sock.close()
                 continue
             now = time.monotonic()
-            c = _Client(sock, peer, now, self._burst, self._cmd_burst)
+            c = _Client(sock, peer, now, self._burst, self._cmd_burst, self._quickack)
             self._clients[sock.fileno()] = c
             self._set_interest(c)
             st = self._stats
@@ -585,7 +590,7 @@ class Hub:
         if not data:
             self._close(c)
             return
-        if self.limits.quickack and _QUICKACK is not None:
+        if c.quickack:
             try:
                 c.sock.setsockopt(socket.IPPROTO_TCP, _QUICKACK, 1)
             except OSError:
@@ -869,6 +874,9 @@ class Hub:
             self._bad(c, "this hub has no token: no reserved slots", "wrong_state")
         elif hmac.compare_digest(token, self._token):
             c.reserved = True
+            # the token is given to the project's own bus interface (dbc.link.bus), which
+            # always sets TCP_NODELAY: the hub's delayed ACKs cannot hold it up
+            c.quickack = False
             if c in self._pending:
                 self._n_pending_general -= 1
             self._stats.clients_reserved += 1
