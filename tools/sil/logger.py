@@ -41,8 +41,6 @@ import argparse
 import sys
 import time
 
-from dbc.frame import Frame
-
 #: python-can's ``.log`` writer prints the channel; fixed so the file does not depend on the bus
 LOG_CHANNEL = "cdc0"
 DRAIN_S = 0.3
@@ -177,8 +175,9 @@ class SimTimeStamper:
         return None
 
     def take_frames(self, frames, write, max_pending: int) -> None:
-        """:meth:`take` of each of ``frames`` (``dbc.frame.Frame``, a cycle's frames in bus
-        order) in one call: ``write(stamp, items)`` gets the frames made ready, those made ready
+        """:meth:`take` of each of ``frames`` (a cycle's frames in bus order, each
+        ``(can_id, data, is_extended_id, is_error_frame)``: a ``dbc.frame.Frame`` or a tuple of
+        its fields, which is the item the stamper holds and hands on) in one call: ``write(stamp, items)`` gets the frames made ready, those made ready
         one after the other with one stamp in one call; once more than ``max_pending`` frames
         wait, they go to ``write`` as :meth:`flush_items` gives them."""
         kinds, buffer = self._kinds, self._buffer
@@ -188,7 +187,6 @@ class SimTimeStamper:
             can_id, data, extended, error = f
             kind = None if extended or error else kinds.get(can_id)
             if kind is _ECU and not self._refused:  # a cycle's command and status: ready at once
-                ready = None
                 t = self._stamp
                 if t != batch_t:
                     if batch:
@@ -388,6 +386,7 @@ class LogRecorder:
     def _to_messages(self) -> None:
         """Leave the frame path for good: the frames the stamper holds become message objects
         that :meth:`take`'s writes read alike (:class:`tools.sil.inprocess._Received`)."""
+        from dbc.frame import Frame
         from tools.sil.inprocess import _Received
 
         self._by_frames = self._frames = False
