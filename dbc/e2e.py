@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 try:
     import e2e.p11 as _p11
@@ -71,7 +71,7 @@ from dbc.validate import require
 
 __all__ = [
     "DATA_IDS", "COUNTER_MAX", "E2EStatus", "E2EState", "E2EResult", "E2EConfig", "E2EReceiver",
-    "protect", "protected", "check_crc", "crc8", "integrity", "next_counter", "data_id_of", "receiver_for",
+    "protect", "protected", "sealer", "check_crc", "crc8", "integrity", "next_counter", "data_id_of", "receiver_for",
 ]
 
 #: message name -> E2E data ID (16 bits, mode BOTH): the CAN ID, unique on this bus (every
@@ -153,6 +153,28 @@ def protected(data_id: int, data: bytes, counter: int) -> bytes:
     buf = bytearray(data)
     protect(data_id, buf, counter)
     return bytes(buf)
+
+
+def sealer(data_id: int) -> Callable[[bytes], bytes]:
+    """The CRC half of :func:`protected` for one message, as a function of the payload alone.
+
+    ``seal(payload)`` returns ``payload`` with byte 0 replaced by its profile 11 CRC
+    (:func:`crc8`), the alive counter already in byte 1 (the sender encodes it with the
+    other fields, 0..14). The data ID's two bytes, the start of every CRC of the message, are
+    run through the CRC table once, here: a sender of one message per cycle (the ECU's
+    command) pays for the payload's bytes only.
+    """
+    t = _CRC8
+    start = t[t[data_id & 0xFF] ^ (data_id >> 8 & 0xFF)]
+
+    def seal(payload: bytes) -> bytes:
+        tail = payload[1:]
+        c = start
+        for b in tail:
+            c = t[c ^ b]
+        return bytes((c,)) + tail
+
+    return seal
 
 
 def check_crc(data_id: int, data: bytes | bytearray) -> bool:

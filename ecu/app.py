@@ -49,7 +49,8 @@ from typing import Any, Callable, Protocol, Sequence
 
 import dbc
 from dbc.codec import E2E_SIGNALS, RawCodec, RawFrameCodec
-from dbc.e2e import DATA_IDS, E2EConfig, E2EState, E2EStatus, next_counter, protect, receiver_for
+from dbc.e2e import (COUNTER_MAX, DATA_IDS, E2EConfig, E2EState, E2EStatus, next_counter, protect, receiver_for,
+                     sealer)
 from dbc.frame import Frame
 from dbc.intake import FrameIntake, Received, RxKind
 from dbc.signals import signal_spec
@@ -75,6 +76,8 @@ FAULT_KINDS = ("unknown_id", "wrong_length", "crc", "counter", "timeout", "out_o
 #: Most missed cycles the app runs by itself in one call (bounds the work of a step).
 MAX_CATCH_UP_CYCLES = 64
 _U8 = 255
+#: ECU_DamperCmd's signals in the order :meth:`EcuApp._cycle` encodes them
+_CMD_FIELDS = ("E2E_CRC", "E2E_Counter", "CmdStatus", "CycleEcho", "I_Front_mA", "I_Rear_mA")
 #: the messages the ECU consumes; the rest of the matrix is ignored, as an acceptance filter would
 INPUT_MESSAGES = (dbc.MSG_ACCEL_AXLE, dbc.MSG_ACCEL_BODY, dbc.MSG_VEHICLE_SPEED)
 _CONSUMED, _IGNORED, _ERROR, _UNKNOWN, _NOT_A_FRAME, _OWN = (
@@ -242,6 +245,12 @@ class EcuApp:
         c = self.codec
         ax, bd, sp = c[dbc.MSG_ACCEL_AXLE], c[dbc.MSG_ACCEL_BODY], c[dbc.MSG_VEHICLE_SPEED]
         self._cmd = c[dbc.MSG_DAMPER_CMD]
+        # the command, once per cycle: encoded with its alive counter in place, then sealed
+        # (:func:`dbc.e2e.sealer`); the same bytes as encode + :meth:`_protected`
+        self._cmd_id, self._cmd_encode = self._cmd.frame_id, self._cmd.encode_raw
+        self._cmd_seal = sealer(DATA_IDS[dbc.MSG_DAMPER_CMD])
+        if self._cmd.signal_names != _CMD_FIELDS:
+            raise ConfigError(f"{dbc.MSG_DAMPER_CMD} signals are {self._cmd.signal_names}, the app encodes {_CMD_FIELDS}")
         self._status = c[dbc.MSG_ECU_STATUS]
         self._counters = c[dbc.MSG_FAULT_COUNTERS]
         self._security = c[dbc.MSG_SECURITY_COUNTERS]
@@ -555,8 +564,12 @@ class EcuApp:
         status = o.cmd_status | (_INPUTS_DEGRADED if sp is None else 0)
         if self._signer is not None:
             return self._secured_command(echo, status, o)
-        return self._protected(self._cmd, self._cmd.encode(CmdStatus=status, CycleEcho=echo,
-                                                           I_Front_mA=o.i_front_ma, I_Rear_mA=o.i_rear_ma))
+        # ECU_DamperCmd (E2E_CRC, E2E_Counter, CmdStatus, CycleEcho, I_Front_mA, I_Rear_mA)
+        fid, tx = self._cmd_id, self._tx_counter
+        ctr = tx[fid]
+        tx[fid] = 0 if ctr >= COUNTER_MAX else ctr + 1  # next_counter, inlined
+        return _new(Frame, (fid, self._cmd_seal(self._cmd_encode((0, ctr, status, echo, o.i_front_ma, o.i_rear_ma))),
+                            False, False))
 
     def _secured_command(self, echo: int, status: int, o: ControlOutputQ) -> Frame:
         """ECU_DamperCmdSecured answering ``echo``: its freshness is the cycle unwrapped to 32
