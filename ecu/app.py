@@ -85,7 +85,7 @@ _CONSUMED, _IGNORED, _ERROR, _UNKNOWN, _NOT_A_FRAME, _OWN = (
 _E2E_OK, _OKSOMELOST, _WRONGLENGTH, _WRONGCRC, _REPEATED, _WRONGSEQUENCE = (
     E2EStatus.OK, E2EStatus.OKSOMELOST, E2EStatus.WRONGLENGTH, E2EStatus.WRONGCRC, E2EStatus.REPEATED,
     E2EStatus.WRONGSEQUENCE)
-_VALID = E2EState.VALID
+_VALID, _NODATA = E2EState.VALID, E2EState.NODATA
 _new = tuple.__new__
 _INPUTS_DEGRADED = dbc.CMD_STATUS_INPUTS_DEGRADED
 _NEXT, _REPEAT, _STALE, _JUMP, _LATE = (CounterStep.NEXT, CounterStep.REPEAT, CounterStep.STALE,
@@ -291,6 +291,8 @@ class EcuApp:
         #: (receiver, latest values, sender guard, value limits)
         self._inputs = {k: (rx, self._latest[k], self._guard[k], self._limits[k]) for k, rx in self._rx.items()}
         self._receivers = tuple(self._rx.items())
+        #: the axle, body and speed receivers, in that order (the diagnostic key's, per step)
+        self._rx_abs = (self._rx[self._axle_id], self._rx[self._body_id], self._rx[self._speed_id])
         self._speed_guard = SpeedGuard(self._speed_lsb_mps, cfg.speed_rate_max_mps2, cfg.speed_timeout_ns)
         self.controller.reset()
         if hasattr(self.classifier, "reset"):
@@ -745,6 +747,8 @@ class EcuApp:
             diag.receive(t_ns, frames)
         diag.feed_keyed(t_ns, self.diag_key(), self.diag_observation, self.live_data)
         out = diag.transmit(t_ns)
+        if not diag.server.actions:  # the common step: take_actions() would return [] at once
+            return out
         for action in diag.take_actions():
             if action is Action.CLASSIFIER_RESET:
                 if hasattr(self.classifier, "reset"):
@@ -773,10 +777,9 @@ class EcuApp:
     def diag_key(self) -> tuple:
         """:func:`ecu.diag.monitors.observation_key` of :meth:`diag_observation`, without
         building the observation (the diagnostic port skips a quiet step on it)."""
-        rx = self._rx
-        a, b, c = rx[self._axle_id], rx[self._body_id], rx[self._speed_id]
+        a, b, c = self._rx_abs
         o = self.last_output
-        nodata = E2EState.NODATA
+        nodata = _NODATA
         f = self.faults
         return (a.timed_out, b.timed_out, c.timed_out,
                 a.state is not nodata, b.state is not nodata, c.state is not nodata,
