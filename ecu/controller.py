@@ -100,6 +100,15 @@ class SensorSampleQ(NamedTuple):
     acc_body_rear_q5_10: int
 
 
+def control_output(**fields) -> "ControlOutputQ":
+    """A :class:`ControlOutputQ` of all its fields by name, made fast (as
+    :func:`ecu.velocity_q31.corner_velocities`: the frozen dataclass's fields set at once,
+    the same object). Once per control cycle on both kernel paths."""
+    o = object.__new__(ControlOutputQ)
+    o.__dict__.update(fields)
+    return o
+
+
 class ControlMode(IntEnum):
     """Failsafe state of :class:`HybridControllerQ`."""
 
@@ -276,7 +285,7 @@ class HybridControllerQ:
                 out = self._ramp_to_failsafe()
         self._prev_ma = out
         fs = self._mode in (ControlMode.FAILSAFE, ControlMode.RECOVER)
-        return ControlOutputQ(i_front_ma=out[0], i_rear_ma=out[1], beta_q15=beta_q15, mode=self._mode,
+        return control_output(i_front_ma=out[0], i_rear_ma=out[1], beta_q15=beta_q15, mode=self._mode,
                               failsafe_active=fs, level_unknown=unknown,
                               inputs_degraded=sample is None, current_limited=limited, velocities=v)
 

@@ -17,26 +17,13 @@ from __future__ import annotations
 import numpy as np
 
 from ecu.config import N_LEVELS, EcuConfig
-from ecu.controller import BetaScheduleQ, ControlMode, ControlOutputQ, HybridControllerQ, SensorSampleQ
+from ecu.controller import (BetaScheduleQ, ControlMode, ControlOutputQ, HybridControllerQ, SensorSampleQ,
+                            control_output)
 from ecu.damper_map import InverseDamperMapQ
 from ecu.errors import ConfigError
-from ecu.velocity_q31 import CornerVelocitiesQ7_24, VelocityCoefficientsQ31
+from ecu.velocity_q31 import VelocityCoefficientsQ31, corner_velocities
 
 _MODES = tuple(ControlMode)
-_VEL_FIELDS = ("vb_front", "vb_rear", "vw_front", "vw_rear", "vd_front", "vd_rear")
-_new = object.__new__
-
-
-def _velocities(r: tuple) -> CornerVelocitiesQ7_24:
-    """The estimates of a kernel result as the pure class's frozen dataclass.
-
-    A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__`` (2-5 us
-    for the two outputs of a cycle here); the instance's fields are set at once instead:
-    the same object (equality, repr, ``dataclasses`` functions), made faster.
-    """
-    v = _new(CornerVelocitiesQ7_24)
-    v.__dict__.update(zip(_VEL_FIELDS, r[6:12]))
-    return v
 
 
 def compiled_bounds_ok(config: EcuConfig) -> bool:
@@ -159,15 +146,13 @@ class HybridControllerCompiled:
             v = None
         else:
             r = self._step(self._state, self._rom, t_ns, True, sample[0], sample[1], sample[2], sample[3], level)
-            v = _velocities(r)
+            v = corner_velocities(r[6:12])
         mode = _MODES[r[3]]
         self._mode = mode
-        o = _new(ControlOutputQ)  # as _velocities: the frozen dataclass's fields at once
-        o.__dict__.update(i_front_ma=r[0], i_rear_ma=r[1], beta_q15=r[2], mode=mode,
-                          failsafe_active=mode is ControlMode.FAILSAFE or mode is ControlMode.RECOVER,
-                          level_unknown=r[4], inputs_degraded=sample is None, current_limited=r[5],
-                          velocities=v)
-        return o
+        return control_output(i_front_ma=r[0], i_rear_ma=r[1], beta_q15=r[2], mode=mode,
+                              failsafe_active=mode is ControlMode.FAILSAFE or mode is ControlMode.RECOVER,
+                              level_unknown=r[4], inputs_degraded=sample is None, current_limited=r[5],
+                              velocities=v)
 
     def memory_bytes(self) -> dict[str, int]:
         """The C port's bytes: the pure class's accounting (the same state and tables)."""

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 
 from dbc import MSG_ACCEL_AXLE, MSG_ACCEL_BODY
 from dbc.signals import signal_spec
-from ecu.fixed_point import INT32_MAX, rshift_round, sat_int32
+from ecu.fixed_point import INT32_MAX, INT32_MIN, rshift_round, sat_int32
 
 #: Fractional bits of the velocity estimates (Q7.24 m/s).
 VEL_FRAC_BITS = 24
@@ -161,6 +161,22 @@ class CornerVelocitiesQ7_24:
     vd_rear: int
 
 
+_VEL_FIELDS = ("vb_front", "vb_rear", "vw_front", "vw_rear", "vd_front", "vd_rear")
+_ROUND_31 = 1 << 30  # half of 2^31: rshift_round(x, 31) == (x + _ROUND_31) >> 31
+
+
+def corner_velocities(values) -> CornerVelocitiesQ7_24:
+    """A :class:`CornerVelocitiesQ7_24` of six integers in field order, made fast.
+
+    A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__`` (about
+    2 us for this one); the instance's fields are set at once instead: the same object
+    (equality, repr, ``dataclasses`` functions). Once per control cycle on both kernel paths.
+    """
+    v = object.__new__(CornerVelocitiesQ7_24)
+    v.__dict__.update(zip(_VEL_FIELDS, values))
+    return v
+
+
 class VelocityEstimatorQ31:
     """Four leaky integrators (body front/rear, wheel front/rear) with DC blockers.
 
@@ -204,11 +220,20 @@ class VelocityEstimatorQ31:
         gains = (c.gain_body_q31, c.gain_body_q31, c.gain_axle_q31, c.gain_axle_q31)
         v = self._v
         dc = self._dc
+        alpha, a = c.alpha_q31, c.a_q31
         for k in range(4):
-            h, dc[k] = dc_block_step_q(xs[k], dc[k], c.alpha_q31)
-            v[k] = leaky_integrator_step_q7_24(v[k], h, c.a_q31, gains[k])
-        return CornerVelocitiesQ7_24(vb_front=v[0], vb_rear=v[1], vw_front=v[2], vw_rear=v[3],
-                                     vd_front=sat_int32(v[0] - v[2]), vd_rear=sat_int32(v[1] - v[3]))
+            # dc_block_step_q then leaky_integrator_step_q7_24 (the reference functions above,
+            # tests/unit/test_velocity_q31.py), inlined: their rshift_round by 31 and sat_int32
+            x = xs[k] << DC_EXTRA_BITS
+            d = dc[k]
+            if alpha:
+                d += (alpha * (x - d) + _ROUND_31) >> 31
+                dc[k] = d
+            h = x - d
+            h = INT32_MAX if h > INT32_MAX else INT32_MIN if h < INT32_MIN else h
+            y = (a * v[k] + gains[k] * h + _ROUND_31) >> 31
+            v[k] = INT32_MAX if y > INT32_MAX else INT32_MIN if y < INT32_MIN else y
+        return corner_velocities((v[0], v[1], v[2], v[3], sat_int32(v[0] - v[2]), sat_int32(v[1] - v[3])))
 
     def memory_bytes(self) -> dict[str, int]:
         """Bytes a C port needs: RAM = int32 state, ROM = four int32 coefficients."""

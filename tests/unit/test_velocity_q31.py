@@ -9,9 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ecu.controller_float import VelocityEstimatorFloat
-from ecu.fixed_point import INT32_MAX, INT32_MIN
-from ecu.velocity_q31 import (ACC_AXLE, ACC_BODY, VelocityCoefficientsQ31, VelocityEstimatorQ31,
-                              dc_block_coefficient_q31, input_gain_q31, leak_coefficient_q31)
+from ecu.fixed_point import INT32_MAX, INT32_MIN, sat_int32
+from ecu.velocity_q31 import (ACC_AXLE, ACC_BODY, CornerVelocitiesQ7_24, VelocityCoefficientsQ31,
+                              VelocityEstimatorQ31, dc_block_coefficient_q31, dc_block_step_q, input_gain_q31,
+                              leak_coefficient_q31, leaky_integrator_step_q7_24)
 
 DT_S = 0.002
 VEL_LSB_MPS = 2.0 ** -24
@@ -156,6 +157,27 @@ def test_any_int16_input_stays_in_int32(samples, dc_hz) -> None:
         v = est.step(*s)
         for x in (v.vb_front, v.vb_rear, v.vw_front, v.vw_rear, v.vd_front, v.vd_rear):
             assert type(x) is int and INT32_MIN <= x <= INT32_MAX
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(*[st.sampled_from([32767, -32768, 0]) | st.integers(-32768, 32767)] * 4),
+                min_size=1, max_size=300),
+       st.sampled_from([0.0, 0.05, 0.3]), st.sampled_from([0.01, 0.2]))
+def test_step_is_the_reference_functions_of_each_channel(samples, dc_hz, corner_hz) -> None:
+    """The estimator's inlined arithmetic is dc_block_step_q then leaky_integrator_step_q7_24
+    per channel (body front, body rear, axle front, axle rear), the same integers and record."""
+    c = _coeffs(corner=corner_hz, dc=dc_hz)
+    est = VelocityEstimatorQ31(c)
+    gains = (c.gain_body_q31, c.gain_body_q31, c.gain_axle_q31, c.gain_axle_q31)
+    v, dc = [0] * 4, [0] * 4
+    for axle_f, axle_r, body_f, body_r in samples:
+        got = est.step(axle_f, axle_r, body_f, body_r)
+        for k, x in enumerate((body_f, body_r, axle_f, axle_r)):
+            h, dc[k] = dc_block_step_q(x, dc[k], c.alpha_q31)
+            v[k] = leaky_integrator_step_q7_24(v[k], h, c.a_q31, gains[k])
+        want = CornerVelocitiesQ7_24(vb_front=v[0], vb_rear=v[1], vw_front=v[2], vw_rear=v[3],
+                                     vd_front=sat_int32(v[0] - v[2]), vd_rear=sat_int32(v[1] - v[3]))
+        assert got == want and repr(got) == repr(want)
 
 
 def test_full_scale_input_saturates_without_wrap() -> None:
