@@ -32,7 +32,7 @@ import math
 from dataclasses import dataclass
 
 from ecu.config import EcuConfig
-from ecu.fixed_point import div_round, rshift_round, sat_int32
+from ecu.fixed_point import INT32_MAX, INT32_MIN, div_round
 
 #: Secant table: step 2^-X_STEP_BITS in x, up to X_MAX.
 X_STEP_BITS = 5
@@ -42,6 +42,8 @@ G_FRAC_BITS = 30
 FORCE_FRAC_BITS = 16
 _X_MAX_Q24 = X_MAX << X_FRAC_BITS
 _IDX_SHIFT = X_FRAC_BITS - X_STEP_BITS
+# the rounding halves of the three shifts of shape_q30: rshift_round(x, n) == (x + half) >> n for n > 0
+_HALF_24, _HALF_IDX, _IDX_MASK = 1 << 23, 1 << (_IDX_SHIFT - 1), (1 << _IDX_SHIFT) - 1
 
 
 def _q(value: float, frac_bits: int) -> int:
@@ -100,6 +102,9 @@ class InverseDamperMapQ:
         self.current_max_ma = c.current_max_ma
         self.deadband_q7_24 = _q(c.damper_deadband_mps, 24)
         self.table_q30 = secant_table_q30()
+        # each side's zero-force current round(-1000*a0s/a1s) (current_and_saturated_ma), once
+        self._zero_force_rebound_ma, self._zero_force_compression_ma = (
+            div_round(-1000 * side.a0_q16, side.a1_q16) for side in (self.rebound, self.compression))
 
     def shape_q30(self, vd_q7_24: int) -> int:
         """``g(V) = 1 - exp(-b0s*|V|/V0s)`` in Q2.30 from the secant table.
@@ -111,14 +116,15 @@ class InverseDamperMapQ:
         0 for ``V = 0``.
         """
         side = self.rebound if vd_q7_24 > 0 else self.compression
-        x = rshift_round(side.rate_q24 * abs(vd_q7_24), 24)
+        # the three rshift_round calls (ecu.fixed_point) inlined: add the half, shift
+        x = (side.rate_q24 * abs(vd_q7_24) + _HALF_24) >> 24
         if x >= _X_MAX_Q24:
             return 1 << G_FRAC_BITS
         k = x >> _IDX_SHIFT
-        frac = x & ((1 << _IDX_SHIFT) - 1)
-        s0 = self.table_q30[k]
-        s = s0 + rshift_round((self.table_q30[k + 1] - s0) * frac, _IDX_SHIFT)
-        return rshift_round(s * x, 24)
+        table = self.table_q30
+        s0 = table[k]
+        s = s0 + (((table[k + 1] - s0) * (x & _IDX_MASK) + _HALF_IDX) >> _IDX_SHIFT)
+        return (s * x + _HALF_24) >> 24
 
     def current_ma(self, force_q15_16: int, vd_q7_24: int) -> int:
         """Current [mA] that makes the damper produce ``force`` at damper velocity ``vd``.
@@ -156,12 +162,16 @@ class InverseDamperMapQ:
         if g <= 0:
             return self.current_max_ma, False
         side = self.rebound if vd_q7_24 > 0 else self.compression
-        fg_q16 = sat_int32(div_round(force_q15_16 << G_FRAC_BITS, g))
+        # sat_int32(div_round(force << 30, g)) inlined for the g > 0 here: halves away from zero
+        num, half = force_q15_16 << G_FRAC_BITS, g >> 1
+        fg_q16 = (num + half) // g if num >= 0 else -((half - num) // g)
+        fg_q16 = INT32_MAX if fg_q16 > INT32_MAX else INT32_MIN if fg_q16 < INT32_MIN else fg_q16
         i_ma = div_round(1000 * (fg_q16 - side.a0_q16), side.a1_q16)
         if i_ma < self.current_min_ma:
             return self.current_min_ma, True
         if i_ma > self.current_max_ma:
-            return self.current_max_ma, i_ma > div_round(-1000 * side.a0_q16, side.a1_q16)
+            zero_force_ma = self._zero_force_rebound_ma if vd_q7_24 > 0 else self._zero_force_compression_ma
+            return self.current_max_ma, i_ma > zero_force_ma
         return i_ma, False
 
     def memory_bytes(self) -> dict[str, int]:

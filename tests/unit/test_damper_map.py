@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 
 from ecu.config import EcuConfig
 from ecu.controller_float import inverse_current_ma
-from ecu.damper_map import InverseDamperMapQ, secant_table_q30
-from ecu.fixed_point import INT32_MAX, INT32_MIN
+from ecu.damper_map import _IDX_SHIFT, _X_MAX_Q24, InverseDamperMapQ, secant_table_q30
+from ecu.fixed_point import INT32_MAX, INT32_MIN, div_round, rshift_round, sat_int32
 
 #: integer map vs the exact inverse, unrounded: 0.5 mA of rounding + table/format error.
 MAP_MAX_ERR_MA = 0.6
@@ -111,3 +111,34 @@ def test_saturated_flag_tells_hard_end_from_soft_end() -> None:
         f = sign * (800 << 16)
         i, sat = MAP.current_and_saturated_ma(f, vd)
         assert CFG.current_min_ma < i < CFG.current_max_ma and not sat and i == MAP.current_ma(f, vd)
+
+
+def _reference_current(m: InverseDamperMapQ, f: int, vd: int) -> tuple[int, bool]:
+    """The map's docstring arithmetic spelled with the ecu.fixed_point helpers."""
+    if abs(vd) < m.deadband_q7_24:
+        return m.current_max_ma, False
+    side = m.rebound if vd > 0 else m.compression
+    x = rshift_round(side.rate_q24 * abs(vd), 24)
+    if x >= _X_MAX_Q24:
+        g = 1 << 30
+    else:
+        k, frac = x >> _IDX_SHIFT, x & ((1 << _IDX_SHIFT) - 1)
+        s0 = m.table_q30[k]
+        g = rshift_round((s0 + rshift_round((m.table_q30[k + 1] - s0) * frac, _IDX_SHIFT)) * x, 24)
+    if g <= 0:
+        return m.current_max_ma, False
+    i_ma = div_round(1000 * (sat_int32(div_round(f << 30, g)) - side.a0_q16), side.a1_q16)
+    if i_ma < m.current_min_ma:
+        return m.current_min_ma, True
+    if i_ma > m.current_max_ma:
+        return m.current_max_ma, i_ma > div_round(-1000 * side.a0_q16, side.a1_q16)
+    return i_ma, False
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(INT32_MIN, INT32_MAX) | st.integers(-5000, 5000) | st.sampled_from([0, INT32_MIN, INT32_MAX]),
+       st.integers(INT32_MIN, INT32_MAX) | st.integers(-(1 << 25), 1 << 25) | st.integers(-50_000, 50_000))
+def test_inlined_arithmetic_is_the_fixed_point_helpers(f_q15_16, vd_q7_24) -> None:
+    """current_and_saturated_ma's inlined shifts and divisions give the helpers' integers."""
+    m = InverseDamperMapQ(CFG)
+    assert m.current_and_saturated_ma(f_q15_16, vd_q7_24) == _reference_current(m, f_q15_16, vd_q7_24)
