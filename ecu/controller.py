@@ -41,12 +41,13 @@ from typing import NamedTuple
 
 from ecu.config import N_LEVELS, EcuConfig
 from ecu.damper_map import InverseDamperMapQ
-from ecu.fixed_point import rshift_round, sat_int32
+from ecu.fixed_point import INT32_MAX, INT32_MIN
 from ecu.velocity_q31 import CornerVelocitiesQ7_24, VelocityCoefficientsQ31, VelocityEstimatorQ31
 
 BETA_ONE_Q15 = 1 << 15
 #: Velocity (Q7.24) times damping (N s/m) gives Q.24 N; forces are Q15.16 N.
 _FORCE_SHIFT = 24 - 16
+_FORCE_HALF, _BLEND_HALF = 1 << (_FORCE_SHIFT - 1), 1 << 14  # rshift_round(x, n) == (x + half) >> n
 
 
 def beta_to_q15(beta: float) -> int:
@@ -56,7 +57,8 @@ def beta_to_q15(beta: float) -> int:
 
 def damping_force_q15_16(c_nspm: int, v_q7_24: int) -> int:
     """``c*v`` in Q15.16 N: int64 product (< 2^47) rounded half up by 8 bits, saturated to int32."""
-    return sat_int32(rshift_round(c_nspm * v_q7_24, _FORCE_SHIFT))
+    y = (c_nspm * v_q7_24 + _FORCE_HALF) >> _FORCE_SHIFT  # rshift_round, inlined (twice per corner)
+    return INT32_MAX if y > INT32_MAX else INT32_MIN if y < INT32_MIN else y  # sat_int32
 
 
 def hybrid_force_q15_16(vb_q7_24: int, vw_q7_24: int, vd_q7_24: int, beta_q15: int,
@@ -76,7 +78,8 @@ def hybrid_force_q15_16(vb_q7_24: int, vw_q7_24: int, vd_q7_24: int, beta_q15: i
         f_grd = -damping_force_q15_16(c_grd_nspm, vw_q7_24)
     else:
         f_grd = damping_force_q15_16(c_min_nspm, vd_q7_24)
-    return sat_int32(rshift_round(beta_q15 * f_sky + (BETA_ONE_Q15 - beta_q15) * f_grd, 15))
+    y = (beta_q15 * f_sky + (BETA_ONE_Q15 - beta_q15) * f_grd + _BLEND_HALF) >> 15  # rshift_round, inlined
+    return INT32_MAX if y > INT32_MAX else INT32_MIN if y < INT32_MIN else y  # sat_int32
 
 
 def slew_limit_ma(target_ma: int, prev_ma: int, slew_ma: int) -> int:

@@ -199,3 +199,25 @@ def test_current_limited_set_by_a_genuine_saturation() -> None:
     assert i == c.current_max_ma and not sat
     i, sat = f.current_and_saturated_ma(-(1000 << 16), vd)  # a push in rebound: active force
     assert i == c.current_max_ma and sat
+
+
+_I32 = st.integers(-(1 << 31), (1 << 31) - 1) | st.integers(-(1 << 22), 1 << 22)
+
+
+@settings(max_examples=300, deadline=None)
+@given(_I32, _I32, _I32, st.integers(0, BETA_ONE_Q15), st.integers(0, 20_000), st.integers(0, 20_000),
+       st.integers(0, 20_000))
+def test_inlined_force_arithmetic_is_the_fixed_point_helpers(vb, vw, vd, beta, c_sky, c_grd, c_min) -> None:
+    """damping_force_q15_16 and the blend of hybrid_force_q15_16 (their rounding shifts and
+    saturations inlined) give the integers of ecu.fixed_point's rshift_round and sat_int32."""
+    from ecu.controller import damping_force_q15_16, hybrid_force_q15_16
+    from ecu.fixed_point import rshift_round, sat_int32
+
+    def force(c, v):
+        return sat_int32(rshift_round(c * v, 8))
+
+    assert damping_force_q15_16(c_sky, vb) == force(c_sky, vb)
+    f_sky = force(c_sky, vb) if (vb >= 0 and vd >= 0) or (vb <= 0 and vd <= 0) else force(c_min, vd)
+    f_grd = -force(c_grd, vw) if (vw >= 0 and vd <= 0) or (vw <= 0 and vd >= 0) else force(c_min, vd)
+    want = sat_int32(rshift_round(beta * f_sky + (BETA_ONE_Q15 - beta) * f_grd, 15))
+    assert hybrid_force_q15_16(vb, vw, vd, beta, c_sky, c_grd, c_min) == want
