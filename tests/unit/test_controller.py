@@ -210,7 +210,7 @@ _I32 = st.integers(-(1 << 31), (1 << 31) - 1) | st.integers(-(1 << 22), 1 << 22)
 def test_inlined_force_arithmetic_is_the_fixed_point_helpers(vb, vw, vd, beta, c_sky, c_grd, c_min) -> None:
     """damping_force_q15_16 and the blend of hybrid_force_q15_16 (their rounding shifts and
     saturations inlined) give the integers of ecu.fixed_point's rshift_round and sat_int32."""
-    from ecu.controller import damping_force_q15_16, hybrid_force_q15_16
+    from ecu.controller import damping_force_q15_16
     from ecu.fixed_point import rshift_round, sat_int32
 
     def force(c, v):
