@@ -195,3 +195,41 @@ def test_cycle_clock_ignores_stale_and_duplicated_axle_frames() -> None:
     for _ in range(10):  # the node steps alone (plant lost) for the silence
         c.free_run()
     assert [c.t_ns(k) for k in (0, 1, 2)] == [18, 19, 20] and c.restarts == 1  # restarted plant
+
+
+def test_a_late_injector_keeps_the_episodes_spacing() -> None:
+    """The injector of a per-cycle kind follows the plant's cycles on the bus; when a loaded
+    machine lets it see a cycle late (it skips the cycles it missed), the next injection still
+    comes ``every_cycles`` after that one, not at the next multiple of ``every_cycles``: two
+    spoofed frames a few cycles apart are a denser fault than the episode says."""
+    import can
+
+    from tools.faults.inject import Episode
+    from tools.faults.injector import Injector
+
+    axle = CODEC[dbc.MSG_ACCEL_AXLE]
+    ep = Episode(kind="out_of_range", start_s=0.0, end_s=1.0, every_cycles=50, message=dbc.MSG_ACCEL_BODY)
+    with can.Bus(interface="virtual", channel="late-injector", receive_own_messages=False) as bus, \
+            can.Bus(interface="virtual", channel="late-injector") as plant:
+        inj = Injector(bus, [ep])
+        sent_at: list[int] = []
+        seen = 0
+        ctr = 0
+        # the plant's cycles as the injector sees them: cycle 46 is the first (0..45 missed),
+        # then every cycle until 150, but 96..99 are missed as well
+        body = CODEC[dbc.MSG_ACCEL_BODY]
+        for cycle in [46, *range(47, 96), *range(100, 151)]:
+            # the plant's body frame, then its axle frame (the cycle's trigger)
+            inj._take(can.Message(arbitration_id=body.frame_id, is_extended_id=False,
+                                  data=e2e.protected(e2e.DATA_IDS[body.name], body.encode_raw([0, 0, 10, -10, 5]), ctr)))
+            msg = can.Message(arbitration_id=axle.frame_id, is_extended_id=False,
+                              data=e2e.protected(e2e.DATA_IDS[axle.name], axle.encode_raw([0, 0, cycle, 0, 0]), ctr))
+            ctr = e2e.next_counter(ctr)
+            if inj._take(msg):
+                inj._on_cycle()
+            while plant.recv(0.0) is not None:
+                seen += 1
+            if inj.ep_stats[0]["frames"] > len(sent_at):
+                sent_at.append(inj.cycle)
+    assert sent_at == [46, 100, 150], sent_at  # 96 was due, 100 the first seen: then 150
+    assert seen == 3

@@ -164,7 +164,11 @@ class Injector:
                 # the injection index (rotation over inputs, lengths) counts injections made
                 self._send(i, frames_for_cycle(ep, self._done[i] * ep.every_cycles, self.rng, self.last))
                 self._done[i] += 1
-                self._next_k[i] = (k // ep.every_cycles + 1) * ep.every_cycles
+                # the next one every_cycles after this one: a late injection moves the grid
+                # rather than leaving the next one a few cycles behind it (two spoofed body
+                # frames 12 ms apart kept a test bench ECU from trusting its body sensor for
+                # longer than its failsafe hold, which one sparse fault must never do)
+                self._next_k[i] = k + ep.every_cycles
                 if k > due:
                     self.ep_stats[i]["late_cycles"] = self.ep_stats[i].get("late_cycles", 0) + (k - due)
 
